@@ -1,0 +1,53 @@
+"""Optional compilation of the per-step kernels.
+
+Every kernel in ropod is written once, as plain scalar Python that reads like
+the thesis equations. With numba installed (``pip install ropod[fast]``) the
+kernels are compiled; without it they run unchanged as Python (same numbers,
+about 100x slower). ``NUMBA_DISABLE_JIT=1`` forces the Python path.
+
+Compiled kernels are cached on disk. numba's own cache only notices changes
+to the file of the cached function, not to the kernels it inlines from other
+modules, so a stale kernel could survive an edit or an upgrade. The cache
+therefore lives in a directory named after a hash of the whole package's
+source (``$ROPOD_CACHE_DIR`` or ``~/.cache/ropod``): any change to any
+kernel starts a fresh cache.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+
+def _source_hash() -> str:
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.rglob("*.py")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+try:  # pragma: no cover - exercised by whichever environment runs the tests
+    import numba as _numba
+
+    JIT = not _numba.config.DISABLE_JIT
+    _root = Path(os.environ.get("ROPOD_CACHE_DIR", Path.home() / ".cache" / "ropod"))
+    _numba.config.CACHE_DIR = str(_root / f"numba-{_source_hash()}")
+
+    def njit(func):
+        return _numba.njit(cache=True, nogil=True)(func)
+
+    def njit_parallel(func):
+        return _numba.njit(cache=True, nogil=True, parallel=True)(func)
+
+    prange = _numba.prange
+except ImportError:  # pragma: no cover
+    JIT = False
+
+    def njit(func):
+        return func
+
+    njit_parallel = njit
+    prange = range
+
+__all__ = ["JIT", "njit", "njit_parallel", "prange"]

@@ -1,0 +1,1 @@
+"""Compliant control laws and the composed controller."""

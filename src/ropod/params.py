@@ -1,0 +1,226 @@
+"""Validated, immutable parameters and the thesis presets.
+
+Units are SI: translational axes x, y in kg, N s/m, N; the rotational axis phi
+(yaw about z, REP-103) in kg m^2, N m s/rad, N m. Every constructor checks its
+values where they enter and raises :class:`ParameterError` naming the
+parameter, the value and the rule it broke.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+AXES = ("x", "y", "phi")
+
+
+class ParameterError(ValueError):
+    """A parameter broke a rule: the message names parameter, value and rule."""
+
+
+def check_finite(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value):
+        raise ParameterError(f"{name} = {value!r}: must be finite")
+    return value
+
+
+def check_positive(name: str, value: float) -> float:
+    value = check_finite(name, value)
+    if value <= 0.0:
+        raise ParameterError(f"{name} = {value!r}: must be > 0")
+    return value
+
+
+def check_nonnegative(name: str, value: float) -> float:
+    value = check_finite(name, value)
+    if value < 0.0:
+        raise ParameterError(f"{name} = {value!r}: must be >= 0")
+    return value
+
+
+@dataclass(frozen=True)
+class AxisParams:
+    """One axis of eq. (1): ``mass * a + damping * v + coulomb * sign(v) = F``.
+
+    mass: kg (x, y) or kg m^2 (phi), > 0.
+    damping: viscous damping, N s/m or N m s/rad, >= 0.
+    coulomb: Coulomb friction level, N or N m, >= 0.
+    """
+
+    mass: float
+    damping: float
+    coulomb: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mass", check_positive("mass", self.mass))
+        object.__setattr__(self, "damping", check_nonnegative("damping", self.damping))
+        object.__setattr__(self, "coulomb", check_nonnegative("coulomb", self.coulomb))
+
+    def scaled(self, factor: float) -> "AxisParams":
+        """All three parameters multiplied by ``factor`` (e.g. 0.75 nominal)."""
+        return AxisParams(self.mass * factor, self.damping * factor, self.coulomb * factor)
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """The three decoupled axes x, y, phi of the base (Section III)."""
+
+    x: AxisParams
+    y: AxisParams
+    phi: AxisParams
+
+    def __post_init__(self) -> None:
+        for name in AXES:
+            if not isinstance(getattr(self, name), AxisParams):
+                raise ParameterError(f"{name} = {getattr(self, name)!r}: must be an AxisParams")
+
+    def axis(self, name: str) -> AxisParams:
+        if name not in AXES:
+            raise ParameterError(f"axis = {name!r}: must be one of {AXES}")
+        return getattr(self, name)
+
+    def __iter__(self):
+        return iter((self.x, self.y, self.phi))
+
+    def replace_axis(self, name: str, value: AxisParams) -> "RobotParams":
+        values = {n: getattr(self, n) for n in AXES}
+        values[name] = value
+        return RobotParams(**values)
+
+
+@dataclass(frozen=True)
+class IdentifiedRobot:
+    """Identified parameters with their 95 % confidence intervals (Table I).
+
+    ``value`` holds the estimates, ``lower`` and ``upper`` the interval ends;
+    a parameter that was measured without an interval (the weighed mass) has
+    ``lower == value == upper``.
+    """
+
+    value: RobotParams
+    lower: RobotParams
+    upper: RobotParams
+
+    def __post_init__(self) -> None:
+        for axis in AXES:
+            for f in fields(AxisParams):
+                lo = getattr(self.lower.axis(axis), f.name)
+                mid = getattr(self.value.axis(axis), f.name)
+                hi = getattr(self.upper.axis(axis), f.name)
+                if not lo <= mid <= hi:
+                    raise ParameterError(
+                        f"{axis}.{f.name} = {mid!r} with bounds [{lo!r}, {hi!r}]: "
+                        "must satisfy lower <= value <= upper"
+                    )
+
+
+def _interval(value: float, half_width: float) -> tuple[float, float, float]:
+    return value - half_width, value, value + half_width
+
+
+def _identified(rows: dict[str, tuple[tuple[float, float], ...]]) -> IdentifiedRobot:
+    parts: dict[str, dict[str, AxisParams]] = {"lower": {}, "value": {}, "upper": {}}
+    for axis, row in rows.items():
+        triples = [_interval(v, hw) for v, hw in row]
+        for i, key in enumerate(("lower", "value", "upper")):
+            parts[key][axis] = AxisParams(*(t[i] for t in triples))
+    return IdentifiedRobot(**{k: RobotParams(**v) for k, v in parts.items()})
+
+
+# Table I: identified parameters of the TURTLE, (value, 95 % half width).
+# The masses of x and y were weighed (no interval is printed).
+TABLE_I = _identified(
+    {
+        "x": ((36.5, 0.0), (1.852, 0.473), (26.870, 0.5640)),
+        "y": ((36.5, 0.0), (1.126, 0.378), (26.167, 0.430)),
+        "phi": ((0.73, 0.06), (0.119, 0.024), (4.686, 0.073)),
+    }
+)
+
+# Table III: nominal parameters used by observer and controller (chosen at the
+# lower ends of Table I's intervals, Section VIII; the mass 33 kg is below the
+# weighed 36.5 kg).
+TABLE_III = RobotParams(
+    x=AxisParams(33.0, 1.3795, 26.3055),
+    y=AxisParams(33.0, 0.7479, 25.7372),
+    phi=AxisParams(0.669, 0.0955, 4.6126),
+)
+
+# Table IV: desired (felt) compliant parameters.
+TABLE_IV = RobotParams(
+    x=AxisParams(18.0, 1.5, 5.0),
+    y=AxisParams(18.0, 1.5, 5.0),
+    phi=AxisParams(0.3, 0.05, 0.9),
+)
+
+# Section VIII: "The filter Q is chosen as a 1 Hz low-pass filter"; the TURTLE
+# runs its control loop at 1 kHz.
+OBSERVER_BANDWIDTH_HZ = 1.0
+SAMPLE_TIME = 1e-3
+
+
+@dataclass(frozen=True)
+class ObserverParams:
+    """Disturbance-observer filter Q(s) = (g / (s + g))^order, g = 2 pi bandwidth_hz."""
+
+    bandwidth_hz: float = OBSERVER_BANDWIDTH_HZ
+    order: int = 1
+
+    MAX_ORDER = 4
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bandwidth_hz", check_positive("bandwidth_hz", self.bandwidth_hz))
+        if int(self.order) != self.order or not 1 <= self.order <= self.MAX_ORDER:
+            raise ParameterError(f"order = {self.order!r}: must be an integer in 1..{self.MAX_ORDER}")
+        object.__setattr__(self, "order", int(self.order))
+
+    @property
+    def g(self) -> float:
+        """Filter corner in rad/s."""
+        return 2.0 * math.pi * self.bandwidth_hz
+
+
+@dataclass(frozen=True)
+class PerAxis:
+    """A scalar setting per axis (x, y, phi) with one shared validation rule."""
+
+    x: float
+    y: float
+    phi: float
+
+    def __iter__(self):
+        return iter((self.x, self.y, self.phi))
+
+
+def per_axis(name: str, value, check=check_nonnegative) -> PerAxis:
+    """Normalise a scalar or a 3-sequence to validated :class:`PerAxis`."""
+    if isinstance(value, PerAxis):
+        values = tuple(value)
+    elif isinstance(value, (int, float)):
+        values = (value,) * 3
+    else:
+        values = tuple(value)
+        if len(values) != 3:
+            raise ParameterError(f"{name} = {value!r}: must be one value or three (x, y, phi)")
+    return PerAxis(*(check(f"{name}.{axis}", v) for axis, v in zip(AXES, values)))
+
+
+__all__ = [
+    "AXES",
+    "AxisParams",
+    "IdentifiedRobot",
+    "ObserverParams",
+    "OBSERVER_BANDWIDTH_HZ",
+    "ParameterError",
+    "PerAxis",
+    "RobotParams",
+    "SAMPLE_TIME",
+    "TABLE_I",
+    "TABLE_III",
+    "TABLE_IV",
+    "check_finite",
+    "check_nonnegative",
+    "check_positive",
+    "per_axis",
+]

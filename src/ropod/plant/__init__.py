@@ -1,0 +1,1 @@
+"""Simulated robots and their sensors (never imports a controller)."""

@@ -1,0 +1,193 @@
+"""Three decoupled axes of eq. (1) with viscous damping and exact stick-slip.
+
+Per axis: ``M dv/dt = F - D v - F_f(v)`` with the applied force ``F`` (motor
+plus push) held constant over each control period (zero-order hold, as a
+motor amplifier applies it). While sliding, the friction level is
+
+    F_f(|v|) = F_c + (F_s - F_c) exp(-(|v| / v_s)^2)      (Stribeck, Fig. 17)
+
+which is plain Coulomb when ``static == coulomb``. With Coulomb friction the
+sliding motion has a closed form (an exponential approach to
+``(F - F_c sign v) / D``), so a step is exact up to rounding; the moment the
+velocity reaches zero is computed exactly too, and at rest the axis sticks
+(v = 0 exactly, no creep, no chattering) while ``|F| <= F_s``. With a Stribeck
+curve the friction level over a sub-step is evaluated at the predicted
+mid-step speed (second order), everything else stays exact.
+
+State per axis: position (m or rad), velocity (m/s or rad/s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._jit import njit
+from ..params import AXES, AxisParams, ParameterError, RobotParams, check_positive
+
+# parameter row layout (per axis)
+P_MASS, P_DAMP, P_COULOMB, P_STATIC, P_VS, P_NSUB = 0, 1, 2, 3, 4, 5
+P_EXP, P_PHI1, P_PHI2 = 6, 7, 8  # exp(-lam h), phi1(lam h), phi2(lam h) for the sub-step h
+N_PLANT_PARAMS = 9
+# state row layout
+S_POS, S_VEL = 0, 1
+N_PLANT_STATE = 2
+
+
+@njit
+def phi1(z):
+    """(1 - exp(-z)) / z, accurate for small z."""
+    if z < 1e-8:
+        return 1.0 - 0.5 * z
+    return -math.expm1(-z) / z
+
+
+@njit
+def phi2(z):
+    """(z - 1 + exp(-z)) / z^2, accurate for small z."""
+    if z < 1e-3:
+        return 0.5 - z / 6.0 + z * z / 24.0 - z * z * z / 120.0
+    return (z + math.expm1(-z)) / (z * z)
+
+
+@njit
+def friction_level(coulomb, static, v_stribeck, speed):
+    """Sliding friction magnitude at ``speed`` >= 0 (Stribeck curve, Fig. 17)."""
+    if static == coulomb:
+        return coulomb
+    r = speed / v_stribeck
+    return coulomb + (static - coulomb) * math.exp(-r * r)
+
+
+@njit
+def _slide(x, v, accel, lam, t, e, p1, p2):
+    """Exact motion over ``t`` under constant net force: dv/dt = accel - lam v."""
+    # v(t) = v e^{-lam t} + accel t phi1(lam t);  x(t) = x + v t phi1 + accel t^2 phi2
+    return x + v * t * p1 + accel * t * t * p2, v * e + accel * t * p1
+
+
+@njit
+def plant_axis_step(pp, ps, force, dt):
+    """Advance one axis by ``dt`` under constant applied ``force``."""
+    m = pp[P_MASS]
+    lam = pp[P_DAMP] / m
+    fc = pp[P_COULOMB]
+    fs = pp[P_STATIC]
+    vs = pp[P_VS]
+    nsub = int(pp[P_NSUB])
+    h = dt / nsub
+    x = ps[S_POS]
+    v = ps[S_VEL]
+    for _ in range(nsub):
+        t_left = h
+        while t_left > 0.0:
+            if v == 0.0:
+                if abs(force) <= fs:
+                    break  # stuck: |applied| <= static friction, v stays exactly 0
+                s = 1.0 if force > 0.0 else -1.0
+            else:
+                s = 1.0 if v > 0.0 else -1.0
+            level = friction_level(fc, fs, vs, abs(v))
+            if fs != fc:  # Stribeck: evaluate the level at the predicted mid-step speed
+                v_mid = v + 0.5 * t_left * ((force - s * level) / m - lam * v)
+                level = friction_level(fc, fs, vs, abs(v_mid) if v_mid * s > 0.0 else 0.0)
+            accel = (force - s * level) / m
+            if s * accel < 0.0 and v != 0.0:
+                # decelerating: v reaches 0 at t* = log1p(-lam v / accel) / lam (t* = -v/accel if lam = 0)
+                y = -lam * v / accel
+                t_stop = -v / accel if y < 1e-12 else math.log1p(y) / lam
+                if t_stop <= t_left:
+                    z = lam * t_stop
+                    x, v = _slide(x, v, accel, lam, t_stop, math.exp(-z), phi1(z), phi2(z))
+                    v = 0.0
+                    t_left -= t_stop
+                    continue
+            if t_left == h:
+                x, v = _slide(x, v, accel, lam, h, pp[P_EXP], pp[P_PHI1], pp[P_PHI2])
+            else:
+                z = lam * t_left
+                x, v = _slide(x, v, accel, lam, t_left, math.exp(-z), phi1(z), phi2(z))
+            t_left = 0.0
+    ps[S_POS] = x
+    ps[S_VEL] = v
+
+
+@njit
+def plant_step(pp, ps, force, dt):
+    """Advance all three axes (rows of ``pp``/``ps``) under ``force[3]``."""
+    for i in range(3):
+        plant_axis_step(pp[i], ps[i], force[i], dt)
+
+
+@dataclass(frozen=True)
+class FrictionCurve:
+    """Friction at low speed (Fig. 17): static level and Stribeck decay.
+
+    static: breakaway force (N or N m); ``None`` means equal to Coulomb
+        (the thesis's simplified model). Must be >= the Coulomb level.
+    stribeck_velocity: speed (m/s or rad/s) over which the level decays from
+        static to Coulomb, > 0.
+    """
+
+    static: float | None = None
+    stribeck_velocity: float = 0.02
+
+    def __post_init__(self) -> None:
+        check_positive("stribeck_velocity", self.stribeck_velocity)
+
+
+def plant_params(real: RobotParams, friction: dict[str, FrictionCurve] | None = None,
+                 dt: float = 1e-3, substeps: int | None = None) -> np.ndarray:
+    """Pack the three axes into the kernel's parameter array (3, N_PLANT_PARAMS)."""
+    check_positive("dt", dt)
+    friction = friction or {}
+    pp = np.zeros((3, N_PLANT_PARAMS))
+    for i, name in enumerate(AXES):
+        ax: AxisParams = real.axis(name)
+        curve = friction.get(name, FrictionCurve())
+        static = ax.coulomb if curve.static is None else float(curve.static)
+        if not static >= ax.coulomb:
+            raise ParameterError(
+                f"{name}.static = {static!r}: must be >= coulomb ({ax.coulomb!r})")
+        n = substeps if substeps is not None else (1 if static == ax.coulomb else 10)
+        if int(n) != n or n < 1:
+            raise ParameterError(f"substeps = {n!r}: must be an integer >= 1")
+        z = ax.damping / ax.mass * dt / n
+        pp[i] = (ax.mass, ax.damping, ax.coulomb, static, curve.stribeck_velocity, n,
+                 math.exp(-z), phi1(z), phi2(z))
+    return pp
+
+
+class DecoupledPlant:
+    """Simulated base: three independent axes of eq. (1) with exact stick-slip.
+
+    Input: applied force/torque per axis (N, N, N m), held over ``dt`` s.
+    Output/state: ``position`` (m, m, rad) and ``velocity`` (m/s, m/s, rad/s).
+    """
+
+    def __init__(self, real: RobotParams, friction: dict[str, FrictionCurve] | None = None,
+                 dt: float = 1e-3, substeps: int | None = None):
+        self.real = real
+        self.dt = float(dt)
+        self.params = plant_params(real, friction, dt, substeps)
+        self.state = np.zeros((3, N_PLANT_STATE))
+
+    def reset(self, position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0)) -> None:
+        self.state[:, S_POS] = position
+        self.state[:, S_VEL] = velocity
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.state[:, S_POS].copy()
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return self.state[:, S_VEL].copy()
+
+    def step(self, force) -> None:
+        f = np.asarray(force, dtype=float)
+        if f.shape != (3,) or not np.all(np.isfinite(f)):
+            raise ParameterError(f"force = {force!r}: must be three finite values")
+        plant_step(self.params, self.state, f, self.dt)

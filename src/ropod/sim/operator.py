@@ -1,0 +1,161 @@
+"""Operator models: the person who pushes the robot.
+
+An :class:`Operator` applies, per axis, a scripted force profile plus
+(optionally) the force of a hand that tracks a target velocity:
+
+    F_push = profile(t) + sat_{max_force}( kp (v_target(t) - v) + ki int (v_target - v) dt )
+
+The hand sees the true velocity (the person feels the motion), is limited to
+``max_force`` like a real arm, and its integrator stops while saturated (a
+person does not wind up). Scripted profiles are steps, ramps and sines;
+``walk`` builds a person who accelerates to a walking speed and holds it.
+All forces in N (x, y) and N m (phi).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .._jit import njit
+from ..params import AXES, ParameterError, check_nonnegative, check_positive
+
+O_KP, O_KI, O_FMAX = 0, 1, 2
+N_OPERATOR_PARAMS = 3
+O_INTEGRAL = 0
+N_OPERATOR_STATE = 1
+
+Signal = Callable[[np.ndarray], np.ndarray]
+
+
+@njit
+def operator_push(op, os, scripted, v_target, velocity, dt, tracking):
+    """Push of one axis this period (scripted + force-limited velocity tracking)."""
+    if not tracking:
+        return scripted
+    err = v_target - velocity
+    f_max = op[O_FMAX]
+    u = op[O_KP] * err + op[O_KI] * (os[O_INTEGRAL] + err * dt)
+    if u > f_max:
+        u = f_max
+    elif u < -f_max:
+        u = -f_max
+    else:
+        os[O_INTEGRAL] += err * dt  # integrate only while not saturated (no wind-up)
+    return scripted + u
+
+
+def _axis_index(axis: str) -> int:
+    if axis not in AXES:
+        raise ParameterError(f"axis = {axis!r}: must be one of {AXES}")
+    return AXES.index(axis)
+
+
+def step(axis: str, amplitude: float, start: float = 0.0, stop: float = np.inf) -> Signal:
+    """Force step of ``amplitude`` on ``axis`` from ``start`` to ``stop`` (s)."""
+    i = _axis_index(axis)
+
+    def f(t):
+        out = np.zeros((len(t), 3))
+        out[:, i] = np.where((t >= start) & (t < stop), amplitude, 0.0)
+        return out
+    return f
+
+
+def ramp(axis: str, slope: float, start: float = 0.0, stop: float = np.inf) -> Signal:
+    """Force rising at ``slope`` (N/s) from ``start``; zero after ``stop``."""
+    i = _axis_index(axis)
+
+    def f(t):
+        out = np.zeros((len(t), 3))
+        out[:, i] = np.where((t >= start) & (t < stop), slope * (t - start), 0.0)
+        return out
+    return f
+
+
+def sine(axis: str, amplitude: float, frequency_hz: float, start: float = 0.0,
+         stop: float = np.inf) -> Signal:
+    """``amplitude sin(2 pi f (t - start))`` between ``start`` and ``stop``."""
+    i = _axis_index(axis)
+    check_positive("frequency_hz", frequency_hz)
+
+    def f(t):
+        out = np.zeros((len(t), 3))
+        on = (t >= start) & (t < stop)
+        out[:, i] = np.where(on, amplitude * np.sin(2 * np.pi * frequency_hz * (t - start)), 0.0)
+        return out
+    return f
+
+
+def trapezoid(axis: str, speed: float, accel: float, hold: float, start: float = 0.0) -> Signal:
+    """Velocity reference: accelerate at ``accel`` to ``speed``, hold ``hold`` s, decelerate."""
+    i = _axis_index(axis)
+    check_positive("accel", accel)
+    check_nonnegative("hold", hold)
+    t_acc = abs(speed) / accel
+    sign = np.sign(speed)
+
+    def f(t):
+        tau = t - start
+        v = np.clip(np.minimum(tau, 2 * t_acc + hold - tau), 0.0, t_acc) * accel * sign
+        out = np.zeros((len(t), 3))
+        out[:, i] = np.where(tau >= 0, v, 0.0)
+        return out
+    return f
+
+
+@dataclass(frozen=True)
+class Operator:
+    """A person: scripted push plus an optional hand tracking a target velocity.
+
+    push: t (N,) -> force (N, 3); None for no scripted push.
+    target_velocity: t (N,) -> velocity (N, 3) the hand tracks; None: no hand.
+    kp (N s/m), ki (N/m), max_force (N, N m for phi): per axis (x, y, phi).
+    """
+
+    push: Signal | None = None
+    target_velocity: Signal | None = None
+    kp: tuple[float, float, float] = (400.0, 400.0, 8.0)
+    ki: tuple[float, float, float] = (2000.0, 2000.0, 40.0)
+    max_force: tuple[float, float, float] = (150.0, 150.0, 30.0)
+    label: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "max_force"):
+            values = tuple(getattr(self, name))
+            if len(values) != 3:
+                raise ParameterError(f"{name} = {values!r}: must be three values (x, y, phi)")
+            for axis, v in zip(AXES, values):
+                (check_positive if name == "max_force" else check_nonnegative)(f"{name}.{axis}", v)
+
+    @property
+    def tracking(self) -> bool:
+        return self.target_velocity is not None
+
+    def kernel_params(self) -> np.ndarray:
+        return np.array([self.kp, self.ki, self.max_force], dtype=float).T.copy()
+
+    def sample(self, timepts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Scripted push and target velocity on ``timepts``, each (N, 3)."""
+        zeros = np.zeros((len(timepts), 3))
+        push = zeros if self.push is None else np.asarray(self.push(timepts), dtype=float)
+        target = zeros if self.target_velocity is None else np.asarray(
+            self.target_velocity(timepts), dtype=float)
+        for name, arr in (("push", push), ("target_velocity", target)):
+            if arr.shape != (len(timepts), 3) or not np.all(np.isfinite(arr)):
+                raise ParameterError(f"operator {name}: must give finite values of shape (N, 3)")
+        return push, target
+
+
+def walk(axis: str, speed: float, accel: float = 0.5, hold: float = 6.0, start: float = 0.5,
+         **hand) -> Operator:
+    """A person who walks the robot to ``speed`` at ``accel``, holds, then stops it."""
+    return Operator(target_velocity=trapezoid(axis, speed, accel, hold, start),
+                    label=f"walk {axis} {speed:g}", **hand)
+
+
+def free_push(push: Signal, label: str = "") -> Operator:
+    """A scripted push only; the robot coasts freely when it ends."""
+    return Operator(push=push, label=label)
