@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import njit
-from ..params import AXES, AxisParams, ParameterError, RobotParams, check_positive
+from ..params import AXES, AxisParams, ParameterError, RobotParams, check_finite, check_positive
 
 # parameter row layout (per axis)
 P_MASS, P_DAMP, P_COULOMB, P_STATIC, P_VS, P_NSUB = 0, 1, 2, 3, 4, 5
@@ -135,7 +135,12 @@ class FrictionCurve:
     stribeck_velocity: float = 0.02
 
     def __post_init__(self) -> None:
-        check_positive("stribeck_velocity", self.stribeck_velocity)
+        # static must be finite: an infinite level times the decayed Stribeck term
+        # exp(-(v/v_s)^2) = 0 is inf * 0 = NaN, which poisoned the plant state.
+        if self.static is not None:
+            object.__setattr__(self, "static", check_finite("static", self.static))
+        object.__setattr__(self, "stribeck_velocity",
+                           check_positive("stribeck_velocity", self.stribeck_velocity))
 
 
 def plant_params(real: RobotParams, friction: dict[str, FrictionCurve] | None = None,
@@ -143,6 +148,11 @@ def plant_params(real: RobotParams, friction: dict[str, FrictionCurve] | None = 
     """Pack the three axes into the kernel's parameter array (3, N_PLANT_PARAMS)."""
     check_positive("dt", dt)
     friction = friction or {}
+    # an unknown key (e.g. "theta" for "phi") was silently ignored, leaving that
+    # axis on plain Coulomb friction without telling anyone
+    for name in friction:
+        if name not in AXES:
+            raise ParameterError(f"friction[{name!r}]: axis must be one of {AXES}")
     pp = np.zeros((3, N_PLANT_PARAMS))
     for i, name in enumerate(AXES):
         ax: AxisParams = real.axis(name)
@@ -152,7 +162,8 @@ def plant_params(real: RobotParams, friction: dict[str, FrictionCurve] | None = 
             raise ParameterError(
                 f"{name}.static = {static!r}: must be >= coulomb ({ax.coulomb!r})")
         n = substeps if substeps is not None else (1 if static == ax.coulomb else 10)
-        if int(n) != n or n < 1:
+        # no int(n) here: int(nan) raised a bare ValueError, int(inf) an OverflowError
+        if not (n >= 1 and float(n).is_integer()):
             raise ParameterError(f"substeps = {n!r}: must be an integer >= 1")
         z = ax.damping / ax.mass * dt / n
         pp[i] = (ax.mass, ax.damping, ax.coulomb, static, curve.stribeck_velocity, n,

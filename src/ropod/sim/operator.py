@@ -89,21 +89,28 @@ def sine(axis: str, amplitude: float, frequency_hz: float, start: float = 0.0,
     return f
 
 
+def piecewise(axis: str, times, values) -> Signal:
+    """Piecewise-linear signal on ``axis`` through (times[i], values[i]); held outside."""
+    i = _axis_index(axis)
+    times = np.asarray(times, dtype=float)
+    values = np.asarray(values, dtype=float)
+    if times.shape != values.shape or times.ndim != 1 or np.any(np.diff(times) < 0):
+        raise ParameterError("times, values: must be 1-D, equal length, times non-decreasing")
+
+    def f(t):
+        out = np.zeros((len(t), 3))
+        out[:, i] = np.interp(t, times, values)
+        return out
+    return f
+
+
 def trapezoid(axis: str, speed: float, accel: float, hold: float, start: float = 0.0) -> Signal:
     """Velocity reference: accelerate at ``accel`` to ``speed``, hold ``hold`` s, decelerate."""
-    i = _axis_index(axis)
     check_positive("accel", accel)
     check_nonnegative("hold", hold)
     t_acc = abs(speed) / accel
-    sign = np.sign(speed)
-
-    def f(t):
-        tau = t - start
-        v = np.clip(np.minimum(tau, 2 * t_acc + hold - tau), 0.0, t_acc) * accel * sign
-        out = np.zeros((len(t), 3))
-        out[:, i] = np.where(tau >= 0, v, 0.0)
-        return out
-    return f
+    return piecewise(axis, [start, start + t_acc, start + t_acc + hold, start + 2 * t_acc + hold],
+                     [0.0, speed, speed, 0.0])
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,222 @@
+"""Command line: thin wrappers that parse, call the library, and print (rich or --json)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from enum import Enum
+from pathlib import Path
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from .analysis.felt import expected_bounds, expected_felt, measure_felt, runs_per_axis
+from .control.controller import ControllerConfig
+from .params import AXES, TABLE_I, TABLE_III, TABLE_IV, AxisParams, ObserverParams, ParameterError
+from .plant.sensors import DEFAULT_RESOLUTION, Encoders
+from .sim import operator as op
+from .sim.closed_loop import Response, simulate
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Force-sensorless compliant control for holonomic robots (ROPOD thesis).")
+console = Console()
+
+
+class Axis(str, Enum):
+    x = "x"
+    y = "y"
+    phi = "phi"
+
+
+class Scenario(str, Enum):
+    step = "step"
+    ramp = "ramp"
+    sine = "sine"
+    walk = "walk"
+    none = "none"
+
+
+class Law(str, Enum):
+    impedance = "impedance"
+    rejection = "rejection"
+    off = "off"
+
+
+def _progress() -> Progress:
+    return Progress(TextColumn("[progress.description]{task.description}"), BarColumn(),
+                    MofNCompleteColumn(), TimeElapsedColumn(), console=console, transient=True)
+
+
+def _fail(err: Exception) -> None:
+    console.print(f"[red]error:[/red] {err}")
+    raise typer.Exit(code=2)
+
+
+def _operator(scenario: Scenario, axis: str, amplitude: float, start: float, length: float,
+              frequency: float) -> op.Operator:
+    if scenario is Scenario.step:
+        return op.free_push(op.step(axis, amplitude, start, start + length), "step")
+    if scenario is Scenario.ramp:
+        return op.free_push(op.ramp(axis, amplitude / length, start, start + length), "ramp")
+    if scenario is Scenario.sine:
+        return op.free_push(op.sine(axis, amplitude, frequency, start, start + length), "sine")
+    if scenario is Scenario.walk:
+        return op.walk(axis, amplitude, hold=length, start=start)
+    return op.Operator(label="none")
+
+
+def _summary(r: Response, axis: str) -> dict:
+    i = AXES.index(axis)
+    unit = {"x": ("m", "N"), "y": ("m", "N"), "phi": ("rad", "N_m")}[axis]
+    pushing = np.abs(r.push[:, i]) > 0
+    est_err = (float(np.sqrt(np.mean((r.f_ext_hat[pushing, i] - r.push[pushing, i]) ** 2)))
+               if pushing.any() else 0.0)
+    return {
+        "axis": axis,
+        "duration_s": float(r.timepts[-1] + (r.timepts[1] - r.timepts[0])),
+        f"travel_{unit[0]}": float(r.position[-1, i]),
+        f"peak_speed_{unit[0]}_per_s": float(np.abs(r.velocity[:, i]).max()),
+        f"final_speed_{unit[0]}_per_s": float(r.velocity[-1, i]),
+        f"peak_push_{unit[1]}": float(np.abs(r.push[:, i]).max()),
+        f"peak_assist_{unit[1]}": float(np.abs(r.force[:, i]).max()),
+        f"push_estimate_rms_error_{unit[1]}": est_err,
+        "fault": r.reason,
+    }
+
+
+@app.command("simulate")
+def simulate_cmd(
+    scenario: Scenario = typer.Option(Scenario.step, help="Push: step, ramp, sine, walk (hand holding a speed) or none."),
+    axis: Axis = typer.Option(Axis.x, help="Axis pushed."),
+    amplitude: float = typer.Option(40.0, help="Push in N (N m on phi); for walk: target speed in m/s (rad/s)."),
+    start: float = typer.Option(0.5, help="Push start [s]."),
+    length: float = typer.Option(2.0, help="Push length [s] (walk: time held at speed)."),
+    frequency: float = typer.Option(0.5, help="Sine frequency [Hz]."),
+    duration: float = typer.Option(10.0, help="Simulated time [s]."),
+    law: Law = typer.Option(Law.impedance, help="Compliant law."),
+    desired_mass: float | None = typer.Option(None, help="Felt mass on the pushed axis [kg or kg m^2] (Table IV)."),
+    desired_damping: float | None = typer.Option(None, help="Felt damping [N s/m or N m s/rad] (Table IV)."),
+    desired_coulomb: float | None = typer.Option(None, help="Felt Coulomb friction [N or N m] (Table IV)."),
+    observer_hz: float = typer.Option(1.0, help="Observer filter Q bandwidth [Hz]."),
+    observer_order: int = typer.Option(1, help="Observer filter Q order."),
+    noise_counts: float = typer.Option(0.5, help="Encoder noise, standard deviation in counts."),
+    seed: int = typer.Option(0, help="Seed of the encoder noise."),
+    plot: Path | None = typer.Option(None, help="Write a PNG of the time series here."),
+    csv_path: Path | None = typer.Option(None, "--csv", help="Write the time series as CSV here."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+) -> None:
+    """Simulate the robot (Table I) pushed by a person, with the compliant controller."""
+    a = axis.value
+    try:
+        d = TABLE_IV.axis(a)
+        desired = TABLE_IV.replace_axis(a, AxisParams(
+            d.mass if desired_mass is None else desired_mass,
+            d.damping if desired_damping is None else desired_damping,
+            d.coulomb if desired_coulomb is None else desired_coulomb))
+        config = ControllerConfig(nominal=TABLE_III, desired=desired, law=law.value,
+                                  observer=ObserverParams(observer_hz, observer_order))
+        encoders = Encoders(noise_std=tuple(noise_counts * np.array(DEFAULT_RESOLUTION)), seed=seed)
+        operator = _operator(scenario, a, amplitude, start, length, frequency)
+        r = simulate(TABLE_I.value, operator, duration, config, encoders=encoders)
+    except ParameterError as err:
+        _fail(err)
+    summary = _summary(r, a)
+    if csv_path:
+        cols = r.signals()
+        with open(csv_path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(cols.keys())
+            w.writerows(zip(*cols.values()))
+        summary["csv"] = str(csv_path)
+    if plot:
+        from .report.timeseries import response_figure
+        response_figure(r, a, title=f"{scenario.value} on {a}").savefig(plot, dpi=120)
+        summary["plot"] = str(plot)
+    if as_json:
+        print(json.dumps(summary, indent=2))
+        return
+    table = Table(title=f"simulate: {scenario.value} on {a}")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    for k, v in summary.items():
+        table.add_row(k, f"{v:.6g}" if isinstance(v, float) else str(v))
+    console.print(table)
+
+
+@app.command("measure-compliance")
+def measure_compliance_cmd(
+    axis: Axis = typer.Option(Axis.x, help="Axis measured."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+) -> None:
+    """Measure the felt damping, Coulomb friction and mass (Section VIII protocol)."""
+    from .report.reproduce import ENCODERS
+
+    a = axis.value
+    config = ControllerConfig()
+    with _progress() as progress:
+        task = progress.add_task(f"measuring felt dynamics on {a}", total=runs_per_axis(a))
+        felt = measure_felt(TABLE_I.value, config, a, encoders=ENCODERS,
+                            progress=lambda: progress.advance(task))
+    expected = expected_felt(TABLE_I.value.axis(a), config.nominal.axis(a), config.desired.axis(a))
+    lo, hi = expected_bounds(TABLE_I, a, config.nominal.axis(a), config.desired.axis(a))
+    rows = {}
+    for name in ("mass", "damping", "coulomb"):
+        est = getattr(felt, name)
+        low, high = getattr(lo, name), getattr(hi, name)
+        exp = getattr(expected, name)
+        ok = (abs(est.value - exp) <= 0.05 * exp) if name == "mass" else (low <= est.value <= high)
+        rows[name] = {"measured": est.value, "ci95_lower": est.lower, "ci95_upper": est.upper,
+                      "expected_eq28": exp, "bound_lower": low, "bound_upper": high, "passed": bool(ok)}
+    units = {"mass": "kg" if a != "phi" else "kg_m2", "damping": "N_s_per_m" if a != "phi" else "N_m_s_per_rad",
+             "coulomb": "N" if a != "phi" else "N_m"}
+    result = {"axis": a, "units": units, **rows,
+              "points": {"speed": felt.speeds.tolist(), "push": felt.forces.tolist(),
+                         "accel": felt.accels.tolist(), "inertial_push": felt.accel_forces.tolist()}}
+    if as_json:
+        print(json.dumps(result, indent=2))
+    else:
+        table = Table(title=f"felt dynamics, {a} axis (Table I real, Table III nominal, Table IV desired)")
+        for col in ("quantity", "measured", "95 % CI", "eq. (28)", "Table I bounds", "check"):
+            table.add_column(col)
+        for name, row in rows.items():
+            table.add_row(escape(f"{name} [{units[name]}]"), f"{row['measured']:.5g}",
+                          f"{row['ci95_lower']:.5g} .. {row['ci95_upper']:.5g}",
+                          f"{row['expected_eq28']:.5g}",
+                          f"{row['bound_lower']:.5g} .. {row['bound_upper']:.5g}",
+                          "PASS" if row["passed"] else "FAIL")
+        console.print(table)
+    if not all(r["passed"] for r in rows.values()):
+        raise typer.Exit(code=1)
+
+
+@app.command("reproduce")
+def reproduce_cmd(
+    out: Path = typer.Option(Path("reproduce"), help="Directory for report.md and the figures."),
+) -> None:
+    """Regenerate the thesis's reproduced tables and figures and a paper-versus-ours report."""
+    from .report.reproduce import planned_runs, reproduce
+
+    with _progress() as progress:
+        task = progress.add_task("reproducing", total=planned_runs())
+        path, sections = reproduce(out, progress=lambda: progress.advance(task))
+    failed = 0
+    for s in sections:
+        table = Table(title=s.title)
+        for col in ("source", "quantity", "paper", "ours", "check"):
+            table.add_column(col)
+        for c in s.checks:
+            failed += not c.passed
+            table.add_row(escape(c.source), escape(c.quantity), escape(c.paper), escape(c.ours),
+                          "[green]PASS[/green]" if c.passed else "[red]FAIL[/red]")
+        console.print(table)
+    console.print(f"report: {path}")
+    if failed:
+        raise typer.Exit(code=1)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    app()

@@ -1,0 +1,86 @@
+"""Figures 11-13 and Table V: felt damping, friction and mass versus the thesis.
+
+Each function returns data (rows of plain values) and, where there is one, a
+matplotlib figure; no new physics here (that lives in ``analysis.felt``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..analysis.felt import FeltDynamics, expected_bounds, expected_felt
+from ..control.controller import ControllerConfig
+from ..params import TABLE_I, IdentifiedRobot
+from .section import Check, Section
+
+UNITS = {"x": ("m/s", "N", "kg"), "y": ("m/s", "N", "kg"), "phi": ("rad/s", "N m", "kg m^2")}
+FIGURE_NUMBER = {"x": 11, "y": 12, "phi": 13}
+# Table V of the thesis: (lower bound estimate, expected, upper bound estimate)
+TABLE_V = {"x": (18.71, 21.5, 22.78), "y": (18.71, 21.5, 22.78), "phi": (0.325, 0.360, 0.464)}
+
+
+def felt_velocity_figure(felt: FeltDynamics, config: ControllerConfig,
+                         identified: IdentifiedRobot = TABLE_I) -> Figure:
+    """Fig. 11/12/13: push needed at constant speed, fit (red), eq. (28) bounds (green)."""
+    axis = felt.axis
+    lo, hi = expected_bounds(identified, axis, config.nominal.axis(axis), config.desired.axis(axis))
+    speed_unit, force_unit, _ = UNITS[axis]
+    fig = Figure(figsize=(6.4, 4.2), layout="constrained")
+    ax = fig.add_subplot()
+    v = np.linspace(0.0, felt.speeds.max() * 1.05, 50)
+    ax.plot(felt.speeds, felt.forces, "o", color="tab:blue", label="simulated push at constant speed")
+    ax.plot(v, felt.damping.value * v + felt.coulomb.value, "-", color="tab:red",
+            label=f"fit: D_e = {felt.damping.value:.4g}, F_c,e = {felt.coulomb.value:.4g}")
+    ax.plot(v, lo.damping * v + lo.coulomb, "--", color="tab:green", label="eq. (28) bounds from Table I")
+    ax.plot(v, hi.damping * v + hi.coulomb, "--", color="tab:green")
+    ax.set_xlabel(f"velocity [{speed_unit}]")
+    ax.set_ylabel(f"push [{force_unit}]")
+    ax.set_title(f"Fig. {FIGURE_NUMBER[axis]}: felt damping and friction, {axis} axis")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    return fig
+
+
+def felt_section(felts: dict[str, FeltDynamics], config: ControllerConfig,
+                 identified: IdentifiedRobot = TABLE_I) -> Section:
+    """Table V and Figs. 11-13 as one report section with checked rows."""
+    checks: list[Check] = []
+    figures = {}
+    for axis, felt in felts.items():
+        nominal, desired = config.nominal.axis(axis), config.desired.axis(axis)
+        expected = expected_felt(identified.value.axis(axis), nominal, desired)
+        lo, hi = expected_bounds(identified, axis, nominal, desired)
+        speed_unit, force_unit, mass_unit = UNITS[axis]
+        damping_unit = f"{force_unit} s/{speed_unit.split('/')[0]}"
+        for name, est, exp, low, high, unit in (
+            ("damping", felt.damping, expected.damping, lo.damping, hi.damping, damping_unit),
+            ("coulomb", felt.coulomb, expected.coulomb, lo.coulomb, hi.coulomb, force_unit),
+        ):
+            checks.append(Check(
+                f"Fig. {FIGURE_NUMBER[axis]}", f"felt {name} {axis} [{unit}]",
+                paper=f"inside eq. (28) bounds [{low:.4g}, {high:.4g}]",
+                ours=f"{est.value:.4g} (95 %: {est.lower:.4g} .. {est.upper:.4g})",
+                passed=low <= est.value <= high))
+        paper_lo, paper_exp, paper_hi = TABLE_V[axis]
+        checks.append(Check(
+            "Table V", f"felt {'inertia' if axis == 'phi' else 'mass'} {axis} [{mass_unit}]",
+            paper=f"expected {paper_exp:g}, measured bounds [{paper_lo:g}, {paper_hi:g}]",
+            ours=(f"{felt.mass.value:.4g} (95 %: {felt.mass.lower:.4g} .. {felt.mass.upper:.4g}); "
+                  f"eq. (28) {expected.mass:.4g}"),
+            passed=abs(felt.mass.value - expected.mass) <= 0.05 * expected.mass
+            and paper_lo <= felt.mass.value <= paper_hi))
+        figures[f"fig{FIGURE_NUMBER[axis]}_felt_{axis}.png"] = felt_velocity_figure(felt, config, identified)
+    notes = [
+        "Real robot: Table I (central values); nominal: Table III; desired: Table IV; Q: 1 Hz, "
+        "first order; 1 kHz; encoders 4.6e-5 m / 2.3e-4 rad per count with half a count of noise.",
+        "Protocol of Section VIII: a simulated person holds each speed (force-limited PI hand), "
+        "the mean push over 2 s after 2 s of settling is one point; line fit with t-distribution "
+        "95 % bounds. Mass: constant-acceleration runs, push minus fitted damping and friction, "
+        "line fit against acceleration.",
+        "Felt mass above eq. (28) by tau (1 - M_d/M_n) D_d: the observer's lag tau = 1/g + 1/omega_v "
+        "adds this to the felt mass (derived in docs/theory.md); about +0.5 % on x, y and +1.3 % on phi.",
+        "Table V's bounds in the thesis are its measured bounds; the mass row checks ours "
+        "against eq. (28) within 5 % and inside those bounds.",
+    ]
+    return Section("Felt dynamics: Figures 11-13 and Table V", checks, figures, notes)

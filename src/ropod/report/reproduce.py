@@ -1,0 +1,33 @@
+"""`ropod reproduce`: every reproduced table and figure, written into one report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..analysis.felt import measure_felt, runs_per_axis
+from ..control.controller import ControllerConfig
+from ..params import AXES, TABLE_I
+from ..plant.sensors import DEFAULT_RESOLUTION, Encoders
+from .felt import felt_section
+from .section import Section, write_report
+
+# The reproduction's sensors: TURTLE-like resolution and half a count of
+# seeded noise, so the fits see realistic encoder flicker.
+ENCODERS = Encoders(noise_std=tuple(0.5 * np.array(DEFAULT_RESOLUTION)), seed=2017)
+
+
+def planned_runs() -> int:
+    """Number of closed-loop simulations :func:`reproduce` will run (for progress bars)."""
+    return sum(runs_per_axis(a) for a in AXES)
+
+
+def reproduce(out_dir: Path, progress: Callable[[], None] | None = None) -> tuple[Path, list[Section]]:
+    """Regenerate the reproduced tables and figures; return the report path and sections."""
+    config = ControllerConfig()
+    felts = {axis: measure_felt(TABLE_I.value, config, axis, encoders=ENCODERS, progress=progress)
+             for axis in AXES}
+    sections = [felt_section(felts, config)]
+    return write_report(sections, out_dir), sections

@@ -1,0 +1,47 @@
+"""CLI: the commands run, print what they claim, and fail loudly on bad input."""
+
+import csv
+import json
+
+from typer.testing import CliRunner
+
+from ropod.cli import app
+
+runner = CliRunner()
+
+
+def test_simulate_json_csv_plot(tmp_path):
+    png, table = tmp_path / "run.png", tmp_path / "run.csv"
+    res = runner.invoke(app, ["simulate", "--scenario", "walk", "--amplitude", "0.8", "--length", "2",
+                              "--duration", "6", "--json", "--plot", str(png), "--csv", str(table)])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output)
+    # the hand holds 0.8 m/s: the peak speed is that target within the hand's overshoot
+    assert 0.75 < summary["peak_speed_m_per_s"] < 0.9
+    assert summary["fault"] == "ok"
+    assert png.stat().st_size > 10_000
+    rows = list(csv.DictReader(table.open()))
+    assert len(rows) == 6000 and "f_ext_hat_x_N" in rows[0]
+
+
+def test_simulate_rejects_unstable_design():
+    # a desired mass far below what the 1 kHz loop through F_in tolerates (docs/theory.md)
+    res = runner.invoke(app, ["simulate", "--desired-mass", "0.05"])
+    assert res.exit_code == 2
+    assert "desired mass" in res.output
+
+
+def test_measure_compliance_json():
+    res = runner.invoke(app, ["measure-compliance", "--axis", "y", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    assert out["axis"] == "y" and all(out[k]["passed"] for k in ("mass", "damping", "coulomb"))
+
+
+def test_reproduce_writes_report(tmp_path):
+    res = runner.invoke(app, ["reproduce", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    report = (tmp_path / "report.md").read_text()
+    assert "Table V" in report and "FAIL" not in report
+    for n in (11, 12, 13):
+        assert list(tmp_path.glob(f"fig{n}_*.png"))

@@ -1,0 +1,82 @@
+"""Felt dynamics (Section VIII protocol) against eq. (28): the issue's acceptance."""
+
+import math
+
+import pytest
+
+from ropod.analysis.felt import expected_bounds, expected_felt, measure_felt
+from ropod.control.controller import ControllerConfig
+from ropod.identify.fit import fit_line
+from ropod.params import AXES, TABLE_I, TABLE_III, TABLE_IV
+from ropod.report.reproduce import ENCODERS
+
+
+@pytest.fixture(scope="module")
+def felts():
+    config = ControllerConfig()
+    return {a: measure_felt(TABLE_I.value, config, a, encoders=ENCODERS) for a in AXES}
+
+
+def test_eq28_expected_values_match_table_v():
+    # Table V prints 21.5 kg and 0.360 kg m^2; eq. (28) gives 18 + 36.5 - 33 = 21.5
+    # and 0.3 + 0.73 - 0.669 = 0.361 (the thesis rounds to 0.360: erratum, docs/theory.md).
+    assert expected_felt(TABLE_I.value.x, TABLE_III.x, TABLE_IV.x).mass == pytest.approx(21.5, abs=1e-12)
+    assert expected_felt(TABLE_I.value.phi, TABLE_III.phi, TABLE_IV.phi).mass == pytest.approx(0.361, abs=1e-12)
+
+
+@pytest.mark.parametrize("axis", AXES)
+def test_felt_mass_within_5_percent_of_eq28(felts, axis):
+    # Issue acceptance: felt mass/inertia within 5 % of eq. (28).
+    expected = expected_felt(TABLE_I.value.axis(axis), TABLE_III.axis(axis), TABLE_IV.axis(axis))
+    assert abs(felts[axis].mass.value - expected.mass) <= 0.05 * expected.mass
+
+
+@pytest.mark.parametrize("axis", AXES)
+def test_felt_mass_includes_the_observer_lag_term(felts, axis):
+    # docs/theory.md: expanding the closed loop to first order in s with
+    # Q L ~ 1 - tau s gives M_felt = M_e + tau (1 - M_d/M_n) D_d, with
+    # tau = 1/g + 1/omega_v (Q at 1 Hz, L at 20 Hz) plus half a period for the
+    # backward-difference velocity. The measurement must find that term:
+    # within 0.1 % (second-order terms in s are (tau omega)^2 ~ 1e-3 here).
+    config = ControllerConfig()
+    n, d = TABLE_III.axis(axis), TABLE_IV.axis(axis)
+    tau = 1 / config.observer.g + 1 / (2 * math.pi * config.velocity_cutoff_hz) + config.dt / 2
+    expected = expected_felt(TABLE_I.value.axis(axis), n, d).mass + tau * (1 - d.mass / n.mass) * d.damping
+    assert felts[axis].mass.value == pytest.approx(expected, rel=1e-3)
+
+
+@pytest.mark.parametrize("axis", AXES)
+def test_felt_damping_and_friction_inside_table_i_bounds(felts, axis):
+    # Issue acceptance: felt damping and Coulomb friction inside the bounds that
+    # Table I's 95 % intervals give through eq. (28).
+    lo, hi = expected_bounds(TABLE_I, axis, TABLE_III.axis(axis), TABLE_IV.axis(axis))
+    f = felts[axis]
+    assert lo.damping <= f.damping.value <= hi.damping
+    assert lo.coulomb <= f.coulomb.value <= hi.coulomb
+
+
+@pytest.mark.parametrize("axis", AXES)
+def test_felt_damping_and_friction_equal_eq28(felts, axis):
+    # At constant speed Q's steady state is exact (unit DC gain), so with the
+    # real robot = Table I's central values the fit recovers eq. (28) itself;
+    # what remains is encoder flicker averaged over 2 s windows: the fit's own
+    # 95 % interval must contain the eq. (28) value, and be narrow (< 1 %).
+    e = expected_felt(TABLE_I.value.axis(axis), TABLE_III.axis(axis), TABLE_IV.axis(axis))
+    f = felts[axis]
+    for est, value in ((f.damping, e.damping), (f.coulomb, e.coulomb)):
+        assert est.lower - 1e-3 * abs(value) <= value <= est.upper + 1e-3 * abs(value)
+        assert est.half_width < 0.01 * abs(value)
+
+
+def test_line_fit_bounds_match_textbook():
+    # Fit of y = 2x + 1 plus known residuals: slope interval from
+    # t_{0.975, n-2} s / sqrt(Sxx) computed by hand.
+    x = [0.0, 1.0, 2.0, 3.0]
+    y = [1.1, 2.9, 5.1, 6.9]
+    fit = fit_line(x, y)
+    # residuals of the OLS line (slope 1.96, intercept 1.06): 0.04, -0.12, 0.12, -0.04
+    s = math.sqrt((0.04**2 + 0.12**2 + 0.12**2 + 0.04**2) / 2)
+    t = 4.302652729911275  # t_{0.975, 2}
+    assert fit.slope.value == pytest.approx(1.96, rel=1e-12)
+    assert fit.intercept.value == pytest.approx(1.06, rel=1e-12)
+    assert fit.slope.half_width == pytest.approx(t * s / math.sqrt(5.0), rel=1e-9)
