@@ -40,13 +40,18 @@ from ..params import (
     check_positive,
     per_axis,
 )
+from .admittance import PositionController, lead_lag_step, reference_model_step
+from .force_feedback import check_force_feedback_design, force_feedback_force
 from .impedance import check_impedance_design, impedance_force
 
 # --- compliant laws --------------------------------------------------------
 LAW_OFF = 0          # observer runs, output zero (estimation only, Fig. 5 without feedback)
 LAW_IMPEDANCE = 1    # eq. (5) on the observer without its feedback loop (Fig. 6)
 LAW_REJECTION = 2    # Fig. 5 with its feedback loop: F = -F_hat (disturbance rejection)
-LAWS = {"off": LAW_OFF, "impedance": LAW_IMPEDANCE, "rejection": LAW_REJECTION}
+LAW_ADMITTANCE = 3   # eq. (6) + lead-lag position loop on the observer with its feedback loop (Fig. 7)
+LAW_FORCE_FEEDBACK = 4  # F = K F_hat on the observer without its feedback loop (Fig. 8)
+LAWS = {"off": LAW_OFF, "impedance": LAW_IMPEDANCE, "rejection": LAW_REJECTION,
+        "admittance": LAW_ADMITTANCE, "force-feedback": LAW_FORCE_FEEDBACK}
 
 # --- faults ------------------------------------------------------------------
 FAULT_NONE = 0
@@ -77,10 +82,12 @@ FAULT_REASONS = {
 C_MASS_N, C_DAMP_N, C_COUL_N, C_MASS_D, C_DAMP_D, C_COUL_D = 0, 1, 2, 3, 4, 5
 C_POLE_Q, C_GAIN_ACC, C_ORDER, C_POLE_V, C_DEADBAND, C_MAX_SPEED = 6, 7, 8, 9, 10, 11
 C_LAW, C_DT, C_DT_MAX = 12, 13, 14
-N_CONTROLLER_PARAMS = 15
+C_FORCE_GAIN, C_PC_B0, C_PC_B1, C_PC_A1 = 15, 16, 17, 18
+N_CONTROLLER_PARAMS = 19
 # state row (per axis)
 X_POS_PREV, X_T_PREV, X_INIT, X_VEL, X_VEL_LAW, X_F_HAT, X_ACC, X_F_CMD, X_FAULT = range(9)
-X_OBSERVER = 9
+X_POS_D, X_VEL_DEV, X_PC_ERR, X_PC_U = 9, 10, 11, 12
+X_OBSERVER = 13
 N_CONTROLLER_STATE = X_OBSERVER + N_OBSERVER_STATE
 
 
@@ -115,6 +122,7 @@ def controller_step(P, S, t, position, v_ref, a_ref, out):
     if S[0, X_INIT] == 0.0:  # first sample: no velocity yet, no assistance
         for i in range(3):
             S[i, X_POS_PREV] = position[i]
+            S[i, X_POS_D] = position[i]  # admittance: the desired position starts where the robot is
             S[i, X_T_PREV] = t
             S[i, X_INIT] = 1.0
             S[i, X_F_CMD] = 0.0
@@ -143,6 +151,20 @@ def controller_step(P, S, t, position, v_ref, a_ref, out):
                 p[C_MASS_N], p[C_DAMP_N], p[C_COUL_N], p[C_MASS_D], p[C_DAMP_D], p[C_COUL_D],
                 f_hat, v_law, sgn_v, friction_sign(v_law - v_ref[i], p[C_DEADBAND]),
                 v_ref[i], a_ref[i])
+        elif law == LAW_ADMITTANCE:
+            x_d, v_dev = reference_model_step(
+                s[X_POS_D], s[X_VEL_DEV], f_hat, v_ref[i], p[C_MASS_D], p[C_DAMP_D], p[C_COUL_D],
+                friction_sign(s[X_VEL_DEV], p[C_DEADBAND]), p[C_DT])
+            err = x_d - position[i]
+            u = lead_lag_step(err, s[X_PC_ERR], s[X_PC_U], p[C_PC_B0], p[C_PC_B1], p[C_PC_A1])
+            s[X_POS_D] = x_d
+            s[X_VEL_DEV] = v_dev
+            s[X_PC_ERR] = err
+            s[X_PC_U] = u
+            # Fig. 7: position loop on the base made nominal by the observer's feedback
+            force = u - f_hat + p[C_COUL_N] * sgn_v
+        elif law == LAW_FORCE_FEEDBACK:
+            force = force_feedback_force(p[C_FORCE_GAIN], f_hat)
         elif law == LAW_REJECTION:
             force = -f_hat
         else:
@@ -189,7 +211,8 @@ class ControllerConfig:
     desired: felt dynamics (Table IV by default).
     observer: Q filter (1 Hz, first order by default).
     dt: control period (s), 1 ms on the TURTLE.
-    law: "impedance", "rejection" (observer with its feedback loop) or "off".
+    law: "impedance" (eq. 5), "admittance" (eq. 6 + position loop), "force-feedback"
+        (F = K F_hat), "rejection" (observer with its feedback loop) or "off".
     compliant_axes: axes on which the law acts; others output zero.
     velocity_cutoff_hz: first-order low-pass L on the encoder velocity used by
         observer, law and friction sign, and on the observer's force path so
@@ -200,6 +223,10 @@ class ControllerConfig:
     max_dt: longest accepted time between samples (s); longer is stale.
     real: the real base, if known, to check eqs. (20)/(34) exactly; otherwise
         the conservative rule real >= nominal is applied.
+    force_gain: K of force feedback (> 0).
+    position_controller: admittance's inner lead-lag per axis (x, y, phi); by
+        default the thesis's (300 N/m, 0.01 Hz, 20 Hz) on x and y, and on phi
+        the same scaled by nominal inertia / mass (same bandwidth).
     """
 
     nominal: RobotParams = TABLE_III
@@ -213,6 +240,8 @@ class ControllerConfig:
     max_speed: PerAxis | tuple | float = (5.0, 5.0, 15.0)
     max_dt: float | None = None
     real: RobotParams | None = None
+    force_gain: float = 1.0
+    position_controller: tuple[PositionController, ...] | PositionController | None = None
 
     def __post_init__(self) -> None:
         check_positive("dt", self.dt)
@@ -230,13 +259,28 @@ class ControllerConfig:
         if max_dt < self.dt:
             raise ParameterError(f"max_dt = {max_dt!r}: must be >= dt = {self.dt!r}")
         object.__setattr__(self, "max_dt", float(max_dt))
-        if self.law == "impedance":
+        check_positive("force_gain", self.force_gain)
+        pc = self.position_controller
+        if pc is None:
+            base = PositionController()
+            pc = (base, base, base.scaled(self.nominal.phi.mass / self.nominal.y.mass))
+        elif isinstance(pc, PositionController):
+            pc = (pc, pc, pc)
+        pc = tuple(pc)
+        if len(pc) != 3 or not all(isinstance(c, PositionController) for c in pc):
+            raise ParameterError(f"position_controller = {pc!r}: must be one or three PositionController")
+        object.__setattr__(self, "position_controller", pc)
+        if self.law == "force-feedback":
+            for axis in self.compliant_axes:
+                check_force_feedback_design(axis, self.nominal.axis(axis), self.force_gain,
+                                            None if self.real is None else self.real.axis(axis))
+        if self.law in ("impedance", "admittance"):  # same criteria, Section VI-B
             for axis in self.compliant_axes:
                 nominal, desired = self.nominal.axis(axis), self.desired.axis(axis)
                 check_impedance_design(axis, nominal, desired,
                                        None if self.real is None else self.real.axis(axis))
                 poles = inner_loop_poles(nominal.mass, desired.mass, self.observer, self.dt)
-                if np.max(np.abs(poles)) >= 1.0:
+                if self.law == "impedance" and np.max(np.abs(poles)) >= 1.0:
                     raise ParameterError(
                         f"{axis}: desired mass = {desired.mass!r}: the discrete loop through the "
                         f"observer's F_in needs |z| < 1, has |z| = {np.max(np.abs(poles)):.6g} "
@@ -255,7 +299,8 @@ class ControllerConfig:
             P[i] = (n.mass, n.damping, n.coulomb, d.mass, d.damping, d.coulomb,
                     a_q, c_acc, self.observer.order, a_v,
                     tuple(self.friction_deadband)[i], tuple(self.max_speed)[i],
-                    law, self.dt, self.max_dt)
+                    law, self.dt, self.max_dt,
+                    self.force_gain, *self.position_controller[i].tustin(self.dt))
         return P
 
 

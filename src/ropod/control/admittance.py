@@ -1,0 +1,73 @@
+"""Admittance control, eq. (6), for one axis: a reference model and an inner position loop.
+
+Reference model (6), written for the deviation d = x_d - x_ref from the
+reference the robot would follow untouched:
+
+    M_d d'' + D_d d' + F_c,d sgn(d') = F_hat
+
+integrated once per period (semi-implicit Euler: d' first, then x_d with the
+new d'), so its discrete transfer function is
+G_d(z) = T^2 z^2 / (M_d (z - 1)(z - 1 + T D_d / M_d)).
+
+Inner position controller: the thesis's lead-lag ("pole and zero at 0.01 Hz
+and 20 Hz respectively and a gain of 300"). The reading that reproduces its
+16.2 Hz bandwidth on the y axis is a DC gain of 300 N/m, a zero at 0.01 Hz
+and a pole at 20 Hz (a lead network),
+
+    C_p(s) = K (1 + s / w_z) / (1 + s / w_p),   w_z = 2 pi 0.01, w_p = 2 pi 20,
+
+whose open loop with the y axis of Table I crosses 0 dB at 16.2 Hz (the other
+reading, pole at 0.01 Hz and zero at 20 Hz, is a lag network that never
+reaches 0 dB above 0.1 Hz). Discretised with Tustin's rule.
+
+The scheme uses the observer *with* its feedback loop (Fig. 7, eq. 22): the
+motor force is C_p (x_d - x) - F_hat (+ the nominal Coulomb friction
+feed-forward), so the position loop acts on a base that behaves like the
+nominal model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .._jit import njit
+from ..params import check_positive
+
+
+@dataclass(frozen=True)
+class PositionController:
+    """Lead-lag C_p(s) = gain (1 + s/w_z) / (1 + s/w_p); gain in N/m (N m/rad on phi)."""
+
+    gain: float = 300.0
+    zero_hz: float = 0.01
+    pole_hz: float = 20.0
+
+    def __post_init__(self) -> None:
+        for name in ("gain", "zero_hz", "pole_hz"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+
+    def tustin(self, dt: float) -> tuple[float, float, float]:
+        """(b0, b1, a1) of u[k] = b0 e[k] + b1 e[k-1] - a1 u[k-1] (Tustin, s = 2/T (z-1)/(z+1))."""
+        alpha_z = 2.0 / (dt * 2.0 * math.pi * self.zero_hz)
+        alpha_p = 2.0 / (dt * 2.0 * math.pi * self.pole_hz)
+        return (self.gain * (1.0 + alpha_z) / (1.0 + alpha_p),
+                self.gain * (1.0 - alpha_z) / (1.0 + alpha_p),
+                (1.0 - alpha_p) / (1.0 + alpha_p))
+
+    def scaled(self, factor: float) -> "PositionController":
+        """Same corners, gain times ``factor`` (e.g. inertia/mass: same bandwidth on phi)."""
+        return PositionController(self.gain * factor, self.zero_hz, self.pole_hz)
+
+
+@njit
+def reference_model_step(x_d, v_dev, f_hat, v_ref, mass_d, damping_d, coulomb_d, sgn_dev, dt):
+    """One period of (6); returns the new (x_d, d')."""
+    # (6) M_d (x_d'' - x_ref'') + D_d (x_d' - x_ref') + F_c,d sgn = F_hat
+    v_dev = v_dev + dt * (f_hat - damping_d * v_dev - coulomb_d * sgn_dev) / mass_d
+    return x_d + dt * (v_ref + v_dev), v_dev
+
+
+@njit
+def lead_lag_step(error, error_prev, u_prev, b0, b1, a1):
+    return b0 * error + b1 * error_prev - a1 * u_prev
