@@ -1,0 +1,286 @@
+"""Omni-wheel geometry: body twist <-> wheel speeds, body wrench <-> wheel forces.
+
+Frames (REP-103): the body frame is ``base_link`` at the robot's centre, x
+forward, y left, z up; yaw is positive counter-clockwise seen from above.
+Every body quantity here is expressed in that *body* frame:
+
+* twist ``(vx, vy, wz)``: m/s, m/s, rad/s, the velocity of the body origin
+  and the yaw rate, both resolved in ``base_link`` (not in the world frame);
+* wrench ``(Fx, Fy, Mz)``: N, N, N m, about the body origin, in ``base_link``.
+
+These are the axes x, y, phi of eq. (1): the thesis models the base as three
+decoupled body axes, so the controller's "positions" are the integrals of the
+body twist (see :func:`body_increment`), and only :func:`integrate_pose`
+turns them into a pose in the world frame.
+
+Wheel i sits at ``p_i = d_i (cos a_i, sin a_i)`` (``a_i`` its mounting angle,
+``d_i`` its centre distance) and drives along the unit vector
+``u_i = (cos b_i, sin b_i)`` (``b_i`` its drive angle; an omni wheel rolls
+freely across it). Its rim speed is the body velocity at ``p_i`` along
+``u_i``:
+
+    s_i = u_i . (v + wz x p_i) = cos b_i vx + sin b_i vy + d_i sin(b_i - a_i) wz
+
+so ``s = J twist`` with the rows ``J_i = (cos b_i, sin b_i, d_i sin(b_i - a_i))``
+(units: 1, 1, m). The wheel turns at ``s_i / r`` rad/s, positive when the rim
+moves along ``+u_i``. By virtual work (``f . s = w . twist`` for all twists)
+wheel forces ``f`` along ``u_i`` make the body wrench ``w = J^T f``; the
+least-norm forces for a wrench are ``f = J (J^T J)^-1 w`` (``= J^-T w`` for
+three wheels), the split that minimises the sum of squared wheel forces.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ._jit import njit
+from .params import ParameterError
+
+# Assumed TURTLE-like layout (the thesis shows the base in Fig. 1b but prints
+# no dimensions): three wheels 120 degrees apart, one at the rear (180 deg),
+# two at the front corners (+-60 deg), driving tangentially (counter-clockwise).
+DEFAULT_MOUNTING_ANGLES = tuple(math.radians(a) for a in (60.0, 180.0, 300.0))
+DEFAULT_WHEEL_RADIUS = 0.06   # m, assumed
+DEFAULT_CENTRE_DISTANCE = 0.2  # m, assumed
+# J must have rank 3: smallest / largest singular value above this
+RANK_TOLERANCE = 1e-9
+
+
+def _as_float(name: str, value) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} = {value!r}: must be a real number") from None
+    if not math.isfinite(out):
+        raise ParameterError(f"{name} = {out!r}: must be finite")
+    return out
+
+
+def _as_floats(name: str, value, n: int | None) -> tuple[float, ...]:
+    if isinstance(value, (int, float, np.floating, np.integer)):
+        if n is None:
+            raise ParameterError(f"{name} = {value!r}: must be one value per wheel")
+        value = (value,) * n
+    try:
+        values = tuple(value)
+    except TypeError:
+        raise ParameterError(f"{name} = {value!r}: must be a number or one number per wheel") from None
+    if n is not None and len(values) != n:
+        raise ParameterError(
+            f"{name} = {value!r}: must have one value per wheel ({n}), has {len(values)}")
+    return tuple(_as_float(f"{name}[{i}]", v) for i, v in enumerate(values))
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class OmniGeometry:
+    """Layout of n >= 3 omni wheels on a holonomic base (body frame, REP-103).
+
+    wheel_radius: r, m, > 0 (one radius for all wheels).
+    centre_distance: d_i, m, >= 0: distance of each wheel's contact point from
+        the body origin; one number (all wheels) or one per wheel.
+    mounting_angle: a_i, rad: angle of each wheel's position around the
+        centre, from +x towards +y. Their count is the number of wheels.
+    drive_angle: b_i, rad: direction in which each wheel drives (its rolling,
+        "longitudinal" direction), from +x towards +y; ``None`` means
+        tangential, ``a_i + pi/2`` (positive wheel speed turns the base
+        counter-clockwise).
+
+    Defaults are a TURTLE-*like* base: three wheels 120 degrees apart at
+    60, 180 and 300 degrees, driving tangentially, r = 0.06 m, d = 0.2 m.
+    These numbers are assumed, not taken from the thesis (which gives no
+    dimensions of the base); only the triangular three-wheel layout is its.
+
+    Matrices (read-only numpy arrays, n = number of wheels):
+    ``twist_to_rim`` J (n, 3), ``twist_to_wheel`` J / r (n, 3),
+    ``force_to_wrench`` J^T (3, n), ``wrench_to_force`` J (J^T J)^-1 (n, 3),
+    ``rim_to_twist`` (J^T J)^-1 J^T (3, n).
+
+    Raises :class:`ParameterError` for fewer than three wheels, non-finite or
+    non-positive sizes, mismatched lengths, or a layout whose drive
+    directions cannot produce every planar twist (rank of J below 3).
+    """
+
+    wheel_radius: float = DEFAULT_WHEEL_RADIUS
+    centre_distance: float | tuple[float, ...] = DEFAULT_CENTRE_DISTANCE
+    mounting_angle: tuple[float, ...] = DEFAULT_MOUNTING_ANGLES
+    drive_angle: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        radius = _as_float("wheel_radius", self.wheel_radius)
+        if radius <= 0.0:
+            raise ParameterError(f"wheel_radius = {radius!r}: must be > 0")
+        object.__setattr__(self, "wheel_radius", radius)
+        mounting = _as_floats("mounting_angle", self.mounting_angle, None)
+        n = len(mounting)
+        if n < 3:
+            raise ParameterError(
+                f"mounting_angle = {self.mounting_angle!r}: a holonomic base needs >= 3 wheels, has {n}")
+        object.__setattr__(self, "mounting_angle", mounting)
+        distance = _as_floats("centre_distance", self.centre_distance, n)
+        for i, d in enumerate(distance):
+            if d < 0.0:
+                raise ParameterError(f"centre_distance[{i}] = {d!r}: must be >= 0")
+        object.__setattr__(self, "centre_distance", distance)
+        if self.drive_angle is None:
+            drive = tuple(a + 0.5 * math.pi for a in mounting)
+        else:
+            drive = _as_floats("drive_angle", self.drive_angle, n)
+        object.__setattr__(self, "drive_angle", drive)
+        sv = np.linalg.svd(self._jacobian(), compute_uv=False)
+        if not sv[-1] > RANK_TOLERANCE * sv[0]:
+            raise ParameterError(
+                f"drive_angle = {drive!r} with mounting_angle = {mounting!r}, "
+                f"centre_distance = {distance!r}: the wheels must be able to produce every planar "
+                f"twist (J of rank 3); singular values {sv.tolist()!r}, the smallest must exceed "
+                f"{RANK_TOLERANCE:g} x the largest")
+
+    def _jacobian(self) -> np.ndarray:
+        # s_i = cos b_i vx + sin b_i vy + d_i sin(b_i - a_i) wz
+        return np.array([[math.cos(b), math.sin(b), d * math.sin(b - a)]
+                         for a, b, d in zip(self.mounting_angle, self.drive_angle,
+                                            self.centre_distance)])
+
+    @property
+    def n_wheels(self) -> int:
+        return len(self.mounting_angle)
+
+    @cached_property
+    def twist_to_rim(self) -> np.ndarray:
+        """J (n, 3): body twist (m/s, m/s, rad/s) -> wheel rim speeds (m/s)."""
+        return _read_only(self._jacobian())
+
+    @cached_property
+    def twist_to_wheel(self) -> np.ndarray:
+        """J / r (n, 3): body twist -> wheel angular speeds (rad/s)."""
+        return _read_only(self._jacobian() / self.wheel_radius)
+
+    @cached_property
+    def force_to_wrench(self) -> np.ndarray:
+        """J^T (3, n): wheel forces along the drive directions (N) -> body wrench (N, N, N m)."""
+        return _read_only(self._jacobian().T)
+
+    @cached_property
+    def wrench_to_force(self) -> np.ndarray:
+        """J (J^T J)^-1 (n, 3): body wrench -> least-norm wheel forces (N); J^-T for 3 wheels."""
+        J = self._jacobian()
+        return _read_only(np.linalg.solve(J.T @ J, J.T).T)
+
+    @cached_property
+    def rim_to_twist(self) -> np.ndarray:
+        """(J^T J)^-1 J^T (3, n): rim speeds -> body twist (least squares for > 3 wheels)."""
+        J = self._jacobian()
+        return _read_only(np.linalg.solve(J.T @ J, J.T))
+
+    # --- convenience wrappers (numpy, any leading batch axes) -------------
+    def rim_speeds(self, twist) -> np.ndarray:
+        """Wheel rim speeds (m/s) for body twists (..., 3)."""
+        return np.asarray(twist, dtype=float) @ self.twist_to_rim.T
+
+    def wheel_speeds(self, twist) -> np.ndarray:
+        """Wheel angular speeds (rad/s) for body twists (..., 3)."""
+        return np.asarray(twist, dtype=float) @ self.twist_to_wheel.T
+
+    def twist(self, rim_speed) -> np.ndarray:
+        """Body twist (..., 3) from rim speeds (..., n), least squares for > 3 wheels."""
+        return np.asarray(rim_speed, dtype=float) @ self.rim_to_twist.T
+
+    def wrench(self, wheel_force) -> np.ndarray:
+        """Body wrench (..., 3) produced by wheel forces (..., n) along the drive directions."""
+        return np.asarray(wheel_force, dtype=float) @ self.force_to_wrench.T
+
+    def wheel_forces(self, wrench) -> np.ndarray:
+        """Least-norm wheel forces (..., n) that produce the body wrench (..., 3)."""
+        return np.asarray(wrench, dtype=float) @ self.wrench_to_force.T
+
+    def wheel_torques(self, wrench) -> np.ndarray:
+        """Motor-side wheel torques (N m, at the wheel axle) for a body wrench: r f."""
+        return self.wheel_radius * self.wheel_forces(wrench)
+
+    def body_increment(self, wheel_angle_delta) -> np.ndarray:
+        """Body-frame displacement (dx, dy, dphi) for wheel angle increments (rad)."""
+        delta = np.asarray(wheel_angle_delta, dtype=float)
+        return (self.wheel_radius * delta) @ self.rim_to_twist.T
+
+
+@njit
+def matvec(M, x, out):
+    """out = M x for a small dense matrix (no allocation)."""
+    for i in range(M.shape[0]):
+        acc = 0.0
+        for j in range(M.shape[1]):
+            acc += M[i, j] * x[j]
+        out[i] = acc
+
+
+@njit
+def body_increment(rim_to_twist, wheel_radius, wheel_angle_delta, out):
+    """Body-frame displacement over one period from the wheel encoder increments.
+
+    ``out = (J^T J)^-1 J^T (r dtheta)``: (dx, dy) in m along the body axes as
+    they were at the start of the period, dphi in rad. This is exactly
+    ``twist * dt`` for a twist that is constant over the period (the wheel
+    rim speeds are then constant too, ``s = J twist``), so summing these
+    increments gives the body-axis "positions" x, y, phi of eq. (1) whose
+    backward difference is the body twist. It is *not* a world-frame
+    displacement once the base turns: use :func:`integrate_pose` for that.
+    """
+    n = wheel_angle_delta.shape[0]
+    for i in range(3):
+        acc = 0.0
+        for j in range(n):
+            acc += rim_to_twist[i, j] * (wheel_radius * wheel_angle_delta[j])
+        out[i] = acc
+
+
+@njit
+def integrate_pose(pose, increment):
+    """Advance a world-frame pose (x, y, yaw) in place by a body-frame increment.
+
+    Exact for a twist constant over the period (the SE(2) exponential): with
+    ``dphi`` the yaw increment the body moves along a circular arc,
+
+        [dX, dY] = R(yaw) V(dphi) [dx, dy],
+        V = [[sin(dphi)/dphi, -(1 - cos(dphi))/dphi], [(1 - cos(dphi))/dphi, sin(dphi)/dphi]]
+
+    with ``1 - cos(dphi) = 2 sin(dphi/2)^2`` (no cancellation) and the series of V
+    for |dphi| < 1e-4 (truncation error below 1e-26).
+    """
+    dx = increment[0]
+    dy = increment[1]
+    dphi = increment[2]
+    if abs(dphi) < 1e-4:
+        z2 = dphi * dphi
+        s = 1.0 - z2 / 6.0 + z2 * z2 / 120.0          # sin(z)/z
+        c = dphi * (0.5 - z2 / 24.0 + z2 * z2 / 720.0)  # (1 - cos z)/z
+    else:
+        s = math.sin(dphi) / dphi
+        half = math.sin(0.5 * dphi)
+        c = 2.0 * half * half / dphi
+    lx = s * dx - c * dy
+    ly = c * dx + s * dy
+    cy = math.cos(pose[2])
+    sy = math.sin(pose[2])
+    pose[0] += cy * lx - sy * ly
+    pose[1] += sy * lx + cy * ly
+    pose[2] += dphi
+
+
+__all__ = [
+    "DEFAULT_CENTRE_DISTANCE",
+    "DEFAULT_MOUNTING_ANGLES",
+    "DEFAULT_WHEEL_RADIUS",
+    "OmniGeometry",
+    "body_increment",
+    "integrate_pose",
+    "matvec",
+]
