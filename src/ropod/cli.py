@@ -42,6 +42,8 @@ class Scenario(str, Enum):
 
 class Law(str, Enum):
     impedance = "impedance"
+    admittance = "admittance"
+    force_feedback = "force-feedback"
     rejection = "rejection"
     off = "off"
 
@@ -97,7 +99,8 @@ def simulate_cmd(
     length: float = typer.Option(2.0, help="Push length [s] (walk: time held at speed)."),
     frequency: float = typer.Option(0.5, help="Sine frequency [Hz]."),
     duration: float = typer.Option(10.0, help="Simulated time [s]."),
-    law: Law = typer.Option(Law.impedance, help="Compliant law."),
+    law: Law = typer.Option(Law.impedance, "--controller", "--law", help="Compliant law."),
+    force_gain: float = typer.Option(1.0, help="K of force feedback."),
     desired_mass: float | None = typer.Option(None, help="Felt mass on the pushed axis [kg or kg m^2] (Table IV)."),
     desired_damping: float | None = typer.Option(None, help="Felt damping [N s/m or N m s/rad] (Table IV)."),
     desired_coulomb: float | None = typer.Option(None, help="Felt Coulomb friction [N or N m] (Table IV)."),
@@ -118,7 +121,8 @@ def simulate_cmd(
             d.damping if desired_damping is None else desired_damping,
             d.coulomb if desired_coulomb is None else desired_coulomb))
         config = ControllerConfig(nominal=TABLE_III, desired=desired, law=law.value,
-                                  observer=ObserverParams(observer_hz, observer_order))
+                                  observer=ObserverParams(observer_hz, observer_order),
+                                  force_gain=force_gain)
         encoders = Encoders(noise_std=tuple(noise_counts * np.array(DEFAULT_RESOLUTION)), seed=seed)
         operator = _operator(scenario, a, amplitude, start, length, frequency)
         r = simulate(TABLE_I.value, operator, duration, config, encoders=encoders)
@@ -190,6 +194,56 @@ def measure_compliance_cmd(
                           "PASS" if row["passed"] else "FAIL")
         console.print(table)
     if not all(r["passed"] for r in rows.values()):
+        raise typer.Exit(code=1)
+
+
+@app.command("check")
+def check_cmd(
+    config_path: Path | None = typer.Argument(None, metavar="[CONFIG]",
+                                              help="TOML or YAML controller config (default: thesis presets)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
+) -> None:
+    """Design check: stability/passivity criteria with margins, closed-loop poles, margins.
+
+    Exits 1 when a criterion fails, 2 when the config itself is invalid.
+    """
+    from .analysis.criteria import check
+    from .config import load_config
+
+    try:
+        config, real = load_config(config_path) if config_path else (ControllerConfig(), TABLE_I.value)
+        if config.law not in ("impedance", "admittance", "force-feedback"):
+            raise ParameterError(f"law = {config.law!r}: check needs impedance, admittance or force-feedback")
+        reports = check(config, real)
+    except ParameterError as err:
+        _fail(err)
+    failed = [c for r in reports for c in r.criteria if not c.passed]
+    if as_json:
+        print(json.dumps({
+            "law": config.law, "real_given": real is not None, "passed": not failed,
+            "axes": [{"axis": r.axis, "criteria": [c.as_dict() for c in r.criteria],
+                      "poles_rad_per_s": [[p.real, p.imag] for p in r.poles],
+                      "max_abs_pole_discrete": float(np.abs(r.poles_discrete).max()),
+                      "position_loop": r.position_loop_margins} for r in reports]}, indent=2))
+    else:
+        for r in reports:
+            table = Table(title=f"{config.law}, {r.axis} axis" + ("" if real is not None else
+                                                                  " (real unknown: real = nominal)"))
+            for col in ("criterion", "rule", "margin", "check"):
+                table.add_column(col)
+            for c in r.criteria:
+                table.add_row(escape(c.name), escape(c.rule), f"{c.margin:.4g}",
+                              "[green]PASS[/green]" if c.passed else "[red]FAIL[/red]")
+            console.print(table)
+            slow = sorted(r.poles, key=lambda p: -p.real)[:4]
+            console.print(escape("  slowest poles [rad/s]: ") + ", ".join(f"{p:.4g}" for p in slow))
+            if r.position_loop_margins:
+                m = r.position_loop_margins
+                console.print(f"  position loop: crossover {m['crossover_hz']:.3g} Hz, "
+                              f"phase margin {m['phase_margin_deg']:.3g} deg, gain margin {m['gain_margin']:.3g}")
+        for c in failed:
+            console.print(f"[red]FAIL[/red] {c.axis}: {escape(c.name)} ({escape(c.rule)}), margin {c.margin:.4g}")
+    if failed:
         raise typer.Exit(code=1)
 
 
