@@ -34,11 +34,26 @@ try:  # pragma: no cover - exercised by whichever environment runs the tests
     _root = Path(os.environ.get("ROPOD_CACHE_DIR", Path.home() / ".cache" / "ropod"))
     _numba.config.CACHE_DIR = str(_root / f"numba-{_source_hash()}")
 
+    # error_model="numpy": a division by zero gives inf/NaN like numpy instead of
+    # a Python exception; every kernel checks its results for finiteness itself,
+    # and not having to raise removes a per-call cost numba pays otherwise.
+    _OPTIONS = dict(cache=True, nogil=True, error_model="numpy")
+
     def njit(func):
-        return _numba.njit(cache=True, nogil=True)(func)
+        return _numba.njit(**_OPTIONS)(func)
 
     def njit_parallel(func):
-        return _numba.njit(cache=True, nogil=True, parallel=True)(func)
+        return _numba.njit(parallel=True, **_OPTIONS)(func)
+
+    def njit_inline(func):
+        """A kernel inlined into its numba callers (still callable from Python).
+
+        A call between compiled functions that LLVM does not inline by itself
+        (anything with loops and early returns) increments and decrements the
+        reference count of every array argument, atomically: measured 80 ns
+        per call of the controller step with its five arrays, more than the
+        step's arithmetic. Inlining at numba level removes them."""
+        return _numba.njit(inline="always", **_OPTIONS)(func)
 
     prange = _numba.prange
 except ImportError:  # pragma: no cover
@@ -48,6 +63,7 @@ except ImportError:  # pragma: no cover
         return func
 
     njit_parallel = njit
+    njit_inline = njit
     prange = range
 
-__all__ = ["JIT", "njit", "njit_parallel", "prange"]
+__all__ = ["JIT", "njit", "njit_inline", "njit_parallel", "prange"]

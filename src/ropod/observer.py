@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 
-from ._jit import njit
+from ._jit import njit, njit_inline
 from .params import ObserverParams, check_positive
 
 MAX_ORDER = ObserverParams.MAX_ORDER
@@ -50,11 +50,13 @@ def derivative_gain(observer: ObserverParams, dt: float) -> float:
     return (1.0 - a) / (a * dt)
 
 
-@njit
-def observer_axis_step(qs, a, c_acc, order, a_v, mass_n, damping_n, coulomb_n, velocity, sgn, f_in):
+@njit_inline
+def observer_axis_step(S, i, base, a, c_acc, order, a_v, mass_n, damping_n, coulomb_n,
+                       velocity, sgn, f_in):
     """One observer update for one axis; returns (f_hat, filtered acceleration).
 
-    qs: the axis' filter state (N_OBSERVER_STATE), updated in place.
+    S[i, base:base + N_OBSERVER_STATE]: the axis' filter state, updated in place
+    (passed as array, row and offset: a row view per call costs more than the update).
     a, c_acc: stage pole and derivative gain; order: number of stages n.
     a_v: pole of the velocity low-pass L (already applied to ``velocity``).
     velocity: L-filtered backward-difference encoder velocity; sgn: friction sign in [-1, 1];
@@ -62,26 +64,26 @@ def observer_axis_step(qs, a, c_acc, order, a_v, mass_n, damping_n, coulomb_n, v
     """
     b = 1.0 - a
     # Q_1 v, and the filtered acceleration Q_1 D v = c (v - Q_1 v)
-    v_f = a * qs[Q_VEL] + b * velocity
-    qs[Q_VEL] = v_f
+    v_f = a * S[i, base + Q_VEL] + b * velocity
+    S[i, base + Q_VEL] = v_f
     acc = c_acc * (velocity - v_f)
     # the remaining n - 1 stages of Q on both
     for j in range(1, order):
-        v_f = a * qs[Q_VEL + j] + b * v_f
-        qs[Q_VEL + j] = v_f
-        acc = a * qs[Q_ACC + j] + b * acc
-        qs[Q_ACC + j] = acc
+        v_f = a * S[i, base + Q_VEL + j] + b * v_f
+        S[i, base + Q_VEL + j] = v_f
+        acc = a * S[i, base + Q_ACC + j] + b * acc
+        S[i, base + Q_ACC + j] = acc
     # Q^n L (F_c,n sgn(v) - F_in)
-    r = a_v * qs[L_FORCE] + (1.0 - a_v) * (coulomb_n * sgn - f_in)
-    qs[L_FORCE] = r
+    r = a_v * S[i, base + L_FORCE] + (1.0 - a_v) * (coulomb_n * sgn - f_in)
+    S[i, base + L_FORCE] = r
     for j in range(order):
-        r = a * qs[Q_FORCE + j] + b * r
-        qs[Q_FORCE + j] = r
+        r = a * S[i, base + Q_FORCE + j] + b * r
+        S[i, base + Q_FORCE + j] = r
     # (14) F_hat = Q L (G_n^-1 x - F_in), G_n^-1 = M_n s^2 + D_n s (+ nominal Coulomb)
     return mass_n * acc + damping_n * v_f + r, acc
 
 
-@njit
+@njit_inline
 def friction_sign(velocity, deadband):
     """sign(v) softened to a linear ramp over |v| < deadband (0: the plain sign).
 

@@ -9,6 +9,7 @@ parameter, the value and the rule it broke.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, fields
 
 AXES = ("x", "y", "phi")
@@ -19,7 +20,10 @@ class ParameterError(ValueError):
 
 
 def check_finite(name: str, value: float) -> float:
-    value = float(value)
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} = {value!r}: must be a number") from None
     if not math.isfinite(value):
         raise ParameterError(f"{name} = {value!r}: must be finite")
     return value
@@ -171,7 +175,8 @@ class ObserverParams:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "bandwidth_hz", check_positive("bandwidth_hz", self.bandwidth_hz))
-        if int(self.order) != self.order or not 1 <= self.order <= self.MAX_ORDER:
+        if not (isinstance(self.order, numbers.Real) and 1 <= self.order <= self.MAX_ORDER
+                and float(self.order).is_integer()):
             raise ParameterError(f"order = {self.order!r}: must be an integer in 1..{self.MAX_ORDER}")
         object.__setattr__(self, "order", int(self.order))
 
@@ -197,11 +202,14 @@ def per_axis(name: str, value, check=check_nonnegative) -> PerAxis:
     """Normalise a scalar or a 3-sequence to validated :class:`PerAxis`."""
     if isinstance(value, PerAxis):
         values = tuple(value)
-    elif isinstance(value, (int, float)):
+    elif isinstance(value, numbers.Real):  # includes numpy scalars of any width
         values = (value,) * 3
     else:
-        values = tuple(value)
-        if len(values) != 3:
+        try:
+            values = tuple(value)
+        except TypeError:
+            raise ParameterError(f"{name} = {value!r}: must be one value or three (x, y, phi)") from None
+        if isinstance(value, str) or len(values) != 3:
             raise ParameterError(f"{name} = {value!r}: must be one value or three (x, y, phi)")
     return PerAxis(*(check(f"{name}.{axis}", v) for axis, v in zip(AXES, values)))
 

@@ -52,13 +52,14 @@ def _ideal_criteria(axis, strategy, real, nominal, desired, gain) -> list[tuple[
         return [
             ("eq. (20) felt mass", "M_r - M_n + M_d > 0", real.mass - nominal.mass + desired.mass, False),
             ("eq. (20) felt damping", "D_r - D_n + D_d > 0", real.damping - nominal.damping + desired.damping, False),
-            ("eq. (34) friction passive", "F_c,r - F_c,n + F_c,d >= 0", fc, True),
+            ("eq. (34) friction passive", "F_c,r - F_c,n + F_c,d > 0 (= 0 only without friction)", fc,
+             desired.coulomb == 0.0),
         ]
     return [
         ("eq. (27) damping", "(D_r - D_n) K + D_r > 0", (real.damping - nominal.damping) * gain + real.damping, False),
         ("eq. (27) mass (corrected sign)", "(M_r - M_n) K + M_r > 0", (real.mass - nominal.mass) * gain + real.mass, False),
-        ("eq. (40) friction passive", "F_c,r + K (F_c,r - F_c,n) >= 0",
-         real.coulomb + gain * (real.coulomb - nominal.coulomb), True),
+        ("eq. (40) friction passive", "F_c,r + K (F_c,r - F_c,n) > 0 (= 0 only without friction)",
+         real.coulomb + gain * (real.coulomb - nominal.coulomb), real.coulomb == 0.0),
     ]
 
 

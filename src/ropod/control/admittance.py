@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .._jit import njit
+from .._jit import njit, njit_inline
 from ..params import check_positive
 
 
@@ -60,7 +60,7 @@ class PositionController:
         return PositionController(self.gain * factor, self.zero_hz, self.pole_hz)
 
 
-@njit
+@njit_inline
 def reference_model_step(x_d, v_dev, f_hat, v_ref, mass_d, damping_d, coulomb_d, sgn_dev, dt):
     """One period of (6); returns the new (x_d, d')."""
     # (6) M_d (x_d'' - x_ref'') + D_d (x_d' - x_ref') + F_c,d sgn = F_hat
@@ -68,6 +68,6 @@ def reference_model_step(x_d, v_dev, f_hat, v_ref, mass_d, damping_d, coulomb_d,
     return x_d + dt * (v_ref + v_dev), v_dev
 
 
-@njit
+@njit_inline
 def lead_lag_step(error, error_prev, u_prev, b0, b1, a1):
     return b0 * error + b1 * error_prev - a1 * u_prev

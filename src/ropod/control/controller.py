@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import njit, njit_inline
 from ..observer import (
     N_OBSERVER_STATE,
     derivative_gain,
@@ -91,7 +91,7 @@ X_OBSERVER = 13
 N_CONTROLLER_STATE = X_OBSERVER + N_OBSERVER_STATE
 
 
-@njit
+@njit_inline
 def enter_safe_state(S, out, code):
     for i in range(3):
         S[i, X_FAULT] = code
@@ -100,7 +100,7 @@ def enter_safe_state(S, out, code):
     return code
 
 
-@njit
+@njit_inline
 def controller_step(P, S, t, position, v_ref, a_ref, out):
     """One control period for one robot; returns a fault code (0 = ok).
 
@@ -137,50 +137,58 @@ def controller_step(P, S, t, position, v_ref, a_ref, out):
         if abs(position[i] - S[i, X_POS_PREV]) > P[i, C_MAX_SPEED] * dt:
             return enter_safe_state(S, out, FAULT_ENCODER_JUMP)
     for i in range(3):
-        p = P[i]
-        s = S[i]
-        velocity = (position[i] - s[X_POS_PREV]) / dt
-        v_law = p[C_POLE_V] * s[X_VEL_LAW] + (1.0 - p[C_POLE_V]) * velocity
-        sgn_v = friction_sign(v_law, p[C_DEADBAND])
+        velocity = (position[i] - S[i, X_POS_PREV]) / dt
+        v_law = P[i, C_POLE_V] * S[i, X_VEL_LAW] + (1.0 - P[i, C_POLE_V]) * velocity
+        sgn_v = friction_sign(v_law, P[i, C_DEADBAND])
         f_hat, acc = observer_axis_step(
-            s[X_OBSERVER:], p[C_POLE_Q], p[C_GAIN_ACC], int(p[C_ORDER]), p[C_POLE_V],
-            p[C_MASS_N], p[C_DAMP_N], p[C_COUL_N], v_law, sgn_v, s[X_F_CMD])
-        law = int(p[C_LAW])
+            S, i, X_OBSERVER, P[i, C_POLE_Q], P[i, C_GAIN_ACC], int(P[i, C_ORDER]), P[i, C_POLE_V],
+            P[i, C_MASS_N], P[i, C_DAMP_N], P[i, C_COUL_N], v_law, sgn_v, S[i, X_F_CMD])
+        law = int(P[i, C_LAW])
         if law == LAW_IMPEDANCE:
             force = impedance_force(
-                p[C_MASS_N], p[C_DAMP_N], p[C_COUL_N], p[C_MASS_D], p[C_DAMP_D], p[C_COUL_D],
-                f_hat, v_law, sgn_v, friction_sign(v_law - v_ref[i], p[C_DEADBAND]),
+                P[i, C_MASS_N], P[i, C_DAMP_N], P[i, C_COUL_N], P[i, C_MASS_D], P[i, C_DAMP_D], P[i, C_COUL_D],
+                f_hat, v_law, sgn_v, friction_sign(v_law - v_ref[i], P[i, C_DEADBAND]),
                 v_ref[i], a_ref[i])
         elif law == LAW_ADMITTANCE:
             x_d, v_dev = reference_model_step(
-                s[X_POS_D], s[X_VEL_DEV], f_hat, v_ref[i], p[C_MASS_D], p[C_DAMP_D], p[C_COUL_D],
-                friction_sign(s[X_VEL_DEV], p[C_DEADBAND]), p[C_DT])
+                S[i, X_POS_D], S[i, X_VEL_DEV], f_hat, v_ref[i], P[i, C_MASS_D], P[i, C_DAMP_D], P[i, C_COUL_D],
+                friction_sign(S[i, X_VEL_DEV], P[i, C_DEADBAND]), P[i, C_DT])
             err = x_d - position[i]
-            u = lead_lag_step(err, s[X_PC_ERR], s[X_PC_U], p[C_PC_B0], p[C_PC_B1], p[C_PC_A1])
-            s[X_POS_D] = x_d
-            s[X_VEL_DEV] = v_dev
-            s[X_PC_ERR] = err
-            s[X_PC_U] = u
+            u = lead_lag_step(err, S[i, X_PC_ERR], S[i, X_PC_U], P[i, C_PC_B0], P[i, C_PC_B1], P[i, C_PC_A1])
+            S[i, X_POS_D] = x_d
+            S[i, X_VEL_DEV] = v_dev
+            S[i, X_PC_ERR] = err
+            S[i, X_PC_U] = u
             # Fig. 7: position loop on the base made nominal by the observer's feedback
-            force = u - f_hat + p[C_COUL_N] * sgn_v
+            force = u - f_hat + P[i, C_COUL_N] * sgn_v
         elif law == LAW_FORCE_FEEDBACK:
-            force = force_feedback_force(p[C_FORCE_GAIN], f_hat)
+            force = force_feedback_force(P[i, C_FORCE_GAIN], f_hat)
         elif law == LAW_REJECTION:
             force = -f_hat
         else:
             force = 0.0
-        s[X_POS_PREV] = position[i]
-        s[X_T_PREV] = t
-        s[X_VEL] = velocity
-        s[X_VEL_LAW] = v_law
-        s[X_F_HAT] = f_hat
-        s[X_ACC] = acc
-        s[X_F_CMD] = force
+        S[i, X_POS_PREV] = position[i]
+        S[i, X_T_PREV] = t
+        S[i, X_VEL] = velocity
+        S[i, X_VEL_LAW] = v_law
+        S[i, X_F_HAT] = f_hat
+        S[i, X_ACC] = acc
+        S[i, X_F_CMD] = force
         out[i] = force
     for i in range(3):
         if not math.isfinite(out[i]):
             return enter_safe_state(S, out, FAULT_OUTPUT_NONFINITE)
     return FAULT_NONE
+
+
+@njit
+def controller_update(P, S, t, position, io):
+    """controller_step for a caller outside numba: io rows are v_ref, a_ref, out.
+
+    Fewer arguments: numba's dispatcher costs about 1.2 us a call from Python
+    plus about 0.08 us per array argument, most of the real-time update's cost.
+    """
+    return controller_step(P, S, t, position, io[0], io[1], io[2])
 
 
 def inner_loop_poles(mass_nominal: float, mass_desired: float, observer: ObserverParams,
@@ -317,8 +325,9 @@ class CompliantController:
     def __init__(self, config: ControllerConfig | None = None):
         self.config: ControllerConfig | None = None
         self.active = False
-        self._out = np.zeros(3)
-        self._zeros = np.zeros(3)
+        self._io = np.zeros((3, 3))  # v_ref, a_ref, output (see controller_update)
+        self._out = self._io[2]
+        self._refs_set = False
         self.fault = FAULT_INACTIVE
         if config is not None:
             self.configure(config)
@@ -347,26 +356,34 @@ class CompliantController:
 
     def reset(self) -> None:
         self.state[:] = 0.0
-        self._out[:] = 0.0
+        self._io[:] = 0.0
+        self._refs_set = False
 
     def update(self, t: float, position, v_ref=None, a_ref=None) -> np.ndarray:
-        """One period: returns the body wrench (3,) to apply until the next call."""
+        """One period: the body wrench (3,) to apply until the next call.
+
+        The returned array is the controller's own output buffer, overwritten
+        by the next update (a real-time update allocates nothing): copy it to
+        keep it.
+        """
         if not self.active:
             self._out[:] = 0.0
-            return self._out.copy()
+            return self._out
         try:
             t = float(t)
-            pos = np.asarray(position, dtype=np.float64)
-            vr = self._zeros if v_ref is None else np.asarray(v_ref, dtype=np.float64)
-            ar = self._zeros if a_ref is None else np.asarray(a_ref, dtype=np.float64)
-            ok_shape = pos.shape == (3,) and vr.shape == (3,) and ar.shape == (3,)
+            if position.__class__ is not np.ndarray or position.dtype != np.float64:
+                position = np.asarray(position, dtype=np.float64)
+            if position.shape != (3,):
+                raise ValueError("position must be three numbers")
+            if v_ref is not None or a_ref is not None or self._refs_set:
+                self._io[0] = 0.0 if v_ref is None else v_ref
+                self._io[1] = 0.0 if a_ref is None else a_ref
+                self._refs_set = v_ref is not None or a_ref is not None
         except (TypeError, ValueError):
-            ok_shape = False
-        if not ok_shape:
             self.fault = int(enter_safe_state(self.state, self._out, FAULT_INPUT_SHAPE))
-            return self._out.copy()
-        self.fault = int(controller_step(self.params, self.state, t, pos, vr, ar, self._out))
-        return self._out.copy()
+            return self._out
+        self.fault = controller_update(self.params, self.state, t, position, self._io)
+        return self._out
 
     @property
     def reason(self) -> str:

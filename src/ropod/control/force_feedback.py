@@ -9,10 +9,10 @@ eq. (26); every felt parameter scales together (one tuning knob).
 
 from __future__ import annotations
 
-from .._jit import njit
+from .._jit import njit, njit_inline
 
 
-@njit
+@njit_inline
 def force_feedback_force(gain, f_hat):
     # Section IV-E: F = K F_hat
     return gain * f_hat

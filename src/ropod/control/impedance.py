@@ -12,10 +12,10 @@ default x_ref = 0.
 
 from __future__ import annotations
 
-from .._jit import njit
+from .._jit import njit, njit_inline
 
 
-@njit
+@njit_inline
 def impedance_force(mass_n, damping_n, coulomb_n, mass_d, damping_d, coulomb_d,
                     f_hat, velocity, sgn_v, sgn_e, v_ref, a_ref):
     """Body force (N) or torque (N m) of eq. (5)."""
@@ -33,7 +33,8 @@ def check_impedance_design(axis: str, nominal, desired, real=None) -> None:
     without it the conservative reading of Section VI-A is used: the real
     parameters are at least the nominal ones, so the worst case is real = nominal.
       (20)  M_r - M_n + M_d > 0 and D_r - D_n + D_d > 0  (felt mass and damping positive)
-      (34)  F_c,n - F_c,r - F_c,d < 0 or F_c,d = F_c,r - F_c,n = 0  (friction block passive)
+      (34)  F_c,n - F_c,r - F_c,d < 0, or F_c,d = F_c,r - F_c,n = 0 (no friction
+            at all: the friction block is zero, lossless)
     """
     from ..params import ParameterError
 
@@ -49,7 +50,7 @@ def check_impedance_design(axis: str, nominal, desired, real=None) -> None:
         raise ParameterError(
             f"{axis}: desired damping = {desired.damping!r}: eq. (20) needs D_r - D_n + D_d > 0 "
             f"(here {felt_damping:.6g} with D_r = {real.damping!r}, D_n = {nominal.damping!r})")
-    if felt_coulomb < 0.0:
+    if not (felt_coulomb > 0.0 or (felt_coulomb == 0.0 and desired.coulomb == 0.0)):
         raise ParameterError(
-            f"{axis}: desired coulomb = {desired.coulomb!r}: eq. (34) needs F_c,r - F_c,n + F_c,d >= 0 "
+            f"{axis}: desired coulomb = {desired.coulomb!r}: eq. (34) needs F_c,r - F_c,n + F_c,d > 0 "
             f"(here {felt_coulomb:.6g} with F_c,r = {real.coulomb!r}, F_c,n = {nominal.coulomb!r})")

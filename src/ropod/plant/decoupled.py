@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import njit, njit_inline
 from ..params import AXES, AxisParams, ParameterError, RobotParams, check_finite, check_positive
 
 # parameter row layout (per axis)
@@ -36,7 +36,7 @@ S_POS, S_VEL = 0, 1
 N_PLANT_STATE = 2
 
 
-@njit
+@njit_inline
 def phi1(z):
     """(1 - exp(-z)) / z, accurate for small z."""
     if z < 1e-8:
@@ -44,7 +44,7 @@ def phi1(z):
     return -math.expm1(-z) / z
 
 
-@njit
+@njit_inline
 def phi2(z):
     """(z - 1 + exp(-z)) / z^2, accurate for small z."""
     if z < 1e-3:
@@ -52,7 +52,7 @@ def phi2(z):
     return (z + math.expm1(-z)) / (z * z)
 
 
-@njit
+@njit_inline
 def friction_level(coulomb, static, v_stribeck, speed):
     """Sliding friction magnitude at ``speed`` >= 0 (Stribeck curve, Fig. 17)."""
     if static == coulomb:
@@ -61,25 +61,25 @@ def friction_level(coulomb, static, v_stribeck, speed):
     return coulomb + (static - coulomb) * math.exp(-r * r)
 
 
-@njit
+@njit_inline
 def _slide(x, v, accel, lam, t, e, p1, p2):
     """Exact motion over ``t`` under constant net force: dv/dt = accel - lam v."""
     # v(t) = v e^{-lam t} + accel t phi1(lam t);  x(t) = x + v t phi1 + accel t^2 phi2
     return x + v * t * p1 + accel * t * t * p2, v * e + accel * t * p1
 
 
-@njit
-def plant_axis_step(pp, ps, force, dt):
-    """Advance one axis by ``dt`` under constant applied ``force``."""
-    m = pp[P_MASS]
-    lam = pp[P_DAMP] / m
-    fc = pp[P_COULOMB]
-    fs = pp[P_STATIC]
-    vs = pp[P_VS]
-    nsub = int(pp[P_NSUB])
+@njit_inline
+def plant_axis_step(P, S, i, force, dt):
+    """Advance axis ``i`` (row of P, S) by ``dt`` under constant applied ``force``."""
+    m = P[i, P_MASS]
+    lam = P[i, P_DAMP] / m
+    fc = P[i, P_COULOMB]
+    fs = P[i, P_STATIC]
+    vs = P[i, P_VS]
+    nsub = int(P[i, P_NSUB])
     h = dt / nsub
-    x = ps[S_POS]
-    v = ps[S_VEL]
+    x = S[i, S_POS]
+    v = S[i, S_VEL]
     for _ in range(nsub):
         t_left = h
         while t_left > 0.0:
@@ -105,20 +105,20 @@ def plant_axis_step(pp, ps, force, dt):
                     t_left -= t_stop
                     continue
             if t_left == h:
-                x, v = _slide(x, v, accel, lam, h, pp[P_EXP], pp[P_PHI1], pp[P_PHI2])
+                x, v = _slide(x, v, accel, lam, h, P[i, P_EXP], P[i, P_PHI1], P[i, P_PHI2])
             else:
                 z = lam * t_left
                 x, v = _slide(x, v, accel, lam, t_left, math.exp(-z), phi1(z), phi2(z))
             t_left = 0.0
-    ps[S_POS] = x
-    ps[S_VEL] = v
+    S[i, S_POS] = x
+    S[i, S_VEL] = v
 
 
-@njit
-def plant_step(pp, ps, force, dt):
-    """Advance all three axes (rows of ``pp``/``ps``) under ``force[3]``."""
+@njit_inline
+def plant_step(P, S, force, dt):
+    """Advance all three axes (rows of ``P``/``S``) under ``force[3]``."""
     for i in range(3):
-        plant_axis_step(pp[i], ps[i], force[i], dt)
+        plant_axis_step(P, S, i, force[i], dt)
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import njit
-from ..params import PerAxis, per_axis
+from .._jit import njit, njit_inline
+from ..params import ParameterError, PerAxis, per_axis
 
 # Default resolution of the body-axis odometry: a 8192-count (2048-line x4)
 # encoder on a 0.06 m wheel gives 2 pi 0.06 / 8192 = 4.6e-5 m per count; the
@@ -19,7 +19,7 @@ from ..params import PerAxis, per_axis
 DEFAULT_RESOLUTION = (4.6e-5, 4.6e-5, 2.3e-4)
 
 
-@njit
+@njit_inline
 def quantise(value, resolution):
     """Round ``value`` to the encoder grid (``resolution`` 0 means ideal)."""
     if resolution > 0.0:
@@ -45,6 +45,10 @@ class Encoders:
     def __post_init__(self) -> None:
         object.__setattr__(self, "resolution", per_axis("resolution", self.resolution))
         object.__setattr__(self, "noise_std", per_axis("noise_std", self.noise_std))
+        # checked here, where it enters: a negative or fractional seed used to pass
+        # and only failed later, inside noise(), as a bare ValueError/TypeError
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ParameterError(f"seed = {self.seed!r}: must be an integer >= 0")
 
     def noise(self, n_samples: int) -> np.ndarray:
         """Noise samples (n_samples, 3), reproducible from ``seed``."""

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import njit, njit_parallel, prange
+from .._jit import njit, njit_inline, njit_parallel, prange
 from ..control.controller import (
     C_DT,
     FAULT_NONE,
@@ -41,10 +41,10 @@ from ..plant.sensors import Encoders, quantise
 from .operator import N_OPERATOR_STATE, Operator, operator_push
 
 
-@njit
-def _row(arr, k):
-    """Row k of a per-step input, or its only row when it is constant (broadcast)."""
-    return arr[k] if arr.shape[0] > 1 else arr[0]
+@njit_inline
+def _at(arr, k, i):
+    """Element i of step k of a per-step input, or of its only row when constant (broadcast)."""
+    return arr[k, i] if arr.shape[0] > 1 else arr[0, i]
 
 
 @njit
@@ -61,17 +61,19 @@ def closed_loop(cP, cS, pP, pS, oP, oS, tracking, push, target, noise, resolutio
     force = np.empty(3)
     hand = np.empty(3)
     first_fault = FAULT_NONE
+    vr = np.empty(3)
+    ar = np.empty(3)
     for k in range(n_steps):
-        nz = _row(noise, k)
         for i in range(3):
-            meas[i] = quantise(pS[i, S_POS] + nz[i], resolution[i])
-        code = controller_step(cP, cS, k * dt, meas, _row(v_ref, k), _row(a_ref, k), out)
+            meas[i] = quantise(pS[i, S_POS] + _at(noise, k, i), resolution[i])
+            vr[i] = _at(v_ref, k, i)
+            ar[i] = _at(a_ref, k, i)
+        code = controller_step(cP, cS, k * dt, meas, vr, ar, out)
         if code != FAULT_NONE and first_fault == FAULT_NONE:
             first_fault = code
-        pk = _row(push, k)
-        tk = _row(target, k)
         for i in range(3):
-            hand[i] = operator_push(oP[i], oS[i], pk[i], tk[i], pS[i, S_VEL], dt, tracking)
+            hand[i] = operator_push(oP, oS, i, _at(push, k, i), _at(target, k, i), pS[i, S_VEL], dt,
+                                    tracking)
             force[i] = out[i] + hand[i]
         if k % every == 0:
             r = k // every

@@ -19,7 +19,7 @@ from typing import Callable
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import njit, njit_inline
 from ..params import AXES, ParameterError, check_nonnegative, check_positive
 
 O_KP, O_KI, O_FMAX = 0, 1, 2
@@ -30,20 +30,20 @@ N_OPERATOR_STATE = 1
 Signal = Callable[[np.ndarray], np.ndarray]
 
 
-@njit
-def operator_push(op, os, scripted, v_target, velocity, dt, tracking):
-    """Push of one axis this period (scripted + force-limited velocity tracking)."""
+@njit_inline
+def operator_push(oP, oS, i, scripted, v_target, velocity, dt, tracking):
+    """Push on axis i this period (scripted + force-limited velocity tracking)."""
     if not tracking:
         return scripted
     err = v_target - velocity
-    f_max = op[O_FMAX]
-    u = op[O_KP] * err + op[O_KI] * (os[O_INTEGRAL] + err * dt)
+    f_max = oP[i, O_FMAX]
+    u = oP[i, O_KP] * err + oP[i, O_KI] * (oS[i, O_INTEGRAL] + err * dt)
     if u > f_max:
         u = f_max
     elif u < -f_max:
         u = -f_max
     else:
-        os[O_INTEGRAL] += err * dt  # integrate only while not saturated (no wind-up)
+        oS[i, O_INTEGRAL] += err * dt  # integrate only while not saturated (no wind-up)
     return scripted + u
 
 
