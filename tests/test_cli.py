@@ -43,5 +43,16 @@ def test_reproduce_writes_report(tmp_path):
     assert res.exit_code == 0, res.output
     report = (tmp_path / "report.md").read_text()
     assert "Table V" in report and "FAIL" not in report
-    for n in (11, 12, 13):
+    for n in (9, 10, 11, 12, 13):
         assert list(tmp_path.glob(f"fig{n}_*.png"))
+    assert (tmp_path / "stability_map.png").exists() and "Figures 9 and 10" in report
+
+
+def test_simulate_each_controller():
+    # every strategy from the CLI: a 60 N push moves the robot and it comes to rest
+    for law in ("impedance", "admittance", "force-feedback"):
+        res = runner.invoke(app, ["simulate", "--controller", law, "--amplitude", "60", "--length", "1",
+                                  "--duration", "30", "--json"])
+        assert res.exit_code == 0, res.output
+        out = json.loads(res.output)
+        assert out["peak_speed_m_per_s"] > 0.1 and out["final_speed_m_per_s"] == 0.0, (law, out)

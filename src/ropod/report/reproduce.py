@@ -11,6 +11,7 @@ from ..analysis.felt import measure_felt, runs_per_axis
 from ..control.controller import ControllerConfig
 from ..params import AXES, TABLE_I
 from ..plant.sensors import DEFAULT_RESOLUTION, Encoders
+from .bode import bode_section, map_section
 from .felt import felt_section
 from .section import Section, write_report
 
@@ -21,7 +22,7 @@ ENCODERS = Encoders(noise_std=tuple(0.5 * np.array(DEFAULT_RESOLUTION)), seed=20
 
 def planned_runs() -> int:
     """Number of closed-loop simulations :func:`reproduce` will run (for progress bars)."""
-    return sum(runs_per_axis(a) for a in AXES)
+    return sum(runs_per_axis(a) for a in AXES) + 2
 
 
 def reproduce(out_dir: Path, progress: Callable[[], None] | None = None) -> tuple[Path, list[Section]]:
@@ -30,4 +31,8 @@ def reproduce(out_dir: Path, progress: Callable[[], None] | None = None) -> tupl
     felts = {axis: measure_felt(TABLE_I.value, config, axis, encoders=ENCODERS, progress=progress)
              for axis in AXES}
     sections = [felt_section(felts, config)]
+    for make in (bode_section, map_section):
+        sections.append(make())
+        if progress:
+            progress()
     return write_report(sections, out_dir), sections
