@@ -45,15 +45,17 @@ try:  # pragma: no cover - exercised by whichever environment runs the tests
     def njit_parallel(func):
         return _numba.njit(parallel=True, **_OPTIONS)(func)
 
-    def njit_inline(func):
-        """A kernel inlined into its numba callers (still callable from Python).
+    # Per-step kernels never allocate, so they run without numba's reference-
+    # counted runtime (NRT): with it, every array handed between compiled
+    # functions is incref'd and decref'd atomically, measured 80 ns per
+    # controller step with its five arrays, more than the step's arithmetic.
+    def njit_kernel(func):
+        """A per-step kernel that allocates nothing (arrays come from its caller)."""
+        return _numba.njit(_nrt=False, **_OPTIONS)(func)
 
-        A call between compiled functions that LLVM does not inline by itself
-        (anything with loops and early returns) increments and decrements the
-        reference count of every array argument, atomically: measured 80 ns
-        per call of the controller step with its five arrays, more than the
-        step's arithmetic. Inlining at numba level removes them."""
-        return _numba.njit(inline="always", **_OPTIONS)(func)
+    def njit_inline(func):
+        """A small allocation-free kernel, inlined into its numba callers (still callable from Python)."""
+        return _numba.njit(inline="always", _nrt=False, **_OPTIONS)(func)
 
     prange = _numba.prange
 except ImportError:  # pragma: no cover
@@ -62,8 +64,7 @@ except ImportError:  # pragma: no cover
     def njit(func):
         return func
 
-    njit_parallel = njit
-    njit_inline = njit
+    njit_parallel = njit_kernel = njit_inline = njit
     prange = range
 
-__all__ = ["JIT", "njit", "njit_inline", "njit_parallel", "prange"]
+__all__ = ["JIT", "njit", "njit_inline", "njit_kernel", "njit_parallel", "prange"]

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._jit import njit, njit_inline
+from .._jit import njit_inline, njit_kernel
 from ..observer import (
     N_OBSERVER_STATE,
     derivative_gain,
@@ -181,7 +181,7 @@ def controller_step(P, S, t, position, v_ref, a_ref, out):
     return FAULT_NONE
 
 
-@njit
+@njit_kernel
 def controller_update(P, S, t, position, io):
     """controller_step for a caller outside numba: io rows are v_ref, a_ref, out.
 

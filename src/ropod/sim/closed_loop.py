@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import njit, njit_inline, njit_parallel, prange
+from .._jit import njit_inline, njit_kernel, njit_parallel, prange
 from ..control.controller import (
     C_DT,
     FAULT_NONE,
@@ -47,22 +47,19 @@ def _at(arr, k, i):
     return arr[k, i] if arr.shape[0] > 1 else arr[0, i]
 
 
-@njit
+@njit_kernel
 def closed_loop(cP, cS, pP, pS, oP, oS, tracking, push, target, noise, resolution,
                 v_ref, a_ref, dt, n_steps, every,
-                rec_pos, rec_vel, rec_push, rec_force, rec_fhat, rec_fault):
+                rec_pos, rec_vel, rec_push, rec_force, rec_fhat, rec_fault, scratch):
     """Run ``n_steps`` periods; record every ``every``-th into the rec_* arrays.
 
     Per-step inputs (push, target, noise, v_ref, a_ref) are (n_steps, 3) or
-    (1, 3) for constants. Returns the first fault code (0 if none).
+    (1, 3) for constants; scratch is a (6, 3) work array (the kernel allocates
+    nothing). Returns the first fault code (0 if none).
     """
-    meas = np.empty(3)
-    out = np.zeros(3)
-    force = np.empty(3)
-    hand = np.empty(3)
+    meas, out, force, hand, vr, ar = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4], scratch[5]
+    out[:] = 0.0
     first_fault = FAULT_NONE
-    vr = np.empty(3)
-    ar = np.empty(3)
     for k in range(n_steps):
         for i in range(3):
             meas[i] = quantise(pS[i, S_POS] + _at(noise, k, i), resolution[i])
@@ -174,7 +171,7 @@ def simulate(real: RobotParams, operator: Operator, duration: float,
     first = closed_loop(controller.params, controller.state, plant.params, plant.state,
                         operator.kernel_params(), op_state, operator.tracking,
                         push, target, noise, encoders.resolution_array(), vr, ar, dt, n, every,
-                        pos, vel, hand, force, f_hat, rec_fault)
+                        pos, vel, hand, force, f_hat, rec_fault, np.zeros((6, 3)))
     return Response(timepts=timepts[::every], position=pos, velocity=vel, push=hand,
                     f_ext_hat=f_hat, force=force, fault=rec_fault, first_fault=int(first))
 
@@ -192,7 +189,7 @@ def _batch(cP, pP, oP, tracking, push, target, noise, resolution, dt, n_steps,
         # record only step 0 (every = n_steps): the batch keeps final states, not series
         faults[b] = closed_loop(cP[b], cS, pP[b], pS, oP, oS, tracking, push, target, noise,
                                 resolution, zero, zero, dt, n_steps, n_steps,
-                                rec, rec, rec, rec, rec, rec_fault)
+                                rec, rec, rec, rec, rec, rec_fault, np.zeros((6, 3)))
         for i in range(3):
             final_pos[b, i] = pS[i, S_POS]
             final_vel[b, i] = pS[i, S_VEL]
