@@ -113,9 +113,11 @@ def map_section() -> Section:
     fig = Figure(figsize=(10.0, 3.6), layout="constrained")
     axes = fig.subplots(1, 3, sharey=True)
     checks = []
+    data = {"mass_real_kg": masses, "nominal_over_real": ratios}
     for ax, law in zip(axes, STRATEGIES):
         m = stability_map(law, masses, ratios, [1.0], damping_per_kg=damping_per_kg,
                           mass_desired=TABLE_IV.y.mass, damping_desired=TABLE_IV.y.damping)
+        data[f"stable_{law.replace('-', '_')}"] = m.stable[:, :, 0]
         ax.contourf(masses, ratios, m.stable[:, :, 0].T.astype(float), levels=[-0.5, 0.5, 1.5],
                     colors=["tab:red", "tab:green"], alpha=0.6)
         ax.plot(masses, 1 + TABLE_IV.y.mass / masses, "k--", lw=1, label="eq. (20): M_n = M_r + M_d")
@@ -140,4 +142,5 @@ def map_section() -> Section:
     fig.suptitle("Closed-loop stability with the real Q (1 Hz), green = stable; desired Table IV")
     notes = ["Routh-Hurwitz on the batched characteristic polynomials of ropod.analysis.maps; the "
              "benchmark times 10^6 points (mass x ratio x observer bandwidth)."]
-    return Section("Stability maps (beyond the thesis)", checks, {"stability_map.png": fig}, notes)
+    return Section("Stability maps (beyond the thesis)", checks, {"stability_map.png": fig}, notes,
+                   {"stability_map.npz": data})

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from matplotlib.figure import Figure
 
 
@@ -34,6 +35,7 @@ class Section:
     checks: list[Check]
     figures: dict[str, Figure] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    data: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # file name -> named arrays (.npz)
 
 
 def _md_table(checks: list[Check]) -> list[str]:
@@ -56,6 +58,9 @@ def write_report(sections: list[Section], out_dir: Path, title: str = "ropod rep
         for name, fig in s.figures.items():
             fig.savefig(out_dir / name, dpi=120)
             lines += [f"![{name}]({name})", ""]
+        for name, arrays in s.data.items():
+            np.savez_compressed(out_dir / name, **arrays)
+            lines += [f"data: [{name}]({name}) ({', '.join(arrays)})", ""]
         lines += [f"- {n}" for n in s.notes] + [""]
     path = out_dir / "report.md"
     path.write_text("\n".join(lines))
