@@ -73,6 +73,10 @@ TARGET_BATCH_NS = 20.0         # (c)
 TARGET_MAP_S = 10.0            # (d) 10^6 points
 MAP_GRID = 100                 # (d) points per dimension: 100^3 = 10^6
 AGREEMENT_TOLERANCE = 0.05     # baseline vs ropod: max |dv| / peak |v|, "a few percent"
+# The baseline writes the thesis's loop (observer + eq. 5), so ropod runs the same
+# controller here: without its safety features (speed fade, acceleration and wheel
+# limits), which the baseline does not have.
+CONFIG = ControllerConfig().without_safety()
 
 
 @dataclass(frozen=True)
@@ -364,17 +368,17 @@ def measure_update(size: RunSize, real: RobotParams, operator: Operator, console
     """(a) one update() call vs one nlsys controller period, on a recorded walk."""
     n_total = size.update_warmup + size.update_calls
     encoders = Encoders()
-    recorded = simulate(real, operator, n_total * DT, encoders=encoders)
+    recorded = simulate(real, operator, n_total * DT, CONFIG, encoders=encoders)
     resolution = encoders.resolution_array()
     readings = [np.ascontiguousarray(r) for r in resolution * np.floor(recorded.position / resolution + 0.5)]
     args = [(k * DT, reading) for k, reading in enumerate(readings)]
 
-    controller = CompliantController(ControllerConfig())
+    controller = CompliantController(CONFIG)
     controller.activate()
     ropod_ns, forces = time_each(controller.update, args, size.update_warmup)
     force_diff = float(np.max(np.abs(np.array(forces) - recorded.force)))
 
-    bp = baseline_params(ControllerConfig(), [real], operator, encoders)
+    bp = baseline_params(CONFIG, [real], operator, encoders)
     sys = baseline_controller_nlsys(bp)
     state = np.zeros(sys.nstates)
 
@@ -400,17 +404,17 @@ def measure_update(size: RunSize, real: RobotParams, operator: Operator, console
 
 def measure_simulate(size: RunSize, real: RobotParams, operator: Operator) -> dict:
     """(b) 60 s of closed loop vs the nlsys loop over a shorter horizon, scaled."""
-    simulate(real, operator, HORIZON)  # first call: JIT compile or cache load, not timed
+    simulate(real, operator, HORIZON, CONFIG)  # first call: JIT compile or cache load, not timed
     walls = []
     for _ in range(size.simulate_repeats):
         start = time.perf_counter_ns()
-        response = simulate(real, operator, HORIZON)
+        response = simulate(real, operator, HORIZON, CONFIG)
         walls.append(time.perf_counter_ns() - start)
     wall_s = float(np.median(walls)) / 1e9
 
-    bp = baseline_params(ControllerConfig(), [real], operator, Encoders())
+    bp = baseline_params(CONFIG, [real], operator, Encoders())
     v_baseline, baseline_ns = baseline_response(bp, operator, size.baseline_horizon)
-    short = simulate(real, operator, size.baseline_horizon)
+    short = simulate(real, operator, size.baseline_horizon, CONFIG)
     baseline_s = baseline_ns / 1e9 * HORIZON / size.baseline_horizon
     return {"wall_s": wall_s, "wall_min_s": min(walls) / 1e9, "repeats": size.simulate_repeats,
             "first_fault": response.reason,
@@ -422,8 +426,8 @@ def measure_simulate(size: RunSize, real: RobotParams, operator: Operator) -> di
 def measure_step_agreement(size: RunSize, real: RobotParams) -> dict:
     """The 40 N step push on x with ideal encoders: ropod ``simulate`` vs the nlsys loop."""
     operator = free_push(step("x", 40.0, start=0.1, stop=1.1), label="40 N step on x")
-    ropod_response = simulate(real, operator, size.step_horizon, encoders=IDEAL)
-    bp = baseline_params(ControllerConfig(), [real], operator, IDEAL)
+    ropod_response = simulate(real, operator, size.step_horizon, CONFIG, encoders=IDEAL)
+    bp = baseline_params(CONFIG, [real], operator, IDEAL)
     v_baseline, _ = baseline_response(bp, operator, size.step_horizon)
     return agreement(ropod_response.velocity, v_baseline)
 
@@ -439,16 +443,16 @@ def measure_batch(size: RunSize, operator: Operator) -> dict:
     packed = np.stack([plant_params(r, dt=DT) for r in reals])
     n_steps = int(round(size.batch_horizon / DT))
 
-    simulate_batch(packed[:2], operator, 10 * DT)  # first call: JIT compile or cache load
+    simulate_batch(packed[:2], operator, 10 * DT, CONFIG)  # first call: JIT compile or cache load
     walls = []
     for _ in range(size.batch_repeats):
         start = time.perf_counter_ns()
-        result = simulate_batch(packed, operator, size.batch_horizon)
+        result = simulate_batch(packed, operator, size.batch_horizon, CONFIG)
         walls.append(time.perf_counter_ns() - start)
     wall_ns = float(np.median(walls))
     axis_steps = size.batch_robots * 3 * n_steps
 
-    bp = baseline_params(ControllerConfig(), reals, operator, Encoders())
+    bp = baseline_params(CONFIG, reals, operator, Encoders())
     v_baseline, baseline_ns = baseline_batch(bp, operator, size.batch_horizon)
     return {"ns_per_axis_step": wall_ns / axis_steps, "wall_s": wall_ns / 1e9,
             "robots": size.batch_robots, "steps": n_steps, "repeats": size.batch_repeats,

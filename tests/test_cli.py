@@ -43,7 +43,7 @@ def test_reproduce_writes_report(tmp_path):
     assert res.exit_code == 0, res.output
     report = (tmp_path / "report.md").read_text()
     assert "Table V" in report and "FAIL" not in report
-    for n in (9, 10, 11, 12, 13):
+    for n in (9, 10, 11, 12, 13, 14, 15):
         assert list(tmp_path.glob(f"fig{n}_*.png"))
     assert (tmp_path / "stability_map.png").exists() and "Figures 9 and 10" in report
     import numpy as np

@@ -13,7 +13,7 @@ from ropod.report.reproduce import ENCODERS
 
 @pytest.fixture(scope="module")
 def felts():
-    config = ControllerConfig()
+    config = ControllerConfig().without_safety()  # Section VIII: no safety features
     return {a: measure_felt(TABLE_I.value, config, a, encoders=ENCODERS) for a in AXES}
 
 

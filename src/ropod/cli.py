@@ -160,7 +160,7 @@ def measure_compliance_cmd(
     from .report.reproduce import ENCODERS
 
     a = axis.value
-    config = ControllerConfig()
+    config = ControllerConfig().without_safety()  # Section VIII ran without the safety features
     with _progress() as progress:
         task = progress.add_task(f"measuring felt dynamics on {a}", total=runs_per_axis(a))
         felt = measure_felt(TABLE_I.value, config, a, encoders=ENCODERS,

@@ -51,9 +51,12 @@ def derivative_gain(observer: ObserverParams, dt: float) -> float:
 
 
 @njit_inline
-def observer_axis_step(S, i, base, a, c_acc, order, a_v, mass_n, damping_n, coulomb_n,
-                       velocity, sgn, f_in):
-    """One observer update for one axis; returns (f_hat, filtered acceleration).
+def observer_axis_step(S, i, base, a, c_acc, order, a_v, damping_n, coulomb_n, velocity, sgn, f_in):
+    """One observer update for one axis; returns (filtered acceleration, rest).
+
+    The estimate is ``F_hat = M_n acc + rest``; the caller forms it, so that
+    the acceleration can be saturated first (Section IX-B: a push harder than
+    the acceleration limit is not observed, hence not assisted).
 
     S[i, base:base + N_OBSERVER_STATE]: the axis' filter state, updated in place
     (passed as array, row and offset: a row view per call costs more than the update).
@@ -79,8 +82,18 @@ def observer_axis_step(S, i, base, a, c_acc, order, a_v, mass_n, damping_n, coul
     for j in range(order):
         r = a * S[i, base + Q_FORCE + j] + b * r
         S[i, base + Q_FORCE + j] = r
-    # (14) F_hat = Q L (G_n^-1 x - F_in), G_n^-1 = M_n s^2 + D_n s (+ nominal Coulomb)
-    return mass_n * acc + damping_n * v_f + r, acc
+    # (14) F_hat = Q L (G_n^-1 x - F_in), G_n^-1 = M_n s^2 + D_n s (+ nominal Coulomb):
+    # F_hat = M_n acc + rest
+    return acc, damping_n * v_f + r
+
+
+@njit_inline
+def saturate_norm(ax, ay, limit):
+    """(ax, ay) scaled to a norm of at most ``limit``, direction kept (IX-B for a holonomic base)."""
+    n = math.sqrt(ax * ax + ay * ay)
+    if n > limit:
+        return ax * (limit / n), ay * (limit / n)
+    return ax, ay
 
 
 @njit_inline

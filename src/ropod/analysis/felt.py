@@ -120,8 +120,10 @@ def measure_felt(real: RobotParams, config: ControllerConfig | None = None, axis
     """Run the Section VIII protocol on one axis of a simulated robot.
 
     progress: optional callable advanced once per run (for progress bars).
+    config defaults to the thesis's controller without the safety features of
+    Section IX (its Section VIII experiments ran without them).
     """
-    config = config or ControllerConfig()
+    config = config or ControllerConfig().without_safety()
     real.axis(axis)
     speeds = SPEEDS[axis] if speeds is None else np.asarray(speeds, dtype=float)
     accels = ACCELS[axis] if accels is None else np.asarray(accels, dtype=float)

@@ -68,7 +68,8 @@ def measure_frequency_response(strategy: str, real: RobotParams, config: Control
     if strategy not in ("impedance", "admittance", "force-feedback"):
         raise ParameterError(f"strategy = {strategy!r}: must be impedance, admittance or force-feedback")
     real = frictionless(real)
-    config = replace(config, law=strategy, nominal=frictionless(config.nominal),
+    # linear loop: no friction, no speed fade, acceleration or wheel limits
+    config = replace(config.without_safety(), law=strategy, nominal=frictionless(config.nominal),
                      desired=frictionless(config.desired), real=None)
     i = AXES.index(axis)
     if settle is None:

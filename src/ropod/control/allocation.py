@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import njit, njit_inline
 from ..kinematics import OmniGeometry
 from ..params import ParameterError
 
@@ -91,7 +91,7 @@ class WheelLimits:
             raise ParameterError(f"max_force = {self.max_force!r}: must be finite")
 
 
-@njit
+@njit_inline
 def allocate_wrench(wrench_to_force, max_force, max_power, wrench, rim_speed, forces):
     """Wheel forces for one commanded wrench; returns (scale, limit code, binding wheel).
 

@@ -14,18 +14,21 @@ its inputs cannot be trusted (see :data:`FAULT_REASONS`); only ``activate()``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .._jit import njit_inline, njit_kernel
+from ..kinematics import OmniGeometry
 from ..observer import (
     N_OBSERVER_STATE,
     derivative_gain,
     filter_pole,
     friction_sign,
     observer_axis_step,
+    saturate_norm,
 )
 from ..params import (
     AXES,
@@ -41,6 +44,8 @@ from ..params import (
     per_axis,
 )
 from .admittance import PositionController, lead_lag_step, reference_model_step
+from .allocation import WheelLimits, allocate_wrench
+from .assist import fade, faded, faded_force_gain
 from .force_feedback import check_force_feedback_design, force_feedback_force
 from .impedance import check_impedance_design, impedance_force
 
@@ -83,42 +88,50 @@ C_MASS_N, C_DAMP_N, C_COUL_N, C_MASS_D, C_DAMP_D, C_COUL_D = 0, 1, 2, 3, 4, 5
 C_POLE_Q, C_GAIN_ACC, C_ORDER, C_POLE_V, C_DEADBAND, C_MAX_SPEED = 6, 7, 8, 9, 10, 11
 C_LAW, C_DT, C_DT_MAX = 12, 13, 14
 C_FORCE_GAIN, C_PC_B0, C_PC_B1, C_PC_A1 = 15, 16, 17, 18
-N_CONTROLLER_PARAMS = 19
+C_FADE_LO, C_FADE_HI, C_ACC_MAX = 19, 20, 21  # x, y rows: translation; phi row: yaw
+N_CONTROLLER_PARAMS = 22
 # state row (per axis)
 X_POS_PREV, X_T_PREV, X_INIT, X_VEL, X_VEL_LAW, X_F_HAT, X_ACC, X_F_CMD, X_FAULT = range(9)
 X_POS_D, X_VEL_DEV, X_PC_ERR, X_PC_U = 9, 10, 11, 12
-X_OBSERVER = 13
+X_REST, X_ALPHA, X_F_UNLIMITED, X_ALLOC_SCALE, X_ALLOC_LIMIT, X_ACC_USED = 13, 14, 15, 16, 17, 18
+X_OBSERVER = 19
+# allocation table (one row per wheel)
+A_W2F, A_T2R, A_MAX_FORCE, A_MAX_POWER, A_RIM_SPEED, A_FORCE, A_RIM_PREV, A_MARGIN = 0, 3, 6, 7, 8, 9, 10, 11
+N_ALLOC_COLS = 12
 N_CONTROLLER_STATE = X_OBSERVER + N_OBSERVER_STATE
 
 
 @njit_inline
-def enter_safe_state(S, out, code):
+def enter_safe_state(S, A, out, code):
     for i in range(3):
         S[i, X_FAULT] = code
         S[i, X_F_CMD] = 0.0
         out[i] = 0.0
+    for j in range(A.shape[0]):
+        A[j, A_FORCE] = 0.0
     return code
 
 
 @njit_inline
-def controller_step(P, S, t, position, v_ref, a_ref, out):
+def controller_step(P, S, A, t, position, v_ref, a_ref, out):
     """One control period for one robot; returns a fault code (0 = ok).
 
     P, S: (3, N_CONTROLLER_PARAMS) parameters and (3, N_CONTROLLER_STATE) state.
+    A: (n_wheels, N_ALLOC_COLS) allocation table and wheel outputs (0 rows: none).
     t: sample time (s); position: encoder positions x, y (m), phi (rad);
     v_ref, a_ref: reference velocity and acceleration (zero for x_ref = 0).
-    out: body force x, y (N) and torque phi (N m), written in place.
+    out: applied body force x, y (N) and torque phi (N m), written in place.
     """
     latched = S[0, X_FAULT]
     if latched != 0.0:
-        return enter_safe_state(S, out, int(latched))
+        return enter_safe_state(S, A, out, int(latched))
     if not math.isfinite(t):
-        return enter_safe_state(S, out, FAULT_TIME_NONFINITE)
+        return enter_safe_state(S, A, out, FAULT_TIME_NONFINITE)
     for i in range(3):
         if not math.isfinite(position[i]):
-            return enter_safe_state(S, out, FAULT_POSITION_NONFINITE)
+            return enter_safe_state(S, A, out, FAULT_POSITION_NONFINITE)
         if not (math.isfinite(v_ref[i]) and math.isfinite(a_ref[i])):
-            return enter_safe_state(S, out, FAULT_REFERENCE_NONFINITE)
+            return enter_safe_state(S, A, out, FAULT_REFERENCE_NONFINITE)
     if S[0, X_INIT] == 0.0:  # first sample: no velocity yet, no assistance
         for i in range(3):
             S[i, X_POS_PREV] = position[i]
@@ -127,28 +140,54 @@ def controller_step(P, S, t, position, v_ref, a_ref, out):
             S[i, X_INIT] = 1.0
             S[i, X_F_CMD] = 0.0
             out[i] = 0.0
+        for j in range(A.shape[0]):
+            A[j, A_FORCE] = 0.0
         return FAULT_NONE
     dt = t - S[0, X_T_PREV]
     if not dt > 0.0:
-        return enter_safe_state(S, out, FAULT_TIME_NOT_INCREASING)
+        return enter_safe_state(S, A, out, FAULT_TIME_NOT_INCREASING)
     if dt > P[0, C_DT_MAX]:
-        return enter_safe_state(S, out, FAULT_STALE)
+        return enter_safe_state(S, A, out, FAULT_STALE)
     for i in range(3):
         if abs(position[i] - S[i, X_POS_PREV]) > P[i, C_MAX_SPEED] * dt:
-            return enter_safe_state(S, out, FAULT_ENCODER_JUMP)
+            return enter_safe_state(S, A, out, FAULT_ENCODER_JUMP)
+    # observer, per axis: F_hat = M_n acc + rest (acceleration saturated below)
     for i in range(3):
         velocity = (position[i] - S[i, X_POS_PREV]) / dt
         v_law = P[i, C_POLE_V] * S[i, X_VEL_LAW] + (1.0 - P[i, C_POLE_V]) * velocity
-        sgn_v = friction_sign(v_law, P[i, C_DEADBAND])
-        f_hat, acc = observer_axis_step(
+        acc, rest = observer_axis_step(
             S, i, X_OBSERVER, P[i, C_POLE_Q], P[i, C_GAIN_ACC], int(P[i, C_ORDER]), P[i, C_POLE_V],
-            P[i, C_MASS_N], P[i, C_DAMP_N], P[i, C_COUL_N], v_law, sgn_v, S[i, X_F_CMD])
+            P[i, C_DAMP_N], P[i, C_COUL_N], v_law, friction_sign(v_law, P[i, C_DEADBAND]), S[i, X_F_CMD])
+        S[i, X_VEL] = velocity
+        S[i, X_VEL_LAW] = v_law
+        S[i, X_ACC] = acc
+        S[i, X_REST] = rest
+    # IX-B: the acceleration the observer uses, planar norm and yaw limited
+    acc_x, acc_y = saturate_norm(S[0, X_ACC], S[1, X_ACC], P[0, C_ACC_MAX])
+    acc_phi = min(max(S[2, X_ACC], -P[2, C_ACC_MAX]), P[2, C_ACC_MAX])
+    # IX-A: aid factor from the planar speed and the yaw rate
+    speed = math.sqrt(S[0, X_VEL_LAW] ** 2 + S[1, X_VEL_LAW] ** 2)
+    alpha_t = fade(speed, P[0, C_FADE_LO], P[0, C_FADE_HI])
+    alpha_r = fade(abs(S[2, X_VEL_LAW]), P[2, C_FADE_LO], P[2, C_FADE_HI])
+    for i in range(3):
+        acc_used = acc_x if i == 0 else (acc_y if i == 1 else acc_phi)
+        alpha = alpha_t if i < 2 else alpha_r
+        v_law = S[i, X_VEL_LAW]
+        sgn_v = friction_sign(v_law, P[i, C_DEADBAND])
+        f_hat = P[i, C_MASS_N] * acc_used + S[i, X_REST]
+        # what the unsaturated acceleration would add to F_hat (for the F_hat gain below)
+        hidden = P[i, C_MASS_N] * (S[i, X_ACC] - acc_used)
         law = int(P[i, C_LAW])
+        gain = 0.0  # d force / d F_hat of the law, for the "without the limit" shadow
         if law == LAW_IMPEDANCE:
+            # IX-A: desired parameters moved towards the nominal ones by the fade
+            mass_d = faded(P[i, C_MASS_N], P[i, C_MASS_D], alpha)
             force = impedance_force(
-                P[i, C_MASS_N], P[i, C_DAMP_N], P[i, C_COUL_N], P[i, C_MASS_D], P[i, C_DAMP_D], P[i, C_COUL_D],
+                P[i, C_MASS_N], P[i, C_DAMP_N], P[i, C_COUL_N], mass_d,
+                faded(P[i, C_DAMP_N], P[i, C_DAMP_D], alpha), faded(P[i, C_COUL_N], P[i, C_COUL_D], alpha),
                 f_hat, v_law, sgn_v, friction_sign(v_law - v_ref[i], P[i, C_DEADBAND]),
                 v_ref[i], a_ref[i])
+            gain = P[i, C_MASS_N] / mass_d - 1.0
         elif law == LAW_ADMITTANCE:
             x_d, v_dev = reference_model_step(
                 S[i, X_POS_D], S[i, X_VEL_DEV], f_hat, v_ref[i], P[i, C_MASS_D], P[i, C_DAMP_D], P[i, C_COUL_D],
@@ -162,33 +201,54 @@ def controller_step(P, S, t, position, v_ref, a_ref, out):
             # Fig. 7: position loop on the base made nominal by the observer's feedback
             force = u - f_hat + P[i, C_COUL_N] * sgn_v
         elif law == LAW_FORCE_FEEDBACK:
-            force = force_feedback_force(P[i, C_FORCE_GAIN], f_hat)
+            gain = faded_force_gain(P[i, C_FORCE_GAIN], alpha)
+            force = force_feedback_force(gain, f_hat)
         elif law == LAW_REJECTION:
             force = -f_hat
         else:
             force = 0.0
         S[i, X_POS_PREV] = position[i]
         S[i, X_T_PREV] = t
-        S[i, X_VEL] = velocity
-        S[i, X_VEL_LAW] = v_law
         S[i, X_F_HAT] = f_hat
-        S[i, X_ACC] = acc
-        S[i, X_F_CMD] = force
+        S[i, X_ALPHA] = alpha
+        S[i, X_ACC_USED] = acc_used
+        S[i, X_F_UNLIMITED] = force + gain * hidden
         out[i] = force
+    # allocation: wheel forces within force and power limits, one common scale
+    if A.shape[0] > 0:
+        # rim speed for the power limit, judged for the coming period: the encoder speed
+        # is the mean of the last one (half a period old) and the wheel keeps
+        # accelerating for one more, so take |s| + 2 |s - s_prev| (>= 1.5 a dt ahead),
+        # or the filtered speed if larger (it lags, but has no one-count flicker),
+        # plus a margin for the encoder's quantisation (a count per period)
+        for j in range(A.shape[0]):
+            raw = A[j, A_T2R] * S[0, X_VEL] + A[j, A_T2R + 1] * S[1, X_VEL] + A[j, A_T2R + 2] * S[2, X_VEL]
+            filt = (A[j, A_T2R] * S[0, X_VEL_LAW] + A[j, A_T2R + 1] * S[1, X_VEL_LAW]
+                    + A[j, A_T2R + 2] * S[2, X_VEL_LAW])
+            ahead = abs(raw) + 2.0 * abs(raw - A[j, A_RIM_PREV])
+            A[j, A_RIM_PREV] = raw
+            A[j, A_RIM_SPEED] = (ahead if ahead > abs(filt) else abs(filt)) + A[j, A_MARGIN]
+        scale, limit, wheel = allocate_wrench(A[:, A_W2F:A_W2F + 3], A[0, A_MAX_FORCE], A[0, A_MAX_POWER],
+                                              out, A[:, A_RIM_SPEED], A[:, A_FORCE])
+        S[0, X_ALLOC_SCALE] = scale
+        S[0, X_ALLOC_LIMIT] = limit
+        for i in range(3):
+            out[i] *= scale  # the applied wrench J^T f = scale * commanded (linear allocation)
     for i in range(3):
         if not math.isfinite(out[i]):
-            return enter_safe_state(S, out, FAULT_OUTPUT_NONFINITE)
+            return enter_safe_state(S, A, out, FAULT_OUTPUT_NONFINITE)
+        S[i, X_F_CMD] = out[i]  # the observer's F_in next period: what the motors really apply
     return FAULT_NONE
 
 
 @njit_kernel
-def controller_update(P, S, t, position, io):
+def controller_update(P, S, A, t, position, io):
     """controller_step for a caller outside numba: io rows are v_ref, a_ref, out.
 
     Fewer arguments: numba's dispatcher costs about 1.2 us a call from Python
     plus about 0.08 us per array argument, most of the real-time update's cost.
     """
-    return controller_step(P, S, t, position, io[0], io[1], io[2])
+    return controller_step(P, S, A, t, position, io[0], io[1], io[2])
 
 
 def inner_loop_poles(mass_nominal: float, mass_desired: float, observer: ObserverParams,
@@ -235,6 +295,19 @@ class ControllerConfig:
     position_controller: admittance's inner lead-lag per axis (x, y, phi); by
         default the thesis's (300 N/m, 0.01 Hz, 20 Hz) on x and y, and on phi
         the same scaled by nominal inertia / mass (same bandwidth).
+    speed_fade, yaw_rate_fade: (lower, upper) speed (m/s of the planar speed,
+        rad/s of |yaw rate|) between which the aid fades out along a half cosine
+        (Section IX-A; 0.75/1.25 m/s as in its experiment); None: no fade.
+        Impedance and force feedback only.
+    accel_limit, yaw_accel_limit: largest planar acceleration norm (m/s^2) and
+        yaw acceleration (rad/s^2) the observer uses (Section IX-B); None: none.
+    geometry, wheel_limits: omni-wheel layout and per-wheel force/power
+        limits; the wrench is scaled down (direction kept) to respect them and
+        the observer is fed what is applied. geometry None: no allocation.
+    rim_speed_margin: m/s added to each wheel's estimated rim speed for the
+        power limit, so that quantisation cannot hide power: one encoder count
+        per period (4.6e-5 m / 1 ms = 0.046 m/s with the default encoders) plus
+        1.5 periods of a 20 m/s^2 acceleration (0.03 m/s), rounded up.
     """
 
     nominal: RobotParams = TABLE_III
@@ -250,6 +323,13 @@ class ControllerConfig:
     real: RobotParams | None = None
     force_gain: float = 1.0
     position_controller: tuple[PositionController, ...] | PositionController | None = None
+    speed_fade: tuple[float, float] | None = (0.75, 1.25)
+    yaw_rate_fade: tuple[float, float] | None = (1.5, 2.5)
+    accel_limit: float | None = 0.5
+    yaw_accel_limit: float | None = 1.5
+    geometry: OmniGeometry | None = field(default_factory=OmniGeometry)
+    wheel_limits: WheelLimits = field(default_factory=WheelLimits)
+    rim_speed_margin: float = 0.1
 
     def __post_init__(self) -> None:
         check_positive("dt", self.dt)
@@ -278,6 +358,24 @@ class ControllerConfig:
         if len(pc) != 3 or not all(isinstance(c, PositionController) for c in pc):
             raise ParameterError(f"position_controller = {pc!r}: must be one or three PositionController")
         object.__setattr__(self, "position_controller", pc)
+        for name in ("speed_fade", "yaw_rate_fade"):
+            pair = getattr(self, name)
+            if pair is not None:
+                lo, hi = (check_nonnegative(f"{name}[0]", pair[0]), check_positive(f"{name}[1]", pair[1]))
+                if not lo < hi:
+                    raise ParameterError(f"{name} = {pair!r}: must satisfy lower < upper")
+                object.__setattr__(self, name, (lo, hi))
+        if self.law == "admittance" and (self.speed_fade is not None or self.yaw_rate_fade is not None):
+            object.__setattr__(self, "speed_fade", None)  # no fade on a position loop (it would hold x_d)
+            object.__setattr__(self, "yaw_rate_fade", None)
+        for name in ("accel_limit", "yaw_accel_limit"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        if self.geometry is not None and not isinstance(self.geometry, OmniGeometry):
+            raise ParameterError(f"geometry = {self.geometry!r}: must be an OmniGeometry or None")
+        check_nonnegative("rim_speed_margin", self.rim_speed_margin)
+        if not isinstance(self.wheel_limits, WheelLimits):
+            raise ParameterError(f"wheel_limits = {self.wheel_limits!r}: must be WheelLimits")
         if self.law == "force-feedback":
             for axis in self.compliant_axes:
                 check_force_feedback_design(axis, self.nominal.axis(axis), self.force_gain,
@@ -304,12 +402,35 @@ class ControllerConfig:
         for i, axis in enumerate(AXES):
             n, d = self.nominal.axis(axis), self.desired.axis(axis)
             law = LAWS[self.law] if axis in self.compliant_axes else LAW_OFF
+            fade_pair = self.speed_fade if i < 2 else self.yaw_rate_fade
+            acc_max = self.accel_limit if i < 2 else self.yaw_accel_limit
             P[i] = (n.mass, n.damping, n.coulomb, d.mass, d.damping, d.coulomb,
                     a_q, c_acc, self.observer.order, a_v,
                     tuple(self.friction_deadband)[i], tuple(self.max_speed)[i],
                     law, self.dt, self.max_dt,
-                    self.force_gain, *self.position_controller[i].tustin(self.dt))
+                    self.force_gain, *self.position_controller[i].tustin(self.dt),
+                    *(fade_pair if fade_pair is not None else (math.inf, math.inf)),
+                    acc_max if acc_max is not None else math.inf)
         return P
+
+    def allocation_table(self) -> np.ndarray:
+        """(n_wheels, N_ALLOC_COLS): least-norm map, twist -> rim speed, limits; outputs zero."""
+        if self.geometry is None:
+            return np.zeros((0, N_ALLOC_COLS))
+        g = self.geometry
+        A = np.zeros((g.n_wheels, N_ALLOC_COLS))
+        A[:, A_W2F:A_W2F + 3] = g.wrench_to_force
+        A[:, A_T2R:A_T2R + 3] = g.twist_to_rim
+        A[:, A_MAX_FORCE] = self.wheel_limits.max_force
+        A[:, A_MAX_POWER] = self.wheel_limits.max_power
+        A[:, A_MARGIN] = self.rim_speed_margin
+        return A
+
+    def without_safety(self) -> "ControllerConfig":
+        """The same controller without speed fade, acceleration limit and wheel limits
+        (the configuration of the thesis's Section VIII experiments)."""
+        return dataclasses.replace(self, speed_fade=None, yaw_rate_fade=None, accel_limit=None,
+                                   yaw_accel_limit=None, geometry=None)
 
 
 class CompliantController:
@@ -337,6 +458,7 @@ class CompliantController:
             raise ParameterError(f"config = {config!r}: must be a ControllerConfig")
         self.config = config
         self.params = config.kernel_params()
+        self.alloc = config.allocation_table()
         self.state = np.zeros((3, N_CONTROLLER_STATE))
         self.active = False
         self.fault = FAULT_INACTIVE
@@ -356,6 +478,7 @@ class CompliantController:
 
     def reset(self) -> None:
         self.state[:] = 0.0
+        self.alloc[:, [A_RIM_SPEED, A_FORCE, A_RIM_PREV]] = 0.0
         self._io[:] = 0.0
         self._refs_set = False
 
@@ -380,9 +503,9 @@ class CompliantController:
                 self._io[1] = 0.0 if a_ref is None else a_ref
                 self._refs_set = v_ref is not None or a_ref is not None
         except (TypeError, ValueError):
-            self.fault = int(enter_safe_state(self.state, self._out, FAULT_INPUT_SHAPE))
+            self.fault = int(enter_safe_state(self.state, self.alloc, self._out, FAULT_INPUT_SHAPE))
             return self._out
-        self.fault = controller_update(self.params, self.state, t, position, self._io)
+        self.fault = controller_update(self.params, self.state, self.alloc, t, position, self._io)
         return self._out
 
     @property
@@ -400,3 +523,13 @@ class CompliantController:
     @property
     def velocity(self) -> np.ndarray:
         return self.state[:, X_VEL].copy()
+
+    @property
+    def wheel_forces(self) -> np.ndarray:
+        """Wheel forces (N along each drive direction) of the last update."""
+        return self.alloc[:, A_FORCE].copy()
+
+    @property
+    def aid_factor(self) -> np.ndarray:
+        """Speed-fade factor alpha per axis of the last update (Section IX-A)."""
+        return self.state[:, X_ALPHA].copy()

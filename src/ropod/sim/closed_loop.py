@@ -18,11 +18,13 @@ import numpy as np
 
 from .._jit import njit_inline, njit_kernel, njit_parallel, prange
 from ..control.controller import (
-    C_DT,
+    A_FORCE,
     FAULT_NONE,
     FAULT_REASONS,
     N_CONTROLLER_STATE,
+    X_ALPHA,
     X_F_HAT,
+    X_F_UNLIMITED,
     CompliantController,
     ControllerConfig,
     controller_step,
@@ -47,15 +49,21 @@ def _at(arr, k, i):
     return arr[k, i] if arr.shape[0] > 1 else arr[0, i]
 
 
+# recorded signals, per axis
+SIGNALS = ("position", "velocity", "push", "force", "f_ext_hat", "force_unlimited", "aid_factor")
+R_POS, R_VEL, R_PUSH, R_FORCE, R_FHAT, R_UNLIMITED, R_ALPHA = range(len(SIGNALS))
+
+
 @njit_kernel
-def closed_loop(cP, cS, pP, pS, oP, oS, tracking, push, target, noise, resolution,
-                v_ref, a_ref, dt, n_steps, every,
-                rec_pos, rec_vel, rec_push, rec_force, rec_fhat, rec_fault, scratch):
-    """Run ``n_steps`` periods; record every ``every``-th into the rec_* arrays.
+def closed_loop(cP, cS, cA, pP, pS, oP, oS, tracking, push, target, noise, resolution,
+                v_ref, a_ref, dt, n_steps, every, rec, rec_wheel, rec_fault, scratch):
+    """Run ``n_steps`` periods; record every ``every``-th sample.
 
     Per-step inputs (push, target, noise, v_ref, a_ref) are (n_steps, 3) or
-    (1, 3) for constants; scratch is a (6, 3) work array (the kernel allocates
-    nothing). Returns the first fault code (0 if none).
+    (1, 3) for constants; rec (m, 3, N_SIGNALS) takes the signals of SIGNALS,
+    rec_wheel (m, n_wheels) the wheel forces, rec_fault (m,) the fault codes;
+    scratch is a (6, 3) work array (the kernel allocates nothing). Returns the
+    first fault code (0 if none).
     """
     meas, out, force, hand, vr, ar = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4], scratch[5]
     out[:] = 0.0
@@ -65,7 +73,7 @@ def closed_loop(cP, cS, pP, pS, oP, oS, tracking, push, target, noise, resolutio
             meas[i] = quantise(pS[i, S_POS] + _at(noise, k, i), resolution[i])
             vr[i] = _at(v_ref, k, i)
             ar[i] = _at(a_ref, k, i)
-        code = controller_step(cP, cS, k * dt, meas, vr, ar, out)
+        code = controller_step(cP, cS, cA, k * dt, meas, vr, ar, out)
         if code != FAULT_NONE and first_fault == FAULT_NONE:
             first_fault = code
         for i in range(3):
@@ -75,11 +83,15 @@ def closed_loop(cP, cS, pP, pS, oP, oS, tracking, push, target, noise, resolutio
         if k % every == 0:
             r = k // every
             for i in range(3):
-                rec_pos[r, i] = pS[i, S_POS]
-                rec_vel[r, i] = pS[i, S_VEL]
-                rec_push[r, i] = hand[i]
-                rec_force[r, i] = out[i]
-                rec_fhat[r, i] = cS[i, X_F_HAT]
+                rec[r, i, R_POS] = pS[i, S_POS]
+                rec[r, i, R_VEL] = pS[i, S_VEL]
+                rec[r, i, R_PUSH] = hand[i]
+                rec[r, i, R_FORCE] = out[i]
+                rec[r, i, R_FHAT] = cS[i, X_F_HAT]
+                rec[r, i, R_UNLIMITED] = cS[i, X_F_UNLIMITED]
+                rec[r, i, R_ALPHA] = cS[i, X_ALPHA]
+            for j in range(cA.shape[0]):
+                rec_wheel[r, j] = cA[j, A_FORCE]
             rec_fault[r] = code
         plant_step(pP, pS, force, dt)
     return first_fault
@@ -91,8 +103,11 @@ class Response:
 
     timepts (N,) s; position, velocity (N, 3) true plant state (m, m, rad /
     m/s, m/s, rad/s); push (N, 3) the true push (N, N, N m); f_ext_hat (N, 3)
-    the observer's estimate; force (N, 3) the controller's wrench; fault (N,)
-    the controller's fault code per sample; first_fault the first code seen.
+    the observer's estimate; force (N, 3) the controller's applied wrench;
+    force_unlimited (N, 3) the wrench it would have commanded without the
+    acceleration limit (same state; before wheel limits); aid_factor (N, 3)
+    the speed fade alpha; wheel_force (N, n_wheels) N along each drive
+    direction; fault (N,) the fault code per sample; first_fault the first seen.
     """
 
     timepts: np.ndarray
@@ -101,6 +116,9 @@ class Response:
     push: np.ndarray
     f_ext_hat: np.ndarray
     force: np.ndarray
+    force_unlimited: np.ndarray
+    aid_factor: np.ndarray
+    wheel_force: np.ndarray
     fault: np.ndarray
     first_fault: int
 
@@ -112,11 +130,14 @@ class Response:
         """Flat named columns with units, for CSV/JSON output."""
         cols = {"time_s": self.timepts}
         units = {"position": ("m", "m", "rad"), "velocity": ("m_per_s", "m_per_s", "rad_per_s"),
-                 "push": ("N", "N", "N_m"), "f_ext_hat": ("N", "N", "N_m"), "force": ("N", "N", "N_m")}
+                 "push": ("N", "N", "N_m"), "f_ext_hat": ("N", "N", "N_m"), "force": ("N", "N", "N_m"),
+                 "force_unlimited": ("N", "N", "N_m"), "aid_factor": ("1", "1", "1")}
         for name, u in units.items():
             arr = getattr(self, name)
             for i, axis in enumerate(AXES):
                 cols[f"{name}_{axis}_{u[i]}"] = arr[:, i]
+        for j in range(self.wheel_force.shape[1]):
+            cols[f"wheel_force_{j}_N"] = self.wheel_force[:, j]
         cols["fault"] = self.fault.astype(float)
         return cols
 
@@ -165,31 +186,35 @@ def simulate(real: RobotParams, operator: Operator, duration: float,
     vr = _per_step(np.zeros(3) if v_ref is None else v_ref, n, "v_ref")
     ar = _per_step(np.zeros(3) if a_ref is None else a_ref, n, "a_ref")
     m = (n + every - 1) // every
-    pos, vel, hand, force, f_hat = (np.zeros((m, 3)) for _ in range(5))
+    rec = np.zeros((m, 3, len(SIGNALS)))
+    rec_wheel = np.zeros((m, controller.alloc.shape[0]))
     rec_fault = np.zeros(m, dtype=np.int64)
     op_state = np.zeros((3, N_OPERATOR_STATE))
-    first = closed_loop(controller.params, controller.state, plant.params, plant.state,
+    first = closed_loop(controller.params, controller.state, controller.alloc, plant.params, plant.state,
                         operator.kernel_params(), op_state, operator.tracking,
                         push, target, noise, encoders.resolution_array(), vr, ar, dt, n, every,
-                        pos, vel, hand, force, f_hat, rec_fault, np.zeros((6, 3)))
-    return Response(timepts=timepts[::every], position=pos, velocity=vel, push=hand,
-                    f_ext_hat=f_hat, force=force, fault=rec_fault, first_fault=int(first))
+                        rec, rec_wheel, rec_fault, np.zeros((6, 3)))
+    signals = {name: rec[:, :, j] for j, name in enumerate(SIGNALS)}
+    return Response(timepts=timepts[::every], **signals, wheel_force=rec_wheel, fault=rec_fault,
+                    first_fault=int(first))
 
 
 @njit_parallel
-def _batch(cP, pP, oP, tracking, push, target, noise, resolution, dt, n_steps,
+def _batch(cP, cA, pP, oP, tracking, push, target, noise, resolution, dt, n_steps,
            final_pos, final_vel, faults):
     for b in prange(cP.shape[0]):
         cS = np.zeros((3, N_CONTROLLER_STATE))
+        alloc = cA.copy()  # its last columns are per-robot outputs
         pS = np.zeros((3, N_PLANT_STATE))
         oS = np.zeros((3, N_OPERATOR_STATE))
         zero = np.zeros((1, 3))
-        rec = np.zeros((1, 3))
+        rec = np.zeros((1, 3, len(SIGNALS)))
+        rec_wheel = np.zeros((1, cA.shape[0]))
         rec_fault = np.zeros(1, dtype=np.int64)
         # record only step 0 (every = n_steps): the batch keeps final states, not series
-        faults[b] = closed_loop(cP[b], cS, pP[b], pS, oP, oS, tracking, push, target, noise,
+        faults[b] = closed_loop(cP[b], cS, alloc, pP[b], pS, oP, oS, tracking, push, target, noise,
                                 resolution, zero, zero, dt, n_steps, n_steps,
-                                rec, rec, rec, rec, rec, rec_fault, np.zeros((6, 3)))
+                                rec, rec_wheel, rec_fault, np.zeros((6, 3)))
         for i in range(3):
             final_pos[b, i] = pS[i, S_POS]
             final_vel[b, i] = pS[i, S_VEL]
@@ -205,27 +230,25 @@ class BatchResult:
 
 
 def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, duration: float,
-                   configs: list[ControllerConfig] | ControllerConfig | np.ndarray | None = None,
+                   configs: list[ControllerConfig] | ControllerConfig | None = None,
                    *, encoders: Encoders | None = None) -> BatchResult:
     """Simulate B robots (same operator and horizon) over the one kernel, in parallel.
 
     reals: B plant parameter sets, or a packed (B, 3, N_PLANT_PARAMS) array
-    (see :func:`ropod.plant.decoupled.plant_params`). configs: one config for all,
-    B configs, or a packed (B, 3, N_CONTROLLER_PARAMS) array. Encoder noise is
-    not applied in batches (use :func:`simulate` for noisy single runs).
+    (see :func:`ropod.plant.decoupled.plant_params`). configs: one config for
+    all, or B configs sharing dt and wheel geometry. Encoder noise is not
+    applied in batches (use :func:`simulate` for noisy single runs).
     """
     encoders = encoders or Encoders()
-    if isinstance(configs, np.ndarray):
-        cP = np.ascontiguousarray(configs, dtype=float)
-        dt = float(cP[0, 0, C_DT])
-    else:
-        configs = configs or ControllerConfig()
-        if isinstance(configs, ControllerConfig):
-            configs = [configs]
-        dt = configs[0].dt
-        if any(c.dt != dt for c in configs):
-            raise ParameterError("configs: all must share one dt")
-        cP = np.stack([c.kernel_params() for c in configs])
+    configs = configs or ControllerConfig()
+    if isinstance(configs, ControllerConfig):
+        configs = [configs]
+    dt = configs[0].dt
+    if any(c.dt != dt or c.geometry != configs[0].geometry or c.wheel_limits != configs[0].wheel_limits
+           for c in configs):
+        raise ParameterError("configs: all must share one dt, geometry and wheel_limits")
+    cP = np.stack([c.kernel_params() for c in configs])
+    cA = configs[0].allocation_table()
     if isinstance(reals, np.ndarray):
         pP = np.ascontiguousarray(reals, dtype=float)
     else:
@@ -245,6 +268,6 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
     B = pP.shape[0]
     pos, vel = np.zeros((B, 3)), np.zeros((B, 3))
     faults = np.zeros(B, dtype=np.int64)
-    _batch(cP, pP, operator.kernel_params(), operator.tracking, push, target, np.zeros((1, 3)),
+    _batch(cP, cA, pP, operator.kernel_params(), operator.tracking, push, target, np.zeros((1, 3)),
            encoders.resolution_array(), dt, n, pos, vel, faults)
     return BatchResult(pos, vel, faults)

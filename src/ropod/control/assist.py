@@ -1,0 +1,54 @@
+"""Assistance schedule (Section IX): aid fades out above walking speed.
+
+Section IX-A moves the desired mass, damping and friction towards the nominal
+ones along a half cosine of the speed, so the aid fades to zero between a
+lower and an upper speed:
+
+    alpha(v) = 1                                      v <= v_lo
+             = (1 + cos(pi (v - v_lo) / (v_hi - v_lo))) / 2
+             = 0                                      v >= v_hi
+    X_d(alpha) = X_n + alpha (X_d - X_n)   for X = M, D, F_c
+
+Linear interpolation is what makes the *aid* follow the half cosine: with the
+observer in steady state (Q = 1), the force of eq. (5) is eq. (4),
+F = (M_n - M_d) a + (D_n - D_d) v + F_c,n - F_c,d, linear in the desired
+parameters, so F(alpha) = alpha F(1) exactly. At alpha = 0 every gain of (5)
+vanishes ("all the impedance gains go to zero", Section IX-A).
+
+Force feedback has one knob: its steady-state aid K/(1 + K) (F_n v + F_c,n)
+fades the same way with K(alpha) = alpha K / (1 + K - alpha K).
+
+Speed on a holonomic base is the norm of the planar velocity (vx, vy), so the
+fade does not depend on the heading; yaw has its own pair of limits on |w|.
+Section IX-B, the acceleration limit, lives in the observer
+(``ropod.observer.saturate_norm``): the planar acceleration the observer uses
+is limited in norm, direction kept.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .._jit import njit_inline
+
+
+@njit_inline
+def fade(speed, lower, upper):
+    """Half-cosine aid factor in [0, 1] of ``speed`` (>= 0) between ``lower`` and ``upper``."""
+    if speed <= lower:
+        return 1.0
+    if speed >= upper:
+        return 0.0
+    return 0.5 * (1.0 + math.cos(math.pi * (speed - lower) / (upper - lower)))
+
+
+@njit_inline
+def faded(nominal, desired, alpha):
+    """A desired parameter moved towards the nominal one: X_n + alpha (X_d - X_n)."""
+    return nominal + alpha * (desired - nominal)
+
+
+@njit_inline
+def faded_force_gain(gain, alpha):
+    """K(alpha) with K(alpha)/(1 + K(alpha)) = alpha K/(1 + K): force feedback's steady aid times alpha."""
+    return alpha * gain / (1.0 + gain - alpha * gain)
