@@ -60,3 +60,15 @@ def test_simulate_each_controller():
         assert res.exit_code == 0, res.output
         out = json.loads(res.output)
         assert out["peak_speed_m_per_s"] > 0.1 and out["final_speed_m_per_s"] == 0.0, (law, out)
+
+
+def test_identify_json_gives_nominal_below_the_true_mass():
+    # Section VII-A guarantee (the estimate never exceeds the true mass) through the CLI,
+    # and within the 15 % below it; 100 kg load on the simulated TURTLE
+    res = runner.invoke(app, ["identify", "--load-mass", "100", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    for axis, key in (("x", "mass_kg"), ("y", "mass_kg"), ("phi", "mass_kg_m2")):
+        est, true = out[axis][key], out[axis]["true_mass_simulated"]
+        assert 0.85 * true <= est <= true
+        assert out[axis]["travel_m" if axis != "phi" else "travel_rad"] > 0

@@ -247,6 +247,50 @@ def check_cmd(
         raise typer.Exit(code=1)
 
 
+@app.command("identify")
+def identify_cmd(
+    load_mass: float = typer.Option(0.0, "--load-mass", help="Load carried by the simulated robot [kg]."),
+    noise_counts: float = typer.Option(0.5, help="Encoder noise, standard deviation in counts."),
+    seed: int = typer.Option(0, help="Seed of the encoder noise."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+) -> None:
+    """Quick mass procedure (Section VII) on a simulated TURTLE carrying a load: nominal parameters."""
+    from .identify.procedures import IdentificationError, identify_nominal
+    from .report.identification import FRICTION
+    from .sim.base import LoadModel, SimulatedBase, loaded
+
+    try:
+        load = LoadModel(mass=load_mass)
+        encoders = Encoders(noise_std=tuple(noise_counts * np.array(DEFAULT_RESOLUTION)), seed=seed)
+        base = SimulatedBase(TABLE_I.value, FRICTION, load, encoders)
+        with _progress() as progress:
+            task = progress.add_task(f"identifying ({load_mass:g} kg load)", total=None)
+            result = identify_nominal(base, progress=lambda: progress.advance(task))
+    except (ParameterError, IdentificationError) as err:
+        _fail(err)
+    real, _ = loaded(TABLE_I.value, FRICTION, load)
+    out = {"load_mass_kg": load_mass, **result.as_dict()}
+    for a in AXES:  # the simulator knows the truth; a real base would not
+        out[a]["true_mass_simulated"] = real.axis(a).mass
+    if as_json:
+        print(json.dumps(out, indent=2))
+        return
+    table = Table(title=f"identified nominal parameters, {load_mass:g} kg load (simulated)")
+    for col in ("axis", "mass (true)", "damping", "coulomb", "static friction", "travel", "duration"):
+        table.add_column(col, justify="right")
+    for a in AXES:
+        n, q = result.nominal.axis(a), result.quick[a]
+        m_unit, d_unit, f_unit, x_unit = (("kg", "N s/m", "N", "mm") if a != "phi"
+                                          else ("kg m^2", "N m s/rad", "N m", "mrad"))
+        table.add_row(a, escape(f"{n.mass:.4g} {m_unit} ({real.axis(a).mass:.4g})"),
+                      f"{n.damping:.4g} {d_unit}", f"{n.coulomb:.4g} {f_unit}",
+                      f"{q.static_friction:.4g} {f_unit}", f"{q.travel * 1e3:.3g} {x_unit}",
+                      f"{q.duration:.1f} s")
+    console.print(table)
+    console.print(f"total {result.duration:.1f} s; damping and Coulomb friction: unloaded lower "
+                  "bounds (Table I, Section VII-A); config validated by ControllerConfig")
+
+
 @app.command("reproduce")
 def reproduce_cmd(
     out: Path = typer.Option(Path("reproduce"), help="Directory for report.md and the figures."),

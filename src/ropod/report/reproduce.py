@@ -13,6 +13,7 @@ from ..params import AXES, TABLE_I
 from ..plant.sensors import DEFAULT_RESOLUTION, Encoders
 from .bode import bode_section, map_section
 from .felt import felt_section
+from .identification import identification_runs, identification_section
 from .safety import safety_section
 from .section import Section, write_report
 
@@ -23,7 +24,7 @@ ENCODERS = Encoders(noise_std=tuple(0.5 * np.array(DEFAULT_RESOLUTION)), seed=20
 
 def planned_runs() -> int:
     """Number of closed-loop simulations :func:`reproduce` will run (for progress bars)."""
-    return sum(runs_per_axis(a) for a in AXES) + 3
+    return sum(runs_per_axis(a) for a in AXES) + identification_runs() + 3
 
 
 def reproduce(out_dir: Path, progress: Callable[[], None] | None = None) -> tuple[Path, list[Section]]:
@@ -31,7 +32,7 @@ def reproduce(out_dir: Path, progress: Callable[[], None] | None = None) -> tupl
     config = ControllerConfig().without_safety()  # Section VIII ran without the safety features
     felts = {axis: measure_felt(TABLE_I.value, config, axis, encoders=ENCODERS, progress=progress)
              for axis in AXES}
-    sections = [felt_section(felts, config)]
+    sections = [identification_section(progress), felt_section(felts, config)]
     for make in (bode_section, map_section, safety_section):
         sections.append(make())
         if progress:

@@ -1,0 +1,158 @@
+"""Identification procedures on many simulated robots at once, over the same kernels.
+
+:func:`ropod.identify.common.drive` runs a procedure kernel against one base
+through the protocol (one Python ``read``/``write`` per period, about 8 us).
+For sweeps (the property test over hundreds of randomised plants, repeated
+fits) this module runs the *same* procedure kernel against the *same* plant
+kernel, encoder rounding and actuator clipping as :class:`ropod.sim.base.SimulatedBase`,
+compiled and in parallel. The encoder noise of each robot is drawn from its
+own ``np.random.default_rng(seed)`` in the same blocks and order as
+``SimulatedBase`` draws it, so a batch run equals the protocol run of the
+same robot (tests hold the two together).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._jit import njit, njit_parallel, prange
+from ..identify.common import RUNNING, axis_index
+from ..identify.quick_mass import (
+    DEFAULT_CONFIG,
+    N_QS,
+    P_MAX_STEPS,
+    QuickMassConfig,
+    QuickMassResult,
+    quick_mass_init,
+    quick_mass_step,
+    result_from_state,
+)
+from ..identify.friction import (
+    DEFAULT_TRACKING,
+    T_MAX_STEPS,
+    TrackingConfig,
+    state_size,
+    tracking_init,
+    tracking_step,
+)
+from ..identify.friction import kernel_params as tracking_params
+from ..params import ParameterError, RobotParams
+from ..plant.decoupled import N_PLANT_STATE, S_POS, FrictionCurve, plant_axis_step, plant_params
+from ..plant.sensors import Encoders, quantise
+from .base import _NOISE_BLOCK, MAX_BODY_FORCE
+
+
+@njit
+def _clip(value, limit):
+    if value > limit:
+        return limit
+    if value < -limit:
+        return -limit
+    return value
+
+
+@njit_parallel
+def _quick_mass_block(QP, QS, pp, ps, axis, noise, resolution, max_force, dt, periods, k0, n_steps):
+    """Advance every robot b by up to ``n_steps`` periods (k0 .. k0 + n_steps - 1)."""
+    for b in prange(pp.shape[0]):
+        for j in range(n_steps):
+            if QS[b, 0] != RUNNING or k0 + j >= QP[P_MAX_STEPS] + 1:
+                break
+            x = quantise(ps[b, axis, S_POS] + noise[b, j], resolution[b])
+            f = _clip(quick_mass_step(QP, QS[b], x), max_force)
+            plant_axis_step(pp[b], ps[b], axis, f, dt)
+            periods[b] += 1
+
+
+def quick_mass_batch(reals: list[RobotParams], axis: str, config: QuickMassConfig | None = None, *,
+                     frictions: list[dict[str, FrictionCurve]] | None = None,
+                     encoders: list[Encoders] | None = None, dt: float = 1e-3,
+                     max_force=MAX_BODY_FORCE) -> list[QuickMassResult]:
+    """The quick mass procedure on ``axis`` of each robot in ``reals`` (as SimulatedBase would run it).
+
+    frictions: per robot, the plant's friction curves (static, Stribeck);
+    encoders: per robot, resolution, noise and seed (default resolution, no noise).
+    """
+    i = axis_index(axis)
+    config = config or DEFAULT_CONFIG[axis]
+    n = len(reals)
+    frictions = frictions or [None] * n
+    encoders = encoders or [Encoders()] * n
+    if not (len(frictions) == len(encoders) == n):
+        raise ParameterError("reals, frictions, encoders: must have the same length")
+    QP = config.kernel_params(dt)
+    pp = np.ascontiguousarray(np.stack([plant_params(r, f, dt) for r, f in zip(reals, frictions)]))
+    ps = np.zeros((n, 3, N_PLANT_STATE))
+    QS = np.zeros((n, N_QS))
+    for b in range(n):
+        quick_mass_init(QS[b])
+    resolution = np.array([e.resolution_array()[i] for e in encoders])
+    stds = [np.array(tuple(e.noise_std), dtype=float) for e in encoders]
+    rngs = [np.random.default_rng(e.seed) if s.any() else None for e, s in zip(encoders, stds)]
+    noise = np.zeros((n, _NOISE_BLOCK))
+    periods = np.zeros(n, dtype=np.int64)
+    limit = float(tuple(max_force)[i]) if not np.isscalar(max_force) else float(max_force)
+    k0 = 0
+    while k0 <= QP[P_MAX_STEPS] and np.any(QS[:, 0] == RUNNING):
+        for b in range(n):
+            if rngs[b] is not None:
+                noise[b] = (rngs[b].standard_normal((_NOISE_BLOCK, 3)) * stds[b])[:, i]
+        _quick_mass_block(QP, QS, pp, ps, i, noise, resolution, limit, dt, periods, k0, _NOISE_BLOCK)
+        k0 += _NOISE_BLOCK
+    return [result_from_state(axis, config, QS[b], int(periods[b]), dt) for b in range(n)]
+
+
+
+
+@njit_parallel
+def _tracking_block(TP, TS, pp, ps, axis, noise, resolution, max_force, dt, periods, k0, n_steps):
+    """Advance every robot b by up to ``n_steps`` periods of the tracked experiments."""
+    for b in prange(pp.shape[0]):
+        for j in range(n_steps):
+            if TS[b, 0] != RUNNING or k0 + j >= TP[T_MAX_STEPS] + 1:
+                break
+            x = quantise(ps[b, axis, S_POS] + noise[b, j], resolution[b])
+            f = _clip(tracking_step(TP, TS[b], x), max_force)
+            plant_axis_step(pp[b], ps[b], axis, f, dt)
+            periods[b] += 1
+
+
+def tracking_batch(reals: list[RobotParams], axis: str, runs, config: TrackingConfig | None = None,
+                   *, frictions: list[dict[str, FrictionCurve]] | None = None,
+                   encoders: list[Encoders] | None = None, dt: float = 1e-3,
+                   max_force=MAX_BODY_FORCE) -> list[tuple[np.ndarray, np.ndarray, int]]:
+    """The tracked experiments ``runs`` (see :mod:`ropod.identify.friction`) on each robot.
+
+    Returns per robot ``(P, S, periods)``: the kernel parameters, its final
+    state and the periods run, for :func:`ropod.identify.friction.window_stats`.
+    """
+    i = axis_index(axis)
+    config = config or DEFAULT_TRACKING[axis]
+    n = len(reals)
+    frictions = frictions or [None] * n
+    encoders = encoders or [Encoders()] * n
+    if not (len(frictions) == len(encoders) == n):
+        raise ParameterError("reals, frictions, encoders: must have the same length")
+    TP = tracking_params(runs, config, dt)
+    pp = np.ascontiguousarray(np.stack([plant_params(r, f, dt) for r, f in zip(reals, frictions)]))
+    ps = np.zeros((n, 3, N_PLANT_STATE))
+    TS = np.zeros((n, state_size(len(runs))))
+    for b in range(n):
+        tracking_init(TS[b])
+    resolution = np.array([e.resolution_array()[i] for e in encoders])
+    stds = [np.array(tuple(e.noise_std), dtype=float) for e in encoders]
+    rngs = [np.random.default_rng(e.seed) if s.any() else None for e, s in zip(encoders, stds)]
+    noise = np.zeros((n, _NOISE_BLOCK))
+    periods = np.zeros(n, dtype=np.int64)
+    limit = float(tuple(max_force)[i]) if not np.isscalar(max_force) else float(max_force)
+    k0 = 0
+    while k0 <= TP[T_MAX_STEPS] and np.any(TS[:, 0] == RUNNING):
+        for b in range(n):
+            if rngs[b] is not None:
+                noise[b] = (rngs[b].standard_normal((_NOISE_BLOCK, 3)) * stds[b])[:, i]
+        _tracking_block(TP, TS, pp, ps, i, noise, resolution, limit, dt, periods, k0, _NOISE_BLOCK)
+        k0 += _NOISE_BLOCK
+    return [(TP, TS[b], int(periods[b])) for b in range(n)]
+
+
+__all__ = ["quick_mass_batch", "tracking_batch"]
