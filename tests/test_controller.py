@@ -148,3 +148,35 @@ def test_overflowing_reference_gives_safe_state_not_inf():
     t, p = _warm(c)
     out = c.update(t + DT, p + 0.0005, v_ref=[1e308, 0.0, 0.0])
     assert np.all(out == 0.0) and c.fault == FAULT_OUTPUT_NONFINITE
+
+
+def test_set_nominal_is_bumpless_while_active():
+    # Issue 4: new nominal parameters while active without a jump in commanded
+    # force. Constant 0.5 m/s; switch the x nominal mass 33 -> 40 kg and damping.
+    # Without the bumpless offset the steady force jumps by (eq. 4)
+    # dF = (D_n' - D_n) v + (F_c,n' - F_c,n) = 0.6 * 0.5 + 2 = 2.3 N; with it, the
+    # step change is what one period of motion changes anyway (< 1e-3 N here),
+    # and after 10 bumpless time constants the new law's own value is reached.
+    from ropod.params import AxisParams
+    new = TABLE_III.replace_axis("x", AxisParams(40.0, 1.9795, 28.3055))
+    c = active()
+    v = np.array([0.5, 0.0, 0.0])
+    for k in range(6000):
+        before = c.update(k * DT, v * k * DT)[0]
+    c.set_nominal(new)
+    at = c.update(6000 * DT, v * 6000 * DT)[0]
+    assert abs(at - before) < 1e-3
+    for k in range(6001, 6000 + 10 * 500):
+        out = c.update(k * DT, v * k * DT)[0]
+    expected = (new.x.damping - TABLE_IV.x.damping) * 0.5 + new.x.coulomb - TABLE_IV.x.coulomb  # eq. (4)
+    assert abs(expected - before) > 2.0  # the switch really changed the law
+    assert out == pytest.approx(expected, abs=0.01 * abs(expected - before))
+
+
+def test_set_nominal_validates():
+    from ropod.params import AxisParams, ParameterError
+    c = active()
+    # 7200 kg nominal with 18 kg desired: k = 400 > 320, the F_in loop's limit (docs/theory.md)
+    with pytest.raises(ParameterError, match="desired mass"):
+        c.set_nominal(TABLE_III.replace_axis("x", AxisParams(7200.0, 1.0, 1.0)))
+    assert c.config.nominal == TABLE_III  # unchanged

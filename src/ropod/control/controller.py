@@ -89,12 +89,14 @@ C_POLE_Q, C_GAIN_ACC, C_ORDER, C_POLE_V, C_DEADBAND, C_MAX_SPEED = 6, 7, 8, 9, 1
 C_LAW, C_DT, C_DT_MAX = 12, 13, 14
 C_FORCE_GAIN, C_PC_B0, C_PC_B1, C_PC_A1 = 15, 16, 17, 18
 C_FADE_LO, C_FADE_HI, C_ACC_MAX = 19, 20, 21  # x, y rows: translation; phi row: yaw
-N_CONTROLLER_PARAMS = 22
+C_BUMP_DECAY = 22
+N_CONTROLLER_PARAMS = 23
 # state row (per axis)
 X_POS_PREV, X_T_PREV, X_INIT, X_VEL, X_VEL_LAW, X_F_HAT, X_ACC, X_F_CMD, X_FAULT = range(9)
 X_POS_D, X_VEL_DEV, X_PC_ERR, X_PC_U = 9, 10, 11, 12
 X_REST, X_ALPHA, X_F_UNLIMITED, X_ALLOC_SCALE, X_ALLOC_LIMIT, X_ACC_USED = 13, 14, 15, 16, 17, 18
-X_OBSERVER = 19
+X_BUMP = 19  # bumpless-transfer offset after a parameter change, decaying
+X_OBSERVER = 20
 # allocation table (one row per wheel)
 A_W2F, A_T2R, A_MAX_FORCE, A_MAX_POWER, A_RIM_SPEED, A_FORCE, A_RIM_PREV, A_MARGIN = 0, 3, 6, 7, 8, 9, 10, 11
 N_ALLOC_COLS = 12
@@ -213,7 +215,9 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out):
         S[i, X_ALPHA] = alpha
         S[i, X_ACC_USED] = acc_used
         S[i, X_F_UNLIMITED] = force + gain * hidden
-        out[i] = force
+        # bumpless change of parameters: the offset to the old law's output decays
+        out[i] = force + S[i, X_BUMP]
+        S[i, X_BUMP] *= P[i, C_BUMP_DECAY]
     # allocation: wheel forces within force and power limits, one common scale
     if A.shape[0] > 0:
         # rim speed for the power limit, judged for the coming period: the encoder speed
@@ -308,6 +312,8 @@ class ControllerConfig:
         power limit, so that quantisation cannot hide power: one encoder count
         per period (4.6e-5 m / 1 ms = 0.046 m/s with the default encoders) plus
         1.5 periods of a 20 m/s^2 acceleration (0.03 m/s), rounded up.
+    bumpless_time: time constant (s) over which the force offset left by a
+        change of nominal parameters while active decays (``set_nominal``).
     """
 
     nominal: RobotParams = TABLE_III
@@ -330,6 +336,7 @@ class ControllerConfig:
     geometry: OmniGeometry | None = field(default_factory=OmniGeometry)
     wheel_limits: WheelLimits = field(default_factory=WheelLimits)
     rim_speed_margin: float = 0.1
+    bumpless_time: float = 0.5
 
     def __post_init__(self) -> None:
         check_positive("dt", self.dt)
@@ -374,6 +381,7 @@ class ControllerConfig:
         if self.geometry is not None and not isinstance(self.geometry, OmniGeometry):
             raise ParameterError(f"geometry = {self.geometry!r}: must be an OmniGeometry or None")
         check_nonnegative("rim_speed_margin", self.rim_speed_margin)
+        check_positive("bumpless_time", self.bumpless_time)
         if not isinstance(self.wheel_limits, WheelLimits):
             raise ParameterError(f"wheel_limits = {self.wheel_limits!r}: must be WheelLimits")
         if self.law == "force-feedback":
@@ -410,7 +418,8 @@ class ControllerConfig:
                     law, self.dt, self.max_dt,
                     self.force_gain, *self.position_controller[i].tustin(self.dt),
                     *(fade_pair if fade_pair is not None else (math.inf, math.inf)),
-                    acc_max if acc_max is not None else math.inf)
+                    acc_max if acc_max is not None else math.inf,
+                    math.exp(-self.dt / self.bumpless_time))
         return P
 
     def allocation_table(self) -> np.ndarray:
@@ -449,6 +458,7 @@ class CompliantController:
         self._io = np.zeros((3, 3))  # v_ref, a_ref, output (see controller_update)
         self._out = self._io[2]
         self._refs_set = False
+        self._old_params = None
         self.fault = FAULT_INACTIVE
         if config is not None:
             self.configure(config)
@@ -470,6 +480,21 @@ class CompliantController:
         self.reset()
         self.active = True
         self.fault = FAULT_NONE
+
+    def set_nominal(self, nominal: RobotParams) -> None:
+        """New nominal parameters (e.g. after identifying a load), bumpless while active.
+
+        The new configuration is validated first. While active, the next update
+        computes the force with the old and with the new parameters from the
+        same state, applies the old one, and lets the difference decay with
+        ``bumpless_time``: no jump in commanded force.
+        """
+        new = dataclasses.replace(self.config, nominal=nominal)
+        if not self.active:
+            self.config, self.params = new, new.kernel_params()
+            return
+        self._old_params = self.params
+        self.config, self.params = new, new.kernel_params()
 
     def deactivate(self) -> None:
         self.active = False
@@ -504,6 +529,18 @@ class CompliantController:
                 self._refs_set = v_ref is not None or a_ref is not None
         except (TypeError, ValueError):
             self.fault = int(enter_safe_state(self.state, self.alloc, self._out, FAULT_INPUT_SHAPE))
+            return self._out
+        if self._old_params is not None:  # bumpless switch (set_nominal)
+            state, alloc = self.state.copy(), self.alloc.copy()
+            controller_update(self._old_params, state, alloc, t, position, self._io)
+            old = self._out.copy()
+            self.fault = controller_update(self.params, self.state, self.alloc, t, position, self._io)
+            self._old_params = None
+            if self.fault == FAULT_NONE:
+                self.state[:, X_BUMP] += old - self._out
+                self.state[:, X_F_CMD] = old
+                self.alloc[:] = alloc
+                self._out[:] = old
             return self._out
         self.fault = controller_update(self.params, self.state, self.alloc, t, position, self._io)
         return self._out
