@@ -4,13 +4,17 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import DT
+
 from ropod.control.allocation import MAX_WHEEL_FORCE, MAX_WHEEL_POWER
 from ropod.control.assist import fade
-from ropod.control.controller import X_ACC, X_ACC_USED, X_F_UNLIMITED, CompliantController, ControllerConfig
+from ropod.control.controller import (
+    X_ACC,
+    X_ACC_USED,
+    CompliantController,
+    ControllerConfig,
+)
 from ropod.kinematics import OmniGeometry
-from ropod.params import TABLE_I
 from ropod.sim import operator as op
 from ropod.sim.closed_loop import simulate
 

@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import DT
+
 from ropod.control.controller import (
     FAULT_ENCODER_JUMP,
     FAULT_INACTIVE,

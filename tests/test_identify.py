@@ -15,12 +15,12 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import DT
+
 from ropod.control.controller import ControllerConfig
-from ropod.identify.common import FAIL_NO_MOTION, IdentificationError, drive
 from ropod.identify import friction as fr
 from ropod.identify import quick_mass as qm
+from ropod.identify.common import FAIL_NO_MOTION, IdentificationError, drive
 from ropod.identify.procedures import (
     identify_nominal,
     measure_friction,
@@ -28,7 +28,14 @@ from ropod.identify.procedures import (
     proportional_desired,
     quick_mass,
 )
-from ropod.params import AXES, TABLE_I, TABLE_IV, AxisParams, ParameterError, RobotParams
+from ropod.params import (
+    AXES,
+    TABLE_I,
+    TABLE_IV,
+    AxisParams,
+    ParameterError,
+    RobotParams,
+)
 from ropod.plant.decoupled import FrictionCurve
 from ropod.plant.sensors import DEFAULT_RESOLUTION, Encoders
 from ropod.sim import operator as op

@@ -9,7 +9,13 @@ import pytest
 import sympy as sp
 
 from ropod.analysis.frequency import frictionless, measure_frequency_response
-from ropod.analysis.loops import STRATEGIES, closed_loop, frequency_response, ideal_closed_loop, position_loop
+from ropod.analysis.loops import (
+    STRATEGIES,
+    closed_loop,
+    frequency_response,
+    ideal_closed_loop,
+    position_loop,
+)
 from ropod.control.controller import ControllerConfig
 from ropod.params import TABLE_I, AxisParams, RobotParams
 

@@ -4,9 +4,9 @@ import math
 
 import numpy as np
 import pytest
+from conftest import settled
 from scipy.signal import lfilter
 
-from conftest import settled
 from ropod.control.controller import ControllerConfig
 from ropod.observer import filter_pole
 from ropod.params import TABLE_III, ObserverParams

@@ -17,8 +17,8 @@ import math
 import mpmath as mp
 import numpy as np
 import pytest
-
 from conftest import DT
+
 from ropod.params import AXES, TABLE_I, AxisParams, ParameterError, RobotParams
 from ropod.plant.decoupled import DecoupledPlant, FrictionCurve
 

@@ -8,7 +8,6 @@ import sys
 import numpy as np
 import pytest
 
-from ropod.control.controller import ControllerConfig
 from ropod.params import AXES
 from ropod.plant.sensors import DEFAULT_RESOLUTION, Encoders
 from ropod.sim import operator as op

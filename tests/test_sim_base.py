@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import DT
+
 from ropod.interface import Base
 from ropod.params import AXES, TABLE_I, AxisParams, ParameterError
 from ropod.plant.decoupled import DecoupledPlant, FrictionCurve

@@ -11,12 +11,26 @@ import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+)
 from rich.table import Table
 
 from .analysis.felt import expected_bounds, expected_felt, measure_felt, runs_per_axis
 from .control.controller import ControllerConfig
-from .params import AXES, TABLE_I, TABLE_III, TABLE_IV, AxisParams, ObserverParams, ParameterError
+from .params import (
+    AXES,
+    TABLE_I,
+    TABLE_III,
+    TABLE_IV,
+    AxisParams,
+    ObserverParams,
+    ParameterError,
+)
 from .plant.sensors import DEFAULT_RESOLUTION, Encoders
 from .sim import operator as op
 from .sim.closed_loop import Response, simulate

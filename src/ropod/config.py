@@ -29,7 +29,15 @@ import yaml
 
 from .control.admittance import PositionController
 from .control.controller import ControllerConfig
-from .params import AXES, TABLE_III, TABLE_IV, AxisParams, ObserverParams, ParameterError, RobotParams
+from .params import (
+    AXES,
+    TABLE_III,
+    TABLE_IV,
+    AxisParams,
+    ObserverParams,
+    ParameterError,
+    RobotParams,
+)
 
 _SCALARS = {"law", "dt", "force_gain", "velocity_cutoff_hz", "compliant_axes", "friction_deadband",
             "max_speed", "max_dt"}

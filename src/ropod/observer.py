@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 
-from ._jit import njit, njit_inline
+from ._jit import njit_inline
 from .params import ObserverParams, check_positive
 
 MAX_ORDER = ObserverParams.MAX_ORDER

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .._jit import njit, njit_inline
+from .._jit import njit_inline
 from ..params import check_positive
 
 

@@ -9,7 +9,7 @@ eq. (26); every felt parameter scales together (one tuning knob).
 
 from __future__ import annotations
 
-from .._jit import njit, njit_inline
+from .._jit import njit_inline
 
 
 @njit_inline

@@ -12,7 +12,7 @@ default x_ref = 0.
 
 from __future__ import annotations
 
-from .._jit import njit, njit_inline
+from .._jit import njit_inline
 
 
 @njit_inline

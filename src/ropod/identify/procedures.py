@@ -23,7 +23,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ..control.controller import ControllerConfig
-from ..params import AXES, TABLE_I, TABLE_III, TABLE_IV, AxisParams, ParameterError, RobotParams
+from ..params import (
+    AXES,
+    TABLE_I,
+    TABLE_III,
+    TABLE_IV,
+    AxisParams,
+    ParameterError,
+    RobotParams,
+)
 from .common import IdentificationError
 from .friction import (
     ACCELS,
@@ -35,7 +43,13 @@ from .friction import (
     measure_friction,
     measure_inertia,
 )
-from .quick_mass import DEFAULT_CONFIG, QuickMassConfig, QuickMassResult, SinePass, quick_mass
+from .quick_mass import (
+    DEFAULT_CONFIG,
+    QuickMassConfig,
+    QuickMassResult,
+    SinePass,
+    quick_mass,
+)
 
 
 @dataclass(frozen=True)

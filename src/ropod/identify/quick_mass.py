@@ -191,7 +191,7 @@ def sine_shape(tau, omega, t_fade, t_end):
 
 
 @njit
-def _clip(value, limit):
+def clip(value, limit):
     if value > limit:
         return limit
     if value < -limit:
@@ -483,7 +483,7 @@ def quick_mass_step(P, S, x):
         S[S_U1] = u_sine
         S[S_C2] = S[S_C1]
         S[S_C1] = u_ff
-        return _clip(u_sine + u_ff, P[P_FMAX])
+        return clip(u_sine + u_ff, P[P_FMAX])
     return 0.0
 
 

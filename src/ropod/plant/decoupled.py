@@ -24,8 +24,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import njit, njit_inline
-from ..params import AXES, AxisParams, ParameterError, RobotParams, check_finite, check_positive
+from .._jit import njit_inline
+from ..params import (
+    AXES,
+    AxisParams,
+    ParameterError,
+    RobotParams,
+    check_finite,
+    check_positive,
+)
 
 # parameter row layout (per axis)
 P_MASS, P_DAMP, P_COULOMB, P_STATIC, P_VS, P_NSUB = 0, 1, 2, 3, 4, 5

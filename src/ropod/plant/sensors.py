@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import njit, njit_inline
+from .._jit import njit_inline
 from ..params import ParameterError, PerAxis, per_axis
 
 # Default resolution of the body-axis odometry: a 8192-count (2048-line x4)

@@ -7,7 +7,13 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..analysis.frequency import frictionless
-from ..analysis.loops import STRATEGIES, closed_loop, frequency_response, ideal_closed_loop, position_loop
+from ..analysis.loops import (
+    STRATEGIES,
+    closed_loop,
+    frequency_response,
+    ideal_closed_loop,
+    position_loop,
+)
 from ..analysis.maps import stability_map
 from ..control.controller import ControllerConfig
 from ..params import TABLE_I, TABLE_IV, AxisParams, RobotParams

@@ -20,7 +20,12 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..identify.friction import FrictionFit, InertiaFit, measure_friction, measure_inertia
+from ..identify.friction import (
+    FrictionFit,
+    InertiaFit,
+    measure_friction,
+    measure_inertia,
+)
 from ..identify.quick_mass import QuickMassResult, quick_mass
 from ..params import AXES, TABLE_I
 from ..plant.decoupled import FrictionCurve

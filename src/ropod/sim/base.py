@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._jit import njit
 from ..kinematics import DEFAULT_CENTRE_DISTANCE
 from ..params import (
     AXES,
@@ -38,7 +39,6 @@ from ..params import (
     check_positive,
     per_axis,
 )
-from .._jit import njit
 from ..plant.decoupled import S_POS, S_VEL, DecoupledPlant, FrictionCurve, plant_step
 from ..plant.sensors import Encoders, quantise
 

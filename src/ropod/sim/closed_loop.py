@@ -177,11 +177,7 @@ def simulate(real: RobotParams, operator: Operator, duration: float,
     controller = CompliantController(config)
     controller.activate()
     timepts = np.arange(n) * dt
-    push, target = operator.sample(timepts)
-    if not operator.tracking:
-        target = target[:1]
-    if operator.push is None:
-        push = push[:1]
+    push, target = operator.kernel_inputs(timepts)
     noise = encoders.noise(n) if any(tuple(encoders.noise_std)) else np.zeros((1, 3))
     vr = _per_step(np.zeros(3) if v_ref is None else v_ref, n, "v_ref")
     ar = _per_step(np.zeros(3) if a_ref is None else a_ref, n, "a_ref")
@@ -260,11 +256,7 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
     check_positive("duration", duration)
     n = int(round(duration / dt))
     timepts = np.arange(n) * dt
-    push, target = operator.sample(timepts)
-    if not operator.tracking:
-        target = target[:1]
-    if operator.push is None:
-        push = push[:1]
+    push, target = operator.kernel_inputs(timepts)
     B = pP.shape[0]
     pos, vel = np.zeros((B, 3)), np.zeros((B, 3))
     faults = np.zeros(B, dtype=np.int64)

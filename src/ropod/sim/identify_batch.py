@@ -15,18 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit, njit_parallel, prange
+from .._jit import njit_parallel, prange
 from ..identify.common import RUNNING, axis_index
-from ..identify.quick_mass import (
-    DEFAULT_CONFIG,
-    N_QS,
-    P_MAX_STEPS,
-    QuickMassConfig,
-    QuickMassResult,
-    quick_mass_init,
-    quick_mass_step,
-    result_from_state,
-)
 from ..identify.friction import (
     DEFAULT_TRACKING,
     T_MAX_STEPS,
@@ -36,19 +26,27 @@ from ..identify.friction import (
     tracking_step,
 )
 from ..identify.friction import kernel_params as tracking_params
+from ..identify.quick_mass import (
+    DEFAULT_CONFIG,
+    N_QS,
+    P_MAX_STEPS,
+    QuickMassConfig,
+    QuickMassResult,
+    clip,
+    quick_mass_init,
+    quick_mass_step,
+    result_from_state,
+)
 from ..params import ParameterError, RobotParams
-from ..plant.decoupled import N_PLANT_STATE, S_POS, FrictionCurve, plant_axis_step, plant_params
+from ..plant.decoupled import (
+    N_PLANT_STATE,
+    S_POS,
+    FrictionCurve,
+    plant_axis_step,
+    plant_params,
+)
 from ..plant.sensors import Encoders, quantise
 from .base import _NOISE_BLOCK, MAX_BODY_FORCE
-
-
-@njit
-def _clip(value, limit):
-    if value > limit:
-        return limit
-    if value < -limit:
-        return -limit
-    return value
 
 
 @njit_parallel
@@ -59,9 +57,39 @@ def _quick_mass_block(QP, QS, pp, ps, axis, noise, resolution, max_force, dt, pe
             if QS[b, 0] != RUNNING or k0 + j >= QP[P_MAX_STEPS] + 1:
                 break
             x = quantise(ps[b, axis, S_POS] + noise[b, j], resolution[b])
-            f = _clip(quick_mass_step(QP, QS[b], x), max_force)
+            f = clip(quick_mass_step(QP, QS[b], x), max_force)
             plant_axis_step(pp[b], ps[b], axis, f, dt)
             periods[b] += 1
+
+
+def _run_blocks(block, params, states, max_steps, reals, axis, frictions, encoders, dt, max_force):
+    """Drive ``block`` (a batched step kernel) until every robot has finished; return periods run.
+
+    Encoder noise is drawn per robot from its own seeded generator, block by
+    block, so a batch run is identical to the protocol run on SimulatedBase.
+    """
+    i = axis_index(axis)
+    n = len(reals)
+    frictions = frictions or [None] * n
+    encoders = encoders or [Encoders()] * n
+    if not (len(frictions) == len(encoders) == n):
+        raise ParameterError("reals, frictions, encoders: must have the same length")
+    pp = np.ascontiguousarray(np.stack([plant_params(r, f, dt) for r, f in zip(reals, frictions)]))
+    ps = np.zeros((n, 3, N_PLANT_STATE))
+    resolution = np.array([e.resolution_array()[i] for e in encoders])
+    stds = [np.array(tuple(e.noise_std), dtype=float) for e in encoders]
+    rngs = [np.random.default_rng(e.seed) if s.any() else None for e, s in zip(encoders, stds)]
+    noise = np.zeros((n, _NOISE_BLOCK))
+    periods = np.zeros(n, dtype=np.int64)
+    limit = float(tuple(max_force)[i]) if not np.isscalar(max_force) else float(max_force)
+    k0 = 0
+    while k0 <= max_steps and np.any(states[:, 0] == RUNNING):
+        for b in range(n):
+            if rngs[b] is not None:
+                noise[b] = (rngs[b].standard_normal((_NOISE_BLOCK, 3)) * stds[b])[:, i]
+        block(params, states, pp, ps, i, noise, resolution, limit, dt, periods, k0, _NOISE_BLOCK)
+        k0 += _NOISE_BLOCK
+    return periods
 
 
 def quick_mass_batch(reals: list[RobotParams], axis: str, config: QuickMassConfig | None = None, *,
@@ -73,33 +101,14 @@ def quick_mass_batch(reals: list[RobotParams], axis: str, config: QuickMassConfi
     frictions: per robot, the plant's friction curves (static, Stribeck);
     encoders: per robot, resolution, noise and seed (default resolution, no noise).
     """
-    i = axis_index(axis)
     config = config or DEFAULT_CONFIG[axis]
-    n = len(reals)
-    frictions = frictions or [None] * n
-    encoders = encoders or [Encoders()] * n
-    if not (len(frictions) == len(encoders) == n):
-        raise ParameterError("reals, frictions, encoders: must have the same length")
     QP = config.kernel_params(dt)
-    pp = np.ascontiguousarray(np.stack([plant_params(r, f, dt) for r, f in zip(reals, frictions)]))
-    ps = np.zeros((n, 3, N_PLANT_STATE))
-    QS = np.zeros((n, N_QS))
-    for b in range(n):
+    QS = np.zeros((len(reals), N_QS))
+    for b in range(len(reals)):
         quick_mass_init(QS[b])
-    resolution = np.array([e.resolution_array()[i] for e in encoders])
-    stds = [np.array(tuple(e.noise_std), dtype=float) for e in encoders]
-    rngs = [np.random.default_rng(e.seed) if s.any() else None for e, s in zip(encoders, stds)]
-    noise = np.zeros((n, _NOISE_BLOCK))
-    periods = np.zeros(n, dtype=np.int64)
-    limit = float(tuple(max_force)[i]) if not np.isscalar(max_force) else float(max_force)
-    k0 = 0
-    while k0 <= QP[P_MAX_STEPS] and np.any(QS[:, 0] == RUNNING):
-        for b in range(n):
-            if rngs[b] is not None:
-                noise[b] = (rngs[b].standard_normal((_NOISE_BLOCK, 3)) * stds[b])[:, i]
-        _quick_mass_block(QP, QS, pp, ps, i, noise, resolution, limit, dt, periods, k0, _NOISE_BLOCK)
-        k0 += _NOISE_BLOCK
-    return [result_from_state(axis, config, QS[b], int(periods[b]), dt) for b in range(n)]
+    periods = _run_blocks(_quick_mass_block, QP, QS, QP[P_MAX_STEPS], reals, axis, frictions, encoders,
+                          dt, max_force)
+    return [result_from_state(axis, config, QS[b], int(periods[b]), dt) for b in range(len(reals))]
 
 
 
@@ -112,7 +121,7 @@ def _tracking_block(TP, TS, pp, ps, axis, noise, resolution, max_force, dt, peri
             if TS[b, 0] != RUNNING or k0 + j >= TP[T_MAX_STEPS] + 1:
                 break
             x = quantise(ps[b, axis, S_POS] + noise[b, j], resolution[b])
-            f = _clip(tracking_step(TP, TS[b], x), max_force)
+            f = clip(tracking_step(TP, TS[b], x), max_force)
             plant_axis_step(pp[b], ps[b], axis, f, dt)
             periods[b] += 1
 
@@ -126,33 +135,14 @@ def tracking_batch(reals: list[RobotParams], axis: str, runs, config: TrackingCo
     Returns per robot ``(P, S, periods)``: the kernel parameters, its final
     state and the periods run, for :func:`ropod.identify.friction.window_stats`.
     """
-    i = axis_index(axis)
     config = config or DEFAULT_TRACKING[axis]
-    n = len(reals)
-    frictions = frictions or [None] * n
-    encoders = encoders or [Encoders()] * n
-    if not (len(frictions) == len(encoders) == n):
-        raise ParameterError("reals, frictions, encoders: must have the same length")
     TP = tracking_params(runs, config, dt)
-    pp = np.ascontiguousarray(np.stack([plant_params(r, f, dt) for r, f in zip(reals, frictions)]))
-    ps = np.zeros((n, 3, N_PLANT_STATE))
-    TS = np.zeros((n, state_size(len(runs))))
-    for b in range(n):
+    TS = np.zeros((len(reals), state_size(len(runs))))
+    for b in range(len(reals)):
         tracking_init(TS[b])
-    resolution = np.array([e.resolution_array()[i] for e in encoders])
-    stds = [np.array(tuple(e.noise_std), dtype=float) for e in encoders]
-    rngs = [np.random.default_rng(e.seed) if s.any() else None for e, s in zip(encoders, stds)]
-    noise = np.zeros((n, _NOISE_BLOCK))
-    periods = np.zeros(n, dtype=np.int64)
-    limit = float(tuple(max_force)[i]) if not np.isscalar(max_force) else float(max_force)
-    k0 = 0
-    while k0 <= TP[T_MAX_STEPS] and np.any(TS[:, 0] == RUNNING):
-        for b in range(n):
-            if rngs[b] is not None:
-                noise[b] = (rngs[b].standard_normal((_NOISE_BLOCK, 3)) * stds[b])[:, i]
-        _tracking_block(TP, TS, pp, ps, i, noise, resolution, limit, dt, periods, k0, _NOISE_BLOCK)
-        k0 += _NOISE_BLOCK
-    return [(TP, TS[b], int(periods[b])) for b in range(n)]
+    periods = _run_blocks(_tracking_block, TP, TS, TP[T_MAX_STEPS], reals, axis, frictions, encoders,
+                          dt, max_force)
+    return [(TP, TS[b], int(periods[b])) for b in range(len(reals))]
 
 
 __all__ = ["quick_mass_batch", "tracking_batch"]

@@ -19,7 +19,7 @@ from typing import Callable
 
 import numpy as np
 
-from .._jit import njit, njit_inline
+from .._jit import njit_inline
 from ..params import AXES, ParameterError, check_nonnegative, check_positive
 
 O_KP, O_KI, O_FMAX = 0, 1, 2
@@ -143,6 +143,12 @@ class Operator:
 
     def kernel_params(self) -> np.ndarray:
         return np.array([self.kp, self.ki, self.max_force], dtype=float).T.copy()
+
+    def kernel_inputs(self, timepts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`sample`, with an unused signal reduced to one constant row (the kernel broadcasts it)."""
+        push, target = self.sample(timepts)
+        return (push if self.push is not None else push[:1],
+                target if self.tracking else target[:1])
 
     def sample(self, timepts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Scripted push and target velocity on ``timepts``, each (N, 3)."""
