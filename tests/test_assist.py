@@ -131,3 +131,22 @@ def test_wheel_forces_zero_in_safe_state():
     assert np.any(c.wheel_forces != 0.0)
     c.update(0.1, [np.nan, 0, 0])
     assert np.all(c.wheel_forces == 0.0) and c.in_safe_state
+
+
+def _wheel_extremes(r):
+    rim = r.velocity @ OmniGeometry().twist_to_rim.T
+    return np.abs(r.wheel_force).max(), np.abs(r.wheel_force * rim).max()
+
+
+def test_wheel_limits_hold_in_every_closed_loop_scenario(real):
+    # Issue acceptance: over every scenario of the suite (test_sim's pushes on each
+    # axis, Figs. 14 and 15) the wheels stay within 103 N and 150 W with the default
+    # controller (safety on); the wheel forces are recorded every period.
+    from test_sim import PUSH, SCENARIOS
+
+    from ropod.report.safety import fig14_response, fig15_response
+    responses = [simulate(real, make(axis, *PUSH[axis]), 20.0) for make in SCENARIOS.values() for axis in PUSH]
+    responses += [fig14_response(), fig15_response()]
+    for r in responses:
+        f, p = _wheel_extremes(r)
+        assert f <= MAX_WHEEL_FORCE * (1 + 1e-12) and p <= MAX_WHEEL_POWER * (1 + 1e-12)
