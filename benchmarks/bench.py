@@ -343,16 +343,18 @@ def time_each(call: Callable, args: list[tuple], n_warmup: int) -> tuple[np.ndar
     """Wall time (ns) of each ``call(*args[k])`` after the first ``n_warmup``, and all results.
 
     Only the call itself sits between the two clock reads (plus the timer floor).
+    Results are copied after the clock read: ``update()`` returns its own
+    output buffer, overwritten by the next call.
     """
     clock = time.perf_counter_ns
-    results = [call(*a) for a in args[:n_warmup]]
+    results = [np.array(call(*a), copy=True) for a in args[:n_warmup]]
     samples = []
     for a in args[n_warmup:]:
         t0 = clock()
         result = call(*a)
         t1 = clock()
         samples.append(t1 - t0)
-        results.append(result)
+        results.append(np.array(result, copy=True))
     return np.array(samples, dtype=np.int64), results
 
 
