@@ -38,7 +38,7 @@ from functools import cached_property
 import numpy as np
 
 from ._jit import njit
-from .params import ParameterError
+from .params import ParameterError, check_finite
 
 # Assumed TURTLE-like layout (the thesis shows the base in Fig. 1b but prints
 # no dimensions): three wheels 120 degrees apart, one at the rear (180 deg),
@@ -48,16 +48,6 @@ DEFAULT_WHEEL_RADIUS = 0.06   # m, assumed
 DEFAULT_CENTRE_DISTANCE = 0.2  # m, assumed
 # J must have rank 3: smallest / largest singular value above this
 RANK_TOLERANCE = 1e-9
-
-
-def _as_float(name: str, value) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} = {value!r}: must be a real number") from None
-    if not math.isfinite(out):
-        raise ParameterError(f"{name} = {out!r}: must be finite")
-    return out
 
 
 def _as_floats(name: str, value, n: int | None) -> tuple[float, ...]:
@@ -72,7 +62,7 @@ def _as_floats(name: str, value, n: int | None) -> tuple[float, ...]:
     if n is not None and len(values) != n:
         raise ParameterError(
             f"{name} = {value!r}: must have one value per wheel ({n}), has {len(values)}")
-    return tuple(_as_float(f"{name}[{i}]", v) for i, v in enumerate(values))
+    return tuple(check_finite(f"{name}[{i}]", v) for i, v in enumerate(values))
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
@@ -116,7 +106,7 @@ class OmniGeometry:
     drive_angle: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        radius = _as_float("wheel_radius", self.wheel_radius)
+        radius = check_finite("wheel_radius", self.wheel_radius)
         if radius <= 0.0:
             raise ParameterError(f"wheel_radius = {radius!r}: must be > 0")
         object.__setattr__(self, "wheel_radius", radius)

@@ -23,7 +23,7 @@ def check_finite(name: str, value: float) -> float:
     try:
         value = float(value)
     except (TypeError, ValueError):
-        raise ParameterError(f"{name} = {value!r}: must be a number") from None
+        raise ParameterError(f"{name} = {value!r}: must be a real number") from None
     if not math.isfinite(value):
         raise ParameterError(f"{name} = {value!r}: must be finite")
     return value

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._jit import njit_inline
+
 from ..params import AXES, ParameterError
 
 RUNNING = 0.0
@@ -116,3 +118,30 @@ __all__ = [
     "FAIL_NO_MOTION", "FAIL_NO_REST", "FAIL_TIMEOUT", "FAIL_TRACKING", "FAIL_TRAVEL",
     "IdentificationError", "REASONS", "RUNNING", "axis_index", "drive", "safe_stop",
 ]
+
+
+@njit_inline
+def rest_block(S, n, total, low, high, prev, wait, x, steps):
+    """Accumulate one encoder reading ``x`` of a block of ``steps`` readings at rest.
+
+    S[n], S[total], S[low], S[high]: count, sum, min, max of the block;
+    S[prev]: the previous block's mean; S[wait]: readings waited in all.
+    Returns (block complete, |mean - previous mean|, max - min); a complete
+    block starts the next one (its mean becomes the previous).
+    """
+    if S[n] == 0.0:
+        S[low] = x
+        S[high] = x
+        S[total] = 0.0
+    S[total] += x
+    S[low] = min(S[low], x)
+    S[high] = max(S[high], x)
+    S[n] += 1.0
+    S[wait] += 1.0
+    if S[n] < steps:
+        return False, 0.0, 0.0
+    mean = S[total] / S[n]
+    moved = abs(mean - S[prev])  # NaN for the first block (prev NaN): never "steady"
+    S[prev] = mean
+    S[n] = 0.0
+    return True, moved, S[high] - S[low]

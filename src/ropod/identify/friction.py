@@ -54,6 +54,7 @@ import numpy as np
 from .._jit import njit
 from ..params import ParameterError, check_nonnegative, check_positive
 from .common import (
+    rest_block,
     DONE,
     FAIL_NO_REST,
     FAIL_TIMEOUT,
@@ -204,21 +205,10 @@ def tracking_step(P, S, x):
 
     if S[U_PHASE] == TPH_REST:
         # zero force until block means of the encoder stop changing (as quick_mass)
-        if S[U_REST_N] == 0.0:
-            S[U_REST_MIN] = x
-            S[U_REST_MAX] = x
-            S[U_REST_SUM] = 0.0
-        S[U_REST_SUM] += x
-        S[U_REST_MIN] = min(S[U_REST_MIN], x)
-        S[U_REST_MAX] = max(S[U_REST_MAX], x)
-        S[U_REST_N] += 1.0
-        S[U_WAIT] += 1.0
-        if S[U_REST_N] >= P[T_REST_STEPS]:
-            mean = S[U_REST_SUM] / S[U_REST_N]
-            steady = abs(mean - S[U_REST_PREV]) <= P[T_REST_TOL]
-            S[U_REST_PREV] = mean
-            S[U_REST_N] = 0.0
-            if steady and S[U_REST_MAX] - S[U_REST_MIN] <= 4.0 * P[T_REST_TOL]:
+        complete, moved, spread = rest_block(S, U_REST_N, U_REST_SUM, U_REST_MIN, U_REST_MAX,
+                                             U_REST_PREV, U_WAIT, x, P[T_REST_STEPS])
+        if complete:
+            if moved <= P[T_REST_TOL] and spread <= 4.0 * P[T_REST_TOL]:
                 if run + 1 >= P[T_N_RUNS]:
                     S[U_STATUS] = DONE
                     S[U_PHASE] = TPH_END

@@ -107,6 +107,7 @@ import numpy as np
 from .._jit import njit
 from ..params import ParameterError, check_nonnegative, check_positive
 from .common import (
+    rest_block,
     DONE,
     FAIL_AMPLITUDE,
     FAIL_FORCE_LIMIT,
@@ -386,21 +387,12 @@ def quick_mass_step(P, S, x):
         # quarter threshold of the previous block's (and no reading strays by more
         # than a threshold): robust to the noise level and to where the rest
         # position sits on the encoder grid
-        if S[S_REST_N] == 0.0:
-            S[S_REST_MIN] = x
-            S[S_REST_MAX] = x
-            S[S_REST_SUM] = 0.0
-        S[S_REST_SUM] += x
-        S[S_REST_MIN] = min(S[S_REST_MIN], x)
-        S[S_REST_MAX] = max(S[S_REST_MAX], x)
-        S[S_REST_N] += 1.0
-        S[S_WAIT] += 1.0
-        if S[S_REST_N] >= P[P_REST_STEPS]:
-            mean = S[S_REST_SUM] / S[S_REST_N]
-            steady = abs(mean - S[S_REST_PREV]) <= 0.25 * S[S_THRESHOLD]  # False for NaN
-            S[S_REST_PREV] = mean
-            if steady and S[S_REST_MAX] - S[S_REST_MIN] <= S[S_THRESHOLD]:
-                S[S_XREF] = mean
+        complete, moved, spread = rest_block(S, S_REST_N, S_REST_SUM, S_REST_MIN, S_REST_MAX,
+                                             S_REST_PREV, S_WAIT, x, P[P_REST_STEPS])
+        if complete:
+            steady = moved <= 0.25 * S[S_THRESHOLD]  # False for NaN
+            if steady and spread <= S[S_THRESHOLD]:
+                S[S_XREF] = S[S_REST_PREV]  # this block's mean
                 if S[S_NEXT] == NEXT_RAMP:
                     _start_ramp(S)
                     return 0.0
@@ -427,7 +419,6 @@ def quick_mass_step(P, S, x):
                 S[S_PASS] = p + 1.0
                 _start_sine(P, S, amp, ff, x)
                 return 0.0
-            S[S_REST_N] = 0.0
         if S[S_WAIT] >= P[P_REST_TIMEOUT]:
             return _fail(S, FAIL_NO_REST)
         return 0.0
