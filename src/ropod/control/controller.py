@@ -154,8 +154,9 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out):
         if abs(position[i] - S[i, X_POS_PREV]) > P[i, C_MAX_SPEED] * dt:
             return enter_safe_state(S, A, out, FAULT_ENCODER_JUMP)
     # observer, per axis: F_hat = M_n acc + rest (acceleration saturated below)
+    inv_dt = 1.0 / dt
     for i in range(3):
-        velocity = (position[i] - S[i, X_POS_PREV]) / dt
+        velocity = (position[i] - S[i, X_POS_PREV]) * inv_dt
         v_law = P[i, C_POLE_V] * S[i, X_VEL_LAW] + (1.0 - P[i, C_POLE_V]) * velocity
         acc, rest = observer_axis_step(
             S, i, X_OBSERVER, P[i, C_POLE_Q], P[i, C_GAIN_ACC], int(P[i, C_ORDER]), P[i, C_POLE_V],

@@ -37,7 +37,8 @@ from ..params import (
 # parameter row layout (per axis)
 P_MASS, P_DAMP, P_COULOMB, P_STATIC, P_VS, P_NSUB = 0, 1, 2, 3, 4, 5
 P_EXP, P_PHI1, P_PHI2 = 6, 7, 8  # exp(-lam h), phi1(lam h), phi2(lam h) for the sub-step h
-N_PLANT_PARAMS = 9
+P_INV_MASS, P_LAM, P_H = 9, 10, 11  # 1/M, D/M, the sub-step h the constants above are for
+N_PLANT_PARAMS = 12
 # state row layout
 S_POS, S_VEL = 0, 1
 N_PLANT_STATE = 2
@@ -78,13 +79,14 @@ def _slide(x, v, accel, lam, t, e, p1, p2):
 @njit_inline
 def plant_axis_step(P, S, i, force, dt):
     """Advance axis ``i`` (row of P, S) by ``dt`` under constant applied ``force``."""
-    m = P[i, P_MASS]
-    lam = P[i, P_DAMP] / m
+    inv_m = P[i, P_INV_MASS]  # products, not divisions, on the per-step path
+    lam = P[i, P_LAM]
     fc = P[i, P_COULOMB]
     fs = P[i, P_STATIC]
     vs = P[i, P_VS]
     nsub = int(P[i, P_NSUB])
-    h = dt / nsub
+    h = P[i, P_H] if dt == P[i, P_H] * nsub else dt / nsub
+    exact_h = h == P[i, P_H]
     x = S[i, S_POS]
     v = S[i, S_VEL]
     for _ in range(nsub):
@@ -98,9 +100,9 @@ def plant_axis_step(P, S, i, force, dt):
                 s = 1.0 if v > 0.0 else -1.0
             level = friction_level(fc, fs, vs, abs(v))
             if fs != fc:  # Stribeck: evaluate the level at the predicted mid-step speed
-                v_mid = v + 0.5 * t_left * ((force - s * level) / m - lam * v)
+                v_mid = v + 0.5 * t_left * ((force - s * level) * inv_m - lam * v)
                 level = friction_level(fc, fs, vs, abs(v_mid) if v_mid * s > 0.0 else 0.0)
-            accel = (force - s * level) / m
+            accel = (force - s * level) * inv_m
             if s * accel < 0.0 and v != 0.0:
                 # decelerating: v reaches 0 at t* = log1p(-lam v / accel) / lam (t* = -v/accel if lam = 0)
                 y = -lam * v / accel
@@ -111,7 +113,7 @@ def plant_axis_step(P, S, i, force, dt):
                     v = 0.0
                     t_left -= t_stop
                     continue
-            if t_left == h:
+            if t_left == h and exact_h:
                 x, v = _slide(x, v, accel, lam, h, P[i, P_EXP], P[i, P_PHI1], P[i, P_PHI2])
             else:
                 z = lam * t_left
@@ -174,7 +176,7 @@ def plant_params(real: RobotParams, friction: dict[str, FrictionCurve] | None = 
             raise ParameterError(f"substeps = {n!r}: must be an integer >= 1")
         z = ax.damping / ax.mass * dt / n
         pp[i] = (ax.mass, ax.damping, ax.coulomb, static, curve.stribeck_velocity, n,
-                 math.exp(-z), phi1(z), phi2(z))
+                 math.exp(-z), phi1(z), phi2(z), 1.0 / ax.mass, ax.damping / ax.mass, dt / n)
     return pp
 
 
