@@ -49,13 +49,24 @@ try:  # pragma: no cover - exercised by whichever environment runs the tests
     # counted runtime (NRT): with it, every array handed between compiled
     # functions is incref'd and decref'd atomically, measured 80 ns per
     # controller step with its five arrays, more than the step's arithmetic.
+    # "_nrt" is a flag of numba's own target options (0.60-0.68); should a
+    # numba drop it, the kernels still compile, only slower.
+    def _probe():
+        return 0
+
+    try:
+        _numba.njit(_nrt=False, cache=True)(_probe)()
+        _NO_NRT = {"_nrt": False}
+    except KeyError:  # pragma: no cover - a numba without the flag
+        _NO_NRT = {}
+
     def njit_kernel(func):
         """A per-step kernel that allocates nothing (arrays come from its caller)."""
-        return _numba.njit(_nrt=False, **_OPTIONS)(func)
+        return _numba.njit(**_NO_NRT, **_OPTIONS)(func)
 
     def njit_inline(func):
         """A small allocation-free kernel, inlined into its numba callers (still callable from Python)."""
-        return _numba.njit(inline="always", _nrt=False, **_OPTIONS)(func)
+        return _numba.njit(inline="always", **_NO_NRT, **_OPTIONS)(func)
 
     prange = _numba.prange
 except ImportError:  # pragma: no cover
