@@ -72,3 +72,16 @@ def test_identify_json_gives_nominal_below_the_true_mass():
         est, true = out[axis][key], out[axis]["true_mass_simulated"]
         assert 0.85 * true <= est <= true
         assert out[axis]["travel_m" if axis != "phi" else "travel_rad"] > 0
+
+
+def test_simulate_writes_mcap(tmp_path):
+    # the CLI's --mcap output opens with mcap's own reader and holds one odometry per period
+    mcap_reader = __import__("pytest").importorskip("mcap.reader")
+    path = tmp_path / "run.mcap"
+    res = runner.invoke(app, ["simulate", "--duration", "1", "--mcap", str(path), "--json"])
+    assert res.exit_code == 0, res.output
+    with open(path, "rb") as fh:
+        counts = {}
+        for _schema, channel, _message in mcap_reader.make_reader(fh).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    assert counts["/ropod/odom"] == 1000 and counts["/ropod/push_estimated"] == 1000

@@ -124,6 +124,7 @@ def simulate_cmd(
     seed: int = typer.Option(0, help="Seed of the encoder noise."),
     plot: Path | None = typer.Option(None, help="Write a PNG of the time series here."),
     csv_path: Path | None = typer.Option(None, "--csv", help="Write the time series as CSV here."),
+    mcap_path: Path | None = typer.Option(None, "--mcap", help="Write the run as MCAP (ROS 2 schemas; needs ropod[log])."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Simulate the robot (Table I) pushed by a person, with the compliant controller."""
@@ -150,6 +151,13 @@ def simulate_cmd(
             w.writerow(cols.keys())
             w.writerows(zip(*cols.values()))
         summary["csv"] = str(csv_path)
+    if mcap_path:
+        from .log import write_response
+        try:
+            write_response(mcap_path, r)
+        except ImportError as err:
+            _fail(err)
+        summary["mcap"] = str(mcap_path)
     if plot:
         from .report.timeseries import response_figure
         response_figure(r, a, title=f"{scenario.value} on {a}").savefig(plot, dpi=120)

@@ -1,0 +1,261 @@
+"""MCAP logs, read back by readers that share no code with ropod.log.
+
+The full round trip decodes with rosbags (its own MCAP reader and CDR
+deserializer, types built from the schemas in the file); the truncated file
+with mcap's linear stream reader and mcap-ros2-support's CDR decoder.
+Expected values come from the Response the file was written from.
+"""
+
+import io
+import itertools
+import math
+import struct
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ropod.control.controller import FAULT_REASONS
+from ropod.log import McapLogger, write_response
+from ropod.params import TABLE_I
+from ropod.sim import operator as op
+from ropod.sim.closed_loop import simulate
+
+mcap_exceptions = pytest.importorskip("mcap.exceptions")
+mcap_reader = pytest.importorskip("mcap.reader")
+mcap_ros2_decoder = pytest.importorskip("mcap_ros2.decoder")
+rosbags_highlevel = pytest.importorskip("rosbags.highlevel")
+rosbags_typesys = pytest.importorskip("rosbags.typesys")
+
+WRENCH_TOPICS = {"/ropod/push_true": "push", "/ropod/push_estimated": "f_ext_hat",
+                 "/ropod/wrench_applied": "force", "/ropod/wrench_unlimited": "force_unlimited"}
+ALL_TOPICS = {"/ropod/odom": "nav_msgs/msg/Odometry", "/ropod/status": "ropod_msgs/msg/Status",
+              **{t: "geometry_msgs/msg/WrenchStamped" for t in WRENCH_TOPICS}}
+PERIOD_NS = 1_000_000  # the controller's default 1 kHz
+
+
+def read_rosbags(path: Path) -> tuple[dict, dict[str, list]]:
+    """(topic -> (msgtype, count), topic -> [(log_time ns, message)]) via rosbags."""
+    with rosbags_highlevel.AnyReader([path]) as reader:
+        info = {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
+        messages: dict[str, list] = {c.topic: [] for c in reader.connections}
+        for conn, timestamp, raw in reader.messages():
+            messages[conn.topic].append((timestamp, reader.deserialize(raw, conn.msgtype)))
+    return info, messages
+
+
+def read_leniently(data: bytes) -> dict[str, list]:
+    """topic -> [(log_time ns, message)] of every complete record before the end of ``data``.
+
+    mcap's linear reader (no footer or summary needed) with CRCs checked, so a
+    chunk cut short is never half-read; it ends a truncated file with
+    EndOfFile, or with struct.error when the cut splits a record's 9-byte opening.
+    """
+    reader = mcap_reader.NonSeekingReader(io.BytesIO(data), validate_crcs=True,
+                                         decoder_factories=[mcap_ros2_decoder.DecoderFactory()])
+    messages: dict[str, list] = {}
+    try:
+        for _, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+            messages.setdefault(channel.topic, []).append((message.log_time, decoded))
+    except (mcap_exceptions.EndOfFile, struct.error):
+        pass
+    return messages
+
+
+def wrench_xyphi(msg) -> list[float]:
+    return [msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z]
+
+
+def check_odometry(messages: list, response, rows: slice) -> None:
+    """Odometry equals the Response rows: pose, yaw quaternion, body twist, frames."""
+    msgs = [m for _, m in messages]
+    pose = np.array([[m.pose.pose.position.x, m.pose.pose.position.y] for m in msgs])
+    quat = np.array([[m.pose.pose.orientation.x, m.pose.pose.orientation.y,
+                      m.pose.pose.orientation.z, m.pose.pose.orientation.w] for m in msgs])
+    twist = np.array([[m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z]
+                      for m in msgs])
+    phi = response.position[rows, 2]
+    # float64 values go through CDR unchanged: exact equality
+    assert np.array_equal(pose, response.position[rows, :2])
+    assert np.array_equal(twist, response.velocity[rows])
+    assert {(m.header.frame_id, m.child_frame_id) for m in msgs} == {("odom", "base_link")}
+    # a yaw-only rotation: x = y = 0, unit norm (to rounding, 1e-15), and its
+    # angle 2 atan2(z, w) is phi (wrapped) to a few ulp of angles of ~10 rad
+    assert not quat[:, :2].any()
+    np.testing.assert_allclose(np.linalg.norm(quat, axis=1), 1.0, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (2 * np.arctan2(quat[:, 2], quat[:, 3]) - phi))),
+                               0.0, rtol=0, atol=1e-14)
+
+
+@pytest.fixture(scope="module")
+def walk_x():
+    """The short run of the issue: a person walks the robot to 0.8 m/s along x (2 s)."""
+    return simulate(TABLE_I.value, op.walk("x", 0.8, hold=0.5), 2.0)
+
+
+@pytest.fixture(scope="module")
+def logged(walk_x, tmp_path_factory):
+    path = tmp_path_factory.mktemp("log") / "walk_x.mcap"
+    periods = write_response(path, walk_x)
+    return path, periods
+
+
+def test_round_trip_counts_types_and_timestamps(walk_x, logged):
+    path, periods = logged
+    n = len(walk_x.timepts)
+    assert periods == n == 2000
+    info, messages = read_rosbags(path)
+    assert info == {topic: (msgtype, n) for topic, msgtype in ALL_TOPICS.items()}
+    # the time base is the simulation's t = 0: sample k at k ms, exactly, in
+    # log_time and in header.stamp
+    expected_ns = [k * PERIOD_NS for k in range(n)]
+    for topic, msgs in messages.items():
+        assert [ts for ts, _ in msgs] == expected_ns, topic
+        assert [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in msgs] == expected_ns
+
+
+def test_round_trip_values_exact(walk_x, logged):
+    path, _ = logged
+    _, messages = read_rosbags(path)
+    every = slice(None)
+    check_odometry(messages["/ropod/odom"], walk_x, every)
+    for topic, field in WRENCH_TOPICS.items():
+        msgs = [m for _, m in messages[topic]]
+        assert np.array_equal([wrench_xyphi(m) for m in msgs], getattr(walk_x, field)), topic
+        assert not any(m.wrench.force.z or m.wrench.torque.x or m.wrench.torque.y for m in msgs)
+        assert {m.header.frame_id for m in msgs} == {"base_link"}
+    status = [m for _, m in messages["/ropod/status"]]
+    assert np.array_equal([m.fault_code for m in status], walk_x.fault)
+    assert [m.fault_reason for m in status] == [FAULT_REASONS[c] for c in walk_x.fault]
+    assert np.array_equal([[m.aid_factor_x, m.aid_factor_y, m.aid_factor_phi] for m in status],
+                          walk_x.aid_factor)
+    assert np.array_equal(np.stack([m.wheel_force for m in status]), walk_x.wheel_force)
+    # the run is not trivial: the person pushed and the robot moved
+    assert walk_x.push[:, 0].max() > 10.0 and walk_x.velocity[:, 0].max() > 0.5
+
+
+def test_every_keeps_every_nth_sample(walk_x, tmp_path):
+    path = tmp_path / "every.mcap"
+    assert write_response(path, walk_x, every=10) == 200
+    _, messages = read_rosbags(path)
+    assert [ts for ts, _ in messages["/ropod/odom"]] == [10 * k * PERIOD_NS for k in range(200)]
+    assert np.array_equal([wrench_xyphi(m) for _, m in messages["/ropod/push_estimated"]],
+                          walk_x.f_ext_hat[::10])
+
+
+def test_schemas_are_the_standard_ros2_definitions(logged):
+    # RIHS01 hashes (type structure) of the types rosbags built from the file's
+    # schemas equal those of its bundled ROS 2 Humble definitions
+    humble = rosbags_typesys.get_typestore(rosbags_typesys.Stores.ROS2_HUMBLE)
+    with rosbags_highlevel.AnyReader([logged[0]]) as reader:
+        for msgtype in ("nav_msgs/msg/Odometry", "geometry_msgs/msg/WrenchStamped"):
+            assert reader.typestore.hash_rihs01(msgtype) == humble.hash_rihs01(msgtype)
+    with open(logged[0], "rb") as f:
+        reader = mcap_reader.make_reader(f)
+        assert reader.get_header().profile == "ros2"
+        (metadata,) = reader.iter_metadata()
+    assert metadata.name == "ropod" and metadata.metadata["source"] == "ropod.sim.closed_loop.simulate"
+    assert metadata.metadata["time_base"].startswith("log_time = round(t * 1e9)")
+
+
+def test_streaming_logger_alignment_with_varying_reasons_and_wheels(tmp_path):
+    # fault reasons of every length mod 8 move the padding before the aid
+    # factors; 0 and 4 wheels exercise the empty and non-empty sequence
+    reasons = ["", "a", "ab", "abc", "abcd", "abcde", "abcdef", "abcdefg"]
+    for wheels in ([], [1.5, -2.5, 3.5, -4.5]):
+        path = tmp_path / f"status_{len(wheels)}.mcap"
+        with McapLogger(path) as logger:
+            for k, reason in enumerate(reasons):
+                logger.log(k * 1e-3, position=[0.0, 0.0, 0.0], velocity=[0.0, 0.0, 0.0],
+                           f_ext_hat=[0.0, 0.0, 0.0], force=[0.0, 0.0, 0.0],
+                           aid_factor=[0.25 * k, -1.0, 1e300], wheel_force=wheels, fault=k, reason=reason)
+            logger.log(0.01, position=[0.0, 0.0, 0.0], velocity=[0.0, 0.0, 0.0], f_ext_hat=[0.0, 0.0, 0.0],
+                       force=[0.0, 0.0, 0.0], aid_factor=[1.0, 1.0, 1.0], wheel_force=wheels, fault=3)
+        info, messages = read_rosbags(path)
+        assert "/ropod/push_true" not in info and "/ropod/wrench_unlimited" not in info  # not given
+        status = [m for _, m in messages["/ropod/status"]]
+        assert [m.fault_reason for m in status] == reasons + [FAULT_REASONS[3]]
+        assert [m.fault_code for m in status] == list(range(8)) + [3]
+        assert [[m.aid_factor_x, m.aid_factor_y, m.aid_factor_phi] for m in status[:8]] == \
+            [[0.25 * k, -1.0, 1e300] for k in range(8)]
+        assert all(m.wheel_force.tolist() == wheels for m in status)
+
+
+@pytest.fixture(scope="module")
+def streamed(tmp_path_factory):
+    """A 5 s turn (walk on phi to 2 rad/s) logged period by period as a runtime would (no true push)."""
+    response = simulate(TABLE_I.value, op.walk("phi", 2.0, hold=1.0), 5.0)
+    path = tmp_path_factory.mktemp("log") / "stream.mcap"
+    with McapLogger(path, metadata={"source": "test"}) as logger:
+        for k, t in enumerate(response.timepts):
+            logger.log(t, position=response.position[k], velocity=response.velocity[k],
+                       f_ext_hat=response.f_ext_hat[k], force=response.force[k],
+                       force_unlimited=response.force_unlimited[k], aid_factor=response.aid_factor[k],
+                       wheel_force=response.wheel_force[k], fault=response.fault[k])
+    return response, path
+
+
+def test_streaming_chunks_hold_100_ms(streamed):
+    response, path = streamed
+    with open(path, "rb") as f:
+        summary = mcap_reader.make_reader(f).get_summary()
+    chunks = summary.chunk_indexes
+    # 5000 periods in chunks of 100 periods (0 ... 99 ms of run time each)
+    assert len(chunks) == 50
+    assert all(c.message_end_time - c.message_start_time == 99 * PERIOD_NS for c in chunks)
+    assert all(a.message_end_time < b.message_start_time for a, b in itertools.pairwise(chunks))
+    assert summary.statistics.message_count == 5 * 5000
+    # the yaw really turned (quaternions far from identity are checked below)
+    assert np.ptp(response.position[:, 2]) > 2.0
+
+
+@pytest.mark.parametrize("fraction", [0.3, 0.6, 0.9])
+def test_truncated_file_readable_up_to_last_complete_chunk(streamed, fraction):
+    response, path = streamed
+    data = path.read_bytes()
+    cut = int(fraction * len(data))
+    with open(path, "rb") as f:
+        chunks = mcap_reader.make_reader(f).get_summary().chunk_indexes
+    complete = [c for c in chunks if c.chunk_start_offset + c.chunk_length <= cut]
+    assert 0 < len(complete) < len(chunks)
+    periods_before_cut = int(complete[-1].message_end_time // PERIOD_NS) + 1
+
+    messages = read_leniently(data[:cut])
+    assert set(messages) == {"/ropod/odom", "/ropod/status", "/ropod/push_estimated",
+                             "/ropod/wrench_applied", "/ropod/wrench_unlimited"}
+    for topic, msgs in messages.items():
+        # every period of the complete chunks, from the start, none lost
+        assert len(msgs) >= periods_before_cut, topic
+        assert [ts for ts, _ in msgs] == [k * PERIOD_NS for k in range(len(msgs))], topic
+    rows = slice(0, len(messages["/ropod/odom"]))
+    check_odometry(messages["/ropod/odom"], response, rows)
+    for topic in ("/ropod/push_estimated", "/ropod/wrench_applied", "/ropod/wrench_unlimited"):
+        got = [wrench_xyphi(m) for _, m in messages[topic]]
+        assert np.array_equal(got, getattr(response, WRENCH_TOPICS[topic])[: len(got)]), topic
+    status = [m for _, m in messages["/ropod/status"]]
+    assert np.array_equal(np.stack([m.wheel_force for m in status]), response.wheel_force[: len(status)])
+
+
+def test_bad_arguments_name_the_rule(tmp_path):
+    with pytest.raises(ValueError, match="chunk_duration"):
+        McapLogger(chunk_duration=0.0)
+    with pytest.raises(ValueError, match="compression"):
+        McapLogger(compression="gzip")
+    with McapLogger(tmp_path / "t.mcap") as logger, pytest.raises(ValueError, match="t = nan"):
+        logger.log(math.nan, position=[0, 0, 0], velocity=[0, 0, 0], f_ext_hat=[0, 0, 0],
+                   force=[0, 0, 0], aid_factor=[1, 1, 1], wheel_force=[0, 0, 0])
+    with McapLogger(tmp_path / "w.mcap") as logger, pytest.raises(ValueError, match="started with 3"):
+        for wheels in ([0.0] * 3, [0.0] * 4):
+            logger.log(0.0, position=[0, 0, 0], velocity=[0, 0, 0], f_ext_hat=[0, 0, 0],
+                       force=[0, 0, 0], aid_factor=[1, 1, 1], wheel_force=wheels)
+    with pytest.raises(RuntimeError, match="no file is open"):
+        logger.log(0.0, position=[0, 0, 0], velocity=[0, 0, 0], f_ext_hat=[0, 0, 0],
+                   force=[0, 0, 0], aid_factor=[1, 1, 1], wheel_force=[0, 0, 0])
+
+
+def test_missing_extra_names_the_install_command(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "mcap", None)  # as if mcap were not installed
+    with pytest.raises(ImportError, match=r"pip install ropod\[log\]"):
+        McapLogger(tmp_path / "x.mcap")
+    assert not (tmp_path / "x.mcap").exists()
