@@ -6,6 +6,13 @@ the controller returns its wrench F_k, the person pushes with F_push,k
 until t_{k+1}. The controller never sees the push; the response carries both
 the true push and the observer's estimate so they can be compared from outside.
 
+The plant is either the decoupled base of eq. (1) (:mod:`ropod.plant.decoupled`)
+or the omni-wheel base with friction per wheel (:mod:`ropod.plant.omni`); the
+one kernel takes a plant kind and both parameter arrays (the unused one a
+dummy of the right dtype and ndim) and calls ``plant_step`` or ``omni_step``.
+Both keep body position and twist in columns S_POS, S_VEL of the state, so
+encoders and operator read them the same way.
+
 The whole loop is one compiled kernel; :func:`simulate_batch` runs many robots
 (different parameters, same horizon) over the same kernel in parallel.
 """
@@ -30,7 +37,9 @@ from ..control.controller import (
     controller_step,
 )
 from ..params import AXES, ParameterError, RobotParams, check_positive
+from ..plant import omni as _omni
 from ..plant.decoupled import (
+    N_PLANT_PARAMS,
     N_PLANT_STATE,
     S_POS,
     S_VEL,
@@ -39,8 +48,13 @@ from ..plant.decoupled import (
     plant_params,
     plant_step,
 )
+from ..plant.omni import N_OMNI_PARAMS, S_WORLD, OmniParams, OmniPlant, omni_step
 from ..plant.sensors import Encoders, quantise
 from .operator import N_OPERATOR_STATE, Operator, operator_push
+
+# encoders and operator read S_POS, S_VEL of either plant's state
+if (_omni.S_POS, _omni.S_VEL) != (S_POS, S_VEL):  # pragma: no cover - layout guard
+    raise ImportError("omni and decoupled plant states must share the S_POS, S_VEL columns")
 
 
 @njit_inline
@@ -53,13 +67,23 @@ def _at(arr, k, i):
 SIGNALS = ("position", "velocity", "push", "force", "f_ext_hat", "force_unlimited", "aid_factor")
 R_POS, R_VEL, R_PUSH, R_FORCE, R_FHAT, R_UNLIMITED, R_ALPHA = range(len(SIGNALS))
 
+# plant kinds of the kernel
+PLANT_DECOUPLED, PLANT_OMNI = 0, 1
+# dummies for the unused plant's parameters (right dtype and ndim, never read)
+_NO_DECOUPLED = np.zeros((3, N_PLANT_PARAMS))
+_NO_OMNI = np.zeros(N_OMNI_PARAMS)
+
 
 @njit_kernel
-def closed_loop(cP, cS, cA, pP, pS, oP, oS, tracking, push, target, noise, resolution,
-                v_ref, a_ref, dt, n_steps, every, rec, rec_wheel, rec_fault, scratch):
+def closed_loop(cP, cS, cA, plant_kind, pP, wP, pS, oP, oS, tracking, push, target, noise, resolution,
+                v_ref, a_ref, dt, n_steps, every, rec, rec_wheel, rec_world, rec_fault, scratch):
     """Run ``n_steps`` periods; record every ``every``-th sample.
 
-    Per-step inputs (push, target, noise, v_ref, a_ref) are (n_steps, 3) or
+    plant_kind: PLANT_DECOUPLED (pP (3, N_PLANT_PARAMS) drives ``plant_step``)
+    or PLANT_OMNI (wP (N_OMNI_PARAMS,) drives ``omni_step``); the other array
+    is not read. pS: the plant's state, (3, N_PLANT_STATE) or (3, N_OMNI_STATE).
+    rec_world (m, 3) takes the omni plant's world pose X, Y, yaw (not written
+    for the decoupled plant, which has none). Per-step inputs (push, target, noise, v_ref, a_ref) are (n_steps, 3) or
     (1, 3) for constants; rec (m, 3, N_SIGNALS) takes the signals of SIGNALS,
     rec_wheel (m, n_wheels) the wheel forces, rec_fault (m,) the fault codes;
     scratch is a (6, 3) work array (the kernel allocates nothing). Returns the
@@ -93,7 +117,13 @@ def closed_loop(cP, cS, cA, pP, pS, oP, oS, tracking, push, target, noise, resol
             for j in range(cA.shape[0]):
                 rec_wheel[r, j] = cA[j, A_FORCE]
             rec_fault[r] = code
-        plant_step(pP, pS, force, dt)
+            if plant_kind == PLANT_OMNI:
+                for i in range(3):
+                    rec_world[r, i] = pS[i, S_WORLD]
+        if plant_kind == PLANT_OMNI:
+            omni_step(wP, pS, force, dt)
+        else:
+            plant_step(pP, pS, force, dt)
     return first_fault
 
 
@@ -107,7 +137,9 @@ class Response:
     force_unlimited (N, 3) the wrench it would have commanded without the
     acceleration limit (same state; before wheel limits); aid_factor (N, 3)
     the speed fade alpha; wheel_force (N, n_wheels) N along each drive
-    direction; fault (N,) the fault code per sample; first_fault the first seen.
+    direction; fault (N,) the fault code per sample; first_fault the first seen;
+    world_pose (N, 3) world X, Y (m) and yaw (rad) of the omni-wheel plant
+    (None for the decoupled plant, whose axes are not a rigid body's pose).
     """
 
     timepts: np.ndarray
@@ -121,6 +153,7 @@ class Response:
     wheel_force: np.ndarray
     fault: np.ndarray
     first_fault: int
+    world_pose: np.ndarray | None = None
 
     @property
     def reason(self) -> str:
@@ -138,6 +171,9 @@ class Response:
                 cols[f"{name}_{axis}_{u[i]}"] = arr[:, i]
         for j in range(self.wheel_force.shape[1]):
             cols[f"wheel_force_{j}_N"] = self.wheel_force[:, j]
+        if self.world_pose is not None:
+            for i, name in enumerate(("X_m", "Y_m", "yaw_rad")):
+                cols[f"world_{name}"] = self.world_pose[:, i]
         cols["fault"] = self.fault.astype(float)
         return cols
 
@@ -151,16 +187,46 @@ def _per_step(arr: np.ndarray, n: int, name: str) -> np.ndarray:
     return arr
 
 
-def simulate(real: RobotParams, operator: Operator, duration: float,
+def _plant_arrays(real, plant, friction, dt: float, initial_velocity):
+    """(plant kind, decoupled params, omni params, state) for :func:`simulate`."""
+    if plant is None:
+        if not isinstance(real, RobotParams):
+            raise ParameterError(f"real = {real!r}: must be a RobotParams (or pass plant=)")
+        decoupled = DecoupledPlant(real, friction, dt)
+        decoupled.reset(velocity=initial_velocity)
+        return PLANT_DECOUPLED, decoupled.params, _NO_OMNI, decoupled.state
+    if real is not None:
+        raise ParameterError(f"real = {real!r}: must be None when plant= gives the simulated base")
+    if friction is not None:
+        raise ParameterError("friction: applies to the decoupled plant only; the omni plant's "
+                             "friction is per wheel (OmniParams.wheels)")
+    if isinstance(plant, OmniParams):
+        omni = OmniPlant(plant, dt)
+    elif isinstance(plant, OmniPlant):
+        if plant.dt != dt:
+            raise ParameterError(f"plant.dt = {plant.dt!r}: must equal the controller's dt = {dt!r}")
+        omni = OmniPlant(plant.params_obj, dt)  # fresh state: the caller's plant is not moved
+    else:
+        raise ParameterError(f"plant = {plant!r}: must be None, an OmniParams or an OmniPlant")
+    omni.reset(velocity=initial_velocity)
+    return PLANT_OMNI, _NO_DECOUPLED, omni.params, omni.state
+
+
+def simulate(real: RobotParams | None, operator: Operator, duration: float,
              config: ControllerConfig | None = None, *,
              friction: dict[str, FrictionCurve] | None = None,
              encoders: Encoders | None = None, record_every: int = 1,
-             v_ref=None, a_ref=None, initial_velocity=(0.0, 0.0, 0.0)) -> Response:
+             v_ref=None, a_ref=None, initial_velocity=(0.0, 0.0, 0.0),
+             plant: OmniParams | OmniPlant | None = None) -> Response:
     """Simulate one robot for ``duration`` s at the controller's rate.
 
-    real: the simulated base (only the simulator knows it).
+    real: the simulated decoupled base of eq. (1) (only the simulator knows it);
+        None when ``plant`` is given.
+    plant: an omni-wheel base (:class:`OmniParams`, or an :class:`OmniPlant`
+        whose parameters are used from rest; it is not moved) instead of
+        ``real``; the response then carries ``world_pose``.
     config: controller configuration (defaults: Table III nominal, Table IV desired).
-    friction: per-axis low-speed friction curves for the plant (static, Stribeck).
+    friction: per-axis low-speed friction curves for the decoupled plant (static, Stribeck).
     encoders: encoder model (default resolution, no noise).
     v_ref, a_ref: optional reference trajectory for the controller, (N, 3) or (3,).
     """
@@ -172,8 +238,7 @@ def simulate(real: RobotParams, operator: Operator, duration: float,
     if int(record_every) != record_every or record_every < 1:
         raise ParameterError(f"record_every = {record_every!r}: must be an integer >= 1")
     every = int(record_every)
-    plant = DecoupledPlant(real, friction, dt)
-    plant.reset(velocity=initial_velocity)
+    kind, pP, wP, pS = _plant_arrays(real, plant, friction, dt, initial_velocity)
     controller = CompliantController(config)
     controller.activate()
     timepts = np.arange(n) * dt
@@ -184,15 +249,16 @@ def simulate(real: RobotParams, operator: Operator, duration: float,
     m = (n + every - 1) // every
     rec = np.zeros((m, 3, len(SIGNALS)))
     rec_wheel = np.zeros((m, controller.alloc.shape[0]))
+    rec_world = np.zeros((m if kind == PLANT_OMNI else 1, 3))
     rec_fault = np.zeros(m, dtype=np.int64)
     op_state = np.zeros((3, N_OPERATOR_STATE))
-    first = closed_loop(controller.params, controller.state, controller.alloc, plant.params, plant.state,
+    first = closed_loop(controller.params, controller.state, controller.alloc, kind, pP, wP, pS,
                         operator.kernel_params(), op_state, operator.tracking,
                         push, target, noise, encoders.resolution_array(), vr, ar, dt, n, every,
-                        rec, rec_wheel, rec_fault, np.zeros((6, 3)))
+                        rec, rec_wheel, rec_world, rec_fault, np.zeros((6, 3)))
     signals = {name: rec[:, :, j] for j, name in enumerate(SIGNALS)}
     return Response(timepts=timepts[::every], **signals, wheel_force=rec_wheel, fault=rec_fault,
-                    first_fault=int(first))
+                    first_fault=int(first), world_pose=rec_world if kind == PLANT_OMNI else None)
 
 
 @njit_parallel
@@ -206,11 +272,13 @@ def _batch(cP, cA, pP, oP, tracking, push, target, noise, resolution, dt, n_step
         zero = np.zeros((1, 3))
         rec = np.zeros((1, 3, len(SIGNALS)))
         rec_wheel = np.zeros((1, cA.shape[0]))
+        rec_world = np.zeros((1, 3))
         rec_fault = np.zeros(1, dtype=np.int64)
+        no_omni = np.zeros(1)
         # record only step 0 (every = n_steps): the batch keeps final states, not series
-        faults[b] = closed_loop(cP[b], cS, alloc, pP[b], pS, oP, oS, tracking, push, target, noise,
-                                resolution, zero, zero, dt, n_steps, n_steps,
-                                rec, rec_wheel, rec_fault, np.zeros((6, 3)))
+        faults[b] = closed_loop(cP[b], cS, alloc, PLANT_DECOUPLED, pP[b], no_omni, pS, oP, oS, tracking,
+                                push, target, noise, resolution, zero, zero, dt, n_steps, n_steps,
+                                rec, rec_wheel, rec_world, rec_fault, np.zeros((6, 3)))
         for i in range(3):
             final_pos[b, i] = pS[i, S_POS]
             final_vel[b, i] = pS[i, S_VEL]

@@ -1,0 +1,273 @@
+"""Axis coupling on a real (omni-wheel) base: the thesis's three-axis instability.
+
+Section VIII: compliance works per axis, but "during certain movements, uneven
+friction in the omni-wheels can create a net torque, which causes the robot
+to rotate. [...] the disturbance observer sees this as a user input and thus
+the compliant control will react to this incorrect observation. In certain
+scenarios this can lead to instability of the system. [...] This issue is not
+present when compliant control is active in only the xy direction."
+
+This module reproduces that with the decoupled controller (Table III nominal,
+Table IV desired) closed around :class:`ropod.plant.omni.OmniPlant`, and
+measures it. Inputs: a base (:func:`coupled_base`), a purely translational
+push (:func:`translational_push`), a controller configuration
+(:func:`coupling_config`). Outputs: :class:`CouplingMetrics` per run,
+:class:`SweepResult` over a seeded random set of bases.
+
+The base. The wheels are fitted to Table I (:func:`ropod.plant.omni.fit_wheels`),
+made uneven by a factor per wheel, then all scaled by the smallest common
+factor >= 1 that puts every axis's equivalent damping and Coulomb friction
+(:meth:`OmniParams.equivalent_decoupled`) at or above Table I. Why: with
+per-wheel Coulomb friction along the drives only, the fit cannot match all
+three axes (x comes out 34 % below Table I), and a base whose friction lies
+*below* the controller's nominal friction is driven by the compensation
+itself, on one axis, with or without coupling (eq. (20)'s real >= nominal
+rule, which the thesis satisfies by taking Table III at the lower bounds).
+Scaling up keeps that rule on every axis, so what fails here fails through
+the coupling.
+
+The push. A person pushes with a constant force along a fixed direction of
+the *body* frame (a hand on the robot's handle turns with the robot), for a
+few seconds, then lets go; the robot should coast to rest. Pure translation:
+no torque in the push. Everything rotational is the base's doing.
+
+Metrics (:func:`measure`): path length in the world frame, net rotation and
+rotation per metre, largest yaw rate, the fitted exponential growth rate of
+|yaw rate| while it rises, time to instability (first |yaw rate| above
+:data:`YAW_RATE_UNSTABLE`, or the first fault), whether the robot comes to
+rest. :func:`classify` turns them into a failure reason.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control.controller import ControllerConfig
+from ..params import TABLE_I, ParameterError, RobotParams
+from ..plant.omni import OmniParams, OmniPlant
+from ..sim.closed_loop import Response, simulate
+from ..sim.operator import Operator
+
+# |yaw rate| (rad/s) above which a run counts as unstable: above the upper end
+# of the yaw-rate fade (2.5 rad/s, where the safety features stop all aid), so
+# a run with safety on that exceeds it is not being helped there by design,
+# and 4x the yaw rate a person gives a base when turning it deliberately
+# (about 0.75 rad/s, Fig. 13's range midpoint).
+YAW_RATE_UNSTABLE = 3.0
+# net rotation per metre of path (rad/m) above which an intended translation
+# counts as "drifted into rotation": 0.2 rad/m = 11.5 deg per metre, a turn a
+# person pushing straight would have to correct by hand every metre. For
+# scale: the passive base (no controller) with one wheel 30 % stickier turns
+# 0.13 rad per metre pushed along x (tests/test_omni.py).
+ROTATION_PER_METRE_BOUND = 0.2
+# at rest: planar speed (m/s) and |yaw rate| (rad/s) at the end of the run below these
+REST_SPEED, REST_YAW_RATE = 0.01, 0.05
+# window of |yaw rate| (rad/s) over which its exponential growth is fitted:
+# above the encoder-quantisation floor, below the saturation of any limit
+GROWTH_WINDOW = (0.05, 1.0)
+
+CONFIGURATIONS = ("xyphi", "xy")  # all three axes compliant; x and y only
+AXES_OF = {"xyphi": ("x", "y", "phi"), "xy": ("x", "y")}
+
+
+def coupled_base(unevenness=(1.0, 1.0, 1.0), real: RobotParams = TABLE_I.value, *,
+                 dt: float = 1e-3, **kwargs) -> OmniPlant:
+    """An omni-wheel base fitted to ``real``, made uneven, scaled to >= ``real`` on every axis.
+
+    unevenness: factor per wheel on drive damping, Coulomb and static friction
+    (wheel 0 front left, 1 rear, 2 front right in the default layout).
+    kwargs go to :meth:`OmniPlant.from_decoupled` (geometry, coriolis, ...).
+    The common scale applied is kept as ``plant.scale`` (module docstring).
+    """
+    factors = np.asarray(unevenness, dtype=float)
+    if factors.shape != (3,) or not np.all(np.isfinite(factors)) or np.any(factors <= 0.0):
+        raise ParameterError(f"unevenness = {unevenness!r}: must be three finite factors > 0")
+    trial = OmniPlant.from_decoupled(real, unevenness=tuple(factors), dt=dt, **kwargs)
+    eq = trial.params_obj.equivalent_decoupled()
+    ratios = [getattr(r, q) / getattr(e, q) for r, e in zip(real, eq) for q in ("damping", "coulomb")
+              if getattr(r, q) > 0.0]
+    scale = max(1.0, max(ratios))
+    plant = OmniPlant.from_decoupled(real, unevenness=tuple(scale * factors), dt=dt, **kwargs)
+    plant.scale = scale
+    return plant
+
+
+def translational_push(direction: float, force: float = 12.0, duration: float = 2.0,
+                       start: float = 0.2, breakaway: float = 40.0,
+                       breakaway_time: float = 0.2) -> Operator:
+    """Body-frame push along ``direction`` (rad from body x): ``breakaway`` N for
+    ``breakaway_time`` s, then ``force`` N until ``duration`` s after ``start``.
+
+    The controller cannot help before the base moves (encoders only), so the
+    person first overcomes static friction (the base of :func:`coupled_base`
+    holds up to 27 N along x, 23 N along y) with 40 N for 0.2 s, then pushes
+    12 N: on the felt base of Table IV (18 kg, 5 N Coulomb) about 0.8 m/s, a
+    walking push; after letting go it coasts to rest within about 3 s.
+    """
+    c, s = math.cos(direction), math.sin(direction)
+
+    def push(t):
+        on = (t >= start) & (t < start + duration)
+        level = np.where(t < start + breakaway_time, breakaway, force) * on
+        return np.column_stack([c * level, s * level, np.zeros_like(level)])
+    return Operator(push=push, label=f"push {force:g} N at {math.degrees(direction):.0f} deg")
+
+
+def coupling_config(configuration: str, safety: bool = True, **kwargs) -> ControllerConfig:
+    """The decoupled controller (Table III nominal, Table IV desired) on "xyphi" or "xy" axes.
+
+    safety False: :meth:`ControllerConfig.without_safety` (no fade, no
+    acceleration limit, no wheel limits: the Section VIII experiments).
+    """
+    if configuration not in AXES_OF:
+        raise ParameterError(f"configuration = {configuration!r}: must be one of {CONFIGURATIONS}")
+    config = ControllerConfig(compliant_axes=AXES_OF[configuration], **kwargs)
+    return config if safety else config.without_safety()
+
+
+@dataclass(frozen=True)
+class CouplingMetrics:
+    """What one run did. Lengths m, angles rad, rates rad/s, times s.
+
+    path_length: world-frame distance travelled; rotation: net yaw at the end
+    (signed); rotation_per_metre: |rotation| / path_length; max_yaw_rate:
+    largest |yaw rate|; growth_rate: least-squares slope of ln|yaw rate| (1/s)
+    over the first rise through GROWTH_WINDOW (nan if it never rises through
+    it); time_to_instability: first time |yaw rate| > YAW_RATE_UNSTABLE or a
+    fault trips (nan if neither); at_rest: planar speed and yaw rate at the
+    end below REST_SPEED, REST_YAW_RATE; fault: the controller's first fault
+    reason ("ok" if none).
+    """
+
+    path_length: float
+    rotation: float
+    rotation_per_metre: float
+    max_yaw_rate: float
+    growth_rate: float
+    time_to_instability: float
+    at_rest: bool
+    fault: str
+
+    @property
+    def unstable(self) -> bool:
+        return not math.isnan(self.time_to_instability)
+
+
+def _growth_rate(timepts: np.ndarray, rate: np.ndarray) -> float:
+    lo, hi = GROWTH_WINDOW
+    above = np.nonzero(rate > lo)[0]
+    if above.size == 0:
+        return math.nan
+    k0 = above[0]
+    over = np.nonzero(rate[k0:] > hi)[0]
+    if over.size == 0:
+        return math.nan
+    k1 = k0 + over[0]
+    if k1 - k0 < 3:
+        return math.nan
+    t, y = timepts[k0:k1], np.log(np.maximum(rate[k0:k1], 1e-300))
+    return float(np.polyfit(t, y, 1)[0])
+
+
+def measure(response: Response) -> CouplingMetrics:
+    """:class:`CouplingMetrics` of an omni-plant response (needs ``world_pose``)."""
+    if response.world_pose is None:
+        raise ParameterError("response: has no world_pose (simulate with plant=an omni base)")
+    pose, t = response.world_pose, response.timepts
+    path = float(np.sum(np.hypot(np.diff(pose[:, 0]), np.diff(pose[:, 1]))))
+    rotation = float(pose[-1, 2] - pose[0, 2])
+    rate = np.abs(response.velocity[:, 2])
+    over = np.nonzero(rate > YAW_RATE_UNSTABLE)[0]
+    t_unstable = float(t[over[0]]) if over.size else math.nan
+    faulted = np.nonzero(response.fault != 0)[0]
+    if faulted.size and (math.isnan(t_unstable) or t[faulted[0]] < t_unstable):
+        t_unstable = float(t[faulted[0]])
+    v_end = response.velocity[-1]
+    at_rest = bool(math.hypot(v_end[0], v_end[1]) < REST_SPEED and abs(v_end[2]) < REST_YAW_RATE)
+    return CouplingMetrics(path_length=path, rotation=rotation,
+                           rotation_per_metre=abs(rotation) / path if path > 0.0 else math.nan,
+                           max_yaw_rate=float(rate.max()), growth_rate=_growth_rate(t, rate),
+                           time_to_instability=t_unstable, at_rest=at_rest, fault=response.reason)
+
+
+def classify(m: CouplingMetrics) -> str:
+    """"ok", or the first failure: "unstable", "not at rest", "rotation"."""
+    if m.unstable:
+        return "unstable"
+    if not m.at_rest:
+        return "not at rest"
+    if not m.rotation_per_metre <= ROTATION_PER_METRE_BOUND:
+        return "rotation"
+    return "ok"
+
+
+def run(base: OmniPlant | OmniParams, operator: Operator, configuration: str, safety: bool = True,
+        duration: float = 10.0, record_every: int = 10) -> tuple[Response, CouplingMetrics]:
+    """One closed-loop run of the decoupled controller on ``base``; its response and metrics."""
+    config = coupling_config(configuration, safety)
+    response = simulate(None, operator, duration, config, plant=base, record_every=record_every)
+    return response, measure(response)
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """A seeded sweep: per base b, its wheel factors (B, 3) and push direction (B,) rad;
+    metrics[(configuration, safety)] a list of B :class:`CouplingMetrics`."""
+
+    unevenness: np.ndarray
+    direction: np.ndarray
+    metrics: dict[tuple[str, bool], list[CouplingMetrics]]
+
+    def failures(self, configuration: str, safety: bool) -> dict[str, int]:
+        """Counts per failure reason (and "ok") of one configuration."""
+        counts = {"ok": 0, "unstable": 0, "not at rest": 0, "rotation": 0}
+        for m in self.metrics[(configuration, safety)]:
+            counts[classify(m)] += 1
+        return counts
+
+    def failed(self, configuration: str, safety: bool) -> int:
+        return len(self.metrics[(configuration, safety)]) - self.failures(configuration, safety)["ok"]
+
+
+def sweep(n_bases: int = 100, seed: int = 0, spread: float = 0.3, *, duration: float = 10.0,
+          force: float = 12.0, configurations=CONFIGURATIONS, safety=(False, True)) -> SweepResult:
+    """Bases with wheel factors uniform in [1 - spread, 1 + spread], pushes in uniform directions.
+
+    Each base then gets the common scale of :func:`coupled_base`; each is run
+    with every configuration and safety setting on the same push.
+    """
+    if int(n_bases) != n_bases or n_bases < 1:
+        raise ParameterError(f"n_bases = {n_bases!r}: must be an integer >= 1")
+    if not 0.0 <= spread < 1.0:
+        raise ParameterError(f"spread = {spread!r}: must be in [0, 1)")
+    rng = np.random.default_rng(seed)
+    factors = rng.uniform(1.0 - spread, 1.0 + spread, size=(int(n_bases), 3))
+    directions = rng.uniform(-math.pi, math.pi, size=int(n_bases))
+    metrics: dict[tuple[str, bool], list[CouplingMetrics]] = {
+        (c, s): [] for c in configurations for s in safety}
+    for u, d in zip(factors, directions):
+        base = coupled_base(u)
+        operator = translational_push(float(d), force)
+        for c in configurations:
+            for s in safety:
+                metrics[(c, s)].append(run(base, operator, c, s, duration)[1])
+    return SweepResult(factors, directions, metrics)
+
+
+__all__ = [
+    "CONFIGURATIONS",
+    "ROTATION_PER_METRE_BOUND",
+    "YAW_RATE_UNSTABLE",
+    "CouplingMetrics",
+    "SweepResult",
+    "classify",
+    "coupled_base",
+    "coupling_config",
+    "measure",
+    "run",
+    "sweep",
+    "translational_push",
+]
