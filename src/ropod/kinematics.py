@@ -37,7 +37,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ._jit import njit
+from ._jit import njit, njit_inline
 from .params import ParameterError, check_finite
 
 # Assumed TURTLE-like layout (the thesis shows the base in Fig. 1b but prints
@@ -245,9 +245,15 @@ def integrate_pose(pose, increment):
     with ``1 - cos(dphi) = 2 sin(dphi/2)^2`` (no cancellation) and the series of V
     for |dphi| < 1e-4 (truncation error below 1e-26).
     """
-    dx = increment[0]
-    dy = increment[1]
-    dphi = increment[2]
+    x, y, yaw = se2_step(pose[0], pose[1], pose[2], increment[0], increment[1], increment[2])
+    pose[0] = x
+    pose[1] = y
+    pose[2] = yaw
+
+
+@njit_inline
+def se2_step(x, y, yaw, dx, dy, dphi):
+    """(x, y, yaw) advanced by the body-frame increment (dx, dy, dphi), see :func:`integrate_pose`."""
     if abs(dphi) < 1e-4:
         z2 = dphi * dphi
         s = 1.0 - z2 / 6.0 + z2 * z2 / 120.0          # sin(z)/z
@@ -258,12 +264,9 @@ def integrate_pose(pose, increment):
         c = 2.0 * half * half / dphi
     lx = s * dx - c * dy
     ly = c * dx + s * dy
-    cy = math.cos(pose[2])
-    sy = math.sin(pose[2])
-    pose[0] += cy * lx - sy * ly
-    pose[1] += sy * lx + cy * ly
-    pose[2] += dphi
-
+    cy = math.cos(yaw)
+    sy = math.sin(yaw)
+    return x + cy * lx - sy * ly, y + sy * lx + cy * ly, yaw + dphi
 
 __all__ = [
     "DEFAULT_CENTRE_DISTANCE",
@@ -272,5 +275,6 @@ __all__ = [
     "OmniGeometry",
     "body_increment",
     "integrate_pose",
+    "se2_step",
     "matvec",
 ]

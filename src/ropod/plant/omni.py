@@ -138,7 +138,7 @@ import scipy.linalg
 import scipy.optimize
 
 from .._jit import njit_inline, njit_kernel
-from ..kinematics import OmniGeometry
+from ..kinematics import OmniGeometry, se2_step
 from ..params import (
     AxisParams,
     ParameterError,
@@ -338,21 +338,8 @@ def _advance(P, S, m, q0, q1, q2, g0, g1, g2, t):
 @njit_inline
 def _world_update(S, dx, dy, dphi):
     """World pose += SE(2) exponential of the body increment (exact for a constant twist)."""
-    if abs(dphi) < 1e-4:
-        z2 = dphi * dphi
-        sc = 1.0 - z2 / 6.0 + z2 * z2 / 120.0          # sin(z)/z
-        cc = dphi * (0.5 - z2 / 24.0 + z2 * z2 / 720.0)  # (1 - cos z)/z
-    else:
-        sc = math.sin(dphi) / dphi
-        half = math.sin(0.5 * dphi)
-        cc = 2.0 * half * half / dphi
-    lx = sc * dx - cc * dy
-    ly = cc * dx + sc * dy
-    cy = math.cos(S[2, S_WORLD])
-    sy = math.sin(S[2, S_WORLD])
-    S[0, S_WORLD] += cy * lx - sy * ly
-    S[1, S_WORLD] += sy * lx + cy * ly
-    S[2, S_WORLD] += dphi
+    S[0, S_WORLD], S[1, S_WORLD], S[2, S_WORLD] = se2_step(S[0, S_WORLD], S[1, S_WORLD], S[2, S_WORLD],
+                                                           dx, dy, dphi)
 
 
 @njit_inline
