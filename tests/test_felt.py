@@ -5,8 +5,8 @@ import math
 import pytest
 
 from ropod.analysis.felt import expected_bounds, expected_felt, measure_felt
+from ropod.analysis.fit import fit_line
 from ropod.control.controller import ControllerConfig
-from ropod.identify.fit import fit_line
 from ropod.params import AXES, TABLE_I, TABLE_III, TABLE_IV
 from ropod.report.reproduce import ENCODERS
 

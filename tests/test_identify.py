@@ -20,6 +20,7 @@ from conftest import DT
 from ropod.control.controller import ControllerConfig
 from ropod.identify import friction as fr
 from ropod.identify import quick_mass as qm
+from ropod.identify.batch import quick_mass_batch, tracking_batch
 from ropod.identify.common import FAIL_NO_MOTION, IdentificationError, drive
 from ropod.identify.procedures import (
     identify_nominal,
@@ -41,7 +42,6 @@ from ropod.plant.sensors import DEFAULT_RESOLUTION, Encoders
 from ropod.sim import operator as op
 from ropod.sim.base import BLOCK_POSITIVE, LoadModel, SimulatedBase, loaded
 from ropod.sim.closed_loop import simulate
-from ropod.sim.identify_batch import quick_mass_batch, tracking_batch
 
 REAL = TABLE_I.value
 NOISE = tuple(0.5 * np.array(DEFAULT_RESOLUTION))  # half a count, as the reproduction uses

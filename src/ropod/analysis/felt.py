@@ -18,12 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.controller import ControllerConfig
-from ..identify.fit import Estimate, LineFit, fit_line
 from ..params import AXES, AxisParams, IdentifiedRobot, RobotParams
 from ..plant.decoupled import FrictionCurve
 from ..plant.sensors import Encoders
 from ..sim.closed_loop import simulate
 from ..sim.operator import Operator, piecewise
+from .fit import Estimate, LineFit, fit_line
 
 # Protocol defaults per axis (x, y: m/s and m/s^2; phi: rad/s and rad/s^2),
 # spanning the walking range of Section II-B like Figs. 11-13.

@@ -5,7 +5,7 @@ A procedure is a compiled per-period kernel ``force = step(P, S, position)``
 that reports its progress in ``S[0]`` (:data:`RUNNING`, :data:`DONE` or a
 failure code). :func:`drive` runs such a kernel against any
 :class:`ropod.interface.Base`, one ``read`` and one ``write`` per period; the
-batch runners of :mod:`ropod.sim.identify_batch` run the *same* kernels against
+batch runners of :mod:`ropod.identify.batch` run the *same* kernels against
 the plant kernel for sweeps over many simulated robots.
 
 Safe stop: whatever ends a procedure (success, a failure the kernel detects,
@@ -18,7 +18,6 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import njit_inline
-
 from ..params import AXES, ParameterError
 
 RUNNING = 0.0

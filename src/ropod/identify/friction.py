@@ -52,9 +52,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import njit
+from ..analysis.fit import Estimate, LineFit, fit_line
 from ..params import ParameterError, check_nonnegative, check_positive
 from .common import (
-    rest_block,
     DONE,
     FAIL_NO_REST,
     FAIL_TIMEOUT,
@@ -64,8 +64,8 @@ from .common import (
     IdentificationError,
     axis_index,
     drive,
+    rest_block,
 )
-from .fit import Estimate, LineFit, fit_line
 
 MAX_SEGMENTS = 4
 MAX_RUNS = 64

@@ -107,7 +107,6 @@ import numpy as np
 from .._jit import njit
 from ..params import ParameterError, check_nonnegative, check_positive
 from .common import (
-    rest_block,
     DONE,
     FAIL_AMPLITUDE,
     FAIL_FORCE_LIMIT,
@@ -122,6 +121,7 @@ from .common import (
     IdentificationError,
     axis_index,
     drive,
+    rest_block,
 )
 
 MAX_RAMPS = 16

@@ -16,8 +16,18 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import njit_parallel, prange
-from ..identify.common import RUNNING, axis_index
-from ..identify.friction import (
+from ..params import ParameterError, RobotParams
+from ..plant.decoupled import (
+    N_PLANT_STATE,
+    S_POS,
+    FrictionCurve,
+    plant_axis_step,
+    plant_params,
+)
+from ..plant.sensors import Encoders, quantise
+from ..sim.base import _NOISE_BLOCK, MAX_BODY_FORCE
+from .common import RUNNING, axis_index
+from .friction import (
     DEFAULT_TRACKING,
     T_MAX_STEPS,
     TrackingConfig,
@@ -25,8 +35,8 @@ from ..identify.friction import (
     tracking_init,
     tracking_step,
 )
-from ..identify.friction import kernel_params as tracking_params
-from ..identify.quick_mass import (
+from .friction import kernel_params as tracking_params
+from .quick_mass import (
     DEFAULT_CONFIG,
     N_QS,
     P_MAX_STEPS,
@@ -37,16 +47,6 @@ from ..identify.quick_mass import (
     quick_mass_step,
     result_from_state,
 )
-from ..params import ParameterError, RobotParams
-from ..plant.decoupled import (
-    N_PLANT_STATE,
-    S_POS,
-    FrictionCurve,
-    plant_axis_step,
-    plant_params,
-)
-from ..plant.sensors import Encoders, quantise
-from .base import _NOISE_BLOCK, MAX_BODY_FORCE
 
 
 @njit_parallel
