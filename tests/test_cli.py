@@ -46,6 +46,7 @@ def test_reproduce_writes_report(tmp_path):
     for n in (9, 10, 11, 12, 13, 14, 15):
         assert list(tmp_path.glob(f"fig{n}_*.png"))
     assert (tmp_path / "stability_map.png").exists() and "Figures 9 and 10" in report
+    assert (tmp_path / "coupling_three_axes.png").exists()
     import numpy as np
     data = np.load(tmp_path / "stability_map.npz")
     # nominal <= real is stable for impedance over the whole mass range (see the report's check)

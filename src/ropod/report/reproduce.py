@@ -12,6 +12,7 @@ from ..control.controller import ControllerConfig
 from ..params import AXES, TABLE_I
 from ..plant.sensors import DEFAULT_RESOLUTION, Encoders
 from .bode import bode_section, map_section
+from .coupling import coupling_section
 from .felt import felt_section
 from .identification import identification_runs, identification_section
 from .safety import safety_section
@@ -24,7 +25,7 @@ ENCODERS = Encoders(noise_std=tuple(0.5 * np.array(DEFAULT_RESOLUTION)), seed=20
 
 def planned_runs() -> int:
     """Number of closed-loop simulations :func:`reproduce` will run (for progress bars)."""
-    return sum(runs_per_axis(a) for a in AXES) + identification_runs() + 3
+    return sum(runs_per_axis(a) for a in AXES) + identification_runs() + 4
 
 
 def reproduce(out_dir: Path, progress: Callable[[], None] | None = None) -> tuple[Path, list[Section]]:
@@ -33,7 +34,7 @@ def reproduce(out_dir: Path, progress: Callable[[], None] | None = None) -> tupl
     felts = {axis: measure_felt(TABLE_I.value, config, axis, encoders=ENCODERS, progress=progress)
              for axis in AXES}
     sections = [identification_section(progress), felt_section(felts, config)]
-    for make in (bode_section, map_section, safety_section):
+    for make in (bode_section, map_section, safety_section, coupling_section):
         sections.append(make())
         if progress:
             progress()
