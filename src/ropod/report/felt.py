@@ -6,15 +6,14 @@ matplotlib figure; no new physics here (that lives in ``analysis.felt``).
 
 from __future__ import annotations
 
-import numpy as np
 from matplotlib.figure import Figure
 
 from ..analysis.felt import FeltDynamics, expected_bounds, expected_felt
 from ..control.controller import ControllerConfig
 from ..params import TABLE_I, IdentifiedRobot
+from .plots import UNITS, force_speed_plot
 from .section import Check, Section
 
-UNITS = {"x": ("m/s", "N", "kg"), "y": ("m/s", "N", "kg"), "phi": ("rad/s", "N m", "kg m^2")}
 FIGURE_NUMBER = {"x": 11, "y": 12, "phi": 13}
 # Table V of the thesis: (lower bound estimate, expected, upper bound estimate)
 TABLE_V = {"x": (18.71, 21.5, 22.78), "y": (18.71, 21.5, 22.78), "phi": (0.325, 0.360, 0.464)}
@@ -25,20 +24,12 @@ def felt_velocity_figure(felt: FeltDynamics, config: ControllerConfig,
     """Fig. 11/12/13: push needed at constant speed, fit (red), eq. (28) bounds (green)."""
     axis = felt.axis
     lo, hi = expected_bounds(identified, axis, config.nominal.axis(axis), config.desired.axis(axis))
-    speed_unit, force_unit, _ = UNITS[axis]
     fig = Figure(figsize=(6.4, 4.2), layout="constrained")
-    ax = fig.add_subplot()
-    v = np.linspace(0.0, felt.speeds.max() * 1.05, 50)
-    ax.plot(felt.speeds, felt.forces, "o", color="tab:blue", label="simulated push at constant speed")
-    ax.plot(v, felt.damping.value * v + felt.coulomb.value, "-", color="tab:red",
-            label=f"fit: D_e = {felt.damping.value:.4g}, F_c,e = {felt.coulomb.value:.4g}")
-    ax.plot(v, lo.damping * v + lo.coulomb, "--", color="tab:green", label="eq. (28) bounds from Table I")
-    ax.plot(v, hi.damping * v + hi.coulomb, "--", color="tab:green")
-    ax.set_xlabel(f"velocity [{speed_unit}]")
-    ax.set_ylabel(f"push [{force_unit}]")
-    ax.set_title(f"Fig. {FIGURE_NUMBER[axis]}: felt damping and friction, {axis} axis")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper left", fontsize=8)
+    force_speed_plot(fig.add_subplot(), axis, felt.speeds, felt.forces, felt.damping.value, felt.coulomb.value,
+                     points="simulated push at constant speed",
+                     fit=f"fit: D_e = {felt.damping.value:.4g}, F_c,e = {felt.coulomb.value:.4g}",
+                     ylabel="push", title=f"Fig. {FIGURE_NUMBER[axis]}: felt damping and friction, {axis} axis",
+                     lines=(("eq. (28) bounds from Table I", lo, "--", "tab:green"), (None, hi, "--", "tab:green")))
     return fig
 
 
@@ -51,8 +42,7 @@ def felt_section(felts: dict[str, FeltDynamics], config: ControllerConfig,
         nominal, desired = config.nominal.axis(axis), config.desired.axis(axis)
         expected = expected_felt(identified.value.axis(axis), nominal, desired)
         lo, hi = expected_bounds(identified, axis, nominal, desired)
-        speed_unit, force_unit, mass_unit = UNITS[axis]
-        damping_unit = f"{force_unit} s/{speed_unit.split('/')[0]}"
+        force_unit, mass_unit, damping_unit = UNITS[axis].force, UNITS[axis].mass, UNITS[axis].damping
         for name, est, exp, low, high, unit in (
             ("damping", felt.damping, expected.damping, lo.damping, hi.damping, damping_unit),
             ("coulomb", felt.coulomb, expected.coulomb, lo.coulomb, hi.coulomb, force_unit),

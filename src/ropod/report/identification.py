@@ -31,6 +31,7 @@ from ..params import AXES, TABLE_I
 from ..plant.decoupled import FrictionCurve
 from ..plant.sensors import DEFAULT_RESOLUTION, Encoders
 from ..sim.base import SimulatedBase
+from .plots import UNITS, force_speed_plot
 from .section import Check, Section
 
 # Half a count of seeded encoder noise, as the felt-dynamics reproduction uses.
@@ -48,8 +49,6 @@ FRICTION = {a: FrictionCurve(static=STATIC_RATIO * TABLE_I.value.axis(a).coulomb
 # Table II of the thesis: estimated mass (kg) and inertia (kg m^2), four experiments
 TABLE_II = {"x": (31.41, 30.63, 30.68, 31.65), "phi": (0.579, 0.591, 0.564, 0.581)}
 TABLE_II_SEEDS = (1, 2, 3, 4)
-UNITS = {"x": ("m/s", "N", "kg", "N s/m"), "y": ("m/s", "N", "kg", "N s/m"),
-         "phi": ("rad/s", "N m", "kg m^2", "N m s/rad")}
 FIG = {"x": 19, "y": 20, "phi": 21}
 MASS_TOLERANCE = 0.01  # weighed masses (no printed interval): within 1 %
 
@@ -102,21 +101,13 @@ def friction_figure(fits: dict[str, FrictionFit]) -> Figure:
     fig = Figure(figsize=(11.0, 3.8), layout="constrained")
     for n, axis in enumerate(AXES):
         f = fits[axis]
-        speed_unit, force_unit, _, _ = UNITS[axis]
-        ax = fig.add_subplot(1, 3, n + 1)
-        v = np.linspace(0.0, f.speeds.max() * 1.05, 50)
         lo, mid, hi = TABLE_I.lower.axis(axis), TABLE_I.value.axis(axis), TABLE_I.upper.axis(axis)
-        ax.plot(f.speeds, f.forces, "o", color="tab:blue", label="mean force at constant speed")
-        ax.plot(v, f.damping.value * v + f.coulomb.value, "-", color="tab:red",
-                label=f"fit: D = {f.damping.value:.4g}, F_c = {f.coulomb.value:.4g}")
-        ax.plot(v, mid.damping * v + mid.coulomb, ":", color="k", label="Table I")
-        ax.plot(v, lo.damping * v + lo.coulomb, "--", color="tab:green", label="Table I bounds")
-        ax.plot(v, hi.damping * v + hi.coulomb, "--", color="tab:green")
-        ax.set_xlabel(f"velocity [{speed_unit}]")
-        ax.set_ylabel(f"force [{force_unit}]")
-        ax.set_title(f"Fig. {FIG[axis]}: {axis}")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper left", fontsize=7)
+        force_speed_plot(fig.add_subplot(1, 3, n + 1), axis, f.speeds, f.forces, f.damping.value,
+                         f.coulomb.value, points="mean force at constant speed",
+                         fit=f"fit: D = {f.damping.value:.4g}, F_c = {f.coulomb.value:.4g}",
+                         ylabel="force", title=f"Fig. {FIG[axis]}: {axis}", fontsize=7,
+                         lines=(("Table I", mid, ":", "k"), ("Table I bounds", lo, "--", "tab:green"),
+                                (None, hi, "--", "tab:green")))
     return fig
 
 
@@ -130,7 +121,7 @@ def identification_section(progress=None) -> Section:
     table_ii = run_table_ii(progress)
     checks: list[Check] = []
     for axis, (fit, inertia) in table_i.items():
-        _, force_unit, mass_unit, damping_unit = UNITS[axis]
+        force_unit, mass_unit, damping_unit = UNITS[axis].force, UNITS[axis].mass, UNITS[axis].damping
         lo, mid, hi = TABLE_I.lower.axis(axis), TABLE_I.value.axis(axis), TABLE_I.upper.axis(axis)
         for name, est, unit in (("damping", fit.damping, damping_unit),
                                 ("coulomb", fit.coulomb, force_unit)):
@@ -152,7 +143,7 @@ def identification_section(progress=None) -> Section:
             else m_lo <= inertia.mass.value <= m_hi))
     for axis, runs in table_ii.items():
         true = TABLE_I.value.axis(axis).mass
-        unit = UNITS[axis][2]
+        unit = UNITS[axis].mass
         quantity = "inertia" if axis == "phi" else "mass"
         for n, (paper, run) in enumerate(zip(TABLE_II[axis], runs)):
             checks.append(Check(

@@ -6,14 +6,13 @@ from matplotlib.figure import Figure
 
 from ..params import AXES
 from ..sim.closed_loop import Response
-
-UNITS = {"x": ("m/s", "N"), "y": ("m/s", "N"), "phi": ("rad/s", "N m")}
+from .plots import UNITS
 
 
 def response_figure(r: Response, axis: str, title: str = "") -> Figure:
     """Velocity; true push, estimated push and assistance on ``axis``."""
     i = AXES.index(axis)
-    speed_unit, force_unit = UNITS[axis]
+    speed_unit, force_unit = UNITS[axis].speed, UNITS[axis].force
     fig = Figure(figsize=(7.0, 5.0), layout="constrained")
     ax_v, ax_f = fig.subplots(2, 1, sharex=True)
     ax_v.plot(r.timepts, r.velocity[:, i], color="tab:blue")
