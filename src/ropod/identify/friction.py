@@ -479,22 +479,29 @@ def inertia_from_windows(axis: str, stats: list[WindowStats], damping: float, co
     return InertiaFit(axis, ok, reason, accels, forces, fit, ratio, travel, duration)
 
 
+def _measure(base, axis, values, name, noun, runs_of, result_of, config, progress, raise_on_failure):
+    """Run the tracked experiments ``runs_of(values, config)`` and build the fit with ``result_of``."""
+    if len(np.unique(values)) < 3:
+        raise ParameterError(f"{name} = {values!r}: needs >= 3 distinct {noun} for the bounds")
+    P, S, periods = _run_tracked(base, axis, runs_of(values, config), config, progress)
+    ok = S[U_STATUS] == DONE
+    reason = "ok" if ok else _failure_reason(S, config)
+    result = result_of(window_stats(P, S, base.dt), ok, reason,
+                       float(S[U_TRAVEL_MAX] - S[U_TRAVEL_MIN]), periods * base.dt)
+    if raise_on_failure and not ok:
+        raise IdentificationError(axis, reason, float(S[U_STATUS]))
+    return result
+
+
 def measure_friction(base, axis: str, speeds=None, config: TrackingConfig | None = None, *,
                      progress=None, raise_on_failure: bool = False) -> FrictionFit:
     """Constant-speed runs on ``axis`` of ``base``: damping and Coulomb friction with 95 % bounds."""
     axis_index(axis)
     config = config or DEFAULT_TRACKING[axis]
     speeds = SPEEDS[axis] if speeds is None else np.asarray(speeds, dtype=float)
-    if len(np.unique(speeds)) < 3:
-        raise ParameterError(f"speeds = {speeds!r}: needs >= 3 distinct speeds for the bounds")
-    P, S, periods = _run_tracked(base, axis, speed_runs(speeds, config), config, progress)
-    ok = S[U_STATUS] == DONE
-    reason = "ok" if ok else _failure_reason(S, config)
-    result = friction_from_windows(axis, window_stats(P, S, base.dt), ok, reason,
-                                   float(S[U_TRAVEL_MAX] - S[U_TRAVEL_MIN]), periods * base.dt)
-    if raise_on_failure and not ok:
-        raise IdentificationError(axis, reason, float(S[U_STATUS]))
-    return result
+    return _measure(base, axis, speeds, "speeds", "speeds", speed_runs,
+                    lambda stats, *rest: friction_from_windows(axis, stats, *rest),
+                    config, progress, raise_on_failure)
 
 
 def measure_inertia(base, axis: str, damping: float, coulomb: float, accels=None,
@@ -504,16 +511,9 @@ def measure_inertia(base, axis: str, damping: float, coulomb: float, accels=None
     axis_index(axis)
     config = config or DEFAULT_TRACKING[axis]
     accels = ACCELS[axis] if accels is None else np.asarray(accels, dtype=float)
-    if len(np.unique(accels)) < 3:
-        raise ParameterError(f"accels = {accels!r}: needs >= 3 distinct accelerations for the bounds")
-    P, S, periods = _run_tracked(base, axis, accel_runs(accels, config), config, progress)
-    ok = S[U_STATUS] == DONE
-    reason = "ok" if ok else _failure_reason(S, config)
-    result = inertia_from_windows(axis, window_stats(P, S, base.dt), damping, coulomb, ok, reason,
-                                  float(S[U_TRAVEL_MAX] - S[U_TRAVEL_MIN]), periods * base.dt)
-    if raise_on_failure and not ok:
-        raise IdentificationError(axis, reason, float(S[U_STATUS]))
-    return result
+    return _measure(base, axis, accels, "accels", "accelerations", accel_runs,
+                    lambda stats, *rest: inertia_from_windows(axis, stats, damping, coulomb, *rest),
+                    config, progress, raise_on_failure)
 
 
 __all__ = [
