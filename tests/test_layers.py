@@ -11,7 +11,7 @@ from pathlib import Path
 import ropod
 
 LEVEL = {"_jit": 0, "params": 0, "kinematics": 1, "observer": 2, "control": 3, "plant": 3,
-         "interface": 3, "sim": 4, "analysis": 5, "identify": 6, "config": 7, "log": 7,
+         "interface": 3, "sim": 4, "analysis": 5, "identify": 6, "config": 7, "log": 7, "runtime": 7,
          "report": 7, "cli": 8}
 PLANT_MAY_IMPORT = {"_jit", "params", "kinematics", "plant"}
 ROOT = Path(ropod.__file__).parent

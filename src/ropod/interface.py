@@ -23,9 +23,12 @@ Safe state: zero force on every axis. Whoever drives the base writes zero
 before giving up, whatever went wrong; ``disable()`` additionally switches
 the drives off (a holonomic base on free wheels can always be pushed by hand).
 
-Issue 7 extends this protocol (wheel-level encoders and forces, force
-constants, timestamps from the hardware clock); this is the minimal body-level
-subset the procedures need.
+A robot's drives speak wheels, not body axes: :class:`WheelBase` is the
+protocol a user implements for a real base (wheel encoder angles with the
+hardware's timestamp in, wheel forces out), and the runtime
+(:mod:`ropod.runtime.runner`) maps it to the body axes through the base's
+:class:`ropod.kinematics.OmniGeometry`. Drives commanded in current instead of
+force are wrapped in :class:`CurrentDrive` (one force constant per wheel).
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ from __future__ import annotations
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+
+from .params import ParameterError
 
 
 @runtime_checkable
@@ -74,6 +79,86 @@ class Base(Protocol):
         ...
 
 
+@runtime_checkable
+class WheelBase(Protocol):
+    """A holonomic base at the level of its drives: what a user implements for a robot.
+
+    Attributes:
+        dt: the hardware's sample period in s (the runtime runs at this rate).
+        geometry: the wheel layout (:class:`ropod.kinematics.OmniGeometry`),
+            which maps wheel angles to body positions and body wrenches to
+            wheel forces.
+
+    Timing contract: :meth:`read` returns the newest sample the hardware has
+    (it does not wait); its timestamp comes from the hardware's clock and
+    advances by ``dt`` per hardware period. Reading twice within one period
+    returns the same sample again (same timestamp): the runtime counts that as
+    a repeated sample, it is not an error of the base. :meth:`write` sets the
+    wheel forces the drives hold until the next write; a drive that hears
+    nothing for a while should fall back to zero on its own (a watchdog),
+    because the runtime cannot write once it is gone.
+    """
+
+    dt: float
+    geometry: object
+
+    def read(self) -> tuple[float, np.ndarray]:
+        """The newest sample: ``(t, wheel_angle)``, t in s on the hardware's clock and
+        the encoder angle of every wheel in rad (positive = the wheel's drive
+        direction of :class:`ropod.kinematics.OmniGeometry`), a new array.
+
+        Raises ``TimeoutError`` or ``OSError`` if the hardware does not answer.
+        """
+        ...
+
+    def write(self, wheel_force) -> None:
+        """Hold these wheel forces (N along each drive direction, one per wheel) until the next write."""
+        ...
+
+    def enable(self) -> None:
+        """Switch the drives on."""
+        ...
+
+    def disable(self) -> None:
+        """Switch the drives off: zero force, the wheels turn freely."""
+        ...
+
+
+class CurrentDrive:
+    """A :class:`WheelBase` whose drives take motor currents, seen as one that takes forces.
+
+    inner: the base whose ``write`` takes currents (A per wheel);
+    force_constant: N per A at the rim, one per wheel or one for all (> 0, finite):
+    ``current = wheel_force / force_constant``. ``read``, ``enable`` and
+    ``disable`` pass through unchanged.
+    """
+
+    def __init__(self, inner, force_constant):
+        self.inner = inner
+        self.dt = inner.dt
+        self.geometry = inner.geometry
+        n = inner.geometry.n_wheels
+        k = np.broadcast_to(np.asarray(force_constant, dtype=float), (n,)).copy()
+        if not (np.all(np.isfinite(k)) and np.all(k > 0.0)):
+            raise ParameterError(f"force_constant = {force_constant!r}: must be finite and > 0 "
+                                 f"(N/A), one value or one per wheel ({n})")
+        self.force_constant = k
+        self._current = np.zeros(n)
+
+    def read(self) -> tuple[float, np.ndarray]:
+        return self.inner.read()
+
+    def write(self, wheel_force) -> None:
+        np.divide(wheel_force, self.force_constant, out=self._current)
+        self.inner.write(self._current)
+
+    def enable(self) -> None:
+        self.inner.enable()
+
+    def disable(self) -> None:
+        self.inner.disable()
+
+
 ZERO_WRENCH = (0.0, 0.0, 0.0)
 
-__all__ = ["Base", "ZERO_WRENCH"]
+__all__ = ["Base", "CurrentDrive", "WheelBase", "ZERO_WRENCH"]

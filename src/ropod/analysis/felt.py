@@ -146,6 +146,63 @@ def measure_felt(real: RobotParams, config: ControllerConfig | None = None, axis
     return FeltDynamics(axis, speeds, forces, accels, residuals, vfit, mfit)
 
 
+# one run that holds two speeds and ramps between them at several accelerations
+# (x, y: m/s and m/s^2; phi: rad/s and rad/s^2): below the speed fade's start
+# (0.75 m/s, 1.5 rad/s) and the acceleration limit (0.5 m/s^2, 1.5 rad/s^2), so
+# the safety features of the default configuration do not act
+RUN_SPEEDS = {"x": (0.1, 0.7), "y": (0.1, 0.7), "phi": (0.3, 1.4)}
+RUN_ACCELS = {"x": (0.1, 0.2, 0.3), "y": (0.1, 0.2, 0.3), "phi": (0.3, 0.6, 1.0)}
+RUN_HOLD = 2.0  # s at each of the two speeds
+
+
+def felt_walk_profile(axis: str, duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """Breakpoints (times s, target speeds) of a walk for :func:`fit_felt_run`.
+
+    From rest to the low speed in 1 s, then cycles through RUN_ACCELS: hold
+    the low speed RUN_HOLD s, ramp up at the acceleration, hold the high
+    speed, ramp down at the same rate; repeated until ``duration``.
+    """
+    low, high = RUN_SPEEDS[axis]
+    times, speeds = [0.0, 1.0], [0.0, low]
+    t = 1.0
+    while t < duration:
+        for a in RUN_ACCELS[axis]:
+            ramp = (high - low) / a
+            for dt_phase, v in ((RUN_HOLD, low), (ramp, high), (RUN_HOLD, high), (ramp, low)):
+                t += dt_phase
+                times.append(t)
+                speeds.append(v)
+    return np.array(times), np.array(speeds)
+
+
+def felt_walk(axis: str, duration: float, **hand) -> Operator:
+    """The person of :func:`felt_walk_profile`: a hand tracking its target speed."""
+    times, speeds = felt_walk_profile(axis, duration)
+    return Operator(target_velocity=piecewise(axis, times, speeds), label=f"felt walk {axis}", **hand)
+
+
+def fit_felt_run(timepts, velocity, push, axis: str, skip: float = ACCEL_SKIP) -> AxisParams:
+    """Felt mass, damping and Coulomb friction from one run of :func:`felt_walk`.
+
+    Least squares of ``push = M a + D v + F_c sign(v)`` over the samples more
+    than ``skip`` s after each breakpoint of the profile (the observer's Q and
+    the hand settle), with ``a`` the central difference of the true velocity.
+    timepts (N,) s; velocity, push (N, 3) true body twist and true push.
+    Works on any run of the profile: in-process, runtime or loopback.
+    """
+    t = np.asarray(timepts, dtype=float)
+    i = AXES.index(axis)
+    v = np.asarray(velocity, dtype=float)[:, i]
+    f = np.asarray(push, dtype=float)[:, i]
+    a = np.gradient(v, t)
+    breaks, _ = felt_walk_profile(axis, float(t[-1]))
+    since = t - breaks[np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, None)]
+    use = (since >= skip) & (t >= breaks[1]) & np.isfinite(v) & np.isfinite(f) & np.isfinite(a)
+    A = np.column_stack([a[use], v[use], np.sign(v[use])])
+    (mass, damping, coulomb), *_ = np.linalg.lstsq(A, f[use], rcond=None)
+    return AxisParams(float(mass), float(damping), float(coulomb))
+
+
 def runs_per_axis(axis: str) -> int:
     """Number of simulations :func:`measure_felt` runs with the default protocol."""
     return len(SPEEDS[axis]) + len(ACCELS[axis])

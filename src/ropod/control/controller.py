@@ -69,6 +69,9 @@ FAULT_REFERENCE_NONFINITE = 6
 FAULT_OUTPUT_NONFINITE = 7
 FAULT_INACTIVE = 8
 FAULT_INPUT_SHAPE = 9
+# raised by the runtime (ropod.runtime.runner) through CompliantController.trip
+FAULT_DEADLINE = 10
+FAULT_BASE = 11
 FAULT_REASONS = {
     FAULT_NONE: "ok",
     FAULT_TIME_NONFINITE: "timestamp is NaN or infinite",
@@ -80,6 +83,8 @@ FAULT_REASONS = {
     FAULT_OUTPUT_NONFINITE: "computed force was not finite (overflow)",
     FAULT_INACTIVE: "controller is not active",
     FAULT_INPUT_SHAPE: "time, position or reference is not a number / three numbers",
+    FAULT_DEADLINE: "too many consecutive missed control deadlines",
+    FAULT_BASE: "the base did not answer (read failed or timed out)",
 }
 
 # --- kernel layout -----------------------------------------------------------
@@ -497,6 +502,16 @@ class CompliantController:
         self._old_params = self.params
         self.config, self.params = new, new.kernel_params()
 
+    def trip(self, code: int) -> None:
+        """Enter the safe state from outside (a runtime's verdict), latched like any fault.
+
+        code: one of :data:`FAULT_REASONS` other than ``FAULT_NONE``. The
+        output buffer becomes zero now; updates return zero until ``activate()``.
+        """
+        if code not in FAULT_REASONS or code == FAULT_NONE:
+            raise ParameterError(f"code = {code!r}: must be a fault code of FAULT_REASONS other than 0")
+        self.fault = int(enter_safe_state(self.state, self.alloc, self._out, code))
+
     def deactivate(self) -> None:
         self.active = False
         self.fault = FAULT_INACTIVE
@@ -544,6 +559,11 @@ class CompliantController:
                 self._out[:] = old
             return self._out
         self.fault = controller_update(self.params, self.state, self.alloc, t, position, self._io)
+        return self._out
+
+    @property
+    def output(self) -> np.ndarray:
+        """The wrench of the last update (N, N, N m; zero in the safe state): the live buffer."""
         return self._out
 
     @property

@@ -1,0 +1,303 @@
+"""The fixed-rate runtime: same loop as the simulator, and every fault of docs/safety.md injected.
+
+Runs use the in-process simulated wheel base and a virtual clock (exact
+periods, as fast as the machine goes), so each reaction is deterministic; the
+loopback (a real second process over UDP, real clock) is in test_loopback.py.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from ropod.analysis.coupling import coupled_base
+from ropod.analysis.felt import expected_felt, fit_felt_run
+from ropod.control.allocation import WheelLimits
+from ropod.control.controller import (
+    FAULT_BASE,
+    FAULT_DEADLINE,
+    FAULT_ENCODER_JUMP,
+    FAULT_NONE,
+    FAULT_POSITION_NONFINITE,
+    FAULT_STALE,
+    FAULT_TIME_NOT_INCREASING,
+    CompliantController,
+    ControllerConfig,
+)
+from ropod.interface import CurrentDrive, WheelBase
+from ropod.params import TABLE_III, TABLE_IV, ParameterError
+from ropod.plant.sensors import Encoders
+from ropod.runtime.runner import F_MISSED, F_READ_FAILED, F_REPEATED, Runner, RunnerConfig, VirtualClock
+from ropod.runtime.scenarios import world
+from ropod.sim.base import LoadModel
+from ropod.sim.closed_loop import simulate
+from ropod.sim.faults import Fault, FaultyBase
+from ropod.sim.operator import Operator, step, walk
+from ropod.sim.wheel_base import SimulatedWheelBase
+
+DT = 1e-3
+WALK = walk("x", 0.5, accel=0.5, hold=2.0, start=0.5)  # moving at 0.5 m/s from 1.5 s to 3.5 s
+K_FAULT = 2000  # inject at t = 2 s, mid-walk
+MAX_WHEEL_FORCE = WheelLimits().max_force  # 103 N, Section VII-B
+
+
+def run(faults=(), operator=WALK, duration=6.0, setup=None, events=(), config=None, plant=None):
+    """Runner + simulated base (+ injected faults) on a virtual clock; returns (result, sim base)."""
+    clock = VirtualClock()
+    sim = SimulatedWheelBase(plant or coupled_base((1.0, 1.0, 1.0)), operator)
+    if setup:
+        setup(sim)
+    base = FaultyBase(sim, faults, clock=clock)
+    runner = Runner(base, CompliantController(config or ControllerConfig()),
+                    RunnerConfig(callback_every=1) if events else None, clock=clock)
+
+    def hook(k, rec):
+        for at, action in events:
+            if k == at:
+                action(sim)
+    return runner.run(duration, on_period=hook if events else None), sim
+
+
+def assert_commands_safe(result):
+    """No command is ever non-finite or above the drives' limit (the issue's blanket rule)."""
+    w = result.record.wheel_force
+    assert np.all(np.isfinite(w))
+    # the allocation scales to exactly 103 N at most; 1e-9 N is rounding of the scale
+    assert np.max(np.abs(w)) <= MAX_WHEEL_FORCE + 1e-9
+
+
+def assert_at_rest_at_end(result, window=100):
+    """The robot has come to rest: true twist exactly zero over the last 0.1 s (exact stick-slip)."""
+    v = result.record.truth_velocity[-window:]
+    assert np.max(np.abs(v)) == 0.0, np.max(np.abs(v), axis=0)
+
+
+# --- the runtime is the simulator's loop ------------------------------------------------
+
+def test_runtime_loop_equals_in_process_closed_loop():
+    # Same base, person and controller, ideal encoders: the runner (wheel angles ->
+    # body positions -> update -> allocated wheel forces -> J^T f) must reproduce
+    # simulate() (body positions -> update -> applied wrench). The only differences
+    # are rounding in J^-1 J and in J^T J (J^T J)^-1 J^T (1e-16 relative per step);
+    # 1e-9 N and m/s leave 1e6 of headroom over what is measured (1e-11 N).
+    # Compliant on x only: with y and phi compliant too, a pure x walk on even omni
+    # wheels is marginal (wheel 1 is held at exactly zero force by symmetry) and
+    # the 1e-16 differences grow into a 0.4 rad/s yaw in both loops alike: the
+    # three-axis coupling of issue 6 (docs/theory.md), not a runtime difference.
+    cfg = ControllerConfig(compliant_axes=("x",))
+    r = simulate(None, WALK, 4.0, cfg, plant=coupled_base((1.0, 1.0, 1.0)),
+                 encoders=Encoders(resolution=0.0))
+    sim = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), WALK, angle_resolution=0.0)
+    res = Runner(sim, CompliantController(cfg), clock=VirtualClock()).run(4.0)
+    q = res.record
+    assert res.first_fault == FAULT_NONE
+    # the record stores the plant after the period's write: one sample later than simulate's
+    np.testing.assert_allclose(q.truth_velocity[:-1], r.velocity[1:], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(q.force, r.force, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(q.truth_push, r.push, rtol=0, atol=1e-9)
+    assert np.max(r.velocity[:, 0]) > 0.45  # it did walk
+
+
+def test_felt_mass_through_the_runtime_matches_eq_28():
+    # The felt walk (two speeds, ramps at 0.1-0.3 m/s^2) through the runtime with
+    # the default (safety on) configuration on the even-wheel base: eq. (28) with
+    # the base's own x parameters. 5 % is the core issue's tolerance; the fit's own
+    # residual is the observer-lag term of docs/theory.md (+0.2 % here).
+    duration = 40.0
+    sim = world("felt", duration)
+    res = Runner(sim, CompliantController(ControllerConfig()), clock=VirtualClock()).run(duration)
+    q = res.record
+    felt = fit_felt_run(q.timepts, q.truth_velocity, q.truth_push, "x")
+    real_x = sim.params.equivalent_decoupled().x
+    expected = expected_felt(real_x, TABLE_III.x, TABLE_IV.x)
+    assert res.first_fault == FAULT_NONE
+    assert felt.mass == pytest.approx(expected.mass, rel=0.05)
+
+
+# --- the fault matrix (docs/safety.md): one injection each ------------------------------
+
+@pytest.mark.parametrize("fault, code", [
+    (Fault("nan", K_FAULT, K_FAULT + 1, wheel=1), FAULT_POSITION_NONFINITE),
+    (Fault("nan", K_FAULT, K_FAULT + 1, wheel=2, value=math.inf), FAULT_POSITION_NONFINITE),
+    (Fault("jump", K_FAULT, None, wheel=0, value=2 * math.pi), FAULT_ENCODER_JUMP),   # a wrap
+    (Fault("jump", K_FAULT, K_FAULT + 1, wheel=2, value=0.5), FAULT_ENCODER_JUMP),    # a glitch
+    (Fault("time_back", K_FAULT, None, value=0.01), FAULT_TIME_NOT_INCREASING),
+    (Fault("duplicate", K_FAULT, K_FAULT + 10), FAULT_STALE),   # 10 ms without a new sample > max_dt
+    (Fault("drop", K_FAULT, K_FAULT + 10), FAULT_BASE),         # 10 ms without any answer
+])
+def test_untrustworthy_sample_gives_latched_safe_state(fault, code):
+    res, _ = run([fault])
+    q = res.record
+    assert res.first_fault == code, res.reason
+    k_trip = int(np.argmax(q.fault != FAULT_NONE))
+    # tripped at the injection, or within max_dt (5 periods) for stale/lost samples
+    assert K_FAULT <= k_trip <= K_FAULT + 6
+    # latched: zero wheel force from the trip to the end, although good samples came back
+    assert np.all(q.wheel_force[k_trip:] == 0.0)
+    assert np.all(q.fault[k_trip:] == code)
+    assert np.max(np.abs(q.force[k_trip:])) == 0.0
+    assert_commands_safe(res)
+    assert_at_rest_at_end(res)  # the person stops it; nothing drives it
+
+
+@pytest.mark.parametrize("fault, counter", [
+    (Fault("drop", K_FAULT, K_FAULT + 3), "read_failures"),
+    (Fault("duplicate", K_FAULT, K_FAULT + 3), "repeated_samples"),
+])
+def test_short_loss_is_counted_and_ridden_through(fault, counter):
+    # 3 lost/duplicated samples span 4 ms < max_dt (5 periods): the command is held
+    # (what the drives do anyway), the next fresh sample carries dt = 4 ms.
+    res, _ = run([fault])
+    assert res.first_fault == FAULT_NONE, res.reason
+    assert getattr(res, counter) == 3
+    flag = F_READ_FAILED if counter == "read_failures" else F_REPEATED
+    held = res.record.flags[K_FAULT:K_FAULT + 3] & flag
+    assert np.all(held)
+    np.testing.assert_array_equal(res.record.wheel_force[K_FAULT:K_FAULT + 3],
+                                  np.repeat(res.record.wheel_force[K_FAULT - 1:K_FAULT], 3, axis=0))
+    assert_commands_safe(res)
+
+
+def test_stuck_encoder_fades_the_aid_then_the_release_trips():
+    # A frozen encoder while walking looks like a sudden standstill: the observer
+    # sees no motion, so eq. (5)'s terms in v and F_hat vanish and the aid decays
+    # with Q (1 Hz: below 1 N after 1 s, 6 time constants of 0.16 s). When it
+    # unfreezes, the position has jumped by the distance travelled: encoder jump.
+    res, _ = run([Fault("stuck", K_FAULT, K_FAULT + 1500)])
+    q = res.record
+    assert np.max(np.abs(q.force[K_FAULT + 1000:K_FAULT + 1500])) < 1.0
+    assert res.first_fault == FAULT_ENCODER_JUMP
+    assert int(np.argmax(q.fault != FAULT_NONE)) == K_FAULT + 1500
+    assert_commands_safe(res)
+
+
+def test_run_of_missed_deadlines_trips_safe_state():
+    # Each read takes 1.2 ms (> the 1 ms period): every period finishes late;
+    # the 3rd in a row (RunnerConfig.max_missed) trips FAULT_DEADLINE.
+    res, _ = run([Fault("slow", K_FAULT, K_FAULT + 20, value=1.2e-3)])
+    assert res.first_fault == FAULT_DEADLINE
+    q = res.record
+    missed = np.flatnonzero(q.flags & F_MISSED)
+    assert missed[0] == K_FAULT and missed[2] == K_FAULT + 2
+    assert q.fault[K_FAULT + 1] == FAULT_NONE and q.fault[K_FAULT + 2] == FAULT_DEADLINE
+    assert res.skipped_periods > 0  # the overrun accumulates into lost periods, never a burst
+    assert_commands_safe(res)
+
+
+def test_single_missed_deadline_is_counted_only():
+    # One read of 2.5 ms: that period ends 1.5 ms late, the next one is lost
+    # (skipped, counted as missed), the one after is on time again: no trip.
+    res, _ = run([Fault("slow", K_FAULT, K_FAULT + 1, value=2.5e-3)])
+    assert res.first_fault == FAULT_NONE
+    assert res.deadline_misses == 2 and res.skipped_periods == 1
+    assert res.record.flags[K_FAULT + 2] == 0
+
+
+def test_activate_recovers_after_a_latched_fault():
+    # Recovery rule: only a deliberate activate() (a new run) leaves the safe state.
+    clock = VirtualClock()
+    sim = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), WALK)
+    ctl = CompliantController(ControllerConfig())
+    faulty = FaultyBase(sim, [Fault("nan", 1000, 1001)], clock=clock)
+    first = Runner(faulty, ctl, clock=clock).run(2.0)
+    assert first.first_fault == FAULT_POSITION_NONFINITE and ctl.in_safe_state
+    second = Runner(sim, ctl, clock=clock).run(2.0)  # activate() at the start of run
+    assert second.first_fault == FAULT_NONE
+    assert np.max(np.abs(second.record.force[:, 0])) > 10.0  # aid is back (walk at 0.5 m/s)
+
+
+# --- faults of the world: the reaction is a bounded loop, no trip -----------------------
+
+def test_ignored_wheel_motor_fault_stays_bounded_and_comes_to_rest():
+    # Without drive status the controller cannot see a dead motor: the missing
+    # wheel force looks like a push and is partly aided. Measured: the walk still
+    # happens, the base turns a little (|yaw rate| < 0.5 rad/s) and coasts to rest.
+    for wheel, axis in ((0, "x"), (2, "y")):
+        res, _ = run(operator=walk(axis, 0.5, accel=0.5, hold=2.0, start=0.5), duration=10.0,
+                     setup=lambda s, w=wheel: s.ignore_wheel(w))
+        assert res.first_fault == FAULT_NONE
+        assert np.max(np.abs(res.record.truth_velocity[:, 2])) < 1.0
+        assert_commands_safe(res)
+        assert_at_rest_at_end(res)
+
+
+def test_sudden_load_36_to_500_kg():
+    # 464 kg put on the walking base (LoadModel: 1 % rolling resistance): real >> nominal
+    # keeps eq. (20)'s rule, the base just feels heavier; momentum kept at the pick-up.
+    res, sim = run(duration=12.0, events=[(K_FAULT, lambda s: s.carry(LoadModel(mass=464.0)))])
+    assert sim.params.mass == pytest.approx(500.5)
+    assert res.first_fault == FAULT_NONE
+    v = res.record.truth_velocity[:, 0]
+    assert v[K_FAULT] == pytest.approx(v[K_FAULT - 1] * 36.5 / 500.5, rel=0.05)
+    assert_commands_safe(res)
+    assert_at_rest_at_end(res)
+
+
+def test_wall_collision_is_bounded_and_settles():
+    # Walked into a stiff wall 1 m ahead (1e5 N/m): the wall's reaction enters the
+    # observer like a push and is aided, but the person keeps pushing into it.
+    # Penetration bound: an undamped impact at 0.5 m/s of 36.5 kg on 1e5 N/m
+    # compresses v sqrt(m / k) = 9.6 mm; the contact damping only lowers it.
+    res, _ = run(duration=10.0, operator=walk("x", 0.5, accel=0.5, hold=4.0, start=0.5),
+                 setup=lambda s: s.add_wall(offset=-1.0))
+    pose = res.record.truth_world_pose
+    assert res.first_fault == FAULT_NONE
+    assert np.max(pose[:, 0]) < 1.0 + 0.5 * math.sqrt(36.5 / 1e5)
+    assert np.min(res.record.truth_push[:, 0]) < -50.0  # it did hit the wall
+    assert_commands_safe(res)
+    assert_at_rest_at_end(res)
+
+
+def test_500_newton_shove_fades_the_aid():
+    # 500 N for 0.2 s: 2.7 m/s, above the speed fade's upper end (1.25 m/s), so the
+    # aid is zero (Section IX-A) while the controller's speed is above it (the
+    # fade acts on the controller's filtered speed); then it coasts to rest.
+    res, _ = run(operator=Operator(push=step("x", 500.0, 0.5, 0.7)), duration=14.0)
+    q = res.record
+    assert np.max(q.truth_velocity[:, 0]) > 2.5
+    fast = np.hypot(q.velocity[:, 0], q.velocity[:, 1]) > 1.25
+    assert fast.sum() > 500
+    assert np.all(q.aid_factor[fast, 0] == 0.0)
+    assert res.first_fault == FAULT_NONE
+    assert_commands_safe(res)
+    assert_at_rest_at_end(res)
+
+
+# --- protocol pieces ---------------------------------------------------------------------
+
+def test_simulated_wheel_base_implements_the_protocol():
+    sim = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)))
+    assert isinstance(sim, WheelBase)
+    with pytest.raises(ParameterError, match="wheel_force"):
+        sim.write([0.0, math.nan, 0.0])
+    with pytest.raises(ParameterError, match="wheel_force"):
+        sim.write([0.0, 0.0])
+
+
+def test_current_drive_divides_by_the_force_constant():
+    written = []
+
+    class Drive:
+        dt = DT
+        geometry = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0))).geometry
+
+        def write(self, current):
+            written.append(np.array(current))
+
+    drive = CurrentDrive(Drive(), (2.0, 4.0, 8.0))
+    drive.write(np.array([8.0, 8.0, 8.0]))
+    np.testing.assert_array_equal(written[0], [4.0, 2.0, 1.0])
+    with pytest.raises(ParameterError, match="force_constant"):
+        CurrentDrive(Drive(), 0.0)
+
+
+def test_runner_rejects_bad_configuration():
+    sim = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)))
+    with pytest.raises(ParameterError, match="dt"):
+        Runner(sim, CompliantController(ControllerConfig(dt=2e-3)))
+    with pytest.raises(ParameterError, match="max_missed"):
+        RunnerConfig(max_missed=0)
+    with pytest.raises(ParameterError, match="deadline"):
+        RunnerConfig(deadline=1.5)
+    with pytest.raises(ParameterError, match="kind"):
+        Fault("melt", 0)
