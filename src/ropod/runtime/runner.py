@@ -28,7 +28,8 @@ Degrading safely (every reaction is in docs/safety.md's fault matrix):
   When repeated or failed reads span more than the controller's ``max_dt``,
   the sample is **stale**: safe state (``FAULT_STALE``);
 * a **read that fails** (``TimeoutError``/``OSError``) counts like a repeated
-  sample, and ``FAULT_BASE`` trips when failures alone span ``max_dt``;
+  sample, and ``FAULT_BASE`` trips when failures alone span ``max_dt``; a
+  **write that fails** trips ``FAULT_BASE`` at once (the link is down);
 * everything about the sample itself (NaN, jumps, time going backwards) is
   judged by the controller, which latches its own faults.
 
@@ -128,7 +129,7 @@ class RunnerConfig:
 
 
 # per-period flags of the record
-F_MISSED, F_REPEATED, F_READ_FAILED, F_SKIPPED = 1, 2, 4, 8
+F_MISSED, F_REPEATED, F_READ_FAILED, F_SKIPPED, F_WRITE_FAILED = 1, 2, 4, 8, 16
 
 
 @dataclass
@@ -192,7 +193,7 @@ class RunResult:
     """What a run measured.
 
     periods: periods scheduled; deadline_misses (including skipped periods);
-    skipped_periods; repeated_samples; read_failures; first_fault (code) and
+    skipped_periods; repeated_samples; read_failures; write_failures; first_fault (code) and
     its reason and time (s since start, NaN if none); period_jitter_us: p50,
     p99 and max of |actual period - dt| (between wake-ups, us); lateness_us:
     p50, p99, max of wake-up minus schedule (us); compute_us: p50, p99, max of
@@ -205,6 +206,7 @@ class RunResult:
     skipped_periods: int
     repeated_samples: int
     read_failures: int
+    write_failures: int
     first_fault: int
     fault_time: float
     period_jitter_us: tuple[float, float, float]
@@ -223,6 +225,7 @@ class RunResult:
         return {"rate_hz": 1.0 / self.dt, "periods": self.periods,
                 "deadline_misses": self.deadline_misses, "skipped_periods": self.skipped_periods,
                 "repeated_samples": self.repeated_samples, "read_failures": self.read_failures,
+                "write_failures": self.write_failures,
                 "first_fault": self.first_fault, "first_fault_reason": self.reason,
                 "fault_time_s": None if math.isnan(self.fault_time) else self.fault_time,
                 **q("period_jitter", self.period_jitter_us), **q("lateness", self.lateness_us),
@@ -288,7 +291,7 @@ class Runner:
         truth_of = hasattr(base, "truth")
         command = np.zeros(self._n_wheels)
         position = np.zeros(3)
-        misses = skipped = repeats = failures = 0
+        misses = skipped = repeats = failures = write_failures = 0
         consecutive_missed = 0
         last_t_hw = math.nan
         first_fault, fault_time = FAULT_NONE, math.nan
@@ -340,7 +343,14 @@ class Runner:
                     ctl.trip(FAULT_BASE if wake - last_ok_read > self.max_gap else FAULT_STALE)
                 if ctl.fault != FAULT_NONE:
                     command[:] = 0.0
-                base.write(command)
+                try:
+                    base.write(command)
+                except (TimeoutError, OSError):  # the link to the drives is down
+                    write_failures += 1
+                    flags |= F_WRITE_FAILED
+                    if ctl.fault == FAULT_NONE:
+                        ctl.trip(FAULT_BASE)
+                    command[:] = 0.0
                 done = clock.now()
                 if done > t_sched + cfg.deadline * dt:
                     misses += 1
@@ -377,15 +387,17 @@ class Runner:
                     on_period(k, rec)
         finally:
             command[:] = 0.0
-            try:
-                base.write(command)
-            finally:
-                base.disable()
+            for final in (lambda: base.write(command), base.disable):
+                try:
+                    final()
+                except (TimeoutError, OSError):
+                    write_failures += 1  # nobody to tell: the drives' own watchdog has to act
         rec.n = n_periods
         wake = rec.wake[:n_periods]
         run = ~(rec.flags[:n_periods] & F_SKIPPED).astype(bool)
         periods = np.diff(np.where(run, wake, np.nan))
-        result = RunResult(dt, n_periods, misses, skipped, repeats, failures, first_fault, fault_time,
+        result = RunResult(dt, n_periods, misses, skipped, repeats, failures, write_failures, first_fault,
+                           fault_time,
                            _quantiles_us(np.abs(periods - dt)),
                            _quantiles_us(wake[run] - rec.timepts[:n_periods][run]),
                            _quantiles_us(rec.done[:n_periods][run] - wake[run]), rec)
@@ -406,5 +418,5 @@ def _log_record(logger, rec: RunRecord) -> None:
                    fault=int(r.fault[k]), push=r.truth_push[k].tolist() if has_push else None)
 
 
-__all__ = ["F_MISSED", "F_READ_FAILED", "F_REPEATED", "F_SKIPPED", "MonotonicClock", "RunRecord",
+__all__ = ["F_MISSED", "F_READ_FAILED", "F_REPEATED", "F_SKIPPED", "F_WRITE_FAILED", "MonotonicClock", "RunRecord",
            "RunResult", "Runner", "RunnerConfig", "VirtualClock"]
