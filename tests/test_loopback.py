@@ -13,11 +13,10 @@ import pytest
 
 from ropod.control.controller import FAULT_BASE, FAULT_DEADLINE, FAULT_NONE, CompliantController, ControllerConfig
 from ropod.interface import WheelBase
-from ropod.runtime.loopback import LoopbackBase
 from ropod.params import ParameterError
+from ropod.runtime.loopback import LoopbackBase
 from ropod.runtime.runner import Runner, RunnerConfig
 from ropod.runtime.scenarios import factory
-
 
 # CI shares two cores between pytest, the server and whatever else runs: a
 # scheduling stall of a few ms must not fail a test of the transport, so these
