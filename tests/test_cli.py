@@ -3,6 +3,8 @@
 import csv
 import json
 
+import pytest
+
 from typer.testing import CliRunner
 
 from ropod.cli import app
@@ -86,3 +88,29 @@ def test_simulate_writes_mcap(tmp_path):
         for _schema, channel, _message in mcap_reader.make_reader(fh).iter_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
     assert counts["/ropod/odom"] == 1000 and counts["/ropod/push_estimated"] == 1000
+
+
+def test_run_sim_json_and_mcap(tmp_path):
+    # 1 s of the real-time runner on the in-process base: it ran every period
+    # (periods = rate x duration), reported timing with units, and logged them all.
+    pytest.importorskip("mcap")
+    from mcap.reader import make_reader
+
+    path = tmp_path / "run.mcap"
+    res = runner.invoke(app, ["run", "--sim", "--duration", "1", "--json", "--mcap", str(path)])
+    assert res.exit_code in (0, 1), res.output  # 1 only if the machine stalled into a fault
+    out = json.loads(res.output)
+    assert out["periods"] == 1000 and out["rate_hz"] == 1000.0
+    for key in ("period_jitter_p99_us", "deadline_misses", "compute_p99_us", "first_fault_reason"):
+        assert key in out
+    summary = make_reader(open(path, "rb")).get_summary()
+    counts = {c.topic: summary.statistics.channel_message_counts[i] for i, c in summary.channels.items()}
+    assert counts["/ropod/status"] == 1000 - out["skipped_periods"]
+
+
+def test_run_needs_exactly_one_base():
+    for args in (["run"], ["run", "--sim", "--loopback"]):
+        res = runner.invoke(app, args)
+        assert res.exit_code == 2 and "--sim or --loopback" in res.output
+    res = runner.invoke(app, ["run", "--sim", "--scenario", "dance"])
+    assert res.exit_code == 2 and "scenario" in res.output

@@ -338,5 +338,128 @@ def reproduce_cmd(
         raise typer.Exit(code=1)
 
 
+@app.command("run")
+def run_cmd(
+    sim: bool = typer.Option(False, "--sim", help="Run on the in-process simulated omni-wheel base."),
+    loopback: bool = typer.Option(False, "--loopback",
+                                  help="Run on the simulated base in a second process, over UDP on 127.0.0.1."),
+    scenario: str = typer.Option("walk", help="World: idle, walk or felt (see ropod.runtime.scenarios)."),
+    duration: float = typer.Option(10.0, help="Run time [s] (real time)."),
+    config_path: Path | None = typer.Option(None, "--config", help="TOML or YAML controller config."),
+    noise_counts: float = typer.Option(0.0, help="Encoder noise, standard deviation in counts."),
+    drop: float = typer.Option(0.0, help="Loopback only: fraction of sample replies the server drops."),
+    live: bool = typer.Option(True, "--live/--no-live", help="Live terminal view (speed, push, aid, faults)."),
+    mcap_path: Path | None = typer.Option(None, "--mcap", help="Write the run as MCAP (needs ropod[log])."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+) -> None:
+    """The fixed-rate runtime (1 kHz) on a simulated base: jitter, deadlines, faults, felt dynamics.
+
+    A real robot runs the same ropod.runtime.runner.Runner on its own
+    implementation of ropod.interface.WheelBase (docs/runtime.md).
+    """
+    from .analysis.felt import fit_felt_run
+    from .control.controller import CompliantController
+    from .runtime.runner import Runner
+    from .runtime.scenarios import factory, world
+
+    if sim == loopback:
+        _fail(ParameterError("choose one base: --sim or --loopback"))
+    try:
+        if config_path:
+            from .config import load_config
+            config, _ = load_config(config_path)
+        else:
+            config = ControllerConfig()
+        make = factory(scenario, duration, noise_counts=noise_counts, dt=config.dt)
+        probe = world(scenario, duration, noise_counts=noise_counts, dt=config.dt)
+        probe.read()
+        probe.write(np.zeros(probe.geometry.n_wheels))  # compile/load the plant's kernels now
+        if drop and not loopback:
+            raise ParameterError(f"drop = {drop!r}: only the loopback base drops samples")
+    except ParameterError as err:
+        _fail(err)
+    controller = CompliantController(config)
+    logger = None
+    if mcap_path:
+        try:
+            from .log import McapLogger
+            logger = McapLogger(mcap_path, metadata={"source": "ropod run", "scenario": scenario})
+        except ImportError as err:
+            _fail(err)
+    latest: dict = {}
+
+    def on_period(k, rec):
+        latest["k"], latest["rec"] = k, rec
+
+    def view():
+        return _live_table(latest, duration, config.dt)
+
+    def go(base):
+        runner = Runner(base, controller)
+        if not live or as_json:
+            return runner.run(duration, logger=logger)
+        from rich.live import Live
+        with Live(get_renderable=view, console=console, refresh_per_second=4, transient=False):
+            return runner.run(duration, on_period=on_period, logger=logger)
+
+    if loopback:
+        from .runtime.loopback import LoopbackBase
+        with LoopbackBase(make, drop=drop) as base:
+            result = go(base)
+    else:
+        result = go(make())
+    if logger is not None:
+        logger.close()
+    summary = {"base": "loopback" if loopback else "sim", "scenario": scenario, **result.summary()}
+    q = result.record
+    if scenario == "felt":
+        felt = fit_felt_run(q.timepts, q.truth_velocity, q.truth_push, "x")
+        summary.update({"felt_mass_x_kg": felt.mass, "felt_damping_x_N_s_per_m": felt.damping,
+                        "felt_coulomb_x_N": felt.coulomb})
+        real_x = probe.params.equivalent_decoupled().x
+        summary["expected_mass_x_kg"] = expected_felt(real_x, config.nominal.x, config.desired.x).mass
+    if mcap_path:
+        summary["mcap"] = str(mcap_path)
+    if as_json:
+        print(json.dumps(summary, indent=2))
+    else:
+        table = Table(title=f"run --{summary['base']}: {scenario}, {duration:g} s")
+        table.add_column("quantity")
+        table.add_column("value", justify="right")
+        for k, v in summary.items():
+            table.add_row(k, f"{v:.6g}" if isinstance(v, float) else str(v))
+        console.print(table)
+    if result.first_fault:
+        raise typer.Exit(code=1)
+
+
+def _live_table(latest: dict, duration: float, dt: float) -> Table:
+    """The live view: the newest period of the run (speed, push, aid, faults, timing)."""
+    from .control.controller import FAULT_REASONS
+    from .runtime.runner import F_MISSED, F_READ_FAILED, F_REPEATED
+
+    table = Table(title="ropod run")
+    table.add_column("signal")
+    for axis in AXES:
+        table.add_column(axis, justify="right")
+    rec = latest.get("rec")
+    if rec is None:
+        table.add_row("starting", "", "", "")
+        return table
+    k = latest["k"] - 1
+    table.add_row("time (s)", f"{(k + 1) * dt:.2f} / {duration:g}", "", "")
+    table.add_row("speed (m/s, rad/s)", *(f"{v:+.3f}" for v in rec.velocity[k]))
+    table.add_row("estimated push (N, N m)", *(f"{v:+.1f}" for v in rec.f_ext_hat[k]))
+    table.add_row("assistance (N, N m)", *(f"{v:+.1f}" for v in rec.force[k]))
+    table.add_row("aid factor", *(f"{v:.2f}" for v in rec.aid_factor[k]))
+    flags = rec.flags[:k + 1]
+    table.add_row("missed / repeated / lost", str(int(np.count_nonzero(flags & F_MISSED))),
+                  str(int(np.count_nonzero(flags & F_REPEATED))),
+                  str(int(np.count_nonzero(flags & F_READ_FAILED))))
+    code = int(rec.fault[k])
+    table.add_row("fault", f"[red]{FAULT_REASONS[code]}[/red]" if code else "[green]ok[/green]", "", "")
+    return table
+
+
 if __name__ == "__main__":  # pragma: no cover
     app()
