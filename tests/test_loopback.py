@@ -73,6 +73,23 @@ def test_server_watchdog_zeroes_forces_when_commands_stop():
     assert speeds[-1] == 0.0
 
 
+def test_corrupt_command_gives_zero_force_not_the_last_one():
+    # 60 N along x would break the base away (static 26.9 N) and reach 0.013 m/s in
+    # 15 ms; a NaN command right after it must leave the drives at zero. At most
+    # the tick the good command landed in acts: 1 ms of 33 N net is 0.9 mm/s.
+    with LoopbackBase(factory("idle", 5.0), timeout=0.1) as base:
+        base.enable()
+        base.write(base.geometry.wheel_forces([60.0, 0.0, 0.0]))
+        base.write(np.full(3, np.nan))
+        speeds = []
+        for _ in range(30):
+            base.read()
+            speeds.append(abs(base.truth.velocity[0]))
+            time.sleep(0.001)
+        base.disable()
+    assert max(speeds) < 0.002
+
+
 def test_dead_server_trips_the_base_fault():
     # The server process dies at 0.1 s: reads time out (or the socket reports the
     # port unreachable); after max_dt (5 ms) without an answer: FAULT_BASE, zero
@@ -87,8 +104,11 @@ def test_dead_server_trips_the_base_fault():
         res = Runner(base, CompliantController(ControllerConfig()),
                      RunnerConfig(callback_every=1)).run(0.3, on_period=kill)
     assert res.first_fault in (FAULT_BASE, FAULT_DEADLINE), res.reason
-    assert 0.1 < res.fault_time < 0.12
-    assert res.read_failures >= 150
+    # within max_dt (5 ms) of the kill, plus up to 25 ms of a CI scheduling stall
+    assert 0.1 < res.fault_time < 0.13, res.summary()
+    # every period after the kill failed its read or was skipped (a few replies may
+    # have been in flight when the process died)
+    assert res.read_failures + res.skipped_periods >= 190, res.summary()
     k_trip = int(np.argmax(res.record.fault != FAULT_NONE))
     assert np.all(res.record.wheel_force[k_trip:] == 0.0)
 

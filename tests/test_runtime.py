@@ -124,7 +124,7 @@ def test_felt_mass_through_the_runtime_matches_eq_28():
     (Fault("time_back", K_FAULT, None, value=0.01), FAULT_TIME_NOT_INCREASING),
     (Fault("duplicate", K_FAULT, K_FAULT + 10), FAULT_STALE),   # 10 ms without a new sample > max_dt
     (Fault("drop", K_FAULT, K_FAULT + 10), FAULT_BASE),         # 10 ms without any answer
-])
+], ids=["nan", "inf", "wrap", "glitch", "time_back", "duplicate-long", "drop-long"])
 def test_untrustworthy_sample_gives_latched_safe_state(fault, code):
     res, _ = run([fault])
     q = res.record
@@ -143,7 +143,7 @@ def test_untrustworthy_sample_gives_latched_safe_state(fault, code):
 @pytest.mark.parametrize("fault, counter", [
     (Fault("drop", K_FAULT, K_FAULT + 3), "read_failures"),
     (Fault("duplicate", K_FAULT, K_FAULT + 3), "repeated_samples"),
-])
+], ids=["drop", "duplicate"])
 def test_short_loss_is_counted_and_ridden_through(fault, counter):
     # 3 lost/duplicated samples span 4 ms < max_dt (5 periods): the command is held
     # (what the drives do anyway), the next fresh sample carries dt = 4 ms.

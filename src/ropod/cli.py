@@ -412,7 +412,9 @@ def run_cmd(
         logger.close()
     summary = {"base": "loopback" if loopback else "sim", "scenario": scenario, **result.summary()}
     q = result.record
-    if scenario == "felt":
+    if scenario == "felt" and result.first_fault:
+        summary["felt"] = "not fitted: the run ended in the safe state"
+    elif scenario == "felt":
         felt = fit_felt_run(q.timepts, q.truth_velocity, q.truth_push, "x")
         summary.update({"felt_mass_x_kg": felt.mass, "felt_damping_x_N_s_per_m": felt.damping,
                         "felt_coulomb_x_N": felt.coulomb})

@@ -43,6 +43,7 @@ started with the ``spawn`` method, so it works alike on every platform.
 
 from __future__ import annotations
 
+import gc
 import math
 import multiprocessing
 import socket
@@ -142,6 +143,8 @@ def serve(factory, conn, watchdog: float, drop: float, seed: int) -> None:
     sock.bind((HOST, 0))
     sock.settimeout(watchdog)
     conn.send(("ready", sock.getsockname()[1], base.dt, base.geometry))
+    gc.collect()
+    gc.disable()  # as in the runner: no cyclic garbage here, and full passes take ms
     running = True
     while running:
         try:

@@ -40,6 +40,7 @@ run ends with a zero write and ``base.disable()``, whatever happened.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable
@@ -297,6 +298,11 @@ class Runner:
         first_fault, fault_time = FAULT_NONE, math.nan
         ctl.activate()
         base.enable()
+        # the loop allocates only small acyclic objects, freed by reference counting:
+        # the cyclic collector is switched off for the run (its full passes take ms)
+        gc_enabled = gc.isenabled()
+        gc.collect()
+        gc.disable()
         t_start = clock.now()  # period k is scheduled at t_start + (k + 1) dt
         last_fresh = last_ok_read = t_start  # clock times of the last fresh sample / good read
         k = 0
@@ -386,6 +392,8 @@ class Runner:
                 if on_period is not None and k % cfg.callback_every == 0:
                     on_period(k, rec)
         finally:
+            if gc_enabled:
+                gc.enable()
             command[:] = 0.0
             for final in (lambda: base.write(command), base.disable):
                 try:
