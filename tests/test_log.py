@@ -259,3 +259,43 @@ def test_missing_extra_names_the_install_command(tmp_path, monkeypatch):
     with pytest.raises(ImportError, match=r"pip install ropod\[log\]"):
         McapLogger(tmp_path / "x.mcap")
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_runtime_log_survives_the_runtime_being_killed(tmp_path):
+    # `ropod run` is SIGKILLed mid-run: its logger process (a separate process reading
+    # the record from shared memory) notices its parent is gone, writes every period
+    # the runtime finished and closes the file, so an independent reader sees a
+    # complete, indexed file: summary present, messages in time order.
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from mcap.reader import make_reader
+
+    path = tmp_path / "killed.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "ropod.cli", "run", "--sim", "--duration", "30",
+                             "--no-live", "--mcap", str(path)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while (not path.exists() or path.stat().st_size < 100_000) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert path.exists(), "the run never started logging"
+        os.kill(proc.pid, signal.SIGKILL)
+        killed_at = time.monotonic()
+    finally:
+        proc.wait(30)
+    # the logger closes the file within a poll or two
+    while time.monotonic() - killed_at < 30:
+        with open(path, "rb") as fh:
+            if fh.read()[-8:] == b"\x89MCAP0\r\n":  # the closing magic: footer written
+                break
+        time.sleep(0.1)
+    reader = make_reader(open(path, "rb"))
+    times = [msg.log_time for _, _, msg in reader.iter_messages(topics=["/ropod/status"])]
+    assert len(times) > 100
+    assert all(b > a for a, b in zip(times, times[1:]))
+    summary = reader.get_summary()
+    assert summary is not None and summary.statistics.message_count >= 5 * len(times) - 5

@@ -379,13 +379,13 @@ def run_cmd(
     except ParameterError as err:
         _fail(err)
     controller = CompliantController(config)
-    logger = None
     if mcap_path:
         try:
-            from .log import McapLogger
-            logger = McapLogger(mcap_path, metadata={"source": "ropod run", "scenario": scenario})
+            from .log import _require_mcap
+            _require_mcap()
         except ImportError as err:
             _fail(err)
+    log = {"log_path": mcap_path, "log_metadata": {"source": "ropod run", "scenario": scenario}}
     latest: dict = {}
 
     def on_period(k, rec):
@@ -397,10 +397,10 @@ def run_cmd(
     def go(base):
         runner = Runner(base, controller)
         if not live or as_json:
-            return runner.run(duration, logger=logger)
+            return runner.run(duration, **log)
         from rich.live import Live
         with Live(get_renderable=view, console=console, refresh_per_second=4, transient=False):
-            return runner.run(duration, on_period=on_period, logger=logger)
+            return runner.run(duration, on_period=on_period, **log)
 
     if loopback:
         from .runtime.loopback import LoopbackBase
@@ -408,8 +408,6 @@ def run_cmd(
             result = go(base)
     else:
         result = go(make())
-    if logger is not None:
-        logger.close()
     summary = {"base": "loopback" if loopback else "sim", "scenario": scenario, **result.summary()}
     q = result.record
     if scenario == "felt" and result.first_fault:

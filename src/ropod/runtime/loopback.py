@@ -145,12 +145,15 @@ def serve(factory, conn, watchdog: float, drop: float, seed: int) -> None:
     conn.send(("ready", sock.getsockname()[1], base.dt, base.geometry))
     gc.collect()
     gc.disable()  # as in the runner: no cyclic garbage here, and full passes take ms
+    parent = multiprocessing.parent_process()
     running = True
     while running:
         try:
             data, addr = sock.recvfrom(2048)
         except TimeoutError:
             server.catch_up()  # the drives keep time while nobody talks (watchdog)
+            if not parent.is_alive():
+                break  # the runtime process is gone: nobody will ever talk again
             continue
         running = server.handle(data, sock, addr)
     sock.close()

@@ -44,7 +44,7 @@ import gc
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -61,7 +61,7 @@ from ..control.controller import (
     CompliantController,
 )
 from ..params import ParameterError, check_positive
-from ..sim.closed_loop import Response
+from .record import F_MISSED, F_READ_FAILED, F_REPEATED, F_SKIPPED, F_WRITE_FAILED, LogProcess, RunRecord
 
 
 class MonotonicClock:
@@ -127,66 +127,6 @@ class RunnerConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ParameterError(f"{name} = {v!r}: must be an integer >= 1")
-
-
-# per-period flags of the record
-F_MISSED, F_REPEATED, F_READ_FAILED, F_SKIPPED, F_WRITE_FAILED = 1, 2, 4, 8, 16
-
-
-@dataclass
-class RunRecord:
-    """Per-period record of a run (first ``n`` rows valid), python-control style names.
-
-    timepts (s since the run's start, scheduled); wake, done (s since start:
-    when the period began running and when its write was done); t_hw (the
-    sample's hardware time, s; NaN if the read failed); position (encoder-derived
-    body positions m, m, rad); velocity (controller's filtered twist m/s, m/s,
-    rad/s); f_ext_hat, force (N, N, N m); aid_factor (1); wheel_force (N);
-    fault (code); flags (F_* bits); truth_* (simulated bases only, else NaN):
-    true velocity, push (N, N, N m) and world pose (m, m, rad).
-    """
-
-    timepts: np.ndarray
-    wake: np.ndarray
-    done: np.ndarray
-    t_hw: np.ndarray
-    position: np.ndarray
-    velocity: np.ndarray
-    f_ext_hat: np.ndarray
-    force: np.ndarray
-    aid_factor: np.ndarray
-    wheel_force: np.ndarray
-    fault: np.ndarray
-    flags: np.ndarray
-    truth_velocity: np.ndarray
-    truth_push: np.ndarray
-    truth_world_pose: np.ndarray
-    n: int = 0
-
-    @classmethod
-    def empty(cls, n_periods: int, n_wheels: int) -> "RunRecord":
-        nan3 = lambda: np.full((n_periods, 3), np.nan)  # noqa: E731
-        return cls(np.full(n_periods, np.nan), np.full(n_periods, np.nan), np.full(n_periods, np.nan),
-                   np.full(n_periods, np.nan), nan3(), nan3(), nan3(), nan3(), nan3(),
-                   np.full((n_periods, n_wheels), np.nan), np.zeros(n_periods, dtype=np.int64),
-                   np.zeros(n_periods, dtype=np.int64), nan3(), nan3(), nan3())
-
-    def trimmed(self) -> "RunRecord":
-        n = self.n
-        return RunRecord(*(getattr(self, f.name)[:n] for f in fields(self)[:-1]), n=n)
-
-    def to_response(self) -> Response:
-        """The run as a :class:`ropod.sim.closed_loop.Response` (for MCAP logs and plots).
-
-        position and velocity are what the controller saw; push is the true
-        push when the base knows it (simulation), else NaN.
-        """
-        r = self.trimmed()
-        return Response(timepts=r.timepts, position=r.position, velocity=r.velocity,
-                        push=r.truth_push, f_ext_hat=r.f_ext_hat, force=r.force,
-                        force_unlimited=r.force, aid_factor=r.aid_factor, wheel_force=r.wheel_force,
-                        fault=r.fault, first_fault=int(next((c for c in r.fault if c), 0)),
-                        world_pose=None if np.all(np.isnan(r.truth_world_pose)) else r.truth_world_pose)
 
 
 @dataclass(frozen=True)
@@ -276,19 +216,22 @@ class Runner:
         warm.update(0.0, np.zeros(3))
         warm.update(self.dt, np.zeros(3))
 
-    def run(self, duration: float, on_period: Callable | None = None, logger=None) -> RunResult:
+    def run(self, duration: float, on_period: Callable | None = None, log_path=None,
+            log_metadata: dict | None = None) -> RunResult:
         """Run for ``duration`` s of the clock; returns what was measured.
 
         on_period(k, record): called every ``callback_every`` periods with the
         period index and the record so far (for a live view); it runs inside the
-        period's time, so keep it short. logger: an open
-        :class:`ropod.log.McapLogger` to which the record is written after the
-        run (logging inside the loop would cost 8 % of a period, see ropod.log).
+        period's time, so keep it short. log_path: record the run to this MCAP
+        file (:mod:`ropod.log`) from a separate process that reads the record
+        from shared memory every 50 ms (:class:`ropod.runtime.record.LogProcess`):
+        the loop pays nothing for it, and a crash of this process loses only
+        the data not yet written (at most 50 ms plus the open chunk).
         """
         dt = self.dt
         n_periods = int(round(check_positive("duration", duration) / dt))
         base, ctl, clock, cfg = self.base, self.controller, self.clock, self.config
-        rec = RunRecord.empty(n_periods, self._n_wheels)
+        rec = RunRecord.empty(n_periods, self._n_wheels, shared=log_path is not None)
         truth_of = hasattr(base, "truth")
         command = np.zeros(self._n_wheels)
         position = np.zeros(3)
@@ -296,6 +239,7 @@ class Runner:
         consecutive_missed = 0
         last_t_hw = math.nan
         first_fault, fault_time = FAULT_NONE, math.nan
+        log = None if log_path is None else LogProcess(log_path, rec, metadata=log_metadata)
         ctl.activate()
         base.enable()
         # the loop allocates only small acyclic objects, freed by reference counting:
@@ -400,6 +344,8 @@ class Runner:
                     final()
                 except (TimeoutError, OSError):
                     write_failures += 1  # nobody to tell: the drives' own watchdog has to act
+            if log is not None:
+                log.finish()  # the finished periods; the record moves to private memory
         rec.n = n_periods
         wake = rec.wake[:n_periods]
         run = ~(rec.flags[:n_periods] & F_SKIPPED).astype(bool)
@@ -409,22 +355,8 @@ class Runner:
                            _quantiles_us(np.abs(periods - dt)),
                            _quantiles_us(wake[run] - rec.timepts[:n_periods][run]),
                            _quantiles_us(rec.done[:n_periods][run] - wake[run]), rec)
-        if logger is not None:
-            _log_record(logger, rec)
         return result
 
 
-def _log_record(logger, rec: RunRecord) -> None:
-    r = rec.trimmed()
-    has_push = not np.all(np.isnan(r.truth_push))
-    for k in range(r.n):
-        if r.flags[k] & F_SKIPPED:
-            continue
-        logger.log(float(r.timepts[k]), position=r.position[k].tolist(), velocity=r.velocity[k].tolist(),
-                   f_ext_hat=r.f_ext_hat[k].tolist(), force=r.force[k].tolist(),
-                   aid_factor=r.aid_factor[k].tolist(), wheel_force=r.wheel_force[k].tolist(),
-                   fault=int(r.fault[k]), push=r.truth_push[k].tolist() if has_push else None)
-
-
-__all__ = ["F_MISSED", "F_READ_FAILED", "F_REPEATED", "F_SKIPPED", "F_WRITE_FAILED", "MonotonicClock", "RunRecord",
-           "RunResult", "Runner", "RunnerConfig", "VirtualClock"]
+__all__ = ["F_MISSED", "F_READ_FAILED", "F_REPEATED", "F_SKIPPED", "F_WRITE_FAILED", "MonotonicClock",
+           "RunRecord", "RunResult", "Runner", "RunnerConfig", "VirtualClock"]
