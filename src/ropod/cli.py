@@ -72,6 +72,19 @@ def _fail(err: Exception) -> None:
     raise typer.Exit(code=2)
 
 
+def _print_summary(summary: dict, title: str, as_json: bool) -> None:
+    """A flat summary as JSON, or as a two-column rich table."""
+    if as_json:
+        print(json.dumps(summary, indent=2))
+        return
+    table = Table(title=title)
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    for k, v in summary.items():
+        table.add_row(k, f"{v:.6g}" if isinstance(v, float) else str(v))
+    console.print(table)
+
+
 def _operator(scenario: Scenario, axis: str, amplitude: float, start: float, length: float,
               frequency: float) -> op.Operator:
     if scenario is Scenario.step:
@@ -162,15 +175,7 @@ def simulate_cmd(
         from .report.timeseries import response_figure
         response_figure(r, a, title=f"{scenario.value} on {a}").savefig(plot, dpi=120)
         summary["plot"] = str(plot)
-    if as_json:
-        print(json.dumps(summary, indent=2))
-        return
-    table = Table(title=f"simulate: {scenario.value} on {a}")
-    table.add_column("quantity")
-    table.add_column("value", justify="right")
-    for k, v in summary.items():
-        table.add_row(k, f"{v:.6g}" if isinstance(v, float) else str(v))
-    console.print(table)
+    _print_summary(summary, f"simulate: {scenario.value} on {a}", as_json)
 
 
 @app.command("measure-compliance")
@@ -420,15 +425,7 @@ def run_cmd(
         summary["expected_mass_x_kg"] = expected_felt(real_x, config.nominal.x, config.desired.x).mass
     if mcap_path:
         summary["mcap"] = str(mcap_path)
-    if as_json:
-        print(json.dumps(summary, indent=2))
-    else:
-        table = Table(title=f"run --{summary['base']}: {scenario}, {duration:g} s")
-        table.add_column("quantity")
-        table.add_column("value", justify="right")
-        for k, v in summary.items():
-            table.add_row(k, f"{v:.6g}" if isinstance(v, float) else str(v))
-        console.print(table)
+    _print_summary(summary, f"run --{summary['base']}: {scenario}, {duration:g} s", as_json)
     if result.first_fault:
         raise typer.Exit(code=1)
 

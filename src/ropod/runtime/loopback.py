@@ -206,46 +206,44 @@ class LoopbackBase:
         self._seq = (self._seq + 1) & 0xFFFFFFFF
         return self._seq
 
-    def _request(self, kind: bytes, retries: int = 5) -> None:
-        for _ in range(retries):
-            seq = self._next()
-            self._sock.send(_HEAD.pack(kind, seq))
-            deadline = time.perf_counter() + 0.2
-            while (left := deadline - time.perf_counter()) > 0:
-                self._sock.settimeout(left)
-                try:
-                    n = self._sock.recv_into(self._buf)
-                except TimeoutError:
-                    break
-                if n == _HEAD.size and _HEAD.unpack_from(self._buf) == (kind, seq):
-                    return
-        raise TimeoutError(f"loopback server did not acknowledge {kind!r}")
-
-    # --- the protocol ------------------------------------------------------
-    def read(self) -> tuple[float, np.ndarray]:
+    def _exchange(self, kind: bytes, timeout: float, is_reply) -> bool:
+        """Send ``kind`` with a new sequence number; wait up to ``timeout`` s for a datagram
+        (in ``self._buf``) for which ``is_reply(n_bytes, seq)`` holds. Other datagrams
+        (late replies to earlier requests) are dropped. Returns whether one came."""
         seq = self._next()
-        self._sock.send(_HEAD.pack(b"R", seq))
-        deadline = time.perf_counter() + self.timeout
-        size = self._sample.size
+        self._sock.send(_HEAD.pack(kind, seq))
+        deadline = time.perf_counter() + timeout
         while (left := deadline - time.perf_counter()) > 0:
             self._sock.settimeout(left)
             try:
                 n = self._sock.recv_into(self._buf)
             except TimeoutError:
-                break
-            if n != size or self._buf[0:1] != b"S":
-                continue
-            fields = self._sample.unpack_from(self._buf)
-            if fields[1] != seq:  # a late reply to an earlier read
-                continue
-            n_w = self._angle.shape[0]
-            self.tick = fields[2]
-            angle = np.array(fields[4:4 + n_w])
-            rest = fields[4 + n_w:]
-            self.truth = Truth(fields[3], np.full(3, np.nan), np.array(rest[3:6]), np.array(rest[6:9]),
-                               np.array(rest[0:3]), np.full(n_w, np.nan))
-            return fields[3], angle
-        raise TimeoutError(f"loopback read {seq}: no reply within {self.timeout * 1e3:.3g} ms")
+                return False
+            if is_reply(n, seq):
+                return True
+        return False
+
+    def _request(self, kind: bytes, retries: int = 5) -> None:
+        for _ in range(retries):
+            if self._exchange(kind, 0.2, lambda n, seq: n == _HEAD.size
+                              and _HEAD.unpack_from(self._buf) == (kind, seq)):
+                return
+        raise TimeoutError(f"loopback server did not acknowledge {kind!r}")
+
+    # --- the protocol ------------------------------------------------------
+    def read(self) -> tuple[float, np.ndarray]:
+        size = self._sample.size
+        if not self._exchange(b"R", self.timeout, lambda n, seq: n == size and self._buf[0:1] == b"S"
+                              and self._sample.unpack_from(self._buf)[1] == seq):
+            raise TimeoutError(f"loopback read {self._seq}: no reply within {self.timeout * 1e3:.3g} ms")
+        fields = self._sample.unpack_from(self._buf)
+        n_w = self._angle.shape[0]
+        self.tick = fields[2]
+        angle = np.array(fields[4:4 + n_w])
+        rest = fields[4 + n_w:]
+        self.truth = Truth(fields[3], np.full(3, np.nan), np.array(rest[3:6]), np.array(rest[6:9]),
+                           np.array(rest[0:3]), np.full(n_w, np.nan))
+        return fields[3], angle
 
     def write(self, wheel_force) -> None:
         self._sock.send(self._command.pack(b"W", self._next(), *wheel_force))
