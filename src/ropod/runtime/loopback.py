@@ -46,6 +46,7 @@ from __future__ import annotations
 import gc
 import math
 import multiprocessing
+import select
 import socket
 import struct
 import time
@@ -141,19 +142,26 @@ def serve(factory, conn, watchdog: float, drop: float, seed: int) -> None:
     warm.write(np.zeros(server.n))
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind((HOST, 0))
-    sock.settimeout(watchdog)
+    sock.setblocking(False)
     conn.send(("ready", sock.getsockname()[1], base.dt, base.geometry))
     gc.collect()
     gc.disable()  # as in the runner: no cyclic garbage here, and full passes take ms
     parent = multiprocessing.parent_process()
     running = True
     while running:
-        try:
-            data, addr = sock.recvfrom(2048)
-        except TimeoutError:
+        # wait for a datagram until the next tick boundary, then step the plant there:
+        # a read in mid-tick finds the tick already stepped (off its critical path).
+        # select() waits with microsecond resolution; socket timeouts round up to 1 ms.
+        wait = watchdog if server.t0 is None else max(
+            0.0, server.t0 + (server.k + 1) * server.dt - time.perf_counter())
+        if not select.select([sock], [], [], min(wait, watchdog))[0]:
             server.catch_up()  # the drives keep time while nobody talks (watchdog)
             if not parent.is_alive():
                 break  # the runtime process is gone: nobody will ever talk again
+            continue
+        try:
+            data, addr = sock.recvfrom(2048)
+        except BlockingIOError:
             continue
         running = server.handle(data, sock, addr)
     sock.close()
@@ -180,9 +188,14 @@ class LoopbackBase:
                                                      check_positive("watchdog", watchdog), drop, seed),
                                  daemon=True, name="ropod-loopback-server")
         self._proc.start()
-        if not parent.poll(check_positive("start_timeout", start_timeout)):
-            self._proc.terminate()
-            raise TimeoutError(f"loopback server did not start within {start_timeout} s")
+        give_up = time.perf_counter() + check_positive("start_timeout", start_timeout)
+        while not parent.poll(0.1):
+            if not self._proc.is_alive():
+                raise RuntimeError(f"loopback server process died while starting "
+                                   f"(exit code {self._proc.exitcode}); see its traceback above")
+            if time.perf_counter() > give_up:
+                self._proc.terminate()
+                raise TimeoutError(f"loopback server did not start within {start_timeout} s")
         msg = parent.recv()
         if msg[0] != "ready":
             self._proc.join(1.0)
@@ -195,6 +208,8 @@ class LoopbackBase:
         self._addr = (HOST, port)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.connect(self._addr)
+        self._sock.setblocking(False)
+        self._wait_on = (self._sock,)
         self._seq = 0
         self._buf = bytearray(self._sample.size + 64)
         self._angle = np.zeros(n)
@@ -213,12 +228,14 @@ class LoopbackBase:
         seq = self._next()
         self._sock.send(_HEAD.pack(kind, seq))
         deadline = time.perf_counter() + timeout
+        # select() waits with microsecond resolution (socket timeouts round up to 1 ms)
         while (left := deadline - time.perf_counter()) > 0:
-            self._sock.settimeout(left)
+            if not select.select(self._wait_on, (), (), left)[0]:
+                return False
             try:
                 n = self._sock.recv_into(self._buf)
-            except TimeoutError:
-                return False
+            except BlockingIOError:
+                continue
             if is_reply(n, seq):
                 return True
         return False

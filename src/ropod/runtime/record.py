@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import time
 from dataclasses import dataclass
 from multiprocessing import shared_memory
 from os import PathLike
@@ -212,9 +213,14 @@ class LogProcess:
             rec.shm.name, rec.timepts.shape[0], rec.wheel_force.shape[1], str(path),
             {str(k): str(v) for k, v in (metadata or {}).items()}, poll, self._stop, ready))
         self._proc.start()
-        if not ready.wait(start_timeout):
-            self._proc.terminate()
-            raise TimeoutError(f"the MCAP logger process did not start within {start_timeout} s")
+        give_up = time.perf_counter() + start_timeout
+        while not ready.wait(0.1):
+            if not self._proc.is_alive():
+                raise RuntimeError(f"the MCAP logger process died while starting "
+                                   f"(exit code {self._proc.exitcode}); see its traceback above")
+            if time.perf_counter() > give_up:
+                self._proc.terminate()
+                raise TimeoutError(f"the MCAP logger process did not start within {start_timeout} s")
 
     def finish(self, timeout: float = 120.0) -> None:
         self._stop.set()
