@@ -91,7 +91,7 @@ class OmniGeometry:
     dimensions of the base); only the triangular three-wheel layout is its.
 
     Matrices (read-only numpy arrays, n = number of wheels):
-    ``twist_to_rim`` J (n, 3), ``twist_to_wheel`` J / r (n, 3),
+    ``twist_to_rim`` J (n, 3), ``twist_to_roller`` L (n, 3), ``twist_to_wheel`` J / r (n, 3),
     ``force_to_wrench`` J^T (3, n), ``wrench_to_force`` J (J^T J)^-1 (n, 3),
     ``rim_to_twist`` (J^T J)^-1 J^T (3, n).
 
@@ -148,6 +148,17 @@ class OmniGeometry:
     def twist_to_rim(self) -> np.ndarray:
         """J (n, 3): body twist (m/s, m/s, rad/s) -> wheel rim speeds (m/s)."""
         return _read_only(self._jacobian())
+
+    @cached_property
+    def twist_to_roller(self) -> np.ndarray:
+        """L (n, 3): body twist -> roller (lateral) speed of each wheel across its drive (m/s).
+
+        l_i = n_i . (v + wz x p_i) with n_i = (-sin b_i, cos b_i):
+        L_i = (-sin b_i, cos b_i, d_i cos(b_i - a_i)).
+        """
+        return _read_only(np.array([[-math.sin(b), math.cos(b), d * math.cos(b - a)]
+                                    for a, b, d in zip(self.mounting_angle, self.drive_angle,
+                                                       self.centre_distance)]))
 
     @cached_property
     def twist_to_wheel(self) -> np.ndarray:

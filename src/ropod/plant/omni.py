@@ -516,9 +516,7 @@ class WheelFriction:
 
 def _roller_rows(geometry: OmniGeometry) -> np.ndarray:
     # l_j = n_j . (v + wz x p_j), n_j = (-sin b, cos b):  L_j = (-sin b, cos b, d cos(b - a))
-    return np.array([[-math.sin(b), math.cos(b), d * math.cos(b - a)]
-                     for a, b, d in zip(geometry.mounting_angle, geometry.drive_angle,
-                                        geometry.centre_distance)])
+    return np.asarray(geometry.twist_to_roller)
 
 
 @dataclass(frozen=True)
