@@ -31,21 +31,36 @@ the *body* frame (a hand on the robot's handle turns with the robot), for a
 few seconds, then lets go; the robot should coast to rest. Pure translation:
 no torque in the push. Everything rotational is the base's doing.
 
+The twist (:func:`twist_push`): a pure torque, the person turning the robot
+on the spot, so that all three axes are exercised.
+
 Metrics (:func:`measure`): path length in the world frame, net rotation and
 rotation per metre, largest yaw rate, the fitted exponential growth rate of
 |yaw rate| while it rises, time to instability (first |yaw rate| above
 :data:`YAW_RATE_UNSTABLE`, or the first fault), whether the robot comes to
 rest. :func:`classify` turns them into a failure reason.
+
+The fix (issue 6 part 3, docs/theory.md): the same controller with the
+nominal friction and damping per wheel (:class:`ropod.control.wheel_nominal.WheelNominal`,
+eq. W1, with the stiction release W2), each wheel's levels identified on the
+base by :func:`ropod.identify.wheels.identify_wheels` (encoders and commanded
+forces only; :func:`ropod.identify.wheels.fixed_config` builds the whole
+configuration). ``run(..., wheel_nominal=...)`` and
+``sweep(controllers=("decoupled", "wheel"), nominal_for=...)`` run it side by
+side with the decoupled controller; identification sits above analysis, so
+it is passed in, not imported.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..control.controller import ControllerConfig
+from ..control.wheel_nominal import WheelNominal
 from ..params import TABLE_I, ParameterError, RobotParams
 from ..plant.omni import OmniParams, OmniPlant
 from ..sim.closed_loop import Response, simulate
@@ -58,11 +73,14 @@ from ..sim.operator import Operator
 # (about 0.75 rad/s, Fig. 13's range midpoint).
 YAW_RATE_UNSTABLE = 3.0
 # net rotation per metre of path (rad/m) above which an intended translation
-# counts as "drifted into rotation": 0.2 rad/m = 11.5 deg per metre, a turn a
-# person pushing straight would have to correct by hand every metre. For
-# scale: the passive base (no controller) with one wheel 30 % stickier turns
-# 0.13 rad per metre pushed along x (tests/test_omni.py).
-ROTATION_PER_METRE_BOUND = 0.2
+# counts as "drifted into rotation": 0.1 rad/m = 5.7 deg per metre. Why this
+# value: the passive base (no controller) with one wheel 30 % stickier turns
+# 0.13 rad per metre pushed along x (tests/test_omni.py), so a controller
+# inside the bound turns a straight push less than the bare wheels would; and
+# it is half of 0.2 rad/m (11.5 deg per metre), the turn a person pushing
+# straight would have to correct by hand every metre. The fixed controller
+# measures at most 0.08 rad/m on the 100-base sweep (tests/test_coupling.py).
+ROTATION_PER_METRE_BOUND = 0.1
 # at rest: planar speed (m/s) and |yaw rate| (rad/s) at the end of the run below these
 REST_SPEED, REST_YAW_RATE = 0.01, 0.05
 # window of |yaw rate| (rad/s) over which its exponential growth is fitted:
@@ -71,6 +89,8 @@ GROWTH_WINDOW = (0.05, 1.0)
 
 CONFIGURATIONS = ("xyphi", "xy")  # all three axes compliant; x and y only
 AXES_OF = {"xyphi": ("x", "y", "phi"), "xy": ("x", "y")}
+CONTROLLERS = ("decoupled", "wheel")  # Table III per axis; per-wheel nominal identified on the base
+LOADS = ("push", "twist")  # translational push; pure torque
 
 
 def coupled_base(unevenness=(1.0, 1.0, 1.0), real: RobotParams = TABLE_I.value, *,
@@ -114,6 +134,28 @@ def translational_push(direction: float, force: float = 12.0, duration: float = 
         level = np.where(t < start + breakaway_time, breakaway, force) * on
         return np.column_stack([c * level, s * level, np.zeros_like(level)])
     return Operator(push=push, label=f"push {force:g} N at {math.degrees(direction):.0f} deg")
+
+
+def twist_push(sign: float = 1.0, torque: float = 1.0, duration: float = 1.5, start: float = 0.2,
+               breakaway: float = 12.0, breakaway_time: float = 0.1) -> Operator:
+    """A person turning the robot on the spot: ``breakaway`` N m for ``breakaway_time`` s,
+    then ``torque`` N m until ``duration`` s after ``start``; ``sign`` +1 counter-clockwise.
+
+    The bases of :func:`coupled_base` hold up to 6.4..8 N m in yaw (0.6 x the
+    smallest wheel's static level), so 12 N m starts them turning; then
+    1 N m, just above the felt 0.9 N m Coulomb of Table IV: with the fixed
+    controller the yaw rate peaks at about 2 rad/s (below YAW_RATE_UNSTABLE, so
+    a run that exceeds it has run away) and the base coasts to rest.
+    """
+    if sign not in (-1.0, 1.0, -1, 1):
+        raise ParameterError(f"sign = {sign!r}: must be +1 or -1")
+
+    def push(t):
+        on = (t >= start) & (t < start + duration)
+        level = sign * np.where(t < start + breakaway_time, breakaway, torque) * on
+        zero = np.zeros_like(level)
+        return np.column_stack([zero, zero, level])
+    return Operator(push=push, label=f"twist {sign * torque:+g} N m")
 
 
 def coupling_config(configuration: str, safety: bool = True, **kwargs) -> ControllerConfig:
@@ -193,72 +235,126 @@ def measure(response: Response) -> CouplingMetrics:
                            time_to_instability=t_unstable, at_rest=at_rest, fault=response.reason)
 
 
-def classify(m: CouplingMetrics) -> str:
-    """"ok", or the first failure: "unstable", "not at rest", "rotation"."""
+def classify(m: CouplingMetrics, load: str = "push") -> str:
+    """"ok", or the first failure: "unstable", "not at rest", "rotation".
+
+    A twist (load "twist") is meant to rotate the base: only "unstable" and
+    "not at rest" apply to it.
+    """
+    if load not in LOADS:
+        raise ParameterError(f"load = {load!r}: must be one of {LOADS}")
     if m.unstable:
         return "unstable"
     if not m.at_rest:
         return "not at rest"
-    if not m.rotation_per_metre <= ROTATION_PER_METRE_BOUND:
+    if load == "push" and not m.rotation_per_metre <= ROTATION_PER_METRE_BOUND:
         return "rotation"
     return "ok"
 
 
 def run(base: OmniPlant | OmniParams, operator: Operator, configuration: str, safety: bool = True,
-        duration: float = 10.0, record_every: int = 10) -> tuple[Response, CouplingMetrics]:
-    """One closed-loop run of the decoupled controller on ``base``; its response and metrics."""
-    config = coupling_config(configuration, safety)
+        duration: float = 10.0, record_every: int = 10, *,
+        wheel_nominal: WheelNominal | None = None) -> tuple[Response, CouplingMetrics]:
+    """One closed-loop run on ``base``; its response and metrics.
+
+    wheel_nominal None: the decoupled controller; else the fixed controller
+    with that per-wheel nominal (e.g. ``identify_wheels(base).nominal()``).
+    """
+    config = coupling_config(configuration, safety, wheel_nominal=wheel_nominal)
     response = simulate(None, operator, duration, config, plant=base, record_every=record_every)
     return response, measure(response)
 
 
 @dataclass(frozen=True)
 class SweepResult:
-    """A seeded sweep: per base b, its wheel factors (B, 3) and push direction (B,) rad;
-    metrics[(configuration, safety)] a list of B :class:`CouplingMetrics`."""
+    """A seeded sweep: per base b, its wheel factors (B, 3), push direction (B,) rad and
+    twist sign (B,); identified (B, 3) the per-wheel Coulomb levels the fixed controller
+    uses (N; nan if it was not run); metrics[(controller, configuration, safety, load)]
+    a list of B :class:`CouplingMetrics`."""
 
     unevenness: np.ndarray
     direction: np.ndarray
-    metrics: dict[tuple[str, bool], list[CouplingMetrics]]
+    twist_sign: np.ndarray
+    identified: np.ndarray
+    metrics: dict[tuple[str, str, bool, str], list[CouplingMetrics]]
 
-    def failures(self, configuration: str, safety: bool) -> dict[str, int]:
+    def _key(self, configuration, safety, controller, load):
+        key = (controller, configuration, safety, load)
+        if key not in self.metrics:
+            raise ParameterError(f"(controller, configuration, safety, load) = {key!r}: not in this sweep")
+        return key
+
+    def failures(self, configuration: str, safety: bool, controller: str = "decoupled",
+                 load: str = "push") -> dict[str, int]:
         """Counts per failure reason (and "ok") of one configuration."""
         counts = {"ok": 0, "unstable": 0, "not at rest": 0, "rotation": 0}
-        for m in self.metrics[(configuration, safety)]:
-            counts[classify(m)] += 1
+        for m in self.metrics[self._key(configuration, safety, controller, load)]:
+            counts[classify(m, load)] += 1
         return counts
 
-    def failed(self, configuration: str, safety: bool) -> int:
-        return len(self.metrics[(configuration, safety)]) - self.failures(configuration, safety)["ok"]
+    def failed(self, configuration: str, safety: bool, controller: str = "decoupled",
+               load: str = "push") -> int:
+        key = self._key(configuration, safety, controller, load)
+        return len(self.metrics[key]) - self.failures(configuration, safety, controller, load)["ok"]
+
+    def max_rotation_per_metre(self, configuration: str, safety: bool, controller: str = "decoupled") -> float:
+        """Largest rotation per metre over the translational pushes (rad/m)."""
+        return max(m.rotation_per_metre for m in self.metrics[self._key(configuration, safety, controller, "push")])
 
 
 def sweep(n_bases: int = 100, seed: int = 0, spread: float = 0.3, *, duration: float = 10.0,
-          force: float = 12.0, configurations=CONFIGURATIONS, safety=(False, True)) -> SweepResult:
-    """Bases with wheel factors uniform in [1 - spread, 1 + spread], pushes in uniform directions.
+          force: float = 12.0, configurations=CONFIGURATIONS, safety=(False, True),
+          controllers=("decoupled",), loads=("push",),
+          nominal_for: Callable[[OmniPlant], WheelNominal] | None = None) -> SweepResult:
+    """Bases with wheel factors uniform in [1 - spread, 1 + spread], pushes in uniform
+    directions, twists of random sign.
 
     Each base then gets the common scale of :func:`coupled_base`; each is run
-    with every configuration and safety setting on the same push.
+    with every controller, configuration and safety setting on the same push
+    (and twist). The fixed controller ("wheel") gets ``nominal_for(base)`` once
+    per base (e.g. :func:`ropod.identify.wheels.identified_nominal`). The random draws are in the order factors,
+    directions, twist signs, so a sweep's first bases do not depend on n_bases
+    nor on which loads run.
     """
     if int(n_bases) != n_bases or n_bases < 1:
         raise ParameterError(f"n_bases = {n_bases!r}: must be an integer >= 1")
     if not 0.0 <= spread < 1.0:
         raise ParameterError(f"spread = {spread!r}: must be in [0, 1)")
+    for name, values, allowed in (("controllers", controllers, CONTROLLERS), ("loads", loads, LOADS),
+                                  ("configurations", configurations, CONFIGURATIONS)):
+        if not values or any(v not in allowed for v in values):
+            raise ParameterError(f"{name} = {values!r}: must be a non-empty subset of {allowed}")
+    if "wheel" in controllers and not callable(nominal_for):
+        raise ParameterError(f"nominal_for = {nominal_for!r}: the 'wheel' controller needs a callable "
+                             "base -> WheelNominal")
+    n = int(n_bases)
     rng = np.random.default_rng(seed)
-    factors = rng.uniform(1.0 - spread, 1.0 + spread, size=(int(n_bases), 3))
-    directions = rng.uniform(-math.pi, math.pi, size=int(n_bases))
-    metrics: dict[tuple[str, bool], list[CouplingMetrics]] = {
-        (c, s): [] for c in configurations for s in safety}
-    for u, d in zip(factors, directions):
+    factors = rng.uniform(1.0 - spread, 1.0 + spread, size=(n, 3))
+    directions = rng.uniform(-math.pi, math.pi, size=n)
+    signs = np.where(np.random.default_rng([seed, 1]).uniform(size=n) < 0.5, -1.0, 1.0)
+    identified = np.full((n, 3), math.nan)
+    metrics: dict[tuple[str, str, bool, str], list[CouplingMetrics]] = {
+        (k, c, s, load): [] for k in controllers for c in configurations for s in safety for load in loads}
+    for b, (u, d) in enumerate(zip(factors, directions)):
         base = coupled_base(u)
-        operator = translational_push(float(d), force)
-        for c in configurations:
-            for s in safety:
-                metrics[(c, s)].append(run(base, operator, c, s, duration)[1])
-    return SweepResult(factors, directions, metrics)
+        operators = {"push": translational_push(float(d), force), "twist": twist_push(float(signs[b]))}
+        for k in controllers:
+            nominal = None
+            if k == "wheel":
+                nominal = nominal_for(base)
+                identified[b] = nominal.coulomb
+            for c in configurations:
+                for s in safety:
+                    for load in loads:
+                        metrics[(k, c, s, load)].append(
+                            run(base, operators[load], c, s, duration, wheel_nominal=nominal)[1])
+    return SweepResult(factors, directions, signs, identified, metrics)
 
 
 __all__ = [
     "CONFIGURATIONS",
+    "CONTROLLERS",
+    "LOADS",
     "ROTATION_PER_METRE_BOUND",
     "YAW_RATE_UNSTABLE",
     "CouplingMetrics",
@@ -270,4 +366,5 @@ __all__ = [
     "run",
     "sweep",
     "translational_push",
+    "twist_push",
 ]

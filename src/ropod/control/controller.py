@@ -24,6 +24,7 @@ from .._jit import njit_inline, njit_kernel
 from ..kinematics import OmniGeometry
 from ..observer import (
     N_OBSERVER_STATE,
+    Q_VEL,
     derivative_gain,
     filter_pole,
     friction_sign,
@@ -33,6 +34,7 @@ from ..observer import (
 from ..params import (
     AXES,
     SAMPLE_TIME,
+    AxisParams,
     TABLE_III,
     TABLE_IV,
     ObserverParams,
@@ -48,6 +50,7 @@ from .allocation import WheelLimits, allocate_wrench
 from .assist import fade, faded, faded_force_gain
 from .force_feedback import check_force_feedback_design, force_feedback_force
 from .impedance import check_impedance_design, impedance_force
+from .wheel_nominal import WheelNominal
 
 # --- compliant laws --------------------------------------------------------
 LAW_OFF = 0          # observer runs, output zero (estimation only, Fig. 5 without feedback)
@@ -90,7 +93,13 @@ C_LAW, C_DT, C_DT_MAX = 12, 13, 14
 C_FORCE_GAIN, C_PC_B0, C_PC_B1, C_PC_A1 = 15, 16, 17, 18
 C_FADE_LO, C_FADE_HI, C_ACC_MAX = 19, 20, 21  # x, y rows: translation; phi row: yaw
 C_BUMP_DECAY = 22
-N_CONTROLLER_PARAMS = 23
+# per-wheel nominal model (issue 6, control/wheel_nominal.py): row 0 holds the switch; row i
+# the off-diagonal damping of axis i; row j (j < 3) the kinematics and friction of wheel j
+C_WHEEL_MODEL = 23          # 1: nominal friction and damping per wheel (W1); 0: per axis, eq. (1)
+C_DAMP_ROW = 24             # 24..26: row i of the nominal body damping matrix (W1)
+C_WHEEL_J, C_WHEEL_COUL, C_WHEEL_DEADBAND = 27, 30, 31  # J_j (3), c_n,j (N), rim deadband (m/s)
+C_WHEEL_RELEASE = 32        # row 0: 1 = a wheel at rest gets the sign of its translational rim speed
+N_CONTROLLER_PARAMS = 33
 # state row (per axis)
 X_POS_PREV, X_T_PREV, X_INIT, X_VEL, X_VEL_LAW, X_F_HAT, X_ACC, X_F_CMD, X_FAULT = range(9)
 X_POS_D, X_VEL_DEV, X_PC_ERR, X_PC_U = 9, 10, 11, 12
@@ -112,6 +121,38 @@ def enter_safe_state(S, A, out, code):
     for j in range(A.shape[0]):
         A[j, A_FORCE] = 0.0
     return code
+
+
+@njit_inline
+def nominal_friction(P, S, i):
+    """Nominal Coulomb friction on axis i (N or N m) at the law's velocity S[:, X_VEL_LAW].
+
+    Per axis (eq. 1): F_c,n sgn(v_i). Per wheel (W1): sum_j J_ji c_n,j sgn(J_j nu).
+    """
+    if P[0, C_WHEEL_MODEL] == 0.0:
+        return P[i, C_COUL_N] * friction_sign(S[i, X_VEL_LAW], P[i, C_DEADBAND])
+    f = 0.0
+    for j in range(3):
+        translation = P[j, C_WHEEL_J] * S[0, X_VEL_LAW] + P[j, C_WHEEL_J + 1] * S[1, X_VEL_LAW]
+        sgn = friction_sign(translation + P[j, C_WHEEL_J + 2] * S[2, X_VEL_LAW], P[j, C_WHEEL_DEADBAND])
+        if P[0, C_WHEEL_RELEASE] != 0.0:
+            # (W2) a wheel that moves less than the translation would move it (held by
+            # stiction while the base pivots) is compensated along its translational rim speed
+            release = friction_sign(translation, P[j, C_WHEEL_DEADBAND])
+            if abs(release) > abs(sgn):
+                sgn = release
+        f += P[j, C_WHEEL_J + i] * P[j, C_WHEEL_COUL] * sgn
+    return f
+
+
+@njit_inline
+def damping_cross(P, S, i, column, base):
+    """Off-diagonal nominal damping of axis i: sum_{l != i} D_il S[l, column + base] (0 per axis)."""
+    f = 0.0
+    for l in range(3):
+        if l != i:
+            f += P[i, C_DAMP_ROW + l] * S[l, column + base]
+    return f
 
 
 @njit_inline
@@ -155,16 +196,21 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out):
             return enter_safe_state(S, A, out, FAULT_ENCODER_JUMP)
     # observer, per axis: F_hat = M_n acc + rest (acceleration saturated below)
     inv_dt = 1.0 / dt
+    wheel_model = P[0, C_WHEEL_MODEL] != 0.0
     for i in range(3):
         velocity = (position[i] - S[i, X_POS_PREV]) * inv_dt
-        v_law = P[i, C_POLE_V] * S[i, X_VEL_LAW] + (1.0 - P[i, C_POLE_V]) * velocity
+        S[i, X_VEL_LAW] = P[i, C_POLE_V] * S[i, X_VEL_LAW] + (1.0 - P[i, C_POLE_V]) * velocity
+        S[i, X_VEL] = velocity
+    for i in range(3):
         acc, rest = observer_axis_step(
             S, i, X_OBSERVER, P[i, C_POLE_Q], P[i, C_GAIN_ACC], int(P[i, C_ORDER]), P[i, C_POLE_V],
-            P[i, C_DAMP_N], P[i, C_COUL_N], v_law, friction_sign(v_law, P[i, C_DEADBAND]), S[i, X_F_CMD])
-        S[i, X_VEL] = velocity
-        S[i, X_VEL_LAW] = v_law
+            P[i, C_DAMP_N], nominal_friction(P, S, i), S[i, X_VEL_LAW], 1.0, S[i, X_F_CMD])
         S[i, X_ACC] = acc
         S[i, X_REST] = rest
+    if wheel_model:  # (W1): the coupled damping acts on every axis' Q-filtered velocity
+        last_stage = Q_VEL + int(P[0, C_ORDER]) - 1
+        for i in range(3):
+            S[i, X_REST] += damping_cross(P, S, i, X_OBSERVER, last_stage)
     # IX-B: the acceleration the observer uses, planar norm and yaw limited
     acc_x, acc_y = saturate_norm(S[0, X_ACC], S[1, X_ACC], P[0, C_ACC_MAX])
     acc_phi = min(max(S[2, X_ACC], -P[2, C_ACC_MAX]), P[2, C_ACC_MAX])
@@ -176,7 +222,7 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out):
         acc_used = acc_x if i == 0 else (acc_y if i == 1 else acc_phi)
         alpha = alpha_t if i < 2 else alpha_r
         v_law = S[i, X_VEL_LAW]
-        sgn_v = friction_sign(v_law, P[i, C_DEADBAND])
+        friction_n = nominal_friction(P, S, i)
         f_hat = P[i, C_MASS_N] * acc_used + S[i, X_REST]
         # what the unsaturated acceleration would add to F_hat (for the F_hat gain below)
         hidden = P[i, C_MASS_N] * (S[i, X_ACC] - acc_used)
@@ -185,11 +231,22 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out):
         if law == LAW_IMPEDANCE:
             # IX-A: desired parameters moved towards the nominal ones by the fade
             mass_d = faded(P[i, C_MASS_N], P[i, C_MASS_D], alpha)
-            force = impedance_force(
-                P[i, C_MASS_N], P[i, C_DAMP_N], P[i, C_COUL_N], mass_d,
-                faded(P[i, C_DAMP_N], P[i, C_DAMP_D], alpha), faded(P[i, C_COUL_N], P[i, C_COUL_D], alpha),
-                f_hat, v_law, sgn_v, friction_sign(v_law - v_ref[i], P[i, C_DEADBAND]),
-                v_ref[i], a_ref[i])
+            sgn_e = friction_sign(v_law - v_ref[i], P[i, C_DEADBAND])
+            if wheel_model:
+                # (5) with the nominal friction and damping of (W1); the fade moves the desired
+                # friction towards the nominal one as a force (at alpha = 0 the law is zero)
+                k = P[i, C_MASS_N] / mass_d
+                force = impedance_force(
+                    P[i, C_MASS_N], P[i, C_DAMP_N], friction_n, mass_d,
+                    faded(P[i, C_DAMP_N], P[i, C_DAMP_D], alpha),
+                    faded(friction_n, P[i, C_COUL_D] * sgn_e, alpha),
+                    f_hat, v_law, 1.0, 1.0, v_ref[i], a_ref[i])
+                force += (1.0 - k * (1.0 - alpha)) * damping_cross(P, S, i, X_VEL_LAW, 0)
+            else:
+                force = impedance_force(
+                    P[i, C_MASS_N], P[i, C_DAMP_N], friction_n, mass_d,
+                    faded(P[i, C_DAMP_N], P[i, C_DAMP_D], alpha), faded(P[i, C_COUL_N], P[i, C_COUL_D], alpha),
+                    f_hat, v_law, 1.0, sgn_e, v_ref[i], a_ref[i])
             gain = P[i, C_MASS_N] / mass_d - 1.0
         elif law == LAW_ADMITTANCE:
             x_d, v_dev = reference_model_step(
@@ -202,7 +259,7 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out):
             S[i, X_PC_ERR] = err
             S[i, X_PC_U] = u
             # Fig. 7: position loop on the base made nominal by the observer's feedback
-            force = u - f_hat + P[i, C_COUL_N] * sgn_v
+            force = u - f_hat + friction_n
         elif law == LAW_FORCE_FEEDBACK:
             gain = faded_force_gain(P[i, C_FORCE_GAIN], alpha)
             force = force_feedback_force(gain, f_hat)
@@ -315,6 +372,10 @@ class ControllerConfig:
         1.5 periods of a 20 m/s^2 acceleration (0.03 m/s), rounded up.
     bumpless_time: time constant (s) over which the force offset left by a
         change of nominal parameters while active decays (``set_nominal``).
+    wheel_nominal: nominal friction and damping per wheel
+        (:class:`~ropod.control.wheel_nominal.WheelNominal`, eq. W1), used by
+        observer and law in place of ``nominal``'s per-axis damping and
+        Coulomb friction (its masses stay); None: per axis, the thesis's eq. (1).
     """
 
     nominal: RobotParams = TABLE_III
@@ -338,6 +399,7 @@ class ControllerConfig:
     wheel_limits: WheelLimits = field(default_factory=WheelLimits)
     rim_speed_margin: float = 0.1
     bumpless_time: float = 0.5
+    wheel_nominal: WheelNominal | None = None
 
     def __post_init__(self) -> None:
         check_positive("dt", self.dt)
@@ -383,15 +445,17 @@ class ControllerConfig:
             raise ParameterError(f"geometry = {self.geometry!r}: must be an OmniGeometry or None")
         check_nonnegative("rim_speed_margin", self.rim_speed_margin)
         check_positive("bumpless_time", self.bumpless_time)
+        if self.wheel_nominal is not None and not isinstance(self.wheel_nominal, WheelNominal):
+            raise ParameterError(f"wheel_nominal = {self.wheel_nominal!r}: must be a WheelNominal or None")
         if not isinstance(self.wheel_limits, WheelLimits):
             raise ParameterError(f"wheel_limits = {self.wheel_limits!r}: must be WheelLimits")
         if self.law == "force-feedback":
             for axis in self.compliant_axes:
-                check_force_feedback_design(axis, self.nominal.axis(axis), self.force_gain,
+                check_force_feedback_design(axis, self.nominal_axes.axis(axis), self.force_gain,
                                             None if self.real is None else self.real.axis(axis))
         if self.law in ("impedance", "admittance"):  # same criteria, Section VI-B
             for axis in self.compliant_axes:
-                nominal, desired = self.nominal.axis(axis), self.desired.axis(axis)
+                nominal, desired = self.nominal_axes.axis(axis), self.desired.axis(axis)
                 check_impedance_design(axis, nominal, desired,
                                        None if self.real is None else self.real.axis(axis))
                 poles = inner_loop_poles(nominal.mass, desired.mass, self.observer, self.dt)
@@ -401,6 +465,20 @@ class ControllerConfig:
                         f"observer's F_in needs |z| < 1, has |z| = {np.max(np.abs(poles)):.6g} "
                         f"(M_n/M_d = {nominal.mass / desired.mass:.4g} too large at dt = {self.dt!r} s)")
 
+    @property
+    def nominal_axes(self) -> RobotParams:
+        """The per-axis nominal the design checks and the fade use.
+
+        ``nominal`` itself, or with ``wheel_nominal`` its masses with (W1)'s
+        diagonal damping and power-equivalent Coulomb levels per axis.
+        """
+        if self.wheel_nominal is None:
+            return self.nominal
+        damping = np.diag(self.wheel_nominal.body_damping)
+        coulomb = self.wheel_nominal.equivalent_coulomb
+        return RobotParams(*(AxisParams(self.nominal.axis(a).mass, float(damping[i]), float(coulomb[i]))
+                             for i, a in enumerate(AXES)))
+
     def kernel_params(self) -> np.ndarray:
         """Pack into the kernel's (3, N_CONTROLLER_PARAMS) array."""
         P = np.zeros((3, N_CONTROLLER_PARAMS))
@@ -408,8 +486,9 @@ class ControllerConfig:
         c_acc = derivative_gain(self.observer, self.dt)
         a_v = 0.0 if math.isinf(self.velocity_cutoff_hz) else math.exp(
             -2.0 * math.pi * self.velocity_cutoff_hz * self.dt)
+        nominal = self.nominal_axes
         for i, axis in enumerate(AXES):
-            n, d = self.nominal.axis(axis), self.desired.axis(axis)
+            n, d = nominal.axis(axis), self.desired.axis(axis)
             law = LAWS[self.law] if axis in self.compliant_axes else LAW_OFF
             fade_pair = self.speed_fade if i < 2 else self.yaw_rate_fade
             acc_max = self.accel_limit if i < 2 else self.yaw_accel_limit
@@ -420,7 +499,19 @@ class ControllerConfig:
                     self.force_gain, *self.position_controller[i].tustin(self.dt),
                     *(fade_pair if fade_pair is not None else (math.inf, math.inf)),
                     acc_max if acc_max is not None else math.inf,
-                    math.exp(-self.dt / self.bumpless_time))
+                    math.exp(-self.dt / self.bumpless_time),
+                    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        w = self.wheel_nominal
+        if w is not None:
+            P[0, C_WHEEL_MODEL] = 1.0
+            P[0, C_WHEEL_RELEASE] = 1.0 if w.release else 0.0
+            body = w.body_damping
+            J = np.asarray(w.geometry.twist_to_rim)
+            for i in range(3):
+                P[i, C_DAMP_ROW:C_DAMP_ROW + 3] = body[i]
+                P[i, C_WHEEL_J:C_WHEEL_J + 3] = J[i]  # row i also holds wheel i (three wheels)
+                P[i, C_WHEEL_COUL] = w.coulomb[i]
+                P[i, C_WHEEL_DEADBAND] = w.deadband
         return P
 
     def allocation_table(self) -> np.ndarray:
