@@ -1,0 +1,52 @@
+"""Per-wheel friction identification (I1) from encoders and commanded forces (issue 6)."""
+
+import numpy as np
+import pytest
+
+from ropod.analysis import coupling as cp
+from ropod.identify.wheels import fixed_config, identified_nominal, identify_wheels
+from ropod.params import ParameterError
+
+
+@pytest.mark.parametrize("unevenness", [(1.0, 1.0, 1.0), (1.3, 1.0, 1.0), (0.7, 1.25, 0.9)])
+def test_each_wheels_coulomb_and_damping_are_recovered(unevenness):
+    # (I1) holds exactly at constant rim speed; what remains is encoder quantisation over
+    # 1 s windows and the PD's settling. Measured: Coulomb within 0.03 %, damping within
+    # 0.9 % (the damping is a slope over 0.4 m/s of speed: 0.6 N of force). Budgets
+    # 0.2 % and 3 %, and the 95 % interval of the Coulomb fit must hold the true value.
+    base = cp.coupled_base(unevenness)
+    ident = identify_wheels(base)
+    true_c = np.array([w.coulomb for w in base.params_obj.wheels])
+    true_d = np.array([w.damping for w in base.params_obj.wheels])
+    np.testing.assert_allclose(ident.coulomb, true_c, rtol=2e-3)
+    np.testing.assert_allclose(ident.damping, true_d, rtol=3e-2)
+    for fit, c in zip(ident.fits, true_c):
+        assert fit.intercept.lower - 1e-3 * c <= c <= fit.intercept.upper + 1e-3 * c
+    # the nominal takes the lower bounds (real >= nominal, eq. (34)), never above the truth by
+    # more than the fit's own rounding
+    nominal = ident.nominal()
+    assert np.all(np.array(nominal.coulomb) <= true_c * (1 + 1e-3))
+    assert ident.nominal("value").coulomb == pytest.approx(tuple(ident.coulomb))
+
+
+def test_identification_leaves_the_given_plant_alone_and_is_reproducible():
+    base = cp.coupled_base((1.2, 0.8, 1.0))
+    a, b = identify_wheels(base), identify_wheels(base.params_obj)
+    np.testing.assert_array_equal(a.forces, b.forces)  # same kernel, same inputs: bit-identical
+    assert np.all(base.state == 0.0)
+    assert identified_nominal(base) == a.nominal()
+    config = fixed_config(base, safety=False, identification=a)
+    assert config.wheel_nominal == a.nominal() and config.geometry is None
+    assert config.compliant_axes == ("x", "y", "phi")
+
+
+def test_validation():
+    base = cp.coupled_base()
+    with pytest.raises(ParameterError, match="speeds"):
+        identify_wheels(base, speeds=[0.2])
+    with pytest.raises(ParameterError, match="speeds"):
+        identify_wheels(base, speeds=[-0.1, 0.2, 0.3])
+    with pytest.raises(ParameterError, match="base"):
+        identify_wheels("base")
+    with pytest.raises(ParameterError, match="bound"):
+        identify_wheels(base).nominal("upper")
