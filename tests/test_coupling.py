@@ -1,16 +1,21 @@
-"""The thesis's three-axis instability reproduced on the omni-wheel plant (issue 6 part 2).
+"""The thesis's three-axis instability on the omni-wheel plant (issue 6 part 2), and its fix (part 3).
 
 Numbers quoted in the comments were measured with this code (seeded, numba,
 1 ms period); tolerances are stated where each assertion is made.
 """
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from ropod.analysis import coupling as cp
-from ropod.params import TABLE_I, ParameterError
+from ropod.analysis.felt import expected_felt, measure_felt
+from ropod.control.wheel_nominal import WheelNominal
+from ropod.identify.wheels import fixed_config, identified_nominal, identify_wheels
+from ropod.params import AXES, TABLE_I, TABLE_III, TABLE_IV, ParameterError
+from ropod.report.reproduce import ENCODERS
 from ropod.plant.omni import OmniPlant
 from ropod.sim.closed_loop import simulate
 from ropod.sim.operator import free_push, step
@@ -161,3 +166,144 @@ def test_sweep_is_seeded(swept):
     np.testing.assert_array_equal(again.unevenness, swept.unevenness[:3])
     with pytest.raises(ParameterError, match="spread"):
         cp.sweep(1, spread=1.5)
+
+
+# --- the fix: per-wheel nominal (W1) with stiction release (W2), identified per wheel ---
+
+def test_fixed_controller_on_the_reproduction_case_goes_straight_and_stops():
+    # The case that diverges above (1.23 s, 9.5 rad/s): with the identified per-wheel
+    # nominal all three axes compliant, it goes straight and coasts to rest. Measured:
+    # 2.2 m (safety on: 2.1 m), 8e-4 rad/m, peak yaw rate 0.018 rad/s. Bounds: the sweep's rotation bound,
+    # and at least the 1.5 m the even base travels under the decoupled loop (first test).
+    base = cp.coupled_base(STICKY_FRONT)
+    for safety in (False, True):
+        _, m = cp.run(base, cp.translational_push(X), "xyphi", safety, wheel_nominal=identified_nominal(base))
+        assert cp.classify(m) == "ok" and m.rotation_per_metre < cp.ROTATION_PER_METRE_BOUND
+        assert m.path_length > 1.5
+
+
+def test_fixed_controller_pushed_along_y_on_even_wheels_does_not_pivot():
+    # Along y even wheels drag the torque c R (plant docstring) and the bare base pivots on its
+    # two front wheels (2.5 rad/m, the kinematic pivot 1/(2R)); both configurations of the
+    # decoupled controller pivot too (test above). (W1) predicts the torque and (W2) releases
+    # the held wheels: measured 0.002 rad/m over 2.2 m (what is left comes from the
+    # nominal at the identification's lower bounds, a few mN below each wheel). Bound: a
+    # tenth of ROTATION_PER_METRE_BOUND, i.e. 1250 times below the pivot.
+    base = cp.coupled_base()
+    _, m = cp.run(base, cp.translational_push(Y), "xyphi", False, wheel_nominal=identified_nominal(base))
+    assert cp.classify(m) == "ok" and m.rotation_per_metre < 0.01 and m.path_length > 1.5
+
+
+@pytest.fixture(scope="module")
+def swept_fixed():
+    # the same seeded bases and push directions as `swept`, plus a twist per base
+    return cp.sweep(100, seed=0, configurations=("xyphi",), controllers=cp.CONTROLLERS,
+                    loads=cp.LOADS, nominal_for=identified_nominal)
+
+
+def test_fixed_sweep_all_stable_at_rest_and_straight(swept_fixed):
+    # Issue acceptance: >= 100 seeded bases, wheels +-30 %, pushes in all directions plus
+    # twists; all three axes compliant. Measured (seed 0): 100/100 ok for pushes and twists,
+    # with and without the safety features; largest rotation 0.072 rad/m (safety off) and
+    # 0.074 rad/m (on), against the bound 0.1 rad/m (ROTATION_PER_METRE_BOUND: below the
+    # bare base's 0.13 rad/m); twists peak at 2.6 rad/s (off) / 1.6 rad/s (on), below the
+    # 3 rad/s instability level, and move the centre at most 0.05 m.
+    assert len(swept_fixed.direction) == 100
+    for safety in (False, True):
+        for load in cp.LOADS:
+            assert swept_fixed.failures("xyphi", safety, "wheel", load)["ok"] == 100, (safety, load)
+        assert swept_fixed.max_rotation_per_metre("xyphi", safety, "wheel") < cp.ROTATION_PER_METRE_BOUND
+        twists = swept_fixed.metrics[("wheel", "xyphi", safety, "twist")]
+        assert max(m.max_yaw_rate for m in twists) < cp.YAW_RATE_UNSTABLE
+        assert max(m.path_length for m in twists) < 0.1
+    # every base was identified, each wheel within the +-30 % spread times the common scale
+    assert np.all(np.isfinite(swept_fixed.identified)) and np.all(swept_fixed.identified > 0.0)
+
+
+def test_decoupled_failures_on_the_same_sweep(swept_fixed, swept):
+    # For comparison, same bases and loads, all three axes compliant. Measured (seed 0):
+    #   push,  safety off: 86 unstable, 13 not at rest, 1 rotation  (as `swept`)
+    #   push,  safety on:   0 unstable, 99 not at rest, 1 rotation
+    #   twist, safety off: 74 unstable, 26 not at rest
+    #   twist, safety on:   0 unstable, 100 not at rest
+    # Bounds a few cases wide, as test_sweep_counts.
+    np.testing.assert_array_equal(swept_fixed.unevenness, swept.unevenness)
+    np.testing.assert_array_equal(swept_fixed.direction, swept.direction)
+    for safety in (False, True):
+        assert swept_fixed.failures("xyphi", safety) == swept.failures("xyphi", safety)
+    assert swept_fixed.failures("xyphi", False, load="twist")["unstable"] >= 65
+    assert swept_fixed.failed("xyphi", False, load="twist") >= 95
+    assert swept_fixed.failed("xyphi", True, load="twist") >= 95
+
+
+def test_why_each_part_is_needed():
+    # Design by measurement (docs/theory.md), the first 30 bases of the sweep, pushes,
+    # safety off. Measured on all 100: identified wheels without the release (W1 alone):
+    # 0 unstable, 0 not at rest, but 66 pivot (rotation > bound); the release with one
+    # level for all wheels (the mean of the identified ones, i.e. no per-wheel
+    # identification): 19 not at rest, 32 rotation. On these 30: 20 and 15 failures.
+    # Bounds: at least a third of the bases fail without either part.
+    def no_release(base):
+        return dataclasses.replace(identified_nominal(base), release=False)
+
+    def even(base):
+        ident = identify_wheels(base)
+        return WheelNominal(float(np.mean(ident.coulomb)), float(np.mean(ident.damping)))
+
+    for nominal_for in (no_release, even):
+        s = cp.sweep(30, seed=0, configurations=("xyphi",), safety=(False,), controllers=("wheel",),
+                     nominal_for=nominal_for)
+        assert s.failed("xyphi", False, "wheel") >= 10
+    _, m = cp.run(cp.coupled_base(), cp.translational_push(Y), "xyphi", False,
+                  wheel_nominal=no_release(cp.coupled_base()))
+    assert m.rotation_per_metre > 2.0  # W1 alone: even wheels along y still pivot (2.5 rad/m)
+
+
+def test_sweep_validation():
+    with pytest.raises(ParameterError, match="nominal_for"):
+        cp.sweep(1, controllers=("wheel",))
+    with pytest.raises(ParameterError, match="loads"):
+        cp.sweep(1, loads=("shove",))
+    with pytest.raises(ParameterError, match="not in this sweep"):
+        cp.sweep(1, configurations=("xy",), safety=(False,)).failures("xyphi", False)
+    with pytest.raises(ParameterError, match="sign"):
+        cp.twist_push(0.5)
+    with pytest.raises(ParameterError, match="load"):
+        cp.classify(cp.CouplingMetrics(1.0, 0.0, 0.0, 0.0, math.nan, math.nan, True, "ok"), "shove")
+
+
+# --- felt dynamics of the fix on even wheels -------------------------------------
+
+FELT_SPEEDS = {"x": [0.2, 0.6, 1.0], "y": [0.2, 0.6, 1.0], "phi": [0.5, 1.5, 2.5]}
+FELT_ACCELS = {"x": [0.25, 0.5, 1.0], "y": [0.25, 0.5, 1.0], "phi": [1.0, 2.0, 4.0]}
+
+
+@pytest.fixture(scope="module")
+def felt_even():
+    base = cp.coupled_base()
+    config = fixed_config(base, safety=False)  # Section VIII protocol: no safety features
+    felts = {a: measure_felt(None, config, a, speeds=FELT_SPEEDS[a], accels=FELT_ACCELS[a],
+                             encoders=ENCODERS, plant=base) for a in AXES}
+    return base, config, felts
+
+
+@pytest.mark.parametrize("axis", AXES)
+def test_fixed_controller_felt_on_even_wheels_is_the_core_issues(felt_even, axis):
+    # The core issue's acceptance (tests/test_felt.py) on the even omni base: felt mass within
+    # 5 % of eq. (28)'s 21.5 kg / 0.361 kg m^2 (measured 21.61 / 0.366: eq. (28) plus the
+    # observer-lag term of test_felt, 0.11 kg / 0.005 kg m^2). Damping and Coulomb equal
+    # eq. (28) with this base's per-axis equivalents and the controller's per-axis nominal,
+    # inside the fit's 95 % interval plus 1e-3 relative (the criterion of test_felt); with the
+    # identified wheels that is Table IV within 1 % (measured 1.503 / 1.500 / 0.0501 and
+    # 5.008 / 5.008 / 0.903: identification sits up to 0.9 % high on damping, 0.03 % on
+    # Coulomb). Three speeds and three accelerations per axis instead of 12 + 4 (CI time).
+    base, config, felts = felt_even
+    f = felts[axis]
+    core = expected_felt(TABLE_I.value.axis(axis), TABLE_III.axis(axis), TABLE_IV.axis(axis))
+    assert abs(f.mass.value - core.mass) <= 0.05 * core.mass
+    e = expected_felt(base.params_obj.equivalent_decoupled().axis(axis), config.nominal_axes.axis(axis),
+                      TABLE_IV.axis(axis))
+    for est, value, desired in ((f.damping, e.damping, TABLE_IV.axis(axis).damping),
+                                (f.coulomb, e.coulomb, TABLE_IV.axis(axis).coulomb)):
+        assert est.lower - 1e-3 * abs(value) <= value <= est.upper + 1e-3 * abs(value)
+        assert est.value == pytest.approx(desired, rel=0.01)

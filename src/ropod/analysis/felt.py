@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.controller import ControllerConfig
-from ..params import AXES, AxisParams, IdentifiedRobot, RobotParams
+from ..params import AXES, AxisParams, IdentifiedRobot, ParameterError, RobotParams
 from ..plant.decoupled import FrictionCurve
 from ..plant.sensors import Encoders
 from ..sim.closed_loop import simulate
@@ -84,28 +84,28 @@ class FeltDynamics:
         return self.mass_fit.slope
 
 
-def _hold_push(real: RobotParams, config: ControllerConfig, axis: str, speed: float,
-               encoders: Encoders | None, friction, operator_kwargs) -> float:
+def _hold_push(real: RobotParams | None, config: ControllerConfig, axis: str, speed: float,
+               encoders: Encoders | None, friction, operator_kwargs, plant=None) -> float:
     """Mean push over the window while the hand holds ``speed`` (after SETTLE)."""
     t_acc = abs(speed) / RAMP[axis]
     t_hold = t_acc + SETTLE
     duration = t_hold + WINDOW
     op = Operator(target_velocity=piecewise(axis, [0.0, t_acc], [0.0, speed]), **operator_kwargs)
-    r = simulate(real, op, duration, config, encoders=encoders, friction=friction)
+    r = simulate(real, op, duration, config, encoders=encoders, friction=friction, plant=plant)
     i = AXES.index(axis)
     window = r.timepts >= t_hold
     return float(np.mean(r.push[window, i]))
 
 
 def _accel_push(real, config, axis, accel, damping, coulomb, encoders, friction,
-                operator_kwargs) -> float:
+                operator_kwargs, plant=None) -> float:
     """Mean of push - D_e v - F_c,e over the settled part of a constant-acceleration phase."""
     v0 = CRUISE[axis]
     t0 = SETTLE
     t1 = t0 + ACCEL_TIME
     op = Operator(target_velocity=piecewise(axis, [0.0, 0.5, t0, t1], [0.0, v0, v0, v0 + accel * ACCEL_TIME]),
                   **operator_kwargs)
-    r = simulate(real, op, t1, config, encoders=encoders, friction=friction)
+    r = simulate(real, op, t1, config, encoders=encoders, friction=friction, plant=plant)
     i = AXES.index(axis)
     window = r.timepts >= t0 + ACCEL_SKIP
     v = r.velocity[window, i]
@@ -113,24 +113,28 @@ def _accel_push(real, config, axis, accel, damping, coulomb, encoders, friction,
     return float(np.mean(residual))
 
 
-def measure_felt(real: RobotParams, config: ControllerConfig | None = None, axis: str = "x", *,
+def measure_felt(real: RobotParams | None, config: ControllerConfig | None = None, axis: str = "x", *,
                  speeds=None, accels=None, encoders: Encoders | None = None,
                  friction: dict[str, FrictionCurve] | None = None,
-                 operator_kwargs: dict | None = None, progress=None) -> FeltDynamics:
+                 operator_kwargs: dict | None = None, progress=None, plant=None) -> FeltDynamics:
     """Run the Section VIII protocol on one axis of a simulated robot.
 
+    real: the decoupled base of eq. (1); or None with ``plant`` an omni-wheel
+    base (:class:`ropod.plant.omni.OmniParams` / ``OmniPlant``), whose hand
+    then holds the other two body axes at rest as on the decoupled base.
     progress: optional callable advanced once per run (for progress bars).
     config defaults to the thesis's controller without the safety features of
     Section IX (its Section VIII experiments ran without them).
     """
     config = config or ControllerConfig().without_safety()
-    real.axis(axis)
+    if axis not in AXES:
+        raise ParameterError(f"axis = {axis!r}: must be one of {AXES}")
     speeds = SPEEDS[axis] if speeds is None else np.asarray(speeds, dtype=float)
     accels = ACCELS[axis] if accels is None else np.asarray(accels, dtype=float)
     operator_kwargs = operator_kwargs or {}
     forces = []
     for v in speeds:
-        forces.append(_hold_push(real, config, axis, float(v), encoders, friction, operator_kwargs))
+        forces.append(_hold_push(real, config, axis, float(v), encoders, friction, operator_kwargs, plant))
         if progress:
             progress()
     forces = np.array(forces)
@@ -138,7 +142,7 @@ def measure_felt(real: RobotParams, config: ControllerConfig | None = None, axis
     residuals = []
     for a in accels:
         residuals.append(_accel_push(real, config, axis, float(a), vfit.slope.value,
-                                     vfit.intercept.value, encoders, friction, operator_kwargs))
+                                     vfit.intercept.value, encoders, friction, operator_kwargs, plant))
         if progress:
             progress()
     residuals = np.array(residuals)
