@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from ropod.analysis import coupling as cp
-from ropod.analysis.felt import expected_felt, measure_felt
+from ropod.analysis.felt import expected_felt
 from ropod.control.wheel_nominal import WheelNominal
 from ropod.identify.wheels import fixed_config, identified_nominal, identify_wheels
 from ropod.params import AXES, TABLE_I, TABLE_III, TABLE_IV, ParameterError
@@ -274,17 +274,11 @@ def test_sweep_validation():
 
 # --- felt dynamics of the fix on even wheels -------------------------------------
 
-FELT_SPEEDS = {"x": [0.2, 0.6, 1.0], "y": [0.2, 0.6, 1.0], "phi": [0.5, 1.5, 2.5]}
-FELT_ACCELS = {"x": [0.25, 0.5, 1.0], "y": [0.25, 0.5, 1.0], "phi": [1.0, 2.0, 4.0]}
-
-
 @pytest.fixture(scope="module")
 def felt_even():
     base = cp.coupled_base()
     config = fixed_config(base, safety=False)  # Section VIII protocol: no safety features
-    felts = {a: measure_felt(None, config, a, speeds=FELT_SPEEDS[a], accels=FELT_ACCELS[a],
-                             encoders=ENCODERS, plant=base) for a in AXES}
-    return base, config, felts
+    return base, config, cp.felt_on_base(base, config, ENCODERS)
 
 
 @pytest.mark.parametrize("axis", AXES)
@@ -296,7 +290,7 @@ def test_fixed_controller_felt_on_even_wheels_is_the_core_issues(felt_even, axis
     # inside the fit's 95 % interval plus 1e-3 relative (the criterion of test_felt); with the
     # identified wheels that is Table IV within 1 % (measured 1.503 / 1.500 / 0.0501 and
     # 5.008 / 5.008 / 0.903: identification sits up to 0.9 % high on damping, 0.03 % on
-    # Coulomb). Three speeds and three accelerations per axis instead of 12 + 4 (CI time).
+    # Coulomb). cp.FELT_SPEEDS / FELT_ACCELS: three speeds and accelerations per axis.
     base, config, felts = felt_even
     f = felts[axis]
     core = expected_felt(TABLE_I.value.axis(axis), TABLE_III.axis(axis), TABLE_IV.axis(axis))

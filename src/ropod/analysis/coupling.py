@@ -63,6 +63,8 @@ from ..control.controller import ControllerConfig
 from ..control.wheel_nominal import WheelNominal
 from ..params import TABLE_I, ParameterError, RobotParams
 from ..plant.omni import OmniParams, OmniPlant
+from ..plant.sensors import Encoders
+from .felt import FeltDynamics, measure_felt
 from ..sim.closed_loop import Response, simulate
 from ..sim.operator import Operator
 
@@ -351,6 +353,24 @@ def sweep(n_bases: int = 100, seed: int = 0, spread: float = 0.3, *, duration: f
     return SweepResult(factors, directions, signs, identified, metrics)
 
 
+# A shorter Section VIII protocol for the omni base (three speeds and three
+# accelerations per axis instead of 12 + 4: a line through three points still
+# has 95 % bounds; the full protocol changes the fixed controller's numbers by
+# < 0.1 %, measured on the even base).
+FELT_SPEEDS = {"x": (0.2, 0.6, 1.0), "y": (0.2, 0.6, 1.0), "phi": (0.5, 1.5, 2.5)}
+FELT_ACCELS = {"x": (0.25, 0.5, 1.0), "y": (0.25, 0.5, 1.0), "phi": (1.0, 2.0, 4.0)}
+
+
+def felt_on_base(base: OmniPlant | OmniParams, config: ControllerConfig,
+                 encoders: Encoders | None = None) -> dict[str, FeltDynamics]:
+    """Felt dynamics per axis (x, y, phi) of ``config`` on an omni base, short protocol.
+
+    The hand holds the two other body axes at rest (:func:`ropod.analysis.felt.measure_felt`).
+    """
+    return {a: measure_felt(None, config, a, speeds=FELT_SPEEDS[a], accels=FELT_ACCELS[a],
+                            encoders=encoders, plant=base) for a in ("x", "y", "phi")}
+
+
 __all__ = [
     "CONFIGURATIONS",
     "CONTROLLERS",
@@ -362,6 +382,7 @@ __all__ = [
     "classify",
     "coupled_base",
     "coupling_config",
+    "felt_on_base",
     "measure",
     "run",
     "sweep",
