@@ -206,8 +206,8 @@ def test_fixed_sweep_all_stable_at_rest_and_straight(swept_fixed):
     # twists; all three axes compliant. Measured (seed 0): 100/100 ok for pushes and twists,
     # with and without the safety features; largest rotation 0.072 rad/m (safety off) and
     # 0.074 rad/m (on), against the bound 0.1 rad/m (ROTATION_PER_METRE_BOUND: below the
-    # bare base's 0.13 rad/m); twists peak at 2.6 rad/s (off) / 1.6 rad/s (on), below the
-    # 3 rad/s instability level, and move the centre at most 0.05 m.
+    # bare base's 0.13 rad/m); twists peak at 1.19 rad/s (off) / 1.01 rad/s (on), below the
+    # 3 rad/s instability level, and move the centre at most 0.006 m (bound 0.02 m).
     assert len(swept_fixed.direction) == 100
     for safety in (False, True):
         for load in cp.LOADS:
@@ -215,7 +215,7 @@ def test_fixed_sweep_all_stable_at_rest_and_straight(swept_fixed):
         assert swept_fixed.max_rotation_per_metre("xyphi", safety, "wheel") < cp.ROTATION_PER_METRE_BOUND
         twists = swept_fixed.metrics[("wheel", "xyphi", safety, "twist")]
         assert max(m.max_yaw_rate for m in twists) < cp.YAW_RATE_UNSTABLE
-        assert max(m.path_length for m in twists) < 0.1
+        assert max(m.path_length for m in twists) < 0.02
     # every base was identified, each wheel within the +-30 % spread times the common scale
     assert np.all(np.isfinite(swept_fixed.identified)) and np.all(swept_fixed.identified > 0.0)
 
@@ -224,8 +224,8 @@ def test_decoupled_failures_on_the_same_sweep(swept_fixed, swept):
     # For comparison, same bases and loads, all three axes compliant. Measured (seed 0):
     #   push,  safety off: 86 unstable, 13 not at rest, 1 rotation  (as `swept`)
     #   push,  safety on:   0 unstable, 99 not at rest, 1 rotation
-    #   twist, safety off: 74 unstable, 26 not at rest
-    #   twist, safety on:   0 unstable, 100 not at rest
+    #   twist, safety off: 79 unstable, 20 not at rest, 1 ok
+    #   twist, safety on:   0 unstable, 99 not at rest, 1 ok
     # Bounds a few cases wide, as test_sweep_counts.
     np.testing.assert_array_equal(swept_fixed.unevenness, swept.unevenness)
     np.testing.assert_array_equal(swept_fixed.direction, swept.direction)
@@ -257,6 +257,25 @@ def test_why_each_part_is_needed():
     _, m = cp.run(cp.coupled_base(), cp.translational_push(Y), "xyphi", False,
                   wheel_nominal=no_release(cp.coupled_base()))
     assert m.rotation_per_metre > 2.0  # W1 alone: even wheels along y still pivot (2.5 rad/m)
+
+
+@pytest.mark.parametrize("error", [0.95, 1.05])
+def test_fixed_controller_tolerates_5_percent_error_in_the_identified_friction(error):
+    # A real base's friction drifts (load, floor, wear) after it was identified. With every
+    # wheel's Coulomb nominal 5 % below or above the identified one, all 100 bases still pass
+    # (measured: max 0.099 / 0.069 rad/m, twist peaks 0.80 / 2.27 rad/s); -10 % lets one
+    # base pivot (0.133 rad/m), +8 % lets twists exceed 3 rad/s and +10 % breaks eq. (34) on
+    # yaw (Table IV's 0.9 N m is 10 % of the bases' ~9 N m): 97 of 100 twists never stop.
+    # Here the first 30 bases (CI time), pushes and twists, safety off.
+    def nominal_for(base):
+        n = identified_nominal(base)
+        return dataclasses.replace(n, coulomb=tuple(error * c for c in n.coulomb))
+
+    s = cp.sweep(30, seed=0, configurations=("xyphi",), safety=(False,), controllers=("wheel",),
+                 loads=cp.LOADS, nominal_for=nominal_for)
+    for load in cp.LOADS:
+        assert s.failed("xyphi", False, "wheel", load) == 0
+    assert s.max_rotation_per_metre("xyphi", False, "wheel") < cp.ROTATION_PER_METRE_BOUND
 
 
 def test_sweep_validation():

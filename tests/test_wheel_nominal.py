@@ -65,9 +65,9 @@ def test_on_even_wheels_along_x_and_yaw_it_is_the_decoupled_controller_with_the_
     # yaw (all wheels slide alike), (W1) is exactly F_c,n sgn(v) with the per-axis
     # equivalents, so the fixed controller must reproduce the decoupled controller given
     # nominal_axes. The per-wheel ramp acts on the rim speed |J_jx| vx, so its deadband is
-    # scaled by |J_jx| = cos 30 deg (x) to make the ramps identical. Measured: 3e-15 m,
-    # 7e-14 rad; the forces to 1e-10 N. Budget 1e-9 (the same rounding room as the
-    # omni-versus-decoupled loop test in tests/test_coupling.py).
+    # scaled by |J_jx| = cos 30 deg (x), by R (yaw) to make the ramps identical. Measured:
+    # 3e-15 m, 6e-15 rad; the forces to 3e-13 N. Budget 1e-9 m, 1e-6 N (the rounding room of
+    # the omni-versus-decoupled loop test in tests/test_coupling.py).
     base = cp.coupled_base()
     wheels = base.params_obj.wheels
     for load, deadband, index in ((cp.translational_push(0.0), 0.01 * math.cos(math.pi / 6), 0),
@@ -80,7 +80,7 @@ def test_on_even_wheels_along_x_and_yaw_it_is_the_decoupled_controller_with_the_
         b = simulate(None, load, 4.0, decoupled, plant=base)
         assert np.max(np.abs(a.position - b.position)) < 1e-9
         assert np.max(np.abs(a.force - b.force)) < 1e-6
-        assert abs(a.position[-1, index]) > 0.1  # it moved (1.9 m, 0.5 rad measured)
+        assert abs(a.position[-1, index]) > 0.1  # it moved (2.0 m, 1.3 rad measured)
 
 
 def test_without_a_wheel_model_the_kernel_is_unchanged():

@@ -138,16 +138,19 @@ def translational_push(direction: float, force: float = 12.0, duration: float = 
     return Operator(push=push, label=f"push {force:g} N at {math.degrees(direction):.0f} deg")
 
 
-def twist_push(sign: float = 1.0, torque: float = 1.0, duration: float = 1.5, start: float = 0.2,
-               breakaway: float = 12.0, breakaway_time: float = 0.1) -> Operator:
+def twist_push(sign: float = 1.0, torque: float = 1.0, duration: float = 1.0, start: float = 0.2,
+               breakaway: float = 12.0, breakaway_time: float = 0.05) -> Operator:
     """A person turning the robot on the spot: ``breakaway`` N m for ``breakaway_time`` s,
     then ``torque`` N m until ``duration`` s after ``start``; ``sign`` +1 counter-clockwise.
 
     The bases of :func:`coupled_base` hold up to 6.4..8 N m in yaw (0.6 x the
     smallest wheel's static level), so 12 N m starts them turning; then
-    1 N m, just above the felt 0.9 N m Coulomb of Table IV: with the fixed
-    controller the yaw rate peaks at about 2 rad/s (below YAW_RATE_UNSTABLE, so
-    a run that exceeds it has run away) and the base coasts to rest.
+    1 N m, just above the felt 0.9 N m Coulomb of Table IV. With the fixed
+    controller the yaw rate peaks at 1.2 rad/s on the sweep's bases (2.3 rad/s
+    with its Coulomb nominal 5 % too high), below YAW_RATE_UNSTABLE: a run
+    that exceeds it has run away. The felt yaw friction is only 10 % of the
+    bases' (0.9 of about 9 N m), so twists are the load most sensitive to the
+    nominal friction: eq. (34) on yaw fails once it is about 10 % too high.
     """
     if sign not in (-1.0, 1.0, -1, 1):
         raise ParameterError(f"sign = {sign!r}: must be +1 or -1")

@@ -96,7 +96,7 @@ def coupling_section() -> Section:
     ax_peak.axhline(YAW_RATE_UNSTABLE, color="gray", lw=0.8, ls=":")
     ax_peak.set_xlabel("base")
     ax_peak.set_ylabel("peak |yaw rate| [rad/s]")
-    ax_peak.set_title("twists (1 N m after a 12 N m breakaway)")
+    ax_peak.set_title("twists (1 N m after 12 N m for 0.05 s)")
     ax_peak.legend(fontsize=7)
     for ax in (ax_rot, ax_peak):
         ax.grid(True, alpha=0.3)
@@ -182,7 +182,7 @@ def coupling_section() -> Section:
         "Omni-wheel plant (ropod.plant.omni) with per-wheel friction fitted to Table I and scaled so "
         "every axis has at least Table I's friction; the decoupled controller of Tables III/IV. "
         "A person pushes 40 N for 0.2 s (breakaway), then 12 N along a fixed body direction for 2 s; "
-        "a twist is 12 N m for 0.1 s, then 1 N m for 1.5 s.",
+        "a twist is 12 N m for 0.05 s, then 1 N m for 1 s.",
         "The fix: the same impedance law with the nominal friction and damping per wheel (W1), a "
         "wheel held at rest while the base translates compensated along its translational rim speed "
         "(W2), each wheel's levels identified on the base from encoders and commanded forces "
