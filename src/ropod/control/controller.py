@@ -234,7 +234,7 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out):
             sgn_e = friction_sign(v_law - v_ref[i], P[i, C_DEADBAND])
             if wheel_model:
                 # (5) with the nominal friction and damping of (W1); the fade moves the desired
-                # friction towards the nominal one as a force (at alpha = 0 the law is zero)
+                # friction towards the nominal one as a force (alpha = 0, x_ref = 0: zero force)
                 k = P[i, C_MASS_N] / mass_d
                 force = impedance_force(
                     P[i, C_MASS_N], P[i, C_DAMP_N], friction_n, mass_d,
@@ -467,7 +467,7 @@ class ControllerConfig:
 
     @property
     def nominal_axes(self) -> RobotParams:
-        """The per-axis nominal the design checks and the fade use.
+        """The per-axis nominal of the design checks (eqs. 20, 34) and the per-axis terms of (5).
 
         ``nominal`` itself, or with ``wheel_nominal`` its masses with (W1)'s
         diagonal damping and power-equivalent Coulomb levels per axis.
