@@ -91,10 +91,11 @@ def test_runtime_loop_equals_in_process_closed_loop():
     res = Runner(sim, CompliantController(cfg), clock=VirtualClock()).run(4.0)
     q = res.record
     assert res.first_fault == FAULT_NONE
-    # the record stores the plant after the period's write: one sample later than simulate's
-    np.testing.assert_allclose(q.truth_velocity[:-1], r.velocity[1:], rtol=0, atol=1e-9)
+    # the record holds the truth of each sample: the velocity at t_k, the push of period k - 1
+    np.testing.assert_allclose(q.truth_velocity, r.velocity, rtol=0, atol=1e-9)
     np.testing.assert_allclose(q.force, r.force, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(q.truth_push, r.push, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(q.truth_push[1:], r.push[:-1], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(q.t_hw, r.timepts)
     assert np.max(r.velocity[:, 0]) > 0.45  # it did walk
 
 
@@ -107,7 +108,7 @@ def test_felt_mass_through_the_runtime_matches_eq_28():
     sim = world("felt", duration)
     res = Runner(sim, CompliantController(ControllerConfig()), clock=VirtualClock()).run(duration)
     q = res.record
-    felt = fit_felt_run(q.timepts, q.truth_velocity, q.truth_push, "x")
+    felt = fit_felt_run(q.t_hw, q.truth_velocity, q.truth_push, "x")
     real_x = sim.params.equivalent_decoupled().x
     expected = expected_felt(real_x, TABLE_III.x, TABLE_IV.x)
     assert res.first_fault == FAULT_NONE

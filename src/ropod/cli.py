@@ -364,7 +364,7 @@ def run_cmd(
     """
     from .analysis.felt import fit_felt_run
     from .control.controller import CompliantController
-    from .runtime.runner import Runner
+    from .runtime.runner import F_REPEATED, Runner
     from .runtime.scenarios import factory, world
 
     if sim == loopback:
@@ -418,7 +418,8 @@ def run_cmd(
     if scenario == "felt" and result.first_fault:
         summary["felt"] = "not fitted: the run ended in the safe state"
     elif scenario == "felt":
-        felt = fit_felt_run(q.timepts, q.truth_velocity, q.truth_push, "x")
+        fresh = np.isfinite(q.t_hw) & ((q.flags & F_REPEATED) == 0)  # one row per hardware sample
+        felt = fit_felt_run(q.t_hw[fresh], q.truth_velocity[fresh], q.truth_push[fresh], "x")
         summary.update({"felt_mass_x_kg": felt.mass, "felt_damping_x_N_s_per_m": felt.damping,
                         "felt_coulomb_x_N": felt.coulomb})
         real_x = probe.params.equivalent_decoupled().x

@@ -65,8 +65,9 @@ class RunRecord:
     body positions m, m, rad); velocity (controller's filtered twist m/s, m/s,
     rad/s); f_ext_hat, force (N, N, N m); aid_factor (1); wheel_force (N, the
     drives' command; held value in skipped periods); fault (code); flags (F_*
-    bits); truth_* (simulated bases only, else NaN): true velocity, push
-    (N, N, N m) and world pose (m, m, rad).
+    bits); truth_* (simulated bases only, else NaN), at the sample's time
+    ``t_hw``: true velocity and world pose (m, m, rad), and the push of the
+    period that ended there (N, N, N m).
     """
 
     timepts: np.ndarray

@@ -273,6 +273,11 @@ class Runner:
                     t_hw, angle = base.read()
                     read_ok = True
                     last_ok_read = wake
+                    if truth_of:  # a simulated base: the true state of this sample
+                        truth = base.truth
+                        rec.truth_velocity[k] = truth.velocity
+                        rec.truth_push[k] = truth.push
+                        rec.truth_world_pose[k] = truth.world_pose
                 except (TimeoutError, OSError):
                     t_hw, angle, read_ok = math.nan, None, False
                     failures += 1
@@ -325,12 +330,6 @@ class Runner:
                 rec.wheel_force[k] = command
                 rec.fault[k] = ctl.fault
                 rec.flags[k] |= flags
-                if truth_of:
-                    truth = base.truth
-                    if truth is not None:
-                        rec.truth_velocity[k] = truth.velocity
-                        rec.truth_push[k] = truth.push
-                        rec.truth_world_pose[k] = truth.world_pose
                 k += 1
                 rec.n = k
                 if on_period is not None and k % cfg.callback_every == 0:
