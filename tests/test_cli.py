@@ -107,6 +107,21 @@ def test_run_sim_json_and_mcap(tmp_path):
     assert counts["/ropod/status"] == 1000 - out["skipped_periods"]
 
 
+def test_run_wheel_model_on_uneven_wheels():
+    # Issue 6 through the runtime: a 0.5 m/s walk along x on wheels 30 % uneven, all three
+    # axes compliant, the per-wheel nominal identified on the base. Measured: it ends
+    # 2e-5 rad off its heading, peak yaw rate 0.03 rad/s; the decoupled controller on the
+    # same walk turns 0.033 rad, peaking at 0.40 rad/s. The bounds sit between the two.
+    res = runner.invoke(app, ["run", "--sim", "--duration", "6", "--json", "--unevenness", "1.3,1,0.7",
+                              "--wheel-model"])
+    out = json.loads(res.output)
+    assert res.exit_code == 0, res.output
+    assert out["wheel_model"] is True and out["unevenness"] == [1.3, 1.0, 0.7]
+    assert out["true_final_x_m"] > 2.0
+    assert abs(out["true_final_yaw_rad"]) < 0.01
+    assert out["true_max_yaw_rate_rad_per_s"] < 0.1
+
+
 def test_run_needs_exactly_one_base():
     for args in (["run"], ["run", "--sim", "--loopback"]):
         res = runner.invoke(app, args)

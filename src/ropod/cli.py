@@ -352,6 +352,9 @@ def run_cmd(
     duration: float = typer.Option(10.0, help="Run time [s] (real time)."),
     config_path: Path | None = typer.Option(None, "--config", help="TOML or YAML controller config."),
     noise_counts: float = typer.Option(0.0, help="Encoder noise, standard deviation in counts."),
+    unevenness: str = typer.Option("1,1,1", help="Friction factor per wheel, e.g. 1.3,1,1 (issue 6)."),
+    wheel_model: bool = typer.Option(False, "--wheel-model",
+                                     help="Nominal friction per wheel, identified on the base (issue 6)."),
     drop: float = typer.Option(0.0, help="Loopback only: fraction of sample replies the server drops."),
     live: bool = typer.Option(True, "--live/--no-live", help="Live terminal view (speed, push, aid, faults)."),
     mcap_path: Path | None = typer.Option(None, "--mcap", help="Write the run as MCAP (needs ropod[log])."),
@@ -375,8 +378,18 @@ def run_cmd(
             config, _ = load_config(config_path)
         else:
             config = ControllerConfig()
-        make = factory(scenario, duration, noise_counts=noise_counts, dt=config.dt)
-        probe = world(scenario, duration, noise_counts=noise_counts, dt=config.dt)
+        try:
+            factors = tuple(float(u) for u in unevenness.split(","))
+        except ValueError:
+            raise ParameterError(f"unevenness = {unevenness!r}: must be three numbers, e.g. 1.3,1,1") from None
+        kwargs = {"noise_counts": noise_counts, "dt": config.dt, "unevenness": factors}
+        make = factory(scenario, duration, **kwargs)
+        probe = world(scenario, duration, **kwargs)
+        if wheel_model:
+            import dataclasses
+
+            from .identify.wheels import identified_nominal
+            config = dataclasses.replace(config, wheel_nominal=identified_nominal(probe.params))
         probe.read()
         probe.write(np.zeros(probe.geometry.n_wheels))  # compile/load the plant's kernels now
         if drop and not loopback:
@@ -413,8 +426,14 @@ def run_cmd(
             result = go(base)
     else:
         result = go(make())
-    summary = {"base": "loopback" if loopback else "sim", "scenario": scenario, **result.summary()}
+    summary = {"base": "loopback" if loopback else "sim", "scenario": scenario,
+               "unevenness": list(factors), "wheel_model": wheel_model, **result.summary()}
     q = result.record
+    if np.isfinite(q.truth_world_pose).any():  # a simulated base: where it went
+        pose = q.truth_world_pose[np.isfinite(q.truth_world_pose[:, 0])]
+        summary.update({"true_final_x_m": float(pose[-1, 0]), "true_final_y_m": float(pose[-1, 1]),
+                        "true_final_yaw_rad": float(pose[-1, 2]),
+                        "true_max_yaw_rate_rad_per_s": float(np.nanmax(np.abs(q.truth_velocity[:, 2])))})
     if scenario == "felt" and result.first_fault:
         summary["felt"] = "not fitted: the run ended in the safe state"
     elif scenario == "felt":
