@@ -96,7 +96,8 @@ def test_run_sim_json_and_mcap(tmp_path):
     from mcap.reader import make_reader
 
     path = tmp_path / "run.mcap"
-    res = runner.invoke(app, ["run", "--sim", "--duration", "1", "--json", "--mcap", str(path)])
+    res = runner.invoke(app, ["run", "--sim", "--duration", "1", "--json", "--mcap", str(path),
+                              "--plot", str(tmp_path / "run.png")])
     assert res.exit_code in (0, 1), res.output  # 1 only if the machine stalled into a fault
     out = json.loads(res.output)
     assert out["periods"] == 1000 and out["rate_hz"] == 1000.0
@@ -105,6 +106,7 @@ def test_run_sim_json_and_mcap(tmp_path):
     summary = make_reader(open(path, "rb")).get_summary()
     counts = {c.topic: summary.statistics.channel_message_counts[i] for i, c in summary.channels.items()}
     assert counts["/ropod/status"] == 1000 - out["skipped_periods"]
+    assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_run_wheel_model_on_uneven_wheels():

@@ -358,6 +358,7 @@ def run_cmd(
     drop: float = typer.Option(0.0, help="Loopback only: fraction of sample replies the server drops."),
     live: bool = typer.Option(True, "--live/--no-live", help="Live terminal view (speed, push, aid, faults)."),
     mcap_path: Path | None = typer.Option(None, "--mcap", help="Write the run as MCAP (needs ropod[log])."),
+    plot: Path | None = typer.Option(None, help="Write a PNG of speed, true and estimated push, assistance (x)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """The fixed-rate runtime (1 kHz) on a simulated base: jitter, deadlines, faults, felt dynamics.
@@ -445,6 +446,11 @@ def run_cmd(
         summary["expected_mass_x_kg"] = expected_felt(real_x, config.nominal.x, config.desired.x).mass
     if mcap_path:
         summary["mcap"] = str(mcap_path)
+    if plot:
+        from .report.timeseries import response_figure
+        response_figure(q.to_response(), "x", title=f"ropod run --{summary['base']}: {scenario}").savefig(
+            plot, dpi=120)
+        summary["plot"] = str(plot)
     _print_summary(summary, f"run --{summary['base']}: {scenario}, {duration:g} s", as_json)
     if result.first_fault:
         raise typer.Exit(code=1)
