@@ -50,3 +50,40 @@ def test_validation():
         identify_wheels("base")
     with pytest.raises(ParameterError, match="bound"):
         identify_wheels(base).nominal("upper")
+
+
+def test_through_the_drive_protocol_it_finds_the_same_wheels():
+    # The procedure driven through WheelBase (wheel encoders 8192 counts/rev, wheel
+    # forces) on a simulated base with wheels 30 % uneven. Measured: Coulomb within
+    # 1.1e-4 of the truth and of the compiled run; damping within 0.8 % of the truth
+    # (roller damping folded in, as documented) and 0.9 % of the compiled run, whose
+    # encoders quantise the body axes instead. Bounds: 0.1 % and 2 %.
+    from ropod.analysis.coupling import coupled_base
+    from ropod.identify.wheels import identify_wheels_on
+    from ropod.sim.wheel_base import SimulatedWheelBase
+
+    plant = coupled_base((1.3, 1.0, 0.7))
+    wheels = plant.params_obj.wheels
+    compiled = identify_wheels(plant)
+    sim = SimulatedWheelBase(plant)
+    protocol = identify_wheels_on(sim)
+    for j, w in enumerate(wheels):
+        assert protocol.coulomb[j] == pytest.approx(w.coulomb, rel=1e-3)
+        assert protocol.coulomb[j] == pytest.approx(compiled.coulomb[j], rel=1e-3)
+        assert protocol.damping[j] == pytest.approx(w.damping, rel=0.02)
+        assert protocol.damping[j] == pytest.approx(compiled.damping[j], rel=0.02)
+    assert not sim.enabled  # left disabled, after a zero write
+
+
+def test_through_the_drive_protocol_a_lost_sample_aborts_safely():
+    from ropod.analysis.coupling import coupled_base
+    from ropod.identify.common import IdentificationError
+    from ropod.identify.wheels import identify_wheels_on
+    from ropod.sim.faults import Fault, FaultyBase
+    from ropod.sim.wheel_base import SimulatedWheelBase
+
+    sim = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)))
+    with pytest.raises(IdentificationError, match="did not answer"):
+        identify_wheels_on(FaultyBase(sim, [Fault("drop", 500, 501)]))
+    assert not sim.enabled
+    assert np.all(sim.truth.applied_wheel_force == 0.0)

@@ -386,11 +386,14 @@ def run_cmd(
         kwargs = {"noise_counts": noise_counts, "dt": config.dt, "unevenness": factors}
         make = factory(scenario, duration, **kwargs)
         probe = world(scenario, duration, **kwargs)
-        if wheel_model:
+        if wheel_model:  # identified through the drive protocol, as on a robot
             import dataclasses
 
-            from .identify.wheels import identified_nominal
-            config = dataclasses.replace(config, wheel_nominal=identified_nominal(probe.params))
+            from .identify.wheels import identify_wheels_on
+            from .sim.wheel_base import SimulatedWheelBase
+            with console.status("identifying each wheel's friction (Section VII per wheel)"):
+                wheels = identify_wheels_on(SimulatedWheelBase(probe.params, dt=config.dt))
+            config = dataclasses.replace(config, wheel_nominal=wheels.nominal())
         probe.read()
         probe.write(np.zeros(probe.geometry.n_wheels))  # compile/load the plant's kernels now
         if drop and not loopback:

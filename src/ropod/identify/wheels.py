@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import njit_kernel
+from .._jit import njit_inline, njit_kernel
 from ..analysis.coupling import coupling_config
 from ..analysis.fit import LineFit, fit_line
 from ..control.controller import ControllerConfig
@@ -50,6 +50,7 @@ from ..control.wheel_nominal import WheelNominal
 from ..params import TABLE_III, ParameterError, RobotParams, check_positive
 from ..plant.omni import S_POS, OmniParams, OmniPlant, omni_step
 from ..plant.sensors import Encoders, quantise
+from .common import IdentificationError
 
 # rim speeds (m/s) of the runs: the walking range of Figs. 19-21 scaled to one
 # wheel (0.1..0.5 m/s of rim speed is 0.07..0.33 m/s of body speed plus a turn)
@@ -62,55 +63,74 @@ ZETA = 1.0        # critically damped
 VELOCITY_CUTOFF_HZ = 20.0  # low-pass on the encoder rim speed, as the controller's
 
 
+@njit_inline
+def wheel_reference(k, speed, n_ramp, n_hold):
+    """Rim-speed reference of the moving wheel at period k: ramp up, hold, ramp down (m/s)."""
+    if k < n_ramp:
+        return speed * (k + 1) / n_ramp
+    if k < n_ramp + n_hold:
+        return speed
+    return speed * (2 * n_ramp + n_hold - k - 1) / n_ramp
+
+
+@njit_inline
+def wheel_step(rim, rim_prev, rim_f, p_ref, s_ref, wheel, gains, dt, f):
+    """One period of the per-wheel position loop: wheel forces ``f`` (N) from rim positions (m).
+
+    rim, rim_prev: encoder rim positions now and one period ago; rim_f: low-passed
+    rim speeds (updated); p_ref: rim-position references (the moving wheel's
+    advances by ``s_ref dt``, the others hold); gains: (m_g w_c^2, 2 zeta m_g w_c,
+    velocity pole).
+
+        f = m_g (w_c^2 (p_ref - p) + 2 zeta w_c (s_ref - s_f))
+    """
+    kp, kd, pole = gains[0], gains[1], gains[2]
+    p_ref[wheel] += s_ref * dt
+    for j in range(3):
+        rim_f[j] = pole * rim_f[j] + (1.0 - pole) * (rim[j] - rim_prev[j]) / dt
+        target = s_ref if j == wheel else 0.0
+        f[j] = kp * (p_ref[j] - rim[j]) + kd * (target - rim_f[j])
+
+
 @njit_kernel
 def wheel_run(wP, S, J, wheel, speed, gains, dt, n_ramp, n_settle, n_window, resolution, scratch, out):
     """One constant-speed run of ``wheel`` from the current state; out = (mean force, mean speed).
 
     wP, S: omni plant parameters and state (moved in place). J: twist -> rim speeds.
     gains: (m_g w_c^2, 2 zeta m_g w_c, velocity pole). resolution: encoder count per body axis.
-    scratch: (6, 3) work array (the kernel allocates nothing).
+    scratch: (7, 3) work array (the kernel allocates nothing).
     The run ends at rest (the same reference decelerates over n_ramp), position loop still on.
     """
-    kp, kd, pole = gains[0], gains[1], gains[2]
-    meas, prev, rim_f, p_ref, wrench, f = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4], scratch[5]
+    meas, rim_prev, rim_f, p_ref, wrench, f, rim = (scratch[0], scratch[1], scratch[2], scratch[3],
+                                                    scratch[4], scratch[5], scratch[6])
     rim_f[:] = 0.0
     for i in range(3):
-        prev[i] = quantise(S[i, S_POS], resolution[i])
+        meas[i] = quantise(S[i, S_POS], resolution[i])
     for j in range(3):
-        p_ref[j] = J[j, 0] * prev[0] + J[j, 1] * prev[1] + J[j, 2] * prev[2]
-    n_total = 2 * n_ramp + n_settle + n_window
+        rim_prev[j] = J[j, 0] * meas[0] + J[j, 1] * meas[1] + J[j, 2] * meas[2]
+        p_ref[j] = rim_prev[j]
+    n_hold = n_settle + n_window
     f_sum = 0.0
     p_start = 0.0
     p_end = 0.0
-    for k in range(n_total):
+    for k in range(2 * n_ramp + n_hold):
         for i in range(3):
             meas[i] = quantise(S[i, S_POS], resolution[i])
-        # reference: ramp up, hold, ramp down (moving wheel only)
-        if k < n_ramp:
-            s_ref = speed * (k + 1) / n_ramp
-        elif k < n_ramp + n_settle + n_window:
-            s_ref = speed
-        else:
-            s_ref = speed * (n_total - k - 1) / n_ramp
-        p_ref[wheel] += s_ref * dt
         for j in range(3):
-            p = J[j, 0] * meas[0] + J[j, 1] * meas[1] + J[j, 2] * meas[2]
-            s = (p - (J[j, 0] * prev[0] + J[j, 1] * prev[1] + J[j, 2] * prev[2])) / dt
-            rim_f[j] = pole * rim_f[j] + (1.0 - pole) * s
-            target = s_ref if j == wheel else 0.0
-            # f = m_g (w_c^2 (p_ref - p) + 2 zeta w_c (s_ref - s_f))
-            f[j] = kp * (p_ref[j] - p) + kd * (target - rim_f[j])
-            if j == wheel:
-                if k == n_ramp + n_settle:
-                    p_start = p
-                if k == n_ramp + n_settle + n_window:
-                    p_end = p
-        if n_ramp + n_settle <= k < n_ramp + n_settle + n_window:
+            rim[j] = J[j, 0] * meas[0] + J[j, 1] * meas[1] + J[j, 2] * meas[2]
+        wheel_step(rim, rim_prev, rim_f, p_ref, wheel_reference(k, speed, n_ramp, n_hold), wheel, gains,
+                   dt, f)
+        if k == n_ramp + n_settle:
+            p_start = rim[wheel]
+        if k == n_ramp + n_hold:
+            p_end = rim[wheel]
+        if n_ramp + n_settle <= k < n_ramp + n_hold:
             f_sum += f[wheel]
         # W = J^T f
         for i in range(3):
             wrench[i] = J[0, i] * f[0] + J[1, i] * f[1] + J[2, i] * f[2]
-            prev[i] = meas[i]
+        for j in range(3):
+            rim_prev[j] = rim[j]
         omni_step(wP, S, wrench, dt)
     out[0] = f_sum / n_window
     out[1] = (p_end - p_start) / (n_window * dt)
@@ -149,48 +169,142 @@ class WheelIdentification:
                             damping=tuple(max(0.0, pick(f.slope)) for f in self.fits), **kwargs)
 
 
-def identify_wheels(base: OmniPlant | OmniParams, *, speeds=SPEEDS, mass_guess: RobotParams = TABLE_III,
-                    encoders: Encoders | None = None, dt: float = 1e-3) -> WheelIdentification:
-    """Run (I1)'s constant-speed procedure on each wheel of a simulated base.
-
-    base: the simulated base (its parameters are used from rest; a given plant
-    is not moved). mass_guess: masses for the wheel-space mass guess
-    ``m_g = min diag(J^-T M J^-1)`` (Table III: below the real base).
-    """
-    params = base.params_obj if isinstance(base, OmniPlant) else base
-    if not isinstance(params, OmniParams):
-        raise ParameterError(f"base = {base!r}: must be an OmniPlant or OmniParams")
+def _check_speeds(speeds) -> np.ndarray:
     speeds = np.asarray(speeds, dtype=float)
     if speeds.ndim != 1 or len(np.unique(speeds)) < 2 or not np.all(speeds > 0.0):
         raise ParameterError(f"speeds = {speeds.tolist()!r}: need >= 2 distinct speeds > 0 (m/s)")
-    check_positive("dt", dt)
-    encoders = encoders or Encoders()
-    plant = OmniPlant(params, dt)
-    J = np.ascontiguousarray(params.geometry.twist_to_rim)
+    return speeds
+
+
+def _loop_gains(J: np.ndarray, mass_guess: RobotParams, dt: float) -> np.ndarray:
+    """(m_g w_c^2, 2 zeta m_g w_c, velocity pole), m_g = min diag(J^-T M J^-1) of the guess."""
     Jinv = np.linalg.inv(J)
     Mb = np.diag([mass_guess.x.mass, mass_guess.y.mass, mass_guess.phi.mass])
     m_g = float(np.min(np.diag(Jinv.T @ Mb @ Jinv)))
     w_c = 2.0 * math.pi * BANDWIDTH_HZ
-    gains = np.array([m_g * w_c**2, 2.0 * ZETA * m_g * w_c,
-                      math.exp(-2.0 * math.pi * VELOCITY_CUTOFF_HZ * dt)])
-    n_ramp, n_settle, n_window = (int(round(t / dt)) for t in (RAMP_TIME, SETTLE, WINDOW))
-    resolution = encoders.resolution_array()
-    out = np.zeros(2)
-    scratch = np.zeros((6, 3))
+    return np.array([m_g * w_c**2, 2.0 * ZETA * m_g * w_c,
+                     math.exp(-2.0 * math.pi * VELOCITY_CUTOFF_HZ * dt)])
+
+
+def _identify(run, speeds) -> WheelIdentification:
+    """Both directions of every speed on each wheel, ``run(j, rim speed) -> (mean force, mean speed)``."""
     pts_v = np.zeros((3, 2 * len(speeds)))
     pts_f = np.zeros((3, 2 * len(speeds)))
     for j in range(3):
-        plant.reset()
         k = 0
         for v in speeds:
             for sign in (1.0, -1.0):  # alternate, so the base stays near its start
-                wheel_run(plant.params, plant.state, J, j, sign * v, gains, dt,
-                          n_ramp, n_settle, n_window, resolution, scratch, out)
-                pts_v[j, k] = abs(out[1])
-                pts_f[j, k] = math.copysign(1.0, out[1]) * out[0]
+                force, speed = run(j, sign * v, first=(k == 0))
+                pts_v[j, k] = abs(speed)
+                pts_f[j, k] = math.copysign(1.0, speed) * force
                 k += 1
-    fits = tuple(fit_line(pts_v[j], pts_f[j]) for j in range(3))
-    return WheelIdentification(pts_v, pts_f, fits)
+    return WheelIdentification(pts_v, pts_f, tuple(fit_line(pts_v[j], pts_f[j]) for j in range(3)))
+
+
+def identify_wheels(base: OmniPlant | OmniParams, *, speeds=SPEEDS, mass_guess: RobotParams = TABLE_III,
+                    encoders: Encoders | None = None, dt: float = 1e-3) -> WheelIdentification:
+    """Run (I1)'s constant-speed procedure on each wheel of a simulated base (compiled, fast).
+
+    base: the simulated base (its parameters are used from rest; a given plant
+    is not moved). mass_guess: masses for the wheel-space mass guess
+    ``m_g = min diag(J^-T M J^-1)`` (Table III: below the real base).
+    On a robot, the same procedure runs through the drive protocol:
+    :func:`identify_wheels_on`.
+    """
+    params = base.params_obj if isinstance(base, OmniPlant) else base
+    if not isinstance(params, OmniParams):
+        raise ParameterError(f"base = {base!r}: must be an OmniPlant or OmniParams")
+    speeds = _check_speeds(speeds)
+    check_positive("dt", dt)
+    encoders = encoders or Encoders()
+    plant = OmniPlant(params, dt)
+    J = np.ascontiguousarray(params.geometry.twist_to_rim)
+    gains = _loop_gains(J, mass_guess, dt)
+    n_ramp, n_settle, n_window = (int(round(t / dt)) for t in (RAMP_TIME, SETTLE, WINDOW))
+    resolution = encoders.resolution_array()
+    out = np.zeros(2)
+    scratch = np.zeros((7, 3))
+
+    def run(j, speed, first):
+        if first:
+            plant.reset()
+        wheel_run(plant.params, plant.state, J, j, speed, gains, dt, n_ramp, n_settle, n_window,
+                  resolution, scratch, out)
+        return out[0], out[1]
+    return _identify(run, speeds)
+
+
+def identify_wheels_on(base, *, speeds=SPEEDS, mass_guess: RobotParams = TABLE_III,
+                       pace=None) -> WheelIdentification:
+    """(I1)'s procedure through the drive protocol (:class:`ropod.interface.WheelBase`).
+
+    The same position loop and schedule as :func:`identify_wheels`, fed with the
+    base's own wheel encoders (rim position ``r theta``) and writing wheel
+    forces. pace: called once per period before the read (a robot's runtime
+    passes its clock's wait for the next period, e.g.
+    ``lambda: clock.sleep_until(...)``); None for a simulated base, whose
+    ``write`` advances time. The base is enabled for the procedure and left
+    disabled, with a zero write, whatever happens. A repeated sample (same
+    timestamp) or a failed read aborts with ``IdentificationError``: the
+    procedure's speeds would be wrong.
+    """
+    geometry = base.geometry
+    if geometry.n_wheels != 3:
+        raise ParameterError(f"base.geometry.n_wheels = {geometry.n_wheels!r}: the procedure needs 3 wheels")
+    speeds = _check_speeds(speeds)
+    dt = check_positive("base.dt", base.dt)
+    J = np.ascontiguousarray(geometry.twist_to_rim)
+    gains = _loop_gains(J, mass_guess, dt)
+    n_ramp, n_settle, n_window = (int(round(t / dt)) for t in (RAMP_TIME, SETTLE, WINDOW))
+    n_hold = n_settle + n_window
+    radius = geometry.wheel_radius
+    rim, rim_prev, rim_f, p_ref, f = (np.zeros(3) for _ in range(5))
+    last_t = [math.nan]
+
+    def sample():
+        if pace is not None:
+            pace()
+        try:
+            t, angle = base.read()
+        except (TimeoutError, OSError) as err:
+            raise IdentificationError("wheels", f"the base did not answer ({err})") from None
+        if not t > last_t[0] and not math.isnan(last_t[0]):
+            raise IdentificationError("wheels", f"sample time {t!r} did not advance")
+        last_t[0] = t
+        np.multiply(angle, radius, out=rim)
+        if not np.all(np.isfinite(rim)):
+            raise IdentificationError("wheels", "a wheel encoder reads NaN or inf")
+
+    def run(j, speed, first):
+        if math.isnan(last_t[0]):
+            sample()  # the very first sample; later runs start from the last run's
+        rim_prev[:] = rim
+        p_ref[:] = rim
+        rim_f[:] = 0.0
+        f_sum, p_start, p_end = 0.0, 0.0, 0.0
+        for k in range(2 * n_ramp + n_hold):
+            if k:
+                sample()
+            wheel_step(rim, rim_prev, rim_f, p_ref, wheel_reference(k, speed, n_ramp, n_hold), j, gains, dt, f)
+            if k == n_ramp + n_settle:
+                p_start = rim[j]
+            if k == n_ramp + n_hold:
+                p_end = rim[j]
+            if n_ramp + n_settle <= k < n_ramp + n_hold:
+                f_sum += f[j]
+            rim_prev[:] = rim
+            base.write(f)
+        sample()  # the state the next run starts from
+        return f_sum / n_window, (p_end - p_start) / (n_window * dt)
+
+    base.enable()
+    try:
+        return _identify(run, speeds)
+    finally:
+        try:
+            base.write(np.zeros(3))
+        finally:
+            base.disable()
 
 
 def identified_nominal(base: OmniPlant | OmniParams) -> WheelNominal:
@@ -212,4 +326,4 @@ def fixed_config(base: OmniPlant | OmniParams, configuration: str = "xyphi", saf
 
 
 __all__ = ["SPEEDS", "WheelIdentification", "fixed_config", "identified_nominal", "identify_wheels",
-           "wheel_run"]
+           "identify_wheels_on", "wheel_reference", "wheel_run", "wheel_step"]
