@@ -92,48 +92,58 @@ def wheel_step(rim, rim_prev, rim_f, p_ref, s_ref, wheel, gains, dt, f):
         f[j] = kp * (p_ref[j] - rim[j]) + kd * (target - rim_f[j])
 
 
+@njit_inline
+def wheel_period(k, speed, n_ramp, n_settle, n_window, rim, rim_prev, rim_f, p_ref, wheel, gains, dt, f,
+                 window):
+    """Period k of one run: reference, :func:`wheel_step`, and the measurement window's books.
+
+    window (3,): sum of the moving wheel's force over the window, its rim position
+    at the window's start and end; the run's point is (sum / n_window,
+    (end - start) / (n_window dt)). rim_prev becomes rim.
+    """
+    n_hold = n_settle + n_window
+    wheel_step(rim, rim_prev, rim_f, p_ref, wheel_reference(k, speed, n_ramp, n_hold), wheel, gains, dt, f)
+    if k == n_ramp + n_settle:
+        window[1] = rim[wheel]
+    if k == n_ramp + n_hold:
+        window[2] = rim[wheel]
+    if n_ramp + n_settle <= k < n_ramp + n_hold:
+        window[0] += f[wheel]
+    for j in range(3):
+        rim_prev[j] = rim[j]
+
+
 @njit_kernel
 def wheel_run(wP, S, J, wheel, speed, gains, dt, n_ramp, n_settle, n_window, resolution, scratch, out):
     """One constant-speed run of ``wheel`` from the current state; out = (mean force, mean speed).
 
     wP, S: omni plant parameters and state (moved in place). J: twist -> rim speeds.
     gains: (m_g w_c^2, 2 zeta m_g w_c, velocity pole). resolution: encoder count per body axis.
-    scratch: (7, 3) work array (the kernel allocates nothing).
+    scratch: (8, 3) work array (the kernel allocates nothing).
     The run ends at rest (the same reference decelerates over n_ramp), position loop still on.
     """
-    meas, rim_prev, rim_f, p_ref, wrench, f, rim = (scratch[0], scratch[1], scratch[2], scratch[3],
-                                                    scratch[4], scratch[5], scratch[6])
+    meas, rim_prev, rim_f, p_ref, wrench, f, rim, window = (scratch[0], scratch[1], scratch[2], scratch[3],
+                                                            scratch[4], scratch[5], scratch[6], scratch[7])
     rim_f[:] = 0.0
+    window[:] = 0.0
     for i in range(3):
         meas[i] = quantise(S[i, S_POS], resolution[i])
     for j in range(3):
         rim_prev[j] = J[j, 0] * meas[0] + J[j, 1] * meas[1] + J[j, 2] * meas[2]
         p_ref[j] = rim_prev[j]
-    n_hold = n_settle + n_window
-    f_sum = 0.0
-    p_start = 0.0
-    p_end = 0.0
-    for k in range(2 * n_ramp + n_hold):
+    for k in range(2 * n_ramp + n_settle + n_window):
         for i in range(3):
             meas[i] = quantise(S[i, S_POS], resolution[i])
         for j in range(3):
             rim[j] = J[j, 0] * meas[0] + J[j, 1] * meas[1] + J[j, 2] * meas[2]
-        wheel_step(rim, rim_prev, rim_f, p_ref, wheel_reference(k, speed, n_ramp, n_hold), wheel, gains,
-                   dt, f)
-        if k == n_ramp + n_settle:
-            p_start = rim[wheel]
-        if k == n_ramp + n_hold:
-            p_end = rim[wheel]
-        if n_ramp + n_settle <= k < n_ramp + n_hold:
-            f_sum += f[wheel]
+        wheel_period(k, speed, n_ramp, n_settle, n_window, rim, rim_prev, rim_f, p_ref, wheel, gains, dt, f,
+                     window)
         # W = J^T f
         for i in range(3):
             wrench[i] = J[0, i] * f[0] + J[1, i] * f[1] + J[2, i] * f[2]
-        for j in range(3):
-            rim_prev[j] = rim[j]
         omni_step(wP, S, wrench, dt)
-    out[0] = f_sum / n_window
-    out[1] = (p_end - p_start) / (n_window * dt)
+    out[0] = window[0] / n_window
+    out[1] = (window[2] - window[1]) / (n_window * dt)
 
 
 @dataclass(frozen=True)
@@ -223,7 +233,7 @@ def identify_wheels(base: OmniPlant | OmniParams, *, speeds=SPEEDS, mass_guess: 
     n_ramp, n_settle, n_window = (int(round(t / dt)) for t in (RAMP_TIME, SETTLE, WINDOW))
     resolution = encoders.resolution_array()
     out = np.zeros(2)
-    scratch = np.zeros((7, 3))
+    scratch = np.zeros((8, 3))
 
     def run(j, speed, first):
         if first:
@@ -256,9 +266,8 @@ def identify_wheels_on(base, *, speeds=SPEEDS, mass_guess: RobotParams = TABLE_I
     J = np.ascontiguousarray(geometry.twist_to_rim)
     gains = _loop_gains(J, mass_guess, dt)
     n_ramp, n_settle, n_window = (int(round(t / dt)) for t in (RAMP_TIME, SETTLE, WINDOW))
-    n_hold = n_settle + n_window
     radius = geometry.wheel_radius
-    rim, rim_prev, rim_f, p_ref, f = (np.zeros(3) for _ in range(5))
+    rim, rim_prev, rim_f, p_ref, f, window = (np.zeros(3) for _ in range(6))
     last_t = [math.nan]
 
     def sample():
@@ -281,21 +290,15 @@ def identify_wheels_on(base, *, speeds=SPEEDS, mass_guess: RobotParams = TABLE_I
         rim_prev[:] = rim
         p_ref[:] = rim
         rim_f[:] = 0.0
-        f_sum, p_start, p_end = 0.0, 0.0, 0.0
-        for k in range(2 * n_ramp + n_hold):
+        window[:] = 0.0
+        for k in range(2 * n_ramp + n_settle + n_window):
             if k:
                 sample()
-            wheel_step(rim, rim_prev, rim_f, p_ref, wheel_reference(k, speed, n_ramp, n_hold), j, gains, dt, f)
-            if k == n_ramp + n_settle:
-                p_start = rim[j]
-            if k == n_ramp + n_hold:
-                p_end = rim[j]
-            if n_ramp + n_settle <= k < n_ramp + n_hold:
-                f_sum += f[j]
-            rim_prev[:] = rim
+            wheel_period(k, speed, n_ramp, n_settle, n_window, rim, rim_prev, rim_f, p_ref, j, gains, dt, f,
+                         window)
             base.write(f)
         sample()  # the state the next run starts from
-        return f_sum / n_window, (p_end - p_start) / (n_window * dt)
+        return window[0] / n_window, (window[2] - window[1]) / (n_window * dt)
 
     base.enable()
     try:
@@ -326,4 +329,4 @@ def fixed_config(base: OmniPlant | OmniParams, configuration: str = "xyphi", saf
 
 
 __all__ = ["SPEEDS", "WheelIdentification", "fixed_config", "identified_nominal", "identify_wheels",
-           "identify_wheels_on", "wheel_reference", "wheel_run", "wheel_step"]
+           "identify_wheels_on", "wheel_period", "wheel_reference", "wheel_run", "wheel_step"]
