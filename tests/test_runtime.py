@@ -302,3 +302,30 @@ def test_runner_rejects_bad_configuration():
         RunnerConfig(deadline=1.5)
     with pytest.raises(ParameterError, match="kind"):
         Fault("melt", 0)
+
+
+def test_encoder_noise_couples_the_decoupled_controller_not_the_wheel_model():
+    # Half a count of encoder noise on the even omni base, all three axes compliant,
+    # the felt walk along x through the runtime. The decoupled controller answers the
+    # noise on y and phi (up to 19 N, below static friction at rest) and, while x moves,
+    # that breaks the rear wheel (held at zero force by symmetry) free: measured felt
+    # mass 19.29 kg (-10 % from eq. (28)'s 21.5) and a 0.43 rad/s yaw. The per-wheel
+    # nominal of issue 6, identified through the drive protocol, models the wheels the
+    # noise moves: 21.51 kg, yaw below 0.01 rad/s. Bounds: the core issue's 5 %, and
+    # 0.05 rad/s (5x the wheel model's, 1/8 of the decoupled one's).
+    import dataclasses
+
+    from ropod.identify.wheels import identify_wheels_on
+
+    duration = 40.0
+    nominal = identify_wheels_on(SimulatedWheelBase(world("felt", duration).params)).nominal()
+    fits, yaw = {}, {}
+    for name, cfg in (("decoupled", ControllerConfig()),
+                      ("wheel", dataclasses.replace(ControllerConfig(), wheel_nominal=nominal))):
+        q = Runner(world("felt", duration, noise_counts=0.5), CompliantController(cfg),
+                   clock=VirtualClock()).run(duration).record
+        fits[name] = fit_felt_run(q.t_hw, q.truth_velocity, q.truth_push, "x")
+        yaw[name] = np.max(np.abs(q.truth_velocity[:, 2]))
+    assert fits["wheel"].mass == pytest.approx(21.5, rel=0.05)
+    assert yaw["wheel"] < 0.05
+    assert fits["decoupled"].mass < 21.5 * 0.95 and yaw["decoupled"] > 0.05  # the problem is real
