@@ -27,7 +27,14 @@ from ropod.control.controller import (
 from ropod.interface import CurrentDrive, WheelBase
 from ropod.params import TABLE_III, TABLE_IV, ParameterError
 from ropod.plant.sensors import Encoders
-from ropod.runtime.runner import F_MISSED, F_READ_FAILED, F_REPEATED, Runner, RunnerConfig, VirtualClock
+from ropod.runtime.runner import (
+    F_MISSED,
+    F_READ_FAILED,
+    F_REPEATED,
+    Runner,
+    RunnerConfig,
+    VirtualClock,
+)
 from ropod.runtime.scenarios import world
 from ropod.sim.base import LoadModel
 from ropod.sim.closed_loop import simulate

@@ -214,7 +214,6 @@ class LoopbackBase:
         self._buf = bytearray(self._sample.size + 64)
         self._angle = np.zeros(n)
         self.truth: Truth | None = None
-        self.tick = -1
         self.closed = False
 
     def _next(self) -> int:
@@ -255,7 +254,6 @@ class LoopbackBase:
             raise TimeoutError(f"loopback read {self._seq}: no reply within {self.timeout * 1e3:.3g} ms")
         fields = self._sample.unpack_from(self._buf)
         n_w = self._angle.shape[0]
-        self.tick = fields[2]
         angle = np.array(fields[4:4 + n_w])
         rest = fields[4 + n_w:]
         self.truth = Truth(fields[3], np.full(3, np.nan), np.array(rest[3:6]), np.array(rest[6:9]),
