@@ -55,6 +55,7 @@ import numpy as np
 
 from ..params import ParameterError, check_positive
 from ..sim.wheel_base import SimulatedWheelBase, Truth
+from .child import wait_started
 
 HOST = "127.0.0.1"
 _HEAD = struct.Struct("<cI")
@@ -188,14 +189,8 @@ class LoopbackBase:
                                                      check_positive("watchdog", watchdog), drop, seed),
                                  daemon=True, name="ropod-loopback-server")
         self._proc.start()
-        give_up = time.perf_counter() + check_positive("start_timeout", start_timeout)
-        while not parent.poll(0.1):
-            if not self._proc.is_alive():
-                raise RuntimeError(f"loopback server process died while starting "
-                                   f"(exit code {self._proc.exitcode}); see its traceback above")
-            if time.perf_counter() > give_up:
-                self._proc.terminate()
-                raise TimeoutError(f"loopback server did not start within {start_timeout} s")
+        wait_started(self._proc, parent.poll, check_positive("start_timeout", start_timeout),
+                     "loopback server")
         msg = parent.recv()
         if msg[0] != "ready":
             self._proc.join(1.0)

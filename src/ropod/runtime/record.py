@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 import multiprocessing
-import time
 from dataclasses import dataclass
 from multiprocessing import shared_memory
 from os import PathLike
@@ -30,6 +29,7 @@ from os import PathLike
 import numpy as np
 
 from ..sim.closed_loop import Response
+from .child import wait_started
 
 # per-period flags of the record
 F_MISSED, F_REPEATED, F_READ_FAILED, F_SKIPPED, F_WRITE_FAILED = 1, 2, 4, 8, 16
@@ -41,8 +41,6 @@ _LAYOUT = (("timepts", np.float64, 0), ("wake", np.float64, 0), ("done", np.floa
            ("wheel_force", np.float64, "wheels"), ("fault", np.int64, 0), ("flags", np.int64, 0),
            ("truth_velocity", np.float64, 3), ("truth_push", np.float64, 3),
            ("truth_world_pose", np.float64, 3))
-_NAN_FILLED = {"timepts", "wake", "done", "t_hw", "position", "velocity", "f_ext_hat", "force",
-               "aid_factor", "wheel_force", "truth_velocity", "truth_push", "truth_world_pose"}
 
 
 def _shapes(n_periods: int, n_wheels: int):
@@ -94,8 +92,8 @@ class RunRecord:
         size = _nbytes(n_periods, n_wheels)
         shm = shared_memory.SharedMemory(create=True, size=size) if shared else None
         rec = cls._on(memoryview(bytearray(size)) if shm is None else shm.buf, n_periods, n_wheels, shm)
-        for name, _, _ in _LAYOUT:
-            getattr(rec, name)[...] = np.nan if name in _NAN_FILLED else 0
+        for name, dtype, _ in _LAYOUT:  # not yet recorded: NaN, or 0 for the integer columns
+            getattr(rec, name)[...] = np.nan if dtype is np.float64 else 0
         rec.count[0] = 0
         return rec
 
@@ -214,14 +212,7 @@ class LogProcess:
             rec.shm.name, rec.timepts.shape[0], rec.wheel_force.shape[1], str(path),
             {str(k): str(v) for k, v in (metadata or {}).items()}, poll, self._stop, ready))
         self._proc.start()
-        give_up = time.perf_counter() + start_timeout
-        while not ready.wait(0.1):
-            if not self._proc.is_alive():
-                raise RuntimeError(f"the MCAP logger process died while starting "
-                                   f"(exit code {self._proc.exitcode}); see its traceback above")
-            if time.perf_counter() > give_up:
-                self._proc.terminate()
-                raise TimeoutError(f"the MCAP logger process did not start within {start_timeout} s")
+        wait_started(self._proc, ready.wait, start_timeout, "the MCAP logger")
 
     def finish(self, timeout: float = 120.0) -> None:
         self._stop.set()
