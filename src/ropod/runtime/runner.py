@@ -61,7 +61,15 @@ from ..control.controller import (
     CompliantController,
 )
 from ..params import ParameterError, check_positive
-from .record import F_MISSED, F_READ_FAILED, F_REPEATED, F_SKIPPED, F_WRITE_FAILED, LogProcess, RunRecord
+from .record import (
+    F_MISSED,
+    F_READ_FAILED,
+    F_REPEATED,
+    F_SKIPPED,
+    F_WRITE_FAILED,
+    LogProcess,
+    RunRecord,
+)
 
 
 class MonotonicClock:
@@ -235,10 +243,9 @@ class Runner:
         truth_of = hasattr(base, "truth")
         command = np.zeros(self._n_wheels)
         position = np.zeros(3)
-        misses = skipped = repeats = failures = write_failures = 0
         consecutive_missed = 0
+        final_failures = 0  # the closing zero write / disable (no period's flags hold them)
         last_t_hw = math.nan
-        first_fault, fault_time = FAULT_NONE, math.nan
         log = None if log_path is None else LogProcess(log_path, rec, metadata=log_metadata)
         ctl.activate()
         base.enable()
@@ -262,9 +269,7 @@ class Runner:
                     rec.timepts[k:k + late] = (np.arange(k, k + late) + 1) * dt
                     rec.wheel_force[k:k + late] = command  # what the drives hold meanwhile
                     rec.fault[k:k + late] = ctl.fault
-                    skipped += late  # counted as missed; their gap is judged by max_dt
-                    misses += late
-                    k += late
+                    k += late  # counted as missed; their gap is judged by max_dt
                     if k >= n_periods:
                         break
                     t_sched = t_start + (k + 1) * dt
@@ -280,10 +285,8 @@ class Runner:
                         rec.truth_world_pose[k] = truth.world_pose
                 except (TimeoutError, OSError):
                     t_hw, angle, read_ok = math.nan, None, False
-                    failures += 1
                     flags |= F_READ_FAILED
                 if read_ok and t_hw == last_t_hw:
-                    repeats += 1
                     flags |= F_REPEATED
                 if read_ok and not (flags & F_REPEATED):
                     np.dot(self._angle_to_body, angle, out=position)
@@ -301,14 +304,12 @@ class Runner:
                 try:
                     base.write(command)
                 except (TimeoutError, OSError):  # the link to the drives is down
-                    write_failures += 1
                     flags |= F_WRITE_FAILED
                     if ctl.fault == FAULT_NONE:
                         ctl.trip(FAULT_BASE)
                     command[:] = 0.0
                 done = clock.now()
                 if done > t_sched + cfg.deadline * dt:
-                    misses += 1
                     consecutive_missed += 1
                     flags |= F_MISSED
                 else:
@@ -316,8 +317,6 @@ class Runner:
                 if consecutive_missed >= cfg.max_missed and ctl.fault == FAULT_NONE and ctl.active:
                     ctl.trip(FAULT_DEADLINE)
                     command[:] = 0.0
-                if ctl.fault != FAULT_NONE and first_fault == FAULT_NONE:
-                    first_fault, fault_time = ctl.fault, (k + 1) * dt
                 rec.timepts[k] = (k + 1) * dt
                 rec.wake[k] = wake - t_start
                 rec.done[k] = done - t_start
@@ -342,19 +341,26 @@ class Runner:
                 try:
                     final()
                 except (TimeoutError, OSError):
-                    write_failures += 1  # nobody to tell: the drives' own watchdog has to act
+                    final_failures += 1  # nobody to tell: the drives' own watchdog has to act
             if log is not None:
                 log.finish()  # the finished periods; the record moves to private memory
         rec.n = n_periods
+        flags = rec.flags[:n_periods]
+
+        def count(flag):
+            return int(np.count_nonzero(flags & flag))
+        faulted = np.flatnonzero(rec.fault[:n_periods] != FAULT_NONE)
+        first_fault = int(rec.fault[faulted[0]]) if faulted.size else FAULT_NONE
+        fault_time = float(rec.timepts[faulted[0]]) if faulted.size else math.nan
         wake = rec.wake[:n_periods]
-        run = ~(rec.flags[:n_periods] & F_SKIPPED).astype(bool)
+        run = (flags & F_SKIPPED) == 0
         periods = np.diff(np.where(run, wake, np.nan))
-        result = RunResult(dt, n_periods, misses, skipped, repeats, failures, write_failures, first_fault,
-                           fault_time,
-                           _quantiles_us(np.abs(periods - dt)),
-                           _quantiles_us(wake[run] - rec.timepts[:n_periods][run]),
-                           _quantiles_us(rec.done[:n_periods][run] - wake[run]), rec)
-        return result
+        return RunResult(dt, n_periods, count(F_MISSED), count(F_SKIPPED), count(F_REPEATED),
+                         count(F_READ_FAILED), count(F_WRITE_FAILED) + final_failures, first_fault,
+                         fault_time,
+                         _quantiles_us(np.abs(periods - dt)),
+                         _quantiles_us(wake[run] - rec.timepts[:n_periods][run]),
+                         _quantiles_us(rec.done[:n_periods][run] - wake[run]), rec)
 
 
 __all__ = ["F_MISSED", "F_READ_FAILED", "F_REPEATED", "F_SKIPPED", "F_WRITE_FAILED", "MonotonicClock",
