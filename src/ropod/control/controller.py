@@ -129,6 +129,12 @@ def enter_safe_state(S, A, out, code):
 
 
 @njit_inline
+def nonfinite_sum(v):
+    """(v0 - v0) + (v1 - v1) + (v2 - v2): 0 when the three values are finite, NaN otherwise."""
+    return (v[0] - v[0]) + (v[1] - v[1]) + (v[2] - v[2])
+
+
+@njit_inline
 def nominal_friction(P, S, i):
     """Nominal Coulomb friction on axis i (N or N m) at the law's velocity S[:, X_VEL_LAW].
 
@@ -173,13 +179,14 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out):
     latched = S[0, X_FAULT]
     if latched != 0.0:
         return enter_safe_state(S, A, out, int(latched))
-    if not math.isfinite(t):
-        return enter_safe_state(S, A, out, FAULT_TIME_NONFINITE)
-    for i in range(3):
-        if not math.isfinite(position[i]):
+    # x - x is 0 for a finite x and NaN for inf or NaN: one test of the sum on the common path
+    # instead of ten branches (a batch's closed loop is instruction-bound), the culprit after
+    if not (t - t + nonfinite_sum(position) + nonfinite_sum(v_ref) + nonfinite_sum(a_ref)) == 0.0:
+        if not math.isfinite(t):
+            return enter_safe_state(S, A, out, FAULT_TIME_NONFINITE)
+        if not nonfinite_sum(position) == 0.0:
             return enter_safe_state(S, A, out, FAULT_POSITION_NONFINITE)
-        if not (math.isfinite(v_ref[i]) and math.isfinite(a_ref[i])):
-            return enter_safe_state(S, A, out, FAULT_REFERENCE_NONFINITE)
+        return enter_safe_state(S, A, out, FAULT_REFERENCE_NONFINITE)
     if S[0, X_INIT] == 0.0:  # first sample: no velocity yet, no assistance
         for i in range(3):
             S[i, X_POS_PREV] = position[i]
@@ -220,8 +227,10 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out):
     acc_x, acc_y = saturate_norm(S[0, X_ACC], S[1, X_ACC], P[0, C_ACC_MAX])
     acc_phi = min(max(S[2, X_ACC], -P[2, C_ACC_MAX]), P[2, C_ACC_MAX])
     # IX-A: aid factor from the planar speed and the yaw rate
-    speed = math.sqrt(S[0, X_VEL_LAW] ** 2 + S[1, X_VEL_LAW] ** 2)
-    alpha_t = fade(speed, P[0, C_FADE_LO], P[0, C_FADE_HI])
+    # (the square root only where the fade acts: below the lower speed the aid is whole)
+    speed_sq = S[0, X_VEL_LAW] ** 2 + S[1, X_VEL_LAW] ** 2
+    alpha_t = 1.0 if speed_sq <= P[0, C_FADE_LO] ** 2 else fade(math.sqrt(speed_sq), P[0, C_FADE_LO],
+                                                                 P[0, C_FADE_HI])
     alpha_r = fade(abs(S[2, X_VEL_LAW]), P[2, C_FADE_LO], P[2, C_FADE_HI])
     for i in range(3):
         acc_used = acc_x if i == 0 else (acc_y if i == 1 else acc_phi)

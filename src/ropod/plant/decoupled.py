@@ -96,9 +96,13 @@ def plant_axis_step(P, S, i, force, dt):
                 if abs(force) <= fs:
                     break  # stuck: |applied| <= static friction, v stays exactly 0
                 s = 1.0 if force > 0.0 else -1.0
+                # breaking away: the level at speed 0 is the static one. (Written out: as
+                # friction_level(.., 0) its exp was a loop constant that LLVM computed ahead
+                # of every step of every axis, Stribeck or not, +8 ns per axis-step.)
+                level = fs
             else:
                 s = 1.0 if v > 0.0 else -1.0
-            level = friction_level(fc, fs, vs, abs(v))
+                level = friction_level(fc, fs, vs, abs(v))
             if fs != fc:  # Stribeck: evaluate the level at the predicted mid-step speed
                 v_mid = v + 0.5 * t_left * ((force - s * level) * inv_m - lam * v)
                 level = friction_level(fc, fs, vs, abs(v_mid) if v_mid * s > 0.0 else 0.0)

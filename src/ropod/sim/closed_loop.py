@@ -92,6 +92,8 @@ def closed_loop(cP, cS, cA, plant_kind, pP, wP, pS, oP, oS, tracking, push, targ
     meas, out, force, hand, vr, ar = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4], scratch[5]
     out[:] = 0.0
     first_fault = FAULT_NONE
+    # counters, not k % every: that integer division per period was 13 ns per axis-step of a batch
+    r, next_record = 0, 0
     for k in range(n_steps):
         for i in range(3):
             meas[i] = quantise(pS[i, S_POS] + _at(noise, k, i), resolution[i])
@@ -104,8 +106,7 @@ def closed_loop(cP, cS, cA, plant_kind, pP, wP, pS, oP, oS, tracking, push, targ
             hand[i] = operator_push(oP, oS, i, _at(push, k, i), _at(target, k, i), pS[i, S_VEL], dt,
                                     tracking)
             force[i] = out[i] + hand[i]
-        if k % every == 0:
-            r = k // every
+        if k == next_record:
             for i in range(3):
                 rec[r, i, R_POS] = pS[i, S_POS]
                 rec[r, i, R_VEL] = pS[i, S_VEL]
@@ -120,6 +121,8 @@ def closed_loop(cP, cS, cA, plant_kind, pP, wP, pS, oP, oS, tracking, push, targ
             if plant_kind == PLANT_OMNI:
                 for i in range(3):
                     rec_world[r, i] = pS[i, S_WORLD]
+            r += 1
+            next_record += every
         if plant_kind == PLANT_OMNI:
             omni_step(wP, pS, force, dt)
         else:
