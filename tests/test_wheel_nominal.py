@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 
 from ropod.analysis import coupling as cp
-from ropod.control.controller import ControllerConfig
+from ropod.control.controller import (
+    C_MASS_RATIO,
+    C_WHEEL_MODEL,
+    C_WHEEL_RELEASE,
+    N_CONTROLLER_PARAMS,
+    ControllerConfig,
+)
 from ropod.control.wheel_nominal import WheelNominal
 from ropod.kinematics import OmniGeometry
 from ropod.params import AxisParams, ParameterError, RobotParams
@@ -89,4 +95,7 @@ def test_without_a_wheel_model_the_kernel_is_unchanged():
     # plant with Table I (tests/test_felt.py holds its felt numbers to eq. (28)).
     config = ControllerConfig()
     P = config.kernel_params()
-    assert P.shape == (3, 33) and np.all(P[:, 23:] == 0.0)
+    assert P.shape == (3, N_CONTROLLER_PARAMS) and np.all(P[:, C_WHEEL_MODEL:C_WHEEL_RELEASE + 1] == 0.0)
+    # the whole-aid mass ratio of eq. (5), M_n / M_d: Table III over Table IV (33/18, 0.669/0.3);
+    # 1e-15: the kernel forms it as M_n / (M_n + 1 (M_d - M_n)), one rounding from the quotient
+    assert np.allclose(P[:, C_MASS_RATIO], [33.0 / 18.0, 33.0 / 18.0, 0.669 / 0.3], rtol=1e-15, atol=0)

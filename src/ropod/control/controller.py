@@ -104,7 +104,8 @@ C_WHEEL_MODEL = 23          # 1: nominal friction and damping per wheel (W1); 0:
 C_DAMP_ROW = 24             # 24..26: row i of the nominal body damping matrix (W1)
 C_WHEEL_J, C_WHEEL_COUL, C_WHEEL_DEADBAND = 27, 30, 31  # J_j (3), c_n,j (N), rim deadband (m/s)
 C_WHEEL_RELEASE = 32        # row 0: 1 = a wheel at rest gets the sign of its translational rim speed
-N_CONTROLLER_PARAMS = 33
+C_MASS_RATIO = 33           # M_n / M_d of eq. (5) with the whole aid (alpha = 1)
+N_CONTROLLER_PARAMS = 34
 # state row (per axis)
 X_POS_PREV, X_T_PREV, X_INIT, X_VEL, X_VEL_LAW, X_F_HAT, X_ACC, X_F_CMD, X_FAULT = range(9)
 X_POS_D, X_VEL_DEV, X_PC_ERR, X_PC_U = 9, 10, 11, 12
@@ -243,25 +244,26 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out):
         law = int(P[i, C_LAW])
         gain = 0.0  # d force / d F_hat of the law, for the "without the limit" shadow
         if law == LAW_IMPEDANCE:
-            # IX-A: desired parameters moved towards the nominal ones by the fade
-            mass_d = faded(P[i, C_MASS_N], P[i, C_MASS_D], alpha)
+            # IX-A: desired parameters moved towards the nominal ones by the fade; with the
+            # whole aid the mass ratio is a parameter (this division headed the law's chain)
+            k = P[i, C_MASS_RATIO] if alpha == 1.0 else P[i, C_MASS_N] / faded(P[i, C_MASS_N],
+                                                                               P[i, C_MASS_D], alpha)
             sgn_e = friction_sign(v_law - v_ref[i], P[i, C_DEADBAND])
             if wheel_model:
                 # (5) with the nominal friction and damping of (W1); the fade moves the desired
                 # friction towards the nominal one as a force (alpha = 0, x_ref = 0: zero force)
-                k = P[i, C_MASS_N] / mass_d
                 force = impedance_force(
-                    P[i, C_MASS_N], P[i, C_DAMP_N], friction_n, mass_d,
+                    P[i, C_MASS_N], P[i, C_DAMP_N], friction_n, k,
                     faded(P[i, C_DAMP_N], P[i, C_DAMP_D], alpha),
                     faded(friction_n, P[i, C_COUL_D] * sgn_e, alpha),
                     f_hat, v_law, 1.0, 1.0, v_ref[i], a_ref[i])
                 force += (1.0 - k * (1.0 - alpha)) * damping_cross(P, S, i, X_VEL_LAW, 0)
             else:
                 force = impedance_force(
-                    P[i, C_MASS_N], P[i, C_DAMP_N], friction_n, mass_d,
+                    P[i, C_MASS_N], P[i, C_DAMP_N], friction_n, k,
                     faded(P[i, C_DAMP_N], P[i, C_DAMP_D], alpha), faded(P[i, C_COUL_N], P[i, C_COUL_D], alpha),
                     f_hat, v_law, 1.0, sgn_e, v_ref[i], a_ref[i])
-            gain = P[i, C_MASS_N] / mass_d - 1.0
+            gain = k - 1.0
         elif law == LAW_ADMITTANCE:
             x_d, v_dev = reference_model_step(
                 S[i, X_POS_D], S[i, X_VEL_DEV], f_hat, v_ref[i], P[i, C_MASS_D], P[i, C_DAMP_D], P[i, C_COUL_D],
@@ -514,7 +516,8 @@ class ControllerConfig:
                     *(fade_pair if fade_pair is not None else (math.inf, math.inf)),
                     acc_max if acc_max is not None else math.inf,
                     math.exp(-self.dt / self.bumpless_time),
-                    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                    n.mass / faded(n.mass, d.mass, 1.0))  # as the kernel's alpha < 1 branch computes it
         w = self.wheel_nominal
         if w is not None:
             P[0, C_WHEEL_MODEL] = 1.0

@@ -16,10 +16,9 @@ from .._jit import njit_inline
 
 
 @njit_inline
-def impedance_force(mass_n, damping_n, coulomb_n, mass_d, damping_d, coulomb_d,
+def impedance_force(mass_n, damping_n, coulomb_n, k, damping_d, coulomb_d,
                     f_hat, velocity, sgn_v, sgn_e, v_ref, a_ref):
-    """Body force (N) or torque (N m) of eq. (5)."""
-    k = mass_n / mass_d
+    """Body force (N) or torque (N m) of eq. (5); k = M_n / M_d (the caller's, precomputed)."""
     # (5) F = (M_n/M_d - 1) F_hat + D_d M_n/M_d v_ref + M_n a_ref + (D_n - D_d M_n/M_d) v + F_c,n sgn - M_n/M_d F_c,d sgn
     return ((k - 1.0) * f_hat + k * damping_d * v_ref + mass_n * a_ref
             + (damping_n - k * damping_d) * velocity

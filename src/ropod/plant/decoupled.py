@@ -38,7 +38,8 @@ from ..params import (
 P_MASS, P_DAMP, P_COULOMB, P_STATIC, P_VS, P_NSUB = 0, 1, 2, 3, 4, 5
 P_EXP, P_PHI1, P_PHI2 = 6, 7, 8  # exp(-lam h), phi1(lam h), phi2(lam h) for the sub-step h
 P_INV_MASS, P_LAM, P_H = 9, 10, 11  # 1/M, D/M, the sub-step h the constants above are for
-N_PLANT_PARAMS = 12
+P_DT = 12  # the period they were made for (h = P_DT / P_NSUB)
+N_PLANT_PARAMS = 13
 # state row layout
 S_POS, S_VEL = 0, 1
 N_PLANT_STATE = 2
@@ -85,7 +86,9 @@ def plant_axis_step(P, S, i, force, dt):
     fs = P[i, P_STATIC]
     vs = P[i, P_VS]
     nsub = int(P[i, P_NSUB])
-    h = P[i, P_H] if dt == P[i, P_H] * nsub else dt / nsub
+    # (dt compared with P_DT, not with P_H * nsub: that int-to-float round trip and product
+    # headed the dependency chain of every axis-step)
+    h = P[i, P_H] if dt == P[i, P_DT] else dt / nsub
     exact_h = h == P[i, P_H]
     x = S[i, S_POS]
     v = S[i, S_VEL]
@@ -180,7 +183,7 @@ def plant_params(real: RobotParams, friction: dict[str, FrictionCurve] | None = 
             raise ParameterError(f"substeps = {n!r}: must be an integer >= 1")
         z = ax.damping / ax.mass * dt / n
         pp[i] = (ax.mass, ax.damping, ax.coulomb, static, curve.stribeck_velocity, n,
-                 math.exp(-z), phi1(z), phi2(z), 1.0 / ax.mass, ax.damping / ax.mass, dt / n)
+                 math.exp(-z), phi1(z), phi2(z), 1.0 / ax.mass, ax.damping / ax.mass, dt / n, dt)
     return pp
 
 

@@ -13,6 +13,15 @@ dummy of the right dtype and ndim) and calls ``plant_step`` or ``omni_step``.
 Both keep body position and twist in columns S_POS, S_VEL of the state, so
 encoders and operator read them the same way.
 
+The kernel's optional inputs are ``None`` when unused: the omni parameters
+(then the decoupled plant runs), the encoder noise, the reference trajectory
+and the record. numba compiles one specialisation per combination and prunes
+the branches of a ``None`` argument, so a batch runs the loop without noise,
+references, record or omni plant in its code. (With them present as arrays
+of zeros and run-time switches, the batch cost 45 instead of 39 ns per
+axis-step on one thread: nothing of it executed, but its code and registers
+were there.)
+
 The whole loop is one compiled kernel; :func:`simulate_batch` runs many robots
 (different parameters, same horizon) over the same kernel in parallel.
 """
@@ -39,7 +48,6 @@ from ..control.controller import (
 from ..params import AXES, ParameterError, RobotParams, check_positive
 from ..plant import omni as _omni
 from ..plant.decoupled import (
-    N_PLANT_PARAMS,
     N_PLANT_STATE,
     S_POS,
     S_VEL,
@@ -48,7 +56,7 @@ from ..plant.decoupled import (
     plant_params,
     plant_step,
 )
-from ..plant.omni import N_OMNI_PARAMS, S_WORLD, OmniParams, OmniPlant, omni_step
+from ..plant.omni import S_WORLD, OmniParams, OmniPlant, omni_step
 from ..plant.sensors import Encoders, quantise
 from .operator import N_OPERATOR_STATE, Operator, operator_push
 
@@ -67,38 +75,40 @@ def _at(arr, k, i):
 SIGNALS = ("position", "velocity", "push", "force", "f_ext_hat", "force_unlimited", "aid_factor")
 R_POS, R_VEL, R_PUSH, R_FORCE, R_FHAT, R_UNLIMITED, R_ALPHA = range(len(SIGNALS))
 
-# plant kinds of the kernel
-PLANT_DECOUPLED, PLANT_OMNI = 0, 1
-# dummies for the unused plant's parameters (right dtype and ndim, never read)
-_NO_DECOUPLED = np.zeros((3, N_PLANT_PARAMS))
-_NO_OMNI = np.zeros(N_OMNI_PARAMS)
-
-
 @njit_kernel
-def closed_loop(cP, cS, cA, plant_kind, pP, wP, pS, oP, oS, tracking, push, target, noise, resolution,
+def closed_loop(cP, cS, cA, pP, wP, pS, oP, oS, tracking, push, target, noise, resolution,
                 v_ref, a_ref, dt, n_steps, every, rec, rec_wheel, rec_world, rec_fault, scratch):
     """Run ``n_steps`` periods; record every ``every``-th sample.
 
-    plant_kind: PLANT_DECOUPLED (pP (3, N_PLANT_PARAMS) drives ``plant_step``)
-    or PLANT_OMNI (wP (N_OMNI_PARAMS,) drives ``omni_step``); the other array
-    is not read. pS: the plant's state, (3, N_PLANT_STATE) or (3, N_OMNI_STATE).
-    rec_world (m, 3) takes the omni plant's world pose X, Y, yaw (not written
-    for the decoupled plant, which has none). Per-step inputs (push, target, noise, v_ref, a_ref) are (n_steps, 3) or
-    (1, 3) for constants; rec (m, 3, N_SIGNALS) takes the signals of SIGNALS,
-    rec_wheel (m, n_wheels) the wheel forces, rec_fault (m,) the fault codes;
-    scratch is a (6, 3) work array (the kernel allocates nothing). Returns the
-    first fault code (0 if none).
+    wP: None for the decoupled plant (pP (3, N_PLANT_PARAMS) drives ``plant_step``),
+    or the omni plant's (N_OMNI_PARAMS,) parameters (``omni_step``; pP None).
+    pS: the plant's state, (3, N_PLANT_STATE) or (3, N_OMNI_STATE).
+    Per-step inputs (push, target, noise, v_ref, a_ref) are (n_steps, 3) or
+    (1, 3) for constants; noise None: ideal encoders up to ``resolution``;
+    v_ref and a_ref both None: x_ref = 0. rec (m, 3, N_SIGNALS) takes the
+    signals of SIGNALS, rec_wheel (m, n_wheels) the wheel forces, rec_fault (m,)
+    the fault codes, rec_world (m, 3) the omni plant's world pose X, Y, yaw
+    (not written for the decoupled plant, which has none); all four None: no
+    record. scratch is a (6, 3) work array (the kernel allocates nothing).
+    Returns the first fault code (0 if none).
     """
     meas, out, force, hand, vr, ar = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4], scratch[5]
     out[:] = 0.0
+    if v_ref is None:
+        vr[:] = 0.0
+        ar[:] = 0.0
     first_fault = FAULT_NONE
     # counters, not k % every: that integer division per period was 13 ns per axis-step of a batch
     r, next_record = 0, 0
     for k in range(n_steps):
         for i in range(3):
-            meas[i] = quantise(pS[i, S_POS] + _at(noise, k, i), resolution[i])
-            vr[i] = _at(v_ref, k, i)
-            ar[i] = _at(a_ref, k, i)
+            x = pS[i, S_POS]
+            if noise is not None:
+                x += _at(noise, k, i)
+            meas[i] = quantise(x, resolution[i])
+            if v_ref is not None:
+                vr[i] = _at(v_ref, k, i)
+                ar[i] = _at(a_ref, k, i)
         code = controller_step(cP, cS, cA, k * dt, meas, vr, ar, out)
         if code != FAULT_NONE and first_fault == FAULT_NONE:
             first_fault = code
@@ -106,7 +116,7 @@ def closed_loop(cP, cS, cA, plant_kind, pP, wP, pS, oP, oS, tracking, push, targ
             hand[i] = operator_push(oP, oS, i, _at(push, k, i), _at(target, k, i), pS[i, S_VEL], dt,
                                     tracking)
             force[i] = out[i] + hand[i]
-        if k == next_record:
+        if rec is not None and k == next_record:
             for i in range(3):
                 rec[r, i, R_POS] = pS[i, S_POS]
                 rec[r, i, R_VEL] = pS[i, S_VEL]
@@ -118,15 +128,17 @@ def closed_loop(cP, cS, cA, plant_kind, pP, wP, pS, oP, oS, tracking, push, targ
             for j in range(cA.shape[0]):
                 rec_wheel[r, j] = cA[j, A_FORCE]
             rec_fault[r] = code
-            if plant_kind == PLANT_OMNI:
+            if wP is not None:
                 for i in range(3):
                     rec_world[r, i] = pS[i, S_WORLD]
             r += 1
             next_record += every
-        if plant_kind == PLANT_OMNI:
-            omni_step(wP, pS, force, dt)
-        else:
+        # (two tests, each on the argument that is None where its call must go: numba prunes
+        # a branch on a None argument, not one on an array)
+        if pP is not None:
             plant_step(pP, pS, force, dt)
+        if wP is not None:
+            omni_step(wP, pS, force, dt)
     return first_fault
 
 
@@ -191,13 +203,13 @@ def _per_step(arr: np.ndarray, n: int, name: str) -> np.ndarray:
 
 
 def _plant_arrays(real, plant, friction, dt: float, initial_velocity):
-    """(plant kind, decoupled params, omni params, state) for :func:`simulate`."""
+    """(decoupled params or None, omni params or None, state) for :func:`simulate`."""
     if plant is None:
         if not isinstance(real, RobotParams):
             raise ParameterError(f"real = {real!r}: must be a RobotParams (or pass plant=)")
         decoupled = DecoupledPlant(real, friction, dt)
         decoupled.reset(velocity=initial_velocity)
-        return PLANT_DECOUPLED, decoupled.params, _NO_OMNI, decoupled.state
+        return decoupled.params, None, decoupled.state
     if real is not None:
         raise ParameterError(f"real = {real!r}: must be None when plant= gives the simulated base")
     if friction is not None:
@@ -212,7 +224,7 @@ def _plant_arrays(real, plant, friction, dt: float, initial_velocity):
     else:
         raise ParameterError(f"plant = {plant!r}: must be None, an OmniParams or an OmniPlant")
     omni.reset(velocity=initial_velocity)
-    return PLANT_OMNI, _NO_DECOUPLED, omni.params, omni.state
+    return None, omni.params, omni.state
 
 
 def simulate(real: RobotParams | None, operator: Operator, duration: float,
@@ -241,47 +253,43 @@ def simulate(real: RobotParams | None, operator: Operator, duration: float,
     if int(record_every) != record_every or record_every < 1:
         raise ParameterError(f"record_every = {record_every!r}: must be an integer >= 1")
     every = int(record_every)
-    kind, pP, wP, pS = _plant_arrays(real, plant, friction, dt, initial_velocity)
+    pP, wP, pS = _plant_arrays(real, plant, friction, dt, initial_velocity)
     controller = CompliantController(config)
     controller.activate()
     timepts = np.arange(n) * dt
     push, target = operator.kernel_inputs(timepts)
-    noise = encoders.noise(n) if any(tuple(encoders.noise_std)) else np.zeros((1, 3))
-    vr = _per_step(np.zeros(3) if v_ref is None else v_ref, n, "v_ref")
-    ar = _per_step(np.zeros(3) if a_ref is None else a_ref, n, "a_ref")
+    noise = encoders.noise(n) if any(tuple(encoders.noise_std)) else None
+    if v_ref is None and a_ref is None:
+        vr = ar = None
+    else:
+        vr = _per_step(np.zeros(3) if v_ref is None else v_ref, n, "v_ref")
+        ar = _per_step(np.zeros(3) if a_ref is None else a_ref, n, "a_ref")
     m = (n + every - 1) // every
     rec = np.zeros((m, 3, len(SIGNALS)))
     rec_wheel = np.zeros((m, controller.alloc.shape[0]))
-    rec_world = np.zeros((m if kind == PLANT_OMNI else 1, 3))
+    rec_world = np.zeros((m if wP is not None else 1, 3))
     rec_fault = np.zeros(m, dtype=np.int64)
     op_state = np.zeros((3, N_OPERATOR_STATE))
-    first = closed_loop(controller.params, controller.state, controller.alloc, kind, pP, wP, pS,
+    first = closed_loop(controller.params, controller.state, controller.alloc, pP, wP, pS,
                         operator.kernel_params(), op_state, operator.tracking,
                         push, target, noise, encoders.resolution_array(), vr, ar, dt, n, every,
                         rec, rec_wheel, rec_world, rec_fault, np.zeros((6, 3)))
     signals = {name: rec[:, :, j] for j, name in enumerate(SIGNALS)}
     return Response(timepts=timepts[::every], **signals, wheel_force=rec_wheel, fault=rec_fault,
-                    first_fault=int(first), world_pose=rec_world if kind == PLANT_OMNI else None)
+                    first_fault=int(first), world_pose=rec_world if wP is not None else None)
 
 
 @njit_parallel
-def _batch(cP, cA, pP, oP, tracking, push, target, noise, resolution, dt, n_steps,
-           final_pos, final_vel, faults):
+def _batch(cP, cA, pP, oP, tracking, push, target, resolution, dt, n_steps, final_pos, final_vel, faults):
     for b in prange(cP.shape[0]):
         cS = np.zeros((3, N_CONTROLLER_STATE))
         alloc = cA.copy()  # its last columns are per-robot outputs
         pS = np.zeros((3, N_PLANT_STATE))
         oS = np.zeros((3, N_OPERATOR_STATE))
-        zero = np.zeros((1, 3))
-        rec = np.zeros((1, 3, len(SIGNALS)))
-        rec_wheel = np.zeros((1, cA.shape[0]))
-        rec_world = np.zeros((1, 3))
-        rec_fault = np.zeros(1, dtype=np.int64)
-        no_omni = np.zeros(1)
-        # record only step 0 (every = n_steps): the batch keeps final states, not series
-        faults[b] = closed_loop(cP[b], cS, alloc, PLANT_DECOUPLED, pP[b], no_omni, pS, oP, oS, tracking,
-                                push, target, noise, resolution, zero, zero, dt, n_steps, n_steps,
-                                rec, rec_wheel, rec_world, rec_fault, np.zeros((6, 3)))
+        # the decoupled plant, ideal encoders, x_ref = 0, no record (final states only)
+        faults[b] = closed_loop(cP[b], cS, alloc, pP[b], None, pS, oP, oS, tracking, push, target, None,
+                                resolution, None, None, dt, n_steps, n_steps, None, None, None, None,
+                                np.zeros((6, 3)))
         for i in range(3):
             final_pos[b, i] = pS[i, S_POS]
             final_vel[b, i] = pS[i, S_VEL]
@@ -331,6 +339,6 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
     B = pP.shape[0]
     pos, vel = np.zeros((B, 3)), np.zeros((B, 3))
     faults = np.zeros(B, dtype=np.int64)
-    _batch(cP, cA, pP, operator.kernel_params(), operator.tracking, push, target, np.zeros((1, 3)),
+    _batch(cP, cA, pP, operator.kernel_params(), operator.tracking, push, target,
            encoders.resolution_array(), dt, n, pos, vel, faults)
     return BatchResult(pos, vel, faults)
