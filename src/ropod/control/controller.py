@@ -181,7 +181,8 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out):
     if latched != 0.0:
         return enter_safe_state(S, A, out, int(latched))
     # x - x is 0 for a finite x and NaN for inf or NaN: one test of the sum on the common path
-    # instead of ten branches (a batch's closed loop is instruction-bound), the culprit after
+    # instead of ten branches (a batch's closed loop is instruction-bound); only when it fails
+    # are the inputs tested one by one, for the fault code
     if not (t - t + nonfinite_sum(position) + nonfinite_sum(v_ref) + nonfinite_sum(a_ref)) == 0.0:
         if not math.isfinite(t):
             return enter_safe_state(S, A, out, FAULT_TIME_NONFINITE)
