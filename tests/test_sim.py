@@ -8,7 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-from ropod.params import AXES
+from ropod.control.controller import ControllerConfig
+from ropod.control.wheel_nominal import WheelNominal
+from ropod.params import AXES, AxisParams, ObserverParams
+from ropod.plant.decoupled import FrictionCurve, plant_params
 from ropod.plant.sensors import DEFAULT_RESOLUTION, Encoders
 from ropod.sim import operator as op
 from ropod.sim.closed_loop import simulate, simulate_batch
@@ -52,17 +55,49 @@ def test_coasts_to_rest_after_the_push(real, scenario, axis):
 
 
 def test_batch_matches_single(real):
-    # One kernel serves both paths: the batch's final states equal the single
-    # runs' bit for bit (same operations in the same order).
     reals = [real, real.replace_axis("x", real.x.scaled(3.0))]
     operator = op.free_push(op.step("x", 60.0, 0.1, 1.0))
-    batch = simulate_batch(reals, operator, 3.0)
-    for b, rp in enumerate(reals):
-        single = simulate(rp, operator, 3.0, record_every=1)
-        # the single run records state before each step; step the last one by hand
-        assert batch.fault[b] == 0
-        np.testing.assert_allclose(batch.position[b, 0], single.position[-1, 0], rtol=1e-3)
+    # (the benchmark's configuration: the same batch kernel as the "without safety" case below)
+    batch = simulate_batch(reals, operator, 3.0, ControllerConfig().without_safety())
+    assert np.all(batch.fault == 0)
     assert batch.position[1, 0] < batch.position[0, 0]  # the heavier base moved less
+
+
+# One configuration per kernel structure a batch compiles for: its laws, observer
+# order, per-wheel model, fades, limits and allocation (ControllerConfig.kernel_structure)
+# and its plants' friction (plant_structure).
+STRUCTURES = {  # (each compiles its own batch kernel, about 45 s)
+    "default (fades, limits, wheels), Stribeck plant": (
+        ControllerConfig(), {"x": FrictionCurve(static=35.0, stribeck_velocity=0.02)}),
+    "without safety (the benchmark's)": (ControllerConfig().without_safety(), None),
+    "admittance": (ControllerConfig(law="admittance"), None),
+    "force feedback, order 2, x and y, per-wheel nominal": (
+        ControllerConfig(law="force-feedback", observer=ObserverParams(order=2), compliant_axes=("x", "y"),
+                         accel_limit=None, wheel_nominal=WheelNominal(coulomb=10.0, damping=1.0)), None),
+    "mixed (generic kernel)": ([ControllerConfig(), ControllerConfig(law="force-feedback")], None),
+}
+
+
+@pytest.mark.parametrize("name", sorted(STRUCTURES))
+def test_batch_equals_single_bit_for_bit(real, name):
+    # A batch's kernel is compiled for its structure (the code of the laws, fades,
+    # limits and friction it has, nothing else); simulate() runs the generic one,
+    # which reads every choice at run time. Every pruned path is a no-op where it is
+    # pruned (an inf limit, an unused law), so both must give the same floats: any
+    # difference is a pruning that changed behaviour. The single run records the
+    # state before each period, so its sample n is the state after n periods.
+    configs, friction = STRUCTURES[name]
+    configs = configs if isinstance(configs, list) else [configs, configs]
+    reals = [real, real.replace_axis("x", AxisParams(3.0 * real.x.mass, real.x.damping, real.x.coulomb))]
+    operator = op.walk("x", 1.0, accel=2.0, hold=0.3, start=0.1)  # into the speed fade (0.75-1.25 m/s)
+    packed = np.stack([plant_params(r, friction) for r in reals])
+    batch = simulate_batch(packed, operator, 1.5, configs)
+    for b, (rp, config) in enumerate(zip(reals, configs)):
+        single = simulate(rp, operator, 1.5 + config.dt, config, friction=friction)
+        assert batch.fault[b] == single.first_fault == 0
+        assert np.abs(single.velocity[:, 0]).max() > 0.3  # it moved
+        np.testing.assert_array_equal(batch.position[b], single.position[-1])
+        np.testing.assert_array_equal(batch.velocity[b], single.velocity[-1])
 
 
 SCRIPT = """

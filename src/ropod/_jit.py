@@ -68,6 +68,11 @@ try:  # pragma: no cover - exercised by whichever environment runs the tests
         """A small allocation-free kernel, inlined into its numba callers (still callable from Python)."""
         return _numba.njit(inline="always", **_NO_NRT, **_OPTIONS)(func)
 
+    def njit_closure(func):
+        """A jitted closure, not cached: numba's cache key would not include the values it
+        closes over. Those are compile-time constants of the code it calls (``has``)."""
+        return _numba.njit(nogil=True, error_model="numpy")(func)
+
     prange = _numba.prange
 except ImportError:  # pragma: no cover
     JIT = False
@@ -75,7 +80,24 @@ except ImportError:  # pragma: no cover
     def njit(func):
         return func
 
-    njit_parallel = njit_kernel = njit_inline = njit
+    njit_parallel = njit_kernel = njit_inline = njit_closure = njit
     prange = range
 
-__all__ = ["JIT", "njit", "njit_inline", "njit_kernel", "njit_parallel", "prange"]
+# A kernel's *structure* is an int of bits, each a discrete choice of its
+# configuration (a law in use, a fade present ...; the controller's and the
+# plant's bits are defined with them). A batch passes it from a jitted closure
+# (``njit_closure``), where numba types it as a literal: a compile-time constant,
+# so the batch's kernel is compiled without the code its configuration never
+# runs. GENERIC: every choice is read from the parameters at run time (one
+# kernel for all configurations).
+GENERIC = -1
+
+
+@njit_inline
+def has(structure, bit, runtime):
+    """Whether a structural choice is on: its bit of ``structure``, or ``runtime`` if GENERIC."""
+    return runtime if structure < 0 else (structure >> bit) & 1 == 1
+
+
+__all__ = ["GENERIC", "JIT", "has", "njit", "njit_closure", "njit_inline", "njit_kernel", "njit_parallel",
+           "prange"]

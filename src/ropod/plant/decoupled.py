@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import njit_inline
+from .._jit import GENERIC, has, njit_inline
 from ..params import (
     AXES,
     AxisParams,
@@ -43,6 +43,9 @@ N_PLANT_PARAMS = 13
 # state row layout
 S_POS, S_VEL = 0, 1
 N_PLANT_STATE = 2
+# kernel structure (ropod._jit.has): what a batch's plants have in common
+K_COULOMB = 0  # no axis has a Stribeck curve (static == coulomb): no mid-step friction level
+K_ONE_SUBSTEP = 1  # every axis steps in one sub-step
 
 
 @njit_inline
@@ -78,14 +81,18 @@ def _slide(x, v, accel, lam, t, e, p1, p2):
 
 
 @njit_inline
-def plant_axis_step(P, S, i, force, dt):
-    """Advance axis ``i`` (row of P, S) by ``dt`` under constant applied ``force``."""
+def plant_axis_step(P, S, i, force, dt, structure=GENERIC):
+    """Advance axis ``i`` (row of P, S) by ``dt`` under constant applied ``force``.
+
+    structure: :func:`plant_structure` of P (a compile-time constant), or GENERIC.
+    """
+    coulomb_only = has(structure, K_COULOMB, False)
     inv_m = P[i, P_INV_MASS]  # products, not divisions, on the per-step path
     lam = P[i, P_LAM]
     fc = P[i, P_COULOMB]
     fs = P[i, P_STATIC]
     vs = P[i, P_VS]
-    nsub = int(P[i, P_NSUB])
+    nsub = 1 if has(structure, K_ONE_SUBSTEP, False) else int(P[i, P_NSUB])
     # (dt compared with P_DT, not with P_H * nsub: that int-to-float round trip and product
     # headed the dependency chain of every axis-step)
     h = P[i, P_H] if dt == P[i, P_DT] else dt / nsub
@@ -105,8 +112,8 @@ def plant_axis_step(P, S, i, force, dt):
                 level = fs
             else:
                 s = 1.0 if v > 0.0 else -1.0
-                level = friction_level(fc, fs, vs, abs(v))
-            if fs != fc:  # Stribeck: evaluate the level at the predicted mid-step speed
+                level = fc if coulomb_only else friction_level(fc, fs, vs, abs(v))
+            if not coulomb_only and fs != fc:  # Stribeck: evaluate the level at the predicted mid-step speed
                 v_mid = v + 0.5 * t_left * ((force - s * level) * inv_m - lam * v)
                 level = friction_level(fc, fs, vs, abs(v_mid) if v_mid * s > 0.0 else 0.0)
             accel = (force - s * level) * inv_m
@@ -131,10 +138,17 @@ def plant_axis_step(P, S, i, force, dt):
 
 
 @njit_inline
-def plant_step(P, S, force, dt):
+def plant_step(P, S, force, dt, structure=GENERIC):
     """Advance all three axes (rows of ``P``/``S``) under ``force[3]``."""
     for i in range(3):
-        plant_axis_step(P, S, i, force[i], dt)
+        plant_axis_step(P, S, i, force[i], dt, structure)
+
+
+def plant_structure(P: np.ndarray) -> int:
+    """What every plant of a packed (..., 3, N_PLANT_PARAMS) array has in common, as one int."""
+    P = np.asarray(P)
+    return (int(bool(np.all(P[..., P_STATIC] == P[..., P_COULOMB]))) << K_COULOMB
+            | int(bool(np.all(P[..., P_NSUB] == 1.0))) << K_ONE_SUBSTEP)
 
 
 @dataclass(frozen=True)

@@ -8,10 +8,9 @@ the true push and the observer's estimate so they can be compared from outside.
 
 The plant is either the decoupled base of eq. (1) (:mod:`ropod.plant.decoupled`)
 or the omni-wheel base with friction per wheel (:mod:`ropod.plant.omni`); the
-one kernel takes a plant kind and both parameter arrays (the unused one a
-dummy of the right dtype and ndim) and calls ``plant_step`` or ``omni_step``.
-Both keep body position and twist in columns S_POS, S_VEL of the state, so
-encoders and operator read them the same way.
+kernel gets the parameters of one of them (the other ``None``) and calls
+``plant_step`` or ``omni_step``. Both keep body position and twist in columns
+S_POS, S_VEL of the state, so encoders and operator read them the same way.
 
 The kernel's optional inputs are ``None`` when unused: the omni parameters
 (then the decoupled plant runs), the encoder noise, the reference trajectory
@@ -23,7 +22,14 @@ axis-step on one thread: nothing of it executed, but its code and registers
 were there.)
 
 The whole loop is one compiled kernel; :func:`simulate_batch` runs many robots
-(different parameters, same horizon) over the same kernel in parallel.
+(different parameters, same horizon) over the same kernel in parallel. A
+batch also compiles it for its *structure* (``ropod._jit.has``): the discrete
+choices its robots share (laws, observer order, fades, limits, allocation,
+Stribeck friction, sub-steps) are constants of its specialisation, so the code
+of the others is not in it (39 -> 27 ns per axis-step on one thread for the
+benchmark's batch). :func:`simulate` runs the generic specialisation, which
+reads every choice from the parameters, so that one compiled kernel serves all
+configurations; both give the same floats (tests/test_sim.py).
 """
 
 from __future__ import annotations
@@ -32,7 +38,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import njit_inline, njit_kernel, njit_parallel, prange
+from .._jit import (
+    GENERIC,
+    njit_closure,
+    njit_inline,
+    njit_kernel,
+    njit_parallel,
+    prange,
+)
 from ..control.controller import (
     A_FORCE,
     FAULT_NONE,
@@ -55,6 +68,7 @@ from ..plant.decoupled import (
     FrictionCurve,
     plant_params,
     plant_step,
+    plant_structure,
 )
 from ..plant.omni import S_WORLD, OmniParams, OmniPlant, omni_step
 from ..plant.sensors import Encoders, quantise
@@ -77,7 +91,8 @@ R_POS, R_VEL, R_PUSH, R_FORCE, R_FHAT, R_UNLIMITED, R_ALPHA = range(len(SIGNALS)
 
 @njit_kernel
 def closed_loop(cP, cS, cA, pP, wP, pS, oP, oS, tracking, push, target, noise, resolution,
-                v_ref, a_ref, dt, n_steps, every, rec, rec_wheel, rec_world, rec_fault, scratch):
+                v_ref, a_ref, dt, n_steps, every, rec, rec_wheel, rec_world, rec_fault, scratch,
+                c_structure, p_structure):
     """Run ``n_steps`` periods; record every ``every``-th sample.
 
     wP: None for the decoupled plant (pP (3, N_PLANT_PARAMS) drives ``plant_step``),
@@ -90,6 +105,9 @@ def closed_loop(cP, cS, cA, pP, wP, pS, oP, oS, tracking, push, target, noise, r
     the fault codes, rec_world (m, 3) the omni plant's world pose X, Y, yaw
     (not written for the decoupled plant, which has none); all four None: no
     record. scratch is a (6, 3) work array (the kernel allocates nothing).
+    c_structure, p_structure: the controller's and the plant's kernel structure
+    (``ControllerConfig.kernel_structure``, ``plant_structure``), constants of a
+    batch's specialisation (:func:`_batch_kernel`), or GENERIC.
     Returns the first fault code (0 if none).
     """
     meas, out, force, hand, vr, ar = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4], scratch[5]
@@ -109,7 +127,7 @@ def closed_loop(cP, cS, cA, pP, wP, pS, oP, oS, tracking, push, target, noise, r
             if v_ref is not None:
                 vr[i] = _at(v_ref, k, i)
                 ar[i] = _at(a_ref, k, i)
-        code = controller_step(cP, cS, cA, k * dt, meas, vr, ar, out)
+        code = controller_step(cP, cS, cA, k * dt, meas, vr, ar, out, c_structure)
         if code != FAULT_NONE and first_fault == FAULT_NONE:
             first_fault = code
         for i in range(3):
@@ -136,7 +154,7 @@ def closed_loop(cP, cS, cA, pP, wP, pS, oP, oS, tracking, push, target, noise, r
         # (two tests, each on the argument that is None where its call must go: numba prunes
         # a branch on a None argument, not one on an array)
         if pP is not None:
-            plant_step(pP, pS, force, dt)
+            plant_step(pP, pS, force, dt, p_structure)
         if wP is not None:
             omni_step(wP, pS, force, dt)
     return first_fault
@@ -273,14 +291,15 @@ def simulate(real: RobotParams | None, operator: Operator, duration: float,
     first = closed_loop(controller.params, controller.state, controller.alloc, pP, wP, pS,
                         operator.kernel_params(), op_state, operator.tracking,
                         push, target, noise, encoders.resolution_array(), vr, ar, dt, n, every,
-                        rec, rec_wheel, rec_world, rec_fault, np.zeros((6, 3)))
+                        rec, rec_wheel, rec_world, rec_fault, np.zeros((6, 3)), GENERIC, GENERIC)
     signals = {name: rec[:, :, j] for j, name in enumerate(SIGNALS)}
     return Response(timepts=timepts[::every], **signals, wheel_force=rec_wheel, fault=rec_fault,
                     first_fault=int(first), world_pose=rec_world if wP is not None else None)
 
 
 @njit_parallel
-def _batch(cP, cA, pP, oP, tracking, push, target, resolution, dt, n_steps, final_pos, final_vel, faults):
+def _batch(cP, cA, pP, oP, tracking, push, target, resolution, dt, n_steps, final_pos, final_vel, faults,
+           c_structure, p_structure):
     for b in prange(cP.shape[0]):
         cS = np.zeros((3, N_CONTROLLER_STATE))
         alloc = cA.copy()  # its last columns are per-robot outputs
@@ -289,10 +308,30 @@ def _batch(cP, cA, pP, oP, tracking, push, target, resolution, dt, n_steps, fina
         # the decoupled plant, ideal encoders, x_ref = 0, no record (final states only)
         faults[b] = closed_loop(cP[b], cS, alloc, pP[b], None, pS, oP, oS, tracking, push, target, None,
                                 resolution, None, None, dt, n_steps, n_steps, None, None, None, None,
-                                np.zeros((6, 3)))
+                                np.zeros((6, 3)), c_structure, p_structure)
         for i in range(3):
             final_pos[b, i] = pS[i, S_POS]
             final_vel[b, i] = pS[i, S_VEL]
+
+
+_BATCH_KERNELS: dict = {}
+
+
+def _batch_kernel(c_structure: int, p_structure: int):
+    """_batch compiled for one structure: a small jitted function that passes both as
+    constants, so numba types them as literals and compiles (or loads from its cache)
+    a specialisation of _batch and closed_loop with them folded in.
+
+    (Not numba.literally: a dispatcher that asks for a literal re-runs type
+    inference on every call from Python, seconds for this kernel.)
+    """
+    key = (c_structure, p_structure)
+    if key not in _BATCH_KERNELS:
+        def run(cP, cA, pP, oP, tracking, push, target, resolution, dt, n_steps, pos, vel, faults):
+            _batch(cP, cA, pP, oP, tracking, push, target, resolution, dt, n_steps, pos, vel, faults,
+                   c_structure, p_structure)
+        _BATCH_KERNELS[key] = njit_closure(run)
+    return _BATCH_KERNELS[key]
 
 
 @dataclass(frozen=True)
@@ -313,6 +352,11 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
     (see :func:`ropod.plant.decoupled.plant_params`). configs: one config for
     all, or B configs sharing dt and wheel geometry. Encoder noise is not
     applied in batches (use :func:`simulate` for noisy single runs).
+
+    The kernel is compiled for what the robots have in common (their
+    configurations' ``kernel_structure`` if all equal, the plants' friction
+    model): about 30 s the first time a structure is met, from numba's cache
+    after that. Configurations of different structures share the generic kernel.
     """
     encoders = encoders or Encoders()
     configs = configs or ControllerConfig()
@@ -339,6 +383,11 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
     B = pP.shape[0]
     pos, vel = np.zeros((B, 3)), np.zeros((B, 3))
     faults = np.zeros(B, dtype=np.int64)
-    _batch(cP, cA, pP, operator.kernel_params(), operator.tracking, push, target,
-           encoders.resolution_array(), dt, n, pos, vel, faults)
+    # the batch's kernel is compiled for what its robots have in common (the first call
+    # with a new structure compiles, later ones load it from the cache)
+    structures = {c.kernel_structure() for c in configs}
+    c_structure = structures.pop() if len(structures) == 1 else GENERIC
+    _batch_kernel(c_structure, plant_structure(pP))(
+        cP, cA, pP, operator.kernel_params(), operator.tracking, push, target, encoders.resolution_array(),
+        dt, n, pos, vel, faults)
     return BatchResult(pos, vel, faults)
