@@ -64,7 +64,7 @@ def test_batch_matches_single(real):
 
 
 # One configuration per kernel structure a batch compiles for: its laws, observer
-# order, per-wheel model, fades, limits and allocation (ControllerConfig.kernel_structure)
+# order, per-wheel model, fades, limits and allocation (controller.kernel_structure)
 # and its plants' friction (plant_structure).
 STRUCTURES = {  # (each compiles its own batch kernel, about 45 s)
     "default (fades, limits, wheels), Stribeck plant": (
@@ -74,7 +74,8 @@ STRUCTURES = {  # (each compiles its own batch kernel, about 45 s)
     "force feedback, order 2, x and y, per-wheel nominal": (
         ControllerConfig(law="force-feedback", observer=ObserverParams(order=2), compliant_axes=("x", "y"),
                          accel_limit=None, wheel_nominal=WheelNominal(coulomb=10.0, damping=1.0)), None),
-    "mixed (generic kernel)": ([ControllerConfig(), ControllerConfig(law="force-feedback")], None),
+    "mixed orders (generic kernel)": (
+        [ControllerConfig(), ControllerConfig(law="force-feedback", observer=ObserverParams(order=2))], None),
 }
 
 

@@ -130,6 +130,29 @@ K_ORDER = 5  # bits 5..7: the observer's order (1..4)
 K_WHEEL_MODEL, K_FADE_T, K_FADE_R, K_ACC_T, K_ACC_R, K_ALLOC = 8, 9, 10, 11, 12, 13
 
 
+def kernel_structure(P: np.ndarray, A: np.ndarray) -> int:
+    """What the controllers of a packed (..., 3, N_CONTROLLER_PARAMS) array and their
+    allocation table A may need, as one int: a choice's bit is set when any of them uses it
+    (its code is then compiled and the parameters decide at run time, as in GENERIC).
+    Read from the packed values the kernel reads, so it cannot disagree with them.
+    GENERIC when the observer orders differ (the order is a constant, not a bit).
+    """
+    P = np.asarray(P)
+    orders = np.unique(P[..., C_ORDER])
+    if orders.size != 1:
+        return GENERIC
+    s = int(orders[0]) << K_ORDER
+    for law in np.unique(P[..., C_LAW]):
+        s |= 1 << (K_LAWS + int(law))
+    row_t, row_r = P[..., 0, :], P[..., 2, :]  # translation (x row) and yaw settings
+    for bit, used in ((K_WHEEL_MODEL, row_t[..., C_WHEEL_MODEL] != 0.0),
+                      (K_FADE_T, np.isfinite(row_t[..., C_FADE_LO])), (K_FADE_R, np.isfinite(row_r[..., C_FADE_LO])),
+                      (K_ACC_T, np.isfinite(row_t[..., C_ACC_MAX])), (K_ACC_R, np.isfinite(row_r[..., C_ACC_MAX])),
+                      (K_ALLOC, A.shape[0] > 0)):
+        s |= int(bool(np.any(used))) << bit
+    return s
+
+
 @njit_inline
 def enter_safe_state(S, A, out, code):
     for i in range(3):
@@ -188,8 +211,7 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out, structure):
     t: sample time (s); position: encoder positions x, y (m), phi (rad);
     v_ref, a_ref: reference velocity and acceleration (zero for x_ref = 0).
     out: applied body force x, y (N) and torque phi (N m), written in place.
-    structure: :func:`ControllerConfig.kernel_structure` of the configuration P was
-        packed from (a compile-time constant), or GENERIC.
+    structure: :func:`kernel_structure` of P and A (a compile-time constant), or GENERIC.
     """
     latched = S[0, X_FAULT]
     if latched != 0.0:
@@ -556,20 +578,6 @@ class ControllerConfig:
                 P[i, C_WHEEL_COUL] = w.coulomb[i]
                 P[i, C_WHEEL_DEADBAND] = w.deadband
         return P
-
-    def kernel_structure(self) -> int:
-        """The configuration's discrete choices as one int (see K_LAWS ...): what code
-        a batch's kernel compiles. Configurations with equal structures share a kernel."""
-        s = 0
-        for axis in AXES:
-            s |= 1 << (K_LAWS + (LAWS[self.law] if axis in self.compliant_axes else LAW_OFF))
-        s |= self.observer.order << K_ORDER
-        for bit, on in ((K_WHEEL_MODEL, self.wheel_nominal is not None),
-                        (K_FADE_T, self.speed_fade is not None), (K_FADE_R, self.yaw_rate_fade is not None),
-                        (K_ACC_T, self.accel_limit is not None), (K_ACC_R, self.yaw_accel_limit is not None),
-                        (K_ALLOC, self.geometry is not None)):
-            s |= int(on) << bit
-        return s
 
     def allocation_table(self) -> np.ndarray:
         """(n_wheels, N_ALLOC_COLS): least-norm map, twist -> rim speed, limits; outputs zero."""

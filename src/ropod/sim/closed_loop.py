@@ -57,6 +57,7 @@ from ..control.controller import (
     CompliantController,
     ControllerConfig,
     controller_step,
+    kernel_structure,
 )
 from ..params import AXES, ParameterError, RobotParams, check_positive
 from ..plant import omni as _omni
@@ -106,7 +107,7 @@ def closed_loop(cP, cS, cA, pP, wP, pS, oP, oS, tracking, push, target, noise, r
     (not written for the decoupled plant, which has none); all four None: no
     record. scratch is a (6, 3) work array (the kernel allocates nothing).
     c_structure, p_structure: the controller's and the plant's kernel structure
-    (``ControllerConfig.kernel_structure``, ``plant_structure``), constants of a
+    (``kernel_structure``, ``plant_structure``), constants of a
     batch's specialisation (:func:`_batch_kernel`), or GENERIC.
     Returns the first fault code (0 if none).
     """
@@ -353,10 +354,10 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
     all, or B configs sharing dt and wheel geometry. Encoder noise is not
     applied in batches (use :func:`simulate` for noisy single runs).
 
-    The kernel is compiled for what the robots have in common (their
-    configurations' ``kernel_structure`` if all equal, the plants' friction
-    model): about 30 s the first time a structure is met, from numba's cache
-    after that. Configurations of different structures share the generic kernel.
+    The kernel is compiled for what the robots may need (``kernel_structure``:
+    the laws, fades, limits and allocation any of them has; ``plant_structure``):
+    about 30 s the first time a structure is met, from numba's cache after that.
+    Configurations of different observer orders share the generic kernel.
     """
     encoders = encoders or Encoders()
     configs = configs or ControllerConfig()
@@ -383,10 +384,9 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
     B = pP.shape[0]
     pos, vel = np.zeros((B, 3)), np.zeros((B, 3))
     faults = np.zeros(B, dtype=np.int64)
-    # the batch's kernel is compiled for what its robots have in common (the first call
-    # with a new structure compiles, later ones load it from the cache)
-    structures = {c.kernel_structure() for c in configs}
-    c_structure = structures.pop() if len(structures) == 1 else GENERIC
+    # the batch's kernel is compiled for what its robots may need (the first call with a
+    # new structure compiles, later ones load it from the cache)
+    c_structure = kernel_structure(cP, cA)
     _batch_kernel(c_structure, plant_structure(pP))(
         cP, cA, pP, operator.kernel_params(), operator.tracking, push, target, encoders.resolution_array(),
         dt, n, pos, vel, faults)
