@@ -224,15 +224,42 @@ def measure_compliance_cmd(
         raise typer.Exit(code=1)
 
 
+EXIT_CODE_USES = ("the thesis's criteria (eqs. 20, 27, 34, 40) and the poles of the discrete loop as the "
+                  "kernel runs it (zero-order hold, F_in one period late); the continuous loop is shown, not used")
+
+
+def _margins_text(m) -> str:
+    if m is None:
+        return "no continuous form"
+    cross = (f"crossover {m.crossover_hz:.4g} Hz, phase margin {m.phase_margin_deg:.3g} deg"
+             if np.isfinite(m.crossover_hz) else "no gain crossover (|L| < 1)")
+    gain = (f"gain margin {m.gain_margin:.3g} ({m.gain_margin_db:+.3g} dB) at {m.phase_crossover_hz:.3g} Hz"
+            if np.isfinite(m.phase_crossover_hz) else "no phase crossover")
+    return f"{cross}; {gain}"
+
+
+def _poles_json(poles) -> list | None:
+    return None if poles is None else [[float(p.real), float(p.imag)] for p in poles]
+
+
 @app.command("check")
 def check_cmd(
     config_path: Path | None = typer.Argument(None, metavar="[CONFIG]",
                                               help="TOML or YAML controller config (default: thesis presets)."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
 ) -> None:
-    """Design check: stability/passivity criteria with margins, closed-loop poles, margins.
+    """Design check: stability/passivity criteria with margins, and the loop as it runs.
 
-    Exits 1 when a criterion fails, 2 when the config itself is invalid.
+    The loop as it runs: the real plant (config's real mass and damping, friction
+    off as the linear analysis linearises it), the disturbance observer with its Q
+    filters and velocity filter, the law (lead-lag and reference model for
+    admittance); continuous and discrete (1 kHz kernel: zero-order hold, F_in one
+    period late). Poles, and margins of the loop broken at the motor force. For
+    admittance the nominal-model margins (C_p G_n, Q = 1) are shown beside, labelled.
+
+    Exit code: uses the thesis's criteria and the discrete loop's poles (the
+    continuous rows are shown, not used). Exits 1 when one of those fails, 2 when
+    the config itself is invalid.
     """
     from .analysis.criteria import check
     from .config import load_config
@@ -244,14 +271,20 @@ def check_cmd(
         reports = check(config, real)
     except ParameterError as err:
         _fail(err)
-    failed = [c for r in reports for c in r.criteria if not c.passed]
+    failed = [c for r in reports for c in r.criteria if not c.passed and c.used_by_exit_code]
     if as_json:
         print(json.dumps({
             "law": config.law, "real_given": real is not None, "passed": not failed,
+            "exit_code_uses": EXIT_CODE_USES,
             "axes": [{"axis": r.axis, "criteria": [c.as_dict() for c in r.criteria],
-                      "poles_rad_per_s": [[p.real, p.imag] for p in r.poles],
-                      "max_abs_pole_discrete": float(np.abs(r.poles_discrete).max()),
-                      "position_loop": r.position_loop_margins} for r in reports]}, indent=2))
+                      "loop_as_it_runs": {
+                          "continuous": {"poles_rad_per_s": _poles_json(r.poles),
+                                         "margins_at_motor_force": r.margins and r.margins.as_dict()},
+                          "discrete": {"poles_z": _poles_json(r.poles_discrete),
+                                       "max_abs_pole": float(np.abs(r.poles_discrete).max()),
+                                       "margins_at_motor_force": r.margins_discrete.as_dict()}},
+                      "nominal_model_position_loop": r.nominal_model_margins and r.nominal_model_margins.as_dict()}
+                     for r in reports]}, indent=2))
     else:
         for r in reports:
             table = Table(title=f"{config.law}, {r.axis} axis" + ("" if real is not None else
@@ -259,15 +292,20 @@ def check_cmd(
             for col in ("criterion", "rule", "margin", "check"):
                 table.add_column(col)
             for c in r.criteria:
+                verdict = "[green]PASS[/green]" if c.passed else "[red]FAIL[/red]"
                 table.add_row(escape(c.name), escape(c.rule), f"{c.margin:.4g}",
-                              "[green]PASS[/green]" if c.passed else "[red]FAIL[/red]")
+                              verdict if c.used_by_exit_code else verdict + " (shown)")
             console.print(table)
-            slow = sorted(r.poles, key=lambda p: -p.real)[:4]
-            console.print(escape("  slowest poles [rad/s]: ") + ", ".join(f"{p:.4g}" for p in slow))
-            if r.position_loop_margins:
-                m = r.position_loop_margins
-                console.print(f"  position loop: crossover {m['crossover_hz']:.3g} Hz, "
-                              f"phase margin {m['phase_margin_deg']:.3g} deg, gain margin {m['gain_margin']:.3g}")
+            if r.poles is not None:
+                slow = sorted(r.poles, key=lambda p: -p.real)[:4]
+                console.print(escape("  slowest poles, continuous [rad/s]: ") + ", ".join(f"{p:.4g}" for p in slow))
+            console.print("  loop at the motor force, discrete (as the kernel runs): "
+                          + escape(_margins_text(r.margins_discrete)))
+            console.print("  loop at the motor force, continuous: " + escape(_margins_text(r.margins)))
+            if r.nominal_model_margins is not None:
+                console.print("  nominal model C_p G_n (Q = 1, the thesis's Section VI-D view): "
+                              + escape(_margins_text(r.nominal_model_margins)))
+        console.print(escape(f"exit code uses {EXIT_CODE_USES}"))
         for c in failed:
             console.print(f"[red]FAIL[/red] {c.axis}: {escape(c.name)} ({escape(c.rule)}), margin {c.margin:.4g}")
     if failed:
