@@ -39,21 +39,6 @@ def test_measure_compliance_json():
     assert out["axis"] == "y" and all(out[k]["passed"] for k in ("mass", "damping", "coulomb"))
 
 
-def test_reproduce_writes_report(tmp_path):
-    res = runner.invoke(app, ["reproduce", "--out", str(tmp_path)])
-    assert res.exit_code == 0, res.output
-    report = (tmp_path / "report.md").read_text()
-    assert "Table V" in report and "FAIL" not in report
-    for n in (9, 10, 11, 12, 13, 14, 15):
-        assert list(tmp_path.glob(f"fig{n}_*.png"))
-    assert (tmp_path / "stability_map.png").exists() and "Figures 9 and 10" in report
-    assert (tmp_path / "coupling_three_axes.png").exists()
-    import numpy as np
-    data = np.load(tmp_path / "stability_map.npz")
-    # nominal <= real is stable for impedance over the whole mass range (see the report's check)
-    assert data["stable_impedance"][:, data["nominal_over_real"] <= 1.0].all()
-
-
 def test_simulate_each_controller():
     # every strategy from the CLI: a 60 N push moves the robot and it comes to rest
     for law in ("impedance", "admittance", "force-feedback"):

@@ -356,28 +356,36 @@ def identify_cmd(
                   "bounds (Table I, Section VII-A); config validated by ControllerConfig")
 
 
+VERDICT_STYLE = {"reproduces": "green", "differs": "yellow", "fails": "red"}
+
+
 @app.command("reproduce")
 def reproduce_cmd(
-    out: Path = typer.Option(Path("reproduce"), help="Directory for report.md and the figures."),
+    out: Path = typer.Option(Path("reproduce"), help="Directory for report.md, report.json and the figures."),
 ) -> None:
-    """Regenerate the thesis's reproduced tables and figures and a paper-versus-ours report."""
+    """Regenerate the thesis's reproduced tables and figures and a paper-versus-ours report.
+
+    Each row: the thesis's number or claim, ours, the criterion (tolerance or bound)
+    and the verdict computed from them: reproduces, differs (with the reason and the
+    section of docs/theory.md) or fails. Exits 1 when any row fails.
+    """
     from .report.reproduce import planned_runs, reproduce
+    from .report.section import Verdict, counts, headline
 
     with _progress() as progress:
         task = progress.add_task("reproducing", total=planned_runs())
         path, sections = reproduce(out, progress=lambda: progress.advance(task))
-    failed = 0
     for s in sections:
         table = Table(title=s.title)
-        for col in ("source", "quantity", "paper", "ours", "check"):
+        for col in ("source", "quantity", "paper", "ours", "criterion", "verdict"):
             table.add_column(col)
-        for c in s.checks:
-            failed += not c.passed
-            table.add_row(escape(c.source), escape(c.quantity), escape(c.paper), escape(c.ours),
-                          "[green]PASS[/green]" if c.passed else "[red]FAIL[/red]")
+        for r in s.rows:
+            style = VERDICT_STYLE[r.verdict.value]
+            table.add_row(escape(r.source), escape(r.quantity), escape(r.paper), escape(r.ours),
+                          escape(r.criterion.text), f"[{style}]{escape(r.verdict_text)}[/{style}]")
         console.print(table)
-    console.print(f"report: {path}")
-    if failed:
+    console.print(f"{headline(sections)}; report: {path}")
+    if counts(sections)[Verdict.FAILS]:
         raise typer.Exit(code=1)
 
 

@@ -12,7 +12,7 @@ from ..analysis.felt import FeltDynamics, expected_bounds, expected_felt
 from ..control.controller import ControllerConfig
 from ..params import TABLE_I, IdentifiedRobot
 from .plots import UNITS, force_speed_plot
-from .section import Check, Section
+from .section import AllOf, Between, Row, Section, Within
 
 FIGURE_NUMBER = {"x": 11, "y": 12, "phi": 13}
 # Table V of the thesis: (lower bound estimate, expected, upper bound estimate)
@@ -36,7 +36,7 @@ def felt_velocity_figure(felt: FeltDynamics, config: ControllerConfig,
 def felt_section(felts: dict[str, FeltDynamics], config: ControllerConfig,
                  identified: IdentifiedRobot = TABLE_I) -> Section:
     """Table V and Figs. 11-13 as one report section with checked rows."""
-    checks: list[Check] = []
+    rows: list[Row] = []
     figures = {}
     for axis, felt in felts.items():
         nominal, desired = config.nominal.axis(axis), config.desired.axis(axis)
@@ -47,19 +47,21 @@ def felt_section(felts: dict[str, FeltDynamics], config: ControllerConfig,
             ("damping", felt.damping, expected.damping, lo.damping, hi.damping, damping_unit),
             ("coulomb", felt.coulomb, expected.coulomb, lo.coulomb, hi.coulomb, force_unit),
         ):
-            checks.append(Check(
+            rows.append(Row(
                 f"Fig. {FIGURE_NUMBER[axis]}", f"felt {name} {axis} [{unit}]",
                 paper=f"inside eq. (28) bounds [{low:.4g}, {high:.4g}]",
                 ours=f"{est.value:.4g} (95 %: {est.lower:.4g} .. {est.upper:.4g})",
-                passed=low <= est.value <= high))
+                criterion=Between(est.value, low, high, unit)))
         paper_lo, paper_exp, paper_hi = TABLE_V[axis]
-        checks.append(Check(
+        # eq. (28) within 5 %: the observer's lag adds tau (1 - M_d/M_n) D_d (+0.5 % on x, y, +1.3 % on
+        # phi, docs/theory.md) and the line fit's 95 % interval is about 2 % wide
+        rows.append(Row(
             "Table V", f"felt {'inertia' if axis == 'phi' else 'mass'} {axis} [{mass_unit}]",
             paper=f"expected {paper_exp:g}, measured bounds [{paper_lo:g}, {paper_hi:g}]",
             ours=(f"{felt.mass.value:.4g} (95 %: {felt.mass.lower:.4g} .. {felt.mass.upper:.4g}); "
                   f"eq. (28) {expected.mass:.4g}"),
-            passed=abs(felt.mass.value - expected.mass) <= 0.05 * expected.mass
-            and paper_lo <= felt.mass.value <= paper_hi))
+            criterion=AllOf((Within(felt.mass.value, expected.mass, 0.05 * expected.mass, mass_unit),
+                             Between(felt.mass.value, paper_lo, paper_hi, mass_unit)))))
         figures[f"fig{FIGURE_NUMBER[axis]}_felt_{axis}.png"] = felt_velocity_figure(felt, config, identified)
     notes = [
         "Real robot: Table I (central values); nominal: Table III; desired: Table IV; Q: 1 Hz, "
@@ -73,4 +75,9 @@ def felt_section(felts: dict[str, FeltDynamics], config: ControllerConfig,
         "Table V's bounds in the thesis are its measured bounds; the mass row checks ours "
         "against eq. (28) within 5 % and inside those bounds.",
     ]
-    return Section("Felt dynamics: Figures 11-13 and Table V", checks, figures, notes)
+    captions = {f"fig{FIGURE_NUMBER[a]}_felt_{a}.png":
+                f"The simulated person's mean push at each constant speed on {a} (points), its line fit, and "
+                "the lines of eq. (28) at the ends of Table I's intervals." for a in felts}
+    data = {f"fig{FIGURE_NUMBER[a]}_felt_{a}.npz": {"speed": f.speeds, "push": f.forces, "accel": f.accels,
+                                                     "inertial_push": f.accel_forces} for a, f in felts.items()}
+    return Section("Felt dynamics: Figures 11-13 and Table V", rows, figures, notes, data, captions)

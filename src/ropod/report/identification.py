@@ -32,7 +32,7 @@ from ..plant.decoupled import FrictionCurve
 from ..plant.sensors import DEFAULT_RESOLUTION, Encoders
 from ..sim.base import SimulatedBase
 from .plots import UNITS, force_speed_plot
-from .section import Check, Section
+from .section import Between, Difference, Row, Section, Within
 
 # Half a count of seeded encoder noise, as the felt-dynamics reproduction uses.
 NOISE_COUNTS = 0.5
@@ -51,6 +51,13 @@ TABLE_II = {"x": (31.41, 30.63, 30.68, 31.65), "phi": (0.579, 0.591, 0.564, 0.58
 TABLE_II_SEEDS = (1, 2, 3, 4)
 FIG = {"x": 19, "y": 20, "phi": 21}
 MASS_TOLERANCE = 0.01  # weighed masses (no printed interval): within 1 %
+# Section VII-B calls the actual mass 36.1 kg (its Table II deviations are against it); Table I
+# weighed 36.5 kg (docs/theory.md, errata). The thesis's inertia truth is Table I's 0.73 kg m^2.
+TABLE_II_STATED_TRUTH = {"x": 36.1, "phi": 0.73}
+QUICK_DIFFERENCE = Difference(
+    "the same estimator, tightened where its guarantee allows (slow final breakaway ramps, a sine three times "
+    "the static friction at 4 Hz, feed-forward timed to the ideal motion), loses less of the mass to friction",
+    "Quick mass identification: ours against Table II")
 
 
 def encoders(seed: int = SEED) -> Encoders:
@@ -119,40 +126,53 @@ def identification_section(progress=None) -> Section:
     """Tables I and II as one report section (checks, Figs. 19-21, notes)."""
     table_i = run_table_i(progress)
     table_ii = run_table_ii(progress)
-    checks: list[Check] = []
+    rows: list[Row] = []
     for axis, (fit, inertia) in table_i.items():
         force_unit, mass_unit, damping_unit = UNITS[axis].force, UNITS[axis].mass, UNITS[axis].damping
         lo, mid, hi = TABLE_I.lower.axis(axis), TABLE_I.value.axis(axis), TABLE_I.upper.axis(axis)
         for name, est, unit in (("damping", fit.damping, damping_unit),
                                 ("coulomb", fit.coulomb, force_unit)):
             low, value, high = getattr(lo, name), getattr(mid, name), getattr(hi, name)
-            checks.append(Check(
+            rows.append(Row(
                 "Table I", f"{name} {axis} [{unit}]",
                 paper=f"{value:.4g} ± {high - value:.3g}",
                 ours=f"{_estimate_text(est)}; simulated {value:.4g} "
                      f"{'inside' if est.contains(value) else 'outside'} our interval",
-                passed=low <= est.value <= high))
+                criterion=Between(est.value, low, high, unit)))
         m_lo, m, m_hi = lo.mass, mid.mass, hi.mass
         weighed = m_lo == m_hi
         quantity = "inertia" if axis == "phi" else "mass"
-        checks.append(Check(
+        rows.append(Row(
             "Table I", f"{quantity} {axis} [{mass_unit}] (constant acceleration)",
             paper=f"{m:.4g} (weighed)" if weighed else f"{m:.4g} ± {m_hi - m:.3g}",
             ours=f"{_estimate_text(inertia.mass)}; mean force / mean accel {inertia.ratio:.4g}",
-            passed=(abs(inertia.mass.value - m) <= MASS_TOLERANCE * m) if weighed
-            else m_lo <= inertia.mass.value <= m_hi))
+            criterion=(Within(inertia.mass.value, m, MASS_TOLERANCE * m, mass_unit) if weighed
+                       else Between(inertia.mass.value, m_lo, m_hi, mass_unit))))
     for axis, runs in table_ii.items():
         true = TABLE_I.value.axis(axis).mass
         unit = UNITS[axis].mass
         quantity = "inertia" if axis == "phi" else "mass"
         for n, (paper, run) in enumerate(zip(TABLE_II[axis], runs)):
-            checks.append(Check(
-                "Table II", f"experiment {n + 1}: {quantity} [{unit}]",
+            # Section VII-A's guarantee: never above the truth; the issue's use: within 15 % below it
+            rows.append(Row(
+                "Table II", f"experiment {n + 1}: {quantity} [{unit}], below the truth and within 15 %",
                 paper=f"{paper:.4g} ({paper / true - 1:+.1%} vs {true:g})",
                 ours=(f"{run.mass:.4g} ({run.mass / true - 1:+.1%}); travel "
                       f"{run.travel * (1e3 if axis != 'phi' else 1):.3g} "
                       f"{'mm' if axis != 'phi' else 'rad'}, {run.duration:.1f} s"),
-                passed=run.ok and 0.85 * true <= run.mass <= true))
+                criterion=Between(run.mass, 0.85 * true, true, unit)))
+        paper_dev = [p / true - 1 for p in TABLE_II[axis]]
+        ours_dev = float(np.mean([r.mass for r in runs]) / true - 1)
+        stated = TABLE_II_STATED_TRUTH[axis]
+        # agreement within the spread of the thesis's own four runs (half their range)
+        spread = (max(paper_dev) - min(paper_dev)) / 2
+        rows.append(Row(
+            "Table II", f"mean deviation of the four {quantity} estimates from the truth [%]",
+            paper=(f"{100 * np.mean(paper_dev):+.1f} % vs {true:g} ({100 * (np.mean(TABLE_II[axis]) / stated - 1):+.1f} % "
+                   f"vs the {stated:g} it states)"),
+            ours=f"{100 * ours_dev:+.1f} %",
+            criterion=Within(100 * ours_dev, 100 * float(np.mean(paper_dev)), 100 * spread, "%"),
+            difference=QUICK_DIFFERENCE))
     x_runs = table_ii["x"]
     notes = [
         f"Plant: Table I central values (x, y masses 36.5 kg as weighed), static friction "
@@ -181,8 +201,10 @@ def identification_section(progress=None) -> Section:
         f"{min(r.duration for r in x_runs):.1f}-{max(r.duration for r in x_runs):.1f} s each.",
     ]
     figures = {"fig19_21_friction_fits.png": friction_figure({a: v[0] for a, v in table_i.items()})}
-    return Section("Identification: Tables I and II (Appendix A-C, Section VII)", checks, figures,
-                   notes)
+    captions = {"fig19_21_friction_fits.png": "Per axis: the mean force at each constant speed (points), its line fit, "
+                                              "Table I's line and the lines at its interval's ends."}
+    return Section("Identification: Tables I and II (Appendix A-C, Section VII)", rows, figures, notes,
+                   captions=captions)
 
 
 __all__ = ["FRICTION", "TABLE_II", "encoders", "friction_figure", "identification_runs",

@@ -28,14 +28,20 @@ def planned_runs() -> int:
     return sum(runs_per_axis(a) for a in AXES) + identification_runs() + 4
 
 
-def reproduce(out_dir: Path, progress: Callable[[], None] | None = None) -> tuple[Path, list[Section]]:
-    """Regenerate the reproduced tables and figures; return the report path and sections."""
+def sections(progress: Callable[[], None] | None = None) -> list[Section]:
+    """Every reproduced table and figure, as report sections."""
     config = ControllerConfig().without_safety()  # Section VIII ran without the safety features
     felts = {axis: measure_felt(TABLE_I.value, config, axis, encoders=ENCODERS, progress=progress)
              for axis in AXES}
-    sections = [identification_section(progress), felt_section(felts, config)]
+    out = [identification_section(progress), felt_section(felts, config)]
     for make in (bode_section, map_section, safety_section, coupling_section):
-        sections.append(make())
+        out.append(make())
         if progress:
             progress()
-    return write_report(sections, out_dir), sections
+    return out
+
+
+def reproduce(out_dir: Path, progress: Callable[[], None] | None = None) -> tuple[Path, list[Section]]:
+    """Regenerate the reproduced tables and figures; return the report path and sections."""
+    made = sections(progress)
+    return write_report(made, out_dir), made
