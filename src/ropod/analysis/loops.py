@@ -40,13 +40,11 @@ STRATEGIES = ("impedance", "admittance", "force-feedback")
 
 @dataclass(frozen=True)
 class Blocks:
-    """The blocks of one axis' loop, all python-control TransferFunctions.
+    """The continuous-time blocks of one axis' loop, all python-control TransferFunctions.
 
     plant: G_r (F -> x); inverse_nominal: G_n^-1 (x -> force, improper in
     continuous time); observer_filter: Q^n L; velocity: x -> velocity the law
-    uses (L s, or L D(z)); reference_model: G_d (F_hat -> x_d);
-    position_controller: C_p; delay: the one-period delay of F_in (1 in
-    continuous time).
+    uses (L s); reference_model: G_d (F_hat -> x_d); position_controller: C_p.
     """
 
     plant: ct.TransferFunction
@@ -55,7 +53,6 @@ class Blocks:
     velocity: ct.TransferFunction
     reference_model: ct.TransferFunction
     position_controller: ct.TransferFunction
-    delay: ct.TransferFunction
     nominal: AxisParams
     desired: AxisParams
     force_gain: float
@@ -83,8 +80,7 @@ def blocks(real: AxisParams, config: ControllerConfig, axis: str) -> Blocks:
         plant=plant_c, inverse_nominal=n.mass * s * s + n.damping * s,
         observer_filter=q * lowpass, velocity=lowpass * s,
         reference_model=ct.tf([1.0], [d.mass, d.damping, 0.0]),
-        position_controller=lead_lag_c, delay=ct.tf([1.0], [1.0]),
-        nominal=n, desired=d, force_gain=config.force_gain)
+        position_controller=lead_lag_c, nominal=n, desired=d, force_gain=config.force_gain)
 
 
 def _inner(unit, loop):
@@ -94,21 +90,21 @@ def _inner(unit, loop):
 
 def controller(strategy: str, b: Blocks) -> ct.TransferFunction:
     """C(s) or C(z): encoder position x -> motor force F, inner F_in loop closed."""
-    qo, gi, dly = b.observer_filter, b.inverse_nominal, b.delay
+    qo, gi = b.observer_filter, b.inverse_nominal
     if strategy == "impedance":
         k = b.nominal.mass / b.desired.mass
         c = b.nominal.damping - k * b.desired.damping
         # (5) F = (k-1) F_hat + c v, F_hat = Q L (G_n^-1 x - F_in): F = (k-1) Q L G_n^-1 x + c v - (k-1) Q L F_in
-        return _inner(1, (k - 1) * qo * dly) * ((k - 1) * qo * gi + c * b.velocity)
+        return _inner(1, (k - 1) * qo) * ((k - 1) * qo * gi + c * b.velocity)
     if strategy == "admittance":
         cp, gd = b.position_controller, b.reference_model
         # Fig. 7: F = C_p (G_d F_hat - x) - F_hat, F_hat = Q L (G_n^-1 x - F_in)
         # -> F = (C_p G_d - 1) Q L G_n^-1 x - C_p x - (C_p G_d - 1) Q L F_in
-        return _inner(1, (cp * gd - 1) * qo * dly) * ((cp * gd - 1) * qo * gi - cp)
+        return _inner(1, (cp * gd - 1) * qo) * ((cp * gd - 1) * qo * gi - cp)
     if strategy == "force-feedback":
         K = b.force_gain
         # Section IV-E: F = K F_hat = K Q L (G_n^-1 x - F_in)
-        return _inner(1, K * qo * dly) * (K * qo * gi)
+        return _inner(1, K * qo) * (K * qo * gi)
     raise ParameterError(f"strategy = {strategy!r}: must be one of {STRATEGIES}")
 
 

@@ -208,7 +208,8 @@ def map_section() -> Section:
         if bad:
             data[f"unstable_{law.replace('-', '_')}_mass_real_kg"] = np.array([b[0] for b in bad])
             data[f"unstable_{law.replace('-', '_')}_nominal_over_real"] = np.array([b[1] for b in bad])
-            ax.plot([b[0] for b in bad], [b[1] for b in bad], "x", color="darkred", ms=7,
+            ax.plot([b[0] for b in bad], [b[1] for b in bad], "x", color="darkred", ms=10, mew=2.5, clip_on=False,
+                    zorder=5,
                     label="unstable with nominal <= real")
             ax.legend(fontsize=7, loc="lower left")
         where = (f"{len(bad)} unstable, {min(b[0] for b in bad):.0f}-{max(b[0] for b in bad):.0f} kg at nominal/real "

@@ -9,7 +9,6 @@ twists), and the felt parameters on even wheels. No new physics here.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from matplotlib.figure import Figure

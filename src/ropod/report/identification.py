@@ -56,7 +56,7 @@ MASS_TOLERANCE = 0.01  # weighed masses (no printed interval): within 1 %
 TABLE_II_STATED_TRUTH = {"x": 36.1, "phi": 0.73}
 QUICK_DIFFERENCE = Difference(
     "the same estimator, tightened where its guarantee allows (slow final breakaway ramps, a sine three times "
-    "the static friction at 4 Hz, feed-forward timed to the ideal motion), loses less of the mass to friction",
+    "the static friction at 4 Hz, feed-forward timed to the ideal motion), loses less of the mass or inertia to friction",
     "Quick mass identification: ours against Table II")
 
 
@@ -168,8 +168,9 @@ def identification_section(progress=None) -> Section:
         spread = (max(paper_dev) - min(paper_dev)) / 2
         rows.append(Row(
             "Table II", f"mean deviation of the four {quantity} estimates from the truth [%]",
-            paper=(f"{100 * np.mean(paper_dev):+.1f} % vs {true:g} ({100 * (np.mean(TABLE_II[axis]) / stated - 1):+.1f} % "
-                   f"vs the {stated:g} it states)"),
+            paper=f"{100 * np.mean(paper_dev):+.1f} % vs {true:g}" + (
+                f" ({100 * (np.mean(TABLE_II[axis]) / stated - 1):+.1f} % vs the {stated:g} it states)"
+                if stated != true else ""),
             ours=f"{100 * ours_dev:+.1f} %",
             criterion=Within(100 * ours_dev, 100 * float(np.mean(paper_dev)), 100 * spread, "%"),
             difference=QUICK_DIFFERENCE))

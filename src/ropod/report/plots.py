@@ -30,10 +30,12 @@ def force_speed_plot(ax, axis: str, speeds, forces, damping: float, coulomb: flo
     """
     unit = UNITS[axis]
     v = np.linspace(0.0, np.max(speeds) * 1.05, 50)
-    ax.plot(speeds, forces, "o", color="tab:blue", label=points)
-    ax.plot(v, damping * v + coulomb, "-", color="tab:red", label=fit)
+    # reference lines wide and underneath, the fit thin on top: where they coincide both stay visible
+    ax.plot(speeds, forces, "o", color="tab:blue", label=points, zorder=4)
+    ax.plot(v, damping * v + coulomb, "-", color="tab:red", lw=1.2, label=fit, zorder=3)
     for label, params, style, colour in lines:
-        ax.plot(v, params.damping * v + params.coulomb, style, color=colour, label=label)
+        ax.plot(v, params.damping * v + params.coulomb, style, color=colour, lw=2.4, alpha=0.8, label=label,
+                zorder=2)
     ax.set_xlabel(f"velocity [{unit.speed}]")
     ax.set_ylabel(f"{ylabel} [{unit.force}]")
     ax.set_title(title)

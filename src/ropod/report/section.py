@@ -18,7 +18,6 @@ Later reproductions add sections; the writer does not change.
 from __future__ import annotations
 
 import json
-import math
 import numbers
 from dataclasses import dataclass, field
 from enum import Enum
