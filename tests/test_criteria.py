@@ -355,3 +355,14 @@ def test_admittance_margins_on_the_thesis_config_differ_from_the_nominal_model()
     res = runner.invoke(app, ["check", "--json"])
     out = json.loads(res.output)
     assert "discrete" in out["exit_code_uses"]
+
+
+def test_without_velocity_filter_only_the_discrete_loop_exists():
+    # a raw backward difference has no continuous form (s alone is improper): check reports the
+    # continuous loop as absent and judges the discrete one, which the exit code uses anyway
+    r = check_axis(ControllerConfig(velocity_cutoff_hz=float("inf")), TABLE_I.value, "y")
+    assert r.poles is None and r.margins is None
+    rows = {c.name: c for c in r.criteria}
+    assert "closed-loop poles, loop as it runs (continuous)" not in rows
+    assert rows["closed-loop poles, kernel at 1000 Hz (discrete)"].passed
+    assert np.isfinite(r.margins_discrete.gain_margin)
