@@ -1,9 +1,20 @@
-"""Command line: thin wrappers that parse, call the library, and print (rich or --json)."""
+"""Command line: thin wrappers that parse, call the library, and print (rich or --json).
+
+Exit codes: 0 done; 1 a check or criterion failed (or a run ended in its safe
+state); 2 bad input (one line on stderr naming the option or field, the value and
+the rule; with ``--json`` one JSON document ``{"error": {"field", "value",
+"rule"}}`` on stdout), always before any work starts; 70 an internal error, a bug.
+"""
 
 from __future__ import annotations
 
 import csv
 import json
+import math
+import os
+import sys
+import tempfile
+import traceback
 from enum import Enum
 from pathlib import Path
 
@@ -19,6 +30,8 @@ from rich.progress import (
     TimeElapsedColumn,
 )
 from rich.table import Table
+from typer import _click as click
+from typer.core import TyperGroup
 
 from .analysis.felt import expected_bounds, expected_felt, measure_felt, runs_per_axis
 from .control.controller import ControllerConfig
@@ -35,9 +48,174 @@ from .plant.sensors import DEFAULT_RESOLUTION, Encoders
 from .sim import operator as op
 from .sim.closed_loop import Response, simulate
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+EXIT_FAILED, EXIT_USAGE, EXIT_BUG = 1, 2, 70  # 70: EX_SOFTWARE of sysexits.h
+
+
+def _report_to() -> str:
+    """Where a bug is reported: the package's "Issues" URL if its metadata has one."""
+    from importlib.metadata import PackageNotFoundError, metadata
+    try:
+        for entry in metadata("ropod").get_all("Project-URL") or ():
+            label, _, url = entry.partition(",")
+            if label.strip().lower() in ("issues", "bug tracker", "bugs"):
+                return url.strip()
+    except PackageNotFoundError:
+        pass
+    return "the ropod maintainers (the project's issue tracker)"
+
+
+def _usage_error(err: Exception, args: list[str]) -> ParameterError:
+    """A click usage error (unknown option, value not a number ...) as field, value, rule."""
+    param = getattr(err, "param", None)
+    field = _name(param) if param is not None else None
+    value = None
+    if field in args and args.index(field) + 1 < len(args):
+        value = args[args.index(field) + 1]
+    return ParameterError(err.format_message(), field=field, value=value, rule=err.format_message())
+
+
+class _Group(TyperGroup):
+    """The command group with ropod's error contract (see the module docstring).
+
+    Every command of ``app`` gets it; a command only raises ParameterError (bad
+    input, before work starts) or typer.Exit(EXIT_FAILED) (a criterion failed).
+    """
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        args = sys.argv[1:] if args is None else list(args)
+        as_json = "--json" in args
+        try:
+            rv = super().main(args=args, prog_name=prog_name or "ropod", complete_var=complete_var,
+                              standalone_mode=False, **extra)
+            code = rv if isinstance(rv, int) else 0
+        except click.exceptions.NoArgsIsHelpError as err:
+            print(err.format_message())
+            code = 0
+        except (ParameterError, click.ClickException) as err:
+            if not isinstance(err, ParameterError):
+                err = _usage_error(err, args)
+            if as_json:
+                print(json.dumps({"error": err.as_dict()}))
+            else:
+                print(f"ropod: error: {err}", file=sys.stderr)
+            code = EXIT_USAGE
+        except typer.Abort:
+            code = 130
+        except BrokenPipeError:  # the reader went away (``ropod ... | head -1``): stop quietly
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            code = 141  # 128 + SIGPIPE, what the shell reports for a killed writer
+        except Exception as err:  # anything else is a bug in ropod, not in the user's input
+            with tempfile.NamedTemporaryFile("w", prefix="ropod-bug-", suffix=".txt", delete=False) as fh:
+                fh.write(f"ropod {' '.join(args)}\n\n{traceback.format_exc()}")
+            where = traceback.extract_tb(err.__traceback__)[-1]
+            print(f"ropod: internal error, a bug in ropod (not in your input): {type(err).__name__}: {err} "
+                  f"at {Path(where.filename).name}:{where.lineno}. Please report it to {_report_to()} "
+                  f"with the traceback in {fh.name}", file=sys.stderr)
+            code = EXIT_BUG
+        if standalone_mode:
+            sys.exit(code)
+        return code
+
+
+app = typer.Typer(cls=_Group, add_completion=False, no_args_is_help=True, rich_markup_mode=None,
+                  pretty_exceptions_enable=False,
                   help="Force-sensorless compliant control for holonomic robots (ROPOD thesis).")
-console = Console()
+console = Console(highlight=False)
+status_console = Console(stderr=True, highlight=False)  # progress and notices: never on stdout
+
+
+def _version(value: bool) -> None:
+    if value:
+        from . import __version__
+        print(f"ropod {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(version: bool = typer.Option(False, "--version", is_eager=True, callback=_version,
+                                       help="Print the version and exit.")) -> None:
+    """Force-sensorless compliant control for holonomic robots (ROPOD thesis)."""
+
+
+# --- option validation, shared by every command (use as ``callback=``) --------------------------
+
+def _name(param) -> str:
+    """How the user wrote it: ``--duration``, or an argument's metavar (``CONFIG``)."""
+    if param.param_type_name == "argument":
+        return (param.metavar or param.name.upper()).strip("[]")
+    return param.opts[0]
+
+
+def bounded(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+            hi_open: bool = False, integer: bool = False):
+    """A callback that checks a number option is finite and within [lo, hi] (open ends if asked)."""
+    rule = " and ".join(r for r in (
+        None if lo is None else f"{'>' if lo_open else '>='} {lo:g}",
+        None if hi is None else f"{'<' if hi_open else '<='} {hi:g}") if r)
+
+    def check(ctx, param, value):
+        if value is None:
+            return value
+        if not math.isfinite(value):
+            raise ParameterError(field=_name(param), value=value, rule="must be finite")
+        if integer and value != int(value):
+            raise ParameterError(field=_name(param), value=value, rule="must be an integer")
+        if ((lo is not None and (value <= lo if lo_open else value < lo))
+                or (hi is not None and (value >= hi if hi_open else value > hi))):
+            raise ParameterError(field=_name(param), value=value, rule=f"must be {rule}")
+        return value
+    return check
+
+
+POSITIVE = bounded(0.0, lo_open=True)
+NONNEGATIVE = bounded(0.0)
+FINITE = bounded()
+
+
+def config_file(ctx, param, value: Path | None) -> Path | None:
+    """A config file must exist, be a readable UTF-8 text file, .toml/.yaml/.yml."""
+    if value is not None:
+        from .config import read_config_text
+        read_config_text(value, field=_name(param))
+    return value
+
+
+def output_file(*suffixes: str):
+    """A callback: the file can be written (its folder exists and is writable), tried now."""
+    def check(ctx, param, value: Path | None) -> Path | None:
+        if value is None:
+            return value
+        field = _name(param)
+        if suffixes and value.suffix.lower() not in suffixes:
+            raise ParameterError(field=field, value=str(value), rule=f"must end in {' or '.join(suffixes)}")
+        if value.is_dir():
+            raise ParameterError(field=field, value=str(value), rule="must be a file, not a directory")
+        existed = value.exists()
+        try:
+            with open(value, "a"):
+                pass
+        except OSError as err:
+            raise ParameterError(field=field, value=str(value),
+                                 rule=f"must be writable ({err.strerror})") from None
+        if not existed:
+            value.unlink()
+        return value
+    return check
+
+
+def output_dir(ctx, param, value: Path | None) -> Path | None:
+    """A callback: the folder exists or can be made, and a file can be written in it, tried now."""
+    if value is None:
+        return value
+    try:
+        value.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=value):
+            pass
+    except OSError as err:
+        raise ParameterError(field=_name(param), value=str(value),
+                             rule=f"must be a writable directory ({err.strerror})") from None
+    return value
 
 
 class Axis(str, Enum):
@@ -63,13 +241,15 @@ class Law(str, Enum):
 
 
 def _progress() -> Progress:
-    return Progress(TextColumn("[progress.description]{task.description}"), BarColumn(),
-                    MofNCompleteColumn(), TimeElapsedColumn(), console=console, transient=True)
+    return Progress(TextColumn("{task.description}"), BarColumn(),
+                    MofNCompleteColumn(), TimeElapsedColumn(), console=status_console, transient=True)
 
 
 def _fail(err: Exception) -> None:
-    console.print(f"[red]error:[/red] {err}")
-    raise typer.Exit(code=2)
+    """Bad input found inside a command: the one-line error of the module docstring, exit 2."""
+    if isinstance(err, ParameterError):
+        raise err
+    raise ParameterError(str(err)) from err
 
 
 def _print_summary(summary: dict, title: str, as_json: bool) -> None:
@@ -81,7 +261,7 @@ def _print_summary(summary: dict, title: str, as_json: bool) -> None:
     table.add_column("quantity")
     table.add_column("value", justify="right")
     for k, v in summary.items():
-        table.add_row(k, f"{v:.6g}" if isinstance(v, float) else str(v))
+        table.add_row(escape(k), f"{v:.6g}" if isinstance(v, float) else escape(str(v)))
     console.print(table)
 
 
@@ -121,23 +301,23 @@ def _summary(r: Response, axis: str) -> dict:
 def simulate_cmd(
     scenario: Scenario = typer.Option(Scenario.step, help="Push: step, ramp, sine, walk (hand holding a speed) or none."),
     axis: Axis = typer.Option(Axis.x, help="Axis pushed."),
-    amplitude: float = typer.Option(40.0, help="Push in N (N m on phi); for walk: target speed in m/s (rad/s)."),
-    start: float = typer.Option(0.5, help="Push start [s]."),
-    length: float = typer.Option(2.0, help="Push length [s] (walk: time held at speed)."),
-    frequency: float = typer.Option(0.5, help="Sine frequency [Hz]."),
-    duration: float = typer.Option(10.0, help="Simulated time [s]."),
+    amplitude: float = typer.Option(40.0, callback=FINITE, help="Push in N (N m on phi); for walk: target speed in m/s (rad/s)."),
+    start: float = typer.Option(0.5, callback=NONNEGATIVE, help="Push start [s]."),
+    length: float = typer.Option(2.0, callback=POSITIVE, help="Push length [s] (walk: time held at speed)."),
+    frequency: float = typer.Option(0.5, callback=POSITIVE, help="Sine frequency [Hz]."),
+    duration: float = typer.Option(10.0, callback=POSITIVE, help="Simulated time [s]."),
     law: Law = typer.Option(Law.impedance, "--controller", "--law", help="Compliant law."),
-    force_gain: float = typer.Option(1.0, help="K of force feedback."),
-    desired_mass: float | None = typer.Option(None, help="Felt mass on the pushed axis [kg or kg m^2] (Table IV)."),
-    desired_damping: float | None = typer.Option(None, help="Felt damping [N s/m or N m s/rad] (Table IV)."),
-    desired_coulomb: float | None = typer.Option(None, help="Felt Coulomb friction [N or N m] (Table IV)."),
-    observer_hz: float = typer.Option(1.0, help="Observer filter Q bandwidth [Hz]."),
-    observer_order: int = typer.Option(1, help="Observer filter Q order."),
-    noise_counts: float = typer.Option(0.5, help="Encoder noise, standard deviation in counts."),
-    seed: int = typer.Option(0, help="Seed of the encoder noise."),
-    plot: Path | None = typer.Option(None, help="Write a PNG of the time series here."),
-    csv_path: Path | None = typer.Option(None, "--csv", help="Write the time series as CSV here."),
-    mcap_path: Path | None = typer.Option(None, "--mcap", help="Write the run as MCAP (ROS 2 schemas; needs ropod[log])."),
+    force_gain: float = typer.Option(1.0, callback=POSITIVE, help="K of force feedback."),
+    desired_mass: float | None = typer.Option(None, callback=POSITIVE, help="Felt mass on the pushed axis [kg or kg m^2] (Table IV)."),
+    desired_damping: float | None = typer.Option(None, callback=NONNEGATIVE, help="Felt damping [N s/m or N m s/rad] (Table IV)."),
+    desired_coulomb: float | None = typer.Option(None, callback=NONNEGATIVE, help="Felt Coulomb friction [N or N m] (Table IV)."),
+    observer_hz: float = typer.Option(1.0, callback=POSITIVE, help="Observer filter Q bandwidth [Hz]."),
+    observer_order: int = typer.Option(1, callback=bounded(1, ObserverParams.MAX_ORDER), help="Observer filter Q order."),
+    noise_counts: float = typer.Option(0.5, callback=NONNEGATIVE, help="Encoder noise, standard deviation in counts."),
+    seed: int = typer.Option(0, callback=NONNEGATIVE, help="Seed of the encoder noise."),
+    plot: Path | None = typer.Option(None, callback=output_file(".png"), help="Write a PNG of the time series here."),
+    csv_path: Path | None = typer.Option(None, "--csv", callback=output_file(), help="Write the time series as CSV here."),
+    mcap_path: Path | None = typer.Option(None, "--mcap", callback=output_file(), help="Write the run as MCAP (ROS 2 schemas; needs ropod[log])."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Simulate the robot (Table I) pushed by a person, with the compliant controller."""
@@ -226,7 +406,7 @@ def measure_compliance_cmd(
 
 @app.command("check")
 def check_cmd(
-    config_path: Path | None = typer.Argument(None, metavar="[CONFIG]",
+    config_path: Path | None = typer.Argument(None, metavar="[CONFIG]", callback=config_file,
                                               help="TOML or YAML controller config (default: thesis presets)."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
 ) -> None:
@@ -276,12 +456,12 @@ def check_cmd(
 
 @app.command("identify")
 def identify_cmd(
-    load_mass: float = typer.Option(0.0, "--load-mass", help="Load carried by the simulated robot [kg]."),
-    noise_counts: float = typer.Option(0.5, help="Encoder noise, standard deviation in counts."),
-    seed: int = typer.Option(0, help="Seed of the encoder noise."),
+    load_mass: float = typer.Option(0.0, "--load-mass", callback=NONNEGATIVE, help="Load carried by the simulated robot [kg]."),
+    noise_counts: float = typer.Option(0.5, callback=NONNEGATIVE, help="Encoder noise, standard deviation in counts."),
+    seed: int = typer.Option(0, callback=NONNEGATIVE, help="Seed of the encoder noise."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
-    """Quick mass procedure (Section VII) on a simulated TURTLE carrying a load: nominal parameters."""
+    """Quick mass procedure (Section VII) on the simulated robot (Table I) carrying a load: nominal parameters."""
     from .identify.procedures import IdentificationError, identify_nominal
     from .report.identification import FRICTION
     from .sim.base import LoadModel, SimulatedBase, loaded
@@ -320,7 +500,7 @@ def identify_cmd(
 
 @app.command("reproduce")
 def reproduce_cmd(
-    out: Path = typer.Option(Path("reproduce"), help="Directory for report.md and the figures."),
+    out: Path = typer.Option(Path("reproduce"), callback=output_dir, help="Directory for report.md and the figures."),
 ) -> None:
     """Regenerate the thesis's reproduced tables and figures and a paper-versus-ours report."""
     from .report.reproduce import planned_runs, reproduce
@@ -338,7 +518,7 @@ def reproduce_cmd(
             table.add_row(escape(c.source), escape(c.quantity), escape(c.paper), escape(c.ours),
                           "[green]PASS[/green]" if c.passed else "[red]FAIL[/red]")
         console.print(table)
-    console.print(f"report: {path}")
+    console.print(f"report: {escape(str(path))}")
     if failed:
         raise typer.Exit(code=1)
 
@@ -349,16 +529,16 @@ def run_cmd(
     loopback: bool = typer.Option(False, "--loopback",
                                   help="Run on the simulated base in a second process, over UDP on 127.0.0.1."),
     scenario: str = typer.Option("walk", help="World: idle, walk or felt (see ropod.runtime.scenarios)."),
-    duration: float = typer.Option(10.0, help="Run time [s] (real time)."),
-    config_path: Path | None = typer.Option(None, "--config", help="TOML or YAML controller config."),
-    noise_counts: float = typer.Option(0.0, help="Encoder noise, standard deviation in counts."),
-    unevenness: str = typer.Option("1,1,1", help="Friction factor per wheel, e.g. 1.3,1,1 (issue 6)."),
+    duration: float = typer.Option(10.0, callback=POSITIVE, help="Run time [s] (real time)."),
+    config_path: Path | None = typer.Option(None, "--config", callback=config_file, help="TOML or YAML controller config."),
+    noise_counts: float = typer.Option(0.0, callback=NONNEGATIVE, help="Encoder noise, standard deviation in counts."),
+    unevenness: str = typer.Option("1,1,1", help="Friction factor per wheel, e.g. 1.3,1,1."),
     wheel_model: bool = typer.Option(False, "--wheel-model",
-                                     help="Nominal friction per wheel, identified on the base (issue 6)."),
-    drop: float = typer.Option(0.0, help="Loopback only: fraction of sample replies the server drops."),
+                                     help="Nominal friction per wheel, identified on the base (docs/theory.md)."),
+    drop: float = typer.Option(0.0, callback=bounded(0.0, 1.0, hi_open=True), help="Loopback only: fraction of sample replies the server drops."),
     live: bool = typer.Option(True, "--live/--no-live", help="Live terminal view (speed, push, aid, faults)."),
-    mcap_path: Path | None = typer.Option(None, "--mcap", help="Write the run as MCAP (needs ropod[log])."),
-    plot: Path | None = typer.Option(None, help="Write a PNG of speed, true and estimated push, assistance (x)."),
+    mcap_path: Path | None = typer.Option(None, "--mcap", callback=output_file(), help="Write the run as MCAP (needs ropod[log])."),
+    plot: Path | None = typer.Option(None, callback=output_file(".png"), help="Write a PNG of speed, true and estimated push, assistance (x)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """The fixed-rate runtime (1 kHz) on a simulated base: jitter, deadlines, faults, felt dynamics.
@@ -391,7 +571,7 @@ def run_cmd(
 
             from .identify.wheels import identify_wheels_on
             from .sim.wheel_base import SimulatedWheelBase
-            with console.status("identifying each wheel's friction (Section VII per wheel)"):
+            with status_console.status("identifying each wheel's friction (Section VII per wheel)"):
                 wheels = identify_wheels_on(SimulatedWheelBase(probe.params, dt=config.dt))
             config = dataclasses.replace(config, wheel_nominal=wheels.nominal())
         probe.read()

@@ -104,20 +104,42 @@ def parse_config(data: dict) -> tuple[ControllerConfig, RobotParams | None]:
     return config, real
 
 
+SUFFIXES = (".toml", ".yaml", ".yml")
+
+
+def read_config_text(path: Path, field: str = "config") -> str:
+    """The text of a config file; ParameterError naming ``field`` if it cannot be one."""
+    path = Path(path)
+    if path.is_dir():
+        raise ParameterError(field=field, value=str(path), rule="must be a file, not a directory")
+    if path.suffix not in SUFFIXES:
+        raise ParameterError(field=field, value=str(path), rule="must be a .toml, .yaml or .yml file")
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise ParameterError(field=field, value=str(path), rule="must be an existing file") from None
+    except OSError as err:
+        raise ParameterError(field=field, value=str(path), rule=f"must be readable ({err.strerror})") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ParameterError(field=field, value=str(path), rule="must be UTF-8 text") from None
+
+
 def load_config(path: Path) -> tuple[ControllerConfig, RobotParams | None]:
     """Read a .toml, .yaml or .yml file (see the module docstring)."""
     path = Path(path)
-    text = path.read_text()
+    text = read_config_text(path)
     if path.suffix == ".toml":
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as err:
-            raise ParameterError(f"{path}: not valid TOML: {err}") from None
-    elif path.suffix in (".yaml", ".yml"):
-        try:
-            data = yaml.safe_load(text) or {}
-        except yaml.YAMLError as err:
-            raise ParameterError(f"{path}: not valid YAML: {err}") from None
+            raise ParameterError(field="config", value=str(path), rule=f"must be valid TOML ({err})") from None
     else:
-        raise ParameterError(f"{path}: config must be .toml, .yaml or .yml")
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise ParameterError(field="config", value=str(path),
+                                 rule=f"must be valid YAML ({' '.join(str(err).split())})") from None
+        data = {} if data is None else data
     return parse_config(data)

@@ -10,17 +10,56 @@ from __future__ import annotations
 
 import math
 import numbers
+import re
 from dataclasses import dataclass, fields
+
+import numpy as np
 
 AXES = ("x", "y", "phi")
 
 
+# "name = value: rule", the form every message of a ParameterError takes
+_MESSAGE = re.compile(r"^(?P<field>[^\s=:]+(?:\[\d+\])?) = (?P<value>.+?): (?P<rule>.+)$", re.S)
+
+
 class ParameterError(ValueError):
-    """A parameter broke a rule: the message names parameter, value and rule."""
+    """A parameter broke a rule: the message names parameter, value and rule.
+
+    Raise it as ``ParameterError(field=..., value=..., rule=...)`` (the message
+    becomes ``"field = value!r: rule"``) or with a message of that form;
+    :meth:`as_dict` gives the three parts for machine-readable output.
+    """
+
+    def __init__(self, message: str | None = None, *, field: str | None = None, value=None,
+                 rule: str | None = None):
+        if message is None:
+            message = f"{field} = {value!r}: {rule}"
+        elif field is None:
+            match = _MESSAGE.match(message)
+            if match:
+                field, value, rule = match["field"], match["value"], match["rule"]
+        super().__init__(message)
+        self.field, self.value, self.rule = field, value, rule if rule is not None else message
+
+    def as_dict(self) -> dict:
+        """``{"field", "value", "rule"}``; the value as given if JSON can hold it, else its repr."""
+        value = self.value
+        if not (value is None or isinstance(value, (bool, int, float, str))):
+            value = repr(value)
+        return {"field": self.field, "value": value, "rule": self.rule}
+
+
+def _not_real(value) -> bool:
+    """bool, str/bytes and complex are not real numbers, whatever float() makes of them."""
+    if isinstance(value, (bool, np.bool_, str, bytes, complex, np.complexfloating)):
+        return True
+    return isinstance(value, np.ndarray) and value.dtype.kind in "bcSUO"
 
 
 def check_finite(name: str, value: float) -> float:
     try:
+        if _not_real(value):
+            raise TypeError
         value = float(value)
     except (TypeError, ValueError):
         raise ParameterError(f"{name} = {value!r}: must be a real number") from None
@@ -202,16 +241,35 @@ def per_axis(name: str, value, check=check_nonnegative) -> PerAxis:
     """Normalise a scalar or a 3-sequence to validated :class:`PerAxis`."""
     if isinstance(value, PerAxis):
         values = tuple(value)
-    elif isinstance(value, numbers.Real):  # includes numpy scalars of any width
+    elif isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):  # numpy scalars too
         values = (value,) * 3
     else:
         try:
             values = tuple(value)
         except TypeError:
             raise ParameterError(f"{name} = {value!r}: must be one value or three (x, y, phi)") from None
-        if isinstance(value, str) or len(values) != 3:
+        if isinstance(value, (str, bytes)) or len(values) != 3:
             raise ParameterError(f"{name} = {value!r}: must be one value or three (x, y, phi)")
     return PerAxis(*(check(f"{name}.{axis}", v) for axis, v in zip(AXES, values)))
+
+
+def check_real_input(name: str, value) -> None:
+    """Refuse what a float conversion would silently accept at a library entry point:
+    a bool, a string, or a complex number (its imaginary part would be dropped),
+    alone or inside a list/tuple/array. NaN, inf and wrong shapes pass: a controller
+    meets them on a real base and answers with its safe state, not an exception."""
+    if _not_real(value) or (isinstance(value, (list, tuple)) and any(_not_real(v) for v in value)):
+        raise ParameterError(field=name, value=value, rule="must be real numbers (not bool, str or complex)")
+
+
+def check_update_input(t, position) -> None:
+    """:meth:`CompliantController.update`'s inputs: time ``t`` (s) and body positions, real.
+
+    The real-time caller's types (a float and a float64 array) return at once."""
+    if t.__class__ is float and position.__class__ is np.ndarray and position.dtype == np.float64:
+        return
+    check_real_input("t", t)
+    check_real_input("position", position)
 
 
 __all__ = [
@@ -230,5 +288,7 @@ __all__ = [
     "check_finite",
     "check_nonnegative",
     "check_positive",
+    "check_real_input",
+    "check_update_input",
     "per_axis",
 ]

@@ -43,6 +43,7 @@ from ..params import (
     RobotParams,
     check_nonnegative,
     check_positive,
+    check_update_input,
     per_axis,
 )
 from .admittance import PositionController, lead_lag_step, reference_model_step
@@ -679,8 +680,9 @@ class CompliantController:
 
         The returned array is the controller's own output buffer, overwritten
         by the next update (a real-time update allocates nothing): copy it to
-        keep it.
+        keep it. A bool, string or complex time or position raises ParameterError.
         """
+        check_update_input(t, position)
         if not self.active:
             self._out[:] = 0.0
             return self._out
