@@ -358,16 +358,46 @@ def simulate_cmd(
     _print_summary(summary, f"simulate: {scenario.value} on {a}", as_json)
 
 
+# the felt mass passes within this fraction of eq. (28): the thesis weighed the mass (no
+# interval in Table I), and the constant-acceleration fit resolves it to about 2 %
+FELT_MASS_TOLERANCE = 0.05
+
+
+def _digits(*values: float) -> int | None:
+    """Significant digits (4..12) at which every two different values print differently;
+    None if even 12 digits do not tell them apart."""
+    distinct = sorted(set(values))
+    for digits in range(4, 13):
+        if len({f"{v:.{digits}g}" for v in distinct}) == len(distinct):
+            return digits
+    return None
+
+
+def _range(lower: float, upper: float, *others: float) -> str:
+    """``lower .. upper`` with enough digits to differ from each other and from ``others``."""
+    digits = _digits(lower, upper, *others)
+    if digits is None or lower == upper:
+        return "not resolved"
+    return f"{lower:#.{digits}g} .. {upper:#.{digits}g}"
+
+
 @app.command("measure-compliance")
 def measure_compliance_cmd(
     axis: Axis = typer.Option(Axis.x, help="Axis measured."),
+    config_path: Path | None = typer.Option(None, "--config", callback=config_file,
+                                            help="TOML or YAML config of the controller (default: thesis presets)."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
-    """Measure the felt damping, Coulomb friction and mass (Section VIII protocol)."""
+    """Measure the felt damping, Coulomb friction and mass (Section VIII protocol).
+
+    The robot is the simulated Table I base; the controller runs without its safety
+    features, as in Section VIII. Exits 1 when a measured value is outside its bounds.
+    """
     from .report.reproduce import ENCODERS
 
     a = axis.value
-    config = ControllerConfig().without_safety()  # Section VIII ran without the safety features
+    config = _load(config_path).controller if config_path else ControllerConfig()
+    config = config.without_safety()  # Section VIII ran without the safety features
     with _progress() as progress:
         task = progress.add_task(f"measuring felt dynamics on {a}", total=runs_per_axis(a))
         felt = measure_felt(TABLE_I.value, config, a, encoders=ENCODERS,
@@ -377,11 +407,14 @@ def measure_compliance_cmd(
     rows = {}
     for name in ("mass", "damping", "coulomb"):
         est = getattr(felt, name)
-        low, high = getattr(lo, name), getattr(hi, name)
         exp = getattr(expected, name)
-        ok = (abs(est.value - exp) <= 0.05 * exp) if name == "mass" else (low <= est.value <= high)
+        if name == "mass":
+            low, high = (1.0 - FELT_MASS_TOLERANCE) * exp, (1.0 + FELT_MASS_TOLERANCE) * exp
+        else:  # eq. (28) at both ends of Table I's 95 % intervals
+            low, high = getattr(lo, name), getattr(hi, name)
         rows[name] = {"measured": est.value, "ci95_lower": est.lower, "ci95_upper": est.upper,
-                      "expected_eq28": exp, "bound_lower": low, "bound_upper": high, "passed": bool(ok)}
+                      "expected_eq28": exp, "bound_lower": low, "bound_upper": high,
+                      "passed": bool(low <= est.value <= high)}
     units = {"mass": "kg" if a != "phi" else "kg_m2", "damping": "N_s_per_m" if a != "phi" else "N_m_s_per_rad",
              "coulomb": "N" if a != "phi" else "N_m"}
     result = {"axis": a, "units": units, **rows,
@@ -390,18 +423,57 @@ def measure_compliance_cmd(
     if as_json:
         print(json.dumps(result, indent=2))
     else:
-        table = Table(title=f"felt dynamics, {a} axis (Table I real, Table III nominal, Table IV desired)")
-        for col in ("quantity", "measured", "95 % CI", "eq. (28)", "Table I bounds", "check"):
+        table = Table(title=f"felt dynamics, {a} axis (Table I real, nominal and desired of the config)",
+                      caption=f"bounds: mass eq. (28) ± {FELT_MASS_TOLERANCE:.0%}; damping and Coulomb "
+                              "eq. (28) over Table I's 95 % intervals")
+        for col in ("quantity", "measured", "95 % CI", "eq. (28)", "bounds", "check"):
             table.add_column(col)
         for name, row in rows.items():
-            table.add_row(escape(f"{name} [{units[name]}]"), f"{row['measured']:.5g}",
-                          f"{row['ci95_lower']:.5g} .. {row['ci95_upper']:.5g}",
-                          f"{row['expected_eq28']:.5g}",
-                          f"{row['bound_lower']:.5g} .. {row['bound_upper']:.5g}",
+            digits = _digits(row["measured"], row["bound_lower"], row["bound_upper"]) or 12
+            table.add_row(escape(f"{name} [{units[name]}]"), f"{row['measured']:#.{digits}g}",
+                          _range(row["ci95_lower"], row["ci95_upper"], row["measured"]),
+                          f"{row['expected_eq28']:#.{digits}g}",
+                          _range(row["bound_lower"], row["bound_upper"], row["measured"]),
                           "PASS" if row["passed"] else "FAIL")
         console.print(table)
     if not all(r["passed"] for r in rows.values()):
-        raise typer.Exit(code=1)
+        raise typer.Exit(code=EXIT_FAILED)
+
+
+def _load(path: Path):
+    """The configuration file's objects (ropod.config.Setup)."""
+    from .config import load_setup
+    return load_setup(path)
+
+
+@app.command("config")
+def config_cmd(
+    config_path: Path | None = typer.Argument(None, metavar="[CONFIG]", callback=config_file,
+                                              help="TOML or YAML config to validate and print in full."),
+    schema: bool = typer.Option(False, "--schema", help="Print the JSON Schema of a config file "
+                                                        "(fields, units, bounds) and exit."),
+) -> None:
+    """The configuration: its JSON Schema, or a file validated and printed with every default filled in."""
+    if schema:
+        from .config import schema as config_schema
+        print(json.dumps(config_schema(), indent=2))
+        return
+    import dataclasses
+    setup = _load(config_path) if config_path else None
+    if setup is None:
+        from .config import parse_setup
+        setup = parse_setup({})
+
+    def plain(value):
+        if dataclasses.is_dataclass(value):
+            return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        if isinstance(value, (tuple, list)):
+            return [plain(v) for v in value]
+        if isinstance(value, float) and not math.isfinite(value):
+            return str(value)
+        return value
+    print(json.dumps({"controller": plain(setup.controller), "real": plain(setup.real),
+                      "encoders": plain(setup.encoders), "runtime": plain(setup.runner)}, indent=2))
 
 
 @app.command("check")
@@ -459,6 +531,9 @@ def identify_cmd(
     load_mass: float = typer.Option(0.0, "--load-mass", callback=NONNEGATIVE, help="Load carried by the simulated robot [kg]."),
     noise_counts: float = typer.Option(0.5, callback=NONNEGATIVE, help="Encoder noise, standard deviation in counts."),
     seed: int = typer.Option(0, callback=NONNEGATIVE, help="Seed of the encoder noise."),
+    config_path: Path | None = typer.Option(None, "--config", callback=config_file,
+                                            help="TOML or YAML config: its real base is the simulated "
+                                                 "robot, its desired dynamics validate the result."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
     """Quick mass procedure (Section VII) on the simulated robot (Table I) carrying a load: nominal parameters."""
@@ -466,16 +541,22 @@ def identify_cmd(
     from .report.identification import FRICTION
     from .sim.base import LoadModel, SimulatedBase, loaded
 
+    setup = _load(config_path) if config_path else None
+    # the file's real base (friction without a static peak) or the thesis's robot (Table I)
+    robot, lower, friction = ((setup.real, setup.real, None) if setup is not None and setup.real is not None
+                              else (TABLE_I.value, TABLE_I.lower, FRICTION))
+    desired = setup.controller.desired if setup is not None else TABLE_IV
     try:
         load = LoadModel(mass=load_mass)
         encoders = Encoders(noise_std=tuple(noise_counts * np.array(DEFAULT_RESOLUTION)), seed=seed)
-        base = SimulatedBase(TABLE_I.value, FRICTION, load, encoders)
+        base = SimulatedBase(robot, friction, load, encoders)
         with _progress() as progress:
             task = progress.add_task(f"identifying ({load_mass:g} kg load)", total=None)
-            result = identify_nominal(base, progress=lambda: progress.advance(task))
+            result = identify_nominal(base, unloaded_lower=lower, desired=desired,
+                                      progress=lambda: progress.advance(task))
     except (ParameterError, IdentificationError) as err:
         _fail(err)
-    real, _ = loaded(TABLE_I.value, FRICTION, load)
+    real, _ = loaded(robot, friction, load)
     out = {"load_mass_kg": load_mass, **result.as_dict()}
     for a in AXES:  # the simulator knows the truth; a real base would not
         out[a]["true_mass_simulated"] = real.axis(a).mass
@@ -495,7 +576,8 @@ def identify_cmd(
                       f"{q.duration:.1f} s")
     console.print(table)
     console.print(f"total {result.duration:.1f} s; damping and Coulomb friction: unloaded lower "
-                  "bounds (Table I, Section VII-A); config validated by ControllerConfig")
+                  "bounds (Table I, or the config's real base; Section VII-A); config validated by "
+                  "ControllerConfig")
 
 
 @app.command("reproduce")

@@ -1,107 +1,301 @@
-"""Controller configuration files (TOML or YAML) with the parameter objects' own fields.
+"""One configuration of the robot and its controller, from TOML or YAML.
 
-Layout (every section optional; missing ones keep the thesis presets):
+The schema below (pydantic models) is the single place where each field a user
+may set is declared with its unit, its bounds and what it means; ``ropod
+config --schema`` prints it as JSON Schema, so an editor can complete and check
+a file. Every section and field is optional: what a file leaves out keeps the
+thesis presets (Tables III and IV, a 1 Hz observer, 1 kHz, the safety features
+of Section IX on). A value that breaks a rule is a :class:`ParameterError`
+naming the field's path (``nominal.x.mass``), the value and the rule.
 
-    law = "impedance"            # impedance | admittance | force-feedback | rejection | off
-    dt = 0.001                   # s
-    force_gain = 1.0             # K of force feedback
-    velocity_cutoff_hz = 20.0
-    compliant_axes = ["x", "y", "phi"]
-    friction_deadband = [0.01, 0.01, 0.05]
-    max_speed = [5.0, 5.0, 15.0]
-    max_dt = 0.005
-    [observer]     bandwidth_hz = 1.0, order = 1
-    [nominal.x]    mass = 33.0, damping = 1.3795, coulomb = 26.3055      (also y, phi)
-    [desired.x]    mass = 18.0, damping = 1.5, coulomb = 5.0             (also y, phi)
-    [real.x]       the real base, if known, for ``ropod check``          (also y, phi)
-    [position_controller.x]  gain = 300.0, zero_hz = 0.01, pole_hz = 20.0 (also y, phi)
-
-Unknown fields and bad values are errors naming the field.
+Booleans are not numbers and strings are not numbers here (``mass = true`` and
+``dt: '0.001'`` are errors). Per-axis settings take one number or three (x, y,
+phi); per-wheel ones one number or one per wheel. ``"off"`` (or YAML ``null``)
+switches an optional safety feature off. examples/ holds commented files.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import tomllib
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
+from typing import Annotated, Literal
 
 import yaml
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, ValidationError
 
 from .control.admittance import PositionController
-from .control.controller import ControllerConfig
-from .params import (
-    AXES,
-    TABLE_III,
-    TABLE_IV,
-    AxisParams,
-    ObserverParams,
-    ParameterError,
-    RobotParams,
-)
+from .control.allocation import WheelLimits
+from .control.controller import LAWS, ControllerConfig
+from .control.wheel_nominal import WheelNominal
+from .kinematics import OmniGeometry
+from .params import AXES, TABLE_III, TABLE_IV, AxisParams, ObserverParams, ParameterError, RobotParams
+from .plant.sensors import Encoders
+from .runtime.runner import RunnerConfig
 
-_SCALARS = {"law", "dt", "force_gain", "velocity_cutoff_hz", "compliant_axes", "friction_deadband",
-            "max_speed", "max_dt"}
-_SECTIONS = {"observer", "nominal", "desired", "real", "position_controller"}
+# Bounds on physical sizes: beyond them a value is a typo (or a denormal that
+# would overflow a ratio), not a robot: 1 g .. 1000 t, 1 g m^2 .. 1e6 kg m^2.
+MASS_BOUNDS = (1e-3, 1e6)
+FORCE_MAX = 1e6  # N, N m, N s/m: far above any wheeled base
 
 
-def _fields(cls) -> set[str]:
-    return {f.name for f in dataclasses.fields(cls)}
+_DEFAULT = ControllerConfig()
 
 
-def _check_keys(data: dict, allowed: set[str], where: str) -> None:
+def _default(cls, name: str):
+    """The default of a parameter object's field: declared there, shown in the schema here."""
+    return next(f.default for f in fields(cls) if f.name == name)
+
+
+def _real(**bounds):
+    """A real number: int or float, never bool or string, finite unless ``allow_inf_nan``."""
+    return Annotated[float, Strict(), Field(allow_inf_nan=bounds.pop("allow_inf_nan", False), **bounds)]
+
+
+def _one_or_many(value):
+    """One number for every axis/wheel, or a list of them."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return [value] * 3
+    return value
+
+
+def _off(value):
+    """``"off"``, ``false`` or ``null``: the feature is switched off (None)."""
+    return None if value in ("off", False) else value
+
+
+Mass = Annotated[_real(ge=MASS_BOUNDS[0], le=MASS_BOUNDS[1]) | None,
+                 Field(description="mass, kg (x, y) or moment of inertia, kg m^2 (phi)")]
+Damping = Annotated[_real(ge=0.0, le=FORCE_MAX) | None,
+                    Field(description="viscous damping, N s/m (x, y) or N m s/rad (phi)")]
+Coulomb = Annotated[_real(ge=0.0, le=FORCE_MAX) | None,
+                    Field(description="Coulomb friction level, N (x, y) or N m (phi)")]
+NonNegative3 = Annotated[tuple[_real(ge=0.0), _real(ge=0.0), _real(ge=0.0)], BeforeValidator(_one_or_many)]
+Positive3 = Annotated[tuple[_real(gt=0.0), _real(gt=0.0), _real(gt=0.0)], BeforeValidator(_one_or_many)]
+Fade = Annotated[tuple[_real(ge=0.0), _real(gt=0.0)] | None, BeforeValidator(_off)]
+Limit = Annotated[_real(gt=0.0) | None, BeforeValidator(_off)]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Axis(_Section):
+    """One axis of eq. (1): mass * a + damping * v + coulomb * sign(v) = F; a field left out keeps the preset."""
+
+    mass: Mass = None
+    damping: Damping = None
+    coulomb: Coulomb = None
+
+    def over(self, preset: AxisParams | None, where: str) -> AxisParams:
+        values = {k: v for k, v in self.model_dump().items() if v is not None}
+        if preset is None:
+            missing = [k for k in ("mass", "damping", "coulomb") if k not in values]
+            if missing:
+                raise ParameterError(field=f"{where}.{missing[0]}", value=None,
+                                     rule="must be given (the real base has no preset)")
+            return AxisParams(**values)
+        return replace(preset, **values)
+
+
+class Robot(_Section):
+    """The three body axes x, y (translation) and phi (yaw, REP-103)."""
+
+    x: Axis = Axis()
+    y: Axis = Axis()
+    phi: Axis = Axis()
+
+    def over(self, preset: RobotParams | None, where: str) -> RobotParams:
+        return RobotParams(**{a: getattr(self, a).over(None if preset is None else preset.axis(a),
+                                                       f"{where}.{a}") for a in AXES})
+
+
+class Observer(_Section):
+    """Disturbance-observer filter Q(s) = (g / (s + g))^order, g = 2 pi bandwidth_hz (Section IV)."""
+
+    bandwidth_hz: _real(gt=0.0, le=1e3) = Field(_default(ObserverParams, "bandwidth_hz"), description="corner of Q, Hz (thesis: 1 Hz)")
+    order: Annotated[int, Strict(), Field(ge=1, le=ObserverParams.MAX_ORDER, description="order of Q")] = _default(ObserverParams, "order")
+
+
+class PositionLoop(_Section):
+    """Admittance's inner lead-lag position controller on one axis (Section V)."""
+
+    gain: _real(gt=0.0) = Field(_default(PositionController, "gain"), description="N/m (x, y) or N m/rad (phi)")
+    zero_hz: _real(gt=0.0) = Field(_default(PositionController, "zero_hz"), description="lead-lag zero, Hz")
+    pole_hz: _real(gt=0.0) = Field(_default(PositionController, "pole_hz"), description="lead-lag pole, Hz")
+
+
+class PositionLoops(_Section):
+    x: PositionLoop | None = None
+    y: PositionLoop | None = None
+    phi: PositionLoop | None = None
+
+
+class Geometry(_Section):
+    """Omni-wheel layout (body frame base_link, REP-103); default: three wheels 120 deg apart."""
+
+    wheel_radius: _real(gt=0.0, le=10.0) = Field(_default(OmniGeometry, "wheel_radius"), description="m")
+    centre_distance: _real(ge=0.0, le=100.0) = Field(_default(OmniGeometry, "centre_distance"), description="wheel contact distance from the centre, m")
+    mounting_angle: list[_real()] | None = Field(None, description="angle of each wheel around the centre, rad")
+    drive_angle: list[_real()] | None = Field(None, description="drive direction of each wheel, rad "
+                                                                "(default: tangential)")
+
+    def build(self) -> OmniGeometry:
+        values = {k: v for k, v in self.model_dump().items() if v is not None}
+        return OmniGeometry(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+
+
+class Wheels(_Section):
+    """Actuation limits of each wheel motor (Section VII-B)."""
+
+    max_force: _real(gt=0.0, le=FORCE_MAX) = Field(_default(WheelLimits, "max_force"), description="largest force along the drive, N")
+    max_power: _real(gt=0.0, allow_inf_nan=True) = Field(_default(WheelLimits, "max_power"), description="largest |force x rim speed| per "
+                                                                           "motor, W (inf: none)")
+
+
+class WheelModel(_Section):
+    """Nominal friction and damping per wheel (docs/theory.md, eq. W1), in place of the per-axis ones."""
+
+    coulomb: NonNegative3 = Field(description="Coulomb friction along each wheel's drive, N")
+    damping: NonNegative3 = Field((0.0, 0.0, 0.0), description="viscous damping along the drive, N s/m")
+    roller_damping: NonNegative3 = Field((0.0, 0.0, 0.0), description="viscous damping across the drive, N s/m")
+    deadband: _real(gt=0.0) = Field(_default(WheelNominal, "deadband"), description="rim speed below which sign() is a ramp, m/s")
+    release: Annotated[bool, Strict()] = Field(_default(WheelNominal, "release"), description="compensate a wheel at rest along the "
+                                                                 "base's motion")
+
+
+class EncoderModel(_Section):
+    """Encoder model of the simulated base: round((x + noise) / resolution) * resolution."""
+
+    resolution: NonNegative3 = Field(description="count size per axis, m, m, rad (0: ideal)",
+                                     default_factory=lambda: tuple(Encoders().resolution))
+    noise_std: NonNegative3 = Field((0.0, 0.0, 0.0), description="position noise, standard deviation, m, m, rad")
+    seed: Annotated[int, Strict(), Field(ge=0)] = Field(_default(Encoders, "seed"), description="seed of the noise")
+
+
+class Runtime(_Section):
+    """The fixed-rate runner (its rate is 1 / dt)."""
+
+    deadline: _real(gt=0.0, le=1.0) = Field(_default(RunnerConfig, "deadline"), description="fraction of the period by which the write is done")
+    max_missed: Annotated[int, Strict(), Field(ge=1)] = Field(_default(RunnerConfig, "max_missed"), description="consecutive missed deadlines "
+                                                                              "that trip the safe state")
+
+
+class ConfigFile(_Section):
+    """A ropod configuration file. Every field is optional (the thesis presets otherwise)."""
+
+    law: Literal[tuple(sorted(LAWS))] | None = Field(None, description="compliant law (default impedance)")
+    dt: _real(gt=0.0, le=0.1) | None = Field(None, description="control period, s (default 0.001, 1 kHz)")
+    force_gain: _real(gt=0.0) | None = Field(None, description="K of force feedback, F = K F_hat")
+    velocity_cutoff_hz: _real(gt=0.0, allow_inf_nan=True) | None = Field(
+        None, description="low-pass on the encoder velocity, Hz (inf: raw difference)")
+    compliant_axes: list[Literal["x", "y", "phi"]] | None = Field(
+        None, description="axes the law acts on (default all three)")
+    friction_deadband: NonNegative3 | None = Field(None, description="speed below which sign(v) is a ramp, "
+                                                                     "m/s, m/s, rad/s")
+    max_speed: Positive3 | None = Field(None, description="encoder steps implying more are glitches, "
+                                                          "m/s, m/s, rad/s")
+    max_dt: _real(gt=0.0) | None = Field(None, description="longest accepted time between samples, s")
+    speed_fade: Fade = Field(_DEFAULT.speed_fade, description="planar speeds between which the aid fades out, m/s "
+                                                       "(Section IX-A); off: none")
+    yaw_rate_fade: Fade = Field(_DEFAULT.yaw_rate_fade, description="yaw rates between which the aid fades out, rad/s; "
+                                                        "off: none")
+    accel_limit: Limit = Field(_DEFAULT.accel_limit, description="largest planar acceleration the observer uses, m/s^2 "
+                                                "(Section IX-B); off: none")
+    yaw_accel_limit: Limit = Field(_DEFAULT.yaw_accel_limit, description="largest yaw acceleration the observer uses, rad/s^2; "
+                                                    "off: none")
+    rim_speed_margin: _real(ge=0.0) | None = Field(None, description="added to each rim speed for the power "
+                                                                     "limit, m/s")
+    bumpless_time: _real(gt=0.0) | None = Field(None, description="decay of the offset after set_nominal, s")
+    observer: Observer | None = None
+    nominal: Robot = Field(Robot(), description="model used by observer and law (default Table III)")
+    desired: Robot = Field(Robot(), description="felt dynamics (default Table IV)")
+    real: Robot | None = Field(None, description="the real base, if known, for ropod check (all fields)")
+    position_controller: PositionLoops | None = None
+    geometry: Geometry | None = None
+    wheel_limits: Wheels | None = None
+    wheel_nominal: WheelModel | None = None
+    encoders: EncoderModel = EncoderModel()
+    runtime: Runtime = Runtime()
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What a configuration file describes: the controller, the real base (if given), the
+    simulated base's encoders and the runner."""
+
+    controller: ControllerConfig
+    real: RobotParams | None
+    encoders: Encoders
+    runner: RunnerConfig
+
+
+def _path(loc: tuple) -> str:
+    """pydantic's location as the file spells it: ``nominal.x.mass``, ``max_speed[2]``."""
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part.isidentifier():
+            out += f".{part}" if out else part
+    return out
+
+
+def _parameter_error(err: ValidationError) -> ParameterError:
+    first = err.errors()[0]
+    rule = first["msg"].replace("Input should be", "must be")
+    if first["type"] == "extra_forbidden":
+        rule = "unknown field"
+    more = len(err.errors()) - 1
+    if more:
+        rule += f" (and {more} more error{'s' if more > 1 else ''})"
+    value = first["input"] if first["type"] != "missing" else None
+    return ParameterError(field=_path(first["loc"]) or "config", value=value, rule=rule)
+
+
+_CONTROLLER_FIELDS = ("law", "dt", "force_gain", "velocity_cutoff_hz", "friction_deadband", "max_speed",
+                      "max_dt", "speed_fade", "yaw_rate_fade", "accel_limit", "yaw_accel_limit",
+                      "rim_speed_margin", "bumpless_time")
+
+
+def parse_setup(data: dict) -> Setup:
+    """Validate a mapping (a parsed file) and build the objects it describes."""
     if not isinstance(data, dict):
-        raise ParameterError(f"{where or 'config'}: must be a table/mapping, got {data!r}")
-    for key in data:
-        if key not in allowed:
-            raise ParameterError(f"unknown field '{where + '.' if where else ''}{key}' "
-                                 f"(allowed: {', '.join(sorted(allowed))})")
-
-
-def _build(cls, data: dict, where: str, defaults=None):
-    _check_keys(data, _fields(cls), where)
-    values = dataclasses.asdict(defaults) if defaults is not None else {}
-    values.update(data)
+        raise ParameterError(field="config", value=data, rule="must be a table/mapping of fields")
     try:
-        return cls(**values)
-    except (ParameterError, TypeError) as err:
-        raise ParameterError(f"{where}: {err}") from None
-
-
-def _robot(data: dict, where: str, defaults: RobotParams | None) -> RobotParams:
-    _check_keys(data, set(AXES), where)
-    axes = {}
-    for axis in AXES:
-        base = defaults.axis(axis) if defaults is not None else None
-        if axis not in data and base is None:
-            raise ParameterError(f"{where}.{axis}: missing (give mass, damping, coulomb)")
-        axes[axis] = _build(AxisParams, data.get(axis, {}), f"{where}.{axis}", base)
-    return RobotParams(**axes)
-
-
-def parse_config(data: dict) -> tuple[ControllerConfig, RobotParams | None]:
-    """Build the controller configuration and the real base (if given) from a mapping."""
-    _check_keys(data, _SCALARS | _SECTIONS, "")
-    kwargs = {k: data[k] for k in _SCALARS if k in data}
-    if "compliant_axes" in kwargs:
-        kwargs["compliant_axes"] = tuple(kwargs["compliant_axes"])
-    if "observer" in data:
-        kwargs["observer"] = _build(ObserverParams, data["observer"], "observer")
-    kwargs["nominal"] = _robot(data.get("nominal", {}), "nominal", TABLE_III)
-    kwargs["desired"] = _robot(data.get("desired", {}), "desired", TABLE_IV)
-    if "position_controller" in data:
-        pcs = data["position_controller"]
-        _check_keys(pcs, set(AXES), "position_controller")
+        file = ConfigFile.model_validate(data)
+    except ValidationError as err:
+        raise _parameter_error(err) from None
+    kwargs = {k: getattr(file, k) for k in _CONTROLLER_FIELDS if k in file.model_fields_set}
+    if file.compliant_axes is not None:
+        kwargs["compliant_axes"] = tuple(file.compliant_axes)
+    if file.observer is not None:
+        kwargs["observer"] = ObserverParams(**file.observer.model_dump())
+    kwargs["nominal"] = file.nominal.over(TABLE_III, "nominal")
+    kwargs["desired"] = file.desired.over(TABLE_IV, "desired")
+    real = file.real.over(None, "real") if file.real is not None else None
+    if file.geometry is not None:
+        kwargs["geometry"] = file.geometry.build()
+    if file.wheel_limits is not None:
+        kwargs["wheel_limits"] = WheelLimits(**file.wheel_limits.model_dump())
+    if file.wheel_nominal is not None:
+        kwargs["wheel_nominal"] = WheelNominal(**file.wheel_nominal.model_dump(),
+                                               geometry=kwargs.get("geometry", OmniGeometry()))
+    if file.position_controller is not None:
         default = ControllerConfig(nominal=kwargs["nominal"], desired=kwargs["desired"],
                                    law="off").position_controller
         kwargs["position_controller"] = tuple(
-            _build(PositionController, pcs.get(axis, {}), f"position_controller.{axis}", default[i])
-            for i, axis in enumerate(AXES))
-    real = _robot(data["real"], "real", None) if "real" in data else None
-    try:
-        config = ControllerConfig(**kwargs)
-    except TypeError as err:
-        raise ParameterError(f"config: {err}") from None
-    return config, real
+            PositionController(**loop.model_dump()) if loop is not None else default[i]
+            for i, loop in enumerate(getattr(file.position_controller, a) for a in AXES))
+    return Setup(controller=ControllerConfig(**kwargs), real=real,
+                 encoders=Encoders(**file.encoders.model_dump()),
+                 runner=RunnerConfig(**file.runtime.model_dump()))
+
+
+def parse_config(data: dict) -> tuple[ControllerConfig, RobotParams | None]:
+    """The controller configuration and the real base (if given) from a mapping."""
+    setup = parse_setup(data)
+    return setup.controller, setup.real
 
 
 SUFFIXES = (".toml", ".yaml", ".yml")
@@ -126,7 +320,7 @@ def read_config_text(path: Path, field: str = "config") -> str:
         raise ParameterError(field=field, value=str(path), rule="must be UTF-8 text") from None
 
 
-def load_config(path: Path) -> tuple[ControllerConfig, RobotParams | None]:
+def load_setup(path: Path) -> Setup:
     """Read a .toml, .yaml or .yml file (see the module docstring)."""
     path = Path(path)
     text = read_config_text(path)
@@ -142,4 +336,15 @@ def load_config(path: Path) -> tuple[ControllerConfig, RobotParams | None]:
             raise ParameterError(field="config", value=str(path),
                                  rule=f"must be valid YAML ({' '.join(str(err).split())})") from None
         data = {} if data is None else data
-    return parse_config(data)
+    return parse_setup(data)
+
+
+def load_config(path: Path) -> tuple[ControllerConfig, RobotParams | None]:
+    """The controller configuration and the real base (if given) of a file."""
+    setup = load_setup(path)
+    return setup.controller, setup.real
+
+
+def schema() -> dict:
+    """The JSON Schema of a configuration file (fields, units, bounds, descriptions)."""
+    return ConfigFile.model_json_schema()
