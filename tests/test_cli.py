@@ -2,13 +2,195 @@
 
 import csv
 import json
+import re
+import subprocess
+import sys
 
 import pytest
+from typer.main import get_command
 from typer.testing import CliRunner
 
-from ropod.cli import app
+import ropod
+from ropod.cli import EXIT_BUG, EXIT_USAGE, app
 
 runner = CliRunner()
+COMMAND = get_command(app)
+
+
+def _one_line_error(res, *words):
+    """The error contract: exit 2, one line on stderr naming field, value and rule, no traceback."""
+    assert res.exit_code == EXIT_USAGE, res.output
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ropod: error: "), res.stderr
+    assert "Traceback" not in res.output and res.stdout == ""
+    for word in words:
+        assert word in lines[0], (word, lines[0])
+
+
+@pytest.fixture(scope="module")
+def bad_files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("configs")
+    files = {
+        "binary.toml": b"\x00\xff\xfe\x00mass",
+        "utf16.toml": "[nominal.x]\nmass = 30.0\n".encode("utf-16"),
+        "axes.toml": b"compliant_axes = 5\n",
+        "bool.toml": b"[nominal.x]\nmass = true\n",
+        "string.yaml": b"dt: '0.001'\n",
+        "denormal.toml": b"[desired.x]\nmass = 1e-320\n",
+        "unknown.toml": b"[observer]\nbandwidth = 2.0\n",
+        "syntax.toml": b"law = \n",
+        "syntax.yaml": b"law: [\n",
+        "list.yaml": b"- 1\n- 2\n",
+        "txt.json": b"{}",
+    }
+    for name, data in files.items():
+        (d / name).write_bytes(data)
+    (d / "a_file").write_text("not a folder")
+    return d
+
+
+# (arguments, words the one-line error must contain); {d} is the folder of bad files
+ERROR_CASES = [
+    (["check", "/nonexistent.toml"], ["CONFIG", "/nonexistent.toml", "must be an existing file"]),
+    (["check", "{d}"], ["CONFIG", "must be a file, not a directory"]),
+    (["check", "{d}/binary.toml"], ["CONFIG", "binary.toml", "UTF-8"]),
+    (["check", "{d}/utf16.toml"], ["CONFIG", "utf16.toml", "UTF-8"]),
+    (["check", "{d}/txt.json"], ["CONFIG", ".toml, .yaml or .yml"]),
+    (["check", "{d}/axes.toml"], ["compliant_axes = 5", "list"]),
+    (["check", "{d}/bool.toml"], ["nominal.x.mass = True", "number"]),
+    (["check", "{d}/string.yaml"], ["dt = '0.001'", "number"]),
+    (["check", "{d}/denormal.toml"], ["desired.x.mass = 1e-320", ">= 0.001"]),
+    (["check", "{d}/unknown.toml"], ["observer.bandwidth", "unknown field"]),
+    (["check", "{d}/syntax.toml"], ["config", "TOML"]),
+    (["check", "{d}/syntax.yaml"], ["config", "YAML"]),
+    (["check", "{d}/list.yaml"], ["config", "mapping"]),
+    (["run", "--sim", "--config", "{d}/bool.toml"], ["nominal.x.mass = True"]),
+    (["measure-compliance", "--config", "/nonexistent.yaml"], ["--config", "must be an existing file"]),
+    (["identify", "--config", "{d}/string.yaml"], ["dt = '0.001'"]),
+    (["config", "{d}/denormal.toml"], ["desired.x.mass"]),
+    (["simulate", "--plot", "/proc/x.png"], ["--plot", "/proc/x.png", "writable"]),
+    (["simulate", "--plot", "{d}/run.txt"], ["--plot", "must end in .png"]),
+    (["simulate", "--plot", "{d}"], ["--plot", "not a directory"]),
+    (["simulate", "--csv", "{d}/missing/run.csv"], ["--csv", "writable"]),
+    (["simulate", "--csv", "{d}/a_file/run.csv"], ["--csv", "writable"]),
+    (["simulate", "--mcap", "{d}/missing/run.mcap"], ["--mcap", "writable"]),
+    (["run", "--sim", "--mcap", "{d}/missing/run.mcap"], ["--mcap", "writable"]),
+    (["reproduce", "--out", "{d}/a_file/out"], ["--out", "writable directory"]),
+    (["run", "--sim", "--drop", "1.5"], ["--drop = 1.5", "< 1"]),
+    (["run", "--sim", "--drop", "0.5"], ["drop = 0.5", "loopback"]),
+    (["run", "--sim", "--scenario", "felt", "--duration", "3"], ["--duration = 3.0", ">= 35 s"]),
+    (["run", "--sim", "--unevenness", "1,x,1"], ["unevenness", "three numbers"]),
+    (["simulate", "--axis", "z"], ["--axis", "'z'"]),
+    (["simulate", "--duration", "abc"], ["--duration", "number"]),
+    (["simulate", "--nope"], ["--nope"]),
+    (["simulate", "--desired-mass", "0.05"], ["desired mass"]),
+]
+
+
+@pytest.mark.parametrize("args,words", ERROR_CASES, ids=[" ".join(a) for a, _ in ERROR_CASES])
+def test_user_error_is_one_line_exit_2(bad_files, args, words):
+    res = runner.invoke(app, [a.format(d=bad_files) for a in args])
+    _one_line_error(res, *[w.format(d=bad_files) for w in words])
+
+
+def _annotation(param):
+    return param.type_descriptor.annotation
+
+
+def _bounded_options():
+    """Every option with a bound (ropod.cli.bounded), and values that break it."""
+    for name, command in COMMAND.commands.items():
+        for param in command.params:
+            bound = getattr(param.callback, "bound", None)
+            if bound is None:
+                continue
+            lo, hi = bound
+            integer = _annotation(param) in (int, int | None)
+            bad = ["nan", "inf"] if not integer else []
+            bad += [] if lo is None else [repr(lo - 1 if integer else lo - 1e-9 * max(1.0, abs(lo)) - 1e-12)]
+            bad += [] if hi is None else [repr(hi + 1 if integer else hi * (1 + 1e-9) + 1e-12)]
+            for value in bad:
+                base = ["run", "--sim"] if name == "run" else [name]
+                yield base, param.opts[0], value
+
+
+BOUNDED = list(_bounded_options())
+
+
+@pytest.mark.parametrize("base,option,value", BOUNDED, ids=[f"{b[0]} {o} {v}" for b, o, v in BOUNDED])
+def test_every_option_bound_is_enforced_before_work(base, option, value):
+    res = runner.invoke(app, [*base, option, value])
+    _one_line_error(res, option, "must be")
+
+
+def test_bounded_options_cover_every_command_with_numbers():
+    # the parametrised test above is not vacuous: each number option of each command is bounded
+    numbers = {(n, p.opts[0]) for n, c in COMMAND.commands.items() for p in c.params
+               if _annotation(p) in (int, float, int | None, float | None)}
+    assert numbers == {(b[0], o) for b, o, _ in BOUNDED}
+
+
+def test_json_error_is_one_json_document(bad_files):
+    for args, field, value in ((["check", f"{bad_files}/string.yaml"], "dt", "0.001"),
+                               (["run", "--sim", "--drop", "1.5"], "--drop", 1.5),
+                               (["simulate", "--duration", "abc"], "--duration", "abc")):
+        res = runner.invoke(app, [*args, "--json"])
+        assert res.exit_code == EXIT_USAGE and res.stderr == ""
+        error = json.loads(res.stdout)["error"]
+        assert error["field"] == field and error["value"] == value and error["rule"], error
+
+
+def test_a_bug_says_so_and_where_to_report(monkeypatch):
+    import ropod.analysis.criteria as criteria
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("float division by zero")
+    monkeypatch.setattr(criteria, "check", broken)
+    res = runner.invoke(app, ["check"])
+    assert res.exit_code == EXIT_BUG
+    line, = res.stderr.strip().splitlines()
+    assert "a bug in ropod" in line and "ZeroDivisionError" in line and "report" in line
+    report = re.search(r"traceback in (\S+)$", line)[1]
+    text = open(report).read()
+    assert "Traceback" in text and "broken" in text
+
+
+def test_closed_pipe_exits_quietly():
+    # the reader closes the pipe before the schema (12 kB) is written
+    proc = subprocess.Popen([sys.executable, "-m", "ropod.cli", "config", "--schema"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait() == 141 and err == "", err
+
+
+def test_version():
+    res = runner.invoke(app, ["--version"])
+    assert res.exit_code == 0 and res.stdout.strip() == f"ropod {ropod.__version__}"
+
+
+def test_help_prints_every_bracketed_unit():
+    # rich markup would eat "[s]", "[kg]", "ropod[log]": every bracketed text of every
+    # option's help must appear in the rendered help of its command
+    checked = 0
+    for name, command in COMMAND.commands.items():
+        rendered = " ".join(runner.invoke(app, [name, "--help"]).stdout.split())
+        for param in command.params:
+            for bracket in re.findall(r"\S*\[[^\]]+\]", getattr(param, "help", None) or ""):
+                assert " ".join(bracket.split()) in rendered, (name, bracket)
+                checked += 1
+    assert checked >= 10
+
+
+def test_config_schema_is_json_schema_with_bounds_and_units():
+    res = runner.invoke(app, ["config", "--schema"])
+    assert res.exit_code == 0
+    schema = json.loads(res.stdout)
+    axis = schema["$defs"]["Axis"]["properties"]
+    mass = next(s for s in axis["mass"]["anyOf"] if s.get("type") == "number")
+    assert mass["minimum"] == 1e-3 and "kg" in axis["mass"]["description"]
+    assert "m/s^2" in schema["properties"]["accel_limit"]["description"]
+    assert schema["additionalProperties"] is False
 
 
 def test_simulate_json_csv_plot(tmp_path):
@@ -16,7 +198,7 @@ def test_simulate_json_csv_plot(tmp_path):
     res = runner.invoke(app, ["simulate", "--scenario", "walk", "--amplitude", "0.8", "--length", "2",
                               "--duration", "6", "--json", "--plot", str(png), "--csv", str(table)])
     assert res.exit_code == 0, res.output
-    summary = json.loads(res.output)
+    summary = json.loads(res.stdout)
     # the hand holds 0.8 m/s: the peak speed is that target within the hand's overshoot
     assert 0.75 < summary["peak_speed_m_per_s"] < 0.9
     assert summary["fault"] == "ok"
@@ -25,17 +207,10 @@ def test_simulate_json_csv_plot(tmp_path):
     assert len(rows) == 6000 and "f_ext_hat_x_N" in rows[0]
 
 
-def test_simulate_rejects_unstable_design():
-    # a desired mass far below what the 1 kHz loop through F_in tolerates (docs/theory.md)
-    res = runner.invoke(app, ["simulate", "--desired-mass", "0.05"])
-    assert res.exit_code == 2
-    assert "desired mass" in res.output
-
-
 def test_measure_compliance_json():
     res = runner.invoke(app, ["measure-compliance", "--axis", "y", "--json"])
     assert res.exit_code == 0, res.output
-    out = json.loads(res.output)
+    out = json.loads(res.stdout)
     assert out["axis"] == "y" and all(out[k]["passed"] for k in ("mass", "damping", "coulomb"))
 
 
@@ -60,7 +235,7 @@ def test_simulate_each_controller():
         res = runner.invoke(app, ["simulate", "--controller", law, "--amplitude", "60", "--length", "1",
                                   "--duration", "30", "--json"])
         assert res.exit_code == 0, res.output
-        out = json.loads(res.output)
+        out = json.loads(res.stdout)
         assert out["peak_speed_m_per_s"] > 0.1 and out["final_speed_m_per_s"] == 0.0, (law, out)
 
 
@@ -69,7 +244,8 @@ def test_identify_json_gives_nominal_below_the_true_mass():
     # and within the issue's 15 % below it; 100 kg load on the simulated TURTLE
     res = runner.invoke(app, ["identify", "--load-mass", "100", "--json"])
     assert res.exit_code == 0, res.output
-    out = json.loads(res.output)
+    assert res.stdout.startswith("{")  # exactly one JSON document: no progress line before it
+    out = json.loads(res.stdout)
     for axis, key in (("x", "mass_kg"), ("y", "mass_kg"), ("phi", "mass_kg_m2")):
         est, true = out[axis][key], out[axis]["true_mass_simulated"]
         assert 0.85 * true <= est <= true
@@ -99,7 +275,7 @@ def test_run_sim_json_and_mcap(tmp_path):
     res = runner.invoke(app, ["run", "--sim", "--duration", "1", "--json", "--mcap", str(path),
                               "--plot", str(tmp_path / "run.png")])
     assert res.exit_code in (0, 1), res.output  # 1 only if the machine stalled into a fault
-    out = json.loads(res.output)
+    out = json.loads(res.stdout)
     assert out["periods"] == 1000 and out["rate_hz"] == 1000.0
     for key in ("period_jitter_p99_us", "deadline_misses", "compute_p99_us", "first_fault_reason"):
         assert key in out
@@ -116,7 +292,7 @@ def test_run_wheel_model_on_uneven_wheels():
     # same walk turns 0.033 rad, peaking at 0.40 rad/s. The bounds sit between the two.
     res = runner.invoke(app, ["run", "--sim", "--duration", "6", "--json", "--unevenness", "1.3,1,0.7",
                               "--wheel-model"])
-    out = json.loads(res.output)
+    out = json.loads(res.stdout)
     assert res.exit_code == 0, res.output
     assert out["wheel_model"] is True and out["unevenness"] == [1.3, 1.0, 0.7]
     assert out["true_final_x_m"] > 2.0

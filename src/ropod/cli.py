@@ -74,6 +74,13 @@ def _usage_error(err: Exception, args: list[str]) -> ParameterError:
     return ParameterError(err.format_message(), field=field, value=value, rule=err.format_message())
 
 
+def _closed_pipe() -> int:
+    """Nothing more can reach the reader: silence stdout and exit as a writer killed by SIGPIPE."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.__stdout__.fileno())
+    return 141  # 128 + SIGPIPE, what the shell reports for a killed writer
+
+
 class _Group(TyperGroup):
     """The command group with ropod's error contract (see the module docstring).
 
@@ -102,9 +109,11 @@ class _Group(TyperGroup):
         except typer.Abort:
             code = 130
         except BrokenPipeError:  # the reader went away (``ropod ... | head -1``): stop quietly
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, sys.stdout.fileno())
-            code = 141  # 128 + SIGPIPE, what the shell reports for a killed writer
+            code = _closed_pipe()
+        except SystemExit:  # typer's own handler of a closed pipe exits 1: not "a check failed"
+            if not isinstance(sys.stdout, click.utils.PacifyFlushWrapper):
+                raise
+            code = _closed_pipe()
         except Exception as err:  # anything else is a bug in ropod, not in the user's input
             with tempfile.NamedTemporaryFile("w", prefix="ropod-bug-", suffix=".txt", delete=False) as fh:
                 fh.write(f"ropod {' '.join(args)}\n\n{traceback.format_exc()}")
@@ -148,7 +157,7 @@ def _name(param) -> str:
 
 
 def bounded(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-            hi_open: bool = False, integer: bool = False):
+            hi_open: bool = False):
     """A callback that checks a number option is finite and within [lo, hi] (open ends if asked)."""
     rule = " and ".join(r for r in (
         None if lo is None else f"{'>' if lo_open else '>='} {lo:g}",
@@ -159,12 +168,11 @@ def bounded(lo: float | None = None, hi: float | None = None, *, lo_open: bool =
             return value
         if not math.isfinite(value):
             raise ParameterError(field=_name(param), value=value, rule="must be finite")
-        if integer and value != int(value):
-            raise ParameterError(field=_name(param), value=value, rule="must be an integer")
         if ((lo is not None and (value <= lo if lo_open else value < lo))
                 or (hi is not None and (value >= hi if hi_open else value > hi))):
             raise ParameterError(field=_name(param), value=value, rule=f"must be {rule}")
         return value
+    check.bound = (lo, hi)  # read by the tests, which try a value beyond each end
     return check
 
 
@@ -187,10 +195,10 @@ def output_file(*suffixes: str):
         if value is None:
             return value
         field = _name(param)
-        if suffixes and value.suffix.lower() not in suffixes:
-            raise ParameterError(field=field, value=str(value), rule=f"must end in {' or '.join(suffixes)}")
         if value.is_dir():
             raise ParameterError(field=field, value=str(value), rule="must be a file, not a directory")
+        if suffixes and value.suffix.lower() not in suffixes:
+            raise ParameterError(field=field, value=str(value), rule=f"must end in {' or '.join(suffixes)}")
         existed = value.exists()
         try:
             with open(value, "a"):
@@ -635,6 +643,9 @@ def run_cmd(
 
     if sim == loopback:
         _fail(ParameterError("choose one base: --sim or --loopback"))
+    if scenario == "felt" and duration < (least := _felt_run_least_duration()):
+        _fail(ParameterError(field="--duration", value=duration,
+                             rule=f"must be >= {least:g} s with --scenario felt (one full cycle of the walk to fit)"))
     try:
         if config_path:
             from .config import load_config
@@ -719,6 +730,12 @@ def run_cmd(
     _print_summary(summary, f"run --{summary['base']}: {scenario}, {duration:g} s", as_json)
     if result.first_fault:
         raise typer.Exit(code=1)
+
+
+def _felt_run_least_duration() -> float:
+    """s: the felt walk's first full cycle of speeds and ramps, the least a fit of its three parameters needs."""
+    from .analysis.felt import felt_walk_profile
+    return float(felt_walk_profile("x", math.nextafter(1.0, 2.0))[0][-1])
 
 
 def _live_table(latest: dict, duration: float, dt: float) -> Table:

@@ -244,6 +244,9 @@ def _path(loc: tuple) -> str:
 def _parameter_error(err: ValidationError) -> ParameterError:
     first = err.errors()[0]
     rule = first["msg"].replace("Input should be", "must be")
+    for words, sign in (("greater than or equal to", ">="), ("less than or equal to", "<="),
+                        ("greater than", ">"), ("less than", "<")):
+        rule = rule.replace(words, sign)
     if first["type"] == "extra_forbidden":
         rule = "unknown field"
     more = len(err.errors()) - 1
