@@ -61,7 +61,7 @@ def _one_or_many(value):
 
 def _off(value):
     """``"off"``, ``false`` or ``null``: the feature is switched off (None)."""
-    return None if value in ("off", False) else value
+    return None if value is False or (isinstance(value, str) and value == "off") else value
 
 
 Mass = Annotated[_real(ge=MASS_BOUNDS[0], le=MASS_BOUNDS[1]) | None,
