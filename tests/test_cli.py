@@ -214,6 +214,7 @@ def test_measure_compliance_json():
     assert out["axis"] == "y" and all(out[k]["passed"] for k in ("mass", "damping", "coulomb"))
 
 
+@pytest.mark.slow  # the whole of `ropod reproduce` (minutes): .ci/run runs it with -m slow
 def test_reproduce_writes_report(tmp_path):
     res = runner.invoke(app, ["reproduce", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
