@@ -20,7 +20,8 @@ COMMAND = get_command(app)
 def _one_line_error(res, *words):
     """The error contract: exit 2, one line on stderr naming field, value and rule, no traceback."""
     assert res.exit_code == EXIT_USAGE, res.output
-    lines = res.stderr.strip().splitlines()
+    # on a cold kernel cache an error found inside a command follows the compile notice
+    lines = [line for line in res.stderr.strip().splitlines() if not line.startswith("compiling the 1 kHz")]
     assert len(lines) == 1 and lines[0].startswith("ropod: error: "), res.stderr
     assert "Traceback" not in res.output and res.stdout == ""
     for word in words:
@@ -307,3 +308,22 @@ def test_run_needs_exactly_one_base():
         assert res.exit_code == 2 and "--sim or --loopback" in res.output
     res = runner.invoke(app, ["run", "--sim", "--scenario", "dance"])
     assert res.exit_code == 2 and "scenario" in res.output
+
+
+def test_cold_cache_compile_is_announced_in_one_line_after_validation(monkeypatch):
+    import ropod._jit
+    import ropod.cli as cli
+
+    compiled = []
+    monkeypatch.setattr(ropod._jit, "cache_is_cold", lambda: True)
+    for name, (_, seconds) in list(cli._KERNELS.items()):
+        monkeypatch.setitem(cli._KERNELS, name, (lambda name=name: compiled.append(name), seconds))
+    res = runner.invoke(app, ["simulate", "--duration", "-1"])  # bad input: no compile, no notice
+    _one_line_error(res, "--duration")
+    assert compiled == []
+    res = runner.invoke(app, ["simulate", "--duration", "0.01", "--json"])
+    assert res.exit_code == 0, res.output
+    assert compiled == ["controller", "closed loop"]
+    notice, = res.stderr.strip().splitlines()
+    assert re.fullmatch(r"compiling the 1 kHz kernels, once, about \d+ s", notice)
+    assert json.loads(res.stdout)["duration_s"] == pytest.approx(0.01)

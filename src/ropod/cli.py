@@ -81,12 +81,72 @@ def _closed_pipe() -> int:
     return 141  # 128 + SIGPIPE, what the shell reports for a killed writer
 
 
+# --- the first compile, announced: one line with a progress bar, not 15-40 s of silence -----
+
+def _compile_controller() -> None:
+    from .control.controller import CompliantController
+    controller = CompliantController(ControllerConfig())
+    controller.activate()
+    controller.update(0.0, np.zeros(3))
+
+
+def _compile_closed_loop() -> None:
+    simulate(TABLE_I.value, op.Operator(label="none"), 0.002, ControllerConfig())
+
+
+def _compile_wheel_base() -> None:
+    from .runtime.scenarios import world
+    base = world("idle", 0.01)
+    base.read()
+    base.write(np.zeros(base.geometry.n_wheels))
+
+
+# each with the seconds its compile took from a cold cache on this project's 2-core machine
+_KERNELS = {"controller": (_compile_controller, 11), "closed loop": (_compile_closed_loop, 22),
+            "omni-wheel plant": (_compile_wheel_base, 18)}
+# the kernels each command runs first (a command not listed compiles none)
+_COMMAND_KERNELS = {"simulate": ("controller", "closed loop"), "measure-compliance": ("controller", "closed loop"),
+                    "identify": ("closed loop",), "run": ("controller", "omni-wheel plant"),
+                    "reproduce": ("controller", "closed loop", "omni-wheel plant")}
+
+
+def _compile_first(name: str, callback):
+    """``callback`` (a command, its options validated) run after its kernels are compiled,
+    with the one-line notice, when the kernel cache is cold."""
+    def run(*args, **kwargs):
+        from ._jit import cache_is_cold
+        if cache_is_cold():
+            kernels = [_KERNELS[k] for k in _COMMAND_KERNELS[name]]
+            line = f"compiling the 1 kHz kernels, once, about {sum(s for _, s in kernels)} s"
+            if status_console.is_terminal:  # the line with a bar of the kernels done and the time
+                with Progress(TextColumn(line), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                              console=status_console, transient=True) as progress:
+                    task = progress.add_task("", total=len(kernels))
+                    for compile_kernel, _ in kernels:
+                        compile_kernel()
+                        progress.advance(task)
+            else:  # a log: the line once, before the wait
+                print(line, file=sys.stderr, flush=True)
+                for compile_kernel, _ in kernels:
+                    compile_kernel()
+        return callback(*args, **kwargs)
+    run.compiles_first = True
+    return run
+
+
 class _Group(TyperGroup):
     """The command group with ropod's error contract (see the module docstring).
 
     Every command of ``app`` gets it; a command only raises ParameterError (bad
     input, before work starts) or typer.Exit(EXIT_FAILED) (a criterion failed).
     """
+
+    def get_command(self, ctx, cmd_name):
+        command = super().get_command(ctx, cmd_name)
+        if (command is not None and cmd_name in _COMMAND_KERNELS
+                and not getattr(command.callback, "compiles_first", False)):
+            command.callback = _compile_first(cmd_name, command.callback)
+        return command
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         args = sys.argv[1:] if args is None else list(args)
@@ -182,10 +242,11 @@ FINITE = bounded()
 
 
 def config_file(ctx, param, value: Path | None) -> Path | None:
-    """A config file must exist, be a readable UTF-8 text file, .toml/.yaml/.yml."""
+    """A config file: an existing UTF-8 .toml/.yaml/.yml file, every field valid (checked now)."""
     if value is not None:
         from .config import read_config_text
         read_config_text(value, field=_name(param))
+        _load(value)
     return value
 
 
@@ -643,6 +704,8 @@ def run_cmd(
 
     if sim == loopback:
         _fail(ParameterError("choose one base: --sim or --loopback"))
+    if drop and not loopback:
+        _fail(ParameterError(f"drop = {drop!r}: only the loopback base drops samples"))
     if scenario == "felt" and duration < (least := _felt_run_least_duration()):
         _fail(ParameterError(field="--duration", value=duration,
                              rule=f"must be >= {least:g} s with --scenario felt (one full cycle of the walk to fit)"))
@@ -669,8 +732,6 @@ def run_cmd(
             config = dataclasses.replace(config, wheel_nominal=wheels.nominal())
         probe.read()
         probe.write(np.zeros(probe.geometry.n_wheels))  # compile/load the plant's kernels now
-        if drop and not loopback:
-            raise ParameterError(f"drop = {drop!r}: only the loopback base drops samples")
     except ParameterError as err:
         _fail(err)
     controller = CompliantController(config)
