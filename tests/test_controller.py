@@ -96,7 +96,6 @@ def _warm(c, n=200):
     (FAULT_ENCODER_JUMP, lambda t, p: (t + DT, p + [0.1, 0, 0])),  # 0.1 m in 1 ms = 100 m/s
     (FAULT_ENCODER_JUMP, lambda t, p: (t + DT, p + [0, 0, 2 * math.pi])),  # yaw wrap
     (FAULT_INPUT_SHAPE, lambda t, p: (t + DT, p[:2])),
-    (FAULT_INPUT_SHAPE, lambda t, p: ("soon", p)),
 ])
 def test_untrustworthy_input_gives_safe_state(fault, make):
     c = active()

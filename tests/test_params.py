@@ -413,3 +413,44 @@ def test_desired_mass_below_nominal_minus_real_raises():
 def test_controller_config_validation(kwargs, message):
     with pytest.raises(ParameterError, match=message):
         ControllerConfig(**kwargs)
+
+
+@pytest.mark.parametrize("value", [True, np.bool_(False), "1.0", b"1", 1 + 0j, np.complex128(1.0),
+                                   np.array(1.0 + 2.0j), np.array(True)])
+def test_bool_str_complex_are_not_real_numbers(value):
+    # float() would take each of them (True -> 1.0, "1.0" -> 1.0, a 0-d array -> its value)
+    # or drop an imaginary part with only a warning: the parameter is refused by name
+    with pytest.raises(ParameterError, match=r"^mass = .*: must be a real number"):
+        AxisParams(value, 1.0, 1.0)
+    with pytest.raises(ParameterError, match=r"^friction_deadband"):
+        ControllerConfig(friction_deadband=value)
+
+
+def test_error_carries_field_value_and_rule():
+    err = ParameterError(field="nominal.x.mass", value=0.0, rule="must be > 0")
+    assert str(err) == "nominal.x.mass = 0.0: must be > 0"
+    assert err.as_dict() == {"field": "nominal.x.mass", "value": 0.0, "rule": "must be > 0"}
+    # a message of the same form is split into the same three parts
+    assert ParameterError("dt = 'x': must be a real number").as_dict() == {
+        "field": "dt", "value": "'x'", "rule": "must be a real number"}
+
+
+@pytest.mark.parametrize("t, position, name", [
+    (0.001, [1j, 0.0, 0.0], "position"),                 # the imaginary part would be dropped
+    (0.001, np.zeros(3, dtype=complex), "position"),
+    (0.001, [True, 0.0, 0.0], "position"),
+    ("0.001", np.zeros(3), "t"),                          # a string time
+    (1j, np.zeros(3), "t"),
+    (True, np.zeros(3), "t"),
+])
+def test_controller_update_refuses_non_real_input(t, position, name):
+    from ropod.control.controller import CompliantController
+
+    controller = CompliantController(ControllerConfig())
+    controller.activate()
+    controller.update(0.0, np.zeros(3))
+    with pytest.raises(ParameterError, match=rf"^{name} = .*: must be real"):
+        controller.update(t, position)
+    # a real-time caller's float and float64 array (and an int time, a list) still work
+    assert np.all(np.isfinite(controller.update(0.001, np.zeros(3))))
+    assert np.all(np.isfinite(controller.update(np.float64(0.002), [0.0, 0.0, 0.0])))
