@@ -40,7 +40,7 @@ rotation per metre, largest yaw rate, the fitted exponential growth rate of
 :data:`YAW_RATE_UNSTABLE`, or the first fault), whether the robot comes to
 rest. :func:`classify` turns them into a failure reason.
 
-The fix (issue 6 part 3, docs/theory.md): the same controller with the
+The fix (docs/theory.md, "the fix"): the same controller with the
 nominal friction and damping per wheel (:class:`ropod.control.wheel_nominal.WheelNominal`,
 eq. W1, with the stiction release W2), each wheel's levels identified on the
 base by :func:`ropod.identify.wheels.identify_wheels` (encoders and commanded

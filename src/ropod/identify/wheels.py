@@ -1,4 +1,4 @@
-"""Friction and damping of each omni wheel, from encoders and commanded forces (issue 6).
+"""Friction and damping of each omni wheel, from encoders and commanded forces.
 
 Section VII's constant-speed procedure (Figs. 19-21), run per wheel instead of
 per body axis. With three wheels J is invertible, so the rim speeds are
@@ -317,9 +317,10 @@ def identified_nominal(base: OmniPlant | OmniParams) -> WheelNominal:
 
 def fixed_config(base: OmniPlant | OmniParams, configuration: str = "xyphi", safety: bool = True,
                  identification: WheelIdentification | None = None, **kwargs) -> ControllerConfig:
-    """The fixed controller on ``base`` (issue 6): the decoupled controller's configuration
-    (:func:`ropod.analysis.coupling.coupling_config`) with the per-wheel nominal identified
-    on it, each wheel at its lower 95 % bound (as Table III takes Table I's).
+    """The fixed controller on ``base`` (Section VIII's uneven wheels): the decoupled
+    controller's configuration (:func:`ropod.analysis.coupling.coupling_config`) with the
+    per-wheel nominal identified on it, each wheel at its lower 95 % bound (as Table III
+    takes Table I's).
 
     identification: a previous :func:`identify_wheels` result (else one is run,
     about 0.05 s of compiled simulation); kwargs go to :class:`ControllerConfig`.
