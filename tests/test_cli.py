@@ -20,8 +20,7 @@ COMMAND = get_command(app)
 def _one_line_error(res, *words):
     """The error contract: exit 2, one line on stderr naming field, value and rule, no traceback."""
     assert res.exit_code == EXIT_USAGE, res.output
-    # on a cold kernel cache an error found inside a command follows the compile notice
-    lines = [line for line in res.stderr.strip().splitlines() if not line.startswith("compiling the 1 kHz")]
+    lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("ropod: error: "), res.stderr
     assert "Traceback" not in res.output and res.stdout == ""
     for word in words:
@@ -310,20 +309,22 @@ def test_run_needs_exactly_one_base():
     assert res.exit_code == 2 and "scenario" in res.output
 
 
-def test_cold_cache_compile_is_announced_in_one_line_after_validation(monkeypatch):
-    import ropod._jit
+def test_first_compile_is_announced_in_one_line_after_validation(monkeypatch):
+    numba = pytest.importorskip("numba")
     import ropod.cli as cli
 
-    compiled = []
-    monkeypatch.setattr(ropod._jit, "cache_is_cold", lambda: True)
-    for name, (_, seconds) in list(cli._KERNELS.items()):
-        monkeypatch.setitem(cli._KERNELS, name, (lambda name=name: compiled.append(name), seconds))
-    res = runner.invoke(app, ["simulate", "--duration", "-1"])  # bad input: no compile, no notice
+    real_simulate = cli.simulate
+
+    def simulate_compiling(*args, **kwargs):
+        # two kernels no cache holds: two compiles, as a cold cache gives
+        numba.njit(lambda x: x + 1.0)(1.0)
+        numba.njit(lambda x: x * 2.0)(1.0)
+        return real_simulate(*args, **kwargs)
+    monkeypatch.setattr(cli, "simulate", simulate_compiling)
+    res = runner.invoke(app, ["simulate", "--duration", "-1"])  # bad input: refused before any compile
     _one_line_error(res, "--duration")
-    assert compiled == []
     res = runner.invoke(app, ["simulate", "--duration", "0.01", "--json"])
     assert res.exit_code == 0, res.output
-    assert compiled == ["controller", "closed loop"]
-    notice, = res.stderr.strip().splitlines()
-    assert re.fullmatch(r"compiling the 1 kHz kernels, once, about \d+ s", notice)
+    notice, = res.stderr.strip().splitlines()  # once, however many kernels compile
+    assert notice == f"compiling the 1 kHz kernels, once, about {cli.COMPILE_S['simulate']} s"
     assert json.loads(res.stdout)["duration_s"] == pytest.approx(0.01)

@@ -14,6 +14,7 @@ import math
 import os
 import sys
 import tempfile
+import time
 import traceback
 from enum import Enum
 from pathlib import Path
@@ -81,57 +82,44 @@ def _closed_pipe() -> int:
     return 141  # 128 + SIGPIPE, what the shell reports for a killed writer
 
 
-# --- the first compile, announced: one line with a progress bar, not 15-40 s of silence -----
+# --- the first compile, announced: one line, not 15-90 s of silence ---------------------------
 
-def _compile_controller() -> None:
-    from .control.controller import CompliantController
-    controller = CompliantController(ControllerConfig())
-    controller.activate()
-    controller.update(0.0, np.zeros(3))
+# s, what compiling a command's kernels from a cold cache took on this project's 2-core
+# machine (benchmarks/cold_start.py for reproduce; the others timed alike)
+COMPILE_S = {"simulate": 35, "measure-compliance": 35, "identify": 30, "run": 30, "reproduce": 80}
 
 
-def _compile_closed_loop() -> None:
-    simulate(TABLE_I.value, op.Operator(label="none"), 0.002, ControllerConfig())
+def _compile_notice(command: str):
+    """A listener of numba's compile events (a compile, never a load from the cache): the
+    first one prints the notice line on stderr; on a terminal a spinner with the count of
+    kernels compiled and the time stands below it while each compile runs."""
+    from numba.core import event
 
+    class Notice(event.Listener):
+        def __init__(self):
+            self.depth, self.count, self.start, self.status = 0, 0, None, None
 
-def _compile_wheel_base() -> None:
-    from .runtime.scenarios import world
-    base = world("idle", 0.01)
-    base.read()
-    base.write(np.zeros(base.geometry.n_wheels))
+        def on_start(self, ev):
+            self.depth += 1
+            if self.depth > 1:
+                return
+            if self.start is None:
+                self.start = time.perf_counter()
+                print(f"compiling the 1 kHz kernels, once, about {COMPILE_S.get(command, 30)} s",
+                      file=sys.stderr, flush=True)
+            self.count += 1
+            if status_console.is_terminal:
+                self.status = status_console.status(
+                    f"kernel {self.count}, {time.perf_counter() - self.start:.0f} s")
+                self.status.start()
 
+        def on_end(self, ev):
+            self.depth -= 1
+            if self.depth == 0 and self.status is not None:
+                self.status.stop()
+                self.status = None
 
-# each with the seconds its compile took from a cold cache on this project's 2-core machine
-_KERNELS = {"controller": (_compile_controller, 11), "closed loop": (_compile_closed_loop, 22),
-            "omni-wheel plant": (_compile_wheel_base, 18)}
-# the kernels each command runs first (a command not listed compiles none)
-_COMMAND_KERNELS = {"simulate": ("controller", "closed loop"), "measure-compliance": ("controller", "closed loop"),
-                    "identify": ("closed loop",), "run": ("controller", "omni-wheel plant"),
-                    "reproduce": ("controller", "closed loop", "omni-wheel plant")}
-
-
-def _compile_first(name: str, callback):
-    """``callback`` (a command, its options validated) run after its kernels are compiled,
-    with the one-line notice, when the kernel cache is cold."""
-    def run(*args, **kwargs):
-        from ._jit import cache_is_cold
-        if cache_is_cold():
-            kernels = [_KERNELS[k] for k in _COMMAND_KERNELS[name]]
-            line = f"compiling the 1 kHz kernels, once, about {sum(s for _, s in kernels)} s"
-            if status_console.is_terminal:  # the line with a bar of the kernels done and the time
-                with Progress(TextColumn(line), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                              console=status_console, transient=True) as progress:
-                    task = progress.add_task("", total=len(kernels))
-                    for compile_kernel, _ in kernels:
-                        compile_kernel()
-                        progress.advance(task)
-            else:  # a log: the line once, before the wait
-                print(line, file=sys.stderr, flush=True)
-                for compile_kernel, _ in kernels:
-                    compile_kernel()
-        return callback(*args, **kwargs)
-    run.compiles_first = True
-    return run
+    return Notice()
 
 
 class _Group(TyperGroup):
@@ -141,16 +129,14 @@ class _Group(TyperGroup):
     input, before work starts) or typer.Exit(EXIT_FAILED) (a criterion failed).
     """
 
-    def get_command(self, ctx, cmd_name):
-        command = super().get_command(ctx, cmd_name)
-        if (command is not None and cmd_name in _COMMAND_KERNELS
-                and not getattr(command.callback, "compiles_first", False)):
-            command.callback = _compile_first(cmd_name, command.callback)
-        return command
-
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         args = sys.argv[1:] if args is None else list(args)
         as_json = "--json" in args
+        from ._jit import JIT
+        notice = _compile_notice(next((a for a in args if not a.startswith("-")), "")) if JIT else None
+        if notice is not None:
+            from numba.core import event
+            event.register("numba:compile", notice)
         try:
             rv = super().main(args=args, prog_name=prog_name or "ropod", complete_var=complete_var,
                               standalone_mode=False, **extra)
@@ -182,6 +168,9 @@ class _Group(TyperGroup):
                   f"at {Path(where.filename).name}:{where.lineno}. Please report it to {_report_to()} "
                   f"with the traceback in {fh.name}", file=sys.stderr)
             code = EXIT_BUG
+        finally:
+            if notice is not None:
+                event.unregister("numba:compile", notice)
         if standalone_mode:
             sys.exit(code)
         return code
