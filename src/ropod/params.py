@@ -262,14 +262,21 @@ def check_real_input(name: str, value) -> None:
         raise ParameterError(field=name, value=value, rule="must be real numbers (not bool, str or complex)")
 
 
+_REAL_SCALARS = frozenset({float, int, np.float64, np.float32, np.int64, np.int32})
+
+
 def check_update_input(t, position) -> None:
     """:meth:`CompliantController.update`'s inputs: time ``t`` (s) and body positions, real.
 
-    The real-time caller's types (a float and a float64 array) return at once."""
-    if t.__class__ is float and position.__class__ is np.ndarray and position.dtype == np.float64:
-        return
-    check_real_input("t", t)
-    check_real_input("position", position)
+    Cheap for what real-time callers pass (a float or numpy scalar, a real array)."""
+    if t.__class__ not in _REAL_SCALARS:
+        check_real_input("t", t)
+    if position.__class__ is np.ndarray:
+        if position.dtype.kind not in "fiu":
+            raise ParameterError(field="position", value=position,
+                                 rule="must be real numbers (not bool, str or complex)")
+    else:
+        check_real_input("position", position)
 
 
 __all__ = [
