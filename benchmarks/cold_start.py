@@ -1,6 +1,7 @@
 """Benchmark: ``ropod reproduce`` from a cold and from a warm kernel cache.
 
-``python benchmarks/cold_start.py`` (``--runs N`` warm repeats, ``--json PATH``).
+``python benchmarks/cold_start.py`` (``--runs N`` warm repeats, ``--json PATH``,
+``--breakdown`` to print the compile time of each kernel in the cold run).
 Each run is a fresh process, as a user's is: ``python -m ropod.cli reproduce
 --out TMP``. The cold run gets an empty ``ROPOD_CACHE_DIR`` (a new temporary
 directory: nothing compiled yet, so every numba kernel it uses compiles); the
@@ -25,6 +26,32 @@ from pathlib import Path
 TARGET_COLD_S, TARGET_WARM_S = 45.0, 40.0
 
 
+# the cold run with --breakdown: numba's compile events timed per kernel, written as JSON
+BREAKDOWN = """
+import json, sys, time
+from numba.core import event
+
+times = {}
+class Timer(event.Listener):
+    def __init__(self):
+        self.stack = []
+    def on_start(self, ev):
+        self.stack.append(time.perf_counter())
+    def on_end(self, ev):
+        took = time.perf_counter() - self.stack.pop()
+        if not self.stack:  # outermost compiles only: an inner one is part of its caller
+            name = ev.data["dispatcher"].py_func.__qualname__
+            total, count = times.get(name, (0.0, 0))
+            times[name] = (total + took, count + 1)  # count: its specialisations compiled
+event.register("numba:compile", Timer())
+from ropod.cli import app
+try:
+    app(sys.argv[2:], standalone_mode=False)
+finally:
+    open(sys.argv[1], "w").write(json.dumps(times))
+"""
+
+
 def timed(args: list[str], cache: Path) -> tuple[float, int]:
     env = dict(os.environ, ROPOD_CACHE_DIR=str(cache))
     start = time.perf_counter()
@@ -40,13 +67,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=1, help="warm repeats (default 1)")
     parser.add_argument("--json", type=Path, help="write the figures here")
+    parser.add_argument("--breakdown", action="store_true", help="time each kernel's compile in the cold run")
     opts = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="ropod-cold-") as tmp:
         cache, out = Path(tmp) / "cache", Path(tmp) / "out"
         reproduce = ["-m", "ropod.cli", "reproduce", "--out", str(out)]
         import_only, _ = timed(["-c", "import ropod.cli"], cache)
-        cold, code = timed(reproduce, cache)
+        times = Path(tmp) / "compile.json"
+        cold, code = timed(["-c", BREAKDOWN, str(times), *reproduce[2:]] if opts.breakdown else reproduce, cache)
         warm = [timed(reproduce, cache)[0] for _ in range(opts.runs)]
+        compiles = json.loads(times.read_text()) if opts.breakdown else {}
     rows = [("import ropod.cli (baseline)", import_only, None),
             ("reproduce, cold cache", cold, TARGET_COLD_S),
             *((f"reproduce, warm cache #{i + 1}", w, TARGET_WARM_S) for i, w in enumerate(warm))]
@@ -55,8 +85,14 @@ def main() -> None:
         verdict = "" if target is None else ("MET" if wall <= target else "MISSED")
         print(f"{name:34s} {wall:8.1f} {'' if target is None else f'{target:9.0f}'}  {verdict}")
     print(f"reproduce exit code {code} (1: a reproduced check failed)")
+    if compiles:
+        total = sum(took for took, _ in compiles.values())
+        print(f"\ncompiles in the cold run: {len(compiles)} kernels, {total:.1f} s")
+        for name, (took, count) in sorted(compiles.items(), key=lambda kv: -kv[1][0])[:15]:
+            print(f"  {took:6.1f} s  {name} ({count} specialisation{'s' if count > 1 else ''})")
     if opts.json:
         opts.json.write_text(json.dumps({"import_s": import_only, "cold_s": cold, "warm_s": warm,
+                                         "compile_s": compiles,
                                          "target_cold_s": TARGET_COLD_S, "target_warm_s": TARGET_WARM_S}))
 
 

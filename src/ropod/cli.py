@@ -692,7 +692,8 @@ def run_cmd(
     from .runtime.scenarios import factory, world
 
     if sim == loopback:
-        _fail(ParameterError("choose one base: --sim or --loopback"))
+        _fail(ParameterError(field="--sim/--loopback", value="both" if sim else "neither",
+                             rule="choose one base: --sim or --loopback"))
     if drop and not loopback:
         _fail(ParameterError(f"drop = {drop!r}: only the loopback base drops samples"))
     if scenario == "felt" and duration < (least := _felt_run_least_duration()):
