@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import typer
 from rich.console import Console
+from rich.errors import LiveError
 from rich.markup import escape
 from rich.progress import (
     BarColumn,
@@ -111,7 +112,10 @@ def _compile_notice(command: str):
             if status_console.is_terminal:
                 self.status = status_console.status(
                     f"kernel {self.count}, {time.perf_counter() - self.start:.0f} s")
-                self.status.start()
+                try:
+                    self.status.start()
+                except LiveError:  # an older rich, with a progress bar live already: that one shows it
+                    self.status = None
 
         def on_end(self, ev):
             self.depth -= 1
