@@ -83,14 +83,6 @@ except ImportError:  # pragma: no cover
     njit_parallel = njit_kernel = njit_inline = njit_closure = njit
     prange = range
 
-def cache_is_cold() -> bool:
-    """True when numba is on and no kernel of this source is in the cache yet: the next
-    run compiles (15-40 s on 2 cores). This module's own probe does not count."""
-    if not JIT:
-        return False
-    return not any(not p.name.startswith("_jit.") for p in Path(_numba.config.CACHE_DIR).rglob("*.nbi"))
-
-
 # A kernel's *structure* is an int of bits, each a discrete choice of its
 # configuration (a law in use, a fade present ...; the controller's and the
 # plant's bits are defined with them). A batch passes it from a jitted closure
@@ -107,5 +99,5 @@ def has(structure, bit, runtime):
     return runtime if structure < 0 else (structure >> bit) & 1 == 1
 
 
-__all__ = ["GENERIC", "JIT", "cache_is_cold", "has", "njit", "njit_closure", "njit_inline", "njit_kernel", "njit_parallel",
+__all__ = ["GENERIC", "JIT", "has", "njit", "njit_closure", "njit_inline", "njit_kernel", "njit_parallel",
            "prange"]
