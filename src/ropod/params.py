@@ -19,7 +19,7 @@ AXES = ("x", "y", "phi")
 
 
 # "name = value: rule", the form every message of a ParameterError takes
-_MESSAGE = re.compile(r"^(?P<field>[^\s=:]+(?:\[\d+\])?) = (?P<value>.+?): (?P<rule>.+)$", re.S)
+_MESSAGE = re.compile(r"^(?P<field>[^\s=:]+) = (?P<value>.+?): (?P<rule>.+)$", re.S)
 
 
 class ParameterError(ValueError):
