@@ -5,6 +5,7 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from typer.main import get_command
@@ -151,7 +152,9 @@ def test_a_bug_says_so_and_where_to_report(monkeypatch):
     line, = res.stderr.strip().splitlines()
     assert "a bug in ropod" in line and "ZeroDivisionError" in line and "report" in line
     report = re.search(r"traceback in (\S+)$", line)[1]
-    text = open(report).read()
+    with open(report) as fh:
+        text = fh.read()
+    Path(report).unlink()
     assert "Traceback" in text and "broken" in text
 
 
