@@ -81,6 +81,7 @@ def report(tmp_path_factory):
     return out, path, sections
 
 
+@pytest.mark.slow  # uses the whole of `ropod reproduce` (minutes cold): .ci/run runs it with -m slow
 def test_every_verdict_follows_from_its_numbers(report):
     out, path, sections = report
     data = json.loads((out / "report.json").read_text())
@@ -106,6 +107,7 @@ def test_every_verdict_follows_from_its_numbers(report):
     assert "PASS" not in text
 
 
+@pytest.mark.slow  # uses the whole of `ropod reproduce` (minutes cold): .ci/run runs it with -m slow
 def test_known_differences_and_failures_are_reported(report):
     _, _, sections = report
     rows = {(r.source, r.quantity): r for s in sections for r in s.rows}
@@ -146,6 +148,7 @@ LINES = {
 }
 
 
+@pytest.mark.slow  # uses the whole of `ropod reproduce` (minutes cold): .ci/run runs it with -m slow
 def test_figures_have_their_curves_and_the_npz_holds_them(report):
     out, _, sections = report
     figures = {name: (s, fig) for s in sections for name, fig in s.figures.items()}

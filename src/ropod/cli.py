@@ -1,15 +1,28 @@
-"""Command line: thin wrappers that parse, call the library, and print (rich or --json)."""
+"""Command line: thin wrappers that parse, call the library, and print (rich or --json).
+
+Exit codes: 0 done; 1 a check or criterion failed (or a run ended in its safe
+state); 2 bad input (one line on stderr naming the option or field, the value and
+the rule; with ``--json`` one JSON document ``{"error": {"field", "value",
+"rule"}}`` on stdout), always before any work starts; 70 an internal error, a bug.
+"""
 
 from __future__ import annotations
 
 import csv
 import json
+import math
+import os
+import sys
+import tempfile
+import time
+import traceback
 from enum import Enum
 from pathlib import Path
 
 import numpy as np
 import typer
 from rich.console import Console
+from rich.errors import LiveError
 from rich.markup import escape
 from rich.progress import (
     BarColumn,
@@ -19,6 +32,8 @@ from rich.progress import (
     TimeElapsedColumn,
 )
 from rich.table import Table
+from typer import _click as click
+from typer.core import TyperGroup
 
 from .analysis.felt import expected_bounds, expected_felt, measure_felt, runs_per_axis
 from .control.controller import ControllerConfig
@@ -35,9 +50,234 @@ from .plant.sensors import DEFAULT_RESOLUTION, Encoders
 from .sim import operator as op
 from .sim.closed_loop import Response, simulate
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+EXIT_FAILED, EXIT_USAGE, EXIT_BUG = 1, 2, 70  # 70: EX_SOFTWARE of sysexits.h
+
+
+def _report_to() -> str:
+    """Where a bug is reported: the package's "Issues" URL if its metadata has one."""
+    from importlib.metadata import PackageNotFoundError, metadata
+    try:
+        for entry in metadata("ropod").get_all("Project-URL") or ():
+            label, _, url = entry.partition(",")
+            if label.strip().lower() in ("issues", "bug tracker", "bugs"):
+                return url.strip()
+    except PackageNotFoundError:
+        pass
+    return "the ropod maintainers (the project's issue tracker)"
+
+
+def _usage_error(err: Exception, args: list[str]) -> ParameterError:
+    """A click usage error (unknown option, value not a number ...) as field, value, rule."""
+    param = getattr(err, "param", None)
+    field = _name(param) if param is not None else None
+    value = None
+    if field in args and args.index(field) + 1 < len(args):
+        value = args[args.index(field) + 1]
+    return ParameterError(err.format_message(), field=field, value=value, rule=err.format_message())
+
+
+def _closed_pipe() -> int:
+    """Nothing more can reach the reader: silence stdout and exit as a writer killed by SIGPIPE."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.__stdout__.fileno())
+    return 141  # 128 + SIGPIPE, what the shell reports for a killed writer
+
+
+# --- the first compile, announced: one line, not 15-90 s of silence ---------------------------
+
+# s, what compiling a command's kernels from a cold cache took on this project's 2-core
+# machine (benchmarks/cold_start.py for reproduce; the others timed alike)
+COMPILE_S = {"simulate": 35, "measure-compliance": 35, "identify": 30, "run": 30, "reproduce": 80}
+
+
+def _compile_notice(command: str):
+    """A listener of numba's compile events (a compile, never a load from the cache): the
+    first one prints the notice line on stderr; on a terminal a spinner with the count of
+    kernels compiled and the time stands below it while each compile runs."""
+    from numba.core import event
+
+    class Notice(event.Listener):
+        def __init__(self):
+            self.depth, self.count, self.start, self.status = 0, 0, None, None
+
+        def on_start(self, ev):
+            self.depth += 1
+            if self.depth > 1:
+                return
+            if self.start is None:
+                self.start = time.perf_counter()
+                print(f"compiling the 1 kHz kernels, once, about {COMPILE_S.get(command, 30)} s",
+                      file=sys.stderr, flush=True)
+            self.count += 1
+            if status_console.is_terminal:
+                self.status = status_console.status(
+                    f"kernel {self.count}, {time.perf_counter() - self.start:.0f} s")
+                try:
+                    self.status.start()
+                except LiveError:  # an older rich, with a progress bar live already: that one shows it
+                    self.status = None
+
+        def on_end(self, ev):
+            self.depth -= 1
+            if self.depth == 0 and self.status is not None:
+                self.status.stop()
+                self.status = None
+
+    return Notice()
+
+
+class _Group(TyperGroup):
+    """The command group with ropod's error contract (see the module docstring).
+
+    Every command of ``app`` gets it; a command only raises ParameterError (bad
+    input, before work starts) or typer.Exit(EXIT_FAILED) (a criterion failed).
+    """
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        args = sys.argv[1:] if args is None else list(args)
+        as_json = "--json" in args
+        from ._jit import JIT
+        notice = _compile_notice(next((a for a in args if not a.startswith("-")), "")) if JIT else None
+        if notice is not None:
+            from numba.core import event
+            event.register("numba:compile", notice)
+        try:
+            rv = super().main(args=args, prog_name=prog_name or "ropod", complete_var=complete_var,
+                              standalone_mode=False, **extra)
+            code = rv if isinstance(rv, int) else 0
+        except click.exceptions.NoArgsIsHelpError as err:
+            print(err.format_message())
+            code = 0
+        except (ParameterError, click.ClickException) as err:
+            if not isinstance(err, ParameterError):
+                err = _usage_error(err, args)
+            if as_json:
+                print(json.dumps({"error": err.as_dict()}))
+            else:
+                print(f"ropod: error: {err}", file=sys.stderr)
+            code = EXIT_USAGE
+        except typer.Abort:
+            code = 130
+        except BrokenPipeError:  # the reader went away (``ropod ... | head -1``): stop quietly
+            code = _closed_pipe()
+        except SystemExit:  # typer's own handler of a closed pipe exits 1: not "a check failed"
+            if not isinstance(sys.stdout, click.utils.PacifyFlushWrapper):
+                raise
+            code = _closed_pipe()
+        except Exception as err:  # anything else is a bug in ropod, not in the user's input
+            with tempfile.NamedTemporaryFile("w", prefix="ropod-bug-", suffix=".txt", delete=False) as fh:
+                fh.write(f"ropod {' '.join(args)}\n\n{traceback.format_exc()}")
+            where = traceback.extract_tb(err.__traceback__)[-1]
+            print(f"ropod: internal error, a bug in ropod (not in your input): {type(err).__name__}: {err} "
+                  f"at {Path(where.filename).name}:{where.lineno}. Please report it to {_report_to()} "
+                  f"with the traceback in {fh.name}", file=sys.stderr)
+            code = EXIT_BUG
+        finally:
+            if notice is not None:
+                event.unregister("numba:compile", notice)
+        if standalone_mode:
+            sys.exit(code)
+        return code
+
+
+app = typer.Typer(cls=_Group, add_completion=False, no_args_is_help=True, rich_markup_mode=None,
+                  pretty_exceptions_enable=False,
                   help="Force-sensorless compliant control for holonomic robots (ROPOD thesis).")
-console = Console()
+console = Console(highlight=False)
+status_console = Console(stderr=True, highlight=False)  # progress and notices: never on stdout
+
+
+def _version(value: bool) -> None:
+    if value:
+        from . import __version__
+        print(f"ropod {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(version: bool = typer.Option(False, "--version", is_eager=True, callback=_version,
+                                       help="Print the version and exit.")) -> None:
+    """Force-sensorless compliant control for holonomic robots (ROPOD thesis)."""
+
+
+# --- option validation, shared by every command (use as ``callback=``) --------------------------
+
+def _name(param) -> str:
+    """How the user wrote it: ``--duration``, or an argument's metavar (``CONFIG``)."""
+    if param.param_type_name == "argument":
+        return (param.metavar or param.name.upper()).strip("[]")
+    return param.opts[0]
+
+
+def bounded(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+            hi_open: bool = False):
+    """A callback that checks a number option is finite and within [lo, hi] (open ends if asked)."""
+    rule = " and ".join(r for r in (
+        None if lo is None else f"{'>' if lo_open else '>='} {lo:g}",
+        None if hi is None else f"{'<' if hi_open else '<='} {hi:g}") if r)
+
+    def check(ctx, param, value):
+        if value is None:
+            return value
+        if not math.isfinite(value):
+            raise ParameterError(field=_name(param), value=value, rule="must be finite")
+        if ((lo is not None and (value <= lo if lo_open else value < lo))
+                or (hi is not None and (value >= hi if hi_open else value > hi))):
+            raise ParameterError(field=_name(param), value=value, rule=f"must be {rule}")
+        return value
+    check.bound = (lo, hi)  # read by the tests, which try a value beyond each end
+    return check
+
+
+POSITIVE = bounded(0.0, lo_open=True)
+NONNEGATIVE = bounded(0.0)
+FINITE = bounded()
+
+
+def config_file(ctx, param, value: Path | None) -> Path | None:
+    """A config file: an existing UTF-8 .toml/.yaml/.yml file, every field valid (checked now)."""
+    if value is not None:
+        from .config import read_config_text
+        read_config_text(value, field=_name(param))
+        _load(value)
+    return value
+
+
+def output_file(*suffixes: str):
+    """A callback: the file can be written (its folder exists and is writable), tried now."""
+    def check(ctx, param, value: Path | None) -> Path | None:
+        if value is None:
+            return value
+        field = _name(param)
+        if value.is_dir():
+            raise ParameterError(field=field, value=str(value), rule="must be a file, not a directory")
+        if suffixes and value.suffix.lower() not in suffixes:
+            raise ParameterError(field=field, value=str(value), rule=f"must end in {' or '.join(suffixes)}")
+        existed = value.exists()
+        try:
+            with open(value, "a"):
+                pass
+        except OSError as err:
+            raise ParameterError(field=field, value=str(value),
+                                 rule=f"must be writable ({err.strerror})") from None
+        if not existed:
+            value.unlink()
+        return value
+    return check
+
+
+def output_dir(ctx, param, value: Path | None) -> Path | None:
+    """A callback: the folder exists or can be made, and a file can be written in it, tried now."""
+    if value is None:
+        return value
+    try:
+        value.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=value):
+            pass
+    except OSError as err:
+        raise ParameterError(field=_name(param), value=str(value),
+                             rule=f"must be a writable directory ({err.strerror})") from None
+    return value
 
 
 class Axis(str, Enum):
@@ -63,13 +303,15 @@ class Law(str, Enum):
 
 
 def _progress() -> Progress:
-    return Progress(TextColumn("[progress.description]{task.description}"), BarColumn(),
-                    MofNCompleteColumn(), TimeElapsedColumn(), console=console, transient=True)
+    return Progress(TextColumn("{task.description}"), BarColumn(),
+                    MofNCompleteColumn(), TimeElapsedColumn(), console=status_console, transient=True)
 
 
 def _fail(err: Exception) -> None:
-    console.print(f"[red]error:[/red] {err}")
-    raise typer.Exit(code=2)
+    """Bad input found inside a command: the one-line error of the module docstring, exit 2."""
+    if isinstance(err, ParameterError):
+        raise err
+    raise ParameterError(str(err)) from err
 
 
 def _print_summary(summary: dict, title: str, as_json: bool) -> None:
@@ -81,7 +323,7 @@ def _print_summary(summary: dict, title: str, as_json: bool) -> None:
     table.add_column("quantity")
     table.add_column("value", justify="right")
     for k, v in summary.items():
-        table.add_row(k, f"{v:.6g}" if isinstance(v, float) else str(v))
+        table.add_row(escape(k), f"{v:.6g}" if isinstance(v, float) else escape(str(v)))
     console.print(table)
 
 
@@ -121,23 +363,23 @@ def _summary(r: Response, axis: str) -> dict:
 def simulate_cmd(
     scenario: Scenario = typer.Option(Scenario.step, help="Push: step, ramp, sine, walk (hand holding a speed) or none."),
     axis: Axis = typer.Option(Axis.x, help="Axis pushed."),
-    amplitude: float = typer.Option(40.0, help="Push in N (N m on phi); for walk: target speed in m/s (rad/s)."),
-    start: float = typer.Option(0.5, help="Push start [s]."),
-    length: float = typer.Option(2.0, help="Push length [s] (walk: time held at speed)."),
-    frequency: float = typer.Option(0.5, help="Sine frequency [Hz]."),
-    duration: float = typer.Option(10.0, help="Simulated time [s]."),
+    amplitude: float = typer.Option(40.0, callback=FINITE, help="Push in N (N m on phi); for walk: target speed in m/s (rad/s)."),
+    start: float = typer.Option(0.5, callback=NONNEGATIVE, help="Push start [s]."),
+    length: float = typer.Option(2.0, callback=POSITIVE, help="Push length [s] (walk: time held at speed)."),
+    frequency: float = typer.Option(0.5, callback=POSITIVE, help="Sine frequency [Hz]."),
+    duration: float = typer.Option(10.0, callback=POSITIVE, help="Simulated time [s]."),
     law: Law = typer.Option(Law.impedance, "--controller", "--law", help="Compliant law."),
-    force_gain: float = typer.Option(1.0, help="K of force feedback."),
-    desired_mass: float | None = typer.Option(None, help="Felt mass on the pushed axis [kg or kg m^2] (Table IV)."),
-    desired_damping: float | None = typer.Option(None, help="Felt damping [N s/m or N m s/rad] (Table IV)."),
-    desired_coulomb: float | None = typer.Option(None, help="Felt Coulomb friction [N or N m] (Table IV)."),
-    observer_hz: float = typer.Option(1.0, help="Observer filter Q bandwidth [Hz]."),
-    observer_order: int = typer.Option(1, help="Observer filter Q order."),
-    noise_counts: float = typer.Option(0.5, help="Encoder noise, standard deviation in counts."),
-    seed: int = typer.Option(0, help="Seed of the encoder noise."),
-    plot: Path | None = typer.Option(None, help="Write a PNG of the time series here."),
-    csv_path: Path | None = typer.Option(None, "--csv", help="Write the time series as CSV here."),
-    mcap_path: Path | None = typer.Option(None, "--mcap", help="Write the run as MCAP (ROS 2 schemas; needs ropod[log])."),
+    force_gain: float = typer.Option(1.0, callback=POSITIVE, help="K of force feedback."),
+    desired_mass: float | None = typer.Option(None, callback=POSITIVE, help="Felt mass on the pushed axis [kg or kg m^2] (Table IV)."),
+    desired_damping: float | None = typer.Option(None, callback=NONNEGATIVE, help="Felt damping [N s/m or N m s/rad] (Table IV)."),
+    desired_coulomb: float | None = typer.Option(None, callback=NONNEGATIVE, help="Felt Coulomb friction [N or N m] (Table IV)."),
+    observer_hz: float = typer.Option(1.0, callback=POSITIVE, help="Observer filter Q bandwidth [Hz]."),
+    observer_order: int = typer.Option(1, callback=bounded(1, ObserverParams.MAX_ORDER), help="Observer filter Q order."),
+    noise_counts: float = typer.Option(0.5, callback=NONNEGATIVE, help="Encoder noise, standard deviation in counts."),
+    seed: int = typer.Option(0, callback=NONNEGATIVE, help="Seed of the encoder noise."),
+    plot: Path | None = typer.Option(None, callback=output_file(".png"), help="Write a PNG of the time series here."),
+    csv_path: Path | None = typer.Option(None, "--csv", callback=output_file(), help="Write the time series as CSV here."),
+    mcap_path: Path | None = typer.Option(None, "--mcap", callback=output_file(), help="Write the run as MCAP (ROS 2 schemas; needs ropod[log])."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Simulate the robot (Table I) pushed by a person, with the compliant controller."""
@@ -178,16 +420,46 @@ def simulate_cmd(
     _print_summary(summary, f"simulate: {scenario.value} on {a}", as_json)
 
 
+# the felt mass passes within this fraction of eq. (28): the thesis weighed the mass (no
+# interval in Table I), and the constant-acceleration fit resolves it to about 2 %
+FELT_MASS_TOLERANCE = 0.05
+
+
+def _digits(*values: float) -> int | None:
+    """Significant digits (4..12) at which every two different values print differently;
+    None if even 12 digits do not tell them apart."""
+    distinct = sorted(set(values))
+    for digits in range(4, 13):
+        if len({f"{v:.{digits}g}" for v in distinct}) == len(distinct):
+            return digits
+    return None
+
+
+def _range(lower: float, upper: float, *others: float) -> str:
+    """``lower .. upper`` with enough digits to differ from each other and from ``others``."""
+    digits = _digits(lower, upper, *others)
+    if digits is None or lower == upper:
+        return "not resolved"
+    return f"{lower:#.{digits}g} .. {upper:#.{digits}g}"
+
+
 @app.command("measure-compliance")
 def measure_compliance_cmd(
     axis: Axis = typer.Option(Axis.x, help="Axis measured."),
+    config_path: Path | None = typer.Option(None, "--config", callback=config_file,
+                                            help="TOML or YAML config of the controller (default: thesis presets)."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
-    """Measure the felt damping, Coulomb friction and mass (Section VIII protocol)."""
+    """Measure the felt damping, Coulomb friction and mass (Section VIII protocol).
+
+    The robot is the simulated Table I base; the controller runs without its safety
+    features, as in Section VIII. Exits 1 when a measured value is outside its bounds.
+    """
     from .report.reproduce import ENCODERS
 
     a = axis.value
-    config = ControllerConfig().without_safety()  # Section VIII ran without the safety features
+    config = _load(config_path).controller if config_path else ControllerConfig()
+    config = config.without_safety()  # Section VIII ran without the safety features
     with _progress() as progress:
         task = progress.add_task(f"measuring felt dynamics on {a}", total=runs_per_axis(a))
         felt = measure_felt(TABLE_I.value, config, a, encoders=ENCODERS,
@@ -197,11 +469,14 @@ def measure_compliance_cmd(
     rows = {}
     for name in ("mass", "damping", "coulomb"):
         est = getattr(felt, name)
-        low, high = getattr(lo, name), getattr(hi, name)
         exp = getattr(expected, name)
-        ok = (abs(est.value - exp) <= 0.05 * exp) if name == "mass" else (low <= est.value <= high)
+        if name == "mass":
+            low, high = (1.0 - FELT_MASS_TOLERANCE) * exp, (1.0 + FELT_MASS_TOLERANCE) * exp
+        else:  # eq. (28) at both ends of Table I's 95 % intervals
+            low, high = getattr(lo, name), getattr(hi, name)
         rows[name] = {"measured": est.value, "ci95_lower": est.lower, "ci95_upper": est.upper,
-                      "expected_eq28": exp, "bound_lower": low, "bound_upper": high, "passed": bool(ok)}
+                      "expected_eq28": exp, "bound_lower": low, "bound_upper": high,
+                      "passed": bool(low <= est.value <= high)}
     units = {"mass": "kg" if a != "phi" else "kg_m2", "damping": "N_s_per_m" if a != "phi" else "N_m_s_per_rad",
              "coulomb": "N" if a != "phi" else "N_m"}
     result = {"axis": a, "units": units, **rows,
@@ -210,18 +485,57 @@ def measure_compliance_cmd(
     if as_json:
         print(json.dumps(result, indent=2))
     else:
-        table = Table(title=f"felt dynamics, {a} axis (Table I real, Table III nominal, Table IV desired)")
-        for col in ("quantity", "measured", "95 % CI", "eq. (28)", "Table I bounds", "check"):
+        table = Table(title=f"felt dynamics, {a} axis (Table I real, nominal and desired of the config)",
+                      caption=f"bounds: mass eq. (28) ± {FELT_MASS_TOLERANCE:.0%}; damping and Coulomb "
+                              "eq. (28) over Table I's 95 % intervals")
+        for col in ("quantity", "measured", "95 % CI", "eq. (28)", "bounds", "check"):
             table.add_column(col)
         for name, row in rows.items():
-            table.add_row(escape(f"{name} [{units[name]}]"), f"{row['measured']:.5g}",
-                          f"{row['ci95_lower']:.5g} .. {row['ci95_upper']:.5g}",
-                          f"{row['expected_eq28']:.5g}",
-                          f"{row['bound_lower']:.5g} .. {row['bound_upper']:.5g}",
+            digits = _digits(row["measured"], row["bound_lower"], row["bound_upper"]) or 12
+            table.add_row(escape(f"{name} [{units[name]}]"), f"{row['measured']:#.{digits}g}",
+                          _range(row["ci95_lower"], row["ci95_upper"], row["measured"]),
+                          f"{row['expected_eq28']:#.{digits}g}",
+                          _range(row["bound_lower"], row["bound_upper"], row["measured"]),
                           "PASS" if row["passed"] else "FAIL")
         console.print(table)
     if not all(r["passed"] for r in rows.values()):
-        raise typer.Exit(code=1)
+        raise typer.Exit(code=EXIT_FAILED)
+
+
+def _load(path: Path):
+    """The configuration file's objects (ropod.config.Setup)."""
+    from .config import load_setup
+    return load_setup(path)
+
+
+@app.command("config")
+def config_cmd(
+    config_path: Path | None = typer.Argument(None, metavar="[CONFIG]", callback=config_file,
+                                              help="TOML or YAML config to validate and print in full."),
+    schema: bool = typer.Option(False, "--schema", help="Print the JSON Schema of a config file "
+                                                        "(fields, units, bounds) and exit."),
+) -> None:
+    """The configuration: its JSON Schema, or a file validated and printed with every default filled in."""
+    if schema:
+        from .config import schema as config_schema
+        print(json.dumps(config_schema(), indent=2))
+        return
+    import dataclasses
+    setup = _load(config_path) if config_path else None
+    if setup is None:
+        from .config import parse_setup
+        setup = parse_setup({})
+
+    def plain(value):
+        if dataclasses.is_dataclass(value):
+            return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        if isinstance(value, (tuple, list)):
+            return [plain(v) for v in value]
+        if isinstance(value, float) and not math.isfinite(value):
+            return str(value)
+        return value
+    print(json.dumps({"controller": plain(setup.controller), "real": plain(setup.real),
+                      "encoders": plain(setup.encoders), "runtime": plain(setup.runner)}, indent=2))
 
 
 EXIT_CODE_USES = ("the thesis's criteria (eqs. 20, 27, 34, 40) and the poles of the discrete loop as the "
@@ -244,7 +558,7 @@ def _poles_json(poles) -> list | None:
 
 @app.command("check")
 def check_cmd(
-    config_path: Path | None = typer.Argument(None, metavar="[CONFIG]",
+    config_path: Path | None = typer.Argument(None, metavar="[CONFIG]", callback=config_file,
                                               help="TOML or YAML controller config (default: thesis presets)."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
 ) -> None:
@@ -309,31 +623,40 @@ def check_cmd(
         for c in failed:
             console.print(f"[red]FAIL[/red] {c.axis}: {escape(c.name)} ({escape(c.rule)}), margin {c.margin:.4g}")
     if failed:
-        raise typer.Exit(code=1)
+        raise typer.Exit(code=EXIT_FAILED)
 
 
 @app.command("identify")
 def identify_cmd(
-    load_mass: float = typer.Option(0.0, "--load-mass", help="Load carried by the simulated robot [kg]."),
-    noise_counts: float = typer.Option(0.5, help="Encoder noise, standard deviation in counts."),
-    seed: int = typer.Option(0, help="Seed of the encoder noise."),
+    load_mass: float = typer.Option(0.0, "--load-mass", callback=NONNEGATIVE, help="Load carried by the simulated robot [kg]."),
+    noise_counts: float = typer.Option(0.5, callback=NONNEGATIVE, help="Encoder noise, standard deviation in counts."),
+    seed: int = typer.Option(0, callback=NONNEGATIVE, help="Seed of the encoder noise."),
+    config_path: Path | None = typer.Option(None, "--config", callback=config_file,
+                                            help="TOML or YAML config: its real base is the simulated "
+                                                 "robot, its desired dynamics validate the result."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
-    """Quick mass procedure (Section VII) on a simulated TURTLE carrying a load: nominal parameters."""
+    """Quick mass procedure (Section VII) on the simulated robot (Table I) carrying a load: nominal parameters."""
     from .identify.procedures import IdentificationError, identify_nominal
     from .report.identification import FRICTION
     from .sim.base import LoadModel, SimulatedBase, loaded
 
+    setup = _load(config_path) if config_path else None
+    # the file's real base (friction without a static peak) or the thesis's robot (Table I)
+    robot, lower, friction = ((setup.real, setup.real, None) if setup is not None and setup.real is not None
+                              else (TABLE_I.value, TABLE_I.lower, FRICTION))
+    desired = setup.controller.desired if setup is not None else TABLE_IV
     try:
         load = LoadModel(mass=load_mass)
         encoders = Encoders(noise_std=tuple(noise_counts * np.array(DEFAULT_RESOLUTION)), seed=seed)
-        base = SimulatedBase(TABLE_I.value, FRICTION, load, encoders)
+        base = SimulatedBase(robot, friction, load, encoders)
         with _progress() as progress:
             task = progress.add_task(f"identifying ({load_mass:g} kg load)", total=None)
-            result = identify_nominal(base, progress=lambda: progress.advance(task))
+            result = identify_nominal(base, unloaded_lower=lower, desired=desired,
+                                      progress=lambda: progress.advance(task))
     except (ParameterError, IdentificationError) as err:
         _fail(err)
-    real, _ = loaded(TABLE_I.value, FRICTION, load)
+    real, _ = loaded(robot, friction, load)
     out = {"load_mass_kg": load_mass, **result.as_dict()}
     for a in AXES:  # the simulator knows the truth; a real base would not
         out[a]["true_mass_simulated"] = real.axis(a).mass
@@ -353,7 +676,8 @@ def identify_cmd(
                       f"{q.duration:.1f} s")
     console.print(table)
     console.print(f"total {result.duration:.1f} s; damping and Coulomb friction: unloaded lower "
-                  "bounds (Table I, Section VII-A); config validated by ControllerConfig")
+                  "bounds (Table I, or the config's real base; Section VII-A); config validated by "
+                  "ControllerConfig")
 
 
 VERDICT_STYLE = {"reproduces": "green", "differs": "yellow", "fails": "red"}
@@ -361,7 +685,8 @@ VERDICT_STYLE = {"reproduces": "green", "differs": "yellow", "fails": "red"}
 
 @app.command("reproduce")
 def reproduce_cmd(
-    out: Path = typer.Option(Path("reproduce"), help="Directory for report.md, report.json and the figures."),
+    out: Path = typer.Option(Path("reproduce"), callback=output_dir,
+                             help="Directory for report.md, report.json and the figures."),
 ) -> None:
     """Regenerate the thesis's reproduced tables and figures and a paper-versus-ours report.
 
@@ -384,9 +709,9 @@ def reproduce_cmd(
             table.add_row(escape(r.source), escape(r.quantity), escape(r.paper), escape(r.ours),
                           escape(r.criterion.text), f"[{style}]{escape(r.verdict_text)}[/{style}]")
         console.print(table)
-    console.print(f"{headline(sections)}; report: {path}")
+    console.print(f"{headline(sections)}; report: {escape(str(path))}")
     if counts(sections)[Verdict.FAILS]:
-        raise typer.Exit(code=1)
+        raise typer.Exit(code=EXIT_FAILED)
 
 
 @app.command("run")
@@ -395,16 +720,16 @@ def run_cmd(
     loopback: bool = typer.Option(False, "--loopback",
                                   help="Run on the simulated base in a second process, over UDP on 127.0.0.1."),
     scenario: str = typer.Option("walk", help="World: idle, walk or felt (see ropod.runtime.scenarios)."),
-    duration: float = typer.Option(10.0, help="Run time [s] (real time)."),
-    config_path: Path | None = typer.Option(None, "--config", help="TOML or YAML controller config."),
-    noise_counts: float = typer.Option(0.0, help="Encoder noise, standard deviation in counts."),
-    unevenness: str = typer.Option("1,1,1", help="Friction factor per wheel, e.g. 1.3,1,1 (issue 6)."),
+    duration: float = typer.Option(10.0, callback=POSITIVE, help="Run time [s] (real time)."),
+    config_path: Path | None = typer.Option(None, "--config", callback=config_file, help="TOML or YAML controller config."),
+    noise_counts: float = typer.Option(0.0, callback=NONNEGATIVE, help="Encoder noise, standard deviation in counts."),
+    unevenness: str = typer.Option("1,1,1", help="Friction factor per wheel, e.g. 1.3,1,1."),
     wheel_model: bool = typer.Option(False, "--wheel-model",
-                                     help="Nominal friction per wheel, identified on the base (issue 6)."),
-    drop: float = typer.Option(0.0, help="Loopback only: fraction of sample replies the server drops."),
+                                     help="Nominal friction per wheel, identified on the base (docs/theory.md)."),
+    drop: float = typer.Option(0.0, callback=bounded(0.0, 1.0, hi_open=True), help="Loopback only: fraction of sample replies the server drops."),
     live: bool = typer.Option(True, "--live/--no-live", help="Live terminal view (speed, push, aid, faults)."),
-    mcap_path: Path | None = typer.Option(None, "--mcap", help="Write the run as MCAP (needs ropod[log])."),
-    plot: Path | None = typer.Option(None, help="Write a PNG of speed, true and estimated push, assistance (x)."),
+    mcap_path: Path | None = typer.Option(None, "--mcap", callback=output_file(), help="Write the run as MCAP (needs ropod[log])."),
+    plot: Path | None = typer.Option(None, callback=output_file(".png"), help="Write a PNG of speed, true and estimated push, assistance (x)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """The fixed-rate runtime (1 kHz) on a simulated base: jitter, deadlines, faults, felt dynamics.
@@ -418,7 +743,13 @@ def run_cmd(
     from .runtime.scenarios import factory, world
 
     if sim == loopback:
-        _fail(ParameterError("choose one base: --sim or --loopback"))
+        _fail(ParameterError(field="--sim/--loopback", value="both" if sim else "neither",
+                             rule="choose one base: --sim or --loopback"))
+    if drop and not loopback:
+        _fail(ParameterError(f"drop = {drop!r}: only the loopback base drops samples"))
+    if scenario == "felt" and duration < (least := _felt_run_least_duration()):
+        _fail(ParameterError(field="--duration", value=duration,
+                             rule=f"must be >= {least:g} s with --scenario felt (one full cycle of the walk to fit)"))
     try:
         if config_path:
             from .config import load_config
@@ -437,13 +768,11 @@ def run_cmd(
 
             from .identify.wheels import identify_wheels_on
             from .sim.wheel_base import SimulatedWheelBase
-            with console.status("identifying each wheel's friction (Section VII per wheel)"):
+            with status_console.status("identifying each wheel's friction (Section VII per wheel)"):
                 wheels = identify_wheels_on(SimulatedWheelBase(probe.params, dt=config.dt))
             config = dataclasses.replace(config, wheel_nominal=wheels.nominal())
         probe.read()
         probe.write(np.zeros(probe.geometry.n_wheels))  # compile/load the plant's kernels now
-        if drop and not loopback:
-            raise ParameterError(f"drop = {drop!r}: only the loopback base drops samples")
     except ParameterError as err:
         _fail(err)
     controller = CompliantController(config)
@@ -502,7 +831,13 @@ def run_cmd(
         summary["plot"] = str(plot)
     _print_summary(summary, f"run --{summary['base']}: {scenario}, {duration:g} s", as_json)
     if result.first_fault:
-        raise typer.Exit(code=1)
+        raise typer.Exit(code=EXIT_FAILED)
+
+
+def _felt_run_least_duration() -> float:
+    """s: the felt walk's first full cycle of speeds and ramps, the least a fit of its three parameters needs."""
+    from .analysis.felt import felt_walk_profile
+    return float(felt_walk_profile("x", math.nextafter(1.0, 2.0))[0][-1])
 
 
 def _live_table(latest: dict, duration: float, dt: float) -> Table:
