@@ -31,6 +31,7 @@ from ropod.runtime.runner import (
     F_MISSED,
     F_READ_FAILED,
     F_REPEATED,
+    F_SKIPPED,
     Runner,
     RunnerConfig,
     VirtualClock,
@@ -45,6 +46,7 @@ from ropod.sim.wheel_base import SimulatedWheelBase
 DT = 1e-3
 WALK = walk("x", 0.5, accel=0.5, hold=2.0, start=0.5)  # moving at 0.5 m/s from 1.5 s to 3.5 s
 K_FAULT = 2000  # inject at t = 2 s, mid-walk
+DRIVE_TIMEOUT_PERIODS = round(RunnerConfig().drive_timeout / DT)  # 20
 MAX_WHEEL_FORCE = WheelLimits().max_force  # 103 N, Section VII-B
 
 
@@ -106,22 +108,6 @@ def test_runtime_loop_equals_in_process_closed_loop():
     assert np.max(r.velocity[:, 0]) > 0.45  # it did walk
 
 
-def test_felt_mass_through_the_runtime_matches_eq_28():
-    # The felt walk (two speeds, ramps at 0.1-0.3 m/s^2) through the runtime with
-    # the default (safety on) configuration on the even-wheel base: eq. (28) with
-    # the base's own x parameters. 5 % is the core issue's tolerance; the fit's own
-    # residual is the observer-lag term of docs/theory.md (+0.2 % here).
-    duration = 40.0
-    sim = world("felt", duration)
-    res = Runner(sim, CompliantController(ControllerConfig()), clock=VirtualClock()).run(duration)
-    q = res.record
-    felt = fit_felt_run(q.t_hw, q.truth_velocity, q.truth_push, "x")
-    real_x = sim.params.equivalent_decoupled().x
-    expected = expected_felt(real_x, TABLE_III.x, TABLE_IV.x)
-    assert res.first_fault == FAULT_NONE
-    assert felt.mass == pytest.approx(expected.mass, rel=0.05)
-
-
 # --- the fault matrix (docs/safety.md): one injection each ------------------------------
 
 @pytest.mark.parametrize("fault, code", [
@@ -130,16 +116,21 @@ def test_felt_mass_through_the_runtime_matches_eq_28():
     (Fault("jump", K_FAULT, None, wheel=0, value=2 * math.pi), FAULT_ENCODER_JUMP),   # a wrap
     (Fault("jump", K_FAULT, K_FAULT + 1, wheel=2, value=0.5), FAULT_ENCODER_JUMP),    # a glitch
     (Fault("time_back", K_FAULT, None, value=0.01), FAULT_TIME_NOT_INCREASING),
-    (Fault("duplicate", K_FAULT, K_FAULT + 10), FAULT_STALE),   # 10 ms without a new sample > max_dt
-    (Fault("drop", K_FAULT, K_FAULT + 10), FAULT_BASE),         # 10 ms without any answer
+    (Fault("duplicate", K_FAULT, K_FAULT + 30), FAULT_STALE),   # 30 ms without a new sample > 20 ms
+    (Fault("drop", K_FAULT, K_FAULT + 30), FAULT_BASE),         # 30 ms without any answer
 ], ids=["nan", "inf", "wrap", "glitch", "time_back", "duplicate-long", "drop-long"])
 def test_untrustworthy_sample_gives_latched_safe_state(fault, code):
     res, _ = run([fault])
     q = res.record
     assert res.first_fault == code, res.reason
     k_trip = int(np.argmax(q.fault != FAULT_NONE))
-    # tripped at the injection, or within max_dt (5 periods) for stale/lost samples
-    assert K_FAULT <= k_trip <= K_FAULT + 6
+    # tripped at the injection, or, for stale/lost samples, at the first period more than
+    # the drive timeout (20 ms) after the last good one: within drive timeout + 2 periods
+    assert K_FAULT <= k_trip <= K_FAULT + DRIVE_TIMEOUT_PERIODS + 1
+    assert_commands_safe(res)
+    if code == FAULT_BASE:  # nobody to command: the run ended at the trip
+        assert res.periods == k_trip + 1 and q.wheel_force[k_trip].tolist() == [0.0, 0.0, 0.0]
+        return
     # latched: zero wheel force from the trip to the end, although good samples came back
     assert np.all(q.wheel_force[k_trip:] == 0.0)
     assert np.all(q.fault[k_trip:] == code)
@@ -148,22 +139,93 @@ def test_untrustworthy_sample_gives_latched_safe_state(fault, code):
     assert_at_rest_at_end(res)  # the person stops it; nothing drives it
 
 
-@pytest.mark.parametrize("fault, counter", [
-    (Fault("drop", K_FAULT, K_FAULT + 3), "read_failures"),
-    (Fault("duplicate", K_FAULT, K_FAULT + 3), "repeated_samples"),
-], ids=["drop", "duplicate"])
-def test_short_loss_is_counted_and_ridden_through(fault, counter):
-    # 3 lost/duplicated samples span 4 ms < max_dt (5 periods): the command is held
-    # (what the drives do anyway), the next fresh sample carries dt = 4 ms.
+@pytest.mark.parametrize("fault, counter, n", [
+    (Fault("drop", K_FAULT, K_FAULT + 3), "read_failures", 3),
+    (Fault("duplicate", K_FAULT, K_FAULT + 3), "repeated_samples", 3),
+    (Fault("drop", K_FAULT, K_FAULT + 19), "read_failures", 19),
+], ids=["drop", "duplicate", "drop-19"])
+def test_short_loss_is_counted_and_ridden_through(fault, counter, n):
+    # n lost/duplicated samples span n + 1 ms <= the 20 ms drive timeout: the command is
+    # held (what the drives do anyway), the next fresh sample carries dt = n + 1 ms.
     res, _ = run([fault])
     assert res.first_fault == FAULT_NONE, res.reason
-    assert getattr(res, counter) == 3
+    assert getattr(res, counter) == n
+    assert res.unseen_samples == n  # the hardware went on: n samples stepped across
     flag = F_READ_FAILED if counter == "read_failures" else F_REPEATED
-    held = res.record.flags[K_FAULT:K_FAULT + 3] & flag
+    held = res.record.flags[K_FAULT:K_FAULT + n] & flag
     assert np.all(held)
-    np.testing.assert_array_equal(res.record.wheel_force[K_FAULT:K_FAULT + 3],
-                                  np.repeat(res.record.wheel_force[K_FAULT - 1:K_FAULT], 3, axis=0))
+    np.testing.assert_array_equal(res.record.wheel_force[K_FAULT:K_FAULT + n],
+                                  np.repeat(res.record.wheel_force[K_FAULT - 1:K_FAULT], n, axis=0))
     assert_commands_safe(res)
+
+
+def test_lost_periods_keep_the_felt_dynamics():
+    # The felt walk (two speeds, ramps at 0.1-0.3 m/s^2) through the runtime with the
+    # default (safety on) configuration on the even-wheel base, clean and with lost
+    # periods: 1 % of the periods lost at random (seeded) plus a burst of 5 every 2 s.
+    # The clean run matches eq. (28) with the base's own x parameters to the core
+    # issue's 5 % (the fit's own residual is the observer-lag term of docs/theory.md,
+    # +0.2 % here); the lossy one must feel the same to 1 % (the acceptance), every
+    # loss counted and none a fault.
+    duration = 40.0
+    n = int(duration / DT)
+    rng = np.random.default_rng(15)
+    singles = rng.choice(np.arange(100, n - 100), size=n // 100, replace=False)
+    bursts = np.arange(1000, n - 100, 2000)
+    faults = [Fault("lost", int(k), int(k) + 1) for k in singles if np.all(np.abs(bursts - k) > 1)]
+    faults += [Fault("lost", int(k), int(k) + 1, value=5.0) for k in bursts]
+    lost = sum(1 if math.isnan(f.value) else int(f.value) for f in faults)
+    fits = {}
+    for name, injected in (("clean", ()), ("lossy", faults)):
+        sim = world("felt", duration)
+        base = FaultyBase(sim, injected)
+        res = Runner(base, CompliantController(ControllerConfig()), clock=VirtualClock()).run(duration)
+        assert res.first_fault == FAULT_NONE, (name, res.reason)
+        # every injected loss reached the controller as a gap and was counted
+        assert res.unseen_samples == (lost if injected else 0)
+        q = res.record
+        fits[name] = fit_felt_run(q.t_hw, q.truth_velocity, q.truth_push, "x")
+    real_x = sim.params.equivalent_decoupled().x
+    expected = expected_felt(real_x, TABLE_III.x, TABLE_IV.x)
+    assert fits["clean"].mass == pytest.approx(expected.mass, rel=0.05)
+    for quantity in ("mass", "damping", "coulomb"):
+        assert getattr(fits["lossy"], quantity) == pytest.approx(getattr(fits["clean"], quantity),
+                                                                 rel=0.01), quantity
+
+
+def test_a_gap_beyond_the_drive_timeout_is_stale():
+    # One sample 25 periods after the last (the drives' clock jumped: 24 lost periods
+    # in one): more than the 20 ms drive timeout, so the controller's own max_dt check
+    # (set by the runner to the drive timeout) trips at that very sample.
+    res, _ = run([Fault("lost", K_FAULT, K_FAULT + 1, value=24.0)])
+    assert res.first_fault == FAULT_STALE, res.reason
+    assert int(np.argmax(res.record.fault != FAULT_NONE)) == K_FAULT
+    assert_commands_safe(res)
+
+
+def test_the_loop_allocates_nothing_that_stays():
+    # tracemalloc over 10 000 periods of the runtime on the in-process base: the memory
+    # traced after period 1000 (the record, caches and the first noise/push blocks are
+    # there by then) and after period 10 000 must be the same. A leak of a single small
+    # object (>= 16 bytes) per period would add >= 144 kB; 16 kB of slack is for blocks
+    # that are reallocated at the same size (the operator's push every 1000 periods).
+    import tracemalloc
+
+    sim = world("walk", 10.0)
+    runner = Runner(sim, CompliantController(ControllerConfig()), RunnerConfig(callback_every=1000),
+                    clock=VirtualClock())
+    traced = {}
+
+    def probe(k, rec):
+        if k in (1000, 10_000):
+            traced[k] = tracemalloc.get_traced_memory()[0]
+    tracemalloc.start()
+    try:
+        res = runner.run(10.0, on_period=probe)
+    finally:
+        tracemalloc.stop()
+    assert res.first_fault == FAULT_NONE and res.periods == 10_000
+    assert traced[10_000] - traced[1000] < 16_384, traced
 
 
 def test_stuck_encoder_fades_the_aid_then_the_release_trips():
@@ -180,25 +242,31 @@ def test_stuck_encoder_fades_the_aid_then_the_release_trips():
 
 
 def test_run_of_missed_deadlines_trips_safe_state():
-    # Each read takes 1.2 ms (> the 1 ms period): every period finishes late;
-    # the 3rd in a row (RunnerConfig.max_missed) trips FAULT_DEADLINE.
-    res, _ = run([Fault("slow", K_FAULT, K_FAULT + 20, value=1.2e-3)])
-    assert res.first_fault == FAULT_DEADLINE
+    # Each read takes 1.2 ms (> the 1 ms period): every period finishes late, and the
+    # lateness grows into lost periods (skipped, never run in a burst). The drives are
+    # still fed, late; once no period has finished on time for more than the 20 ms
+    # drive timeout, the loop cannot keep its rate: FAULT_DEADLINE.
+    res, _ = run([Fault("slow", K_FAULT, K_FAULT + 60, value=1.2e-3)])
+    assert res.first_fault == FAULT_DEADLINE, res.reason
     q = res.record
-    missed = np.flatnonzero(q.flags & F_MISSED)
-    assert missed[0] == K_FAULT and missed[2] == K_FAULT + 2
-    assert q.fault[K_FAULT + 1] == FAULT_NONE and q.fault[K_FAULT + 2] == FAULT_DEADLINE
-    assert res.skipped_periods > 0  # the overrun accumulates into lost periods, never a burst
+    k_trip = int(np.argmax(q.fault != FAULT_NONE))
+    assert np.all(q.flags[K_FAULT:k_trip] & (F_MISSED | F_SKIPPED))  # nothing on time since
+    on_time_end = q.done[K_FAULT - 1]
+    ran = np.flatnonzero((q.flags[:k_trip + 1] & F_SKIPPED) == 0)
+    # the trip is the first period that woke more than the drive timeout after it
+    over = ran[q.wake[ran] - on_time_end > RunnerConfig().drive_timeout]
+    assert over[0] == k_trip
+    assert res.lost_periods > 0
     assert_commands_safe(res)
 
 
 def test_single_missed_deadline_is_counted_only():
     # One read of 2.5 ms: that period ends 1.5 ms late, the next one is lost
-    # (skipped, counted as missed), the one after is on time again: no trip.
+    # (skipped), the one after is on time again: no trip.
     res, _ = run([Fault("slow", K_FAULT, K_FAULT + 1, value=2.5e-3)])
     assert res.first_fault == FAULT_NONE
-    assert res.deadline_misses == 2 and res.skipped_periods == 1
-    assert res.record.flags[K_FAULT + 2] == 0
+    assert res.deadline_misses == 1 and res.lost_periods == 1
+    assert res.record.flags[K_FAULT + 1] == F_SKIPPED and res.record.flags[K_FAULT + 2] == 0
 
 
 def test_activate_recovers_after_a_latched_fault():
@@ -303,8 +371,12 @@ def test_runner_rejects_bad_configuration():
     sim = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)))
     with pytest.raises(ParameterError, match="dt"):
         Runner(sim, CompliantController(ControllerConfig(dt=2e-3)))
-    with pytest.raises(ParameterError, match="max_missed"):
-        RunnerConfig(max_missed=0)
+    with pytest.raises(ParameterError, match="drive_timeout"):
+        RunnerConfig(drive_timeout=0.0)
+    with pytest.raises(ParameterError, match="drive_timeout"):
+        Runner(sim, CompliantController(ControllerConfig()), RunnerConfig(drive_timeout=0.5e-3))
+    with pytest.raises(ParameterError, match="priority"):
+        RunnerConfig(priority=100)
     with pytest.raises(ParameterError, match="deadline"):
         RunnerConfig(deadline=1.5)
     with pytest.raises(ParameterError, match="kind"):

@@ -236,6 +236,11 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out, structure):
         for j in range(A.shape[0]):
             A[j, A_FORCE] = 0.0
         return FAULT_NONE
+    # dt: the real time since the last sample. Lost periods up to max_dt (a runtime sets it
+    # to its drive timeout) are stepped across with it: the velocity, the encoder-jump test
+    # and the admittance reference model use it; the filters (L, Q, c_acc, the position
+    # loop) hold their one-period discretisation for the step (a documented hold:
+    # docs/runtime.md measures the felt dynamics with lost periods against a clean run)
     dt = t - S[0, X_T_PREV]
     if not dt > 0.0:
         return enter_safe_state(S, A, out, FAULT_TIME_NOT_INCREASING)
@@ -315,7 +320,7 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out, structure):
         elif has(structure, K_LAWS + LAW_ADMITTANCE, True) and law == LAW_ADMITTANCE:
             x_d, v_dev = reference_model_step(
                 S[i, X_POS_D], S[i, X_VEL_DEV], f_hat, v_ref[i], P[i, C_MASS_D], P[i, C_DAMP_D], P[i, C_COUL_D],
-                friction_sign(S[i, X_VEL_DEV], P[i, C_DEADBAND]), P[i, C_DT])
+                friction_sign(S[i, X_VEL_DEV], P[i, C_DEADBAND]), dt)
             err = x_d - position[i]
             u = lead_lag_step(err, S[i, X_PC_ERR], S[i, X_PC_U], P[i, C_PC_B0], P[i, C_PC_B1], P[i, C_PC_A1])
             S[i, X_POS_D] = x_d

@@ -3,38 +3,61 @@
 :class:`LoopbackBase` implements :class:`ropod.interface.WheelBase` by talking
 to a server process that owns a :class:`ropod.sim.wheel_base.SimulatedWheelBase`,
 so that the runtime meets what a real base brings: another process's timing,
-serialisation, packets that arrive late or never.
+serialisation, packets that arrive late, never, or from someone else.
 
 The server behaves like drives with their own clock. Its physics runs on the
 monotonic clock: hardware tick K covers ``[t_0 + K dt, t_0 + (K + 1) dt)``,
-and before it handles any message the server steps the plant through every
-tick that has ended, each with the command in force then (the newest one
-that had arrived by that tick; zero if the drives are disabled or the
-watchdog has expired: no command for ``watchdog`` s). A command that arrives
-during tick K acts on tick K (the zero-order hold of the in-process
-simulation when the runtime is on time); a late one acts from the tick it
-arrives in. ``t_0`` is set half a period *before* the enable message, so a
-client that reads on a schedule started at enable reads in mid-tick, far from
-the tick boundaries (no repeated or skipped samples from phase alone).
+and the server steps the plant at each tick boundary (and, before it handles
+a message, through every tick that has ended), each with the command in force
+then (the newest one that had arrived by that tick; zero if the drives are
+disabled or the watchdog has expired: no command for ``watchdog`` s). A
+command that arrives during tick K acts on tick K (the zero-order hold of the
+in-process simulation when the runtime is on time); a late one acts from the
+tick it arrives in. ``t_0`` is set half a period *before* the enable message,
+so a client that reads on a schedule started at enable reads in mid-tick, far
+from the tick boundaries.
 
-Datagrams (little-endian; ``n`` wheels):
+**Session.** The client binds its socket first, draws a random 64-bit session
+id and gives both to the server process when it starts it (out of band, as a
+fieldbus master configures its drives). The server answers only that address
+and that id; every datagram carries the id and a 32-bit sequence number.
+Whatever else arrives is dropped and counted by reason, never applied, and
+never raises (:data:`DROP_REASONS`): another address, another id, a size that
+is not exactly the kind's (truncated, oversized), an unknown kind, a command
+not newer than the last applied one. "Newer" is serial-number arithmetic
+(RFC 1982): ``0 < (seq - last) mod 2^32 < 2^31``, so the sequence wraps
+after 2^32 datagrams (50 days at 1 kHz) without locking anyone out, and a
+forged ``0xFFFFFFFF`` is only ever one command ahead. A command from the
+peer with a non-finite force puts the drives in their safe state: zero
+force, until the next finite command.
+
+Datagrams (little-endian; header ``<cxxxQI``: kind, session id, sequence;
+``n`` wheels):
 
 ======  ===========================  =========================================
 kind    client -> server             server -> client
 ======  ===========================  =========================================
-``R``   ``<cI``: seq                 ``<cIqd`` + n d + 9 d: seq, tick, t (s),
-                                     wheel angles (rad), true push (N, N, N m),
-                                     true twist, world pose (simulation only)
-``W``   ``<cI`` + n d: seq, forces   none (fire and forget; older seq ignored)
-``E``   ``<cI``: enable              ``<cI`` ack
-``D``   ``<cI``: disable             ``<cI`` ack
-``Q``   ``<cI``: quit                ``<cI`` ack
+``R``   header                       ``S``: header (same seq) + ``<qd`` tick,
+                                     t (s) + n d wheel angles (rad) + 9 d true
+                                     push, twist, world pose (simulation only)
+``W``   header + n d forces (N)      none (fire and forget)
+``E``   header: enable               header (ack)
+``D``   header: disable              header (ack)
+``C``   header: counters             header + ``<7q``: commands applied, then
+                                     the drops of :data:`DROP_REASONS`
+``Q``   header: quit                 header (ack)
 ======  ===========================  =========================================
 
 A read waits ``timeout`` s (default half a period) for the reply with its own
-sequence number; replies to older reads are dropped; no reply raises
-``TimeoutError``, which the runner counts (:mod:`ropod.runtime.runner`).
-For tests the server can drop a seeded fraction of its replies (``drop``).
+sequence number; replies to older reads, and anything not a valid reply of
+this session, are dropped (counted in :attr:`LoopbackBase.dropped`); no reply
+raises ``TimeoutError``, which the runner counts (:mod:`ropod.runtime.runner`).
+A server that is gone gives ``OSError`` at once (its port is closed). For
+tests the server can drop a seeded fraction of its replies (``drop``).
+
+Real time: the server pins itself to the first CPU it may use and raises
+itself to ``SCHED_FIFO`` where permitted, its garbage collector frozen and
+off (:mod:`ropod.runtime.realtime`); the runner takes the last CPU.
 
 The world is made inside the server by ``factory()``, which must be picklable
 (a module-level function or a ``functools.partial`` of one): the server is
@@ -43,9 +66,9 @@ started with the ``spawn`` method, so it works alike on every platform.
 
 from __future__ import annotations
 
-import gc
 import math
 import multiprocessing
+import secrets
 import select
 import socket
 import struct
@@ -55,35 +78,52 @@ import numpy as np
 
 from ..params import ParameterError, check_positive
 from ..sim.wheel_base import SimulatedWheelBase, Truth
+from . import realtime as realtime_mod
 from .child import wait_started
 
 HOST = "127.0.0.1"
-_HEAD = struct.Struct("<cI")
-_SAMPLE_HEAD = struct.Struct("<cIqd")
+_HEAD = struct.Struct("<cxxxQI")
+_MAX_DATAGRAM = 2048  # larger than any valid datagram: what is received at this size is oversized
+DROP_REASONS = ("address", "session", "size", "kind", "sequence", "non_finite")
+"""Why the server dropped a datagram: another sender, another session id, a size not the
+kind's, an unknown kind, a command not newer than the last (out of order, replayed), or a
+command with a non-finite force (then the drives apply zero)."""
+_COUNTERS = struct.Struct(f"<{1 + len(DROP_REASONS)}q")
+_SEQ_HALF = 1 << 31
+
+
+def newer(seq: int, last: int) -> bool:
+    """Whether ``seq`` follows ``last`` in 32-bit serial-number arithmetic (RFC 1982)."""
+    return 0 < ((seq - last) & 0xFFFFFFFF) < _SEQ_HALF
 
 
 def _sample_struct(n: int) -> struct.Struct:
-    return struct.Struct(f"<cIqd{n}d9d")
+    return struct.Struct(f"<cxxxQIqd{n}d9d")
 
 
 def _command_struct(n: int) -> struct.Struct:
-    return struct.Struct(f"<cI{n}d")
+    return struct.Struct(f"<cxxxQI{n}d")
 
 
 class _Server:
-    """The server's state: the simulated base, its clock, the held command."""
+    """The server's state: the simulated base, its clock, the held command, the session."""
 
-    def __init__(self, base: SimulatedWheelBase, watchdog: float, drop: float, seed: int):
+    def __init__(self, base: SimulatedWheelBase, watchdog: float, drop: float, seed: int,
+                 session: int, peer):
         self.base = base
         self.n = base.geometry.n_wheels
         self.dt = base.dt
         self.watchdog_ticks = int(math.ceil(watchdog / self.dt))
         self.sample = _sample_struct(self.n)
         self.command = _command_struct(self.n)
+        self.sizes = {ord(k): _HEAD.size for k in "REDCQ"} | {ord("W"): self.command.size}
         self.held = np.zeros(self.n)
         self.zero = np.zeros(self.n)
         self.held_tick = -(10 ** 12)
-        self.held_seq = -1
+        self.held_seq = None  # no command yet: any sequence number is newer
+        self.session, self.peer = session, peer
+        self.applied = 0
+        self.dropped = dict.fromkeys(DROP_REASONS, 0)
         self.t0 = None  # the clock starts at the first enable
         self.k = 0      # ticks the plant has been stepped through
         self.rng = np.random.default_rng(seed)
@@ -103,40 +143,64 @@ class _Server:
             self.k += 1
         return now
 
-    def handle(self, data: bytes, sock: socket.socket, addr) -> bool:
-        kind, seq = _HEAD.unpack_from(data)
+    def handle(self, data: bytes, n_bytes: int, sock: socket.socket, addr) -> bool:
+        """One datagram; returns False when told to quit. Never raises on what it receives."""
+        if addr != self.peer:
+            self.dropped["address"] += 1
+            return True
+        size = self.sizes.get(data[0]) if n_bytes else _HEAD.size
+        if size is None:
+            self.dropped["kind"] += 1
+            return True
+        if n_bytes != size:
+            self.dropped["size"] += 1
+            return True
+        kind, session, seq = _HEAD.unpack_from(data)
+        if session != self.session:
+            self.dropped["session"] += 1
+            return True
         tick = self.catch_up()
         if kind == b"R":
             if self.drop > 0.0 and self.rng.random() < self.drop:
                 return True
             t, angle = self.base.read()
-            sock.sendto(self.sample.pack(b"S", seq, tick, t, *angle, *self.base.truth_vector()), addr)
+            sock.sendto(self.sample.pack(b"S", session, seq, tick, t, *angle, *self.base.truth_vector()),
+                        addr)
         elif kind == b"W":
-            if len(data) == self.command.size and seq > self.held_seq:
-                values = self.command.unpack(data)[2:]
-                # a corrupt (non-finite) command is not applied: the drives go to zero
-                self.held[:] = values if all(math.isfinite(v) for v in values) else 0.0
-                self.held_seq = seq
-                self.held_tick = tick
-        elif kind in (b"E", b"D", b"Q"):
+            if self.held_seq is not None and not newer(seq, self.held_seq):
+                self.dropped["sequence"] += 1
+                return True
+            values = self.command.unpack_from(data)[3:]
+            self.held_seq, self.held_tick = seq, tick
+            if all(math.isfinite(v) for v in values):
+                self.held[:] = values
+                self.applied += 1
+            else:  # a corrupt command is not applied: the drives go to zero
+                self.held[:] = 0.0
+                self.dropped["non_finite"] += 1
+        else:
             if kind == b"E":
                 if self.t0 is None:
                     self.t0 = time.perf_counter() - 0.5 * self.dt
                 self.base.enable()
             elif kind == b"D":
                 self.base.disable()
-            sock.sendto(_HEAD.pack(kind, seq), addr)
+            reply = _HEAD.pack(kind, session, seq)
+            if kind == b"C":
+                reply += _COUNTERS.pack(self.applied, *self.dropped.values())
+            sock.sendto(reply, addr)
             return kind != b"Q"
         return True
 
 
-def serve(factory, conn, watchdog: float, drop: float, seed: int) -> None:
-    """Server process main: build the world, report the port, answer until told to quit."""
+def serve(factory, conn, watchdog: float, drop: float, seed: int, session: int, peer_port: int,
+          realtime_cpu: int | None = None, priority: int = 10) -> None:
+    """Server process main: build the world, report the port, answer the peer until told to quit."""
     base = factory()
     if not isinstance(base, SimulatedWheelBase):
         conn.send(("error", f"factory() returned {base!r}, not a SimulatedWheelBase"))
         return
-    server = _Server(base, watchdog, drop, seed)
+    server = _Server(base, watchdog, drop, seed, session, (HOST, peer_port))
     # warm up the compiled kernels before the clock starts (a first call may compile)
     warm = factory()
     warm.read()
@@ -144,9 +208,9 @@ def serve(factory, conn, watchdog: float, drop: float, seed: int) -> None:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind((HOST, 0))
     sock.setblocking(False)
-    conn.send(("ready", sock.getsockname()[1], base.dt, base.geometry))
-    gc.collect()
-    gc.disable()  # as in the runner: no cyclic garbage here, and full passes take ms
+    buf = bytearray(_MAX_DATAGRAM)
+    rt = realtime_mod.enter(realtime_cpu, priority)
+    conn.send(("ready", sock.getsockname()[1], base.dt, base.geometry, rt.describe()))
     parent = multiprocessing.parent_process()
     running = True
     while running:
@@ -161,10 +225,10 @@ def serve(factory, conn, watchdog: float, drop: float, seed: int) -> None:
                 break  # the runtime process is gone: nobody will ever talk again
             continue
         try:
-            data, addr = sock.recvfrom(2048)
-        except BlockingIOError:
+            n_bytes, addr = sock.recvfrom_into(buf)
+        except (BlockingIOError, ConnectionError):
             continue
-        running = server.handle(data, sock, addr)
+        running = server.handle(buf, n_bytes, sock, addr)
     sock.close()
 
 
@@ -174,53 +238,77 @@ class LoopbackBase:
     factory: picklable callable returning the :class:`SimulatedWheelBase` the
     server runs. timeout: s a read waits for its reply (default dt / 2).
     watchdog: s without a command after which the server's drives apply zero
-    (default 20 periods). drop: fraction of read replies the server drops
-    (seeded by ``seed``), for loss tests. ``truth`` is the simulation-only state
-    that came with the last sample. Use as a context manager (or call close()).
+    (default 20 ms). drop: fraction of read replies the server drops
+    (seeded by ``seed``), for loss tests. realtime: the server pins itself to a
+    CPU (``cpu``, default the first allowed) at SCHED_FIFO ``priority`` where
+    permitted. ``truth`` is the simulation-only state that came with the last
+    sample; ``dropped`` counts what this side discarded (not a valid reply of
+    this session, or a reply to an older read). Use as a context manager (or
+    call close()).
     """
 
     def __init__(self, factory, *, timeout: float | None = None, watchdog: float | None = None,
-                 drop: float = 0.0, seed: int = 0, start_timeout: float = 300.0):
+                 drop: float = 0.0, seed: int = 0, start_timeout: float = 300.0,
+                 realtime: bool = True, cpu: int | None = None, priority: int = 10):
         if not (math.isfinite(drop) and 0.0 <= drop < 1.0):
             raise ParameterError(f"drop = {drop!r}: must be in [0, 1)")
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.bind((HOST, 0))
+        self.session = secrets.randbits(64)
+        server_cpu = realtime_mod.pick_cpu(cpu, last=False) if realtime else None
         ctx = multiprocessing.get_context("spawn")
         parent, child = ctx.Pipe()
-        self._proc = ctx.Process(target=serve, args=(factory, child, 0.02 if watchdog is None else
-                                                     check_positive("watchdog", watchdog), drop, seed),
-                                 daemon=True, name="ropod-loopback-server")
+        self._proc = ctx.Process(target=serve, args=(
+            factory, child, 0.02 if watchdog is None else check_positive("watchdog", watchdog), drop,
+            seed, self.session, self._sock.getsockname()[1], server_cpu, priority if realtime else 0),
+            daemon=True, name="ropod-loopback-server")
         self._proc.start()
-        wait_started(self._proc, parent.poll, check_positive("start_timeout", start_timeout),
-                     "loopback server")
-        msg = parent.recv()
+        try:
+            wait_started(self._proc, parent.poll, check_positive("start_timeout", start_timeout),
+                         "loopback server")
+            msg = parent.recv()
+        except BaseException:
+            self._sock.close()
+            raise
         if msg[0] != "ready":
             self._proc.join(1.0)
+            self._sock.close()
             raise ParameterError(f"loopback server: {msg[1]}")
-        _, port, self.dt, self.geometry = msg
+        _, port, self.dt, self.geometry, self.server_realtime = msg
         self.timeout = 0.5 * self.dt if timeout is None else check_positive("timeout", timeout)
         n = self.geometry.n_wheels
         self._sample = _sample_struct(n)
         self._command = _command_struct(n)
         self._addr = (HOST, port)
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.connect(self._addr)
+        self._sock.connect(self._addr)  # from now on the kernel delivers only the server's datagrams
         self._sock.setblocking(False)
         self._wait_on = (self._sock,)
-        self._seq = 0
-        self._buf = bytearray(self._sample.size + 64)
+        self._seq = secrets.randbits(32)
+        self._buf = bytearray(_MAX_DATAGRAM)
         self._angle = np.zeros(n)
+        self.dropped = 0
         self.truth: Truth | None = None
         self.closed = False
+        self._drain()  # whatever anybody sent before the connect
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                self._sock.recv_into(self._buf)
+            except (BlockingIOError, ConnectionError):
+                return
+            self.dropped += 1
 
     def _next(self) -> int:
         self._seq = (self._seq + 1) & 0xFFFFFFFF
         return self._seq
 
-    def _exchange(self, kind: bytes, timeout: float, is_reply) -> bool:
-        """Send ``kind`` with a new sequence number; wait up to ``timeout`` s for a datagram
-        (in ``self._buf``) for which ``is_reply(n_bytes, seq)`` holds. Other datagrams
-        (late replies to earlier requests) are dropped. Returns whether one came."""
+    def _exchange(self, kind: bytes, timeout: float, size: int, reply_kind: bytes) -> bool:
+        """Send ``kind`` with a new sequence number; wait up to ``timeout`` s for the reply of
+        this session and sequence: ``size`` bytes (in ``self._buf``) opening with
+        ``reply_kind``. Other datagrams are dropped and counted. Returns whether it came."""
         seq = self._next()
-        self._sock.send(_HEAD.pack(kind, seq))
+        self._sock.send(_HEAD.pack(kind, self.session, seq))
         deadline = time.perf_counter() + timeout
         # select() waits with microsecond resolution (socket timeouts round up to 1 ms)
         while (left := deadline - time.perf_counter()) > 0:
@@ -230,39 +318,46 @@ class LoopbackBase:
                 n = self._sock.recv_into(self._buf)
             except BlockingIOError:
                 continue
-            if is_reply(n, seq):
+            if n == size and _HEAD.unpack_from(self._buf) == (reply_kind, self.session, seq):
                 return True
+            self.dropped += 1
         return False
 
-    def _request(self, kind: bytes, retries: int = 5) -> None:
+    def _request(self, kind: bytes, retries: int = 5, size: int = _HEAD.size) -> None:
         for _ in range(retries):
-            if self._exchange(kind, 0.2, lambda n, seq: n == _HEAD.size
-                              and _HEAD.unpack_from(self._buf) == (kind, seq)):
+            if not self._proc.is_alive():
+                raise ConnectionError(f"loopback server is gone (exit code {self._proc.exitcode})")
+            if self._exchange(kind, 0.2, size, kind):
                 return
         raise TimeoutError(f"loopback server did not acknowledge {kind!r}")
 
     # --- the protocol ------------------------------------------------------
     def read(self) -> tuple[float, np.ndarray]:
-        size = self._sample.size
-        if not self._exchange(b"R", self.timeout, lambda n, seq: n == size and self._buf[0:1] == b"S"
-                              and self._sample.unpack_from(self._buf)[1] == seq):
+        if not self._exchange(b"R", self.timeout, self._sample.size, b"S"):
             raise TimeoutError(f"loopback read {self._seq}: no reply within {self.timeout * 1e3:.3g} ms")
         fields = self._sample.unpack_from(self._buf)
         n_w = self._angle.shape[0]
-        angle = np.array(fields[4:4 + n_w])
-        rest = fields[4 + n_w:]
-        self.truth = Truth(fields[3], np.full(3, np.nan), np.array(rest[3:6]), np.array(rest[6:9]),
+        angle = np.array(fields[5:5 + n_w])
+        rest = fields[5 + n_w:]
+        self.truth = Truth(fields[4], np.full(3, np.nan), np.array(rest[3:6]), np.array(rest[6:9]),
                            np.array(rest[0:3]), np.full(n_w, np.nan))
-        return fields[3], angle
+        return fields[4], angle
 
     def write(self, wheel_force) -> None:
-        self._sock.send(self._command.pack(b"W", self._next(), *wheel_force))
+        self._sock.send(self._command.pack(b"W", self.session, self._next(), *wheel_force))
 
     def enable(self) -> None:
         self._request(b"E")
 
     def disable(self) -> None:
         self._request(b"D")
+
+    def server_counters(self) -> dict[str, int]:
+        """What the server applied and dropped: ``applied`` (commands) and one count per
+        :data:`DROP_REASONS` entry."""
+        self._request(b"C", size=_HEAD.size + _COUNTERS.size)
+        values = _COUNTERS.unpack_from(self._buf, _HEAD.size)
+        return dict(zip(("applied", *DROP_REASONS), values))
 
     def close(self) -> None:
         if self.closed:
@@ -285,4 +380,4 @@ class LoopbackBase:
         self.close()
 
 
-__all__ = ["HOST", "LoopbackBase", "serve"]
+__all__ = ["DROP_REASONS", "HOST", "LoopbackBase", "newer", "serve"]

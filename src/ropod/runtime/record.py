@@ -35,7 +35,8 @@ from .child import wait_started
 F_MISSED, F_REPEATED, F_READ_FAILED, F_SKIPPED, F_WRITE_FAILED = 1, 2, 4, 8, 16
 
 # (name, dtype, columns: 0 = a scalar per period, "wheels" = one per wheel)
-_LAYOUT = (("timepts", np.float64, 0), ("wake", np.float64, 0), ("done", np.float64, 0),
+_LAYOUT = (("timepts", np.float64, 0), ("wake", np.float64, 0), ("read_done", np.float64, 0),
+           ("update_done", np.float64, 0), ("done", np.float64, 0),
            ("t_hw", np.float64, 0), ("position", np.float64, 3), ("velocity", np.float64, 3),
            ("f_ext_hat", np.float64, 3), ("force", np.float64, 3), ("aid_factor", np.float64, 3),
            ("wheel_force", np.float64, "wheels"), ("fault", np.int64, 0), ("flags", np.int64, 0),
@@ -57,8 +58,9 @@ def _nbytes(n_periods: int, n_wheels: int) -> int:
 class RunRecord:
     """Per-period record of a run (first ``n`` rows valid), python-control style names.
 
-    timepts (s since the run's start, scheduled); wake, done (s since start:
-    when the period began running and when its write was done); t_hw (the
+    timepts (s since the run's start, scheduled); wake, read_done, update_done,
+    done (s since start: when the period began running, its read returned,
+    the controller's update returned and its write was done); t_hw (the
     sample's hardware time, s; NaN if the read failed); position (encoder-derived
     body positions m, m, rad); velocity (controller's filtered twist m/s, m/s,
     rad/s); f_ext_hat, force (N, N, N m); aid_factor (1); wheel_force (N, the
@@ -70,6 +72,8 @@ class RunRecord:
 
     timepts: np.ndarray
     wake: np.ndarray
+    read_done: np.ndarray
+    update_done: np.ndarray
     done: np.ndarray
     t_hw: np.ndarray
     position: np.ndarray

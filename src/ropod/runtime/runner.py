@@ -15,32 +15,44 @@ in-process :class:`ropod.sim.wheel_base.SimulatedWheelBase`, or the loopback
    the controller has no geometry, ``J (J^T J)^-1 F``;
 5. deadline check: the write must be done by ``t_k + deadline dt``.
 
-Degrading safely (every reaction is in docs/safety.md's fault matrix):
+A lost period is not a fault; a lost base is. One rule, the **drive timeout**
+(``RunnerConfig.drive_timeout``, 20 ms by default, like a drive's own
+watchdog), decides between them (every reaction is a row of docs/safety.md's
+fault matrix):
 
-* a **missed deadline** is counted; ``max_missed`` periods in a row that run
-  but finish late trip the safe state (``FAULT_DEADLINE``): the loop cannot
-  keep its rate. A wake-up later than a whole period skips the lost periods
-  (counted as missed, never run in a burst); whether such a gap is too long
-  is the controller's ``max_dt`` rule on the next sample (``FAULT_STALE``);
-* a **repeated sample** (same hardware timestamp as the last one: the hardware
-  has not produced a new one, or a duplicated packet) is not fed to the
-  controller; the last command is written again (the drives hold it anyway).
-  When repeated or failed reads span more than the controller's ``max_dt``,
-  the sample is **stale**: safe state (``FAULT_STALE``);
+* a **lost period** (woken more than a period late) is skipped and counted,
+  never run in a burst; the next sample carries the real elapsed time and the
+  controller steps across the gap with it (its ``max_dt`` is set to the drive
+  timeout; see :class:`ropod.control.controller.CompliantController`);
+* a **missed deadline** (a period that ran but finished late) is counted;
+  no period finished on time for more than the drive timeout: the loop
+  cannot keep the drives fed, safe state (``FAULT_DEADLINE``);
+* a **repeated sample** (same hardware timestamp as the last one) is not fed
+  to the controller, the last command is written again; no fresh sample for
+  more than the drive timeout: ``FAULT_STALE``;
 * a **read that fails** (``TimeoutError``/``OSError``) counts like a repeated
-  sample, and ``FAULT_BASE`` trips when failures alone span ``max_dt``; a
-  **write that fails** trips ``FAULT_BASE`` at once (the link is down);
+  sample; no read succeeded for more than the drive timeout: ``FAULT_BASE``;
+  a **write that fails** is ``FAULT_BASE`` at once (the link is down);
 * everything about the sample itself (NaN, jumps, time going backwards) is
   judged by the controller, which latches its own faults.
 
 Safe state = zero wheel forces, written every period from then on (the drives
-stay enabled so that a deliberate ``controller.activate()`` can resume). The
-run ends with a zero write and ``base.disable()``, whatever happened.
+stay enabled so that a deliberate ``controller.activate()`` can resume). After
+``FAULT_BASE`` there is nobody to write to: the run ends at once (the rest of
+``duration`` is not waited out). The run always ends with a zero write and
+``base.disable()``, whatever happened.
+
+Real time (:mod:`ropod.runtime.realtime`, ``RunnerConfig.realtime``, on the
+monotonic clock only): the loop runs pinned to one CPU at ``SCHED_FIFO`` where
+the system permits it, with the garbage collector frozen and off; the record
+is preallocated and the loop's own temporaries are freed by reference
+counting (``tracemalloc`` shows no growth over 10 000 periods,
+tests/test_runtime.py).
 """
 
 from __future__ import annotations
 
-import gc
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -61,6 +73,7 @@ from ..control.controller import (
     CompliantController,
 )
 from ..params import ParameterError, check_positive
+from . import realtime
 from .record import (
     F_MISSED,
     F_READ_FAILED,
@@ -117,42 +130,61 @@ class VirtualClock:
 
 @dataclass(frozen=True)
 class RunnerConfig:
-    """How the runner degrades.
+    """How the runner keeps time and degrades.
 
     deadline: fraction of the period (0, 1] by which the write must be done.
-    max_missed: consecutive missed deadlines that trip the safe state (>= 1).
+    drive_timeout: s (>= dt) without a fresh sample, a good read or an on-time
+        period after which the run is in the safe state (20 ms: a drive's own
+        watchdog); shorter gaps are lost periods, counted, not faults.
     callback_every: periods between two calls of ``on_period`` (>= 1).
+    realtime: pin the loop to a CPU and raise it to SCHED_FIFO where permitted
+        (monotonic clock only; :mod:`ropod.runtime.realtime`).
+    cpu: the CPU to pin to (None: the last one this process may use).
+    priority: SCHED_FIFO priority 1..99 (0: not raised).
     """
 
     deadline: float = 1.0
-    max_missed: int = 3
+    drive_timeout: float = 0.02
     callback_every: int = 50
+    realtime: bool = True
+    cpu: int | None = None
+    priority: int = 10
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.deadline) and 0.0 < self.deadline <= 1.0):
             raise ParameterError(f"deadline = {self.deadline!r}: must be in (0, 1] (a fraction of dt)")
-        for name in ("max_missed", "callback_every"):
+        check_positive("drive_timeout", self.drive_timeout)
+        for name, lo in (("callback_every", 1), ("priority", 0)):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ParameterError(f"{name} = {v!r}: must be an integer >= 1")
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ParameterError(f"{name} = {v!r}: must be an integer >= {lo}")
+        if self.priority > 99:
+            raise ParameterError(f"priority = {self.priority!r}: SCHED_FIFO priorities are 1..99 (0: off)")
 
 
 @dataclass(frozen=True)
 class RunResult:
     """What a run measured.
 
-    periods: periods scheduled; deadline_misses (including skipped periods);
-    skipped_periods; repeated_samples; read_failures; write_failures; first_fault (code) and
-    its reason and time (s since start, NaN if none); period_jitter_us: p50,
-    p99 and max of |actual period - dt| (between wake-ups, us); lateness_us:
-    p50, p99, max of wake-up minus schedule (us); compute_us: p50, p99, max of
-    the time from wake-up to the write done (us); record: the per-period data.
+    periods: periods run (fewer than scheduled when the base was lost);
+    deadline_misses: periods that ran but finished late; lost_periods: periods
+    skipped because the loop woke more than a period late; unseen_samples:
+    hardware periods whose sample the controller never got (it stepped across
+    them with the real elapsed time: lost periods, late reads, lost
+    replies); repeated_samples;
+    read_failures; write_failures; first_fault (code) and its reason and time
+    (s since start, NaN if none); period_jitter_us: p50, p99 and max of
+    |actual period - dt| (between wake-ups, us); lateness_us: p50, p99, max of
+    wake-up minus schedule (us); compute_us: p50, p99, max of the time from
+    wake-up to the write done (us); realtime: what :mod:`ropod.runtime.realtime`
+    achieved; record: the per-period data.
     """
 
     dt: float
     periods: int
     deadline_misses: int
-    skipped_periods: int
+    lost_periods: int
+    unseen_samples: int
     repeated_samples: int
     read_failures: int
     write_failures: int
@@ -161,6 +193,7 @@ class RunResult:
     period_jitter_us: tuple[float, float, float]
     lateness_us: tuple[float, float, float]
     compute_us: tuple[float, float, float]
+    realtime: str
     record: RunRecord = field(repr=False)
 
     @property
@@ -172,13 +205,14 @@ class RunResult:
         def q(name, v):
             return {f"{name}_p50_us": v[0], f"{name}_p99_us": v[1], f"{name}_max_us": v[2]}
         return {"rate_hz": 1.0 / self.dt, "periods": self.periods,
-                "deadline_misses": self.deadline_misses, "skipped_periods": self.skipped_periods,
+                "deadline_misses": self.deadline_misses, "lost_periods": self.lost_periods,
+                "unseen_samples": self.unseen_samples,
                 "repeated_samples": self.repeated_samples, "read_failures": self.read_failures,
                 "write_failures": self.write_failures,
                 "first_fault": self.first_fault, "first_fault_reason": self.reason,
                 "fault_time_s": None if math.isnan(self.fault_time) else self.fault_time,
                 **q("period_jitter", self.period_jitter_us), **q("lateness", self.lateness_us),
-                **q("compute", self.compute_us)}
+                **q("compute", self.compute_us), "realtime": self.realtime}
 
 
 def _quantiles_us(x: np.ndarray) -> tuple[float, float, float]:
@@ -193,9 +227,10 @@ class Runner:
     """Runs ``controller`` on ``base`` at the base's rate (see the module docstring).
 
     Inputs: the base's samples; outputs: wheel forces to the base, a
-    :class:`RunResult`. State: the schedule, the counters, the last command.
-    The controller must be configured with the base's ``dt``; the runner
-    activates it at the start of :meth:`run`.
+    :class:`RunResult`. State: the schedule, the last command.
+    The controller must be configured with the base's ``dt``; the runner sets
+    its ``max_dt`` to the drive timeout (+ dt / 2; the runtime owns the timing policy)
+    and activates it at the start of :meth:`run`.
     """
 
     def __init__(self, base, controller: CompliantController, config: RunnerConfig | None = None,
@@ -209,6 +244,9 @@ class Runner:
         self.config = config or RunnerConfig()
         self.clock = clock or MonotonicClock()
         self.dt = float(base.dt)
+        if self.config.drive_timeout < self.dt:
+            raise ParameterError(f"drive_timeout = {self.config.drive_timeout!r} s: must be >= dt = "
+                                 f"{self.dt!r} s")
         g = base.geometry
         self._angle_to_body = np.ascontiguousarray(g.rim_to_twist * g.wheel_radius)
         self._wrench_to_force = np.ascontiguousarray(g.wrench_to_force)
@@ -216,8 +254,11 @@ class Runner:
         if controller.alloc.shape[0] not in (0, g.n_wheels):
             raise ParameterError(f"controller geometry has {controller.alloc.shape[0]} wheels, "
                                  f"the base {g.n_wheels}")
-        # longest gap without a fresh sample before the sample counts as stale
-        self.max_gap = controller.config.max_dt
+        # the sample's own gap (hardware time, whole periods) is judged by the same rule as the
+        # loop's; half a period above it so that a gap of exactly the timeout is not lost to rounding
+        max_dt = self.config.drive_timeout + 0.5 * self.dt
+        if controller.config.max_dt != max_dt:
+            controller.configure(dataclasses.replace(controller.config, max_dt=max_dt))
         # compile (or load) the controller's kernel now, not in the first period
         warm = CompliantController(controller.config)
         warm.activate()
@@ -226,7 +267,7 @@ class Runner:
 
     def run(self, duration: float, on_period: Callable | None = None, log_path=None,
             log_metadata: dict | None = None) -> RunResult:
-        """Run for ``duration`` s of the clock; returns what was measured.
+        """Run for ``duration`` s of the clock (less if the base is lost); returns what was measured.
 
         on_period(k, record): called every ``callback_every`` periods with the
         period index and the record so far (for a live view); it runs inside the
@@ -239,40 +280,42 @@ class Runner:
         dt = self.dt
         n_periods = int(round(check_positive("duration", duration) / dt))
         base, ctl, clock, cfg = self.base, self.controller, self.clock, self.config
+        timeout = cfg.drive_timeout
         rec = RunRecord.empty(n_periods, self._n_wheels, shared=log_path is not None)
         truth_of = hasattr(base, "truth")
         command = np.zeros(self._n_wheels)
         position = np.zeros(3)
-        consecutive_missed = 0
         final_failures = 0  # the closing zero write / disable (no period's flags hold them)
         last_t_hw = math.nan
         log = None if log_path is None else LogProcess(log_path, rec, metadata=log_metadata)
         ctl.activate()
         base.enable()
-        # the loop allocates only small acyclic objects, freed by reference counting:
-        # the cyclic collector is switched off for the run (its full passes take ms)
-        gc_enabled = gc.isenabled()
-        gc.collect()
-        gc.disable()
+        # after every helper process has started: none of them inherits the real-time policy
+        rt = realtime.enter(realtime.pick_cpu(cfg.cpu, last=True) if cfg.realtime else None,
+                            cfg.priority if cfg.realtime else 0) \
+            if isinstance(clock, MonotonicClock) else realtime.enter(None, 0)
         t_start = clock.now()  # period k is scheduled at t_start + (k + 1) dt
-        last_fresh = last_ok_read = t_start  # clock times of the last fresh sample / good read
+        # clock times of the last fresh sample, good read and period finished on time
+        last_fresh = last_ok_read = last_on_time = t_start
         k = 0
         try:
             while k < n_periods:
                 t_sched = t_start + (k + 1) * dt
                 clock.sleep_until(t_sched)
                 wake = clock.now()
-                late = int((wake - t_sched) // dt)
-                if late >= 1:  # lost whole periods: skip them, never run a burst
-                    late = min(late, n_periods - k)
-                    rec.flags[k:k + late] |= F_SKIPPED | F_MISSED
-                    rec.timepts[k:k + late] = (np.arange(k, k + late) + 1) * dt
-                    rec.wheel_force[k:k + late] = command  # what the drives hold meanwhile
-                    rec.fault[k:k + late] = ctl.fault
-                    k += late  # counted as missed; their gap is judged by max_dt
+                lost = int((wake - t_sched) // dt)
+                if lost >= 1:  # lost whole periods: skip them, never run a burst
+                    lost = min(lost, n_periods - k)
+                    rec.flags[k:k + lost] |= F_SKIPPED
+                    rec.timepts[k:k + lost] = (np.arange(k, k + lost) + 1) * dt
+                    rec.wheel_force[k:k + lost] = command  # what the drives hold meanwhile
+                    rec.fault[k:k + lost] = ctl.fault
+                    k += lost
                     if k >= n_periods:
                         break
                     t_sched = t_start + (k + 1) * dt
+                if ctl.fault == FAULT_NONE and wake - last_on_time > timeout:
+                    ctl.trip(FAULT_DEADLINE)  # the loop itself was away longer than the drives wait
                 flags = 0
                 try:
                     t_hw, angle = base.read()
@@ -286,6 +329,7 @@ class Runner:
                 except (TimeoutError, OSError):
                     t_hw, angle, read_ok = math.nan, None, False
                     flags |= F_READ_FAILED
+                t_read = clock.now()
                 if read_ok and t_hw == last_t_hw:
                     flags |= F_REPEATED
                 if read_ok and not (flags & F_REPEATED):
@@ -297,8 +341,9 @@ class Runner:
                         command[:] = ctl.alloc[:, A_FORCE]
                     else:
                         np.dot(self._wrench_to_force, out, out=command)
-                elif ctl.fault == FAULT_NONE and wake - last_fresh > self.max_gap:
-                    ctl.trip(FAULT_BASE if wake - last_ok_read > self.max_gap else FAULT_STALE)
+                elif ctl.fault == FAULT_NONE and wake - last_fresh > timeout:
+                    ctl.trip(FAULT_BASE if wake - last_ok_read > timeout else FAULT_STALE)
+                t_update = clock.now()
                 if ctl.fault != FAULT_NONE:
                     command[:] = 0.0
                 try:
@@ -310,15 +355,13 @@ class Runner:
                     command[:] = 0.0
                 done = clock.now()
                 if done > t_sched + cfg.deadline * dt:
-                    consecutive_missed += 1
                     flags |= F_MISSED
                 else:
-                    consecutive_missed = 0
-                if consecutive_missed >= cfg.max_missed and ctl.fault == FAULT_NONE and ctl.active:
-                    ctl.trip(FAULT_DEADLINE)
-                    command[:] = 0.0
+                    last_on_time = done
                 rec.timepts[k] = (k + 1) * dt
                 rec.wake[k] = wake - t_start
+                rec.read_done[k] = t_read - t_start
+                rec.update_done[k] = t_update - t_start
                 rec.done[k] = done - t_start
                 rec.t_hw[k] = t_hw
                 rec.position[k] = position
@@ -331,11 +374,12 @@ class Runner:
                 rec.flags[k] |= flags
                 k += 1
                 rec.n = k
+                if ctl.fault == FAULT_BASE:
+                    break  # nobody to command: end the run now, not after the rest of duration
                 if on_period is not None and k % cfg.callback_every == 0:
                     on_period(k, rec)
         finally:
-            if gc_enabled:
-                gc.enable()
+            realtime.leave(rt)
             command[:] = 0.0
             for final in (lambda: base.write(command), base.disable):
                 try:
@@ -344,23 +388,27 @@ class Runner:
                     final_failures += 1  # nobody to tell: the drives' own watchdog has to act
             if log is not None:
                 log.finish()  # the finished periods; the record moves to private memory
-        rec.n = n_periods
-        flags = rec.flags[:n_periods]
+        n = rec.n = k
+        if n < n_periods:  # ended early (the base was lost): the record holds what ran
+            rec = rec.trimmed()
+        flags = rec.flags[:n]
 
         def count(flag):
             return int(np.count_nonzero(flags & flag))
-        faulted = np.flatnonzero(rec.fault[:n_periods] != FAULT_NONE)
+        faulted = np.flatnonzero(rec.fault[:n] != FAULT_NONE)
         first_fault = int(rec.fault[faulted[0]]) if faulted.size else FAULT_NONE
         fault_time = float(rec.timepts[faulted[0]]) if faulted.size else math.nan
-        wake = rec.wake[:n_periods]
-        run = (flags & F_SKIPPED) == 0
-        periods = np.diff(np.where(run, wake, np.nan))
-        return RunResult(dt, n_periods, count(F_MISSED), count(F_SKIPPED), count(F_REPEATED),
+        wake = rec.wake[:n]
+        ran = (flags & F_SKIPPED) == 0
+        periods = np.diff(np.where(ran, wake, np.nan))
+        fed = rec.t_hw[:n][ran & ((flags & (F_REPEATED | F_READ_FAILED)) == 0)]
+        unseen = int(np.sum(np.maximum(np.round(np.diff(fed) / dt) - 1.0, 0.0)))
+        return RunResult(dt, n, count(F_MISSED), count(F_SKIPPED), unseen, count(F_REPEATED),
                          count(F_READ_FAILED), count(F_WRITE_FAILED) + final_failures, first_fault,
                          fault_time,
                          _quantiles_us(np.abs(periods - dt)),
-                         _quantiles_us(wake[run] - rec.timepts[:n_periods][run]),
-                         _quantiles_us(rec.done[:n_periods][run] - wake[run]), rec)
+                         _quantiles_us(wake[ran] - rec.timepts[:n][ran]),
+                         _quantiles_us(rec.done[:n][ran] - wake[ran]), rt.describe(), rec)
 
 
 __all__ = ["F_MISSED", "F_READ_FAILED", "F_REPEATED", "F_SKIPPED", "F_WRITE_FAILED", "MonotonicClock",

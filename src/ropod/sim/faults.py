@@ -17,10 +17,14 @@ kind               what the reader gets
 ``"time_back"``    the timestamp minus ``value`` s
 ``"slow"``         the read takes ``value`` s longer (advances ``clock``, a
                    :class:`ropod.runtime.runner.VirtualClock`): missed deadlines
+``"lost"``         ``value`` periods (default 1) were lost before the read:
+                   the drives held the last command through them (the inner
+                   base is stepped with it), the sample is that much later
 =================  ==========================================================
 
 Writes pass through unchanged (motor faults, loads and walls are the
-simulated base's own controls, :mod:`ropod.sim.wheel_base`).
+simulated base's own controls, :mod:`ropod.sim.wheel_base`); the last one is
+kept for ``"lost"``.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ import numpy as np
 
 from ..params import ParameterError
 
-KINDS = ("nan", "stuck", "jump", "drop", "duplicate", "time_back", "slow")
+KINDS = ("nan", "stuck", "jump", "drop", "duplicate", "time_back", "slow", "lost")
 
 
 @dataclass(frozen=True)
@@ -40,7 +44,8 @@ class Fault:
     """One injected fault: ``kind`` on reads ``start <= k < stop`` (stop None: forever).
 
     wheel: the wheel it acts on (``nan``, ``jump``); value: rad (``jump``), s
-    (``time_back``, ``slow``), or the non-finite value for ``nan`` (NaN or inf).
+    (``time_back``, ``slow``), the non-finite value for ``nan`` (NaN or inf), or
+    the number of lost periods before each read (``lost``, an integer >= 1; NaN: 1).
     """
 
     kind: str
@@ -60,6 +65,9 @@ class Fault:
             raise ParameterError(f"value = {self.value!r}: {self.kind} needs a finite value")
         if self.kind == "nan" and math.isfinite(self.value):
             raise ParameterError(f"value = {self.value!r}: nan injects NaN or +-inf")
+        if self.kind == "lost" and not math.isnan(self.value) and not (
+                self.value >= 1 and float(self.value).is_integer()):
+            raise ParameterError(f"value = {self.value!r}: lost needs a whole number of periods >= 1")
 
     def active(self, k: int) -> bool:
         return self.start <= k and (self.stop is None or k < self.stop)
@@ -81,7 +89,14 @@ class FaultyBase:
             if f.wheel not in range(self.geometry.n_wheels):
                 raise ParameterError(f"wheel = {f.wheel!r}: must be 0..{self.geometry.n_wheels - 1}")
         self.clock = clock
+        # the faults of each read index (bounded ones), and those without an end
+        self._at: dict[int, list[Fault]] = {}
+        self._open = [f for f in self.faults if f.stop is None]
+        for f in self.faults:
+            for k in range(f.start, f.stop or f.start):
+                self._at.setdefault(k, []).append(f)
         self.reads = 0
+        self._command = np.zeros(self.geometry.n_wheels)
         self._last = None
         self._frozen = None
 
@@ -92,10 +107,13 @@ class FaultyBase:
     def read(self) -> tuple[float, np.ndarray]:
         k = self.reads
         self.reads += 1
+        active = [f for f in (*self._at.get(k, ()), *self._open) if f.active(k)]
+        for f in active:
+            if f.kind == "lost":
+                for _ in range(1 if math.isnan(f.value) else int(f.value)):
+                    self.inner.write(self._command)  # the drives hold it through the lost period
         t, angle = self.inner.read()
-        for f in self.faults:
-            if not f.active(k):
-                continue
+        for f in active:
             if f.kind == "drop":
                 raise TimeoutError(f"injected: sample {k} dropped")
             if f.kind == "duplicate" and self._last is not None:
@@ -117,6 +135,7 @@ class FaultyBase:
 
     def write(self, wheel_force) -> None:
         self.inner.write(wheel_force)
+        self._command[:] = wheel_force
 
     def enable(self) -> None:
         self.inner.enable()
