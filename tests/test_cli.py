@@ -105,7 +105,7 @@ def test_run_sim_json_and_mcap(tmp_path):
         assert key in out
     summary = make_reader(open(path, "rb")).get_summary()
     counts = {c.topic: summary.statistics.channel_message_counts[i] for i, c in summary.channels.items()}
-    assert counts["/ropod/status"] == 1000 - out["skipped_periods"]
+    assert counts["/ropod/status"] == 1000 - out["lost_periods"]
     assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

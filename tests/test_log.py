@@ -1,15 +1,14 @@
 """MCAP logs, read back by readers that share no code with ropod.log.
 
 The full round trip decodes with rosbags (its own MCAP reader and CDR
-deserializer, types built from the schemas in the file); the truncated file
-with mcap's linear stream reader and mcap-ros2-support's CDR decoder.
+deserializer, types built from the schemas in the file); a cut file goes
+through ropod.log.read, checked against mcap's own summary of the whole file
+and decoded by mcap-ros2-support's CDR decoder.
 Expected values come from the Response the file was written from.
 """
 
-import io
 import itertools
 import math
-import struct
 import sys
 from pathlib import Path
 
@@ -18,11 +17,11 @@ import pytest
 
 from ropod.control.controller import FAULT_REASONS
 from ropod.log import McapLogger, write_response
+from ropod.log import read as read_log
 from ropod.params import TABLE_I
 from ropod.sim import operator as op
 from ropod.sim.closed_loop import simulate
 
-mcap_exceptions = pytest.importorskip("mcap.exceptions")
 mcap_reader = pytest.importorskip("mcap.reader")
 mcap_ros2_decoder = pytest.importorskip("mcap_ros2.decoder")
 rosbags_highlevel = pytest.importorskip("rosbags.highlevel")
@@ -43,24 +42,6 @@ def read_rosbags(path: Path) -> tuple[dict, dict[str, list]]:
         for conn, timestamp, raw in reader.messages():
             messages[conn.topic].append((timestamp, reader.deserialize(raw, conn.msgtype)))
     return info, messages
-
-
-def read_leniently(data: bytes) -> dict[str, list]:
-    """topic -> [(log_time ns, message)] of every complete record before the end of ``data``.
-
-    mcap's linear reader (no footer or summary needed) with CRCs checked, so a
-    chunk cut short is never half-read; it ends a truncated file with
-    EndOfFile, or with struct.error when the cut splits a record's 9-byte opening.
-    """
-    reader = mcap_reader.NonSeekingReader(io.BytesIO(data), validate_crcs=True,
-                                         decoder_factories=[mcap_ros2_decoder.DecoderFactory()])
-    messages: dict[str, list] = {}
-    try:
-        for _, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
-            messages.setdefault(channel.topic, []).append((message.log_time, decoded))
-    except (mcap_exceptions.EndOfFile, struct.error):
-        pass
-    return messages
 
 
 def wrench_xyphi(msg) -> list[float]:
@@ -210,31 +191,64 @@ def test_streaming_chunks_hold_100_ms(streamed):
     assert np.ptp(response.position[:, 2]) > 2.0
 
 
-@pytest.mark.parametrize("fraction", [0.3, 0.6, 0.9])
-def test_truncated_file_readable_up_to_last_complete_chunk(streamed, fraction):
+def cut_offsets(size: int) -> list[int]:
+    """20 seeded cut positions: 14 anywhere, 3 in the last 1.5 kB (the summary and footer), 3 near the start."""
+    rng = np.random.default_rng(20)
+    return sorted({*rng.integers(16, size - 1, 14).tolist(), *rng.integers(size - 1500, size, 3).tolist(),
+                   *rng.integers(9, 400, 3).tolist()})
+
+
+def test_cut_file_gives_every_complete_message_and_where_it_was_cut(streamed, tmp_path):
+    # ropod.log.read on the file cut at 20 seeded offsets. Expected, independently: mcap's
+    # own summary of the whole file says where each chunk ends; every message of every
+    # chunk that ends before the cut must come back (the CDR decoded by mcap-ros2, the
+    # values exactly those logged), nothing after it, and the file's cut is reported at
+    # the end of the last whole record, at or before the cut. A chunk holds 0.1 s, so a
+    # cut loses at most that (the acceptance: at most the last second).
     response, path = streamed
     data = path.read_bytes()
-    cut = int(fraction * len(data))
     with open(path, "rb") as f:
         chunks = mcap_reader.make_reader(f).get_summary().chunk_indexes
-    complete = [c for c in chunks if c.chunk_start_offset + c.chunk_length <= cut]
-    assert 0 < len(complete) < len(chunks)
-    periods_before_cut = int(complete[-1].message_end_time // PERIOD_NS) + 1
+    whole = read_log(path)
+    assert whole.complete and whole.cut_at is None
+    assert {t: len(m) for t, m in whole.messages.items()} == dict.fromkeys(
+        ("/ropod/odom", "/ropod/push_estimated", "/ropod/wrench_applied", "/ropod/wrench_unlimited",
+         "/ropod/status"), 5000)
+    decoder = mcap_ros2_decoder.DecoderFactory()
+    offsets = cut_offsets(len(data))
+    assert len(offsets) == 20
+    for cut in offsets:
+        cut_path = tmp_path / "cut.mcap"
+        cut_path.write_bytes(data[:cut])
+        got = read_log(cut_path)
+        assert not got.complete and got.cut_at is not None and got.cut_at <= cut, cut
+        done = [c for c in chunks if c.chunk_start_offset + c.chunk_length <= cut]
+        periods = int(done[-1].message_end_time // PERIOD_NS) + 1 if done else 0
+        lost_s = 5.0 - periods * 1e-3
+        cut_chunk = next((c for c in chunks if c.chunk_start_offset + c.chunk_length > cut), None)
+        if cut_chunk is not None:  # the cut is inside the data: what is lost is the torn chunk
+            assert lost_s - (5.0 - cut_chunk.message_start_time * 1e-9) <= 0.1 + 1e-9, cut
+        for topic, msgs in got.messages.items():
+            assert [ts for ts, _ in msgs] == [k * PERIOD_NS for k in range(periods)], (cut, topic)
+        odom = got.messages.get("/ropod/odom", [])
+        if odom:
+            decode = decoder.decoder_for("cdr", mcap_reader_schema(path, "nav_msgs/msg/Odometry"))
+            check_odometry([(ts, decode(raw)) for ts, raw in odom], response, slice(0, len(odom)))
+        codes = [code for _, code in got.fault_codes()]
+        assert codes == response.fault[:len(codes)].tolist()
 
-    messages = read_leniently(data[:cut])
-    assert set(messages) == {"/ropod/odom", "/ropod/status", "/ropod/push_estimated",
-                             "/ropod/wrench_applied", "/ropod/wrench_unlimited"}
-    for topic, msgs in messages.items():
-        # every period of the complete chunks, from the start, none lost
-        assert len(msgs) >= periods_before_cut, topic
-        assert [ts for ts, _ in msgs] == [k * PERIOD_NS for k in range(len(msgs))], topic
-    rows = slice(0, len(messages["/ropod/odom"]))
-    check_odometry(messages["/ropod/odom"], response, rows)
-    for topic in ("/ropod/push_estimated", "/ropod/wrench_applied", "/ropod/wrench_unlimited"):
-        got = [wrench_xyphi(m) for _, m in messages[topic]]
-        assert np.array_equal(got, getattr(response, WRENCH_TOPICS[topic])[: len(got)]), topic
-    status = [m for _, m in messages["/ropod/status"]]
-    assert np.array_equal(np.stack([m.wheel_force for m in status]), response.wheel_force[: len(status)])
+
+def mcap_reader_schema(path, name):
+    """The schema record named ``name`` of the complete file (for mcap-ros2's decoder)."""
+    with open(path, "rb") as f:
+        return next(s for s in mcap_reader.make_reader(f).get_summary().schemas.values() if s.name == name)
+
+
+def test_read_rejects_what_is_not_mcap(tmp_path):
+    bad = tmp_path / "not.mcap"
+    bad.write_bytes(b"hello world, not a log")
+    with pytest.raises(ValueError, match="not an MCAP file"):
+        read_log(bad)
 
 
 def test_bad_arguments_name_the_rule(tmp_path):

@@ -1,36 +1,41 @@
 """The loopback base: the simulated base in a second process, over UDP, on the real clock.
 
-These runs take real time (seconds) and depend on the machine's scheduling,
-so they assert what must hold on any machine that keeps a 1 kHz loop at all;
-the 60 s jitter and felt-mass figures are measured with ``ropod run
---loopback`` and reported in docs/runtime.md.
+These runs take real time (seconds) and share the machine with whatever else
+runs, so they assert behaviour only: which fault, counts of what was
+injected, the rule by which a trip happened, judged from the run's own
+record. No assertion is a timing figure (those are benchmarks/runtime.py's):
+they hold with another process keeping a core busy. The session protocol
+itself is fuzzed in-process through the server's datagram handler.
 """
 
+import math
+import os
+import signal
+import struct
+import subprocess
+import sys
 import time
 
 import numpy as np
 import pytest
 
-from ropod.control.controller import FAULT_BASE, FAULT_DEADLINE, FAULT_NONE, CompliantController, ControllerConfig
+from ropod.control.controller import FAULT_BASE, FAULT_NONE, CompliantController, ControllerConfig
 from ropod.interface import WheelBase
 from ropod.params import ParameterError
-from ropod.runtime.loopback import LoopbackBase
-from ropod.runtime.runner import Runner, RunnerConfig
+from ropod.runtime import loopback
+from ropod.runtime.loopback import DROP_REASONS, LoopbackBase, newer
+from ropod.runtime.runner import F_READ_FAILED, F_SKIPPED, Runner, RunnerConfig
 from ropod.runtime.scenarios import factory
 
-# CI shares two cores between pytest, the server and whatever else runs: a
-# scheduling stall of a few ms must not fail a test of the transport, so these
-# runs accept 20 ms gaps (max_dt) and 20 late periods in a row; the default
-# limits (5 ms, 3) are tested deterministically in test_runtime.py.
-TOLERANT = ControllerConfig(max_dt=0.02)
-TOLERANT_RUNNER = RunnerConfig(max_missed=20)
+DRIVE_TIMEOUT = RunnerConfig().drive_timeout
 
 
-def test_loopback_walk_runs_at_rate_and_moves_the_robot():
+def test_loopback_walk_moves_the_robot_with_every_sample_on_the_drives_clock():
     duration = 3.0
     with LoopbackBase(factory("walk", duration)) as base:
         assert isinstance(base, WheelBase)
-        res = Runner(base, CompliantController(TOLERANT), TOLERANT_RUNNER).run(duration)
+        res = Runner(base, CompliantController(ControllerConfig())).run(duration)
+        counters = base.server_counters()
     q = res.record
     assert res.first_fault == FAULT_NONE, (res.reason, res.summary())
     assert res.periods == 3000
@@ -43,16 +48,23 @@ def test_loopback_walk_runs_at_rate_and_moves_the_robot():
     assert np.allclose(np.round(q.t_hw[fresh] / 1e-3), q.t_hw[fresh] / 1e-3, atol=1e-9)
     # the estimate is the push the person gives (within the observer's bias, 10 N)
     assert abs(np.nanmean(q.f_ext_hat[2000:2900, 0] - q.truth_push[2000:2900, 0])) < 10.0
+    # every command the server applied was one of the runner's (periods run + the final zero),
+    # nothing was dropped for address, session, size or kind
+    assert counters["applied"] <= res.periods + 1
+    assert all(counters[r] == 0 for r in ("address", "session", "size", "kind", "non_finite"))
 
 
 def test_lost_replies_are_counted_and_ridden_through():
-    # 2 % of the server's replies dropped (seeded): about 40 of 2000 reads fail
-    # (binomial, 99.99 % within 15..75); 5 in a row (the stale limit) has odds 1e-5.
+    # 2 % of the server's replies withheld (seeded); each one is a failed read of the
+    # runner (more may fail on a loaded machine, never fewer), none a fault: 5 in a row
+    # has odds 3e-9, far below the 20 needed to reach the drive timeout.
     duration = 2.0
     with LoopbackBase(factory("walk", duration), drop=0.02, seed=3) as base:
-        res = Runner(base, CompliantController(TOLERANT), TOLERANT_RUNNER).run(duration)
+        res = Runner(base, CompliantController(ControllerConfig())).run(duration)
+        withheld = base.server_counters()["withheld"]
     assert res.first_fault == FAULT_NONE, res.reason
-    assert 15 <= res.read_failures <= 75
+    assert withheld > 0
+    assert res.read_failures >= withheld
 
 
 def test_server_watchdog_zeroes_forces_when_commands_stop():
@@ -73,44 +85,249 @@ def test_server_watchdog_zeroes_forces_when_commands_stop():
     assert speeds[-1] == 0.0
 
 
-def test_corrupt_command_gives_zero_force_not_the_last_one():
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_command_from_the_peer_gives_the_drives_safe_state(bad):
     # 60 N along x would break the base away (static 26.9 N) and reach 0.013 m/s in
-    # 15 ms; a NaN command right after it must leave the drives at zero. At most
+    # 15 ms; a non-finite command right after it must leave the drives at zero. At most
     # the tick the good command landed in acts: 1 ms of 33 N net is 0.9 mm/s.
     with LoopbackBase(factory("idle", 5.0), timeout=0.1) as base:
         base.enable()
         base.write(base.geometry.wheel_forces([60.0, 0.0, 0.0]))
-        base.write(np.full(3, np.nan))
+        base.write(np.array([0.0, bad, 0.0]))
         speeds = []
         for _ in range(30):
             base.read()
             speeds.append(abs(base.truth.velocity[0]))
             time.sleep(0.001)
+        counters = base.server_counters()
         base.disable()
     assert max(speeds) < 0.002
+    assert counters["non_finite"] == 1 and counters["applied"] == 1
 
 
-def test_dead_server_trips_the_base_fault():
-    # The server process dies at 0.1 s: reads time out (or the socket reports the
-    # port unreachable); after max_dt (5 ms) without an answer: FAULT_BASE, zero
-    # commands, and the run still ends cleanly (its final zero write and disable
-    # cannot reach anyone, which the runner reports instead of raising). Under
-    # load the half-period read timeouts can make 3 periods in a row late first:
-    # then the verdict is FAULT_DEADLINE, as safe and as documented.
-    with LoopbackBase(factory("walk", 5.0)) as base:
-        def kill(k, rec):
-            if k == 100:
-                base._proc.kill()  # SIGKILL, asynchronous: no join inside the period
-        res = Runner(base, CompliantController(ControllerConfig()),
-                     RunnerConfig(callback_every=1)).run(0.3, on_period=kill)
-    assert res.first_fault in (FAULT_BASE, FAULT_DEADLINE), res.reason
-    # within max_dt (5 ms) of the kill, plus up to 25 ms of a CI scheduling stall
-    assert 0.1 < res.fault_time < 0.13, res.summary()
-    # every period after the kill failed its read or was skipped (a few replies may
-    # have been in flight when the process died)
-    assert res.read_failures + res.skipped_periods >= 190, res.summary()
-    k_trip = int(np.argmax(res.record.fault != FAULT_NONE))
-    assert np.all(res.record.wheel_force[k_trip:] == 0.0)
+def assert_tripped_by_the_drive_timeout(res):
+    """FAULT_BASE at the first period that woke more than the drive timeout after the last
+    good read (the rule, judged from the record: whatever the machine's load did to the
+    schedule); zero commanded from there; the run ended there."""
+    q = res.record
+    assert res.first_fault == FAULT_BASE, (res.reason, res.summary())
+    k_trip = int(np.argmax(q.fault != FAULT_NONE))
+    assert k_trip == res.periods - 1  # nothing left to command: the run ended at the trip
+    ran = np.flatnonzero((q.flags & F_SKIPPED) == 0)
+    good = ran[(q.flags[ran] & F_READ_FAILED) == 0]
+    last_good = good[good < k_trip][-1]
+    assert q.wake[k_trip] - q.wake[last_good] > DRIVE_TIMEOUT
+    between = ran[(ran > last_good) & (ran < k_trip)]
+    assert np.all(q.wake[between] - q.wake[last_good] <= DRIVE_TIMEOUT)
+    assert np.all(q.flags[between] & F_READ_FAILED)
+    assert np.all(q.wheel_force[k_trip] == 0.0)
+    return last_good
+
+
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGSTOP"])
+def test_dead_or_silent_server_is_a_fast_base_fault_and_the_log_stays_readable(how, tmp_path):
+    # The drive process dies (SIGKILL) or stops replying (SIGSTOP) at period 300 of a
+    # 30 s run: the runner trips FAULT_BASE by the drive timeout, ends the run there
+    # instead of waiting out the 30 s, and the MCAP log holds every period up to it.
+    from ropod.log import read
+
+    path = tmp_path / f"{how}.mcap"
+    with LoopbackBase(factory("walk", 30.0)) as base:
+        def stop(k, rec):
+            if k == 300:
+                os.kill(base._proc.pid, getattr(signal, how))  # asynchronous: no wait in the period
+        res = Runner(base, CompliantController(ControllerConfig()), RunnerConfig(callback_every=1)).run(
+            30.0, on_period=stop, log_path=path)
+        if how == "SIGSTOP":
+            os.kill(base._proc.pid, signal.SIGKILL)
+    last_good = assert_tripped_by_the_drive_timeout(res)
+    assert last_good >= 299 - 1  # the replies in flight when it stopped may still arrive
+    assert res.periods < 2000  # ended within drive timeout + scheduling, not at 30 s
+    log = read(path)
+    status = log.messages["/ropod/status"]
+    ran = int(np.count_nonzero((res.record.flags & F_SKIPPED) == 0))
+    assert log.complete and len(status) == ran
+    assert log.fault_codes()[-1][1] == FAULT_BASE
+
+
+FUZZER = r"""
+import socket, struct, sys, numpy as np
+port, n_wheels, count = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+rng = np.random.default_rng(7)
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+head = struct.Struct("<cxxxQI")
+forward = np.full(n_wheels, 100.0)
+import time; time.sleep(0.5)
+for i in range(count):
+    kind = i % 6
+    if kind == 0:    # random bytes, 0..3000 long (truncated, oversized, anything)
+        msg = rng.bytes(int(rng.integers(0, 3000)))
+    elif kind == 1:  # a well-formed 100 N command, guessed session, sequence at the top
+        msg = head.pack(b"W", int(rng.integers(0, 2**63)), 0xFFFFFFFF) + forward.tobytes()
+    elif kind == 2:  # a valid header with a garbage body of the right length
+        msg = head.pack(b"W", int(rng.integers(0, 2**63)), i) + rng.bytes(8 * n_wheels)
+    elif kind == 3:  # NaN / inf forces
+        msg = head.pack(b"W", 0, i) + np.array([np.nan, np.inf, -np.inf][:n_wheels]).tobytes()
+    elif kind == 4:  # quit, disable, enable, counters
+        msg = head.pack(bytes([b"QDEC"[i % 4]]), int(rng.integers(0, 2**63)), i)
+    else:            # shorter than a header
+        msg = rng.bytes(int(rng.integers(0, head.size)))
+    s.sendto(msg, ("127.0.0.1", port))
+    if i % 50 == 0:
+        time.sleep(0.001)  # paced: the test counts what arrives, not socket overflow
+print(count)
+"""
+
+
+def test_fuzzed_datagrams_from_another_process_never_reach_the_wheels():
+    # Nobody pushes the robot (idle scenario) and the controller holds it at rest; a
+    # third process sends 12 000 datagrams to the drive's port meanwhile. Nothing from it
+    # may move a wheel (exact stick-slip: the true twist stays exactly zero), stop the
+    # server, or trip the controller; every datagram that arrives is counted as dropped.
+    duration = 6.0
+    count = 12_000
+    with LoopbackBase(factory("idle", duration)) as base:
+        runner = Runner(base, CompliantController(ControllerConfig()))
+        # started before the run (starting a process inside a period would stall it); it
+        # waits half a second after its imports, then sends for about half a second
+        fuzzer = subprocess.Popen([sys.executable, "-c", FUZZER, str(base._addr[1]),
+                                   str(base.geometry.n_wheels), str(count)], stdout=subprocess.PIPE)
+        res = runner.run(duration)
+        out, _ = fuzzer.communicate(timeout=120)
+        assert int(out) == count
+        counters = base.server_counters()
+        assert base._proc.is_alive()
+    assert res.first_fault == FAULT_NONE, res.reason
+    assert np.nanmax(np.abs(res.record.truth_velocity)) == 0.0
+    # each arrived datagram is dropped for its address (the kernel may drop some of a burst
+    # before they arrive; the pacing keeps that rare): never applied
+    assert 0.9 * count <= counters["address"] <= count, counters
+    assert counters["applied"] <= res.periods + 1
+
+
+class FakeBase:
+    """What the server's handler needs of a base, recording what the drives were told."""
+
+    dt = 1e-3
+
+    def __init__(self, n):
+        self.written = []
+        self.enabled = False
+
+    def write(self, f):
+        self.written.append(np.array(f))
+
+    def read(self):
+        return 0.0, np.zeros(3)
+
+    def truth_vector(self):
+        return [0.0] * 9
+
+    def enable(self):
+        self.enabled = True
+
+    def disable(self):
+        self.enabled = False
+
+
+class FakeSocket:
+    def __init__(self):
+        self.sent = []
+
+    def sendto(self, data, addr):
+        self.sent.append((bytes(data), addr))
+
+
+def make_server(session=0x1234_5678_9ABC_DEF0, peer=("127.0.0.1", 40000)):
+    base = FakeBase(3)
+
+    class Geometry:
+        n_wheels = 3
+    base.geometry = Geometry()
+    return loopback._Server(base, 0.02, 0.0, 0, session, peer), base
+
+
+def test_sequence_numbers_wrap_without_locking_anyone_out():
+    # RFC 1982 serial numbers on 32 bits: the successor of 0xFFFFFFFF is 0, and
+    # half the circle ahead is "older"
+    assert newer(0, 0xFFFFFFFF) and newer(5, 0xFFFFFFF0) and not newer(0xFFFFFFF0, 5)
+    assert not newer(7, 7) and not newer(7 + 2**31, 7)
+    server, _ = make_server()
+    cmd = struct.Struct("<cxxxQI3d")
+    for seq in (0xFFFFFFFE, 0xFFFFFFFF, 0, 1):  # across the wrap: every one applied
+        server.handle(bytearray(cmd.pack(b"W", server.session, seq, seq % 7, 0.0, 0.0)), cmd.size,
+                      FakeSocket(), server.peer)
+    assert server.applied == 4 and server.held[0] == 1.0
+    server.handle(bytearray(cmd.pack(b"W", server.session, 0xFFFFFFFF, 9.0, 0.0, 0.0)), cmd.size,
+                  FakeSocket(), server.peer)  # a replay of an old one
+    assert server.dropped["sequence"] == 1 and server.held[0] == 1.0
+
+
+def test_fuzzed_datagrams_at_the_handler_never_apply_a_command_nor_raise():
+    # 20 000 datagrams straight into the server's handler (no socket in between), from the
+    # peer's address and from others, with the right session id and wrong ones: valid
+    # headers with garbage bodies, NaN/inf forces, every size from 0 to 2048 bytes, old and
+    # new sequence numbers. A reference model of the rules says, for each, whether it is a
+    # command to apply; the handler must apply exactly those, count every other one under
+    # its reason, and never raise.
+    rng = np.random.default_rng(15)
+    server, base = make_server()
+    cmd = struct.Struct("<cxxxQI3d")
+    head = struct.Struct("<cxxxQI")
+    last_seq = None
+    applied = 0
+    expected_drops = dict.fromkeys(DROP_REASONS, 0)
+    for i in range(20_000):
+        addr = server.peer if rng.random() < 0.7 else ("127.0.0.1", int(rng.integers(1, 65536)))
+        session = server.session if rng.random() < 0.7 else int(rng.integers(0, 2**63))
+        seq = int(rng.integers(0, 2**32))
+        choice = rng.integers(0, 5)
+        if choice == 0:   # a command, finite or not
+            forces = rng.normal(0.0, 50.0, 3)
+            if rng.random() < 0.3:
+                forces[rng.integers(0, 3)] = rng.choice([np.nan, np.inf, -np.inf])
+            data = cmd.pack(b"W", session, seq, *forces)
+        elif choice == 1:  # a valid header with a garbage body of the command's size
+            data = head.pack(b"W", session, seq) + rng.bytes(24)
+        elif choice == 2:  # a command cut short or with bytes added
+            data = cmd.pack(b"W", session, seq, 1.0, 2.0, 3.0)
+            data = data[:int(rng.integers(0, len(data)))] if rng.random() < 0.5 else data + rng.bytes(
+                int(rng.integers(1, 2048 - len(data))))
+        elif choice == 3:  # anything at all
+            data = rng.bytes(int(rng.integers(0, 2049)))
+        else:             # other kinds (not Q: the peer's own quit ends the server's loop)
+            data = head.pack(bytes([b"REDCXS"[int(rng.integers(0, 6))]]), session, seq)
+        buf = bytearray(2048)
+        buf[:len(data)] = data
+        n = len(data)
+        # the reference model of the rules
+        if addr != server.peer:
+            expected_drops["address"] += 1
+        elif n == 0 or chr(data[0]) not in "WREDCQ":
+            expected_drops["kind" if n else "size"] += 1
+        elif n != (cmd.size if data[0:1] == b"W" else head.size):
+            expected_drops["size"] += 1
+        elif head.unpack_from(data)[1] != server.session:
+            expected_drops["session"] += 1
+        elif data[0:1] == b"W":
+            s = head.unpack_from(data)[2]
+            if last_seq is not None and not newer(s, last_seq):
+                expected_drops["sequence"] += 1
+            else:
+                last_seq = s
+                values = struct.unpack_from("<3d", data, head.size)
+                if all(math.isfinite(v) for v in values):
+                    applied += 1
+                    expected_held = np.array(values)
+                else:
+                    expected_drops["non_finite"] += 1
+                    expected_held = np.zeros(3)
+        assert server.handle(buf, n, FakeSocket(), addr) is True
+        assert server.applied == applied, i
+        if applied or expected_drops["non_finite"]:
+            np.testing.assert_array_equal(server.held, expected_held)
+    assert server.dropped == expected_drops
+    assert applied > 1000 and all(v > 100 for v in expected_drops.values()), expected_drops
 
 
 def test_factory_must_build_a_simulated_wheel_base():

@@ -356,6 +356,11 @@ def run_cmd(
     wheel_model: bool = typer.Option(False, "--wheel-model",
                                      help="Nominal friction per wheel, identified on the base (issue 6)."),
     drop: float = typer.Option(0.0, help="Loopback only: fraction of sample replies the server drops."),
+    drive_timeout: float = typer.Option(0.02, help="Longest gap [s] without a fresh sample, a good read or an "
+                                        "on-time period before the safe state (like a drive's watchdog)."),
+    realtime: bool = typer.Option(True, "--realtime/--no-realtime",
+                                  help="Pin the loop (and the loopback server) to a CPU at SCHED_FIFO where "
+                                       "the system permits it."),
     live: bool = typer.Option(True, "--live/--no-live", help="Live terminal view (speed, push, aid, faults)."),
     mcap_path: Path | None = typer.Option(None, "--mcap", help="Write the run as MCAP (needs ropod[log])."),
     plot: Path | None = typer.Option(None, help="Write a PNG of speed, true and estimated push, assistance (x)."),
@@ -368,7 +373,7 @@ def run_cmd(
     """
     from .analysis.felt import fit_felt_run
     from .control.controller import CompliantController
-    from .runtime.runner import F_REPEATED, Runner
+    from .runtime.runner import F_REPEATED, Runner, RunnerConfig
     from .runtime.scenarios import factory, world
 
     if sim == loopback:
@@ -398,6 +403,7 @@ def run_cmd(
         probe.write(np.zeros(probe.geometry.n_wheels))  # compile/load the plant's kernels now
         if drop and not loopback:
             raise ParameterError(f"drop = {drop!r}: only the loopback base drops samples")
+        runner_config = RunnerConfig(drive_timeout=drive_timeout, realtime=realtime)
     except ParameterError as err:
         _fail(err)
     controller = CompliantController(config)
@@ -417,21 +423,31 @@ def run_cmd(
         return _live_table(latest, duration, config.dt)
 
     def go(base):
-        runner = Runner(base, controller)
+        try:
+            runner = Runner(base, controller, runner_config)
+        except ParameterError as err:
+            _fail(err)
         if not live or as_json:
             return runner.run(duration, **log)
         from rich.live import Live
         with Live(get_renderable=view, console=console, refresh_per_second=4, transient=False):
             return runner.run(duration, on_period=on_period, **log)
 
+    link = {}
     if loopback:
         from .runtime.loopback import LoopbackBase
-        with LoopbackBase(make, drop=drop) as base:
+        with LoopbackBase(make, drop=drop, realtime=realtime) as base:
             result = go(base)
+            link["server_realtime"] = base.server_realtime
+            link["client_dropped"] = base.dropped
+            try:
+                link.update({f"server_{k}": v for k, v in base.server_counters().items()})
+            except OSError:  # the server is gone (that is what the run's fault says)
+                link["server_counters"] = "not available: the server did not answer"
     else:
         result = go(make())
     summary = {"base": "loopback" if loopback else "sim", "scenario": scenario,
-               "unevenness": list(factors), "wheel_model": wheel_model, **result.summary()}
+               "unevenness": list(factors), "wheel_model": wheel_model, **result.summary(), **link}
     q = result.record
     if np.isfinite(q.truth_world_pose).any():  # a simulated base: where it went
         pose = q.truth_world_pose[np.isfinite(q.truth_world_pose[:, 0])]
@@ -457,6 +473,36 @@ def run_cmd(
     _print_summary(summary, f"run --{summary['base']}: {scenario}, {duration:g} s", as_json)
     if result.first_fault:
         raise typer.Exit(code=1)
+
+
+log_app = typer.Typer(no_args_is_help=True, help="MCAP logs of runs: read them, even when cut by a crash.")
+app.add_typer(log_app, name="log")
+
+
+@log_app.command("info")
+def log_info_cmd(
+    path: Path = typer.Argument(..., help="The MCAP file (closed properly, or cut by a crash or power loss)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+) -> None:
+    """What a log holds: whether it is complete or where it was cut, messages per topic, faults."""
+    from .control.controller import FAULT_REASONS
+    from .log import read
+
+    try:
+        contents = read(path)
+    except (OSError, ValueError, ImportError) as err:
+        _fail(err)
+    summary = {"file": str(path), "size_bytes": contents.size, "complete": contents.complete,
+               "cut_at_byte": contents.cut_at}
+    for topic, msgs in contents.messages.items():
+        summary[f"{topic} messages"] = len(msgs)
+        if msgs:
+            summary[f"{topic} span_s"] = f"{msgs[0][0] * 1e-9:.3f} .. {msgs[-1][0] * 1e-9:.3f}"
+    faults = [(t, code) for t, code in contents.fault_codes() if code]
+    summary["first_fault"] = (f"{FAULT_REASONS.get(faults[0][1], faults[0][1])} at {faults[0][0] * 1e-9:.3f} s"
+                              if faults else "none")
+    summary["source"] = contents.metadata.get("ropod", {}).get("source", "")
+    _print_summary(summary, f"log {path.name}", as_json)
 
 
 def _live_table(latest: dict, duration: float, dt: float) -> Table:

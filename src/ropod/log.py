@@ -41,11 +41,17 @@ Crash tolerance: messages are grouped in chunks of ``chunk_duration`` seconds
 of run time (default 0.1 s, 100 periods at 1 kHz), always whole periods. When
 a chunk is complete it is compressed, written with its message index and
 flushed to the operating system, so a process that dies leaves a file whose
-every complete chunk is readable by a linear (non-seeking) MCAP reader, e.g.
-``mcap recover`` or :class:`mcap.stream_reader.StreamReader`; only the
-summary, the footer and at most the last ``chunk_duration`` of data are lost.
-The flush does not ``fsync``: a power cut may lose what the OS had not yet
-written.
+every complete chunk is readable; only the summary, the footer and at most
+the last ``chunk_duration`` of data are lost (the runtime's logger process
+adds its 50 ms poll: well under the second a cut may cost). The flush does
+not ``fsync``: a power cut may lose what the OS had not yet written.
+
+A cut file has no footer, so mcap's ordinary ``make_reader`` finds no
+summary, and its linear reader stops with an exception somewhere in the
+torn record. :func:`read` walks the file record by record instead (each
+record says its length), keeps every record that is whole, decodes the
+messages of those (chunk CRCs checked) and says where the file was cut;
+``ropod log info FILE`` prints the same.
 
 Costs (measured on the 2-core development machine, Python 3.11, 20 000
 periods): :meth:`McapLogger.log` takes a median 77 µs per period with all six
@@ -61,10 +67,12 @@ package); it is imported only when a file is opened.
 
 from __future__ import annotations
 
+import io
 import math
 import re
 import struct
 from collections.abc import Mapping
+from dataclasses import dataclass
 from os import PathLike
 from typing import Self
 
@@ -368,6 +376,81 @@ class McapLogger:
         self.close()
 
 
+MAGIC = b"\x89MCAP0\r\n"
+_OPCODE_FOOTER = 0x02
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, content length
+
+
+@dataclass(frozen=True)
+class LogContents:
+    """What :func:`read` found in an MCAP file.
+
+    size: bytes in the file; complete: it ends with its footer (closed
+    properly); cut_at: byte offset of the first record that is not whole (the
+    file was cut there; None if every record is whole); messages: topic ->
+    list of (log_time ns, CDR bytes) in file order; metadata: name -> entries.
+    """
+
+    size: int
+    complete: bool
+    cut_at: int | None
+    messages: dict[str, list[tuple[int, bytes]]]
+    metadata: dict[str, dict[str, str]]
+
+    def fault_codes(self) -> list[tuple[int, int]]:
+        """(log_time ns, fault code) of every ``/ropod/status`` message."""
+        at = 4 + _STATUS_CODE_OFFSET  # after the 4-byte encapsulation header
+        return [(t, _STATUS_CODE.unpack_from(data, at)[0]) for t, data in self.messages.get(TOPIC_STATUS, [])]
+
+
+def _whole_records_end(data: bytes) -> tuple[int, bool]:
+    """(end of the last whole record, whether the footer and closing magic are there)."""
+    pos = len(MAGIC)
+    while pos + _RECORD_HEAD.size <= len(data):
+        opcode, length = _RECORD_HEAD.unpack_from(data, pos)
+        end = pos + _RECORD_HEAD.size + length
+        if end > len(data):
+            break
+        pos = end
+        if opcode == _OPCODE_FOOTER:
+            return pos, data[pos:pos + len(MAGIC)] == MAGIC
+    return pos, False
+
+
+def read(path: str | PathLike) -> LogContents:
+    """Every complete message of an MCAP file, closed or cut anywhere (a crash, a power cut).
+
+    Raises ``ValueError`` naming the file if it is not MCAP at all (no magic).
+    """
+    _require_mcap()
+    from mcap.exceptions import EndOfFile
+    from mcap.records import Channel, Message, Metadata
+    from mcap.stream_reader import StreamReader
+
+    with open(path, "rb") as f:
+        data = f.read()
+    if data[:len(MAGIC)] != MAGIC:
+        raise ValueError(f"{path}: not an MCAP file (its first bytes are not the MCAP magic)")
+    end, complete = _whole_records_end(data)
+    topics: dict[int, str] = {}
+    messages: dict[str, list[tuple[int, bytes]]] = {}
+    metadata: dict[str, dict[str, str]] = {}
+    reader = StreamReader(io.BytesIO(data[len(MAGIC):end]), skip_magic=True, validate_crcs=True)
+    try:
+        for record in reader.records:
+            if isinstance(record, Channel):
+                topics[record.id] = record.topic
+                messages.setdefault(record.topic, [])
+            elif isinstance(record, Message):
+                messages[topics[record.channel_id]].append((record.log_time, record.data))
+            elif isinstance(record, Metadata):
+                metadata[record.name] = dict(record.metadata)
+    except EndOfFile:
+        pass  # the whole records end here (no footer: the file was cut)
+    return LogContents(len(data), complete, None if end == len(data) or complete else end, messages,
+                       metadata)
+
+
 def write_response(path: str | PathLike, response, *, every: int = 1, chunk_duration: float = 0.1,
                    compression: str = "zstd", metadata: Mapping[str, str] | None = None) -> int:
     """Write a simulated :class:`ropod.sim.closed_loop.Response` to an MCAP file.
@@ -393,9 +476,11 @@ def write_response(path: str | PathLike, response, *, every: int = 1, chunk_dura
 __all__ = [
     "FRAME_BASE",
     "FRAME_ODOM",
+    "LogContents",
     "MSG_DEFINITIONS",
     "TOPICS",
     "McapLogger",
+    "read",
     "schema_text",
     "write_response",
 ]

@@ -88,7 +88,7 @@ DROP_REASONS = ("address", "session", "size", "kind", "sequence", "non_finite")
 """Why the server dropped a datagram: another sender, another session id, a size not the
 kind's, an unknown kind, a command not newer than the last (out of order, replayed), or a
 command with a non-finite force (then the drives apply zero)."""
-_COUNTERS = struct.Struct(f"<{1 + len(DROP_REASONS)}q")
+_COUNTERS = struct.Struct(f"<{2 + len(DROP_REASONS)}q")
 _SEQ_HALF = 1 << 31
 
 
@@ -123,6 +123,7 @@ class _Server:
         self.held_seq = None  # no command yet: any sequence number is newer
         self.session, self.peer = session, peer
         self.applied = 0
+        self.withheld = 0
         self.dropped = dict.fromkeys(DROP_REASONS, 0)
         self.t0 = None  # the clock starts at the first enable
         self.k = 0      # ticks the plant has been stepped through
@@ -162,6 +163,7 @@ class _Server:
         tick = self.catch_up()
         if kind == b"R":
             if self.drop > 0.0 and self.rng.random() < self.drop:
+                self.withheld += 1
                 return True
             t, angle = self.base.read()
             sock.sendto(self.sample.pack(b"S", session, seq, tick, t, *angle, *self.base.truth_vector()),
@@ -187,7 +189,7 @@ class _Server:
                 self.base.disable()
             reply = _HEAD.pack(kind, session, seq)
             if kind == b"C":
-                reply += _COUNTERS.pack(self.applied, *self.dropped.values())
+                reply += _COUNTERS.pack(self.applied, self.withheld, *self.dropped.values())
             sock.sendto(reply, addr)
             return kind != b"Q"
         return True
@@ -353,11 +355,11 @@ class LoopbackBase:
         self._request(b"D")
 
     def server_counters(self) -> dict[str, int]:
-        """What the server applied and dropped: ``applied`` (commands) and one count per
-        :data:`DROP_REASONS` entry."""
+        """What the server applied and dropped: ``applied`` (commands), ``withheld`` (replies
+        not sent, ``drop``) and one count per :data:`DROP_REASONS` entry."""
         self._request(b"C", size=_HEAD.size + _COUNTERS.size)
         values = _COUNTERS.unpack_from(self._buf, _HEAD.size)
-        return dict(zip(("applied", *DROP_REASONS), values))
+        return dict(zip(("applied", "withheld", *DROP_REASONS), values))
 
     def close(self) -> None:
         if self.closed:

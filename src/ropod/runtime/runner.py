@@ -314,8 +314,6 @@ class Runner:
                     if k >= n_periods:
                         break
                     t_sched = t_start + (k + 1) * dt
-                if ctl.fault == FAULT_NONE and wake - last_on_time > timeout:
-                    ctl.trip(FAULT_DEADLINE)  # the loop itself was away longer than the drives wait
                 flags = 0
                 try:
                     t_hw, angle = base.read()
@@ -343,6 +341,8 @@ class Runner:
                         np.dot(self._wrench_to_force, out, out=command)
                 elif ctl.fault == FAULT_NONE and wake - last_fresh > timeout:
                     ctl.trip(FAULT_BASE if wake - last_ok_read > timeout else FAULT_STALE)
+                if ctl.fault == FAULT_NONE and wake - last_on_time > timeout:
+                    ctl.trip(FAULT_DEADLINE)  # the loop itself was away longer than the drives wait
                 t_update = clock.now()
                 if ctl.fault != FAULT_NONE:
                     command[:] = 0.0
