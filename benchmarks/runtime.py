@@ -49,6 +49,9 @@ def q(x) -> tuple[float, float, float]:
 
 def measure(base_kind: str, rt: bool, duration: float) -> dict:
     make = factory("felt", duration)
+    probe = make()  # compile/load the plant's kernels outside the timed run
+    probe.read()
+    probe.write(np.zeros(probe.geometry.n_wheels))
     cfg = RunnerConfig(realtime=rt)
     if base_kind == "loopback":
         with LoopbackBase(make, realtime=rt) as base:

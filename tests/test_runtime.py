@@ -193,6 +193,36 @@ def test_lost_periods_keep_the_felt_dynamics():
                                                                  rel=0.01), quantity
 
 
+def test_controller_steps_across_a_gap_with_the_real_elapsed_time():
+    # Through the public CompliantController API: a base accelerating at a constant
+    # (0.2, -0.1, 0.3) m/s^2 (rad/s^2), sampled every 1 ms, once with 4 samples missing.
+    # After the 5 ms gap the velocity is the backward difference over the real 5 ms,
+    # which for x = a t^2 / 2 is exactly a (t_k + t_prev) / 2 (rounding: 1e-12 m/s); a
+    # one-period step would have made it 5 times too fast. The force stays within
+    # 0.2 N of the clean run's: the filters hold their one-period step through the gap,
+    # which misses 4 updates of the 1 Hz Q stage, b (v - v_f) each with b = 1 - e^(-2 pi
+    # 1e-3) and a lag v - v_f = a / (2 pi 1 Hz): 8e-4 m/s, times c = 2 pi 1 Hz and
+    # M_n (k - 1) = 33 kg x 0.83 gives 0.14 N. That difference decays with Q: after
+    # 1.5 s by e^(-2 pi 1.5) = 8e-5, below 1e-3 N.
+    acc = np.array([0.2, -0.1, 0.3])
+    gap = range(1500, 1504)
+
+    def run(skip):
+        ctl = CompliantController(ControllerConfig(max_dt=0.02, geometry=None))
+        ctl.activate()
+        out = {}
+        for k in range(3000):
+            if k not in skip:
+                out[k] = (ctl.update(k * DT, 0.5 * acc * (k * DT) ** 2).copy(), ctl.velocity, ctl.fault)
+        return out
+    clean, lossy = run(()), run(gap)
+    assert all(fault == FAULT_NONE for _, _, fault in lossy.values())
+    np.testing.assert_allclose(lossy[1504][1], acc * (1.504 + 1.499) / 2, rtol=0, atol=1e-12)
+    for k in range(1504, 1700):
+        np.testing.assert_allclose(lossy[k][0], clean[k][0], rtol=0, atol=0.2)
+    np.testing.assert_allclose(lossy[2999][0], clean[2999][0], rtol=0, atol=1e-3)
+
+
 def test_a_gap_beyond_the_drive_timeout_is_stale():
     # One sample 25 periods after the last (the drives' clock jumped: 24 lost periods
     # in one): more than the 20 ms drive timeout, so the controller's own max_dt check
