@@ -313,3 +313,28 @@ def test_runtime_log_survives_the_runtime_being_killed(tmp_path):
     assert all(b > a for a, b in zip(times, times[1:]))
     summary = reader.get_summary()
     assert summary is not None and summary.statistics.message_count >= 5 * len(times) - 5
+
+
+def test_log_info_says_where_a_file_was_cut(streamed, tmp_path):
+    # `ropod log info` on the stream file cut in the middle of its data: not complete,
+    # cut at the end of the last whole record (at or before the cut), and as many
+    # messages per topic as ropod.log.read returns; a missing file is one clear error.
+    import json
+
+    from typer.testing import CliRunner
+
+    from ropod.cli import app
+
+    _, path = streamed
+    data = path.read_bytes()
+    cut_path = tmp_path / "cut.mcap"
+    cut_path.write_bytes(data[:len(data) // 2])
+    res = CliRunner().invoke(app, ["log", "info", str(cut_path), "--json"])
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.output)
+    got = read_log(cut_path)
+    assert info["complete"] is False and info["cut_at_byte"] == got.cut_at <= len(data) // 2
+    assert info["/ropod/odom messages"] == len(got.messages["/ropod/odom"]) > 0
+    assert info["first_fault"] == "none"
+    res = CliRunner().invoke(app, ["log", "info", str(tmp_path / "missing.mcap")])
+    assert res.exit_code == 2 and "missing.mcap" in res.output and "Traceback" not in res.output

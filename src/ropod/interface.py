@@ -95,8 +95,11 @@ class WheelBase(Protocol):
     returns the same sample again (same timestamp): the runtime counts that as
     a repeated sample, it is not an error of the base. :meth:`write` sets the
     wheel forces the drives hold until the next write; a drive that hears
-    nothing for a while should fall back to zero on its own (a watchdog),
-    because the runtime cannot write once it is gone.
+    nothing for a while should fall back to zero on its own (a watchdog, about
+    the runtime's drive timeout of 20 ms), because the runtime cannot write
+    once it is gone. A missed period is normal: the runtime steps across it
+    with the hardware's timestamps; only a gap beyond the drive timeout is a
+    fault (:mod:`ropod.runtime.runner`).
     """
 
     dt: float

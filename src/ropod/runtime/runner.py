@@ -288,12 +288,18 @@ class Runner:
         final_failures = 0  # the closing zero write / disable (no period's flags hold them)
         last_t_hw = math.nan
         log = None if log_path is None else LogProcess(log_path, rec, metadata=log_metadata)
-        ctl.activate()
-        base.enable()
-        # after every helper process has started: none of them inherits the real-time policy
+        # after every helper process has started (none of them inherits the real-time policy)
+        # and before the drives are enabled: the collection it does takes up to a second, and
+        # a base's clock may start at enable (the loopback server's does)
         rt = realtime.enter(realtime.pick_cpu(cfg.cpu, last=True) if cfg.realtime else None,
                             cfg.priority if cfg.realtime else 0) \
             if isinstance(clock, MonotonicClock) else realtime.enter(None, 0)
+        try:
+            ctl.activate()
+            base.enable()
+        except BaseException:
+            realtime.leave(rt)
+            raise
         t_start = clock.now()  # period k is scheduled at t_start + (k + 1) dt
         # clock times of the last fresh sample, good read and period finished on time
         last_fresh = last_ok_read = last_on_time = t_start
