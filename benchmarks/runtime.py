@@ -16,7 +16,11 @@ machine load. Printed per run:
 * where the repeated and skipped *samples* come from: a sample whose
   hardware tick repeats or jumps while the runner woke on time (less than
   0.4 ms late) is the drive side's doing (the server late); one after a late
-  wake-up is the runner's.
+  wake-up is the runner's;
+* the platform's floor: two bare processes (no ropod) pinned to the two CPUs
+  at SCHED_FIFO where permitted, exchanging a 16-byte UDP datagram once per
+  period for as long as one run, round trip p50 / p99 / p99.9 / max; what
+  the machine (or its hypervisor) does to any 1 kHz loop.
 
 It reports; it does not gate (exit code 0 unless it crashes). Timing figures
 live here, never in a test's assertion.
@@ -26,12 +30,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
+import socket
 import subprocess
 import sys
+import time
 
 import numpy as np
 
 from ropod.control.controller import CompliantController, ControllerConfig
+from ropod.runtime import realtime
 from ropod.runtime.loopback import LoopbackBase
 from ropod.runtime.record import F_READ_FAILED, F_REPEATED, F_SKIPPED
 from ropod.runtime.runner import Runner, RunnerConfig
@@ -79,13 +87,58 @@ def measure(base_kind: str, rt: bool, duration: float) -> dict:
            "tick_skipped_runner_late": int(np.sum((extra > 0) & (late_at >= LATE_WAKE))),
            "tick_skipped_server_late": int(np.sum((extra > 0) & (late_at < LATE_WAKE)))}
     return {"base": base_kind, "realtime": res.realtime if rt else "off", "server_realtime": server_rt,
-            "periods": n, "lost_periods": res.lost_periods, "deadline_misses": res.deadline_misses,
+            "periods": n, "lost_periods": res.lost_periods, "unseen_samples": res.unseen_samples,
+            "deadline_misses": res.deadline_misses,
             "repeated_samples": res.repeated_samples, "read_failures": res.read_failures,
             "first_fault": res.reason, "fault_time_s": res.fault_time,
             "period_jitter_us": res.period_jitter_us, "lateness_us": res.lateness_us,
             "stage_read_us": q((read - wake)[ran]), "stage_update_us": q((upd - read)[ran]),
             "stage_write_us": q((done - upd)[ran]), "period_work_us": res.compute_us,
             **src, **({"server_" + k: v for k, v in counters.items()})}
+
+
+def _echo(port_conn, n: int) -> None:
+    realtime.enter(realtime.pick_cpu(None, last=False), 10)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    port_conn.send(sock.getsockname()[1])
+    for _ in range(n):
+        data, addr = sock.recvfrom(64)
+        sock.sendto(data, addr)
+
+
+def ping_pong(duration: float) -> dict:
+    """Round trips of a 16-byte datagram, once per 1 ms, between two bare real-time processes."""
+    n = int(duration * 1000)
+    ctx = multiprocessing.get_context("spawn")
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_echo, args=(child, n), daemon=True)
+    proc.start()
+    port = parent.recv()
+    rt = realtime.enter(realtime.pick_cpu(None, last=True), 10)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.settimeout(1.0)
+    trips = np.full(n, np.nan)
+    try:
+        t_next = time.perf_counter()
+        for i in range(n):
+            t_next += 1e-3
+            left = t_next - time.perf_counter() - 3e-4
+            if left > 0:
+                time.sleep(left)
+            while time.perf_counter() < t_next:
+                pass
+            t0 = time.perf_counter()
+            sock.sendto(b"x" * 16, ("127.0.0.1", port))
+            sock.recvfrom(64)
+            trips[i] = time.perf_counter() - t0
+    finally:
+        realtime.leave(rt)
+        proc.join(2.0)
+        proc.kill()
+    p = np.percentile(trips * 1e6, [50, 99, 99.9])
+    return {"realtime": rt.describe(), "round_trip_p50_p99_p999_max_us": (*p.tolist(), float(np.nanmax(trips) * 1e6)),
+            "round_trips_over_1ms": int(np.sum(trips > 1e-3)), "round_trips": n}
 
 
 def main() -> None:
@@ -100,6 +153,7 @@ def main() -> None:
         for base_kind in ("sim", "loopback"):
             for rt in (False, True):
                 rows.append(measure(base_kind, rt, args.duration))
+        floor = ping_pong(args.duration)
     finally:
         if busy is not None:
             busy.kill()
@@ -121,10 +175,13 @@ def main() -> None:
                 v = f"{v:.3f}"
             cells.append(f"{str(v)[:25]:>26s}")
         print(f"{key:32s}" + "".join(cells))
+    trip = " / ".join(f"{x:.0f}" for x in floor["round_trip_p50_p99_p999_max_us"])
+    print(f"platform floor ({floor['realtime']}): bare UDP round trip once per ms, p50 / p99 / p99.9 / max "
+          f"{trip} us; {floor['round_trips_over_1ms']} of {floor['round_trips']} over 1 ms")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"busy": args.busy, "duration_s": args.duration, "load": load, "runs": rows}, f,
-                      indent=1)
+            json.dump({"busy": args.busy, "duration_s": args.duration, "load": load, "runs": rows,
+                       "floor": floor}, f, indent=1)
 
 
 if __name__ == "__main__":

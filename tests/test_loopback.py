@@ -28,13 +28,19 @@ from ropod.runtime.runner import F_READ_FAILED, F_SKIPPED, Runner, RunnerConfig
 from ropod.runtime.scenarios import factory
 
 DRIVE_TIMEOUT = RunnerConfig().drive_timeout
+# The tests of the transport and the session run with a drive timeout of 0.2 s: on a shared
+# virtual machine even two bare SCHED_FIFO processes see a round trip stall for 20-100 ms now
+# and then (benchmarks/runtime.py's platform floor), and such a stall is not what these tests
+# are about. The tests of the drive timeout itself use the default (20 ms) and judge the
+# trip by its rule from the record, whatever the schedule did.
+TRANSPORT = RunnerConfig(drive_timeout=0.2)
 
 
 def test_loopback_walk_moves_the_robot_with_every_sample_on_the_drives_clock():
     duration = 3.0
     with LoopbackBase(factory("walk", duration)) as base:
         assert isinstance(base, WheelBase)
-        res = Runner(base, CompliantController(ControllerConfig())).run(duration)
+        res = Runner(base, CompliantController(ControllerConfig()), TRANSPORT).run(duration)
         counters = base.server_counters()
     q = res.record
     assert res.first_fault == FAULT_NONE, (res.reason, res.summary())
@@ -57,10 +63,10 @@ def test_loopback_walk_moves_the_robot_with_every_sample_on_the_drives_clock():
 def test_lost_replies_are_counted_and_ridden_through():
     # 2 % of the server's replies withheld (seeded); each one is a failed read of the
     # runner (more may fail on a loaded machine, never fewer), none a fault: 5 in a row
-    # has odds 3e-9, far below the 20 needed to reach the drive timeout.
+    # has odds 3e-9, far below the 20 needed to reach even the default drive timeout.
     duration = 2.0
     with LoopbackBase(factory("walk", duration), drop=0.02, seed=3) as base:
-        res = Runner(base, CompliantController(ControllerConfig())).run(duration)
+        res = Runner(base, CompliantController(ControllerConfig()), TRANSPORT).run(duration)
         withheld = base.server_counters()["withheld"]
     assert res.first_fault == FAULT_NONE, res.reason
     assert withheld > 0
@@ -187,7 +193,7 @@ def test_fuzzed_datagrams_from_another_process_never_reach_the_wheels():
     duration = 6.0
     count = 12_000
     with LoopbackBase(factory("idle", duration)) as base:
-        runner = Runner(base, CompliantController(ControllerConfig()))
+        runner = Runner(base, CompliantController(ControllerConfig()), TRANSPORT)
         # started before the run (starting a process inside a period would stall it); it
         # waits half a second after its imports, then sends for about half a second
         fuzzer = subprocess.Popen([sys.executable, "-c", FUZZER, str(base._addr[1]),

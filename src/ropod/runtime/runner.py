@@ -299,6 +299,8 @@ class Runner:
             base.enable()
         except BaseException:
             realtime.leave(rt)
+            if log is not None:
+                log.finish()
             raise
         t_start = clock.now()  # period k is scheduled at t_start + (k + 1) dt
         # clock times of the last fresh sample, good read and period finished on time
