@@ -86,7 +86,7 @@ FAULT_REASONS = {
     FAULT_OUTPUT_NONFINITE: "computed force was not finite (overflow)",
     FAULT_INACTIVE: "controller is not active",
     FAULT_INPUT_SHAPE: "time, position or reference is not a number / three numbers",
-    FAULT_DEADLINE: "too many consecutive missed control deadlines",
+    FAULT_DEADLINE: "no control period finished on time for longer than the drive timeout",
     FAULT_BASE: "the base did not answer (read failed or timed out)",
 }
 

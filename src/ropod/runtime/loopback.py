@@ -43,8 +43,9 @@ kind    client -> server             server -> client
 ``W``   header + n d forces (N)      none (fire and forget)
 ``E``   header: enable               header (ack)
 ``D``   header: disable              header (ack)
-``C``   header: counters             header + ``<7q``: commands applied, then
-                                     the drops of :data:`DROP_REASONS`
+``C``   header: counters             header + ``<8q``: commands applied,
+                                     replies withheld (``drop``), then the
+                                     drops of :data:`DROP_REASONS`
 ``Q``   header: quit                 header (ack)
 ======  ===========================  =========================================
 
