@@ -30,7 +30,7 @@ noise_std = 1e-5
 seed = 3
 [runtime]
 deadline = 0.5
-max_missed = 5
+drive_timeout = 0.05
 """
 
 YAML = """
@@ -45,7 +45,7 @@ nominal: {y: {mass: 30}}
 wheel_limits: {max_force: 90, max_power: .inf}
 wheel_nominal: {coulomb: [8, 9, 10], release: false}
 encoders: {noise_std: 1.0e-5, seed: 3}
-runtime: {deadline: 0.5, max_missed: 5}
+runtime: {deadline: 0.5, drive_timeout: 0.05}
 """
 
 
@@ -63,7 +63,7 @@ def test_toml_and_yaml_set_every_section_alike(tmp_path):
     assert c.wheel_limits.max_force == 90.0 and math.isinf(c.wheel_limits.max_power)
     assert c.wheel_nominal.coulomb == (8.0, 9.0, 10.0) and c.wheel_nominal.release is False
     assert tuple(toml.encoders.noise_std) == (1e-5,) * 3 and toml.encoders.seed == 3
-    assert toml.runner.deadline == 0.5 and toml.runner.max_missed == 5
+    assert toml.runner.deadline == 0.5 and toml.runner.drive_timeout == 0.05
 
 
 def test_empty_file_is_the_thesis_presets(tmp_path):

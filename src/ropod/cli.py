@@ -9,6 +9,7 @@ the rule; with ``--json`` one JSON document ``{"error": {"field", "value",
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import os
@@ -520,7 +521,6 @@ def config_cmd(
         from .config import schema as config_schema
         print(json.dumps(config_schema(), indent=2))
         return
-    import dataclasses
     setup = _load(config_path) if config_path else None
     if setup is None:
         from .config import parse_setup
@@ -727,6 +727,14 @@ def run_cmd(
     wheel_model: bool = typer.Option(False, "--wheel-model",
                                      help="Nominal friction per wheel, identified on the base (docs/theory.md)."),
     drop: float = typer.Option(0.0, callback=bounded(0.0, 1.0, hi_open=True), help="Loopback only: fraction of sample replies the server drops."),
+    drive_timeout: float | None = typer.Option(None, callback=POSITIVE,
+                                               help="Longest gap [s] without a fresh sample, a good read or an "
+                                               "on-time period before the safe state (like a drive's watchdog; "
+                                               "default: the config's runtime.drive_timeout, else 0.02 s)."),
+    realtime: bool | None = typer.Option(None, "--realtime/--no-realtime",
+                                         help="Pin the loop (and the loopback server) to a CPU at SCHED_FIFO "
+                                              "where the system permits it (default: the config's "
+                                              "runtime.realtime, else on)."),
     live: bool = typer.Option(True, "--live/--no-live", help="Live terminal view (speed, push, aid, faults)."),
     mcap_path: Path | None = typer.Option(None, "--mcap", callback=output_file(), help="Write the run as MCAP (needs ropod[log])."),
     plot: Path | None = typer.Option(None, callback=output_file(".png"), help="Write a PNG of speed, true and estimated push, assistance (x)."),
@@ -739,7 +747,7 @@ def run_cmd(
     """
     from .analysis.felt import fit_felt_run
     from .control.controller import CompliantController
-    from .runtime.runner import F_REPEATED, Runner
+    from .runtime.runner import F_REPEATED, Runner, RunnerConfig
     from .runtime.scenarios import factory, world
 
     if sim == loopback:
@@ -752,10 +760,10 @@ def run_cmd(
                              rule=f"must be >= {least:g} s with --scenario felt (one full cycle of the walk to fit)"))
     try:
         if config_path:
-            from .config import load_config
-            config, _ = load_config(config_path)
+            setup = _load(config_path)
+            config, runner_config = setup.controller, setup.runner
         else:
-            config = ControllerConfig()
+            config, runner_config = ControllerConfig(), RunnerConfig()
         try:
             factors = tuple(float(u) for u in unevenness.split(","))
         except ValueError:
@@ -764,8 +772,6 @@ def run_cmd(
         make = factory(scenario, duration, **kwargs)
         probe = world(scenario, duration, **kwargs)
         if wheel_model:  # identified through the drive protocol, as on a robot
-            import dataclasses
-
             from .identify.wheels import identify_wheels_on
             from .sim.wheel_base import SimulatedWheelBase
             with status_console.status("identifying each wheel's friction (Section VII per wheel)"):
@@ -773,6 +779,8 @@ def run_cmd(
             config = dataclasses.replace(config, wheel_nominal=wheels.nominal())
         probe.read()
         probe.write(np.zeros(probe.geometry.n_wheels))  # compile/load the plant's kernels now
+        given = {"drive_timeout": drive_timeout, "realtime": realtime}  # the command line wins over the file
+        runner_config = dataclasses.replace(runner_config, **{k: v for k, v in given.items() if v is not None})
     except ParameterError as err:
         _fail(err)
     controller = CompliantController(config)
@@ -792,21 +800,31 @@ def run_cmd(
         return _live_table(latest, duration, config.dt)
 
     def go(base):
-        runner = Runner(base, controller)
+        try:
+            runner = Runner(base, controller, runner_config)
+        except ParameterError as err:
+            _fail(err)
         if not live or as_json:
             return runner.run(duration, **log)
         from rich.live import Live
         with Live(get_renderable=view, console=console, refresh_per_second=4, transient=False):
             return runner.run(duration, on_period=on_period, **log)
 
+    link = {}
     if loopback:
         from .runtime.loopback import LoopbackBase
-        with LoopbackBase(make, drop=drop) as base:
+        with LoopbackBase(make, drop=drop, realtime=realtime) as base:
             result = go(base)
+            link["server_realtime"] = base.server_realtime
+            link["client_dropped"] = base.dropped
+            try:
+                link.update({f"server_{k}": v for k, v in base.server_counters().items()})
+            except OSError:  # the server is gone (that is what the run's fault says)
+                link["server_counters"] = "not available: the server did not answer"
     else:
         result = go(make())
     summary = {"base": "loopback" if loopback else "sim", "scenario": scenario,
-               "unevenness": list(factors), "wheel_model": wheel_model, **result.summary()}
+               "unevenness": list(factors), "wheel_model": wheel_model, **result.summary(), **link}
     q = result.record
     if np.isfinite(q.truth_world_pose).any():  # a simulated base: where it went
         pose = q.truth_world_pose[np.isfinite(q.truth_world_pose[:, 0])]
@@ -838,6 +856,36 @@ def _felt_run_least_duration() -> float:
     """s: the felt walk's first full cycle of speeds and ramps, the least a fit of its three parameters needs."""
     from .analysis.felt import felt_walk_profile
     return float(felt_walk_profile("x", math.nextafter(1.0, 2.0))[0][-1])
+
+
+log_app = typer.Typer(no_args_is_help=True, help="MCAP logs of runs: read them, even when cut by a crash.")
+app.add_typer(log_app, name="log")
+
+
+@log_app.command("info")
+def log_info_cmd(
+    path: Path = typer.Argument(..., help="The MCAP file (closed properly, or cut by a crash or power loss)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+) -> None:
+    """What a log holds: whether it is complete or where it was cut, messages per topic, faults."""
+    from .control.controller import FAULT_REASONS
+    from .log import read
+
+    try:
+        contents = read(path)
+    except (OSError, ValueError, ImportError) as err:
+        _fail(err)
+    summary = {"file": str(path), "size_bytes": contents.size, "complete": contents.complete,
+               "cut_at_byte": contents.cut_at}
+    for topic, msgs in contents.messages.items():
+        summary[f"{topic} messages"] = len(msgs)
+        if msgs:
+            summary[f"{topic} span_s"] = f"{msgs[0][0] * 1e-9:.3f} .. {msgs[-1][0] * 1e-9:.3f}"
+    faults = [(t, code) for t, code in contents.fault_codes() if code]
+    summary["first_fault"] = (f"{FAULT_REASONS.get(faults[0][1], faults[0][1])} at {faults[0][0] * 1e-9:.3f} s"
+                              if faults else "none")
+    summary["source"] = contents.metadata.get("ropod", {}).get("source", "")
+    _print_summary(summary, f"log {path.name}", as_json)
 
 
 def _live_table(latest: dict, duration: float, dt: float) -> Table:

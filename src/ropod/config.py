@@ -177,8 +177,16 @@ class Runtime(_Section):
     """The fixed-rate runner (its rate is 1 / dt)."""
 
     deadline: _real(gt=0.0, le=1.0) = Field(_default(RunnerConfig, "deadline"), description="fraction of the period by which the write is done")
-    max_missed: Annotated[int, Strict(), Field(ge=1)] = Field(_default(RunnerConfig, "max_missed"), description="consecutive missed deadlines "
-                                                                              "that trip the safe state")
+    drive_timeout: _real(gt=0.0, le=10.0) = Field(_default(RunnerConfig, "drive_timeout"),
+                                               description="s without a fresh sample, a good read or an on-time "
+                                                           "period before the safe state (a drive's watchdog); "
+                                                           "shorter gaps are lost periods, counted")
+    realtime: Annotated[bool, Strict()] = Field(_default(RunnerConfig, "realtime"),
+                                                description="pin the loop to a CPU at SCHED_FIFO where permitted")
+    cpu: Annotated[int, Strict(), Field(ge=0)] | None = Field(_default(RunnerConfig, "cpu"),
+                                                             description="CPU to pin to (none: the last one allowed)")
+    priority: Annotated[int, Strict(), Field(ge=0, le=99)] = Field(_default(RunnerConfig, "priority"),
+                                                                   description="SCHED_FIFO priority 1..99 (0: not raised)")
 
 
 class ConfigFile(_Section):
