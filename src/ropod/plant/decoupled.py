@@ -14,7 +14,12 @@ velocity reaches zero is computed exactly too, and at rest the axis sticks
 curve the friction level over a sub-step is evaluated at the predicted
 mid-step speed (second order), everything else stays exact.
 
-State per axis: position (m or rad), velocity (m/s or rad/s).
+With ``FrictionCurve(bristles=...)`` an axis has pre-sliding instead: the LuGre
+bristle model of :mod:`ropod.plant.presliding`, whose steady sliding is the same
+curve and whose stiff limit is the exact stick-slip above.
+
+State per axis: position (m or rad), velocity (m/s or rad/s), bristle
+deflection (m or rad; 0 on a rigid axis).
 """
 
 from __future__ import annotations
@@ -33,35 +38,24 @@ from ..params import (
     check_finite,
     check_positive,
 )
+from .exponential import phi1, phi2
+from .presliding import Bristles, bristle_step, check_level, substeps_for
 
 # parameter row layout (per axis)
 P_MASS, P_DAMP, P_COULOMB, P_STATIC, P_VS, P_NSUB = 0, 1, 2, 3, 4, 5
 P_EXP, P_PHI1, P_PHI2 = 6, 7, 8  # exp(-lam h), phi1(lam h), phi2(lam h) for the sub-step h
 P_INV_MASS, P_LAM, P_H = 9, 10, 11  # 1/M, D/M, the sub-step h the constants above are for
 P_DT = 12  # the period they were made for (h = P_DT / P_NSUB)
-N_PLANT_PARAMS = 13
+P_SIGMA0, P_SIGMA1 = 13, 14  # bristle stiffness (N/m) and damping (N s/m); 0, 0: rigid (no pre-sliding)
+N_PLANT_PARAMS = 15
 # state row layout
 S_POS, S_VEL = 0, 1
-N_PLANT_STATE = 2
+S_BRISTLE = 2  # bristle deflection z (m or rad) of an axis with pre-sliding (ropod.plant.presliding)
+N_PLANT_STATE = 3
 # kernel structure (ropod._jit.has): what a batch's plants have in common
 K_COULOMB = 0  # no axis has a Stribeck curve (static == coulomb): no mid-step friction level
 K_ONE_SUBSTEP = 1  # every axis steps in one sub-step
-
-
-@njit_inline
-def phi1(z):
-    """(1 - exp(-z)) / z, accurate for small z."""
-    if z < 1e-8:
-        return 1.0 - 0.5 * z
-    return -math.expm1(-z) / z
-
-
-@njit_inline
-def phi2(z):
-    """(z - 1 + exp(-z)) / z^2, accurate for small z."""
-    if z < 1e-3:
-        return 0.5 - z / 6.0 + z * z / 24.0 - z * z * z / 120.0
-    return (z + math.expm1(-z)) / (z * z)
+K_RIGID = 2  # no axis has pre-sliding bristles: exact stick-slip only
 
 
 @njit_inline
@@ -86,6 +80,9 @@ def plant_axis_step(P, S, i, force, dt, structure=GENERIC):
 
     structure: :func:`plant_structure` of P (a compile-time constant), or GENERIC.
     """
+    if not has(structure, K_RIGID, P[i, P_SIGMA0] == 0.0):
+        presliding_axis_step(P, S, i, force, dt)
+        return
     coulomb_only = has(structure, K_COULOMB, False)
     inv_m = P[i, P_INV_MASS]  # products, not divisions, on the per-step path
     lam = P[i, P_LAM]
@@ -138,6 +135,39 @@ def plant_axis_step(P, S, i, force, dt, structure=GENERIC):
 
 
 @njit_inline
+def presliding_axis_step(P, S, i, force, dt):
+    """Axis ``i`` with LuGre bristles (:mod:`ropod.plant.presliding`) over ``dt`` under ``force``.
+
+    Per sub-step h, with the contact's impulse ``I0 + I1 v1`` (L3):
+    (1) M (v1 - v0) = h F - D h v1 - (I0 + I1 v1), solved for v1; x1 = x0 + h v1.
+    The rate of (L1) is frozen at |v0|, then at (|v0| + |v1|)/2.
+    """
+    mass = P[i, P_MASS]
+    damping = P[i, P_DAMP]
+    nsub = int(P[i, P_NSUB])
+    h = dt / nsub
+    x = S[i, S_POS]
+    v = S[i, S_VEL]
+    z = S[i, S_BRISTLE]
+    for _ in range(nsub):
+        speed = abs(v)
+        v1 = v
+        z1 = z
+        for _ in range(2):  # predictor, corrector
+            level = friction_level(P[i, P_COULOMB], P[i, P_STATIC], P[i, P_VS], speed)
+            cz, dz, impulse0, impulse1 = bristle_step(P[i, P_SIGMA0], P[i, P_SIGMA1], level, z, speed, h)
+            v1 = (mass * v + h * force - impulse0) / (mass + h * damping + impulse1)
+            z1 = cz + dz * v1
+            speed = 0.5 * (abs(v) + abs(v1))
+        x += h * v1
+        v = v1
+        z = z1
+    S[i, S_POS] = x
+    S[i, S_VEL] = v
+    S[i, S_BRISTLE] = z
+
+
+@njit_inline
 def plant_step(P, S, force, dt, structure=GENERIC):
     """Advance all three axes (rows of ``P``/``S``) under ``force[3]``."""
     for i in range(3):
@@ -148,7 +178,8 @@ def plant_structure(P: np.ndarray) -> int:
     """What every plant of a packed (..., 3, N_PLANT_PARAMS) array has in common, as one int."""
     P = np.asarray(P)
     return (int(bool(np.all(P[..., P_STATIC] == P[..., P_COULOMB]))) << K_COULOMB
-            | int(bool(np.all(P[..., P_NSUB] == 1.0))) << K_ONE_SUBSTEP)
+            | int(bool(np.all(P[..., P_NSUB] == 1.0))) << K_ONE_SUBSTEP
+            | int(bool(np.all(P[..., P_SIGMA0] == 0.0))) << K_RIGID)
 
 
 @dataclass(frozen=True)
@@ -159,10 +190,13 @@ class FrictionCurve:
         (the thesis's simplified model). Must be >= the Coulomb level.
     stribeck_velocity: speed (m/s or rad/s) over which the level decays from
         static to Coulomb, > 0.
+    bristles: pre-sliding (:class:`ropod.plant.presliding.Bristles`, LuGre) whose
+        steady sliding follows this curve; ``None``: rigid, exact stick-slip.
     """
 
     static: float | None = None
     stribeck_velocity: float = 0.02
+    bristles: Bristles | None = None
 
     def __post_init__(self) -> None:
         # static must be finite: an infinite level times the decayed Stribeck term
@@ -171,6 +205,8 @@ class FrictionCurve:
             object.__setattr__(self, "static", check_finite("static", self.static))
         object.__setattr__(self, "stribeck_velocity",
                            check_positive("stribeck_velocity", self.stribeck_velocity))
+        if self.bristles is not None and not isinstance(self.bristles, Bristles):
+            raise ParameterError(f"bristles = {self.bristles!r}: must be a Bristles or None")
 
 
 def plant_params(real: RobotParams, friction: dict[str, FrictionCurve] | None = None,
@@ -192,12 +228,19 @@ def plant_params(real: RobotParams, friction: dict[str, FrictionCurve] | None = 
             raise ParameterError(
                 f"{name}.static = {static!r}: must be >= coulomb ({ax.coulomb!r})")
         n = substeps if substeps is not None else (1 if static == ax.coulomb else 10)
+        if substeps is None and curve.bristles is not None:
+            n = max(n, substeps_for(curve.bristles.mode_frequency(ax.mass), dt))
         # no int(n) here: int(nan) raised a bare ValueError, int(inf) an OverflowError
         if not (n >= 1 and float(n).is_integer()):
             raise ParameterError(f"substeps = {n!r}: must be an integer >= 1")
         z = ax.damping / ax.mass * dt / n
+        bristles = (0.0, 0.0)
+        if curve.bristles is not None:
+            check_level(f"{name}.coulomb", ax.coulomb)
+            bristles = (curve.bristles.stiffness, curve.bristles.damping)
         pp[i] = (ax.mass, ax.damping, ax.coulomb, static, curve.stribeck_velocity, n,
-                 math.exp(-z), phi1(z), phi2(z), 1.0 / ax.mass, ax.damping / ax.mass, dt / n, dt)
+                 math.exp(-z), phi1(z), phi2(z), 1.0 / ax.mass, ax.damping / ax.mass, dt / n, dt,
+                 *bristles)
     return pp
 
 
@@ -215,9 +258,12 @@ class DecoupledPlant:
         self.params = plant_params(real, friction, dt, substeps)
         self.state = np.zeros((3, N_PLANT_STATE))
 
-    def reset(self, position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0)) -> None:
+    def reset(self, position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0),
+              deflection=(0.0, 0.0, 0.0)) -> None:
+        """Positions, velocities and bristle deflections (m, m, rad; 0 on rigid axes)."""
         self.state[:, S_POS] = position
         self.state[:, S_VEL] = velocity
+        self.state[:, S_BRISTLE] = np.where(self.params[:, P_SIGMA0] > 0.0, deflection, 0.0)
 
     @property
     def position(self) -> np.ndarray:
@@ -226,6 +272,11 @@ class DecoupledPlant:
     @property
     def velocity(self) -> np.ndarray:
         return self.state[:, S_VEL].copy()
+
+    @property
+    def deflection(self) -> np.ndarray:
+        """Bristle deflection per axis (m, m, rad); 0 on rigid axes."""
+        return self.state[:, S_BRISTLE].copy()
 
     def step(self, force) -> None:
         f = np.asarray(force, dtype=float)
