@@ -132,7 +132,7 @@ def loaded(real: RobotParams, friction: dict[str, FrictionCurve] | None = None,
             d_damping = load.damping_per_newton * normal
         axes[name] = AxisParams(ax.mass + d_mass, ax.damping + d_damping, ax.coulomb + d_coulomb)
         curves[name] = FrictionCurve(static=static + load.static_ratio * d_coulomb,
-                                     stribeck_velocity=curve.stribeck_velocity)
+                                     stribeck_velocity=curve.stribeck_velocity, bristles=curve.bristles)
     return RobotParams(**axes), curves
 
 
