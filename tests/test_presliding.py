@@ -7,6 +7,7 @@ damping ratio (sigma1 + D) / (2 sqrt(sigma0 m)), and the exact stick-slip
 plant of ``ropod.plant.decoupled`` for the rigid limit.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -22,6 +23,8 @@ from ropod.plant.decoupled import (
     plant_params,
     plant_structure,
 )
+from ropod.plant.omni import S_BRISTLE as S_OMNI_BRISTLE
+from ropod.plant.omni import OmniParams, OmniPlant, WheelFriction
 from ropod.plant.presliding import (
     DAMPING_RATIO_RANGE,
     NUMERICAL_DAMPING_RATIO,
@@ -214,3 +217,111 @@ def test_documented_range_in_counts():
     """The docstring's figures: 26 N at 4.6e-5 m per count is 5.7 counts at 1e5, 0.57 at 1e6."""
     assert Bristles(1e5).deflection(26.0) / 4.6e-5 == pytest.approx(5.65, abs=0.01)
     assert Bristles(1e6).deflection(26.0) / 4.6e-5 == pytest.approx(0.565, abs=0.001)
+
+
+# --- the omni-wheel base with bristles on every wheel ------------------------------------
+
+def omni_with(stiffness, ratio, coriolis=True):
+    """Table I's even omni base (fit_wheels), bristles of ``stiffness`` and ``ratio`` on each
+    wheel (damping ratio on a third of the base's mass: each wheel carries a third)."""
+    rigid = OmniPlant.from_decoupled(REAL, coriolis=coriolis)
+    base = rigid.params_obj
+    wheels = tuple(dataclasses.replace(w, bristles=Bristles.with_damping_ratio(stiffness, ratio, base.mass / 3))
+                   for w in base.wheels)
+    return OmniPlant(dataclasses.replace(base, wheels=wheels), DT), rigid
+
+
+def omni_run(plant, wrench):
+    pos = np.empty((len(wrench), 3))
+    for k, w in enumerate(wrench):
+        plant.step(w)
+        pos[k] = plant.position
+    return pos
+
+
+@pytest.mark.parametrize("twist", [(0.3 * math.cos(0.5), 0.3 * math.sin(0.5), 0.0), (0.0, 0.0, 0.8),
+                                   (-0.2, 0.1, 0.3)])
+def test_omni_steady_sliding_is_the_wheel_curve(twist):
+    """A body-twist PI holds a constant twist (no Coriolis: it would turn a constant body twist);
+    its wrench must be the rigid wheels' sliding friction, written out here with numpy:
+    W = B nu + J^T (c_j sign(J_j nu)) (module docstring of ropod.plant.omni, O1), 1 % (the issue).
+    """
+    plant, rigid = omni_with(1e5, 0.5, coriolis=False)
+    base = rigid.params_obj
+    nu = np.array(twist)
+    J = np.asarray(base.geometry.twist_to_rim)
+    c = np.array([w.coulomb for w in base.wheels])
+    expected = base.body_damping @ nu + J.T @ (c * np.sign(J @ nu))
+    plant.reset(velocity=nu)
+    masses = np.array([base.mass, base.mass, base.inertia])
+    kp, ki = 200.0 * masses, 2000.0 * masses
+    integral = np.zeros(3)
+    forces = []
+    for _ in range(4000):
+        err = nu - plant.velocity
+        integral += err * DT
+        u = kp * err + ki * integral
+        plant.step(u)
+        forces.append(u)
+    measured = np.mean(forces[-500:], axis=0)
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(measured, expected, atol=1e-2 * scale)
+
+
+def test_omni_static_deflection_per_wheel():
+    """At rest under a wrench W below breakaway the wheel forces are J^-T W (O2) and each wheel's
+    deflection is its force over its stiffness: z = K^-1 J^-T W, exactly at equilibrium."""
+    plant, rigid = omni_with(1e5, 1.0)
+    wrench = np.array([2.0, -1.0, 0.3])
+    for _ in range(3000):
+        plant.step(wrench)
+    J = np.asarray(rigid.params_obj.geometry.twist_to_rim)
+    np.testing.assert_allclose(plant.state[:, S_OMNI_BRISTLE], np.linalg.solve(J.T, wrench) / 1e5, rtol=1e-9)
+    np.testing.assert_allclose(plant.velocity, 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("direction", [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.2), (1.0, 0.4, 0.08)])
+def test_omni_rigid_limit_is_the_exact_stick_slip(direction):
+    """sigma0 = 1e8 N/m on every wheel, no Coriolis term: a push ramped over breakaway for 2 s,
+    then released, moves the base as the rigid-wheel plant does, within half an encoder count
+    on x and y (2.3e-5 m; measured at most 2.2e-5 m) and two on yaw (4.6e-4 rad; measured 3.6e-4
+    for the pure yaw push, 2.2e-3 at 1e6 N/m: yaw approaches the limit more slowly, as on the
+    decoupled yaw axis, from the rate of L1 frozen over each sub-step). (With the Coriolis term the
+    two differ: the rigid plant holds a wheel at rest through the split without checking its
+    static level, the bristles let it slide; docs/theory.md.)"""
+    t = np.arange(4000) * DT
+    wrench = np.where(t < 2, 25 * t, 0.0)[:, None] * np.array(direction)[None, :]
+    plant, rigid = omni_with(1e8, 1.0, coriolis=False)
+    err = np.abs(omni_run(plant, wrench) - omni_run(rigid, wrench)).max(axis=0)
+    assert err[0] < 2.3e-5 and err[1] < 2.3e-5 and err[2] < 2 * 2.3e-4
+
+
+@pytest.mark.parametrize("stiffness", STIFFNESSES + (1e8,))
+@pytest.mark.parametrize("ratio", DAMPING_RATIO_RANGE)
+def test_omni_stable_at_1khz_over_the_range(stiffness, ratio):
+    """Seeded random wrenches up to twice the breakaway for 2 s (Coriolis on), then none for
+    3 s: finite, bounded by the rigid motion's scale, and at rest after (bristle modes of the
+    wheel-space mass ring down as on the decoupled axes: below 1e-2 of the peak speed)."""
+    rng = np.random.default_rng(3)
+    plant, rigid = omni_with(stiffness, ratio)
+    limit = rigid.params_obj.stick_threshold()
+    wrench = np.zeros((5000, 3))
+    wrench[:2000] = np.repeat(rng.uniform(-2, 2, (20, 3)), 100, axis=0) * limit
+    speeds = np.empty((5000, 3))
+    for k, w in enumerate(wrench):
+        plant.step(w)
+        speeds[k] = plant.velocity
+    assert np.all(np.isfinite(speeds))
+    masses = np.array([rigid.params_obj.mass] * 2 + [rigid.params_obj.inertia])
+    assert np.all(np.abs(speeds) <= 3 * limit * 2.0 / masses)
+    assert np.all(np.abs(speeds[-1]) < 1e-2 * np.abs(speeds[2000:]).max(axis=0) + 1e-12)
+
+
+def test_omni_bad_bristles_are_named():
+    wheel = WheelFriction(1.0, 10.0)
+    with pytest.raises(ParameterError, match="static = 12.0: with bristles must equal coulomb"):
+        WheelFriction(1.0, 10.0, 12.0, bristles=Bristles())
+    with pytest.raises(ParameterError, match="some wheels only"):
+        OmniParams(36.5, 0.7, (wheel, wheel, dataclasses.replace(wheel, bristles=Bristles())))
+    with pytest.raises(ParameterError, match="coulomb = 0.0"):
+        WheelFriction(1.0, 0.0, bristles=Bristles())

@@ -122,6 +122,19 @@ sub-step's body increment, exact for a constant twist), ``S[:, S_DIAG]``
 counters: event cap reached, no consistent mode found (fell back to all rest
 wheels stuck), stop events.
 
+Pre-sliding (optional, ``WheelFriction.bristles``). Each wheel's drive friction
+is then the LuGre bristle model of :mod:`ropod.plant.presliding` instead of the
+set-valued contact above: smooth, so there are no stuck sets, modes or events.
+Per sub-step the rim speeds solve ``(M_w + h D_w + diag(I1)) s1 = M_w s0 + h f - I0``
+(O2, implicit; ``I0 + I1 s1`` the bristle impulses), the body moves by
+``J^-1 h s1``; sub-steps keep the backward-Euler damping of the base's
+stiffest bristle mode (``K v = omega^2 M_w v``, ``K = diag(sigma0_j)``) below
+:data:`ropod.plant.presliding.NUMERICAL_DAMPING_RATIO`. At steady sliding the
+friction is ``c_j sign(s_j)`` again (a wheel at ``s_j = 0`` carries none), and
+at rest under a wrench W the deflections are ``z = K^-1 J^-T W``. All three
+wheels have bristles or none; with bristles ``static == coulomb``.
+``S[j, S_BRISTLE]`` holds the deflection of wheel j (m).
+
 Not modelled: roller Coulomb friction (it would add three more set-valued
 contacts on a 3-DOF body, so stuck sets could be redundant), wheel inertia,
 a Stribeck decay (static acts at rest only, Coulomb as soon as a wheel slides),
@@ -147,7 +160,8 @@ from ..params import (
     check_nonnegative,
     check_positive,
 )
-from .decoupled import phi1, phi2
+from .exponential import phi1, phi2
+from .presliding import MAX_SUBSTEPS, NUMERICAL_DAMPING_RATIO, Bristles, bristle_step, check_level
 
 N_WHEELS = 3
 # packed parameter layout (1-D)
@@ -160,10 +174,14 @@ O_COULOMB = 40     # c_j (N)
 O_STATIC = 43      # static_j (N)
 O_MODES = 46       # per mode m (bitmask of free wheels): V (3x3, rows = wheels), mu (3)
 MODE_SIZE = 12
-N_OMNI_PARAMS = O_MODES + 8 * MODE_SIZE
+O_SIGMA0 = O_MODES + 8 * MODE_SIZE  # bristle stiffness per wheel (N/m); 0: rigid wheels
+O_SIGMA1 = O_SIGMA0 + 3             # bristle damping per wheel (N s/m)
+O_BRISTLE_OMEGA = O_SIGMA1 + 3      # highest bristle mode of the base (rad/s): sets the sub-steps
+N_OMNI_PARAMS = O_BRISTLE_OMEGA + 1
 # state layout (columns)
 S_POS, S_VEL, S_RIM, S_WORLD, S_DIAG = 0, 1, 2, 3, 4
-N_OMNI_STATE = 5
+S_BRISTLE = 5  # bristle deflection of wheel j (m), with pre-sliding
+N_OMNI_STATE = 6
 D_EVENT_CAP, D_NO_MODE, D_EVENTS = 0, 1, 2  # rows of the S_DIAG column
 MAX_EVENTS = 12
 BISECTION_STEPS = 60
@@ -351,7 +369,7 @@ def _twist_from_rim(P, S):
 
 
 @njit_inline
-def _coriolis(P, S, dphi):
+def _coriolis(P, S, dphi, hold_rest=True):
     """Coriolis split: rotate the translational twist by -dphi, keep wheels at rest at rest.
 
     The rotation is the exact flow of dv/dt = wz (vy, -vx) (it keeps the kinetic
@@ -359,10 +377,11 @@ def _coriolis(P, S, dphi):
     M_w-orthogonal projection s_F += M_FF^-1 M_FZ s_Z, s_Z = 0 (an inelastic
     holding impulse, M_FF^-1 = V V^T of the mode of the moving wheels F): a
     projection never raises the energy, so the split never creates any.
+    ``hold_rest`` False (wheels with bristles, never set-valued stuck): the rotation only.
     """
     zero = 0
     for j in range(N_WHEELS):
-        if S[j, S_RIM] == 0.0:
+        if hold_rest and S[j, S_RIM] == 0.0:
             zero |= 1 << j
     c = math.cos(dphi)
     s = math.sin(dphi)
@@ -407,6 +426,9 @@ def omni_step(P, S, wrench, dt):
     P: packed parameters (:func:`omni_params`); S: state (3, N_OMNI_STATE), see the
     module docstring. Allocation-free.
     """
+    if P[O_SIGMA0] > 0.0:
+        _presliding_step(P, S, wrench, dt)
+        return
     nsub = int(P[O_NSUB])
     h = dt / nsub
     # f = J^-T W (O2), the wheel-space applied force, constant over the period
@@ -467,6 +489,74 @@ def omni_step(P, S, wrench, dt):
         if P[O_CORIOLIS] != 0.0 and bphi != 0.0:
             _coriolis(P, S, bphi)
 
+@njit_inline
+def _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2):
+    """x of the symmetric 3x3 system A x = b (Cramer's rule; A SPD here)."""
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    inv_det = 1.0 / (a00 * c00 + a01 * c01 + a02 * c02)
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    return ((c00 * b0 + c01 * b1 + c02 * b2) * inv_det, (c01 * b0 + c11 * b1 + c12 * b2) * inv_det,
+            (c02 * b0 + c12 * b1 + c22 * b2) * inv_det)
+
+
+@njit_inline
+def _presliding_step(P, S, wrench, dt):
+    """The base with LuGre bristles on every wheel (:mod:`ropod.plant.presliding`) over ``dt``.
+
+    No stuck sets: each wheel's friction is its bristles' impulse ``I0_j + I1_j s1_j`` (L3),
+    and per sub-step h (O2) implicit in the rim speeds s1 is the 3x3 system
+    (M_w + h D_w + diag(I1)) s1 = M_w s0 + h f - I0; the body moves by J^-1 h s1.
+    """
+    nsub = max(int(P[O_NSUB]), min(MAX_SUBSTEPS, math.ceil(
+        P[O_BRISTLE_OMEGA] * dt / (2.0 * NUMERICAL_DAMPING_RATIO))))
+    h = dt / nsub
+    # f = J^-T W (O2)
+    f0 = P[O_JINV + 0] * wrench[0] + P[O_JINV + 3] * wrench[1] + P[O_JINV + 6] * wrench[2]
+    f1 = P[O_JINV + 1] * wrench[0] + P[O_JINV + 4] * wrench[1] + P[O_JINV + 7] * wrench[2]
+    f2 = P[O_JINV + 2] * wrench[0] + P[O_JINV + 5] * wrench[1] + P[O_JINV + 8] * wrench[2]
+    for _ in range(nsub):
+        s0 = (S[0, S_RIM], S[1, S_RIM], S[2, S_RIM])
+        z0 = (S[0, S_BRISTLE], S[1, S_BRISTLE], S[2, S_BRISTLE])
+        # M_w s0 + h f, the momentum side that does not depend on the bristles
+        m0 = P[O_MW + 0] * s0[0] + P[O_MW + 1] * s0[1] + P[O_MW + 2] * s0[2] + h * f0
+        m1 = P[O_MW + 3] * s0[0] + P[O_MW + 4] * s0[1] + P[O_MW + 5] * s0[2] + h * f1
+        m2 = P[O_MW + 6] * s0[0] + P[O_MW + 7] * s0[1] + P[O_MW + 8] * s0[2] + h * f2
+        speed = (abs(s0[0]), abs(s0[1]), abs(s0[2]))
+        s1 = s0
+        z1 = z0
+        for _ in range(2):  # predictor, corrector
+            c0, d0, i00, i10 = bristle_step(P[O_SIGMA0], P[O_SIGMA1], P[O_COULOMB], z0[0], speed[0], h)
+            c1, d1, i01, i11 = bristle_step(P[O_SIGMA0 + 1], P[O_SIGMA1 + 1], P[O_COULOMB + 1], z0[1],
+                                            speed[1], h)
+            c2, d2, i02, i12 = bristle_step(P[O_SIGMA0 + 2], P[O_SIGMA1 + 2], P[O_COULOMB + 2], z0[2],
+                                            speed[2], h)
+            s1 = _solve3(P[O_MW + 0] + h * P[O_DW + 0] + i10, P[O_MW + 1] + h * P[O_DW + 1],
+                         P[O_MW + 2] + h * P[O_DW + 2], P[O_MW + 4] + h * P[O_DW + 4] + i11,
+                         P[O_MW + 5] + h * P[O_DW + 5], P[O_MW + 8] + h * P[O_DW + 8] + i12,
+                         m0 - i00, m1 - i01, m2 - i02)
+            z1 = (c0 + d0 * s1[0], c1 + d1 * s1[1], c2 + d2 * s1[2])
+            speed = (0.5 * (abs(s0[0]) + abs(s1[0])), 0.5 * (abs(s0[1]) + abs(s1[1])),
+                     0.5 * (abs(s0[2]) + abs(s1[2])))
+        for j in range(N_WHEELS):
+            S[j, S_RIM] = s1[j]
+            S[j, S_BRISTLE] = z1[j]
+        # body increment J^-1 (h s1)
+        dx = h * (P[O_JINV + 0] * s1[0] + P[O_JINV + 1] * s1[1] + P[O_JINV + 2] * s1[2])
+        dy = h * (P[O_JINV + 3] * s1[0] + P[O_JINV + 4] * s1[1] + P[O_JINV + 5] * s1[2])
+        dphi = h * (P[O_JINV + 6] * s1[0] + P[O_JINV + 7] * s1[1] + P[O_JINV + 8] * s1[2])
+        S[0, S_POS] += dx
+        S[1, S_POS] += dy
+        S[2, S_POS] += dphi
+        _world_update(S, dx, dy, dphi)
+        _twist_from_rim(P, S)
+        if P[O_CORIOLIS] != 0.0 and dphi != 0.0:
+            _coriolis(P, S, dphi, False)
+
+
 @njit_kernel
 def omni_set_velocity(P, S, vx, vy, wz):
     """Set the body twist (m/s, m/s, rad/s) and the rim speeds s = J nu consistently."""
@@ -491,12 +581,16 @@ class WheelFriction:
     static: largest holding force while the wheel is at rest, N, >= coulomb;
         ``None``: equal to ``coulomb``.
     roller_damping: viscous damping across the drive (the free rollers), N s/m, >= 0.
+    bristles: pre-sliding along the drive (:class:`ropod.plant.presliding.Bristles`,
+        LuGre, steady sliding at ``coulomb``); ``None``: rigid, exact stick-slip.
+        A base has bristles on all its wheels or on none.
     """
 
     damping: float = 0.0
     coulomb: float = 0.0
     static: float | None = None
     roller_damping: float = 0.0
+    bristles: Bristles | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "damping", check_nonnegative("damping", self.damping))
@@ -507,11 +601,20 @@ class WheelFriction:
         if not static >= self.coulomb:
             raise ParameterError(f"static = {static!r}: must be >= coulomb ({self.coulomb!r})")
         object.__setattr__(self, "static", static)
+        if self.bristles is not None:
+            if not isinstance(self.bristles, Bristles):
+                raise ParameterError(f"bristles = {self.bristles!r}: must be a Bristles or None")
+            check_level("coulomb", self.coulomb)
+            if static != self.coulomb:
+                # the rigid wheel's static level is a jump at zero speed; a bristle model has
+                # no jump to follow (it needs a Stribeck curve, which this plant does not model)
+                raise ParameterError(f"static = {static!r}: with bristles must equal coulomb "
+                                     f"({self.coulomb!r})")
 
     def scaled(self, factor: float) -> "WheelFriction":
-        """Drive damping, Coulomb and static levels times ``factor`` (rollers unchanged)."""
+        """Drive damping, Coulomb and static levels times ``factor`` (rollers, bristles unchanged)."""
         return WheelFriction(self.damping * factor, self.coulomb * factor, self.static * factor,
-                             self.roller_damping)
+                             self.roller_damping, self.bristles)
 
 
 def _roller_rows(geometry: OmniGeometry) -> np.ndarray:
@@ -552,6 +655,8 @@ class OmniParams:
             raise ParameterError(
                 f"wheels = {self.wheels!r}: must be {N_WHEELS} WheelFriction, one per wheel")
         object.__setattr__(self, "wheels", wheels)
+        if len({w.bristles is None for w in wheels}) > 1:
+            raise ParameterError("wheels: bristles on some wheels only; give all three or none")
         if not isinstance(self.coriolis, (bool, np.bool_)):
             raise ParameterError(f"coriolis = {self.coriolis!r}: must be True or False")
         n = self.substeps
@@ -653,6 +758,12 @@ def omni_params(params: OmniParams) -> np.ndarray:
         base = O_MODES + m * MODE_SIZE
         P[base:base + 9] = block.ravel()
         P[base + 9:base + 9 + len(free)] = mu
+    if params.wheels[0].bristles is not None:
+        stiffness = np.array([w.bristles.stiffness for w in params.wheels])
+        P[O_SIGMA0:O_SIGMA0 + 3] = stiffness
+        P[O_SIGMA1:O_SIGMA1 + 3] = [w.bristles.damping for w in params.wheels]
+        # the base's bristle modes on the wheel-space mass: K v = omega^2 M_w v
+        P[O_BRISTLE_OMEGA] = math.sqrt(float(scipy.linalg.eigh(np.diag(stiffness), Mw, eigvals_only=True)[-1]))
     return P
 
 
