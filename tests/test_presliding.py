@@ -325,3 +325,20 @@ def test_omni_bad_bristles_are_named():
         OmniParams(36.5, 0.7, (wheel, wheel, dataclasses.replace(wheel, bristles=Bristles())))
     with pytest.raises(ParameterError, match="coulomb = 0.0"):
         WheelFriction(1.0, 0.0, bristles=Bristles())
+
+
+def test_batch_runs_bristles_as_the_single_run():
+    """The batch kernel, compiled for a structure with bristles, gives the generic single run's
+    floats (the same plant code; only which branches are compiled differs)."""
+    from ropod.sim.closed_loop import simulate, simulate_batch
+    from ropod.sim.operator import free_push, ramp
+
+    operator = free_push(ramp("x", 5.0, 0.0, 3.0))
+    curves = [bristled(1e5, 0.1), bristled(3e4, 1.0)]
+    batch = simulate_batch(np.stack([plant_params(REAL, c) for c in curves]), operator, 4.0)
+    for b, c in enumerate(curves):
+        # one period longer: its last sample is the state after the batch's 4000 periods
+        single = simulate(REAL, operator, 4.001, friction=c, record_every=4000)
+        np.testing.assert_array_equal(batch.position[b], single.position[-1])
+        np.testing.assert_array_equal(batch.velocity[b], single.velocity[-1])
+    assert batch.position[0, 0] > 0.1  # it was pushed into motion
