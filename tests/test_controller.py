@@ -50,40 +50,56 @@ def test_lifecycle():
     assert np.all(c.update(0.101, [0.0505, 0, 0]) == 0.0) and c.reason == "controller is not active"
 
 
-def test_steady_velocity_gives_eq4():
+def friction_direction(v, deadband=(0.01, 0.01, 0.05), p=4):
+    """The nominal Coulomb friction's direction of a twist (control/assist.py): the gradient
+    of the p-norm of u = v / deadband, u_i^(p-1) / |u|_p^(p-1) (the ramp u inside the deadbands)."""
+    u = np.asarray(v, dtype=float) / np.asarray(deadband)
+    norm = np.sum(np.abs(u) ** p) ** (1.0 / p)
+    return u if norm <= 1.0 else np.sign(u) * np.abs(u) ** (p - 1) / norm ** (p - 1)
+
+
+@pytest.mark.parametrize("v", [[0.6, 0.0, 0.0], [0.0, -0.4, 0.0], [0.0, 0.0, 0.2], [0.6, -0.4, 0.2]])
+def test_steady_velocity_gives_eq4(v):
     # At constant velocity (a = 0) and Q's steady state, (5) with F_hat from the
-    # observer reduces to eq. (4): F = (D_n - D_d) v + F_c,n - F_c,d. The fixed
-    # point is reached with the slowest pole of the loop, at most that of Q
-    # (1 Hz); 15 s is > 90 time constants, so the remainder is below rounding.
+    # observer reduces to eq. (4): F = (D_n - D_d) v + F_c,n - F_c,d along one axis,
+    # and F_c,n s(v) - F_c,d sgn(v) with the friction direction s of the whole twist
+    # when it moves on several. The fixed point is reached with the slowest pole of
+    # the loop, at most that of Q (1 Hz); 15 s is > 90 time constants, so the
+    # remainder is below rounding. (Speeds below the fades: 0.72 m/s planar, 0.2 rad/s.)
     c = active(velocity_cutoff_hz=math.inf)
-    v = np.array([0.6, -0.4, 1.5])
+    v = np.array(v)
     out = run_constant_velocity(c, v, 15000)
-    expected = [(n.damping - d.damping) * vi + np.sign(vi) * (n.coulomb - d.coulomb)
-                for n, d, vi in zip(TABLE_III, TABLE_IV, v)]
-    np.testing.assert_allclose(out, expected, rtol=1e-9)
+    s = friction_direction(v)
+    expected = [(n.damping - d.damping) * vi + n.coulomb * si - d.coulomb * np.sign(vi)
+                for n, d, vi, si in zip(TABLE_III, TABLE_IV, v, s)]
+    np.testing.assert_allclose(out, expected, rtol=1e-9, atol=1e-12)
+    if np.count_nonzero(v) == 1:  # one axis: the thesis's eq. (4) exactly
+        np.testing.assert_allclose(s, np.sign(v))
 
 
 def test_reference_trajectory_is_tracked_by_feed_forward():
     # Moving exactly along x_ref (e = 0, v = v_ref, a_ref = 0), eq. (5) with the
     # observer's steady state gives F = D_n v + F_c,n: the nominal model's force
     # to keep moving, and no desired friction since e' = 0.
+    # (Speeds below the fades; the friction direction s of the whole twist, as above.)
     c = active(velocity_cutoff_hz=math.inf)
-    v = np.array([0.3, 0.2, -0.5])
+    v = np.array([0.3, 0.2, -0.2])
     out = run_constant_velocity(c, v, 15000, v_ref=v)
-    expected = [n.damping * vi + np.sign(vi) * n.coulomb for n, vi in zip(TABLE_III, v)]
+    expected = [n.damping * vi + si * n.coulomb for n, vi, si in zip(TABLE_III, v, friction_direction(v))]
     np.testing.assert_allclose(out, expected, rtol=1e-9)
 
 
 def test_non_compliant_axis_outputs_zero():
     c = active(compliant_axes=("x", "y"))
-    out = run_constant_velocity(c, [0.3, 0.3, 1.0], 500)
+    out = run_constant_velocity(c, [0.3, 0.3, 0.2], 500)
     assert out[2] == 0.0 and out[0] != 0.0
     assert c.f_ext_hat[2] != 0.0  # the observer still estimates on that axis
 
 
 def _warm(c, n=200):
-    run_constant_velocity(c, [0.5, 0.5, 1.0], n)
-    return n * DT, np.array([0.5, 0.5, 1.0]) * n * DT
+    # below the fades (0.71 m/s planar, 0.2 rad/s), so that the controller is aiding
+    run_constant_velocity(c, [0.5, 0.5, 0.2], n)
+    return n * DT, np.array([0.5, 0.5, 0.2]) * n * DT
 
 
 @pytest.mark.parametrize("fault,make", [

@@ -52,3 +52,16 @@ def faded(nominal, desired, alpha):
 def faded_force_gain(gain, alpha):
     """K(alpha) with K(alpha)/(1 + K(alpha)) = alpha K/(1 + K): force feedback's steady aid times alpha."""
     return alpha * gain / (1.0 + gain - alpha * gain)
+
+
+@njit_inline
+def sustain_factor(ratio, lower, upper):
+    """The sustain rule: 0 at or below ``lower``, 1 at or above ``upper``, a half cosine between.
+
+    ``ratio``: the estimated push's power over the felt Coulomb friction's (dimensionless).
+    """
+    if ratio >= upper:
+        return 1.0
+    if ratio <= lower:
+        return 0.0
+    return 0.5 * (1.0 - math.cos(math.pi * (ratio - lower) / (upper - lower)))

@@ -47,7 +47,7 @@ from ..params import (
 )
 from .admittance import PositionController, lead_lag_step, reference_model_step
 from .allocation import WheelLimits, allocate_wrench
-from .assist import fade, faded, faded_force_gain
+from .assist import fade, faded, faded_force_gain, sustain_factor
 from .force_feedback import check_force_feedback_design, force_feedback_force
 from .impedance import check_impedance_design, impedance_force
 from .wheel_nominal import WheelNominal
@@ -90,6 +90,14 @@ FAULT_REASONS = {
     FAULT_BASE: "the base did not answer (read failed or timed out)",
 }
 
+# a zero friction deadband is a plain sign: the direction's scale then (m/s, rad/s)
+MIN_DEADBAND = 1e-9
+# the sustain rule judges a motion e' = v - v_ref above this fraction of the friction deadband
+# (0.1: 1 mm/s, 5 mrad/s by default; well below the flicker of one count at rest, 5 mm/s filtered)
+SUSTAIN_MOTION = 0.1
+# the order p of the friction norm (an even integer; control/assist.py)
+FRICTION_NORM = 4
+
 # --- kernel layout -----------------------------------------------------------
 # parameter row (per axis)
 C_MASS_N, C_DAMP_N, C_COUL_N, C_MASS_D, C_DAMP_D, C_COUL_D = 0, 1, 2, 3, 4, 5
@@ -105,7 +113,8 @@ C_DAMP_ROW = 24             # 24..26: row i of the nominal body damping matrix (
 C_WHEEL_J, C_WHEEL_COUL, C_WHEEL_DEADBAND = 27, 30, 31  # J_j (3), c_n,j (N), rim deadband (m/s)
 C_WHEEL_RELEASE = 32        # row 0: 1 = a wheel at rest gets the sign of its translational rim speed
 C_MASS_RATIO = 33           # M_n / M_d of eq. (5) with the whole aid (alpha = 1)
-N_CONTROLLER_PARAMS = 34
+C_SUSTAIN_LO, C_SUSTAIN_HI = 34, 35  # row 0: the sustain rule's ramp (control/assist.py); 0, 0: off
+N_CONTROLLER_PARAMS = 36
 # state row (per axis)
 X_POS_PREV, X_T_PREV, X_INIT, X_VEL, X_VEL_LAW, X_F_HAT, X_ACC, X_F_CMD, X_FAULT = range(9)
 X_POS_D, X_VEL_DEV, X_PC_ERR, X_PC_U = 9, 10, 11, 12
@@ -177,7 +186,15 @@ def nominal_friction(P, S, i, wheel_model):
     Per axis (eq. 1): F_c,n sgn(v_i). Per wheel (W1, ``wheel_model``): sum_j J_ji c_n,j sgn(J_j nu).
     """
     if not wheel_model:
-        return P[i, C_COUL_N] * friction_sign(S[i, X_VEL_LAW], P[i, C_DEADBAND])
+        # the Coulomb friction of the whole twist, direction kept (control/assist.py): the
+        # gradient of the p-norm of the speeds in deadband units, the plain ramp inside it
+        norm_p = 0.0
+        for l in range(3):
+            norm_p += (S[l, X_VEL_LAW] / max(P[l, C_DEADBAND], MIN_DEADBAND)) ** FRICTION_NORM
+        u = S[i, X_VEL_LAW] / max(P[i, C_DEADBAND], MIN_DEADBAND)
+        if norm_p <= 1.0:
+            return P[i, C_COUL_N] * u
+        return P[i, C_COUL_N] * u ** (FRICTION_NORM - 1) / norm_p ** (1.0 - 1.0 / FRICTION_NORM)
     f = 0.0
     for j in range(3):
         translation = P[j, C_WHEEL_J] * S[0, X_VEL_LAW] + P[j, C_WHEEL_J + 1] * S[1, X_VEL_LAW]
@@ -200,6 +217,83 @@ def damping_cross(P, S, i, column, base):
         if l != i:
             f += P[i, C_DAMP_ROW + l] * S[l, column + base]
     return f
+
+
+@njit_inline
+def sustain(P, S, v_ref):
+    """The sustain rule's factor in [0, 1] from the estimated push S[:, X_F_HAT] (control/assist.py).
+
+    Over the compliant axes, with e' = v - v_ref the motion the push must ask for: the
+    estimated push's power F_hat . e' against the power the felt Coulomb friction takes,
+    sum F_c,d |e'|; 1 when e' is below SUSTAIN_MOTION of the friction deadband on every
+    axis (nothing to sustain; a rounding-level e' has no direction) or without the rule.
+    """
+    if not P[0, C_SUSTAIN_HI] > 0.0:
+        return 1.0
+    push_power = 0.0
+    felt_power = 0.0
+    moving = False
+    for i in range(3):
+        if P[i, C_LAW] != LAW_OFF:
+            v = S[i, X_VEL_LAW] - v_ref[i]
+            push_power += S[i, X_F_HAT] * v
+            felt_power += P[i, C_COUL_D] * abs(v)
+            moving = moving or abs(v) > SUSTAIN_MOTION * P[i, C_DEADBAND]
+    if not (moving and felt_power > 0.0):
+        return 1.0
+    return sustain_factor(push_power / felt_power, P[0, C_SUSTAIN_LO], P[0, C_SUSTAIN_HI])
+
+
+@njit_inline
+def law_wrench(P, S, i, structure, wheel_model, alpha, mass_d, damping_d, f_hat, friction_n,
+               position, v_ref, a_ref):
+    """The compliant law of axis i: (force N or torque N m, d force / d F_hat).
+
+    The law computes a wrench and nothing else: the safety layer (:func:`controller_step`)
+    chose the desired dynamics it is given (``mass_d``, ``damping_d`` and the Coulomb level
+    faded by ``alpha``, Section IX-A), limited the acceleration inside ``f_hat`` (IX-B),
+    and applies the fade's zero, the wheel limits and the faults to what it returns.
+    """
+    law = int(P[i, C_LAW])
+    v_law = S[i, X_VEL_LAW]
+    # (each law's test first asks the structure, a constant in a batch, whether it is used)
+    if has(structure, K_LAWS + LAW_IMPEDANCE, True) and law == LAW_IMPEDANCE:
+        # with the whole aid the mass ratio is a parameter (this division headed the law's chain)
+        k = P[i, C_MASS_RATIO] if alpha == 1.0 else P[i, C_MASS_N] / mass_d
+        sgn_e = friction_sign(v_law - v_ref, P[i, C_DEADBAND])
+        if wheel_model:
+            # (5) with the nominal friction and damping of (W1); the fade moves the desired
+            # friction towards the nominal one as a force (alpha = 0, x_ref = 0: zero force)
+            force = impedance_force(
+                P[i, C_MASS_N], P[i, C_DAMP_N], friction_n, k, damping_d,
+                faded(friction_n, P[i, C_COUL_D] * sgn_e, alpha), f_hat, v_law, 1.0, 1.0, v_ref, a_ref)
+            force += (1.0 - k * (1.0 - alpha)) * damping_cross(P, S, i, X_VEL_LAW, 0)
+        else:
+            force = impedance_force(
+                P[i, C_MASS_N], P[i, C_DAMP_N], friction_n, k, damping_d,
+                faded(P[i, C_COUL_N], P[i, C_COUL_D], alpha), f_hat, v_law, 1.0, sgn_e, v_ref, a_ref)
+        return force, k - 1.0
+    if has(structure, K_LAWS + LAW_ADMITTANCE, True) and law == LAW_ADMITTANCE:
+        # (6) with the faded desired dynamics: the reference the position loop holds is the
+        # felt base of IX-A (the nominal one at alpha = 0)
+        x_d, v_dev = reference_model_step(
+            S[i, X_POS_D], S[i, X_VEL_DEV], f_hat, v_ref, mass_d, damping_d,
+            faded(P[i, C_COUL_N], P[i, C_COUL_D], alpha),
+            friction_sign(S[i, X_VEL_DEV], P[i, C_DEADBAND]), P[i, C_DT])
+        err = x_d - position
+        u = lead_lag_step(err, S[i, X_PC_ERR], S[i, X_PC_U], P[i, C_PC_B0], P[i, C_PC_B1], P[i, C_PC_A1])
+        S[i, X_POS_D] = x_d
+        S[i, X_VEL_DEV] = v_dev
+        S[i, X_PC_ERR] = err
+        S[i, X_PC_U] = u
+        # Fig. 7: position loop on the base made nominal by the observer's feedback
+        return u - f_hat + friction_n, 0.0
+    if has(structure, K_LAWS + LAW_FORCE_FEEDBACK, True) and law == LAW_FORCE_FEEDBACK:
+        gain = faded_force_gain(P[i, C_FORCE_GAIN], alpha)
+        return force_feedback_force(gain, f_hat), gain
+    if has(structure, K_LAWS + LAW_REJECTION, True) and law == LAW_REJECTION:
+        return -f_hat, 0.0
+    return 0.0, 0.0
 
 
 @njit_inline
@@ -280,62 +374,37 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out, structure):
     alpha_r = 1.0
     if has(structure, K_FADE_R, True):
         alpha_r = fade(abs(S[2, X_VEL_LAW]), P[2, C_FADE_LO], P[2, C_FADE_HI])
+    # the estimated push of every axis, the limited acceleration inside it (IX-B)
     for i in range(3):
         acc_used = acc_x if i == 0 else (acc_y if i == 1 else acc_phi)
-        alpha = alpha_t if i < 2 else alpha_r
+        S[i, X_ACC_USED] = acc_used
+        S[i, X_F_HAT] = P[i, C_MASS_N] * acc_used + S[i, X_REST]
+    # the layer's one aid factor, on every axis: the speed fade, the yaw-rate fade (rotation
+    # mixes the wheels' rim speeds, where the per-axis model and the aid built on it are
+    # wrong) and the sustain rule (control/assist.py)
+    alpha = alpha_t * alpha_r * sustain(P, S, v_ref)
+    for i in range(3):
         v_law = S[i, X_VEL_LAW]
         friction_n = nominal_friction(P, S, i, wheel_model)
-        f_hat = P[i, C_MASS_N] * acc_used + S[i, X_REST]
+        f_hat = S[i, X_F_HAT]
         # what the unsaturated acceleration would add to F_hat (for the F_hat gain below)
-        hidden = P[i, C_MASS_N] * (S[i, X_ACC] - acc_used)
-        law = int(P[i, C_LAW])
-        gain = 0.0  # d force / d F_hat of the law, for the "without the limit" shadow
-        # (each law's test first asks the structure, a constant in a batch, whether it is used)
-        if has(structure, K_LAWS + LAW_IMPEDANCE, True) and law == LAW_IMPEDANCE:
-            # IX-A: desired parameters moved towards the nominal ones by the fade; with the
-            # whole aid the mass ratio is a parameter (this division headed the law's chain)
-            k = P[i, C_MASS_RATIO] if alpha == 1.0 else P[i, C_MASS_N] / faded(P[i, C_MASS_N],
-                                                                               P[i, C_MASS_D], alpha)
-            sgn_e = friction_sign(v_law - v_ref[i], P[i, C_DEADBAND])
-            if wheel_model:
-                # (5) with the nominal friction and damping of (W1); the fade moves the desired
-                # friction towards the nominal one as a force (alpha = 0, x_ref = 0: zero force)
-                force = impedance_force(
-                    P[i, C_MASS_N], P[i, C_DAMP_N], friction_n, k,
-                    faded(P[i, C_DAMP_N], P[i, C_DAMP_D], alpha),
-                    faded(friction_n, P[i, C_COUL_D] * sgn_e, alpha),
-                    f_hat, v_law, 1.0, 1.0, v_ref[i], a_ref[i])
-                force += (1.0 - k * (1.0 - alpha)) * damping_cross(P, S, i, X_VEL_LAW, 0)
-            else:
-                force = impedance_force(
-                    P[i, C_MASS_N], P[i, C_DAMP_N], friction_n, k,
-                    faded(P[i, C_DAMP_N], P[i, C_DAMP_D], alpha), faded(P[i, C_COUL_N], P[i, C_COUL_D], alpha),
-                    f_hat, v_law, 1.0, sgn_e, v_ref[i], a_ref[i])
-            gain = k - 1.0
-        elif has(structure, K_LAWS + LAW_ADMITTANCE, True) and law == LAW_ADMITTANCE:
-            x_d, v_dev = reference_model_step(
-                S[i, X_POS_D], S[i, X_VEL_DEV], f_hat, v_ref[i], P[i, C_MASS_D], P[i, C_DAMP_D], P[i, C_COUL_D],
-                friction_sign(S[i, X_VEL_DEV], P[i, C_DEADBAND]), P[i, C_DT])
-            err = x_d - position[i]
-            u = lead_lag_step(err, S[i, X_PC_ERR], S[i, X_PC_U], P[i, C_PC_B0], P[i, C_PC_B1], P[i, C_PC_A1])
-            S[i, X_POS_D] = x_d
-            S[i, X_VEL_DEV] = v_dev
-            S[i, X_PC_ERR] = err
-            S[i, X_PC_U] = u
-            # Fig. 7: position loop on the base made nominal by the observer's feedback
-            force = u - f_hat + friction_n
-        elif has(structure, K_LAWS + LAW_FORCE_FEEDBACK, True) and law == LAW_FORCE_FEEDBACK:
-            gain = faded_force_gain(P[i, C_FORCE_GAIN], alpha)
-            force = force_feedback_force(gain, f_hat)
-        elif has(structure, K_LAWS + LAW_REJECTION, True) and law == LAW_REJECTION:
-            force = -f_hat
-        else:
-            force = 0.0
+        hidden = P[i, C_MASS_N] * (S[i, X_ACC] - S[i, X_ACC_USED])
+        # IX-A: the desired dynamics the layer hands the law, moved towards the nominal ones
+        mass_d = faded(P[i, C_MASS_N], P[i, C_MASS_D], alpha)
+        damping_d = faded(P[i, C_DAMP_N], P[i, C_DAMP_D], alpha)
+        force, gain = law_wrench(P, S, i, structure, wheel_model, alpha, mass_d, damping_d, f_hat,
+                                 friction_n, position[i], v_ref[i], a_ref[i])
+        if alpha == 0.0:
+            # no aid at all: zero wrench whatever the law, and a position loop's reference
+            # re-anchored on the measured state (it holds nothing, resumes without a jump)
+            force, gain = 0.0, 0.0
+            S[i, X_POS_D] = position[i]
+            S[i, X_VEL_DEV] = v_law - v_ref[i]
+            S[i, X_PC_ERR] = 0.0
+            S[i, X_PC_U] = 0.0
         S[i, X_POS_PREV] = position[i]
         S[i, X_T_PREV] = t
-        S[i, X_F_HAT] = f_hat
         S[i, X_ALPHA] = alpha
-        S[i, X_ACC_USED] = acc_used
         S[i, X_F_UNLIMITED] = force + gain * hidden
         # bumpless change of parameters: the offset to the old law's output decays
         out[i] = force + S[i, X_BUMP]
@@ -456,7 +525,8 @@ class ControllerConfig:
     force_gain: float = 1.0
     position_controller: tuple[PositionController, ...] | PositionController | None = None
     speed_fade: tuple[float, float] | None = (0.75, 1.25)
-    yaw_rate_fade: tuple[float, float] | None = (1.5, 2.5)
+    yaw_rate_fade: tuple[float, float] | None = (0.3, 0.8)
+    sustain: tuple[float, float] | None = (0.5, 0.9)
     accel_limit: float | None = 0.5
     yaw_accel_limit: float | None = 1.5
     geometry: OmniGeometry | None = field(default_factory=OmniGeometry)
@@ -492,16 +562,13 @@ class ControllerConfig:
         if len(pc) != 3 or not all(isinstance(c, PositionController) for c in pc):
             raise ParameterError(f"position_controller = {pc!r}: must be one or three PositionController")
         object.__setattr__(self, "position_controller", pc)
-        for name in ("speed_fade", "yaw_rate_fade"):
+        for name in ("speed_fade", "yaw_rate_fade", "sustain"):
             pair = getattr(self, name)
             if pair is not None:
                 lo, hi = (check_nonnegative(f"{name}[0]", pair[0]), check_positive(f"{name}[1]", pair[1]))
                 if not lo < hi:
                     raise ParameterError(f"{name} = {pair!r}: must satisfy lower < upper")
                 object.__setattr__(self, name, (lo, hi))
-        if self.law == "admittance" and (self.speed_fade is not None or self.yaw_rate_fade is not None):
-            object.__setattr__(self, "speed_fade", None)  # no fade on a position loop (it would hold x_d)
-            object.__setattr__(self, "yaw_rate_fade", None)
         for name in ("accel_limit", "yaw_accel_limit"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, check_positive(name, getattr(self, name)))
@@ -565,7 +632,8 @@ class ControllerConfig:
                     acc_max if acc_max is not None else math.inf,
                     math.exp(-self.dt / self.bumpless_time),
                     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                    n.mass / faded(n.mass, d.mass, 1.0))  # as the kernel's alpha < 1 branch computes it
+                    n.mass / faded(n.mass, d.mass, 1.0),  # as the kernel's alpha < 1 branch computes it
+                    *(self.sustain if self.sustain is not None else (0.0, 0.0)))
         w = self.wheel_nominal
         if w is not None:
             P[0, C_WHEEL_MODEL] = 1.0
@@ -595,7 +663,7 @@ class ControllerConfig:
     def without_safety(self) -> "ControllerConfig":
         """The same controller without speed fade, acceleration limit and wheel limits
         (the configuration of the thesis's Section VIII experiments)."""
-        return dataclasses.replace(self, speed_fade=None, yaw_rate_fade=None, accel_limit=None,
+        return dataclasses.replace(self, speed_fade=None, yaw_rate_fade=None, sustain=None, accel_limit=None,
                                    yaw_accel_limit=None, geometry=None)
 
 

@@ -1,0 +1,189 @@
+"""One safety layer for every law: each law x each feature, and the default config carries it.
+
+The laws return a wrench (control/controller.py ``law_wrench``); the layer around
+them fades the aid (Section IX-A: planar speed, yaw rate, the sustain rule),
+limits the acceleration the observer uses (IX-B), scales the wrench to the wheel
+limits (direction kept) and enters the safe state on a fault. Each test below
+runs every law through one feature and asserts the feature acts.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import DT
+
+from ropod.config import load_config
+from ropod.control.allocation import MAX_WHEEL_FORCE, MAX_WHEEL_POWER
+from ropod.control.controller import (
+    FAULT_ENCODER_JUMP,
+    FAULT_POSITION_NONFINITE,
+    FAULT_STALE,
+    FAULT_TIME_NONFINITE,
+    FAULT_TIME_NOT_INCREASING,
+    X_ACC,
+    X_ACC_USED,
+    CompliantController,
+    ControllerConfig,
+)
+from ropod.kinematics import OmniGeometry
+from ropod.sim import operator as op
+from ropod.sim.closed_loop import simulate
+
+LAWS = ("impedance", "admittance", "force-feedback")
+HEADING = math.radians(30.0)  # off-axis: the planar features act on the norm, not per axis
+
+
+def _walk_off_axis(speed, accel=0.5, hold=3.0, start=0.5):
+    """A hand that walks the base to ``speed`` along HEADING (both planar axes at once)."""
+    c, s = math.cos(HEADING), math.sin(HEADING)
+    t_acc = speed / accel
+    times = [start, start + t_acc, start + t_acc + hold]
+
+    def target(t):
+        v = np.interp(t, times, [0.0, speed, speed])
+        return np.column_stack([c * v, s * v, np.zeros_like(v)])
+    return op.Operator(target_velocity=target, kp=(600.0, 600.0, 8.0)), times[-1]
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_speed_fade_gives_no_aid_above_the_upper_speed(real, law):
+    # Issue acceptance (the new user's report: the admittance base aided at 1.80 m/s):
+    # a hand walks the base to 1.8 m/s along 30 deg. Wherever the controller's planar
+    # speed is above the fade's upper end (1.25 m/s) the aid factor is 0 and the
+    # wrench exactly zero; while the hand holds 1.8 m/s the wrench is zero throughout.
+    hand, end = _walk_off_axis(1.8)
+    config = ControllerConfig(law=law, accel_limit=None)
+    assert config.speed_fade == (0.75, 1.25)
+    r = simulate(real, hand, end, config)
+    speed = np.hypot(r.velocity[:, 0], r.velocity[:, 1])
+    holding = r.timepts > end - 2.0
+    assert np.all(speed[holding] > 1.7)  # the hand does walk it at 1.8 m/s
+    assert np.all(r.force[holding] == 0.0) and np.all(r.aid_factor[holding] == 0.0)
+    assert np.all(r.force[r.aid_factor[:, 0] == 0.0] == 0.0)
+    # below the fade the law does aid (the feature is a fade, not an off switch)
+    slow = (speed > 0.3) & (speed < 0.7)
+    assert np.max(np.abs(r.force[slow, :2])) > 1.0
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_yaw_rate_fade_gives_no_aid_above_the_upper_rate(law):
+    # ideal encoder positions of a base turning at 1.2 rad/s (above the yaw-rate fade's
+    # upper end, 1.0 rad/s) while translating slowly: no aid on any axis
+    c = CompliantController(ControllerConfig(law=law))
+    c.activate()
+    twist = np.array([0.2, 0.1, 1.2])
+    for k in range(3000):
+        out = c.update(k * DT, twist * k * DT)
+    assert np.all(out == 0.0) and np.all(c.aid_factor == 0.0)
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_acceleration_limit_caps_what_the_law_is_given(law):
+    # encoder positions of 2 m/s^2 along 30 deg and 5 rad/s^2 of yaw: the observer's raw
+    # accelerations exceed the limits (0.5 m/s^2 planar norm, 1.5 rad/s^2), the ones the
+    # law's estimated push is built from never do (to rounding, 1e-12 relative)
+    c = CompliantController(ControllerConfig(law=law, geometry=None))
+    c.activate()
+    accel = np.array([2.0 * math.cos(HEADING), 2.0 * math.sin(HEADING), 5.0])
+    planar, yaw = [], []
+    for k in range(1500):
+        t = k * DT
+        c.update(t, 0.5 * accel * t * t)
+        planar.append(np.hypot(*c.state[:2, X_ACC_USED]))
+        yaw.append(abs(c.state[2, X_ACC_USED]))
+    assert np.hypot(*c.state[:2, X_ACC]) > 1.0 and abs(c.state[2, X_ACC]) > 2.0
+    assert max(planar) <= 0.5 * (1 + 1e-12) and max(yaw) <= 1.5 * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_wheels_within_force_and_power_limits(real, law):
+    # seeded pushes of 100-500 N in any direction and twists up to 80 N m, safety features
+    # off so that the aid itself is large: no wheel above 103 N or 150 W at any sample
+    # (power on the true rim speed; the kernel judges it 1.5 periods ahead), and the
+    # wheel forces reproduce the applied wrench (direction kept, to 1e-9 N)
+    rng = np.random.default_rng(11)
+    g = OmniGeometry()
+    worst_force = worst_power = 0.0
+    for _ in range(6):
+        f, angle, torque = rng.uniform(100.0, 500.0), rng.uniform(0.0, 2 * math.pi), rng.uniform(-80.0, 80.0)
+        steps = [op.step("x", f * math.cos(angle), 0.2, 1.0), op.step("y", f * math.sin(angle), 0.2, 1.0),
+                 op.step("phi", torque, 0.2, 0.5)]
+        push = lambda t, steps=steps: sum(s(t) for s in steps)  # noqa: E731
+        config = ControllerConfig(law=law, max_speed=(20.0, 20.0, 60.0), speed_fade=None, yaw_rate_fade=None,
+                                  sustain=None, accel_limit=None, yaw_accel_limit=None)
+        r = simulate(real, op.free_push(push), 2.0, config)
+        rim = r.velocity @ g.twist_to_rim.T
+        worst_force = max(worst_force, np.abs(r.wheel_force).max())
+        worst_power = max(worst_power, np.abs(r.wheel_force * rim).max())
+        np.testing.assert_allclose(r.wheel_force @ g.force_to_wrench.T, r.force, atol=1e-9)
+    assert worst_force <= MAX_WHEEL_FORCE * (1 + 1e-12)
+    assert worst_power <= MAX_WHEEL_POWER * (1 + 1e-12)
+    assert worst_force > 0.9 * MAX_WHEEL_FORCE  # the limit was reached, so it acted
+
+
+FAULTS = [
+    (FAULT_POSITION_NONFINITE, lambda t, p: (t, [np.nan, p[1], p[2]])),
+    (FAULT_TIME_NONFINITE, lambda t, p: (np.inf, p)),
+    (FAULT_TIME_NOT_INCREASING, lambda t, p: (t - DT, p)),
+    (FAULT_STALE, lambda t, p: (t + 10 * DT, p)),
+    (FAULT_ENCODER_JUMP, lambda t, p: (t + DT, p + [0.1, 0.0, 0.0])),
+]
+
+
+@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("fault,make", FAULTS)
+def test_every_fault_gives_the_safe_state(law, fault, make):
+    # a person walks the base at 0.3 m/s along 30 deg, turning at 0.2 rad/s (the aid
+    # acts), then one bad sample: zero wrench, zero wheel forces, the fault latched
+    c = CompliantController(ControllerConfig(law=law))
+    c.activate()
+    twist = np.array([0.3 * math.cos(HEADING), 0.3 * math.sin(HEADING), 0.2])
+    n = 2000
+    for k in range(n):
+        out = c.update(k * DT, twist * k * DT)
+    assert np.any(out != 0.0)
+    t, p = n * DT, twist * n * DT
+    out = c.update(*make(t, p))
+    assert np.all(out == 0.0) and np.all(c.wheel_forces == 0.0)
+    assert c.fault == fault and c.in_safe_state
+    assert np.all(c.update(t + 5 * DT, p + twist * 5 * DT) == 0.0) and c.fault == fault
+
+
+DEFAULT_TOML = """\
+# the configuration file of the module docstring of ropod.config, every field at its default
+law = "{law}"
+dt = 0.001
+force_gain = 1.0
+velocity_cutoff_hz = 20.0
+compliant_axes = ["x", "y", "phi"]
+friction_deadband = [0.01, 0.01, 0.05]
+max_speed = [5.0, 5.0, 15.0]
+max_dt = 0.005
+[observer]
+bandwidth_hz = 1.0
+order = 1
+"""
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_default_config_file_carries_the_fades_for_every_law(tmp_path, law):
+    # Issue acceptance: the config path that builds the admittance controller used to
+    # drop the fade. The default TOML, one file per law: the fades and the sustain rule
+    # read back from the built controller's config and from its kernel parameters.
+    path = tmp_path / f"{law}.toml"
+    path.write_text(DEFAULT_TOML.format(law=law))
+    config, _ = load_config(path)
+    assert config.law == law
+    assert config.speed_fade == (0.75, 1.25)
+    assert config.yaw_rate_fade == ControllerConfig().yaw_rate_fade
+    assert config.sustain == ControllerConfig().sustain and config.sustain is not None
+    assert config.accel_limit == 0.5 and config.yaw_accel_limit == 1.5
+    c = CompliantController(config)
+    c.activate()
+    # read the fade back from what the controller does: at 1.0 m/s planar (half way
+    # through the half cosine) the aid factor is alpha(1.0) = 0.5
+    v = np.array([math.cos(HEADING), math.sin(HEADING), 0.0])
+    for k in range(3000):
+        c.update(k * DT, v * k * DT)
+    np.testing.assert_allclose(c.aid_factor, 0.5, atol=1e-6)
