@@ -40,7 +40,7 @@ def test_even_base_pushed_along_x_matches_the_decoupled_loop(safety):
     assert np.max(np.abs(omni.force - decoupled.force)) < 1e-6
     # no rotation: the world pose is the body-axis position (exact, yaw 1e-12)
     assert np.max(np.abs(omni.world_pose[:, :2] - omni.position[:, :2])) < 1e-9
-    assert omni.position[-1, 0] > 1.5  # it did move (1.80 / 1.72 m measured)
+    assert omni.position[-1, 0] > 1.5  # it did move (1.80 / 1.67 m measured)
     assert decoupled.world_pose is None
 
 
@@ -115,14 +115,17 @@ def test_even_wheels_pushed_along_x_do_not_turn_in_either_configuration():
             assert cp.classify(m) == "ok" and abs(m.rotation) < 1e-9  # measured 1e-12 rad
 
 
-def test_safety_features_bound_the_three_axis_divergence_but_it_keeps_turning():
-    # With fade and acceleration limit the yaw rate settles in the yaw fade band
-    # (measured max 2.53 rad/s, upper fade end 2.5): never above 3 rad/s, no
-    # fault, but the base keeps circling (not at rest, 2.5 rad/m).
-    _, m = cp.run(cp.coupled_base(STICKY_FRONT), cp.translational_push(X), "xyphi", safety=True)
-    assert not m.unstable
-    assert 1.5 < m.max_yaw_rate < cp.YAW_RATE_UNSTABLE
-    assert not m.at_rest and m.rotation_per_metre > 2.0
+def test_safety_layer_stops_the_reproduction_case_after_the_release():
+    # The report's case (front wheel 30 % stickier, 12 N push along x for 2 s): with the
+    # safety layer as it was (fade on translation only) both configurations kept circling
+    # at about 2.3 rad/s to the end of the run. Now the yaw-rate fade (all axes), the
+    # friction along the twist and the sustain rule bring it to rest. Measured: max yaw
+    # rate 0.037 (x, y, yaw) and 0.145 rad/s (x, y), at rest, no fault. Bound: the
+    # issue's 1 rad/s, at rest at the end (10 s run).
+    for configuration in cp.CONFIGURATIONS:
+        _, m = cp.run(cp.coupled_base(STICKY_FRONT), cp.translational_push(X), configuration, safety=True)
+        assert not m.unstable and m.fault == "ok"
+        assert m.max_yaw_rate < 1.0 and m.at_rest, configuration
 
 
 def test_push_along_y_turns_even_wheels_and_three_axes_amplify_it():
@@ -146,9 +149,11 @@ def swept():
 def test_sweep_counts(swept):
     # Measured (seed 0, 100 bases, wheels +-30 %, pushes in all directions):
     #   xyphi raw: 86 unstable, 13 not at rest, 1 rotation, 0 ok
-    #   xyphi safe: 0 unstable, 99 not at rest, 1 rotation
+    #   xyphi safe: 0 unstable, 24 not at rest, 54 rotation, 22 ok
     #   xy raw: 21 unstable, 77 not at rest, 2 rotation
-    #   xy safe: 1 unstable, 96 not at rest, 3 rotation
+    #   xy safe: 0 unstable, 17 not at rest, 71 rotation, 12 ok
+    # (safe: the safety layer's yaw-rate fade, friction along the twist and sustain rule;
+    # before them 99 and 96 of 100 kept circling; the bases now stop, most after turning)
     # Bounds a few cases wide (a borderline case may flip with rounding elsewhere).
     assert len(swept.direction) == 100
     raw3, raw2 = swept.failures("xyphi", False), swept.failures("xy", False)
@@ -156,8 +161,8 @@ def test_sweep_counts(swept):
     assert raw3["unstable"] >= 80
     assert raw2["unstable"] <= 30
     assert raw3["unstable"] >= raw2["unstable"] + 50  # three axes diverge far more often
-    assert safe3["unstable"] <= 2 and safe2["unstable"] <= 3  # safety bounds the yaw rate...
-    assert swept.failed("xyphi", True) >= 95  # ...but does not bring the base to rest
+    assert safe3["unstable"] <= 2 and safe2["unstable"] <= 3  # safety bounds the yaw rate
+    assert safe3["not at rest"] <= 30 and safe2["not at rest"] <= 30  # and most bases stop
     assert swept.failed("xy", False) >= 90  # xy-only is no fix on this plant either
 
 
@@ -173,8 +178,9 @@ def test_sweep_is_seeded(swept):
 def test_fixed_controller_on_the_reproduction_case_goes_straight_and_stops():
     # The case that diverges above (1.23 s, 9.5 rad/s): with the identified per-wheel
     # nominal all three axes compliant, it goes straight and coasts to rest. Measured:
-    # 2.2 m (safety on: 2.1 m), 8e-4 rad/m, peak yaw rate 0.018 rad/s. Bounds: the sweep's rotation bound,
-    # and at least the 1.5 m the even base travels under the decoupled loop (first test).
+    # 2.2 m (safety on: 2.0 m), 8e-4 rad/m, peak yaw rate 0.018 rad/s. Bounds: the sweep's
+    # rotation bound, and at least the 1.5 m the even base travels under the decoupled loop
+    # (first test).
     base = cp.coupled_base(STICKY_FRONT)
     for safety in (False, True):
         _, m = cp.run(base, cp.translational_push(X), "xyphi", safety, wheel_nominal=identified_nominal(base))
@@ -206,7 +212,8 @@ def test_fixed_sweep_all_stable_at_rest_and_straight(swept_fixed):
     # twists; all three axes compliant. Measured (seed 0): 100/100 ok for pushes and twists,
     # with and without the safety features; largest rotation 0.072 rad/m (safety off) and
     # 0.074 rad/m (on), against the bound 0.1 rad/m (ROTATION_PER_METRE_BOUND: below the
-    # bare base's 0.13 rad/m); twists peak at 1.19 rad/s (off) / 1.01 rad/s (on), below the
+    # bare base's 0.13 rad/m; 0.075 rad/m with the safety layer); twists peak at
+    # 1.19 rad/s (off) / 0.61 rad/s (on, the yaw-rate fade), below the
     # 3 rad/s instability level, and move the centre at most 0.006 m (bound 0.02 m).
     assert len(swept_fixed.direction) == 100
     for safety in (False, True):
@@ -223,9 +230,9 @@ def test_fixed_sweep_all_stable_at_rest_and_straight(swept_fixed):
 def test_decoupled_failures_on_the_same_sweep(swept_fixed, swept):
     # For comparison, same bases and loads, all three axes compliant. Measured (seed 0):
     #   push,  safety off: 86 unstable, 13 not at rest, 1 rotation  (as `swept`)
-    #   push,  safety on:   0 unstable, 99 not at rest, 1 rotation
+    #   push,  safety on:   0 unstable, 24 not at rest, 54 rotation, 22 ok
     #   twist, safety off: 79 unstable, 20 not at rest, 1 ok
-    #   twist, safety on:   0 unstable, 99 not at rest, 1 ok
+    #   twist, safety on:   100 ok (the yaw-rate fade; before it 99 did not come to rest)
     # Bounds a few cases wide, as test_sweep_counts.
     np.testing.assert_array_equal(swept_fixed.unevenness, swept.unevenness)
     np.testing.assert_array_equal(swept_fixed.direction, swept.direction)
@@ -233,7 +240,7 @@ def test_decoupled_failures_on_the_same_sweep(swept_fixed, swept):
         assert swept_fixed.failures("xyphi", safety) == swept.failures("xyphi", safety)
     assert swept_fixed.failures("xyphi", False, load="twist")["unstable"] >= 65
     assert swept_fixed.failed("xyphi", False, load="twist") >= 95
-    assert swept_fixed.failed("xyphi", True, load="twist") >= 95
+    assert swept_fixed.failed("xyphi", True, load="twist") <= 2
 
 
 def test_why_each_part_is_needed():

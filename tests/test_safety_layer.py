@@ -1,12 +1,14 @@
 """One safety layer for every law: each law x each feature, and the default config carries it.
 
 The laws return a wrench (control/controller.py ``law_wrench``); the layer around
-them fades the aid (Section IX-A: planar speed, yaw rate, the sustain rule),
+them fades the aid (Section IX-A: planar speed and the sustain rule on x and y, yaw
+rate on every axis),
 limits the acceleration the observer uses (IX-B), scales the wrench to the wheel
 limits (direction kept) and enters the safe state on a fault. Each test below
 runs every law through one feature and asserts the feature acts.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -50,8 +52,9 @@ def _walk_off_axis(speed, accel=0.5, hold=3.0, start=0.5):
 def test_speed_fade_gives_no_aid_above_the_upper_speed(real, law):
     # Issue acceptance (the new user's report: the admittance base aided at 1.80 m/s):
     # a hand walks the base to 1.8 m/s along 30 deg. Wherever the controller's planar
-    # speed is above the fade's upper end (1.25 m/s) the aid factor is 0 and the
-    # wrench exactly zero; while the hand holds 1.8 m/s the wrench is zero throughout.
+    # speed is above the fade's upper end (1.25 m/s) the aid factor of x and y is 0 and
+    # their force exactly zero; while the hand holds 1.8 m/s it is zero throughout (yaw
+    # has its own fade, of the yaw rate; here the base does not turn).
     hand, end = _walk_off_axis(1.8)
     config = ControllerConfig(law=law, accel_limit=None)
     assert config.speed_fade == (0.75, 1.25)
@@ -59,8 +62,8 @@ def test_speed_fade_gives_no_aid_above_the_upper_speed(real, law):
     speed = np.hypot(r.velocity[:, 0], r.velocity[:, 1])
     holding = r.timepts > end - 2.0
     assert np.all(speed[holding] > 1.7)  # the hand does walk it at 1.8 m/s
-    assert np.all(r.force[holding] == 0.0) and np.all(r.aid_factor[holding] == 0.0)
-    assert np.all(r.force[r.aid_factor[:, 0] == 0.0] == 0.0)
+    assert np.all(r.force[holding, :2] == 0.0) and np.all(r.aid_factor[holding, :2] == 0.0)
+    assert np.all(r.force[r.aid_factor[:, 0] == 0.0, :2] == 0.0)
     # below the fade the law does aid (the feature is a fade, not an off switch)
     slow = (speed > 0.3) & (speed < 0.7)
     assert np.max(np.abs(r.force[slow, :2])) > 1.0
@@ -179,11 +182,13 @@ def test_default_config_file_carries_the_fades_for_every_law(tmp_path, law):
     assert config.yaw_rate_fade == ControllerConfig().yaw_rate_fade
     assert config.sustain == ControllerConfig().sustain and config.sustain is not None
     assert config.accel_limit == 0.5 and config.yaw_accel_limit == 1.5
-    c = CompliantController(config)
-    c.activate()
     # read the fade back from what the controller does: at 1.0 m/s planar (half way
-    # through the half cosine) the aid factor is alpha(1.0) = 0.5
+    # through the half cosine) the aid factor of x and y is alpha(1.0) = 0.5, yaw keeps 1.
+    # (Ideal encoder positions move the base with nobody pushing: the sustain rule, which
+    # judges exactly that, is left out here so that the factor is the fade's alone.)
+    c = CompliantController(dataclasses.replace(config, sustain=None))
+    c.activate()
     v = np.array([math.cos(HEADING), math.sin(HEADING), 0.0])
     for k in range(3000):
         c.update(k * DT, v * k * DT)
-    np.testing.assert_allclose(c.aid_factor, 0.5, atol=1e-6)
+    np.testing.assert_allclose(c.aid_factor, [0.5, 0.5, 1.0], atol=1e-6)

@@ -19,10 +19,28 @@ Force feedback has one knob: its steady-state aid K/(1 + K) (F_n v + F_c,n)
 fades the same way with K(alpha) = alpha K / (1 + K - alpha K).
 
 Speed on a holonomic base is the norm of the planar velocity (vx, vy), so the
-fade does not depend on the heading; yaw has its own pair of limits on |w|.
+fade does not depend on the heading. The yaw-rate fade (same half cosine of |w|)
+acts on every axis: when the base turns, the wheels' rim speeds mix and the
+per-axis model the aid is built on over-compensates friction (docs/safety.md).
 Section IX-B, the acceleration limit, lives in the observer
 (``ropod.observer.saturate_norm``): the planar acceleration the observer uses
 is limited in norm, direction kept.
+
+The sustain rule (:func:`sustain_factor`): the aid never sustains a motion the
+estimated push does not ask for. On the felt base (2) the push the friction sees,
+F_dist - M_d e'', has the power D_d e'^2 + F_c,d |e'| >= F_c,d |e'|; so
+w = (F_hat - M_d a) . e' / sum F_c,d |e'| (compliant axes, e' = v - v_ref) is >= 1
+whenever the base behaves as the felt one (pushed, held, eased off or coasting),
+and below 1 when it keeps moving that the push and its own slowing down do not
+explain. The aid of x and y fades out along a half cosine as w falls through the
+rule's (upper, lower).
+
+Friction along the twist (``ControllerConfig.twist_friction``, in
+``control/controller.py`` ``nominal_friction``): the nominal Coulomb friction
+F_c,n,i s_i with s the gradient of the 4-norm of u = v / deadband,
+s_i = u_i^3 / |u|_4^3 (the ramp u inside), instead of sgn(v_i) per axis. Along
+one axis the two agree; off-axis the per-axis sum is the largest convex friction
+the axes' levels allow and over-compensates whenever the rim speeds mix.
 """
 
 from __future__ import annotations

@@ -114,7 +114,8 @@ C_WHEEL_J, C_WHEEL_COUL, C_WHEEL_DEADBAND = 27, 30, 31  # J_j (3), c_n,j (N), ri
 C_WHEEL_RELEASE = 32        # row 0: 1 = a wheel at rest gets the sign of its translational rim speed
 C_MASS_RATIO = 33           # M_n / M_d of eq. (5) with the whole aid (alpha = 1)
 C_SUSTAIN_LO, C_SUSTAIN_HI = 34, 35  # row 0: the sustain rule's ramp (control/assist.py); 0, 0: off
-N_CONTROLLER_PARAMS = 36
+C_TWIST_FRICTION = 36       # row 0: 1 = nominal Coulomb friction along the twist's direction
+N_CONTROLLER_PARAMS = 37
 # state row (per axis)
 X_POS_PREV, X_T_PREV, X_INIT, X_VEL, X_VEL_LAW, X_F_HAT, X_ACC, X_F_CMD, X_FAULT = range(9)
 X_POS_D, X_VEL_DEV, X_PC_ERR, X_PC_U = 9, 10, 11, 12
@@ -183,8 +184,12 @@ def nonfinite_sum(v):
 def nominal_friction(P, S, i, wheel_model):
     """Nominal Coulomb friction on axis i (N or N m) at the law's velocity S[:, X_VEL_LAW].
 
-    Per axis (eq. 1): F_c,n sgn(v_i). Per wheel (W1, ``wheel_model``): sum_j J_ji c_n,j sgn(J_j nu).
+    Per axis (eq. 1): F_c,n sgn(v_i), or with ``twist_friction`` F_c,n s_i(nu), s the
+    direction of the whole twist (control/assist.py). Per wheel (W1, ``wheel_model``):
+    sum_j J_ji c_n,j sgn(J_j nu).
     """
+    if not wheel_model and P[0, C_TWIST_FRICTION] == 0.0:
+        return P[i, C_COUL_N] * friction_sign(S[i, X_VEL_LAW], P[i, C_DEADBAND])
     if not wheel_model:
         # the Coulomb friction of the whole twist, direction kept (control/assist.py): the
         # gradient of the p-norm of the speeds in deadband units, the plain ramp inside it
@@ -224,9 +229,10 @@ def sustain(P, S, v_ref):
     """The sustain rule's factor in [0, 1] from the estimated push S[:, X_F_HAT] (control/assist.py).
 
     Over the compliant axes, with e' = v - v_ref the motion the push must ask for: the
-    estimated push's power F_hat . e' against the power the felt Coulomb friction takes,
-    sum F_c,d |e'|; 1 when e' is below SUSTAIN_MOTION of the friction deadband on every
-    axis (nothing to sustain; a rounding-level e' has no direction) or without the rule.
+    power of the estimated push the felt friction sees, (F_hat - M_d a) . e', against the
+    power the felt Coulomb friction takes, sum F_c,d |e'|; 1 when e' is below
+    SUSTAIN_MOTION of the friction deadband on every axis (nothing to sustain; a
+    rounding-level e' has no direction) or without the rule.
     """
     if not P[0, C_SUSTAIN_HI] > 0.0:
         return 1.0
@@ -236,7 +242,9 @@ def sustain(P, S, v_ref):
     for i in range(3):
         if P[i, C_LAW] != LAW_OFF:
             v = S[i, X_VEL_LAW] - v_ref[i]
-            push_power += S[i, X_F_HAT] * v
+            # (2): the push the felt friction sees, F_hat - M_d e'' (a base slowing down as
+            # the felt one does is not sustained; one that does not slow down is)
+            push_power += (S[i, X_F_HAT] - P[i, C_MASS_D] * S[i, X_ACC_USED]) * v
             felt_power += P[i, C_COUL_D] * abs(v)
             moving = moving or abs(v) > SUSTAIN_MOTION * P[i, C_DEADBAND]
     if not (moving and felt_power > 0.0):
@@ -379,11 +387,13 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out, structure):
         acc_used = acc_x if i == 0 else (acc_y if i == 1 else acc_phi)
         S[i, X_ACC_USED] = acc_used
         S[i, X_F_HAT] = P[i, C_MASS_N] * acc_used + S[i, X_REST]
-    # the layer's one aid factor, on every axis: the speed fade, the yaw-rate fade (rotation
-    # mixes the wheels' rim speeds, where the per-axis model and the aid built on it are
-    # wrong) and the sustain rule (control/assist.py)
-    alpha = alpha_t * alpha_r * sustain(P, S, v_ref)
+    # the layer's aid factors: the yaw-rate fade on every axis (rotation mixes the wheels'
+    # rim speeds, where the per-axis model and the aid built on it are wrong); the planar
+    # speed fade and the sustain rule on x and y (a yaw axis that keeps its aid while the
+    # translation's fades keeps predicting the torque of uneven wheels, (W1): docs/safety.md)
+    alpha_t *= alpha_r * sustain(P, S, v_ref)
     for i in range(3):
+        alpha = alpha_t if i < 2 else alpha_r
         v_law = S[i, X_VEL_LAW]
         friction_n = nominal_friction(P, S, i, wheel_model)
         f_hat = S[i, X_F_HAT]
@@ -492,8 +502,16 @@ class ControllerConfig:
         the same scaled by nominal inertia / mass (same bandwidth).
     speed_fade, yaw_rate_fade: (lower, upper) speed (m/s of the planar speed,
         rad/s of |yaw rate|) between which the aid fades out along a half cosine
-        (Section IX-A; 0.75/1.25 m/s as in its experiment); None: no fade.
-        Impedance and force feedback only.
+        (Section IX-A; 0.75/1.25 m/s as in its experiment; 0.3/0.8 rad/s so that
+        no aid is left where the per-axis model fails on a turning base, see
+        docs/safety.md); every law; the speed fade on x and y, the yaw-rate fade on
+        every axis; None: no fade.
+    sustain: (lower, upper) of the sustain rule (control/assist.py): the aid fades
+        out on x and y as the power of the estimated push the felt friction sees
+        falls from ``upper`` to ``lower`` times the felt Coulomb friction's; None: no rule.
+    twist_friction: the nominal Coulomb friction acts along the direction of the
+        whole twist (the 4-norm's gradient, control/assist.py) instead of per axis
+        (eq. 1); identical along each axis; False: per axis, as in the thesis.
     accel_limit, yaw_accel_limit: largest planar acceleration norm (m/s^2) and
         yaw acceleration (rad/s^2) the observer uses (Section IX-B); None: none.
     geometry, wheel_limits: omni-wheel layout and per-wheel force/power
@@ -527,6 +545,7 @@ class ControllerConfig:
     speed_fade: tuple[float, float] | None = (0.75, 1.25)
     yaw_rate_fade: tuple[float, float] | None = (0.3, 0.8)
     sustain: tuple[float, float] | None = (0.5, 0.9)
+    twist_friction: bool = True
     accel_limit: float | None = 0.5
     yaw_accel_limit: float | None = 1.5
     geometry: OmniGeometry | None = field(default_factory=OmniGeometry)
@@ -574,6 +593,8 @@ class ControllerConfig:
                 object.__setattr__(self, name, check_positive(name, getattr(self, name)))
         if self.geometry is not None and not isinstance(self.geometry, OmniGeometry):
             raise ParameterError(f"geometry = {self.geometry!r}: must be an OmniGeometry or None")
+        if not isinstance(self.twist_friction, (bool, np.bool_)):
+            raise ParameterError(f"twist_friction = {self.twist_friction!r}: must be True or False")
         check_nonnegative("rim_speed_margin", self.rim_speed_margin)
         check_positive("bumpless_time", self.bumpless_time)
         if self.wheel_nominal is not None and not isinstance(self.wheel_nominal, WheelNominal):
@@ -633,7 +654,8 @@ class ControllerConfig:
                     math.exp(-self.dt / self.bumpless_time),
                     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                     n.mass / faded(n.mass, d.mass, 1.0),  # as the kernel's alpha < 1 branch computes it
-                    *(self.sustain if self.sustain is not None else (0.0, 0.0)))
+                    *(self.sustain if self.sustain is not None else (0.0, 0.0)),
+                    1.0 if self.twist_friction else 0.0)
         w = self.wheel_nominal
         if w is not None:
             P[0, C_WHEEL_MODEL] = 1.0
@@ -661,10 +683,11 @@ class ControllerConfig:
         return A
 
     def without_safety(self) -> "ControllerConfig":
-        """The same controller without speed fade, acceleration limit and wheel limits
-        (the configuration of the thesis's Section VIII experiments)."""
-        return dataclasses.replace(self, speed_fade=None, yaw_rate_fade=None, sustain=None, accel_limit=None,
-                                   yaw_accel_limit=None, geometry=None)
+        """The same controller without the safety layer's fades (speed, yaw rate, sustain
+        rule), acceleration limit, wheel limits and twist-direction friction: the thesis's
+        per-axis controller of its Section VIII experiments."""
+        return dataclasses.replace(self, speed_fade=None, yaw_rate_fade=None, sustain=None, twist_friction=False,
+                                   accel_limit=None, yaw_accel_limit=None, geometry=None)
 
 
 class CompliantController:

@@ -1,0 +1,76 @@
+"""Let go and it stops: a person pushes the base and lets go; the safety layer must bring it to rest.
+
+100 seeded bases with +-30 % wheel unevenness (``analysis.coupling.coupled_base``),
+a 12 N translational push of 2 s in a uniformly drawn body direction (off-axis,
+``translational_push``), every law, both configurations (x, y, yaw compliant;
+x, y only), the default configuration (safety layer on). After the release
+(t = 2.2 s) the base must be at rest (planar speed < 1 cm/s, yaw rate < 0.02
+rad/s) within 3 s and stay there for the next second, and its yaw rate never
+exceeds 1 rad/s. The runs use the generic compiled kernel (a few ms each).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from ropod.analysis import coupling as cp
+from ropod.sim.closed_loop import simulate
+
+LAWS = ("impedance", "admittance", "force-feedback")
+N_BASES, SPREAD, SEED = 100, 0.3, 14
+RELEASE = 0.2 + 2.0  # translational_push: starts at 0.2 s, lasts 2 s
+WITHIN, STAY = 3.0, 1.0  # s to come to rest after the release; s it must stay at rest
+REST_SPEED, REST_YAW_RATE = 0.01, 0.02  # m/s, rad/s (the issue's "at rest")
+PEAK_YAW_RATE = 1.0  # rad/s
+
+
+@pytest.fixture(scope="module")
+def let_go():
+    """(law, configuration) -> arrays over the bases: stopped (bool), peak |yaw rate| (rad/s)."""
+    rng = np.random.default_rng(SEED)
+    factors = rng.uniform(1.0 - SPREAD, 1.0 + SPREAD, size=(N_BASES, 3))
+    directions = rng.uniform(-math.pi, math.pi, size=N_BASES)
+    bases = [cp.coupled_base(u) for u in factors]
+    out = {}
+    for law in LAWS:
+        for configuration in cp.CONFIGURATIONS:
+            config = cp.coupling_config(configuration, law=law)
+            stopped, peak = [], []
+            for base, direction in zip(bases, directions):
+                r = simulate(None, cp.translational_push(float(direction)), RELEASE + WITHIN + STAY, config,
+                             plant=base, record_every=10)
+                after = r.timepts >= RELEASE + WITHIN
+                v = r.velocity
+                stopped.append(bool(np.all(np.hypot(v[after, 0], v[after, 1]) < REST_SPEED)
+                                    and np.all(np.abs(v[after, 2]) < REST_YAW_RATE)))
+                peak.append(float(np.abs(v[:, 2]).max()))
+            out[(law, configuration)] = np.array(stopped), np.array(peak)
+    return out
+
+
+@pytest.mark.parametrize("configuration", cp.CONFIGURATIONS)
+@pytest.mark.parametrize("law", LAWS)
+def test_yaw_rate_never_exceeds_one_radian_per_second(let_go, law, configuration):
+    # Issue acceptance (before: 2.4-3.5 rad/s on such bases). The yaw-rate fade ends at
+    # 0.8 rad/s on every axis; measured peak 0.61-0.67 rad/s over the 600 runs.
+    _, peak = let_go[(law, configuration)]
+    assert peak.max() <= PEAK_YAW_RATE
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "not met yet: measured at rest in 69 (x, y, yaw) and 82 (x, y) of 100 for impedance, 77 and 82 "
+    "for admittance (force feedback: 100 and 100, below); the others keep pivoting about a stuck "
+    "wheel at 0.1-0.2 m/s, 0.3-0.4 rad/s, where the per-axis nominal friction exceeds the base's "
+    "and biases the estimated push (docs/safety.md)"))
+@pytest.mark.parametrize("configuration", cp.CONFIGURATIONS)
+@pytest.mark.parametrize("law", LAWS[:2])
+def test_at_rest_within_three_seconds_of_the_release(let_go, law, configuration):
+    stopped, _ = let_go[(law, configuration)]
+    assert stopped.all(), f"{np.count_nonzero(stopped)} of {N_BASES} at rest"
+
+
+@pytest.mark.parametrize("configuration", cp.CONFIGURATIONS)
+def test_force_feedback_at_rest_within_three_seconds_of_the_release(let_go, configuration):
+    stopped, _ = let_go[("force-feedback", configuration)]
+    assert stopped.all(), f"{np.count_nonzero(stopped)} of {N_BASES} at rest"
