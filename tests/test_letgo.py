@@ -74,3 +74,21 @@ def test_at_rest_within_three_seconds_of_the_release(let_go, law, configuration)
 def test_force_feedback_at_rest_within_three_seconds_of_the_release(let_go, configuration):
     stopped, _ = let_go[("force-feedback", configuration)]
     assert stopped.all(), f"{np.count_nonzero(stopped)} of {N_BASES} at rest"
+
+
+# felt walk x on the even base with the safety layer on, measured on the tree before the
+# safety layer (its fades for every law, yaw-rate fade, sustain rule, twist friction)
+FELT_BEFORE = {"impedance": (21.5686, 2.2165, 5.5614), "force-feedback": (20.0031, 1.4103, 13.7126)}
+
+
+@pytest.mark.parametrize("law", sorted(FELT_BEFORE))
+def test_felt_dynamics_on_the_even_base_are_kept(law):
+    # Issue acceptance: the rules that stop a released base must not change what a
+    # person feels while walking it: the felt walk (two speeds, ramps of 0.1-0.3 m/s^2 up
+    # and down, so easing off is in it) on the even base, fitted by fit_felt_run. 2 %:
+    # the issue's tolerance (measured: the same to 1e-5). (Admittance is left out: on the
+    # omni base its fit is ill-conditioned before and after: 0.08 N s/m on x before, 4.7 after.)
+    from ropod.analysis.felt import felt_walk, fit_felt_run
+    r = simulate(None, felt_walk("x", 40.0), 40.0, cp.coupling_config("xyphi", law=law), plant=cp.coupled_base())
+    felt = fit_felt_run(r.timepts, r.velocity, r.push, "x")
+    np.testing.assert_allclose((felt.mass, felt.damping, felt.coulomb), FELT_BEFORE[law], rtol=0.02)
