@@ -391,7 +391,9 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out, structure):
     # rim speeds, where the per-axis model and the aid built on it are wrong); the planar
     # speed fade and the sustain rule on x and y (a yaw axis that keeps its aid while the
     # translation's fades keeps predicting the torque of uneven wheels, (W1): docs/safety.md)
-    alpha_t *= alpha_r * sustain(P, S, v_ref)
+    alpha_t *= alpha_r
+    faded_t = alpha_t  # the fades' factor of x and y, recorded (X_ALPHA); the sustain rule's is not
+    alpha_t *= sustain(P, S, v_ref)
     for i in range(3):
         alpha = alpha_t if i < 2 else alpha_r
         v_law = S[i, X_VEL_LAW]
@@ -414,7 +416,7 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out, structure):
             S[i, X_PC_U] = 0.0
         S[i, X_POS_PREV] = position[i]
         S[i, X_T_PREV] = t
-        S[i, X_ALPHA] = alpha
+        S[i, X_ALPHA] = faded_t if i < 2 else alpha_r
         S[i, X_F_UNLIMITED] = force + gain * hidden
         # bumpless change of parameters: the offset to the old law's output decays
         out[i] = force + S[i, X_BUMP]
@@ -831,5 +833,6 @@ class CompliantController:
 
     @property
     def aid_factor(self) -> np.ndarray:
-        """Speed-fade factor alpha per axis of the last update (Section IX-A)."""
+        """The fades' factor alpha per axis of the last update (Section IX-A: speed and
+        yaw rate); the aid applied is this times the sustain rule's factor on x and y."""
         return self.state[:, X_ALPHA].copy()
