@@ -208,6 +208,13 @@ class ConfigFile(_Section):
                                                        "(Section IX-A); off: none")
     yaw_rate_fade: Fade = Field(_DEFAULT.yaw_rate_fade, description="yaw rates between which the aid fades out, rad/s; "
                                                         "off: none")
+    sustain: Fade = Field(_DEFAULT.sustain, description="the sustain rule: the x, y aid fades out as the power of "
+                                                    "the estimated push falls from the upper to the lower "
+                                                    "multiple of the felt friction's (no aid for motion nobody "
+                                                    "pushes, docs/safety.md); off: none")
+    twist_friction: Annotated[bool, Strict()] = Field(
+        _DEFAULT.twist_friction, description="nominal Coulomb friction along the direction of the whole twist "
+                                             "(true) or per axis as eq. (1) (false)")
     accel_limit: Limit = Field(_DEFAULT.accel_limit, description="largest planar acceleration the observer uses, m/s^2 "
                                                 "(Section IX-B); off: none")
     yaw_accel_limit: Limit = Field(_DEFAULT.yaw_accel_limit, description="largest yaw acceleration the observer uses, rad/s^2; "
@@ -265,7 +272,8 @@ def _parameter_error(err: ValidationError) -> ParameterError:
 
 
 _CONTROLLER_FIELDS = ("law", "dt", "force_gain", "velocity_cutoff_hz", "friction_deadband", "max_speed",
-                      "max_dt", "speed_fade", "yaw_rate_fade", "accel_limit", "yaw_accel_limit",
+                      "max_dt", "speed_fade", "yaw_rate_fade", "sustain", "twist_friction", "accel_limit",
+                      "yaw_accel_limit",
                       "rim_speed_margin", "bumpless_time")
 
 
