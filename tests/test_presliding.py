@@ -333,7 +333,9 @@ def test_batch_runs_bristles_as_the_single_run():
     from ropod.sim.closed_loop import simulate, simulate_batch
     from ropod.sim.operator import free_push, ramp
 
-    operator = free_push(ramp("x", 5.0, 0.0, 3.0))
+    # 15 N/s for 3 s: past the base's own 26.9 N breakaway (Table I) whatever the aid does
+    # from rest, so the run slides and the sliding branches are compared too
+    operator = free_push(ramp("x", 15.0, 0.0, 3.0))
     curves = [bristled(1e5, 0.1), bristled(3e4, 1.0)]
     batch = simulate_batch(np.stack([plant_params(REAL, c) for c in curves]), operator, 4.0)
     for b, c in enumerate(curves):
