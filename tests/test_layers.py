@@ -12,8 +12,11 @@ import ropod
 
 LEVEL = {"_jit": 0, "params": 0, "kinematics": 1, "observer": 2, "control": 3, "plant": 3,
          "interface": 3, "sim": 4, "analysis": 5, "identify": 6, "config": 7, "log": 7, "runtime": 7,
-         "report": 7, "cli": 8}
+         "report": 7, "hardware": 7, "cli": 8}
 PLANT_MAY_IMPORT = {"_jit", "params", "kinematics", "plant"}
+# real bases: the protocol, parameters and geometry, the runtime's record types; never the
+# controller or the simulator (a simulated drive is handed its plant from outside)
+HARDWARE_MAY_IMPORT = {"_jit", "params", "kinematics", "interface", "runtime", "hardware"}
 ROOT = Path(ropod.__file__).parent
 
 
@@ -55,6 +58,7 @@ def test_nothing_low_imports_anything_high():
         for target in _imported_rooms(path):
             if target not in LEVEL:
                 continue
-            if LEVEL[target] > LEVEL[room] or (room == "plant" and target not in PLANT_MAY_IMPORT):
+            if (LEVEL[target] > LEVEL[room] or (room == "plant" and target not in PLANT_MAY_IMPORT)
+                    or (room == "hardware" and target not in HARDWARE_MAY_IMPORT)):
                 violations.append(f"{path.relative_to(ROOT)} imports {target}")
     assert not violations, violations
