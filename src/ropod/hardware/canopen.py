@@ -126,8 +126,8 @@ class Cia402Config:
     refusal (a drive's current loop needs a SYNC or two to follow);
     sdo_timeout: s per SDO answer; enable_timeout: s for the state machine to
     reach operation enabled; read_wait: s that ``read`` waits for the answer to
-    the last SYNC (0: never waits, as the protocol says; tests in lockstep use
-    more).
+    the last SYNC from every drive that answered the one before (0: never
+    waits, as the protocol says; tests in lockstep use more).
     """
 
     dt: float = 1e-3
@@ -307,8 +307,9 @@ class Cia402WheelBase:
     # --- the protocol ----------------------------------------------------------------------
     def read(self) -> tuple[float, np.ndarray]:
         with self._cond:
-            if self.config.read_wait > 0.0:
-                self._cond.wait_for(lambda: self._answered.min() >= self.syncs, self.config.read_wait)
+            if self.config.read_wait > 0.0:  # for the drives that answered the SYNC before this one
+                waited = self._answered >= self.syncs - 1
+                self._cond.wait_for(lambda: np.all(self._answered[waited] >= self.syncs), self.config.read_wait)
             n = int(self._answered.min())
             counts = self._counts[:, n % _RING]
             for j, u in enumerate(self.units):

@@ -53,11 +53,13 @@ NMT_OPERATIONAL = 5  # canopen's state code of OPERATIONAL (NMT command 1, start
 
 
 class _Drive:
-    """One drive's state: power state, last controlword, its faults (set by the tests)."""
+    """One drive's state: power state (and every state it took, in order), last controlword,
+    its faults (set by the tests)."""
 
     def __init__(self, node, units: DriveUnits):
         self.node, self.units = node, units
         self.state = PowerState.NOT_READY_TO_SWITCH_ON
+        self.history = [self.state]
         self.previous_controlword = 0
         self.fault = self.silent = self.refusing = False
         self.counts = 0
@@ -139,6 +141,8 @@ class SimulatedDrives:
                 d.state = drive_autonomous(d.state, d.fault)
                 d.state = drive_transition(d.state, controlword, d.previous_controlword)
                 d.previous_controlword = controlword
+                if d.state != d.history[-1]:
+                    d.history.append(d.state)
                 mode = d.node.data_store.get(MODES_OF_OPERATION[0], {}).get(0)
                 in_cst = mode is not None and int.from_bytes(mode, "little", signed=True) == MODE_CYCLIC_SYNC_TORQUE
                 applied = target if (d.state == PowerState.OPERATION_ENABLED and in_cst and not d.refusing) else 0
