@@ -252,11 +252,12 @@ def test_runner_over_the_bus_moves_the_base_as_the_simulated_base_does():
     df = np.abs(geometry.force_to_wrench) @ np.full(3, 0.5 * UNITS.newton_per_mille)
     m_d = np.array([TABLE_IV.x.mass, TABLE_IV.y.mass, TABLE_IV.phi.mass])
     bound = df * duration ** 2 / (2 * m_d) + UNITS.rad_per_count * geometry.wheel_radius  # + one count
+    # (measured: 1.2e-4 m on y against a bound of 1.0e-2 m; the rounding errors do not add up)
     travel = can_truth.position
     assert abs(travel[1]) > 0.1  # it walked (0.3 m/s for part of the run)
     np.testing.assert_array_less(np.abs(travel - ref_base.truth.position), bound)
-    # and the commands the drives got are the reference's within the same quantum's reach
-    assert np.max(np.abs(res.record.position - ref.record.position), axis=0) @ np.ones(3) < bound.sum()
+    # and so did what the controller saw, period by period (its encoder positions)
+    np.testing.assert_array_less(np.max(np.abs(res.record.position - ref.record.position), axis=0), bound)
 
 
 # --- faults to the safe state ----------------------------------------------------------------
