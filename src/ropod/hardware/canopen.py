@@ -21,7 +21,9 @@ Per period (the runtime's rate is the SYNC rate):
   drives apply the torque from this SYNC on and answer with their TPDOs;
 * ``read()``: the newest sample every drive has answered, ``t = n dt`` with
   ``n`` the SYNCs it answers (the hardware's clock is the SYNC count); wheel
-  angles from the counts. It does not wait unless ``read_wait`` > 0.
+  angles from the counts. It does not wait unless ``read_wait`` > 0;
+  ``TimeoutError`` before the first answer. A lost TPDO frame (rare on CAN,
+  which retransmits) shifts that drive's count by one SYNC.
 
 Faults (:class:`DriveFault`, each named with its drive): heartbeat lost
 (no heartbeat for ``heartbeat_timeout``), EMCY received, statusword fault bit,
@@ -204,7 +206,8 @@ class Cia402WheelBase:
         self._velocity = np.zeros(n, dtype=np.int64)           # counts/s, newest TPDO2
         self._heartbeat = np.full(n, math.nan)               # time.monotonic() of the last heartbeat
         self._emcy: list[tuple[int, int]] = []                # (node id, error code) not yet judged
-        self._refusing = np.zeros(n, dtype=np.int64)
+        self._refusing = np.zeros(n, dtype=np.int64)         # SYNCs in a row the torque was not applied
+        self._judged = np.zeros(n, dtype=np.int64)           # the sample the refusal count last saw
         self._angle = np.zeros(n)
         self._per_mille = np.zeros(n, dtype=np.int64)
         self.syncs = 0
@@ -263,9 +266,11 @@ class Cia402WheelBase:
             for m in maps.values():
                 m.clear()
                 m.enabled = False
+        # a CAN frame holds 8 bytes: the sample (statusword, position, torque actual) in TPDO1,
+        # velocity in TPDO2; the sample's objects must share one frame to belong to one SYNC
         rx = node.rpdo.map[1]
-        for (index, sub), _ in ((CONTROLWORD, 16), (TARGET_TORQUE, 16)):
-            rx.add_variable(index, sub)
+        rx.add_variable(*CONTROLWORD)
+        rx.add_variable(*TARGET_TORQUE)
         tx1, tx2 = node.tpdo.map[1], node.tpdo.map[2]
         tx1.add_variable(*STATUSWORD)
         tx1.add_variable(*POSITION_ACTUAL)
@@ -311,6 +316,8 @@ class Cia402WheelBase:
                 waited = self._answered >= self.syncs - 1
                 self._cond.wait_for(lambda: np.all(self._answered[waited] >= self.syncs), self.config.read_wait)
             n = int(self._answered.min())
+            if n == 0:
+                raise TimeoutError("no sample yet: a drive has not answered any SYNC (enable first)")
             counts = self._counts[:, n % _RING]
             for j, u in enumerate(self.units):
                 self._angle[j] = u.wheel_angle(counts[j])
@@ -431,7 +438,8 @@ class Cia402WheelBase:
                 return self._latch(DriveFault.TPDO_MISSING, node_id,
                                    f"{self.syncs - answered[j]} SYNCs unanswered, timeout "
                                    f"{self.config.tpdo_timeout * 1e3:g} ms")
-            if self._has_torque_actual[j]:
+            if self._has_torque_actual[j] and answered[j] != self._judged[j]:  # once per new sample
+                self._judged[j] = answered[j]
                 off = abs(int(actual[j]) - int(target[j])) > self.config.torque_tolerance
                 self._refusing[j] = self._refusing[j] + 1 if off else 0
                 if self._refusing[j] >= self.config.torque_refused_periods:

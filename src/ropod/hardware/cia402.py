@@ -48,10 +48,8 @@ IDENTITY_PRODUCT = (0x1018, 2)     # UNSIGNED32
 IDENTITY_REVISION = (0x1018, 3)    # UNSIGNED32
 IDENTITY_SERIAL = (0x1018, 4)      # UNSIGNED32
 
-# the cyclic process data: master -> drive, drive -> master (each object's size in bits)
-RX_PROCESS_DATA = ((CONTROLWORD, 16), (TARGET_TORQUE, 16))
-TX_PROCESS_DATA = ((STATUSWORD, 16), (POSITION_ACTUAL, 32), (VELOCITY_ACTUAL, 32))
-TX_OPTIONAL = ((TORQUE_ACTUAL, 16),)
+# the cyclic process data, master -> drive: CONTROLWORD, TARGET_TORQUE; drive -> master:
+# STATUSWORD, POSITION_ACTUAL, VELOCITY_ACTUAL and, where the drive has it, TORQUE_ACTUAL
 # every object the base needs from a drive (identity, process data, mode, rated torque)
 REQUIRED_OBJECTS = (CONTROLWORD, STATUSWORD, MODES_OF_OPERATION, MODES_DISPLAY, POSITION_ACTUAL,
                     VELOCITY_ACTUAL, TARGET_TORQUE, RATED_TORQUE, IDENTITY_VENDOR, IDENTITY_PRODUCT)
@@ -280,5 +278,5 @@ class DriveUnits:
 
 
 __all__ = ["Command", "DriveUnits", "MODE_CYCLIC_SYNC_TORQUE", "PowerState", "REQUIRED_OBJECTS",
-           "RX_PROCESS_DATA", "STATUS_PATTERNS", "TX_OPTIONAL", "TX_PROCESS_DATA", "command_towards_operation",
+           "STATUS_PATTERNS", "command_towards_operation",
            "decode_statusword", "drive_autonomous", "drive_transition", "statusword_of"]
