@@ -60,8 +60,10 @@ class Rig:
         channel = f"ropod-test-{next(_channels)}"
         self.plant = plant or SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), angle_resolution=0.0)
         self.plant.read()
-        self.drive_net = canopen.Network().connect(interface="virtual", channel=channel)
-        self.master_net = canopen.Network().connect(interface="virtual", channel=channel)
+        self.drive_net, self.master_net = canopen.Network(), canopen.Network()
+        for net in (self.drive_net, self.master_net):
+            net.NOTIFIER_CYCLE = 0.02  # the receive thread's poll (1 s by default: each disconnect waits it)
+            net.connect(interface="virtual", channel=channel)
         self.drives = SimulatedDrives(self.drive_net, self.plant, NODES, drive_units or units)
         self.base = None
         try:
