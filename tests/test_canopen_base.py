@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 canopen = pytest.importorskip("canopen", reason="the hardware extra (canopen, python-can) is not installed")
-pytest.importorskip("can", reason="the hardware extra (python-can) is not installed")
+can = pytest.importorskip("can", reason="the hardware extra (python-can) is not installed")
 
 from ropod.analysis.coupling import coupled_base  # noqa: E402
 from ropod.control.controller import (  # noqa: E402
@@ -57,7 +57,7 @@ class Rig:
     """A virtual bus with simulated drives on one connection and the master on another."""
 
     def __init__(self, plant=None, units=UNITS, config=CONFIG, drive_units=None, node_ids=NODES, **base_kw):
-        channel = f"ropod-test-{next(_channels)}"
+        self.channel = channel = f"ropod-test-{next(_channels)}"
         self.plant = plant or SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), angle_resolution=0.0)
         self.plant.read()
         self.drive_net, self.master_net = canopen.Network(), canopen.Network()
@@ -337,6 +337,7 @@ def test_a_missing_tpdo_beyond_the_drive_timeout_is_a_named_fault():
 
 
 def test_a_refused_torque_is_a_named_fault():
+    # at 0.9 s the person is walking the base: a target torque that is not zero to refuse
     res, fault, t0 = _run_with_fault(lambda d: d.refuse_torque(1), DriveFault.TORQUE_REFUSED, 1, at=900)
     assert "actual 0 per mille" in fault[2]
     _assert_within_timeout(res, t0, CONFIG.torque_refused_periods + 2)
@@ -348,6 +349,38 @@ def test_a_lost_heartbeat_is_a_named_fault():
     res, fault, t0 = _run_with_fault(lambda d: d.stop_heartbeat(3), DriveFault.HEARTBEAT_LOST, 3,
                                      duration=30.0, config=cfg)
     assert res.periods < 30000  # it ended at the fault, not after the run's duration
+
+
+def test_garbage_and_a_flood_from_another_node_are_counted_not_a_fault():
+    # another node floods the bus with random frames on ids no drive uses, and sends frames of
+    # the wrong length on the drives' TPDO COB-IDs; seeded
+    rng = np.random.default_rng(23)
+    plant = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), WALK, angle_resolution=0.0)
+    r = Rig(plant=plant)
+    rogue = can.Bus(interface="virtual", channel=r.channel)
+    sent_garbage = 0
+    try:
+        def hook(k, rec):
+            nonlocal sent_garbage
+            for _ in range(5):  # 5 random frames per period on ids 0x400-0x4FF (unused here)
+                rogue.send(can.Message(arbitration_id=int(rng.integers(0x400, 0x500)), is_extended_id=False,
+                                       data=rng.integers(0, 256, int(rng.integers(0, 9))).astype(np.uint8).tobytes()))
+            if k % 10 == 0:  # a 3-byte frame on a drive's TPDO1 (8 bytes) and TPDO2 (4 bytes)
+                node = NODES[k // 10 % 3]
+                for cob in (0x180 + node, 0x280 + node):
+                    rogue.send(can.Message(arbitration_id=cob, is_extended_id=False, data=b"\x01\x02\x03"))
+                    sent_garbage += 1
+        res = Runner(r.base, CompliantController(ControllerConfig()),
+                     RunnerConfig(realtime=False, callback_every=1), clock=VirtualClock()).run(0.6, on_period=hook)
+        _settle(r)
+        time.sleep(0.05)  # the last garbage frames reach the master's receive thread
+        rejected = r.base.rejected_frames
+    finally:
+        rogue.shutdown()
+        r.close()
+    assert res.first_fault == FAULT_NONE, res.reason
+    assert res.periods == 600
+    assert rejected == sent_garbage > 0
 
 
 def test_write_after_a_fault_raises_and_zero_keeps_the_safe_state(rig):

@@ -35,6 +35,11 @@ disable voltage, the others quick stop, and ``write`` raises
 :class:`DriveFaultError` (an ``OSError``: the runtime's ``FAULT_BASE`` at
 once, the controller goes safe and the run ends); :attr:`fault` keeps what
 happened, and zero writes keep the safe state without raising again.
+
+A frame of the wrong length on a drive's TPDO COB-ID (another node's garbage)
+is dropped and counted (:attr:`rejected_frames`); if the drive's own frames
+stop, that is the missing-TPDO fault. (CAN has no sender authentication: a
+frame of the right length on that COB-ID cannot be told from the drive's.)
 """
 
 from __future__ import annotations
@@ -211,6 +216,8 @@ class Cia402WheelBase:
         self._angle = np.zeros(n)
         self._per_mille = np.zeros(n, dtype=np.int64)
         self.syncs = 0
+        self.rejected_frames = 0  # frames on the drives' TPDO COB-IDs of the wrong length
+        self._tpdo_bytes = [(0, 0)] * n
         self.fault: tuple[DriveFault, int, str] = (DriveFault.NONE, 0, "")
         self.identity: list[dict] = []
         self._has_torque_actual = [False] * n
@@ -283,12 +290,16 @@ class Cia402WheelBase:
             m.enabled = True
         node.rpdo.save()
         node.tpdo.save()
+        self._tpdo_bytes[j] = (sum(v.length for v in tx1) // 8, sum(v.length for v in tx2) // 8)
         tx1.add_callback(lambda m, j=j: self._on_tpdo1(j, m))
         tx2.add_callback(lambda m, j=j: self._on_tpdo2(j, m))
 
     # --- the bus's callbacks (the network's receive thread) ------------------------------------
     def _on_tpdo1(self, j: int, m) -> None:
         with self._cond:
+            if len(m.data) != self._tpdo_bytes[j][0]:  # not the drive's frame: garbage on its COB-ID
+                self.rejected_frames += 1
+                return
             n = self._answered[j] + 1
             r = n % _RING
             self._status[j, r] = m[STATUSWORD[0]].raw
@@ -299,6 +310,10 @@ class Cia402WheelBase:
             self._cond.notify_all()
 
     def _on_tpdo2(self, j: int, m) -> None:
+        if len(m.data) != self._tpdo_bytes[j][1]:
+            with self._cond:
+                self.rejected_frames += 1
+            return
         self._velocity[j] = m[VELOCITY_ACTUAL[0]].raw
 
     def _on_heartbeat(self, j: int) -> None:
