@@ -177,7 +177,9 @@ class RunResult:
     |actual period - dt| (between wake-ups, us); lateness_us: p50, p99, max of
     wake-up minus schedule (us); compute_us: p50, p99, max of the time from
     wake-up to the write done (us); realtime: what :mod:`ropod.runtime.realtime`
-    achieved; record: the per-period data.
+    achieved; record: the per-period data; base_error: the message of the
+    base's first failed read or write ("" if none; a base names its own
+    faults there, e.g. which drive stopped and why).
     """
 
     dt: float
@@ -195,6 +197,7 @@ class RunResult:
     compute_us: tuple[float, float, float]
     realtime: str
     record: RunRecord = field(repr=False)
+    base_error: str = ""
 
     @property
     def reason(self) -> str:
@@ -210,6 +213,7 @@ class RunResult:
                 "repeated_samples": self.repeated_samples, "read_failures": self.read_failures,
                 "write_failures": self.write_failures,
                 "first_fault": self.first_fault, "first_fault_reason": self.reason,
+                "base_error": self.base_error or None,
                 "fault_time_s": None if math.isnan(self.fault_time) else self.fault_time,
                 **q("period_jitter", self.period_jitter_us), **q("lateness", self.lateness_us),
                 **q("compute", self.compute_us), "realtime": self.realtime}
@@ -287,6 +291,7 @@ class Runner:
         position = np.zeros(3)
         final_failures = 0  # the closing zero write / disable (no period's flags hold them)
         last_t_hw = math.nan
+        base_error = ""
         log = None if log_path is None else LogProcess(log_path, rec, metadata=log_metadata)
         # after every helper process has started (none of them inherits the real-time policy)
         # and before the drives are enabled: the collection it does takes up to a second, and
@@ -332,7 +337,8 @@ class Runner:
                         rec.truth_velocity[k] = truth.velocity
                         rec.truth_push[k] = truth.push
                         rec.truth_world_pose[k] = truth.world_pose
-                except (TimeoutError, OSError):
+                except (TimeoutError, OSError) as e:
+                    base_error = base_error or str(e)
                     t_hw, angle, read_ok = math.nan, None, False
                     flags |= F_READ_FAILED
                 t_read = clock.now()
@@ -356,7 +362,8 @@ class Runner:
                     command[:] = 0.0
                 try:
                     base.write(command)
-                except (TimeoutError, OSError):  # the link to the drives is down
+                except (TimeoutError, OSError) as e:  # the link to the drives is down
+                    base_error = base_error or str(e)
                     flags |= F_WRITE_FAILED
                     if ctl.fault == FAULT_NONE:
                         ctl.trip(FAULT_BASE)
@@ -416,7 +423,7 @@ class Runner:
                          fault_time,
                          _quantiles_us(np.abs(periods - dt)),
                          _quantiles_us(wake[ran] - rec.timepts[:n][ran]),
-                         _quantiles_us(rec.done[:n][ran] - wake[ran]), rt.describe(), rec)
+                         _quantiles_us(rec.done[:n][ran] - wake[ran]), rt.describe(), rec, base_error)
 
 
 __all__ = ["F_MISSED", "F_READ_FAILED", "F_REPEATED", "F_SKIPPED", "F_WRITE_FAILED", "MonotonicClock",
