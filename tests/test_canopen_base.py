@@ -27,6 +27,7 @@ from ropod.control.controller import (  # noqa: E402
 )
 from ropod.hardware.canopen import (  # noqa: E402
     Cia402Config,
+    DRIVE_FAULT_REASONS,
     Cia402WheelBase,
     DriveFault,
     DriveFaultError,
@@ -284,6 +285,9 @@ def _run_with_fault(inject, code, node_id, at=200, duration=2.0, config=CONFIG, 
         r.close()
     assert res.first_fault in runtime_faults, res.reason
     assert fault[0] == code and fault[1] == node_id, fault
+    if res.first_fault == FAULT_BASE:  # the run's result names the drive and its fault
+        assert res.base_error.startswith(f"drive at node {node_id}: {DRIVE_FAULT_REASONS[code]}"), res.base_error
+        assert res.summary()["base_error"] == res.base_error
     # the other drives were sent quick stop: each went from operation enabled to quick stop
     # active, and the run's closing disable left every drive without voltage
     for j, n in enumerate(NODES):
