@@ -57,7 +57,8 @@ _channels = itertools.count()
 class Rig:
     """A virtual bus with simulated drives on one connection and the master on another."""
 
-    def __init__(self, plant=None, units=UNITS, config=CONFIG, drive_units=None, node_ids=NODES, **base_kw):
+    def __init__(self, plant=None, units=UNITS, config=CONFIG, drive_units=None, node_ids=NODES,
+                 drives_type=SimulatedDrives, **base_kw):
         self.channel = channel = f"ropod-test-{next(_channels)}"
         self.plant = plant or SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), angle_resolution=0.0)
         self.plant.read()
@@ -65,7 +66,7 @@ class Rig:
         for net in (self.drive_net, self.master_net):
             net.NOTIFIER_CYCLE = 0.02  # the receive thread's poll (1 s by default: each disconnect waits it)
             net.connect(interface="virtual", channel=channel)
-        self.drives = SimulatedDrives(self.drive_net, self.plant, NODES, drive_units or units)
+        self.drives = drives_type(self.drive_net, self.plant, NODES, drive_units or units)
         self.base = None
         try:
             self.base = Cia402WheelBase(self.master_net, node_ids, self.plant.geometry, units, config, **base_kw)
@@ -141,6 +142,20 @@ def test_rated_torque_that_differs_from_the_drive_is_a_clear_error():
 def test_identity_that_differs_is_a_clear_error():
     with pytest.raises(DriveRefusedError, match="node 1: identity 0x1018 product = 1026, expected 4660"):
         Rig(identity={"product": 0x1234})
+
+
+class _NoTorqueMode(SimulatedDrives):
+    """Drives that take 0x6060 but stay in another mode (0x6061 shows 8: cyclic synchronous position)."""
+
+    def _on_write(self, index, subindex, od, data):
+        if index == 0x6060:
+            for d in self.drives:
+                d.node.data_store.setdefault(0x6061, {})[0] = bytes([8])
+
+
+def test_a_drive_that_does_not_take_the_torque_mode_is_a_clear_error():
+    with pytest.raises(DriveRefusedError, match="node 1: 0x6061 shows mode 8 after 0x6060 = 10"):
+        Rig(drives_type=_NoTorqueMode)
 
 
 def test_a_node_that_is_not_on_the_bus_is_a_clear_error():
