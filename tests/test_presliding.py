@@ -336,7 +336,9 @@ def test_batch_runs_bristles_as_the_single_run():
     # 15 N/s for 3 s: past the base's own 26.9 N breakaway (Table I) whatever the aid does
     # from rest, so the run slides and the sliding branches are compared too
     operator = free_push(ramp("x", 15.0, 0.0, 3.0))
-    curves = [bristled(1e5, 0.1), bristled(3e4, 1.0)]
+    # a static level above Coulomb on one: the structure (Stribeck, bristles, sub-steps, the
+    # default controller) is then that of tests/test_sim.py's "default" case, one compile for both
+    curves = [bristled(1e5, 0.1), bristled(3e4, 1.0, static_ratio=1.2)]
     batch = simulate_batch(np.stack([plant_params(REAL, c) for c in curves]), operator, 4.0)
     for b, c in enumerate(curves):
         # one period longer: its last sample is the state after the batch's 4000 periods

@@ -12,6 +12,7 @@ from ropod.control.controller import ControllerConfig
 from ropod.control.wheel_nominal import WheelNominal
 from ropod.params import AXES, AxisParams, ObserverParams
 from ropod.plant.decoupled import FrictionCurve, plant_params
+from ropod.plant.presliding import Bristles
 from ropod.plant.sensors import DEFAULT_RESOLUTION, Encoders
 from ropod.sim import operator as op
 from ropod.sim.closed_loop import simulate, simulate_batch
@@ -63,17 +64,30 @@ def test_batch_matches_single(real):
     assert batch.position[1, 0] < batch.position[0, 0]  # the heavier base moved less
 
 
-# One configuration per kernel structure a batch compiles for: its laws, observer
-# order, per-wheel model, fades, limits and allocation (controller.kernel_structure)
-# and its plants' friction (plant_structure).
-STRUCTURES = {  # (each compiles its own batch kernel, about 45 s)
-    "default (fades, limits, wheels), Stribeck plant": (
-        ControllerConfig(), {"x": FrictionCurve(static=35.0, stribeck_velocity=0.02)}),
+# Kernel structures a batch compiles for (controller.kernel_structure: laws, observer
+# order, per-wheel model, fades, limits, allocation; plant_structure: Stribeck, sub-steps,
+# bristles). Each distinct one is a cold compile of about 30 s, so each bit is covered both
+# compiled and pruned by as few structures as possible (bits as kernel_structure gives them):
+#   impedance:            compiled in "default", "without safety"; pruned in "admittance and ..."
+#   admittance, force feedback, off (yaw not compliant), per-wheel nominal, order 2:
+#                         compiled in "admittance and ..."; pruned in "default", "without safety"
+#   translation fade:     compiled in "default"; pruned in the other two
+#   yaw-rate fade, acceleration limits, wheel allocation:
+#                         compiled in "default", "admittance and ..."; pruned in "without safety"
+#   Stribeck (static > Coulomb), bristles, sub-steps:
+#                         compiled in "default" (x bristled, y and yaw rigid through the same
+#                         compiled code); pruned in the others
+#   mixed observer orders: GENERIC, every choice read at run time
+# "default" is also the structure of test_presliding's bristle batch, "without safety" that
+# of test_batch_matches_single above and of the benchmark: neither compiles anew here.
+STRUCTURES = {
+    "default (fades, limits, wheels), Stribeck and bristles on x": (
+        ControllerConfig(), {"x": FrictionCurve(static=35.0, stribeck_velocity=0.02, bristles=Bristles())}),
     "without safety (the benchmark's)": (ControllerConfig().without_safety(), None),
-    "admittance": (ControllerConfig(law="admittance"), None),
-    "force feedback, order 2, x and y, per-wheel nominal": (
-        ControllerConfig(law="force-feedback", observer=ObserverParams(order=2), compliant_axes=("x", "y"),
-                         accel_limit=None, wheel_nominal=WheelNominal(coulomb=10.0, damping=1.0)), None),
+    "admittance and force feedback, order 2, x and y, per-wheel nominal": (
+        [ControllerConfig(law=law, observer=ObserverParams(order=2), compliant_axes=("x", "y"),
+                          accel_limit=None, wheel_nominal=WheelNominal(coulomb=10.0, damping=1.0))
+         for law in ("admittance", "force-feedback")], None),
     "mixed orders (generic kernel)": (
         [ControllerConfig(), ControllerConfig(law="force-feedback", observer=ObserverParams(order=2))], None),
 }
