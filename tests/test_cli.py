@@ -85,13 +85,23 @@ ERROR_CASES = [
     (["simulate", "--duration", "abc"], ["--duration", "number"]),
     (["simulate", "--nope"], ["--nope"]),
     (["simulate", "--desired-mass", "0.05"], ["desired mass"]),
+    (["simulate", "--config", "{d}/bool.toml"], ["nominal.x.mass = True"]),
+    (["simulate", "--config", "{e}/admittance.toml", "--controller", "impedance"],
+     ["--controller = 'impedance'", "cannot be combined with --config"]),
+    (["simulate", "--config", "{e}/admittance.toml", "--noise-counts", "1"], ["--noise-counts = 1.0", "--config"]),
+    (["check", "--config", "/nonexistent.toml"], ["--config", "must be an existing file"]),
+    (["check", "--config", "{d}/string.yaml"], ["dt = '0.001'"]),
+    (["check", "{e}/impedance.toml", "--config", "{e}/admittance.toml"], ["--config", "give the config once"]),
+    (["reproduce", "--config", "{d}/unknown.toml"], ["observer.bandwidth", "unknown field"]),
+    (["reproduce", "--config", "{e}/impedance.toml"], ["--config", "impedance.toml", "thesis's presets"]),
 ]
+EXAMPLES = Path(__file__).parents[1] / "examples"
 
 
 @pytest.mark.parametrize("args,words", ERROR_CASES, ids=[" ".join(a) for a, _ in ERROR_CASES])
 def test_user_error_is_one_line_exit_2(bad_files, args, words):
-    res = runner.invoke(app, [a.format(d=bad_files) for a in args])
-    _one_line_error(res, *[w.format(d=bad_files) for w in words])
+    res = runner.invoke(app, [a.format(d=bad_files, e=EXAMPLES) for a in args])
+    _one_line_error(res, *[w.format(d=bad_files, e=EXAMPLES) for w in words])
 
 
 def _annotation(param):
@@ -208,6 +218,46 @@ def test_simulate_json_csv_plot(tmp_path):
     assert png.stat().st_size > 10_000
     rows = list(csv.DictReader(table.open()))
     assert len(rows) == 6000 and "f_ext_hat_x_N" in rows[0]
+
+
+BARE_BASE = """law = "off"
+[real.x]
+mass = 50.0
+damping = 0.0
+coulomb = 10.0
+[real.y]
+mass = 50.0
+damping = 0.0
+coulomb = 10.0
+[real.phi]
+mass = 5.0
+damping = 0.0
+coulomb = 1.0
+"""
+
+
+def test_simulate_config_sets_the_robot_and_the_controller(tmp_path):
+    # A file with its own real base (50 kg, no damping, 10 N Coulomb on x) and the law "off"
+    # (the observer runs, the output is zero): the 40 N step of 2 s then meets the bare base,
+    # whose speed grows at (40 - 10) / 50 m/s^2 to (F - F_c) T / M = 1.2 m/s, exactly up to
+    # rounding over 2000 steps (1e-9). (Table I with the default impedance law would assist.)
+    path = tmp_path / "bare.toml"
+    path.write_text(BARE_BASE)
+    res = runner.invoke(app, ["simulate", "--config", str(path), "--duration", "3", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["peak_speed_m_per_s"] == pytest.approx((40.0 - 10.0) * 2.0 / 50.0, rel=1e-9)
+    assert out["peak_assist_N"] == 0.0 and out["fault"] == "ok"
+
+
+def test_check_takes_the_config_as_an_option_too():
+    # the option and the positional argument give the same report; the file's law replaces the default
+    by_option = runner.invoke(app, ["check", "--config", str(EXAMPLES / "admittance.toml"), "--json"])
+    by_argument = runner.invoke(app, ["check", str(EXAMPLES / "admittance.toml"), "--json"])
+    default = runner.invoke(app, ["check", "--json"])
+    assert by_option.exit_code == by_argument.exit_code == default.exit_code == 0, by_option.output
+    assert json.loads(by_option.stdout) == json.loads(by_argument.stdout)
+    assert json.loads(by_option.stdout)["law"] == "admittance" and json.loads(default.stdout)["law"] == "impedance"
 
 
 def test_measure_compliance_json():

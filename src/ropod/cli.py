@@ -362,6 +362,7 @@ def _summary(r: Response, axis: str) -> dict:
 
 @app.command("simulate")
 def simulate_cmd(
+    ctx: typer.Context,
     scenario: Scenario = typer.Option(Scenario.step, help="Push: step, ramp, sine, walk (hand holding a speed) or none."),
     axis: Axis = typer.Option(Axis.x, help="Axis pushed."),
     amplitude: float = typer.Option(40.0, callback=FINITE, help="Push in N (N m on phi); for walk: target speed in m/s (rad/s)."),
@@ -378,25 +379,37 @@ def simulate_cmd(
     observer_order: int = typer.Option(1, callback=bounded(1, ObserverParams.MAX_ORDER), help="Observer filter Q order."),
     noise_counts: float = typer.Option(0.5, callback=NONNEGATIVE, help="Encoder noise, standard deviation in counts."),
     seed: int = typer.Option(0, callback=NONNEGATIVE, help="Seed of the encoder noise."),
+    config_path: Path | None = typer.Option(None, "--config", callback=config_file,
+                                            help="TOML or YAML config: its controller, its encoders and its real "
+                                                 "base (else Table I) replace the options above, which may then "
+                                                 "not be given."),
     plot: Path | None = typer.Option(None, callback=output_file(".png"), help="Write a PNG of the time series here."),
     csv_path: Path | None = typer.Option(None, "--csv", callback=output_file(), help="Write the time series as CSV here."),
     mcap_path: Path | None = typer.Option(None, "--mcap", callback=output_file(), help="Write the run as MCAP (ROS 2 schemas; needs ropod[log])."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
-    """Simulate the robot (Table I) pushed by a person, with the compliant controller."""
+    """Simulate the robot (Table I, or the config's real base) pushed by a person, with the compliant controller."""
     a = axis.value
     try:
-        d = TABLE_IV.axis(a)
-        desired = TABLE_IV.replace_axis(a, AxisParams(
-            d.mass if desired_mass is None else desired_mass,
-            d.damping if desired_damping is None else desired_damping,
-            d.coulomb if desired_coulomb is None else desired_coulomb))
-        config = ControllerConfig(nominal=TABLE_III, desired=desired, law=law.value,
-                                  observer=ObserverParams(observer_hz, observer_order),
-                                  force_gain=force_gain)
-        encoders = Encoders(noise_std=tuple(noise_counts * np.array(DEFAULT_RESOLUTION)), seed=seed)
+        if config_path:
+            _refuse_with_config(ctx, ("law", "force_gain", "desired_mass", "desired_damping", "desired_coulomb",
+                                      "observer_hz", "observer_order", "noise_counts", "seed"))
+            setup = _load(config_path)
+            config, encoders = setup.controller, setup.encoders
+            real = setup.real if setup.real is not None else TABLE_I.value
+        else:
+            d = TABLE_IV.axis(a)
+            desired = TABLE_IV.replace_axis(a, AxisParams(
+                d.mass if desired_mass is None else desired_mass,
+                d.damping if desired_damping is None else desired_damping,
+                d.coulomb if desired_coulomb is None else desired_coulomb))
+            config = ControllerConfig(nominal=TABLE_III, desired=desired, law=law.value,
+                                      observer=ObserverParams(observer_hz, observer_order),
+                                      force_gain=force_gain)
+            encoders = Encoders(noise_std=tuple(noise_counts * np.array(DEFAULT_RESOLUTION)), seed=seed)
+            real = TABLE_I.value
         operator = _operator(scenario, a, amplitude, start, length, frequency)
-        r = simulate(TABLE_I.value, operator, duration, config, encoders=encoders)
+        r = simulate(real, operator, duration, config, encoders=encoders)
     except ParameterError as err:
         _fail(err)
     summary = _summary(r, a)
@@ -509,6 +522,15 @@ def _load(path: Path):
     return load_setup(path)
 
 
+def _refuse_with_config(ctx, names: tuple[str, ...]) -> None:
+    """One error when an option the config file sets was also given on the command line."""
+    for param in ctx.command.params:
+        if param.name in names and ctx.get_parameter_source(param.name) != click.core.ParameterSource.DEFAULT:
+            value = ctx.params[param.name]
+            raise ParameterError(field=param.opts[0], value=getattr(value, "value", value),
+                                 rule="cannot be combined with --config, which sets it")
+
+
 @app.command("config")
 def config_cmd(
     config_path: Path | None = typer.Argument(None, metavar="[CONFIG]", callback=config_file,
@@ -560,6 +582,8 @@ def _poles_json(poles) -> list | None:
 def check_cmd(
     config_path: Path | None = typer.Argument(None, metavar="[CONFIG]", callback=config_file,
                                               help="TOML or YAML controller config (default: thesis presets)."),
+    config_option: Path | None = typer.Option(None, "--config", callback=config_file,
+                                              help="The same as CONFIG (give one of the two)."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
 ) -> None:
     """Design check: stability/passivity criteria with margins, and the loop as it runs.
@@ -578,6 +602,10 @@ def check_cmd(
     from .analysis.criteria import check
     from .config import load_config
 
+    if config_path and config_option:
+        _fail(ParameterError(field="--config", value=str(config_option),
+                             rule=f"give the config once: CONFIG is already {config_path}"))
+    config_path = config_path or config_option
     try:
         config, real = load_config(config_path) if config_path else (ControllerConfig(), TABLE_I.value)
         if config.law not in ("impedance", "admittance", "force-feedback"):
@@ -687,15 +715,27 @@ VERDICT_STYLE = {"reproduces": "green", "differs": "yellow", "fails": "red"}
 def reproduce_cmd(
     out: Path = typer.Option(Path("reproduce"), callback=output_dir,
                              help="Directory for report.md, report.json and the figures."),
+    config_path: Path | None = typer.Option(None, "--config", callback=config_file,
+                                            help="Not used: the reproduction runs the thesis's presets "
+                                                 "(Tables I, III, IV), the only ones its numbers are for. A "
+                                                 "file is validated, then refused (exit 2); check or simulate "
+                                                 "your robot with ropod check / simulate --config."),
 ) -> None:
     """Regenerate the thesis's reproduced tables and figures and a paper-versus-ours report.
 
     Each row: the thesis's number or claim, ours, the criterion (tolerance or bound)
     and the verdict computed from them: reproduces, differs (with the reason and the
-    section of docs/theory.md) or fails. Exits 1 when any row fails.
+    section of docs/theory.md) or fails. Exits 1 when any row fails. Always the
+    thesis's robot and controller presets: the thesis's numbers are for those, so a
+    config of another robot or controller would compare it with numbers not its own.
     """
     from .report.reproduce import planned_runs, reproduce
     from .report.section import Verdict, counts, headline
+
+    if config_path:
+        _fail(ParameterError(field="--config", value=str(config_path),
+                             rule="reproduce runs the thesis's presets only, the ones its numbers are for; "
+                                  "use ropod check --config or ropod simulate --config for this file"))
 
     with _progress() as progress:
         task = progress.add_task("reproducing", total=planned_runs())
