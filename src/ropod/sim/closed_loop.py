@@ -16,7 +16,9 @@ The kernel's optional inputs are ``None`` when unused: the omni parameters
 (then the decoupled plant runs), the encoder noise, the reference trajectory
 and the record. numba compiles one specialisation per combination and prunes
 the branches of a ``None`` argument, so a batch runs the loop without noise,
-references, record or omni plant in its code. (With them present as arrays
+references, record or omni plant in its code. :func:`simulate` passes noise
+always (a zero row for ideal encoders), so noisy and ideal single runs share
+one specialisation per plant. (With them present as arrays
 of zeros and run-time switches, the batch cost 45 instead of 39 ns per
 axis-step on one thread: nothing of it executed, but its code and registers
 were there.)
@@ -277,7 +279,10 @@ def simulate(real: RobotParams | None, operator: Operator, duration: float,
     controller.activate()
     timepts = np.arange(n) * dt
     push, target = operator.kernel_inputs(timepts)
-    noise = encoders.noise(n) if any(tuple(encoders.noise_std)) else None
+    # ideal encoders add a constant zero row rather than passing None: x + 0.0 is x, and the
+    # single runs, noisy or not, then share one compiled specialisation per plant (a cold
+    # compile is 20-40 s; the add costs nothing measurable at one robot)
+    noise = encoders.noise(n) if any(tuple(encoders.noise_std)) else np.zeros((1, 3))
     if v_ref is None and a_ref is None:
         vr = ar = None
     else:
