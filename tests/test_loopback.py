@@ -19,12 +19,12 @@ import time
 import numpy as np
 import pytest
 
-from ropod.control.controller import FAULT_BASE, FAULT_NONE, CompliantController, ControllerConfig
+from ropod.control.controller import FAULT_BASE, FAULT_DEADLINE, FAULT_NONE, CompliantController, ControllerConfig
 from ropod.interface import WheelBase
 from ropod.params import ParameterError
 from ropod.runtime import loopback
 from ropod.runtime.loopback import DROP_REASONS, LoopbackBase, newer
-from ropod.runtime.runner import F_READ_FAILED, F_SKIPPED, Runner, RunnerConfig
+from ropod.runtime.runner import F_MISSED, F_READ_FAILED, F_SKIPPED, Runner, RunnerConfig
 from ropod.runtime.scenarios import factory
 
 DRIVE_TIMEOUT = RunnerConfig().drive_timeout
@@ -146,14 +146,31 @@ def test_dead_or_silent_server_is_a_fast_base_fault_and_the_log_stays_readable(h
             30.0, on_period=stop, log_path=path)
         if how == "SIGSTOP":
             os.kill(base._proc.pid, signal.SIGKILL)
-    last_good = assert_tripped_by_the_drive_timeout(res)
+    q = res.record
+    if res.first_fault == FAULT_DEADLINE:
+        # A loaded machine can keep the loop itself away for longer than the drive timeout
+        # around the kill (the periods waiting on a dead peer's reply finish late): that rule
+        # first, judged from the record; the run must still end once no read has succeeded
+        # for more than the drive timeout, as for FAULT_BASE.
+        k_trip = int(np.argmax(q.fault != FAULT_NONE))
+        ran = np.flatnonzero((q.flags & F_SKIPPED) == 0)
+        on_time = ran[((q.flags[ran] & F_MISSED) == 0) & (ran < k_trip)]
+        assert q.wake[k_trip] - q.done[on_time[-1]] > DRIVE_TIMEOUT
+        good = ran[(q.flags[ran] & F_READ_FAILED) == 0]
+        last_good, k_end = good[-1], res.periods - 1
+        assert q.flags[k_end] & F_READ_FAILED and q.wake[k_end] - q.wake[last_good] > DRIVE_TIMEOUT
+        assert np.all(q.wheel_force[k_trip:res.periods] == 0.0)
+        expected_code = FAULT_DEADLINE
+    else:
+        last_good = assert_tripped_by_the_drive_timeout(res)
+        expected_code = FAULT_BASE
     assert last_good >= 299 - 1  # the replies in flight when it stopped may still arrive
     assert res.periods < 2000  # ended within drive timeout + scheduling, not at 30 s
     log = read(path)
     status = log.messages["/ropod/status"]
-    ran = int(np.count_nonzero((res.record.flags & F_SKIPPED) == 0))
+    ran = int(np.count_nonzero((q.flags & F_SKIPPED) == 0))
     assert log.complete and len(status) == ran
-    assert log.fault_codes()[-1][1] == FAULT_BASE
+    assert log.fault_codes()[-1][1] == expected_code
 
 
 FUZZER = r"""

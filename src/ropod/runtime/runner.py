@@ -38,8 +38,9 @@ fault matrix):
 
 Safe state = zero wheel forces, written every period from then on (the drives
 stay enabled so that a deliberate ``controller.activate()`` can resume). After
-``FAULT_BASE`` there is nobody to write to: the run ends at once (the rest of
-``duration`` is not waited out). The run always ends with a zero write and
+``FAULT_BASE``, or once no read has succeeded for more than the drive timeout
+after another fault, there is nobody to write to: the run ends at once (the
+rest of ``duration`` is not waited out). The run always ends with a zero write and
 ``base.disable()``, whatever happened.
 
 Real time (:mod:`ropod.runtime.realtime`, ``RunnerConfig.realtime``, on the
@@ -355,6 +356,9 @@ class Runner:
                         np.dot(self._wrench_to_force, out, out=command)
                 elif ctl.fault == FAULT_NONE and wake - last_fresh > timeout:
                     ctl.trip(FAULT_BASE if wake - last_ok_read > timeout else FAULT_STALE)
+                # no read for more than the drive timeout: the base is lost, whatever fault came
+                # first (a loop already late when the drives died latched FAULT_DEADLINE)
+                base_lost = not read_ok and wake - last_ok_read > timeout
                 if ctl.fault == FAULT_NONE and wake - last_on_time > timeout:
                     ctl.trip(FAULT_DEADLINE)  # the loop itself was away longer than the drives wait
                 t_update = clock.now()
@@ -389,7 +393,7 @@ class Runner:
                 rec.flags[k] |= flags
                 k += 1
                 rec.n = k
-                if ctl.fault == FAULT_BASE:
+                if ctl.fault == FAULT_BASE or base_lost:
                     break  # nobody to command: end the run now, not after the rest of duration
                 if on_period is not None and k % cfg.callback_every == 0:
                     on_period(k, rec)
