@@ -16,10 +16,11 @@ from ropod.control.controller import (
     FAULT_STALE,
     FAULT_TIME_NONFINITE,
     FAULT_TIME_NOT_INCREASING,
+    X_ALLOC_SCALE,
     CompliantController,
     ControllerConfig,
 )
-from ropod.params import TABLE_III, TABLE_IV
+from ropod.params import TABLE_III, TABLE_IV, AxisParams
 
 
 def active(**cfg) -> CompliantController:
@@ -89,11 +90,130 @@ def test_reference_trajectory_is_tracked_by_feed_forward():
     np.testing.assert_allclose(out, expected, rtol=1e-9)
 
 
-def test_non_compliant_axis_outputs_zero():
-    c = active(compliant_axes=("x", "y"))
+def test_non_compliant_axis_without_a_hold_outputs_zero():
+    c = active(compliant_axes=("x", "y"), hold_bandwidth_hz=None)
     out = run_constant_velocity(c, [0.3, 0.3, 0.2], 500)
     assert out[2] == 0.0 and out[0] != 0.0
     assert c.f_ext_hat[2] != 0.0  # the observer still estimates on that axis
+
+
+# --- the heading hold: an axis that is not compliant is position-controlled ---------------
+HOLD_INERTIA = 0.8  # kg m^2: a real yaw inertia other than Table III's 0.669 (the gains use the nominal)
+
+
+def held_yaw(config, torque, n, heading0=0.3, start=100, pushed=(0.0, 0.0)):
+    """A frictionless yaw axis I phi'' = tau_hold + torque (from period ``start`` on), ideal
+    encoder, x, y moving at the constant velocity ``pushed``; returns the controller and the
+    heading error phi - heading0 (rad) per period."""
+    c = CompliantController(config)
+    c.activate()
+    heading, rate, error = heading0, 0.0, np.zeros(n)
+    for k in range(n):
+        t = k * DT
+        tau = c.update(t, np.array([pushed[0] * t, pushed[1] * t, heading]))[2]
+        rate += (tau + (torque if k >= start else 0.0)) / HOLD_INERTIA * DT
+        heading += rate * DT
+        error[k] = heading - heading0
+    return c, error
+
+
+def test_hold_gains_are_critically_damped_on_the_nominal_model():
+    # docs/safety.md, "Heading hold": K >= |tau| / (0.01 m/s / 0.8 m/s) = 285 N m/rad against the
+    # 3.56 N m of a 30 % stickier wheel (tests/test_report.py measures that torque); D = 2 sqrt(K I_n)
+    # with Table III's I_n = 0.669 kg m^2 at the default 3.5 Hz: K = 0.669 (7 pi)^2 = 323.5,
+    # D = 2 (0.669) (7 pi) = 29.42 (by hand)
+    config = ControllerConfig(compliant_axes=("x", "y"))
+    assert config.held_axes == ("phi",)
+    assert config.hold_stiffness.phi >= 285.0
+    np.testing.assert_allclose((config.hold_stiffness.phi, config.hold_damping.phi), (323.54, 29.424), rtol=1e-4)
+    # x, y (held when only phi is compliant): the same 3.5 Hz on the 33 kg
+    np.testing.assert_allclose(ControllerConfig(compliant_axes=("phi",)).hold_stiffness.x, 33.0 * (7 * math.pi) ** 2)
+    assert ControllerConfig(law="off", compliant_axes=("x",)).held_axes == ()  # "off": estimation only
+
+
+def test_hold_steady_error_under_a_constant_torque_is_tau_over_k():
+    # A PD holds a constant disturbance tau at the error tau / K (closed form); after 2.9 s the
+    # slowest closed-loop pole (-15 /s, below) has decayed by e^-44: 1e-9 relative is rounding
+    torque = 2.0
+    config = ControllerConfig(compliant_axes=("x", "y"))
+    c, error = held_yaw(config, torque, 3000)
+    np.testing.assert_allclose(error[-1], torque / 323.5355, rtol=1e-6)
+    # the observer is fed the hold's torque as commanded: it estimates the disturbance itself
+    # (first-order Q at 1 Hz: e^(-2 pi 2.9) = 1e-8 of the step left; the nominal Coulomb term
+    # is a ramp inside its deadband at rest, 4.6 N m x 0 rad/s)
+    np.testing.assert_allclose(c.f_ext_hat[2], torque, rtol=1e-3)
+
+
+def test_hold_response_is_the_closed_form_of_the_pd_loop():
+    # The continuous loop I s^2 phi + D s L(s) phi + K phi = tau, L = 1 / (1 + s / (2 pi 20 Hz)) the
+    # encoder velocity's low-pass, I = 0.8 kg m^2 (not the nominal): python-control's response to a
+    # 2 N m step. 3 % of the steady error: the discrete loop applies its torque one period late
+    # and steps the encoder velocity backwards (omega dt ~ 2 %; measured 1.3 %).
+    import control
+    torque, n = 2.0, 1500
+    config = ControllerConfig(compliant_axes=("x", "y"))
+    _, error = held_yaw(config, torque, n)
+    s = control.tf("s")
+    stiffness, damping = 0.669 * (7 * math.pi) ** 2, 2 * 0.669 * 7 * math.pi
+    loop = 1 / (HOLD_INERTIA * s ** 2 + stiffness + damping * s / (1 + s / (2 * math.pi * 20.0)))
+    t = np.arange(n - 100) * DT
+    expected = control.forced_response(loop, t, np.full_like(t, torque)).outputs
+    np.testing.assert_allclose(error[100:], expected, rtol=0, atol=0.03 * torque / stiffness)
+    # damping: its dominant poles (-55 +- 17j /s here) are damped at zeta = 0.95 >= 0.9, no overshoot
+    poles = np.roots(np.polyadd(np.polymul([HOLD_INERTIA, 0.0, stiffness], [1 / (2 * math.pi * 20.0), 1.0]),
+                                [damping, 0.0]))
+    zeta = -poles.real / np.abs(poles)
+    assert zeta.min() > 0.9
+    assert error.max() <= torque / stiffness * 1.01
+
+
+def test_hold_stays_through_the_speed_fade_and_its_torque_is_within_the_wheel_limits():
+    # pushed along x, y at 1.5 m/s (above the 1.25 m/s where the aid is zero) the held yaw axis still
+    # holds: the same steady error tau / K as standing still (1e-6: the compliant axes' zero aid
+    # does not enter the yaw row)
+    torque = 2.0
+    config = ControllerConfig(compliant_axes=("x", "y"))
+    c, error = held_yaw(config, torque, 3000, pushed=(1.2, -0.9))
+    assert c.aid_factor[0] == 0.0  # the compliant axes have no aid left
+    np.testing.assert_allclose(error[-1], torque / 323.5355, rtol=1e-6)
+    # turned by 0.5 rad at 10 rad/s (below max_speed): K e + D v ~ 400 N m wants far more than the
+    # wheels give; they are limited to 103 N (WheelLimits), the torque's direction kept
+    c = CompliantController(config)
+    c.activate()
+    for k in range(51):
+        c.update(k * DT, np.array([0.0, 0.0, 0.01 * k]))
+    assert c.state[0, X_ALLOC_SCALE] < 0.5  # the limit acted
+    assert np.abs(c.wheel_forces).max() <= config.wheel_limits.max_force * (1 + 1e-12)
+    assert c.output[2] < 0.0  # still turning it back
+
+
+def test_hold_reference_is_the_heading_at_activation_and_a_fault_releases_it():
+    config = ControllerConfig(compliant_axes=("x", "y"))
+    c = CompliantController(config)
+    c.activate()
+    c.update(0.0, np.array([0.0, 0.0, 1.0]))
+    out = c.update(DT, np.array([0.0, 0.0, 1.0 + 1e-4]))  # 0.1 rad/s
+    # K e + D v, v the 20 Hz low-pass of 0.1 rad/s after one period: (1 - e^(-2 pi 20 dt)) 0.1
+    rate = (1 - math.exp(-2 * math.pi * 20.0 * DT)) * 0.1
+    np.testing.assert_allclose(out[2], -323.5355 * 1e-4 - 29.42416 * rate, rtol=1e-5)
+    c.update(2 * DT, np.array([0.0, 0.0, math.nan]))
+    assert c.in_safe_state and c.output[2] == 0.0  # the safe state holds nothing
+    c.activate()  # re-anchored where the base is now
+    c.update(3 * DT, np.array([0.0, 0.0, 2.0]))
+    assert c.update(4 * DT, np.array([0.0, 0.0, 2.0]))[2] == 0.0
+
+
+def test_set_nominal_keeps_the_hold_bumpless():
+    # a new nominal inertia changes K and D; the applied torque does not jump (bumpless rule)
+    config = ControllerConfig(compliant_axes=("x", "y"))
+    c, _ = held_yaw(config, 2.0, 1000)
+    before = c.output[2]
+    nominal = TABLE_III.replace_axis("phi", AxisParams(1.0, TABLE_III.phi.damping, TABLE_III.phi.coulomb))
+    c.set_nominal(nominal)
+    assert c.config.hold_stiffness.phi == pytest.approx(49 * math.pi ** 2)
+    heading = 0.3 + 2.0 / 323.5355
+    # (1e-4: the heading given is the steady one, the run's is 1e-7 rad from it)
+    np.testing.assert_allclose(c.update(1.0, np.array([0.0, 0.0, heading]))[2], before, rtol=1e-4)
 
 
 def _warm(c, n=200):

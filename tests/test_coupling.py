@@ -130,12 +130,18 @@ def test_safety_layer_stops_the_reproduction_case_after_the_release():
 
 def test_push_along_y_turns_even_wheels_and_three_axes_amplify_it():
     # Along y even wheels drag a torque c R (plant docstring), so the base
-    # pivots at 2.5 rad/m in both configurations; xy-only comes to rest
-    # (max 1.89 rad/s), all three axes diverge (4.2 rad/s at 1.75 s, 6.9 1/s).
+    # pivots at 2.5 rad/m with its yaw compliant, and diverges (4.2 rad/s at 1.75 s,
+    # 6.9 1/s). x, y only, the heading hold resists that torque: measured 6e-4 rad/m,
+    # peak 0.09 rad/s (bound: the report's 1e-3 rad/m); without the hold it pivoted at
+    # 2.5 rad/m (max 1.89 rad/s). It still slides on (0.8 m/s at the end, off the y axis:
+    # the per-axis Coulomb compensation of x and y exceeds the wheels' friction on the
+    # diagonal) until the safety layer's sustain rule stops it (test_letgo.py).
     base = cp.coupled_base()
     _, xy = cp.run(base, cp.translational_push(Y), "xy", safety=False)
     _, xyphi = cp.run(base, cp.translational_push(Y), "xyphi", safety=False)
-    assert xy.at_rest and not xy.unstable and cp.classify(xy) == "rotation"
+    assert not xy.unstable and xy.rotation_per_metre < 1e-3 and xy.max_yaw_rate < 0.2
+    _, xy_unheld = cp.run(base, cp.translational_push(Y), "xy", safety=False, hold_bandwidth_hz=None)
+    assert xy_unheld.at_rest and cp.classify(xy_unheld) == "rotation"
     assert xyphi.unstable and xyphi.time_to_instability < 2.5 and xyphi.growth_rate > 4.0
 
 
@@ -150,20 +156,24 @@ def test_sweep_counts(swept):
     # Measured (seed 0, 100 bases, wheels +-30 %, pushes in all directions):
     #   xyphi raw: 86 unstable, 13 not at rest, 1 rotation, 0 ok
     #   xyphi safe: 0 unstable, 24 not at rest, 54 rotation, 22 ok
-    #   xy raw: 21 unstable, 77 not at rest, 2 rotation
-    #   xy safe: 0 unstable, 17 not at rest, 71 rotation, 12 ok
+    #   xy raw: 0 unstable, 78 not at rest, 0 rotation, 22 ok
+    #   xy safe: 0 unstable, 0 not at rest, 2 rotation, 98 ok
     # (safe: the safety layer's yaw-rate fade, friction along the twist and sustain rule;
-    # before them 99 and 96 of 100 kept circling; the bases now stop, most after turning)
+    # before them 99 and 96 of 100 kept circling; the bases now stop, most after turning.
+    # xy: the heading hold on yaw; before it, raw 21 unstable, 77 not at rest, 2 rotation
+    # and safe 17 not at rest, 71 rotation: the held base does not turn, and without the
+    # safety layer the per-axis Coulomb compensation keeps it sliding off-axis)
     # Bounds a few cases wide (a borderline case may flip with rounding elsewhere).
     assert len(swept.direction) == 100
     raw3, raw2 = swept.failures("xyphi", False), swept.failures("xy", False)
     safe3, safe2 = swept.failures("xyphi", True), swept.failures("xy", True)
     assert raw3["unstable"] >= 80
-    assert raw2["unstable"] <= 30
+    assert raw2["unstable"] == 0 and raw2["rotation"] <= 3  # the heading hold
     assert raw3["unstable"] >= raw2["unstable"] + 50  # three axes diverge far more often
     assert safe3["unstable"] <= 2 and safe2["unstable"] <= 3  # safety bounds the yaw rate
-    assert safe3["not at rest"] <= 30 and safe2["not at rest"] <= 30  # and most bases stop
-    assert swept.failed("xy", False) >= 90  # xy-only is no fix on this plant either
+    assert safe3["not at rest"] <= 30 and safe2["not at rest"] <= 3  # and most bases stop
+    assert safe2["ok"] >= 95  # held and stopped
+    assert raw2["not at rest"] >= 70  # the per-axis model sustains off-axis motion without the layer
 
 
 def test_sweep_is_seeded(swept):

@@ -124,9 +124,9 @@ def test_known_differences_and_failures_are_reported(report):
     (nominal,) = find("Sec. VI-D", ["nominal model"])
     (running,) = find("Sec. VI-D", ["as it runs"])
     assert nominal.verdict is Verdict.REPRODUCES and running.verdict is Verdict.DIFFERS
-    # x, y only: the base turns (differs: no heading hold), and it does not come to rest
+    # x, y only: the heading hold keeps the base from turning (the thesis's yaw position control)
     (turn,) = find("Sec. VIII", ["x, y compliant only", "rotation"])
-    assert turn.verdict is Verdict.DIFFERS
+    assert turn.verdict is Verdict.REPRODUCES
     # a row per law for the fade and the acceleration limit (Figs. 14 and 15)
     for law in ("impedance", "admittance", "force-feedback"):
         assert len(find("Fig. 14", [law])) == 3 and len(find("Fig. 15", [law])) >= 2
@@ -205,7 +205,14 @@ def test_heading_hold_stiffness_stops_the_x_y_only_rotation():
     push = translational_push(0.0)
     hand = Operator(push=push.push, target_velocity=lambda t: np.zeros((len(t), 3)),
                     kp=(0.0, 0.0, damping), ki=(0.0, 0.0, stiffness), max_force=(1e-9, 1e-9, 30.0))
-    free = measure(simulate(None, push, 10.0, coupling_config("xy", False), plant=base, record_every=10))
-    held = measure(simulate(None, hand, 10.0, coupling_config("xy", False), plant=base, record_every=10))
+    free = measure(simulate(None, push, 10.0, coupling_config("xy", False, hold_bandwidth_hz=None),
+                            plant=base, record_every=10))
+    held = measure(simulate(None, hand, 10.0, coupling_config("xy", False, hold_bandwidth_hz=None),
+                            plant=base, record_every=10))
+    # the controller's own heading hold (ControllerConfig.hold_bandwidth_hz, K = 324 N m/rad >= the
+    # stiffness above) does the same without the hand
+    own = measure(simulate(None, push, 10.0, coupling_config("xy", False), plant=base, record_every=10))
     assert free.rotation_per_metre > 0.5
     assert held.rotation_per_metre < 1e-3
+    assert coupling_config("xy").hold_stiffness.phi >= stiffness
+    assert own.rotation_per_metre < 1e-3

@@ -215,6 +215,10 @@ class ConfigFile(_Section):
     twist_friction: Annotated[bool, Strict()] = Field(
         _DEFAULT.twist_friction, description="nominal Coulomb friction along the direction of the whole twist "
                                              "(true) or per axis as eq. (1) (false)")
+    hold_bandwidth_hz: Limit = Field(
+        _DEFAULT.hold_bandwidth_hz, description="natural frequency of an axis that is not compliant, held where it "
+                                                "was at activation, critically damped on the nominal model, Hz; "
+                                                "off: not held (zero output)")
     accel_limit: Limit = Field(_DEFAULT.accel_limit, description="largest planar acceleration the observer uses, m/s^2 "
                                                 "(Section IX-B); off: none")
     yaw_accel_limit: Limit = Field(_DEFAULT.yaw_accel_limit, description="largest yaw acceleration the observer uses, rad/s^2; "
@@ -272,7 +276,8 @@ def _parameter_error(err: ValidationError) -> ParameterError:
 
 
 _CONTROLLER_FIELDS = ("law", "dt", "force_gain", "velocity_cutoff_hz", "friction_deadband", "max_speed",
-                      "max_dt", "speed_fade", "yaw_rate_fade", "sustain", "twist_friction", "accel_limit",
+                      "max_dt", "speed_fade", "yaw_rate_fade", "sustain", "twist_friction", "hold_bandwidth_hz",
+                      "accel_limit",
                       "yaw_accel_limit",
                       "rim_speed_margin", "bumpless_time")
 

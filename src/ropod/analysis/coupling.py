@@ -259,13 +259,14 @@ def classify(m: CouplingMetrics, load: str = "push") -> str:
 
 def run(base: OmniPlant | OmniParams, operator: Operator, configuration: str, safety: bool = True,
         duration: float = 10.0, record_every: int = 10, *,
-        wheel_nominal: WheelNominal | None = None) -> tuple[Response, CouplingMetrics]:
+        wheel_nominal: WheelNominal | None = None, **config_fields) -> tuple[Response, CouplingMetrics]:
     """One closed-loop run on ``base``; its response and metrics.
 
     wheel_nominal None: the decoupled controller; else the fixed controller
     with that per-wheel nominal (e.g. ``identify_wheels(base).nominal()``).
+    config_fields: other :class:`ControllerConfig` fields (e.g. ``hold_bandwidth_hz``).
     """
-    config = coupling_config(configuration, safety, wheel_nominal=wheel_nominal)
+    config = coupling_config(configuration, safety, wheel_nominal=wheel_nominal, **config_fields)
     response = simulate(None, operator, duration, config, plant=base, record_every=record_every)
     return response, measure(response)
 

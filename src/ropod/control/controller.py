@@ -59,6 +59,7 @@ LAW_IMPEDANCE = 1    # eq. (5) on the observer without its feedback loop (Fig. 6
 LAW_REJECTION = 2    # Fig. 5 with its feedback loop: F = -F_hat (disturbance rejection)
 LAW_ADMITTANCE = 3   # eq. (6) + lead-lag position loop on the observer with its feedback loop (Fig. 7)
 LAW_FORCE_FEEDBACK = 4  # F = K F_hat on the observer without its feedback loop (Fig. 8)
+LAW_HOLD = 5         # an axis that is not compliant: position-controlled, F = K (x_hold - x) - D v
 LAWS = {"off": LAW_OFF, "impedance": LAW_IMPEDANCE, "rejection": LAW_REJECTION,
         "admittance": LAW_ADMITTANCE, "force-feedback": LAW_FORCE_FEEDBACK}
 
@@ -116,10 +117,11 @@ C_WHEEL_RELEASE = 32        # row 0: 1 = a wheel at rest gets the sign of its tr
 C_MASS_RATIO = 33           # M_n / M_d of eq. (5) with the whole aid (alpha = 1)
 C_SUSTAIN_LO, C_SUSTAIN_HI = 34, 35  # row 0: the sustain rule's ramp (control/assist.py); 0, 0: off
 C_TWIST_FRICTION = 36       # row 0: 1 = nominal Coulomb friction along the twist's direction
-N_CONTROLLER_PARAMS = 37
+C_HOLD_K, C_HOLD_D = 37, 38  # a held axis' stiffness (N/m, N m/rad) and damping (N s/m, N m s/rad)
+N_CONTROLLER_PARAMS = 39
 # state row (per axis)
 X_POS_PREV, X_T_PREV, X_INIT, X_VEL, X_VEL_LAW, X_F_HAT, X_ACC, X_F_CMD, X_FAULT = range(9)
-X_POS_D, X_VEL_DEV, X_PC_ERR, X_PC_U = 9, 10, 11, 12
+X_POS_D, X_VEL_DEV, X_PC_ERR, X_PC_U = 9, 10, 11, 12  # X_POS_D: admittance's x_d, a hold's x_hold
 X_REST, X_ALPHA, X_F_UNLIMITED, X_ALLOC_SCALE, X_ALLOC_LIMIT, X_ACC_USED = 13, 14, 15, 16, 17, 18
 X_BUMP = 19  # bumpless-transfer offset after a parameter change, decaying
 X_OBSERVER = 20
@@ -136,9 +138,9 @@ N_CONTROLLER_STATE = X_OBSERVER + N_OBSERVER_STATE
 # that took a 10^4-robot batch from 39 to 26 ns per axis-step on one thread. Every
 # pruned path is a no-op for the configurations without it (an infinite fade or
 # limit, an unused law), so the results are the same bit for bit.
-K_LAWS = 0  # bit K_LAWS + law: that law acts on some axis
-K_ORDER = 5  # bits 5..7: the observer's order (1..4)
-K_WHEEL_MODEL, K_FADE_T, K_FADE_R, K_ACC_T, K_ACC_R, K_ALLOC = 8, 9, 10, 11, 12, 13
+K_LAWS = 0  # bit K_LAWS + law: that law acts on some axis (bits 0..5)
+K_ORDER = 6  # bits 6..8: the observer's order (1..4)
+K_WHEEL_MODEL, K_FADE_T, K_FADE_R, K_ACC_T, K_ACC_R, K_ALLOC = 9, 10, 11, 12, 13, 14
 
 
 def kernel_structure(P: np.ndarray, A: np.ndarray) -> int:
@@ -241,7 +243,7 @@ def sustain(P, S, v_ref):
     felt_power = 0.0
     moving = False
     for i in range(3):
-        if P[i, C_LAW] != LAW_OFF:
+        if P[i, C_LAW] != LAW_OFF and P[i, C_LAW] != LAW_HOLD:
             v = S[i, X_VEL_LAW] - v_ref[i]
             # (2): the push the felt friction sees, F_hat - M_d e'' (a base slowing down as
             # the felt one does is not sustained; one that does not slow down is)
@@ -305,6 +307,11 @@ def law_wrench(P, S, i, structure, wheel_model, alpha, mass_d, damping_d, f_hat,
         return force_feedback_force(gain, f_hat), gain
     if has(structure, K_LAWS + LAW_REJECTION, True) and law == LAW_REJECTION:
         return -f_hat, 0.0
+    if has(structure, K_LAWS + LAW_HOLD, True) and law == LAW_HOLD:
+        # an axis that is not compliant is position-controlled (Section VIII: "x, y compliant,
+        # yaw position-controlled"): a PD on the encoder position about x_hold, the position at
+        # activation (docs/safety.md, "Heading hold"); no fade or aid acts on it
+        return P[i, C_HOLD_K] * (S[i, X_POS_D] - position) - P[i, C_HOLD_D] * v_law, 0.0
     return 0.0, 0.0
 
 
@@ -334,7 +341,7 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out, structure):
     if S[0, X_INIT] == 0.0:  # first sample: no velocity yet, no assistance
         for i in range(3):
             S[i, X_POS_PREV] = position[i]
-            S[i, X_POS_D] = position[i]  # admittance: the desired position starts where the robot is
+            S[i, X_POS_D] = position[i]  # admittance's x_d and a hold's x_hold start where the robot is
             S[i, X_T_PREV] = t
             S[i, X_INIT] = 1.0
             S[i, X_F_CMD] = 0.0
@@ -415,8 +422,8 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out, structure):
         damping_d = faded(P[i, C_DAMP_N], P[i, C_DAMP_D], alpha)
         force, gain = law_wrench(P, S, i, structure, wheel_model, alpha, mass_d, damping_d, f_hat,
                                  friction_n, position[i], v_ref[i], a_ref[i], dt)
-        if alpha == 0.0:
-            # no aid at all: zero wrench whatever the law, and a position loop's reference
+        if alpha == 0.0 and P[i, C_LAW] != LAW_HOLD:
+            # no aid at all: zero wrench whatever the law (a hold is no aid: it stays), and a position loop's reference
             # re-anchored on the measured state (it holds nothing, resumes without a jump)
             force, gain = 0.0, 0.0
             S[i, X_POS_D] = position[i]
@@ -497,7 +504,16 @@ class ControllerConfig:
     dt: control period (s), 1 ms on the TURTLE.
     law: "impedance" (eq. 5), "admittance" (eq. 6 + position loop), "force-feedback"
         (F = K F_hat), "rejection" (observer with its feedback loop) or "off".
-    compliant_axes: axes on which the law acts; others output zero.
+    compliant_axes: axes on which the law acts; the others are position-controlled
+        (held where they were at activation) unless ``hold_bandwidth_hz`` is None or the
+        law is "off", then they output zero.
+    hold_bandwidth_hz: natural frequency (Hz) of a held (non-compliant) axis on the
+        nominal model: stiffness K = M_n (2 pi f)^2 and damping D = 2 sqrt(K M_n)
+        (critically damped on the nominal mass or inertia; :attr:`hold_stiffness`,
+        :attr:`hold_damping`). 3.5 Hz: K = 324 N m/rad, D = 29 N m s/rad on the Table III
+        yaw inertia, above the 285 N m/rad that keeps the heading within the y friction
+        deadband's angle (0.0125 rad) against a 30 % stickier wheel's 3.56 N m at 0.8 m/s
+        (docs/safety.md, "Heading hold"). None: no hold.
     velocity_cutoff_hz: first-order low-pass L on the encoder velocity used by
         observer, law and friction sign, and on the observer's force path so
         the estimate stays unbiased (``inf``: raw backward difference).
@@ -557,6 +573,7 @@ class ControllerConfig:
     yaw_rate_fade: tuple[float, float] | None = (0.3, 0.8)
     sustain: tuple[float, float] | None = (0.5, 0.9)
     twist_friction: bool = True
+    hold_bandwidth_hz: float | None = 3.5
     accel_limit: float | None = 0.5
     yaw_accel_limit: float | None = 1.5
     geometry: OmniGeometry | None = field(default_factory=OmniGeometry)
@@ -606,6 +623,8 @@ class ControllerConfig:
             raise ParameterError(f"geometry = {self.geometry!r}: must be an OmniGeometry or None")
         if not isinstance(self.twist_friction, (bool, np.bool_)):
             raise ParameterError(f"twist_friction = {self.twist_friction!r}: must be True or False")
+        if self.hold_bandwidth_hz is not None:
+            object.__setattr__(self, "hold_bandwidth_hz", check_positive("hold_bandwidth_hz", self.hold_bandwidth_hz))
         check_nonnegative("rim_speed_margin", self.rim_speed_margin)
         check_positive("bumpless_time", self.bumpless_time)
         if self.wheel_nominal is not None and not isinstance(self.wheel_nominal, WheelNominal):
@@ -642,6 +661,25 @@ class ControllerConfig:
         return RobotParams(*(AxisParams(self.nominal.axis(a).mass, float(damping[i]), float(coulomb[i]))
                              for i, a in enumerate(AXES)))
 
+    @property
+    def held_axes(self) -> tuple[str, ...]:
+        """The axes that are position-controlled: not compliant, with a hold and a law other than "off"."""
+        if self.hold_bandwidth_hz is None or self.law == "off":
+            return ()
+        return tuple(a for a in AXES if a not in self.compliant_axes)
+
+    @property
+    def hold_stiffness(self) -> PerAxis:
+        """K = M_n (2 pi f_hold)^2 per axis (N/m, N/m, N m/rad) of a held axis; 0 without a hold."""
+        omega = 0.0 if self.hold_bandwidth_hz is None else 2.0 * math.pi * self.hold_bandwidth_hz
+        return PerAxis(*(self.nominal.axis(a).mass * omega ** 2 for a in AXES))
+
+    @property
+    def hold_damping(self) -> PerAxis:
+        """D = 2 sqrt(K M_n) per axis (N s/m, N s/m, N m s/rad): critical damping on the nominal model."""
+        return PerAxis(*(2.0 * math.sqrt(k * self.nominal.axis(a).mass)
+                         for k, a in zip(self.hold_stiffness, AXES)))
+
     def kernel_params(self) -> np.ndarray:
         """Pack into the kernel's (3, N_CONTROLLER_PARAMS) array."""
         P = np.zeros((3, N_CONTROLLER_PARAMS))
@@ -652,7 +690,8 @@ class ControllerConfig:
         nominal = self.nominal_axes
         for i, axis in enumerate(AXES):
             n, d = nominal.axis(axis), self.desired.axis(axis)
-            law = LAWS[self.law] if axis in self.compliant_axes else LAW_OFF
+            law = (LAWS[self.law] if axis in self.compliant_axes
+                   else LAW_HOLD if axis in self.held_axes else LAW_OFF)
             fade_pair = self.speed_fade if i < 2 else self.yaw_rate_fade
             acc_max = self.accel_limit if i < 2 else self.yaw_accel_limit
             P[i] = (n.mass, n.damping, n.coulomb, d.mass, d.damping, d.coulomb,
@@ -666,7 +705,8 @@ class ControllerConfig:
                     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                     n.mass / faded(n.mass, d.mass, 1.0),  # as the kernel's alpha < 1 branch computes it
                     *(self.sustain if self.sustain is not None else (0.0, 0.0)),
-                    1.0 if self.twist_friction else 0.0)
+                    1.0 if self.twist_friction else 0.0,
+                    tuple(self.hold_stiffness)[i], tuple(self.hold_damping)[i])
         w = self.wheel_nominal
         if w is not None:
             P[0, C_WHEEL_MODEL] = 1.0
