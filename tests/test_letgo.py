@@ -53,32 +53,45 @@ def let_go():
 @pytest.mark.parametrize("law", LAWS)
 def test_yaw_rate_never_exceeds_one_radian_per_second(let_go, law, configuration):
     # Issue acceptance (before: 2.4-3.5 rad/s on such bases). The yaw-rate fade ends at
-    # 0.8 rad/s on every axis; measured peak 0.61-0.67 rad/s over the 600 runs.
+    # 0.8 rad/s on every axis; measured peak 0.10-0.48 rad/s over the 600 runs.
     _, peak = let_go[(law, configuration)]
     assert peak.max() <= PEAK_YAW_RATE
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "not met yet: measured at rest in 69 (x, y, yaw) and 82 (x, y) of 100 for impedance, 77 and 82 "
-    "for admittance (force feedback: 100 and 100, below); the others keep pivoting about a stuck "
-    "wheel at 0.1-0.2 m/s, 0.3-0.4 rad/s, where the per-axis nominal friction exceeds the base's "
-    "and biases the estimated push (docs/safety.md)"))
 @pytest.mark.parametrize("configuration", cp.CONFIGURATIONS)
-@pytest.mark.parametrize("law", LAWS[:2])
+@pytest.mark.parametrize("law", LAWS)
 def test_at_rest_within_three_seconds_of_the_release(let_go, law, configuration):
+    # Issue acceptance. Measured 100 of 100 for every law and configuration (before the
+    # friction floor in the sustain rule: impedance 69 and 82, admittance 77 and 82; the
+    # others pivoted about stuck wheels on the per-axis model's unconfirmed friction)
     stopped, _ = let_go[(law, configuration)]
-    assert stopped.all(), f"{np.count_nonzero(stopped)} of {N_BASES} at rest"
-
-
-@pytest.mark.parametrize("configuration", cp.CONFIGURATIONS)
-def test_force_feedback_at_rest_within_three_seconds_of_the_release(let_go, configuration):
-    stopped, _ = let_go[("force-feedback", configuration)]
     assert stopped.all(), f"{np.count_nonzero(stopped)} of {N_BASES} at rest"
 
 
 # felt walk x on the even base with the safety layer on, measured on the tree before the
 # safety layer (its fades for every law, yaw-rate fade, sustain rule, twist friction)
 FELT_BEFORE = {"impedance": (21.5686, 2.2165, 5.5614), "force-feedback": (20.0031, 1.4103, 13.7126)}
+
+
+def test_felt_walk_along_y_on_the_even_base_is_the_closed_form():
+    # Along y the even omni base's wheels have more friction than the nominal's (2 x 15.51 N against
+    # Table III's 25.74 N; body damping 2.087 against 0.748 N s/m). A straight walk feels (4), the
+    # desired plus what the law does not cancel: D = 1.5 + 2.087 - 0.748 = 2.839 N s/m,
+    # F_c = 5 + 31.03 - 25.74 = 10.29 N, and the same mass as along x (the same masses).
+    # 2 %: the issue's tolerance (measured -0.3 %, +0.1 %, -0.5 %). (Without the friction along the
+    # twist the base turns up to 0.6 rad/s in this walk and slides 0.1 m/s sideways: the fit then
+    # gave 9.42 N s/m and 7.36 N, which are not a y walk's figures; docs/safety.md.)
+    from ropod.analysis.felt import felt_walk, fit_felt_run
+    base = cp.coupled_base()
+    p = base.params_obj
+    real_coulomb_y = sum(w.coulomb * abs(j[1]) for w, j in zip(p.wheels, p.geometry.twist_to_rim))
+    nominal = cp.coupling_config("xyphi").nominal.y
+    r = simulate(None, felt_walk("y", 40.0), 40.0, cp.coupling_config("xyphi"), plant=base)
+    felt = fit_felt_run(r.timepts, r.velocity, r.push, "y")
+    expected = (FELT_BEFORE["impedance"][0], 1.5 + p.body_damping[1, 1] - nominal.damping,
+                5.0 + real_coulomb_y - nominal.coulomb)
+    np.testing.assert_allclose((felt.mass, felt.damping, felt.coulomb), expected, rtol=0.02)
+    assert np.abs(r.velocity[:, 2]).max() < 0.2  # it walked straight (measured 0.17 rad/s)
 
 
 @pytest.mark.parametrize("law", sorted(FELT_BEFORE))
