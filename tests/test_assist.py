@@ -7,7 +7,7 @@ import pytest
 from conftest import DT
 
 from ropod.control.allocation import MAX_WHEEL_FORCE, MAX_WHEEL_POWER
-from ropod.control.assist import fade, friction_floor
+from ropod.control.assist import fade
 from ropod.control.controller import (
     X_ACC,
     X_ACC_USED,
@@ -19,30 +19,6 @@ from ropod.sim import operator as op
 from ropod.sim.closed_loop import simulate
 
 NO_LIMITS = dict(geometry=None, accel_limit=None, yaw_accel_limit=None)
-
-
-@pytest.mark.parametrize("geometry", [OmniGeometry(), OmniGeometry(mounting_angle=(math.pi / 4, 3 * math.pi / 4, -3 * math.pi / 4, -math.pi / 4))], ids=["3 wheels", "4 wheels"])
-def test_friction_floor_is_the_linear_program_s_optimum(geometry):
-    # The least wheel friction power consistent with the axis levels, solved by scipy's
-    # linprog in its primal form (min sum c_j |J_j v|, |J|^T c >= levels, c >= 0): an
-    # independent solver of the same definition. 1e-9 relative: the LP's own tolerance.
-    from scipy.optimize import linprog
-    J = np.asarray(geometry.twist_to_rim)
-    levels = np.array([26.3055, 25.7372, 4.6126])  # Table III
-    rng = np.random.default_rng(3)
-    twists = np.vstack([np.eye(3) * (0.5, 0.5, 1.0), [[0.0, 0.12, -0.301]], rng.normal(0.0, 0.4, (30, 3))])
-    for v in twists:
-        expected = linprog(np.abs(J @ v), A_ub=-np.abs(J).T, b_ub=-levels, bounds=(0, None), method="highs").fun
-        got = friction_floor(*levels, J, *v)
-        np.testing.assert_allclose(got, expected, rtol=1e-7, atol=1e-9)
-    # along an axis the floor is at least that level's power; on the default three wheels exactly
-    # it for x and y, so the rule leaves a walk along x or y as the per-axis model has it (on four
-    # wheels at 45 deg x's level binds y too: 26.31 N, not 25.74 N)
-    for axis, v in ((0, (0.5, 0.0, 0.0)), (1, (0.0, -0.5, 0.0))):
-        floor = friction_floor(*levels, J, *v)
-        assert floor >= levels[axis] * 0.5 * (1 - 1e-12)
-        if geometry.n_wheels == 3:
-            np.testing.assert_allclose(floor, levels[axis] * 0.5, rtol=1e-12)
 
 
 def steady_aid(config, velocity, n=8000):

@@ -48,7 +48,7 @@ from ..params import (
 )
 from .admittance import PositionController, lead_lag_step, reference_model_step
 from .allocation import WheelLimits, allocate_wrench
-from .assist import fade, faded, faded_force_gain, friction_floor, sustain_factor
+from .assist import fade, faded, faded_force_gain, sustain_factor
 from .force_feedback import check_force_feedback_design, force_feedback_force
 from .impedance import check_impedance_design, impedance_force
 from .wheel_nominal import WheelNominal
@@ -228,13 +228,11 @@ def damping_cross(P, S, i, column, base):
 
 
 @njit_inline
-def sustain(P, S, A, v_ref, wheel_model):
+def sustain(P, S, v_ref):
     """The sustain rule's factor in [0, 1] from the estimated push S[:, X_F_HAT] (control/assist.py).
 
     Over the compliant axes, with e' = v - v_ref the motion the push must ask for: the
-    power of the estimated push the felt friction sees, (F_hat - M_d a) . e', less the
-    per-axis model's unconfirmed friction power (with the wheel layout ``A``; not for the
-    per-wheel model, whose friction is the wheels'), against the
+    power of the estimated push the felt friction sees, (F_hat - M_d a) . e', against the
     power the felt Coulomb friction takes, sum F_c,d |e'|; 1 when e' is below
     SUSTAIN_MOTION of the friction deadband on every axis (nothing to sustain; a
     rounding-level e' has no direction) or without the rule.
@@ -254,16 +252,6 @@ def sustain(P, S, A, v_ref, wheel_model):
             moving = moving or abs(v) > SUSTAIN_MOTION * P[i, C_DEADBAND]
     if not (moving and felt_power > 0.0):
         return 1.0
-    if A.shape[0] > 0 and not wheel_model:
-        # the friction the per-axis model claims beyond what the wheels must dissipate
-        # (control/assist.py friction_floor): with nobody pushing the estimated push can be
-        # that large, so the push must pay it before its motion is sustained
-        model_power = 0.0
-        for i in range(3):
-            model_power += nominal_friction(P, S, i, False) * S[i, X_VEL_LAW]
-        floor = friction_floor(P[0, C_COUL_N], P[1, C_COUL_N], P[2, C_COUL_N], A[:, A_T2R:A_T2R + 3],
-                               S[0, X_VEL_LAW], S[1, X_VEL_LAW], S[2, X_VEL_LAW])
-        push_power -= max(model_power - floor, 0.0)
     return sustain_factor(push_power / felt_power, P[0, C_SUSTAIN_LO], P[0, C_SUSTAIN_HI])
 
 
@@ -421,7 +409,7 @@ def controller_step(P, S, A, t, position, v_ref, a_ref, out, structure):
     # translation's fades keeps predicting the torque of uneven wheels, (W1): docs/safety.md)
     alpha_t *= alpha_r
     faded_t = alpha_t  # the fades' factor of x and y, recorded (X_ALPHA); the sustain rule's is not
-    alpha_t *= sustain(P, S, A, v_ref, wheel_model)
+    alpha_t *= sustain(P, S, v_ref)
     for i in range(3):
         alpha = alpha_t if i < 2 else alpha_r
         v_law = S[i, X_VEL_LAW]
@@ -546,11 +534,8 @@ class ControllerConfig:
         docs/safety.md); every law; the speed fade on x and y, the yaw-rate fade on
         every axis; None: no fade.
     sustain: (lower, upper) of the sustain rule (control/assist.py): the aid fades
-        out on x and y as the power of the estimated push the felt friction sees, less
-        the friction the per-axis model claims beyond what the wheels must dissipate
-        (with ``geometry``), falls from ``upper`` to ``lower`` times the felt Coulomb
-        friction's (a base behaving as the felt one has >= 1, one nobody pushes <= 0);
-        None: no rule.
+        out on x and y as the power of the estimated push the felt friction sees
+        falls from ``upper`` to ``lower`` times the felt Coulomb friction's; None: no rule.
     twist_friction: the nominal Coulomb friction acts along the direction of the
         whole twist (the 4-norm's gradient, control/assist.py) instead of per axis
         (eq. 1); identical along each axis; False: per axis, as in the thesis.
@@ -586,7 +571,7 @@ class ControllerConfig:
     position_controller: tuple[PositionController, ...] | PositionController | None = None
     speed_fade: tuple[float, float] | None = (0.75, 1.25)
     yaw_rate_fade: tuple[float, float] | None = (0.3, 0.8)
-    sustain: tuple[float, float] | None = (0.1, 0.5)
+    sustain: tuple[float, float] | None = (0.5, 0.9)
     twist_friction: bool = True
     hold_bandwidth_hz: float | None = 3.5
     accel_limit: float | None = 0.5
