@@ -171,7 +171,12 @@ def coupling_section() -> Section:
                        "x, y compliant only: the yaw axis needs a heading hold")),
     ]
     text, crit = let_go(("decoupled", "xy", False))
-    rows.append(Row("Sec. VIII", "x, y compliant only, same base: let go, at rest", "not present (stable)", text, crit))
+    rows.append(Row("Sec. VIII", "x, y compliant only, same base: let go, at rest", "not present (stable)", text, crit,
+                    Difference("with its heading held the base is stable, but without the let-go rules of the "
+                               "safety layer (the next rows) the thesis's per-axis Coulomb compensation exceeds "
+                               "the uneven base's friction along the diagonal its motion drifts into, so the "
+                               "thesis's controller keeps it moving after the hand lets go",
+                               "x, y compliant only: the yaw axis needs a heading hold")))
     text, crit = let_go(("decoupled", "xyphi", True))
     rows.append(Row("beyond", "all three axes with the safety features of Sec. IX: the base comes to rest "
                     "and never turns fast", "-", text, crit))
