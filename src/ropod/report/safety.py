@@ -52,6 +52,18 @@ def fig15_response(law: str = "impedance", limit: float | None = ACCEL_LIMIT) ->
                     ControllerConfig(law=law, accel_limit=limit, speed_fade=None))
 
 
+def _style_column(ax_v, ax_f, first: bool, velocity_legend: str, force_lines) -> None:
+    """One law's column of Figs. 14/15: grid, time axis; labels and legends on the first column only."""
+    ax_f.set_xlabel("time [s]")
+    for ax in (ax_v, ax_f):
+        ax.grid(True, alpha=0.3)
+    if first:
+        ax_v.set_ylabel("velocity x [m/s]")
+        ax_f.set_ylabel("force x [N]")
+        ax_v.legend(fontsize=7, loc=velocity_legend)
+        ax_f.legend(force_lines, [ln.get_label() for ln in force_lines], fontsize=7, loc="upper right")
+
+
 def fig14_figure(runs: dict[str, Response]) -> Figure:
     fig = Figure(figsize=(12.0, 5.6), layout="constrained")
     axes = fig.subplots(2, len(runs), sharex=True, sharey="row")
@@ -67,15 +79,7 @@ def fig14_figure(runs: dict[str, Response]) -> Figure:
         ax_a.plot(r.timepts, r.aid_factor[:, 0], color="gray", ls=":", label="aid factor (right axis)")
         ax_a.set_ylim(-0.05, 1.3)
         ax_a.set_ylabel("aid factor [-]")
-        ax_f.set_xlabel("time [s]")
-        for ax in (ax_v, ax_f):
-            ax.grid(True, alpha=0.3)
-        if col == 0:
-            ax_v.set_ylabel("velocity x [m/s]")
-            ax_f.set_ylabel("force x [N]")
-            ax_v.legend(fontsize=7, loc="upper left")
-            lines = ax_f.get_lines() + ax_a.get_lines()
-            ax_f.legend(lines, [ln.get_label() for ln in lines], fontsize=7, loc="upper right")
+        _style_column(ax_v, ax_f, col == 0, "upper left", ax_f.get_lines() + ax_a.get_lines())
     fig.suptitle("Fig. 14: a hand walks the robot to 1.3 m/s and back; speed fade 0.75-1.25 m/s")
     return fig
 
@@ -94,14 +98,7 @@ def fig15_figure(runs: dict[str, tuple[Response, Response]]) -> Figure:
                   label="aid without the limit, same step (thesis's blue line)")
         ax_f.plot(free.timepts, free.force[:, 0], color="gray", ls="--", lw=1.0,
                   label="aid without the limit (second run)")
-        ax_f.set_xlabel("time [s]")
-        for ax in (ax_v, ax_f):
-            ax.grid(True, alpha=0.3)
-        if col == 0:
-            ax_v.set_ylabel("velocity x [m/s]")
-            ax_f.set_ylabel("force x [N]")
-            ax_v.legend(fontsize=7, loc="upper right")
-            ax_f.legend(fontsize=7, loc="upper right")
+        _style_column(ax_v, ax_f, col == 0, "upper right", ax_f.get_lines())
     fig.suptitle(f"Fig. 15: an abrupt push towards 1 m/s, slow-down to 0.7 m/s; acceleration limit {ACCEL_LIMIT} m/s^2")
     return fig
 
