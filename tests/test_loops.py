@@ -175,3 +175,63 @@ def test_low_frequency_equals_ideal_form(strategy):
         # at 0.002 Hz the observer (1 Hz) and position loop (16 Hz) are ideal
         # to first order in f/f_Q: 0.2 %, i.e. 0.02 dB
         assert abs(20 * np.log10(abs(full[0] / ideal[0]))) < 0.02
+
+
+# Fig. 15's hand: a PI on the true speed, firm on x (sim.operator's parameters of report.safety)
+HAND_KP, HAND_KI = 1500.0, 2000.0
+
+
+def _least_damped(loop, f_lo_hz=0.3, f_hi_hz=60.0):
+    """(frequency Hz, damping ratio) of the least-damped z-plane pole pair between f_lo and f_hi."""
+    s = np.log(loop.poles.astype(complex)) / loop.dt
+    f, zeta = np.abs(s) / (2 * math.pi), -s.real / np.abs(s)
+    keep = (f > f_lo_hz) & (f < f_hi_hz) & (s.imag > 0)
+    k = np.argmin(np.where(keep, zeta, np.inf))
+    return float(f[k]), float(zeta[k])
+
+
+def _ripple(r, t0=2.5, t1=8.0):
+    """Dominant frequency (Hz) and RMS (m/s) of the x speed about its trend on [t0, t1) s."""
+    t = r.timepts
+    m = (t >= t0) & (t < t1)
+    v = r.velocity[m, 0] - np.polyval(np.polyfit(t[m], r.velocity[m, 0], 1), t[m])
+    spec = np.abs(np.fft.rfft(v * np.hanning(len(v))))
+    f = np.fft.rfftfreq(len(v), t[1] - t[0])
+    return float(f[np.argmax(np.where(f > 0.5, spec, 0.0))]), float(np.sqrt(np.mean(v ** 2)))
+
+
+def test_a_firm_hand_rings_the_admittance_base_where_the_hand_loop_has_its_pole():
+    from ropod.analysis.loops import hand_loop
+    from ropod.report.safety import fig15_operator
+    from ropod.sim.closed_loop import simulate
+    config = ControllerConfig(law="admittance").without_safety()
+    f_pole, zeta = _least_damped(hand_loop("admittance", TABLE_I.value.x, config, "x", HAND_KP, HAND_KI))
+    # the base's 1 Hz observer inside its position loop: v/F_dist ~ Q/(M_d s + D_d), a phase near
+    # -180 deg at 3 Hz, where the firm hand crosses over (measured: 3.08 Hz, zeta -0.025)
+    assert zeta < 0.0 and 2.0 < f_pole < 5.0
+    r = simulate(TABLE_I.value, fig15_operator(), 8.0, config)
+    f_run, rms = _ripple(r)
+    # an FFT of 5.5 s resolves 1 / 5.5 = 0.18 Hz; the limit cycle (the hand saturates at 250 N, friction)
+    # may sit a few % off the linear pole (measured 3.09 Hz)
+    assert f_run == pytest.approx(f_pole, abs=0.2)
+    assert rms > 0.05  # m/s: a sustained ring, not a decaying transient (measured 0.137 m/s)
+
+
+@pytest.mark.parametrize("strategy", ["impedance", "force-feedback"])
+def test_the_same_hand_around_impedance_and_force_feedback_is_well_damped(strategy):
+    from ropod.analysis.loops import hand_loop
+    loop = hand_loop(strategy, TABLE_I.value.x, ControllerConfig(law=strategy), "x", HAND_KP, HAND_KI)
+    # stable but for the position, z = 1: the hand and the law see speeds only, nothing holds x
+    radius = np.sort(np.abs(loop.poles))
+    assert radius[-1] < 1.0 + 1e-9 and radius[-2] < 1.0 - 1e-6, radius[-2:]
+    f, zeta = _least_damped(loop)
+    assert zeta > 0.5, (f, zeta)  # measured 1.0 (impedance), 0.985 (force feedback)
+
+
+def test_the_hand_loop_return_ratio_closes_to_its_poles():
+    # the loop broken at the push, closed by negative feedback, has the closed loop's poles
+    from ropod.analysis.loops import hand_loop
+    loop = hand_loop("impedance", TABLE_I.value.y, ControllerConfig(), "y", 400.0, 2000.0)
+    closed = ct.feedback(ct.ss(loop.open.A, loop.open.B, -loop.open.C, -loop.open.D, loop.dt), 1)
+    a, b = np.sort_complex(np.linalg.eigvals(closed.A)), np.sort_complex(loop.poles)
+    assert np.max(np.abs(a - b)) < 1e-6

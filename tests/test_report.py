@@ -141,7 +141,7 @@ LINES = {
     "stability_map.png": [2, 3, 1],
     # 2 x 3 panels (speed with the fade's two speeds; push and aid), then each column's aid-factor axis
     "fig14_speed_fade.png": [3, 3, 3, 2, 2, 2, 1, 1, 1],
-    "fig15_acceleration_limit.png": [2, 2, 2, 4, 4, 4],
+    "fig15_acceleration_limit.png": [2, 2, 2, 4, 3, 4],  # admittance: no same-step line
     # six runs; six runs, +-3 rad/s, the release, the 1 rad/s bound
     "coupling_three_axes.png": [6, 10],
     "coupling_sweep.png": [5, 5],

@@ -268,6 +268,34 @@ def running_loop(strategy: str, real: AxisParams, config: ControllerConfig, axis
                        ct.ss(opened.A, opened.B, opened.C, opened.D, opened.dt), float(config.dt if discrete else 0.0))
 
 
+def hand_loop(strategy: str, real: AxisParams, config: ControllerConfig, axis: str,
+              kp: float, ki: float) -> RunningLoop:
+    """The loop a person's hand closes around ``axis`` of the base, as the simulator runs it.
+
+    The hand is the operator of :mod:`ropod.sim.operator` below its force limit: a discrete PI
+    on the true speed, push_k = kp e_k + ki T (e_0 + ... + e_k), e = v_target - v (kp N s/m,
+    ki N/m; N m s/rad, N m/rad on phi), added to the motor force; the base is the 1 kHz loop of
+    :func:`running_loop`. closed: v_target -> v (its eigenvalues: the person + robot poles);
+    open: broken at the push, F_dist -> the hand's force for v_target = 0, so L = -F/F_dist is the
+    hand times the base's admittance v/F_dist.
+    """
+    parts = _running_blocks(strategy, real, config, axis, discrete=True)
+    T = config.dt
+    plant = ct.c2d(ct.ss([[0.0, 1.0], [0.0, -real.damping / real.mass]], [[0.0], [1.0 / real.mass]],
+                         np.eye(2), np.zeros((2, 1))), T, "zoh")
+    parts[0] = ct.ss(plant, inputs="F_plant", outputs=["x", "v_true"], name="plant")
+    # kp + ki T z / (z - 1): the integral includes this period's error, as operator_push does
+    hand = ct.ss(ct.tf([kp + ki * T, -kp], [1.0, -1.0], T), inputs="e", outputs="F_dist", name="hand")
+    push = ct.summing_junction(["F", "F_dist"], "F_plant", name="push")
+    closed = ct.interconnect(parts + [hand, push, ct.summing_junction(["v_target", "-v_true"], "e", name="hand_error")],
+                             inplist="v_target", outlist="v_true")
+    opened = ct.interconnect(parts + [hand, ct.summing_junction(["F", "u"], "F_plant", name="push"),
+                                      ct.summing_junction(["-v_true"], "e", name="hand_error")],
+                             inplist="u", outlist="F_dist")
+    return RunningLoop(ct.ss(closed.A, closed.B, closed.C, closed.D, closed.dt),
+                       ct.ss(opened.A, opened.B, opened.C, opened.D, opened.dt), float(T))
+
+
 @dataclass(frozen=True)
 class Margins:
     """Margins of a return ratio L (the closed loop is 1 / (1 + L)).

@@ -15,7 +15,7 @@ from ..control.controller import ControllerConfig
 from ..params import TABLE_I
 from ..sim import operator as op
 from ..sim.closed_loop import Response, simulate
-from .section import Bound, Row, Section, Within
+from .section import AllOf, Bound, Row, Section, Within
 
 FADE = (0.75, 1.25)   # m/s, the experiment of Section IX-C
 ACCEL_LIMIT = 0.5     # m/s^2, idem
@@ -94,8 +94,9 @@ def fig15_figure(runs: dict[str, tuple[Response, Response]]) -> Figure:
         ax_v.set_title(law)
         ax_f.plot(r.timepts, r.push[:, 0], color="black", lw=1.0, label="push by the hand")
         ax_f.plot(r.timepts, r.force[:, 0], color=COLOURS[law], label="aid applied")
-        ax_f.plot(r.timepts, r.force_unlimited[:, 0], color="tab:purple", ls=":", lw=1.2,
-                  label="aid without the limit, same step (thesis's blue line)")
+        if law != "admittance":  # its position loop has no aid "without the limit" within one step
+            ax_f.plot(r.timepts, r.force_unlimited[:, 0], color="tab:purple", ls=":", lw=1.2,
+                      label="aid without the limit, same step (thesis's blue line)")
         ax_f.plot(free.timepts, free.force[:, 0], color="gray", ls="--", lw=1.0,
                   label="aid without the limit (second run)")
         _style_column(ax_v, ax_f, col == 0, "upper right", ax_f.get_lines())
@@ -131,11 +132,16 @@ def _limit_rows(law: str, r: Response, free: Response) -> list[Row]:
     t = r.timepts
     thesis = law == "impedance"
     push = (t > 0.5) & (t < 1.0)
-    cut = float(np.abs(free.force[push, 0]).max() - np.abs(r.force[push, 0]).max())
-    rows = [Row("Fig. 15", f"{law}: peak aid during the abrupt push, cut by the limit [N]",
+    # the mean aid over the push, not its peak: a position loop (admittance) opposes an abrupt push
+    # before the 1 Hz observer sees it and then drives the base after it, both up to the wheels'
+    # limit (sqrt(3) 103 N along x) with the limit and without, so both peaks are the wheels'
+    mean_with, mean_without = float(r.force[push, 0].mean()), float(free.force[push, 0].mean())
+    rows = [Row("Fig. 15", f"{law}: mean aid during the abrupt push (0.5-1.0 s), cut by the limit [N]",
                 "limited during the abrupt push" if thesis else "-",
-                f"{np.abs(r.force[push, 0]).max():.1f} N with the limit, {np.abs(free.force[push, 0]).max():.1f} N "
-                "without (second run)", Bound(cut, ">", 1.0, "N"))]
+                f"{mean_with:.1f} N with the limit, {mean_without:.1f} N without (second run); peak |aid| "
+                f"{np.abs(r.force[push, 0]).max():.1f} N and {np.abs(free.force[push, 0]).max():.1f} N",
+                # IX-B freezes the aid at its value at the limit: less aid, never a brake against the push
+                AllOf((Bound(mean_without - mean_with, ">", 1.0, "N"), Bound(mean_with, ">=", 0.0, "N"))))]
     steady = t > 5.0
     # mean over the 3 s at 0.7 m/s: the aid's encoder chatter (a few N at 1 kHz) is not the limit's doing
     with_limit, without = float(r.force[steady, 0].mean()), float(free.force[steady, 0].mean())
@@ -171,14 +177,16 @@ def safety_section() -> Section:
         data["fig15_acceleration_limit.npz"].update({
             "time_s": r.timepts, f"{law} speed_m_per_s": r.velocity[:, 0],
             f"{law} speed_without_limit_m_per_s": free.velocity[:, 0], f"{law} push_N": r.push[:, 0],
-            f"{law} aid_N": r.force[:, 0], f"{law} aid_without_limit_same_step_N": r.force_unlimited[:, 0],
-            f"{law} aid_without_limit_second_run_N": free.force[:, 0]})
+            f"{law} aid_N": r.force[:, 0], f"{law} aid_without_limit_second_run_N": free.force[:, 0]})
+        if law != "admittance":
+            data["fig15_acceleration_limit.npz"][f"{law} aid_without_limit_same_step_N"] = r.force_unlimited[:, 0]
     captions = {
         "fig14_speed_fade.png": "Per law: the speed x with the fade's two speeds (top); the hand's push, the aid "
                                 "applied and the controller's aid factor (bottom).",
         "fig15_acceleration_limit.png": "Per law: the speed x with and without the acceleration limit (top); the "
                                         "hand's push, the aid applied, the aid the same step would give without "
-                                        "the limit, and the aid of a second run without it (bottom).",
+                                        "the limit (impedance, force feedback: the admittance law's position loop "
+                                        "has none), and the aid of a second run without it (bottom).",
     }
     notes = ["A simulated person (force-limited PI hand) replays the experiments of Section IX-C on "
              "the Table I robot with the Table III/IV controller of each law; the 'same step' aid without the "
