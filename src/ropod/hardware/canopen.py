@@ -26,7 +26,10 @@ Per period (the runtime's rate is the SYNC rate):
   which retransmits) shifts that drive's count by one SYNC.
 
 Faults (:class:`DriveFault`, each named with its drive): heartbeat lost
-(no heartbeat for ``heartbeat_timeout``), EMCY received, statusword fault bit,
+(no heartbeat for ``heartbeat_timeout`` of bus time: the receive timestamps of
+the frames the master has taken in, so a master that falls behind its own
+receive queue, e.g. a loaded computer, does not take the heartbeats still
+queued for lost), EMCY received, statusword fault bit,
 a drive that left operation enabled, no TPDO for more than ``tpdo_timeout``
 (the runtime's drive timeout), a torque the drive did not apply (0x6077
 differs from the target by more than ``torque_tolerance`` for
@@ -209,7 +212,8 @@ class Cia402WheelBase:
         self._torque_actual = np.zeros((n, _RING), dtype=np.int64)
         self._target = np.zeros((n, _RING), dtype=np.int64)  # per mille sent before each SYNC
         self._velocity = np.zeros(n, dtype=np.int64)           # counts/s, newest TPDO2
-        self._heartbeat = np.full(n, math.nan)               # time.monotonic() of the last heartbeat
+        self._heartbeat = np.full(n, math.nan)               # bus time of each drive's last heartbeat, s
+        self._bus_time = math.nan                            # receive timestamp of the newest drive sample, s
         self._emcy: list[tuple[int, int]] = []                # (node id, error code) not yet judged
         self._refusing = np.zeros(n, dtype=np.int64)         # SYNCs in a row the torque was not applied
         self._judged = np.zeros(n, dtype=np.int64)           # the sample the refusal count last saw
@@ -262,7 +266,7 @@ class Cia402WheelBase:
                                     f"{MODE_CYCLIC_SYNC_TORQUE} (cyclic synchronous torque)")
         self._map_pdos(j, node)
         sdo(0x1017, 0, round(self.config.heartbeat_period * 1e3))
-        node.nmt.add_heartbeat_callback(lambda state, j=j: self._on_heartbeat(j))
+        node.nmt.add_heartbeat_callback(lambda state, j=j, nmt=node.nmt: self._on_heartbeat(j, nmt.timestamp))
         node.emcy.add_callback(lambda err, nid=node_id: self._on_emcy(nid, err))
         return node
 
@@ -307,6 +311,7 @@ class Cia402WheelBase:
             if self._has_torque_actual[j]:
                 self._torque_actual[j, r] = m[TORQUE_ACTUAL[0]].raw
             self._answered[j] = n
+            self._bus_time = m.timestamp if math.isnan(self._bus_time) else max(self._bus_time, m.timestamp)
             self._cond.notify_all()
 
     def _on_tpdo2(self, j: int, m) -> None:
@@ -316,8 +321,9 @@ class Cia402WheelBase:
             return
         self._velocity[j] = m[VELOCITY_ACTUAL[0]].raw
 
-    def _on_heartbeat(self, j: int) -> None:
-        self._heartbeat[j] = time.monotonic()
+    def _on_heartbeat(self, j: int, timestamp: float) -> None:
+        with self._cond:
+            self._heartbeat[j] = timestamp
 
     def _on_emcy(self, node_id: int, err) -> None:
         if err.code & 0xFF00:  # 0x00xx is "error reset / no error"
@@ -386,9 +392,8 @@ class Cia402WheelBase:
                 # hold the last command while the drive acts on its own (or has not answered yet)
                 commands[j] = int(step) if step is not None else (commands[j] if s is not None else 0)
             self._send(commands, zero)
-        with self._cond:
-            now = time.monotonic()
-            self._heartbeat[np.isnan(self._heartbeat)] = now  # the timeout runs from here on
+        with self._cond:  # a drive not heard yet: its timeout runs from the newest answer on
+            self._heartbeat[np.isnan(self._heartbeat)] = self._bus_time
 
     def disable(self) -> None:
         """Disable voltage on every drive (the wheels turn freely)."""
@@ -428,8 +433,8 @@ class Cia402WheelBase:
 
     def _judge(self) -> None:
         """The newest sample's faults, in the order of :class:`DriveFault`; latches the first."""
-        now = time.monotonic()
         with self._cond:
+            heartbeat_age = self._bus_time - self._heartbeat  # NaN before the first: not judged
             emcy = list(self._emcy)
             answered = self._answered.copy()
             status = self._status[np.arange(len(self.nodes)), answered % _RING]
@@ -437,9 +442,10 @@ class Cia402WheelBase:
             target = self._target[np.arange(len(self.nodes)), answered % _RING]
         timeout_syncs = self.config.tpdo_timeout / self.dt
         for j, node_id in enumerate(self.node_ids):
-            if now - self._heartbeat[j] > self.config.heartbeat_timeout:
+            if heartbeat_age[j] > self.config.heartbeat_timeout:
                 return self._latch(DriveFault.HEARTBEAT_LOST, node_id,
-                                   f"last {now - self._heartbeat[j]:.3f} s ago, timeout {self.config.heartbeat_timeout} s")
+                                   f"last {heartbeat_age[j]:.3f} s before the drives' newest answer, "
+                                   f"timeout {self.config.heartbeat_timeout} s")
             for nid, code in emcy:
                 if nid == node_id:
                     return self._latch(DriveFault.EMCY, node_id, f"error code 0x{code:04X}")

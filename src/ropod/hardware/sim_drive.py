@@ -15,6 +15,14 @@ any drive. Per SYNC, in this order (the order of a real CST drive):
 4. each drive samples its wheel angle (counts), the velocity over the period
    (counts/s), the torque it applied, and sends its TPDOs.
 
+Heartbeat: each drive produces its own (0x700 + id, every 0x1017 ms, as the
+master set it) like a drive's firmware does, whatever else the process is
+doing: a timer thread sends the heartbeats that are due, and so does each SYNC
+before its TPDOs. (canopen's producer is a thread of its own that the busy
+lockstep threads can starve of the interpreter for longer than a heartbeat
+timeout on a loaded machine; then a drive that answers every SYNC would look
+dead. A drive's answer is never newer than its heartbeat schedule here.)
+
 Faults for tests (what goes wrong on a robot): :meth:`fail` (a drive fault:
 statusword fault bit and an EMCY), :meth:`send_emcy`, :meth:`stop_heartbeat`,
 :meth:`silence` (no more TPDOs), :meth:`drop_out` (the drive leaves operation
@@ -24,7 +32,9 @@ target).
 
 from __future__ import annotations
 
+import math
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +59,8 @@ from .cia402 import (
 
 EDS_PATH = Path(__file__).with_name("cia402_servo.eds")
 SYNC_COB_ID = 0x80
-NMT_OPERATIONAL = 5  # canopen's state code of OPERATIONAL (NMT command 1, start)
+# the state byte of a heartbeat per NMT state (CiA 301)
+NMT_STATE_CODES = {"INITIALISING": 0, "STOPPED": 4, "OPERATIONAL": 5, "PRE-OPERATIONAL": 127}
 
 
 class _Drive:
@@ -65,6 +76,8 @@ class _Drive:
         self.counts = 0
         self.torque_actual = 0
         self.mapped = False
+        self.heartbeat_period = 0.0  # s, 0: off (the producer time 0x1017)
+        self.heartbeat_due = math.inf  # time.monotonic() of the next heartbeat
 
 
 class SimulatedDrives:
@@ -97,7 +110,15 @@ class SimulatedDrives:
                 round(u.rated_torque * 1e3))  # the motor's rated torque, mN m
             node.add_write_callback(self._on_write)
             network.add_node(node)
-            self.drives.append(_Drive(node, u))
+            drive = _Drive(node, u)
+            # the drive's own heartbeat producer instead of canopen's thread (module docstring)
+            node.nmt.start_heartbeat = lambda ms, d=drive: self._set_heartbeat(d, ms * 1e-3)
+            node.nmt.stop_heartbeat = lambda d=drive: self._set_heartbeat(d, 0.0)
+            self.drives.append(drive)
+        self._closed = threading.Event()
+        self._beat_changed = threading.Event()
+        self._beater = threading.Thread(target=self._beat, name="simulated drives' heartbeats", daemon=True)
+        self._beater.start()
         self._force = np.zeros(n)
         self._angle = np.asarray(plant.read()[1], dtype=float).copy()
         for d, a in zip(self.drives, self._angle):
@@ -133,8 +154,33 @@ class SimulatedDrives:
                 if d.node.object_dictionary[index] is od:
                     d.node.data_store.setdefault(MODES_DISPLAY[0], {})[0] = bytes(data)
 
+    def _set_heartbeat(self, d: _Drive, period: float) -> None:
+        with self._lock:
+            d.heartbeat_period = period
+            d.heartbeat_due = time.monotonic() if period > 0.0 else math.inf  # the first one now
+        self._beat_changed.set()
+
+    def _send_due_heartbeats(self) -> float:
+        """Send every heartbeat that is due (one per drive, however late); the next one's due time.
+        Call with the lock held."""
+        now = time.monotonic()
+        for d in self.drives:
+            if d.heartbeat_due <= now:
+                self.network.send_message(0x700 + d.node.id, bytes([NMT_STATE_CODES[d.node.nmt.state]]))
+                late = now - d.heartbeat_due
+                d.heartbeat_due += d.heartbeat_period * (1 + math.floor(late / d.heartbeat_period))
+        return min(d.heartbeat_due for d in self.drives)
+
+    def _beat(self) -> None:
+        while not self._closed.is_set():
+            with self._lock:
+                due = self._send_due_heartbeats()
+            self._beat_changed.wait(min(max(due - time.monotonic(), 0.0), 0.1))
+            self._beat_changed.clear()
+
     def _on_sync(self, can_id, data, timestamp):
         with self._lock:
+            self._send_due_heartbeats()  # before the answer: never an answer newer than a heartbeat due
             dt = self.plant.dt
             for j, d in enumerate(self.drives):
                 controlword, target = self._rpdo(d)
@@ -196,7 +242,8 @@ class SimulatedDrives:
         self._drive(node_id).node.emcy.send(code, 0x08)
 
     def stop_heartbeat(self, node_id: int) -> None:
-        self._drive(node_id).node.nmt.stop_heartbeat()
+        """The drive's heartbeat producer stops (its NMT state machine hung, say); it still answers SYNCs."""
+        self._set_heartbeat(self._drive(node_id), 0.0)
 
     def silence(self, node_id: int) -> None:
         """The drive stops sending its TPDOs (a broken transmitter, a pulled cable)."""
@@ -213,8 +260,9 @@ class SimulatedDrives:
         self._drive(node_id).refusing = True
 
     def close(self) -> None:
-        for d in self.drives:
-            d.node.nmt.stop_heartbeat()
+        self._closed.set()
+        self._beat_changed.set()
+        self._beater.join()
         self.network.unsubscribe(SYNC_COB_ID, self._on_sync)
         self.network.unsubscribe(0, self._on_nmt)
 
