@@ -9,15 +9,19 @@ loop is in lockstep with the drives however loaded the machine is: behaviour, no
 """
 
 import itertools
+import json
 import time
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
 canopen = pytest.importorskip("canopen", reason="the hardware extra (canopen, python-can) is not installed")
 can = pytest.importorskip("can", reason="the hardware extra (python-can) is not installed")
 
 from ropod.analysis.coupling import coupled_base  # noqa: E402
+from ropod.analysis.felt import fit_felt_run  # noqa: E402
+from ropod.cli import EXIT_USAGE, app  # noqa: E402
 from ropod.control.controller import (  # noqa: E402
     FAULT_BASE,
     FAULT_NONE,
@@ -33,11 +37,13 @@ from ropod.hardware.canopen import (  # noqa: E402
     DriveFaultError,
     DriveRefusedError,
 )
+from ropod.hardware.canopen_sim import LOCKSTEP, SimulatedCanopenBase, lockstep_config  # noqa: E402
 from ropod.hardware.cia402 import DriveUnits, PowerState  # noqa: E402
 from ropod.hardware.sim_drive import EDS_PATH, SimulatedDrives  # noqa: E402
 from ropod.interface import WheelBase  # noqa: E402
 from ropod.params import TABLE_IV, ParameterError  # noqa: E402
-from ropod.runtime.runner import Runner, RunnerConfig, VirtualClock  # noqa: E402
+from ropod.runtime.runner import F_REPEATED, Runner, RunnerConfig, VirtualClock  # noqa: E402
+from ropod.runtime.scenarios import world  # noqa: E402
 from ropod.sim.operator import walk  # noqa: E402
 from ropod.sim.wheel_base import SimulatedWheelBase  # noqa: E402
 
@@ -54,18 +60,37 @@ WALK = walk("y", 0.3, accel=0.6, hold=0.6, start=0.1)
 _channels = itertools.count()
 
 
+def _vcan():
+    """Why socketcan's vcan0 cannot be used here, or None if it can."""
+    try:
+        can.Bus(interface="socketcan", channel="vcan0").shutdown()
+    except (OSError, can.CanError, ImportError) as err:
+        return (f"no socketcan vcan0 on this machine ({err}); on Linux with the vcan module: "
+                "ip link add dev vcan0 type vcan && ip link set up vcan0")
+    return None
+
+
+VCAN_MISSING = _vcan()
+# the bus the tests that run on both use: python-can's virtual bus in this process, and a vcan0
+BUSES = [pytest.param("virtual", id="virtual"),
+         pytest.param("socketcan", id="vcan0", marks=pytest.mark.skipif(VCAN_MISSING is not None,
+                                                                       reason=str(VCAN_MISSING)))]
+
+
 class Rig:
-    """A virtual bus with simulated drives on one connection and the master on another."""
+    """A bus with simulated drives on one connection and the master on another (the virtual
+    interface on a channel of its own, or socketcan on vcan0)."""
 
     def __init__(self, plant=None, units=UNITS, config=CONFIG, drive_units=None, node_ids=NODES,
-                 drives_type=SimulatedDrives, **base_kw):
-        self.channel = channel = f"ropod-test-{next(_channels)}"
+                 drives_type=SimulatedDrives, interface="virtual", **base_kw):
+        self.channel = channel = f"ropod-test-{next(_channels)}" if interface == "virtual" else "vcan0"
+        self.interface = interface
         self.plant = plant or SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), angle_resolution=0.0)
         self.plant.read()
         self.drive_net, self.master_net = canopen.Network(), canopen.Network()
         for net in (self.drive_net, self.master_net):
             net.NOTIFIER_CYCLE = 0.02  # the receive thread's poll (1 s by default: each disconnect waits it)
-            net.connect(interface="virtual", channel=channel)
+            net.connect(interface=interface, channel=channel)
         self.drives = drives_type(self.drive_net, self.plant, NODES, drive_units or units)
         self.base = None
         try:
@@ -178,7 +203,16 @@ def _states(rig):
     return [d.state for d in rig.drives.drives]
 
 
-def test_enable_walks_the_state_machine_disable_and_fault_reset(rig):
+@pytest.mark.parametrize("interface", BUSES)
+def test_enable_walks_the_state_machine_disable_and_fault_reset(interface):
+    rig = Rig(interface=interface)
+    try:
+        _walk_the_state_machine(rig)
+    finally:
+        rig.close()
+
+
+def _walk_the_state_machine(rig):
     assert _states(rig) == [PowerState.SWITCH_ON_DISABLED] * 3
     rig.base.enable()  # shutdown -> switch on -> enable operation, observed in the statusword
     assert _states(rig) == [PowerState.OPERATION_ENABLED] * 3
@@ -240,10 +274,11 @@ def test_forces_and_angles_cross_the_bus_quantised_by_the_drives_units(rig):
 
 # --- the runtime over the bus against the simulated base ------------------------------------
 
-def test_runner_over_the_bus_moves_the_base_as_the_simulated_base_does():
+@pytest.mark.parametrize("interface", BUSES)
+def test_runner_over_the_bus_moves_the_base_as_the_simulated_base_does(interface):
     duration = 1.5
     plant = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), WALK, angle_resolution=0.0)
-    r = Rig(plant=plant)
+    r = Rig(plant=plant, interface=interface)
     try:
         r.base.enable()  # before the run: its SYNCs moved the plant s0 periods (zero force)
         s0 = r.base.syncs
@@ -276,6 +311,91 @@ def test_runner_over_the_bus_moves_the_base_as_the_simulated_base_does():
     np.testing.assert_array_less(np.abs(travel - ref_base.truth.position), bound)
     # and so did what the controller saw, period by period (its encoder positions)
     np.testing.assert_array_less(np.max(np.abs(res.record.position - ref.record.position), axis=0), bound)
+
+
+# --- the felt dynamics over the bus, and `ropod run --base canopen-sim` ------------------------
+
+def _felt_mass(res):
+    """The run command's felt-mass fit: one row per hardware sample, the plant's truth."""
+    q = res.record
+    fresh = np.isfinite(q.t_hw) & ((q.flags & F_REPEATED) == 0)
+    return fit_felt_run(q.t_hw[fresh], q.truth_velocity[fresh], q.truth_push[fresh], "x").mass
+
+
+def _lockstep_run(base, duration):
+    return Runner(base, CompliantController(ControllerConfig()), RunnerConfig(realtime=False),
+                  clock=VirtualClock()).run(duration)
+
+
+def test_felt_mass_over_the_bus_is_the_in_process_one():
+    # what `ropod run --base canopen-sim --scenario felt` runs, through the library and short:
+    # the felt walk's first 6 s (the hold at 0.1 m/s, then 2 s of the 0.1 m/s^2 ramp that the
+    # fit uses), the same world once behind the bus and once in-process
+    duration = 6.0
+    ref = _felt_mass(_lockstep_run(world("felt", duration), duration))
+    with SimulatedCanopenBase(world("felt", duration), config=lockstep_config(DT, 0.02)) as base:
+        res = _lockstep_run(base, duration)
+        base.settle()
+        traffic = base.traffic_summary()
+    assert res.first_fault == FAULT_NONE, res.reason
+    assert res.repeated_samples == 0 and traffic["tpdo_lost"] == 0 and traffic["tpdo_late"] == 0
+    # The bus's only change to the loop is the torque quantum (1/6 N per wheel; the encoder
+    # counts pass the simulator's readings on exactly). 2 % is the acceptance bound; the
+    # identification's own scatter is of that size: the same 6 s fit in-process with half a
+    # count of encoder noise gave 18.72, 18.39, 18.28, 18.81 kg for seeds 0-3 (std 1.3 %).
+    # Measured: +0.40 % here (19.845 kg against 19.766 kg), and 21.5541 against 21.5543 kg
+    # (-0.0008 %) for the whole 35 s walk of the command (the slow test below).
+    assert _felt_mass(res) == pytest.approx(ref, rel=0.02)
+
+
+def _run_cli(*args):
+    return CliRunner().invoke(app, ["run", *args, "--no-live", "--json"])
+
+
+def test_run_over_the_bus_prints_the_traffic_per_sync():
+    res = _run_cli("--base", "canopen-sim", "--duration", "0.5")
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["base"] == "canopen-sim" and out["clock"] == LOCKSTEP
+    assert out["periods"] == 500 and out["first_fault"] == 0
+    syncs = out["bus_syncs"]
+    assert syncs >= 502  # the run's 500 SYNCs, the closing zero write and disable
+    # per SYNC by hand: 1 SYNC (0 bytes), 3 RPDOs (4 bytes), 3 TPDO1 (8) and 3 TPDO2 (4): 10
+    # frames; heartbeats (3 per 50 ms of real time) come on top. A frame of n bytes is
+    # 47 + 8 n bits before stuffing: 47 + 3 * 79 + 3 * 111 + 3 * 79 = 854 bits per 1 ms at
+    # 1 Mbit/s = 85.4 %; worst-case stuffing adds floor((34 + 8 n - 1) / 4) per frame:
+    # 55 + 3 * 95 + 3 * 135 + 3 * 95 = 1030 bits = 103.0 %. A heartbeat is 55 bits (65 stuffed).
+    assert out["bus_tpdo_frames_per_sync"] == pytest.approx(6.0, abs=1e-12)
+    assert out["bus_other_frames_per_sync"] == 0.0
+    heartbeats = out["bus_frames_per_sync"] - 10.0  # per SYNC: 3 / 50 ms x the real time per SYNC
+    assert 0.0 <= heartbeats < 0.5, out["bus_frames_per_sync"]  # < 0.5: under 8 ms of real time per SYNC
+    assert out["bus_load_percent"] == pytest.approx(85.4 + heartbeats * 5.5, abs=1e-9)
+    assert out["bus_load_worst_stuffing_percent"] == pytest.approx(103.0 + heartbeats * 6.5, abs=1e-9)
+    assert out["bus_bitrate_bit_per_s"] == 1e6
+    for key in ("tpdo_late", "tpdo_lost", "rejected_frames", "bus_emcy_frames"):
+        assert out[key] == 0, key
+
+
+@pytest.mark.parametrize("args, words", [(["--base", "can"], ["--base", "can"]),
+                                         (["--sim", "--base", "canopen-sim"], ["--base", "canopen-sim and sim"]),
+                                         ([], ["--base", "none", "--sim or --loopback"])])
+def test_run_needs_one_base(args, words):
+    res = CliRunner().invoke(app, ["run", *args, "--duration", "0.5"])
+    assert res.exit_code == EXIT_USAGE, res.output
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ropod: error: "), res.stderr
+    for word in words:
+        assert word in lines[0], (word, lines[0])
+
+
+@pytest.mark.slow
+def test_run_felt_over_the_bus_within_2_percent_of_in_process():
+    # the acceptance run: the whole felt walk (35 s), `--base canopen-sim` against `--base sim`
+    # (real time, in-process); 2 %: see test_felt_mass_over_the_bus_is_the_in_process_one
+    over_bus = json.loads(_run_cli("--base", "canopen-sim", "--scenario", "felt", "--duration", "35").stdout)
+    in_process = json.loads(_run_cli("--base", "sim", "--scenario", "felt", "--duration", "35").stdout)
+    assert over_bus["first_fault"] == 0 and over_bus["tpdo_lost"] == 0
+    assert over_bus["felt_mass_x_kg"] == pytest.approx(in_process["felt_mass_x_kg"], rel=0.02)
 
 
 # --- faults to the safe state ----------------------------------------------------------------

@@ -295,6 +295,12 @@ class Scenario(str, Enum):
     none = "none"
 
 
+class RunBase(str, Enum):
+    sim = "sim"
+    loopback = "loopback"
+    canopen_sim = "canopen-sim"
+
+
 class Law(str, Enum):
     impedance = "impedance"
     admittance = "admittance"
@@ -756,9 +762,12 @@ def reproduce_cmd(
 
 @app.command("run")
 def run_cmd(
-    sim: bool = typer.Option(False, "--sim", help="Run on the in-process simulated omni-wheel base."),
-    loopback: bool = typer.Option(False, "--loopback",
-                                  help="Run on the simulated base in a second process, over UDP on 127.0.0.1."),
+    base_kind: RunBase | None = typer.Option(None, "--base", help="The base: sim (the simulated omni-wheel base, "
+                                             "in-process), loopback (it in a second process, over UDP on 127.0.0.1) "
+                                             "or canopen-sim (simulated CiA 402 drives moving it, over a CAN bus "
+                                             "inside this process; docs/hardware.md)."),
+    sim: bool = typer.Option(False, "--sim", help="Same as --base sim."),
+    loopback: bool = typer.Option(False, "--loopback", help="Same as --base loopback."),
     scenario: str = typer.Option("walk", help="World: idle, walk or felt (see ropod.runtime.scenarios)."),
     duration: float = typer.Option(10.0, callback=POSITIVE, help="Run time [s] (real time)."),
     config_path: Path | None = typer.Option(None, "--config", callback=config_file, help="TOML or YAML controller config."),
@@ -790,9 +799,21 @@ def run_cmd(
     from .runtime.runner import F_REPEATED, Runner, RunnerConfig
     from .runtime.scenarios import factory, world
 
-    if sim == loopback:
-        _fail(ParameterError(field="--sim/--loopback", value="both" if sim else "neither",
-                             rule="choose one base: --sim or --loopback"))
+    chosen = {b for b, given in ((base_kind, base_kind is not None), (RunBase.sim, sim),
+                                 (RunBase.loopback, loopback)) if given}
+    if len(chosen) != 1:
+        _fail(ParameterError(field="--base", value=" and ".join(sorted(b.value for b in chosen)) or "none",
+                             rule="choose one base: --base sim|loopback|canopen-sim (--sim or --loopback "
+                                  "for the first two)"))
+    kind = chosen.pop()
+    loopback = kind is RunBase.loopback
+    if kind is RunBase.canopen_sim:
+        try:
+            import can  # noqa: F401
+            import canopen  # noqa: F401
+        except ImportError as err:
+            _fail(ParameterError(field="--base", value=kind.value,
+                                 rule=f"needs the hardware extra: pip install 'ropod[hardware]' ({err})"))
     if drop and not loopback:
         _fail(ParameterError(f"drop = {drop!r}: only the loopback base drops samples"))
     if scenario == "felt" and duration < (least := _felt_run_least_duration()):
@@ -839,9 +860,9 @@ def run_cmd(
     def view():
         return _live_table(latest, duration, config.dt)
 
-    def go(base):
+    def go(base, clock=None):
         try:
-            runner = Runner(base, controller, runner_config)
+            runner = Runner(base, controller, runner_config, clock=clock)
         except ParameterError as err:
             _fail(err)
         if not live or as_json:
@@ -861,9 +882,16 @@ def run_cmd(
                 link.update({f"server_{k}": v for k, v in base.server_counters().items()})
             except OSError:  # the server is gone (that is what the run's fault says)
                 link["server_counters"] = "not available: the server did not answer"
+    elif kind is RunBase.canopen_sim:
+        from .hardware.canopen_sim import LOCKSTEP, SimulatedCanopenBase, lockstep_config
+        from .runtime.runner import VirtualClock
+        with SimulatedCanopenBase(make(), config=lockstep_config(config.dt, runner_config.drive_timeout)) as base:
+            result = go(base, VirtualClock())
+            base.settle()
+            link.update({"clock": LOCKSTEP, **base.traffic_summary()})
     else:
         result = go(make())
-    summary = {"base": "loopback" if loopback else "sim", "scenario": scenario,
+    summary = {"base": kind.value, "scenario": scenario,
                "unevenness": list(factors), "wheel_model": wheel_model, **result.summary(), **link}
     q = result.record
     if np.isfinite(q.truth_world_pose).any():  # a simulated base: where it went
@@ -884,10 +912,10 @@ def run_cmd(
         summary["mcap"] = str(mcap_path)
     if plot:
         from .report.timeseries import response_figure
-        response_figure(q.to_response(), "x", title=f"ropod run --{summary['base']}: {scenario}").savefig(
+        response_figure(q.to_response(), "x", title=f"ropod run --base {kind.value}: {scenario}").savefig(
             plot, dpi=120)
         summary["plot"] = str(plot)
-    _print_summary(summary, f"run --{summary['base']}: {scenario}, {duration:g} s", as_json)
+    _print_summary(summary, f"run --base {kind.value}: {scenario}, {duration:g} s", as_json)
     if result.first_fault:
         raise typer.Exit(code=EXIT_FAILED)
 

@@ -39,10 +39,19 @@ disable voltage, the others quick stop, and ``write`` raises
 once, the controller goes safe and the run ends); :attr:`fault` keeps what
 happened, and zero writes keep the safe state without raising again.
 
-A frame of the wrong length on a drive's TPDO COB-ID (another node's garbage)
-is dropped and counted (:attr:`rejected_frames`); if the drive's own frames
-stop, that is the missing-TPDO fault. (CAN has no sender authentication: a
-frame of the right length on that COB-ID cannot be told from the drive's.)
+Frames on a drive's TPDO COB-IDs that the drive cannot have sent (another
+node's garbage) are dropped and counted in :attr:`rejected_frames`: the wrong
+length for the mapping, a statusword that shows no CiA 402 power state, or a
+second TPDO1 for one SYNC (a synchronous TPDO answers each SYNC once; the
+first one counts). If the drive's own frames stop, that is the missing-TPDO
+fault. (CAN has no sender authentication: a frame that passes these checks
+cannot be told from the drive's; the controller's encoder-jump check judges
+its position.)
+
+Counters of the cyclic exchange: :attr:`late_answers` (a drive's answer to
+the last SYNC not yet in when ``read`` came, so the sample was an older one)
+and :attr:`unanswered` (SYNCs a drive has not answered: lost, or still on
+their way).
 """
 
 from __future__ import annotations
@@ -134,7 +143,8 @@ class Cia402Config:
     torque_tolerance: per mille between target and actual torque still taken
     as applied; torque_refused_periods: SYNCs in a row beyond it that make a
     refusal (a drive's current loop needs a SYNC or two to follow);
-    sdo_timeout: s per SDO answer; enable_timeout: s for the state machine to
+    bitrate: the bus's bit rate, bit/s (set on the interface, e.g. ``ip link``;
+    here for the bus-load figures); sdo_timeout: s per SDO answer; enable_timeout: s for the state machine to
     reach operation enabled; read_wait: s that ``read`` waits for the answer to
     the last SYNC from every drive that answered the one before (0: never
     waits, as the protocol says; tests in lockstep use more).
@@ -146,12 +156,13 @@ class Cia402Config:
     tpdo_timeout: float = 0.02
     torque_tolerance: int = 1
     torque_refused_periods: int = 3
+    bitrate: float = 1e6
     sdo_timeout: float = 0.5
     enable_timeout: float = 1.0
     read_wait: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("dt", "heartbeat_period", "heartbeat_timeout", "tpdo_timeout", "sdo_timeout",
+        for name in ("dt", "heartbeat_period", "heartbeat_timeout", "tpdo_timeout", "bitrate", "sdo_timeout",
                      "enable_timeout"):
             check_positive(name, getattr(self, name))
         check_nonnegative("read_wait", self.read_wait)
@@ -220,7 +231,9 @@ class Cia402WheelBase:
         self._angle = np.zeros(n)
         self._per_mille = np.zeros(n, dtype=np.int64)
         self.syncs = 0
-        self.rejected_frames = 0  # frames on the drives' TPDO COB-IDs of the wrong length
+        self.rejected_frames = 0  # frames on the drives' TPDO COB-IDs no drive sent (module docstring)
+        self.late_answers = 0     # (drive, SYNC) answers not in when read came
+        self._read_sync = 0       # the SYNC the last read looked at
         self._tpdo_bytes = [(0, 0)] * n
         self.fault: tuple[DriveFault, int, str] = (DriveFault.NONE, 0, "")
         self.identity: list[dict] = []
@@ -301,12 +314,20 @@ class Cia402WheelBase:
     # --- the bus's callbacks (the network's receive thread) ------------------------------------
     def _on_tpdo1(self, j: int, m) -> None:
         with self._cond:
-            if len(m.data) != self._tpdo_bytes[j][0]:  # not the drive's frame: garbage on its COB-ID
+            # not the drive's frame (garbage on its COB-ID): the wrong length, a second answer to
+            # one SYNC, or a statusword of no power state
+            if len(m.data) != self._tpdo_bytes[j][0] or self._answered[j] >= self.syncs:
+                self.rejected_frames += 1
+                return
+            status = m[STATUSWORD[0]].raw
+            try:
+                decode_statusword(status)
+            except ParameterError:
                 self.rejected_frames += 1
                 return
             n = self._answered[j] + 1
             r = n % _RING
-            self._status[j, r] = m[STATUSWORD[0]].raw
+            self._status[j, r] = status
             self._counts[j, r] = m[POSITION_ACTUAL[0]].raw
             if self._has_torque_actual[j]:
                 self._torque_actual[j, r] = m[TORQUE_ACTUAL[0]].raw
@@ -336,6 +357,9 @@ class Cia402WheelBase:
             if self.config.read_wait > 0.0:  # for the drives that answered the SYNC before this one
                 waited = self._answered >= self.syncs - 1
                 self._cond.wait_for(lambda: np.all(self._answered[waited] >= self.syncs), self.config.read_wait)
+            if self._read_sync != self.syncs:  # each (drive, SYNC) counted once
+                self._read_sync = self.syncs
+                self.late_answers += int(np.count_nonzero(self._answered < self.syncs))
             n = int(self._answered.min())
             if n == 0:
                 raise TimeoutError("no sample yet: a drive has not answered any SYNC (enable first)")
@@ -410,13 +434,26 @@ class Cia402WheelBase:
                 self.network.unsubscribe(node.tpdo.map[2].cob_id)
 
     @property
+    def answered(self) -> np.ndarray:
+        """SYNCs each drive has answered (its TPDO1s taken in), in wheel order."""
+        with self._cond:
+            return self._answered.copy()
+
+    @property
+    def unanswered(self) -> int:
+        """SYNCs sent that a drive has not answered, summed over the drives (lost or on their way)."""
+        with self._cond:
+            return int(np.sum(self.syncs - self._answered))
+
+    @property
     def velocity(self) -> np.ndarray:
         """The drives' newest velocity actual (0x606C) as wheel speeds, rad/s."""
         return np.array([u.wheel_speed(v) for u, v in zip(self.units, self._velocity)])
 
     # --- internals -------------------------------------------------------------------------
     def _send(self, controlwords, per_mille) -> None:
-        """Each drive's RPDO, then one SYNC; the bus's errors as OSError (the runtime's link down)."""
+        """Each drive's RPDO, then one SYNC; the bus's errors as OSError (the runtime's link down).
+        The SYNC is counted before it goes out: its answers may arrive before transmit returns."""
         s = self.syncs + 1
         try:
             for j, node in enumerate(self.nodes):
@@ -425,11 +462,11 @@ class Cia402WheelBase:
                 rx[TARGET_TORQUE[0]].raw = int(per_mille[j])
                 self._target[j, s % _RING] = per_mille[j] if controlwords[j] == Command.ENABLE_OPERATION else 0
                 rx.transmit()
+            with self._cond:
+                self.syncs = s
             self.network.sync.transmit()
         except can.CanError as e:
             raise OSError(f"CAN bus: {e}") from e
-        with self._cond:
-            self.syncs = s
 
     def _judge(self) -> None:
         """The newest sample's faults, in the order of :class:`DriveFault`; latches the first."""

@@ -13,7 +13,8 @@ any drive. Per SYNC, in this order (the order of a real CST drive):
 3. the plant (any :class:`ropod.interface.WheelBase`, e.g. the simulator's
    ``SimulatedWheelBase``, enabled here) holds those forces for one period;
 4. each drive samples its wheel angle (counts), the velocity over the period
-   (counts/s), the torque it applied, and sends its TPDOs.
+   (counts/s), the torque it applied, and sends its TPDOs; the plant's truth
+   after that SYNC is kept (:meth:`truth_at`, for the runtime's record).
 
 Heartbeat: each drive produces its own (0x700 + id, every 0x1017 ms, as the
 master set it) like a drive's firmware does, whatever else the process is
@@ -58,6 +59,7 @@ from .cia402 import (
 )
 
 EDS_PATH = Path(__file__).with_name("cia402_servo.eds")
+TRUTH_RING = 1024  # SYNCs of the plant's truth kept (a sample is never that far behind)
 SYNC_COB_ID = 0x80
 # the state byte of a heartbeat per NMT state (CiA 301)
 NMT_STATE_CODES = {"INITIALISING": 0, "STOPPED": 4, "OPERATIONAL": 5, "PRE-OPERATIONAL": 127}
@@ -124,6 +126,8 @@ class SimulatedDrives:
         for d, a in zip(self.drives, self._angle):
             d.counts = int(d.units.counts(a))
         self.syncs = 0
+        self._truths = [None] * TRUTH_RING
+        self._truths[0] = plant.truth
         plant.enable()
         network.subscribe(0, self._on_nmt)  # after each node's own NMT handler
         network.subscribe(SYNC_COB_ID, self._on_sync)
@@ -196,6 +200,7 @@ class SimulatedDrives:
                 self._force[j] = float(d.units.wheel_force(applied))
             self.plant.write(self._force)
             self.syncs += 1
+            self._truths[self.syncs % TRUTH_RING] = self.plant.truth
             angle = np.asarray(self.plant.read()[1], dtype=float)
             for j, d in enumerate(self.drives):
                 counts = int(d.units.counts(angle[j]))
@@ -221,6 +226,16 @@ class SimulatedDrives:
             for var in m:
                 var.raw = values[var.index]
             m.transmit()
+
+    def truth_at(self, sync: int):
+        """The plant's truth (:class:`ropod.sim.wheel_base.Truth`) after SYNC number ``sync`` (0:
+        before the first); ParameterError if that SYNC is not handled yet or too old to be kept."""
+        with self._lock:
+            truth = self._truths[sync % TRUTH_RING] if 0 <= self.syncs - sync < TRUTH_RING else None
+        if truth is None:
+            raise ParameterError(f"sync = {sync!r}: the drives have handled {self.syncs} SYNCs and keep "
+                                 f"the truth of the last {TRUTH_RING}")
+        return truth
 
     # --- faults (tests) ---------------------------------------------------------------------
     def _drive(self, node_id: int) -> _Drive:
