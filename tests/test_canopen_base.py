@@ -490,36 +490,70 @@ def test_a_lost_heartbeat_is_a_named_fault():
     assert res.periods < 30000  # it ended at the fault, not after the run's duration
 
 
-def test_garbage_and_a_flood_from_another_node_are_counted_not_a_fault():
-    # another node floods the bus with random frames on ids no drive uses, and sends frames of
-    # the wrong length on the drives' TPDO COB-IDs; seeded
+# a classic CAN frame of n data bytes with an 11-bit id: 47 + 8 n bits before stuffing (ISO 11898-1)
+def _bits(n):
+    return 47 + 8 * n
+
+
+def test_a_bus_flooded_to_80_percent_with_garbage_on_the_drives_ids_runs_until_the_drives_stop():
+    # another node loads the bus to 80 % with random frames (seeded), and sends frames on the
+    # drives' own TPDO COB-IDs that no drive sends: the wrong length, and a statusword of no
+    # power state; the controller runs on, every such frame is counted; then the drives fall
+    # silent and the base goes to its safe state with the named fault. At 500 Hz: the drives'
+    # own traffic, 854 bits per SYNC (test_run_over_the_bus_prints_the_traffic_per_sync), is
+    # 42.7 % of the 2000 bits a 1 Mbit/s bus carries in 2 ms (at 1 kHz it alone is 85 %)
+    dt, bitrate, silent_at = 2e-3, 1e6, 300
+    heartbeat_bits = 3 * _bits(1) * dt / 0.05  # 3 drives, one 1-byte frame every 50 ms each
+    flood_bits = 0.8 * bitrate * dt - 854 - heartbeat_bits  # per period: 739 bits
     rng = np.random.default_rng(23)
-    plant = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), WALK, angle_resolution=0.0)
-    r = Rig(plant=plant)
-    rogue = can.Bus(interface="virtual", channel=r.channel)
-    sent_garbage = 0
+    plant = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0), dt=dt), WALK, dt=dt, angle_resolution=0.0)
+    config = Cia402Config(dt=dt, read_wait=0.5, enable_timeout=5.0)  # a silent drive's read waits once
+    base = SimulatedCanopenBase(plant, units=UNITS, config=config)
+    rogue = can.Bus(interface="virtual", channel=base.channel)
+    sent = {"bits": 0.0, "garbage": 0}
+    before = {}
     try:
+        def send(cob, data):
+            rogue.send(can.Message(arbitration_id=cob, is_extended_id=False, data=data))
+            sent["bits"] += _bits(len(data))
+
         def hook(k, rec):
-            nonlocal sent_garbage
-            for _ in range(5):  # 5 random frames per period on ids 0x400-0x4FF (unused here)
-                rogue.send(can.Message(arbitration_id=int(rng.integers(0x400, 0x500)), is_extended_id=False,
-                                       data=rng.integers(0, 256, int(rng.integers(0, 9))).astype(np.uint8).tobytes()))
-            if k % 10 == 0:  # a 3-byte frame on a drive's TPDO1 (8 bytes) and TPDO2 (4 bytes)
-                node = NODES[k // 10 % 3]
-                for cob in (0x180 + node, 0x280 + node):
-                    rogue.send(can.Message(arbitration_id=cob, is_extended_id=False, data=b"\x01\x02\x03"))
-                    sent_garbage += 1
-        res = Runner(r.base, CompliantController(ControllerConfig()),
-                     RunnerConfig(realtime=False, callback_every=1), clock=VirtualClock()).run(0.6, on_period=hook)
-        _settle(r)
-        time.sleep(0.05)  # the last garbage frames reach the master's receive thread
-        rejected = r.base.rejected_frames
+            if k == silent_at:
+                before.update(base.traffic_summary(), repeated=int(np.count_nonzero(rec.flags[:k] & F_REPEATED)))
+                for node in NODES:
+                    base.drives.silence(node)
+            if k % 5 == 0:  # garbage on one drive's TPDO1 (8 bytes) and TPDO2 (4 bytes)
+                node = NODES[k // 5 % 3]
+                send(0x180 + node, b"\x01\x02\x03")                             # too short
+                send(0x280 + node, bytes(7))                                       # too long
+                send(0x180 + node, b"\x03\x00" + rng.bytes(6))                   # 0x0003: no state
+                sent["garbage"] += 3
+            while sent["bits"] < flood_bits * k:  # the flood: random frames of nodes 64..127
+                cob = int(rng.choice([0x180, 0x200, 0x280, 0x300, 0x380, 0x480, 0x580])) + int(rng.integers(64, 128))
+                send(cob, rng.bytes(int(rng.integers(0, 9))))
+        res = Runner(base, CompliantController(ControllerConfig(dt=dt)), RunnerConfig(realtime=False, callback_every=1),
+                     clock=VirtualClock()).run(0.7, on_period=hook)
+        base.settle(0.2)
+        rejected, fault = base.master.rejected_frames, base.master.fault
     finally:
         rogue.shutdown()
-        r.close()
-    assert res.first_fault == FAULT_NONE, res.reason
-    assert res.periods == 600
-    assert rejected == sent_garbage > 0
+        base.close()
+    # the load before the silence, counted on the bus by frame lengths: 80 % within 1 % (the
+    # heartbeats follow real time, not SYNCs: +-0.3 %; the last frames still in flight)
+    assert before["bus_load_percent"] == pytest.approx(80.0, abs=1.0)
+    assert before["bus_other_frames_per_sync"] > 5  # the flood: 739 bits of 79-bit frames on average
+    # the controller ran on every sample while the drives answered (none late; "lost" there are
+    # the answers to the SYNC just sent, on their way)
+    assert before["repeated"] == 0 and before["tpdo_late"] == 0 and before["tpdo_lost"] <= len(NODES)
+    assert np.all(res.record.fault[:silent_at] == FAULT_NONE)
+    assert rejected == sent["garbage"] > 100
+    # silent drives: the safe state with the named fault, within the drive timeout + 2 periods
+    assert res.first_fault in (FAULT_BASE, FAULT_STALE), res.reason
+    assert fault[0] == DriveFault.TPDO_MISSING, fault
+    t_silent = silent_at * dt
+    assert t_silent + CONFIG.tpdo_timeout - 1e-9 <= res.fault_time <= t_silent + CONFIG.tpdo_timeout + 2 * dt + 1e-9
+    k_fault = int(np.flatnonzero(res.record.fault != FAULT_NONE)[0])
+    assert np.all(res.record.wheel_force[k_fault:] == 0.0)
 
 
 def test_write_after_a_fault_raises_and_zero_keeps_the_safe_state(rig):

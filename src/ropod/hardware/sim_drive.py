@@ -142,6 +142,9 @@ class SimulatedDrives:
             if d.node.nmt.state == "OPERATIONAL" and not d.mapped:
                 d.node.rpdo.read(from_od=False)  # the mapping the master wrote over SDO
                 d.node.tpdo.read(from_od=False)
+                for m in d.node.tpdo.map.values():  # a drive does not take in frames on its own TPDO
+                    if m.cob_id:                     # COB-IDs (another node's garbage would become
+                        self.network.unsubscribe(m.cob_id, m.on_message)  # its next answer)
                 d.mapped = True
             elif d.node.nmt.state != "OPERATIONAL":
                 d.mapped = False
