@@ -400,11 +400,15 @@ def test_run_felt_over_the_bus_within_2_percent_of_in_process():
 
 # --- faults to the safe state ----------------------------------------------------------------
 
-def _run_with_fault(inject, code, node_id, at=200, duration=2.0, config=CONFIG, runtime_faults=(FAULT_BASE,)):
-    """A walk over the bus; ``inject(drives)`` at period ``at``; returns (result, base fault, history)."""
+def _run_with_fault(inject, code, node_id, at=200, duration=2.0, config=CONFIG, runtime_faults=(FAULT_BASE,),
+                    on_rig=None):
+    """A walk over the bus; ``inject(drives)`` at period ``at`` (``on_rig(rig)`` first, if given);
+    returns (result, base fault, time of the injection)."""
     plant = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), WALK, angle_resolution=0.0)
     r = Rig(plant=plant, config=config)
     try:
+        if on_rig is not None:
+            on_rig(r)
         def hook(k, rec):
             if k == at:
                 inject(r.drives)
@@ -483,11 +487,52 @@ def test_a_refused_torque_is_a_named_fault():
 
 
 def test_a_lost_heartbeat_is_a_named_fault():
-    # heartbeat every 10 ms, lost after 40 ms of real time: a few hundred lockstep periods at most
+    # heartbeat every 10 ms, lost after 40 ms of bus time (real time, whatever the lockstep's
+    # pace): the master hears, like the test, each frame's receive timestamp
     cfg = Cia402Config(read_wait=2.0, enable_timeout=5.0, heartbeat_period=0.01, heartbeat_timeout=0.04)
+    heartbeats, answers = [], {n: [] for n in NODES}
+
+    def listen(r):
+        r.master_net.subscribe(0x703, lambda cob, data, ts: heartbeats.append(ts))
+        for n in NODES:  # the k-th TPDO1 of a drive answers SYNC k
+            r.master_net.subscribe(0x180 + n, lambda cob, data, ts, n=n: answers[n].append(ts))
     res, fault, t0 = _run_with_fault(lambda d: d.stop_heartbeat(3), DriveFault.HEARTBEAT_LOST, 3,
-                                     duration=30.0, config=cfg)
+                                     duration=30.0, config=cfg, on_rig=listen)
     assert res.periods < 30000  # it ended at the fault, not after the run's duration
+    # the first SYNC whose answers came more than the timeout after the last heartbeat: the
+    # fault is judged at the write after that sample is read, so within 2 periods of it
+    n = min(len(a) for a in answers.values())
+    newest = np.max([a[:n] for a in answers.values()], axis=0)  # per SYNC, its last answer
+    first_late = int(np.flatnonzero(newest - heartbeats[-1] > cfg.heartbeat_timeout)[0]) + 1
+    k_fault = int(np.flatnonzero(res.record.fault != FAULT_NONE)[0])
+    sample = round(res.record.t_hw[k_fault] / DT)  # the SYNC of the sample the fault was judged on
+    assert first_late <= sample <= first_late + 2, (first_late, sample)
+    assert "before the drives' newest answer" in fault[2]
+
+
+def test_a_write_the_bus_refuses_is_the_safe_state_at_once():
+    # the CAN controller refuses the frames (bus off, transmit buffer full): the write fails,
+    # the runtime's FAULT_BASE at once, with the bus's reason; nobody can be commanded, the run ends
+    plant = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), WALK, angle_resolution=0.0)
+    r = Rig(plant=plant)
+    send = r.master_net.bus.send
+
+    def refuse(msg, timeout=None):
+        raise can.CanOperationError("Transmit buffer full")
+    try:
+        def hook(k, rec):
+            if k == 200:
+                r.master_net.bus.send = refuse
+        res = Runner(r.base, CompliantController(ControllerConfig()),
+                     RunnerConfig(realtime=False, callback_every=1), clock=VirtualClock()).run(2.0, on_period=hook)
+    finally:
+        r.master_net.bus.send = send
+        r.close()
+    assert res.first_fault == FAULT_BASE, res.reason
+    assert res.base_error == "CAN bus: Transmit buffer full"
+    # refused from period 201 on (the hook runs after period 200): the fault is that period's
+    assert res.fault_time == pytest.approx(201 * DT, abs=1e-9) and res.periods == 201
+    assert np.all(res.record.wheel_force[200:] == 0.0)
 
 
 # a classic CAN frame of n data bytes with an 11-bit id: 47 + 8 n bits before stuffing (ISO 11898-1)
