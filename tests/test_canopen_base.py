@@ -37,6 +37,7 @@ from ropod.hardware.canopen import (  # noqa: E402
     DriveFaultError,
     DriveRefusedError,
 )
+from ropod.hardware.bus_traffic import frame_bits  # noqa: E402
 from ropod.hardware.canopen_sim import LOCKSTEP, SimulatedCanopenBase, lockstep_config  # noqa: E402
 from ropod.hardware.cia402 import DriveUnits, PowerState  # noqa: E402
 from ropod.hardware.sim_drive import EDS_PATH, SimulatedDrives  # noqa: E402
@@ -538,6 +539,17 @@ def test_a_write_the_bus_refuses_is_the_safe_state_at_once():
 # a classic CAN frame of n data bytes with an 11-bit id: 47 + 8 n bits before stuffing (ISO 11898-1)
 def _bits(n):
     return 47 + 8 * n
+
+
+def test_frame_lengths_in_bits_by_hand():
+    # 8 bytes, 11-bit id: 47 + 64 = 111 bits; worst-case stuffing over SOF..CRC (34 + 64 = 98
+    # bits): one per 4 after the first, (98 - 1) // 4 = 24 more. 29-bit id: 67 + 64 = 131,
+    # stuffing over 54 + 64 = 118 bits: 29 more. An empty frame (SYNC): 47, 8 stuffed.
+    assert [frame_bits(8), frame_bits(8, stuffed=True)] == [111, 135]
+    assert [frame_bits(8, extended=True), frame_bits(8, extended=True, stuffed=True)] == [131, 160]
+    assert [frame_bits(0), frame_bits(0, stuffed=True)] == [47, 55]
+    with pytest.raises(ParameterError, match="data_bytes = 9: must be an integer 0..8"):
+        frame_bits(9)
 
 
 def test_a_bus_flooded_to_80_percent_with_garbage_on_the_drives_ids_runs_until_the_drives_stop():
