@@ -1,5 +1,7 @@
-"""CiA 402 drives over CANopen on an in-process virtual CAN bus: boot, state machine, units, the
-runtime end to end against the simulated base, and every drive fault to the safe state.
+"""CiA 402 drives over CANopen on an in-process virtual CAN bus (and vcan0 where the system has
+one): boot, state machine, units, the runtime end to end against the simulated base, the felt
+dynamics and `ropod run --base canopen-sim` with its traffic, a flooded bus, and every drive fault
+to the safe state.
 
 The drives are :class:`ropod.hardware.sim_drive.SimulatedDrives` (LocalNodes from the shipped EDS)
 on their own connection to a ``virtual`` python-can bus, moving the simulator's wheel base; the
