@@ -60,20 +60,25 @@ class BusTraffic:
     bits_stuffed: int = 0
 
     @property
-    def total_frames(self) -> int:
-        return sum(self.frames.values()) + self.other_frames
+    def drive_frames(self) -> int:
+        return sum(self.frames.values())
 
-    def load(self, bitrate: float, dt: float, stuffed: bool = False) -> float:
+    def since(self, earlier: BusTraffic) -> BusTraffic:
+        """The traffic between the snapshot ``earlier`` and this one."""
+        return BusTraffic(self.syncs - earlier.syncs, {k: v - earlier.frames[k] for k, v in self.frames.items()},
+                          self.other_frames - earlier.other_frames, self.bits - earlier.bits,
+                          self.bits_stuffed - earlier.bits_stuffed)
+
+    def per_sync(self, count: int) -> float | None:
+        """``count`` per SYNC (None before the first SYNC)."""
+        return count / self.syncs if self.syncs else None
+
+    def load(self, bitrate: float, dt: float, stuffed: bool = False) -> float | None:
         """Bus load, a fraction: the bits per SYNC over the bits the bus carries in one period
-        ``dt`` s at ``bitrate`` bit/s. NaN before the first SYNC."""
+        ``dt`` s at ``bitrate`` bit/s (None before the first SYNC)."""
         check_positive("bitrate", bitrate)
         check_positive("dt", dt)
-        if self.syncs == 0:
-            return float("nan")
-        return (self.bits_stuffed if stuffed else self.bits) / self.syncs / (bitrate * dt)
-
-    def per_sync(self, count: int) -> float:
-        return count / self.syncs if self.syncs else float("nan")
+        return self.per_sync((self.bits_stuffed if stuffed else self.bits) / (bitrate * dt))
 
 
 class BusMonitor(can.Listener):

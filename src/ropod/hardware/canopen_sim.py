@@ -158,23 +158,18 @@ class SimulatedCanopenBase:
         over one period without and with worst-case bit stuffing, EMCY frames, TPDO answers
         late (not in at the next read) and lost (never in; call :meth:`settle` first), and the
         frames the master rejected on the drives' COB-IDs."""
-        now, then = self.monitor.traffic(), self._base_traffic
-        frames = {k: now.frames[k] - then.frames[k] for k in now.frames}
-        syncs = now.syncs - then.syncs
-        other = now.other_frames - then.other_frames
-        bits, stuffed = now.bits - then.bits, now.bits_stuffed - then.bits_stuffed
+        t = self.monitor.traffic().since(self._base_traffic)
 
-        def per_sync(x):
-            return x / syncs if syncs else None
-        period_bits = self.config.bitrate * self.dt
+        def percent(fraction):
+            return None if fraction is None else 100.0 * fraction
         return {"bus": f"{self.interface} {self.channel}", "bus_bitrate_bit_per_s": self.config.bitrate,
-                "bus_syncs": syncs, "bus_frames_per_sync": per_sync(sum(frames.values()) + other),
-                "bus_drive_frames_per_sync": per_sync(sum(frames.values())),
-                "bus_tpdo_frames_per_sync": per_sync(frames["tpdo"]),
-                "bus_other_frames_per_sync": per_sync(other),
-                "bus_load_percent": None if not syncs else 100.0 * bits / syncs / period_bits,
-                "bus_load_worst_stuffing_percent": None if not syncs else 100.0 * stuffed / syncs / period_bits,
-                "bus_emcy_frames": frames["emcy"], "tpdo_late": self.master.late_answers,
+                "bus_syncs": t.syncs, "bus_frames_per_sync": t.per_sync(t.drive_frames + t.other_frames),
+                "bus_drive_frames_per_sync": t.per_sync(t.drive_frames),
+                "bus_tpdo_frames_per_sync": t.per_sync(t.frames["tpdo"]),
+                "bus_other_frames_per_sync": t.per_sync(t.other_frames),
+                "bus_load_percent": percent(t.load(self.config.bitrate, self.dt)),
+                "bus_load_worst_stuffing_percent": percent(t.load(self.config.bitrate, self.dt, stuffed=True)),
+                "bus_emcy_frames": t.frames["emcy"], "tpdo_late": self.master.late_answers,
                 "tpdo_lost": self.master.unanswered, "rejected_frames": self.master.rejected_frames}
 
     def close(self) -> None:
