@@ -765,11 +765,12 @@ def run_cmd(
     base_kind: RunBase | None = typer.Option(None, "--base", help="The base: sim (the simulated omni-wheel base, "
                                              "in-process), loopback (it in a second process, over UDP on 127.0.0.1) "
                                              "or canopen-sim (simulated CiA 402 drives moving it, over a CAN bus "
-                                             "inside this process; docs/hardware.md)."),
+                                             "inside this process, in lockstep with them; docs/hardware.md)."),
     sim: bool = typer.Option(False, "--sim", help="Same as --base sim."),
     loopback: bool = typer.Option(False, "--loopback", help="Same as --base loopback."),
     scenario: str = typer.Option("walk", help="World: idle, walk or felt (see ropod.runtime.scenarios)."),
-    duration: float = typer.Option(10.0, callback=POSITIVE, help="Run time [s] (real time)."),
+    duration: float = typer.Option(10.0, callback=POSITIVE,
+                                   help="Run time [s] (real time; with --base canopen-sim the lockstep clock's)."),
     config_path: Path | None = typer.Option(None, "--config", callback=config_file, help="TOML or YAML controller config."),
     noise_counts: float = typer.Option(0.0, callback=NONNEGATIVE, help="Encoder noise, standard deviation in counts."),
     unevenness: str = typer.Option("1,1,1", help="Friction factor per wheel, e.g. 1.3,1,1."),
