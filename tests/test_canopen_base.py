@@ -1,5 +1,7 @@
-"""CiA 402 drives over CANopen on an in-process virtual CAN bus: boot, state machine, units, the
-runtime end to end against the simulated base, and every drive fault to the safe state.
+"""CiA 402 drives over CANopen on an in-process virtual CAN bus (and vcan0 where the system has
+one): boot, state machine, units, the runtime end to end against the simulated base, the felt
+dynamics and `ropod run --base canopen-sim` with its traffic, a flooded bus, and every drive fault
+to the safe state.
 
 The drives are :class:`ropod.hardware.sim_drive.SimulatedDrives` (LocalNodes from the shipped EDS)
 on their own connection to a ``virtual`` python-can bus, moving the simulator's wheel base; the
@@ -9,15 +11,19 @@ loop is in lockstep with the drives however loaded the machine is: behaviour, no
 """
 
 import itertools
+import json
 import time
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
 canopen = pytest.importorskip("canopen", reason="the hardware extra (canopen, python-can) is not installed")
 can = pytest.importorskip("can", reason="the hardware extra (python-can) is not installed")
 
 from ropod.analysis.coupling import coupled_base  # noqa: E402
+from ropod.analysis.felt import fit_felt_run  # noqa: E402
+from ropod.cli import EXIT_USAGE, app  # noqa: E402
 from ropod.control.controller import (  # noqa: E402
     FAULT_BASE,
     FAULT_NONE,
@@ -33,11 +39,14 @@ from ropod.hardware.canopen import (  # noqa: E402
     DriveFaultError,
     DriveRefusedError,
 )
+from ropod.hardware.bus_traffic import frame_bits  # noqa: E402
+from ropod.hardware.canopen_sim import LOCKSTEP, SimulatedCanopenBase, lockstep_config  # noqa: E402
 from ropod.hardware.cia402 import DriveUnits, PowerState  # noqa: E402
 from ropod.hardware.sim_drive import EDS_PATH, SimulatedDrives  # noqa: E402
 from ropod.interface import WheelBase  # noqa: E402
 from ropod.params import TABLE_IV, ParameterError  # noqa: E402
-from ropod.runtime.runner import Runner, RunnerConfig, VirtualClock  # noqa: E402
+from ropod.runtime.runner import F_REPEATED, Runner, RunnerConfig, VirtualClock  # noqa: E402
+from ropod.runtime.scenarios import world  # noqa: E402
 from ropod.sim.operator import walk  # noqa: E402
 from ropod.sim.wheel_base import SimulatedWheelBase  # noqa: E402
 
@@ -54,18 +63,37 @@ WALK = walk("y", 0.3, accel=0.6, hold=0.6, start=0.1)
 _channels = itertools.count()
 
 
+def _vcan():
+    """Why socketcan's vcan0 cannot be used here, or None if it can."""
+    try:
+        can.Bus(interface="socketcan", channel="vcan0").shutdown()
+    except (OSError, can.CanError, ImportError) as err:
+        return (f"no socketcan vcan0 on this machine ({err}); on Linux with the vcan module: "
+                "ip link add dev vcan0 type vcan && ip link set up vcan0")
+    return None
+
+
+VCAN_MISSING = _vcan()
+# the bus the tests that run on both use: python-can's virtual bus in this process, and a vcan0
+BUSES = [pytest.param("virtual", id="virtual"),
+         pytest.param("socketcan", id="vcan0", marks=pytest.mark.skipif(VCAN_MISSING is not None,
+                                                                       reason=str(VCAN_MISSING)))]
+
+
 class Rig:
-    """A virtual bus with simulated drives on one connection and the master on another."""
+    """A bus with simulated drives on one connection and the master on another (the virtual
+    interface on a channel of its own, or socketcan on vcan0)."""
 
     def __init__(self, plant=None, units=UNITS, config=CONFIG, drive_units=None, node_ids=NODES,
-                 drives_type=SimulatedDrives, **base_kw):
-        self.channel = channel = f"ropod-test-{next(_channels)}"
+                 drives_type=SimulatedDrives, interface="virtual", **base_kw):
+        self.channel = channel = f"ropod-test-{next(_channels)}" if interface == "virtual" else "vcan0"
+        self.interface = interface
         self.plant = plant or SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), angle_resolution=0.0)
         self.plant.read()
         self.drive_net, self.master_net = canopen.Network(), canopen.Network()
         for net in (self.drive_net, self.master_net):
             net.NOTIFIER_CYCLE = 0.02  # the receive thread's poll (1 s by default: each disconnect waits it)
-            net.connect(interface="virtual", channel=channel)
+            net.connect(interface=interface, channel=channel)
         self.drives = drives_type(self.drive_net, self.plant, NODES, drive_units or units)
         self.base = None
         try:
@@ -178,7 +206,16 @@ def _states(rig):
     return [d.state for d in rig.drives.drives]
 
 
-def test_enable_walks_the_state_machine_disable_and_fault_reset(rig):
+@pytest.mark.parametrize("interface", BUSES)
+def test_enable_walks_the_state_machine_disable_and_fault_reset(interface):
+    rig = Rig(interface=interface)
+    try:
+        _walk_the_state_machine(rig)
+    finally:
+        rig.close()
+
+
+def _walk_the_state_machine(rig):
     assert _states(rig) == [PowerState.SWITCH_ON_DISABLED] * 3
     rig.base.enable()  # shutdown -> switch on -> enable operation, observed in the statusword
     assert _states(rig) == [PowerState.OPERATION_ENABLED] * 3
@@ -240,10 +277,11 @@ def test_forces_and_angles_cross_the_bus_quantised_by_the_drives_units(rig):
 
 # --- the runtime over the bus against the simulated base ------------------------------------
 
-def test_runner_over_the_bus_moves_the_base_as_the_simulated_base_does():
+@pytest.mark.parametrize("interface", BUSES)
+def test_runner_over_the_bus_moves_the_base_as_the_simulated_base_does(interface):
     duration = 1.5
     plant = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), WALK, angle_resolution=0.0)
-    r = Rig(plant=plant)
+    r = Rig(plant=plant, interface=interface)
     try:
         r.base.enable()  # before the run: its SYNCs moved the plant s0 periods (zero force)
         s0 = r.base.syncs
@@ -278,13 +316,102 @@ def test_runner_over_the_bus_moves_the_base_as_the_simulated_base_does():
     np.testing.assert_array_less(np.max(np.abs(res.record.position - ref.record.position), axis=0), bound)
 
 
+# --- the felt dynamics over the bus, and `ropod run --base canopen-sim` ------------------------
+
+def _felt_mass(res):
+    """The run command's felt-mass fit: one row per hardware sample, the plant's truth."""
+    q = res.record
+    fresh = np.isfinite(q.t_hw) & ((q.flags & F_REPEATED) == 0)
+    return fit_felt_run(q.t_hw[fresh], q.truth_velocity[fresh], q.truth_push[fresh], "x").mass
+
+
+def _lockstep_run(base, duration):
+    return Runner(base, CompliantController(ControllerConfig()), RunnerConfig(realtime=False),
+                  clock=VirtualClock()).run(duration)
+
+
+def test_felt_mass_over_the_bus_is_the_in_process_one():
+    # what `ropod run --base canopen-sim --scenario felt` runs, through the library and short:
+    # the felt walk's first 6 s (the hold at 0.1 m/s, then 2 s of the 0.1 m/s^2 ramp that the
+    # fit uses), the same world once behind the bus and once in-process
+    duration = 6.0
+    ref = _felt_mass(_lockstep_run(world("felt", duration), duration))
+    with SimulatedCanopenBase(world("felt", duration), config=lockstep_config(DT, 0.02)) as base:
+        res = _lockstep_run(base, duration)
+        base.settle()
+        traffic = base.traffic_summary()
+    assert res.first_fault == FAULT_NONE, res.reason
+    assert res.repeated_samples == 0 and traffic["tpdo_lost"] == 0 and traffic["tpdo_late"] == 0
+    # The bus's only change to the loop is the torque quantum (1/6 N per wheel; the encoder
+    # counts pass the simulator's readings on exactly). 2 % is the acceptance bound; the
+    # identification's own scatter is of that size: the same 6 s fit in-process with half a
+    # count of encoder noise gave 18.72, 18.39, 18.28, 18.81 kg for seeds 0-3 (std 1.3 %).
+    # Measured: +0.40 % here (19.845 kg against 19.766 kg), and 21.5541 against 21.5543 kg
+    # (-0.0008 %) for the whole 35 s walk of the command (the slow test below).
+    assert _felt_mass(res) == pytest.approx(ref, rel=0.02)
+
+
+def _run_cli(*args):
+    return CliRunner().invoke(app, ["run", *args, "--no-live", "--json"])
+
+
+def test_run_over_the_bus_prints_the_traffic_per_sync():
+    res = _run_cli("--base", "canopen-sim", "--duration", "0.5")
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["base"] == "canopen-sim" and out["clock"] == LOCKSTEP
+    assert out["periods"] == 500 and out["first_fault"] == 0
+    syncs = out["bus_syncs"]
+    assert syncs >= 502  # the run's 500 SYNCs, the closing zero write and disable
+    # per SYNC by hand: 1 SYNC (0 bytes), 3 RPDOs (4 bytes), 3 TPDO1 (8) and 3 TPDO2 (4): 10
+    # frames; heartbeats (3 per 50 ms of real time) come on top. A frame of n bytes is
+    # 47 + 8 n bits before stuffing: 47 + 3 * 79 + 3 * 111 + 3 * 79 = 854 bits per 1 ms at
+    # 1 Mbit/s = 85.4 %; worst-case stuffing adds floor((34 + 8 n - 1) / 4) per frame:
+    # 55 + 3 * 95 + 3 * 135 + 3 * 95 = 1030 bits = 103.0 %. A heartbeat is 55 bits (65 stuffed).
+    assert out["bus_tpdo_frames_per_sync"] == pytest.approx(6.0, abs=1e-12)
+    assert out["bus_other_frames_per_sync"] == 0.0
+    heartbeats = out["bus_frames_per_sync"] - 10.0  # per SYNC: 3 / 50 ms x the real time per SYNC
+    assert 0.0 <= heartbeats < 0.5, out["bus_frames_per_sync"]  # < 0.5: under 8 ms of real time per SYNC
+    assert out["bus_load_percent"] == pytest.approx(85.4 + heartbeats * 5.5, abs=1e-9)
+    assert out["bus_load_worst_stuffing_percent"] == pytest.approx(103.0 + heartbeats * 6.5, abs=1e-9)
+    assert out["bus_bitrate_bit_per_s"] == 1e6
+    for key in ("tpdo_late", "tpdo_lost", "rejected_frames", "bus_emcy_frames"):
+        assert out[key] == 0, key
+
+
+@pytest.mark.parametrize("args, words", [(["--base", "can"], ["--base", "can"]),
+                                         (["--sim", "--base", "canopen-sim"], ["--base", "canopen-sim and sim"]),
+                                         ([], ["--base", "none", "--sim or --loopback"])])
+def test_run_needs_one_base(args, words):
+    res = CliRunner().invoke(app, ["run", *args, "--duration", "0.5"])
+    assert res.exit_code == EXIT_USAGE, res.output
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ropod: error: "), res.stderr
+    for word in words:
+        assert word in lines[0], (word, lines[0])
+
+
+@pytest.mark.slow
+def test_run_felt_over_the_bus_within_2_percent_of_in_process():
+    # the acceptance run: the whole felt walk (35 s), `--base canopen-sim` against `--base sim`
+    # (real time, in-process); 2 %: see test_felt_mass_over_the_bus_is_the_in_process_one
+    over_bus = json.loads(_run_cli("--base", "canopen-sim", "--scenario", "felt", "--duration", "35").stdout)
+    in_process = json.loads(_run_cli("--base", "sim", "--scenario", "felt", "--duration", "35").stdout)
+    assert over_bus["first_fault"] == 0 and over_bus["tpdo_lost"] == 0
+    assert over_bus["felt_mass_x_kg"] == pytest.approx(in_process["felt_mass_x_kg"], rel=0.02)
+
+
 # --- faults to the safe state ----------------------------------------------------------------
 
-def _run_with_fault(inject, code, node_id, at=200, duration=2.0, config=CONFIG, runtime_faults=(FAULT_BASE,)):
-    """A walk over the bus; ``inject(drives)`` at period ``at``; returns (result, base fault, history)."""
+def _run_with_fault(inject, code, node_id, at=200, duration=2.0, config=CONFIG, runtime_faults=(FAULT_BASE,),
+                    on_rig=None):
+    """A walk over the bus; ``inject(drives)`` at period ``at`` (``on_rig(rig)`` first, if given);
+    returns (result, base fault, time of the injection)."""
     plant = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), WALK, angle_resolution=0.0)
     r = Rig(plant=plant, config=config)
     try:
+        if on_rig is not None:
+            on_rig(r)
         def hook(k, rec):
             if k == at:
                 inject(r.drives)
@@ -363,43 +490,129 @@ def test_a_refused_torque_is_a_named_fault():
 
 
 def test_a_lost_heartbeat_is_a_named_fault():
-    # heartbeat every 10 ms, lost after 40 ms of real time: a few hundred lockstep periods at most
+    # heartbeat every 10 ms, lost after 40 ms of bus time (real time, whatever the lockstep's
+    # pace): the master hears, like the test, each frame's receive timestamp
     cfg = Cia402Config(read_wait=2.0, enable_timeout=5.0, heartbeat_period=0.01, heartbeat_timeout=0.04)
+    heartbeats, answers = [], {n: [] for n in NODES}
+
+    def listen(r):
+        r.master_net.subscribe(0x703, lambda cob, data, ts: heartbeats.append(ts))
+        for n in NODES:  # the k-th TPDO1 of a drive answers SYNC k
+            r.master_net.subscribe(0x180 + n, lambda cob, data, ts, n=n: answers[n].append(ts))
     res, fault, t0 = _run_with_fault(lambda d: d.stop_heartbeat(3), DriveFault.HEARTBEAT_LOST, 3,
-                                     duration=30.0, config=cfg)
+                                     duration=30.0, config=cfg, on_rig=listen)
     assert res.periods < 30000  # it ended at the fault, not after the run's duration
+    # the first SYNC whose answers came more than the timeout after the last heartbeat: the
+    # fault is judged at the write after that sample is read, so within 2 periods of it
+    n = min(len(a) for a in answers.values())
+    newest = np.max([a[:n] for a in answers.values()], axis=0)  # per SYNC, its last answer
+    first_late = int(np.flatnonzero(newest - heartbeats[-1] > cfg.heartbeat_timeout)[0]) + 1
+    k_fault = int(np.flatnonzero(res.record.fault != FAULT_NONE)[0])
+    sample = round(res.record.t_hw[k_fault] / DT)  # the SYNC of the sample the fault was judged on
+    assert first_late <= sample <= first_late + 2, (first_late, sample)
+    assert "before the drives' newest answer" in fault[2]
 
 
-def test_garbage_and_a_flood_from_another_node_are_counted_not_a_fault():
-    # another node floods the bus with random frames on ids no drive uses, and sends frames of
-    # the wrong length on the drives' TPDO COB-IDs; seeded
-    rng = np.random.default_rng(23)
+def test_a_write_the_bus_refuses_is_the_safe_state_at_once():
+    # the CAN controller refuses the frames (bus off, transmit buffer full): the write fails,
+    # the runtime's FAULT_BASE at once, with the bus's reason; nobody can be commanded, the run ends
     plant = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), WALK, angle_resolution=0.0)
     r = Rig(plant=plant)
-    rogue = can.Bus(interface="virtual", channel=r.channel)
-    sent_garbage = 0
+    send = r.master_net.bus.send
+
+    def refuse(msg, timeout=None):
+        raise can.CanOperationError("Transmit buffer full")
     try:
         def hook(k, rec):
-            nonlocal sent_garbage
-            for _ in range(5):  # 5 random frames per period on ids 0x400-0x4FF (unused here)
-                rogue.send(can.Message(arbitration_id=int(rng.integers(0x400, 0x500)), is_extended_id=False,
-                                       data=rng.integers(0, 256, int(rng.integers(0, 9))).astype(np.uint8).tobytes()))
-            if k % 10 == 0:  # a 3-byte frame on a drive's TPDO1 (8 bytes) and TPDO2 (4 bytes)
-                node = NODES[k // 10 % 3]
-                for cob in (0x180 + node, 0x280 + node):
-                    rogue.send(can.Message(arbitration_id=cob, is_extended_id=False, data=b"\x01\x02\x03"))
-                    sent_garbage += 1
+            if k == 200:
+                r.master_net.bus.send = refuse
         res = Runner(r.base, CompliantController(ControllerConfig()),
-                     RunnerConfig(realtime=False, callback_every=1), clock=VirtualClock()).run(0.6, on_period=hook)
-        _settle(r)
-        time.sleep(0.05)  # the last garbage frames reach the master's receive thread
-        rejected = r.base.rejected_frames
+                     RunnerConfig(realtime=False, callback_every=1), clock=VirtualClock()).run(2.0, on_period=hook)
+    finally:
+        r.master_net.bus.send = send
+        r.close()
+    assert res.first_fault == FAULT_BASE, res.reason
+    assert res.base_error == "CAN bus: Transmit buffer full"
+    # refused from period 201 on (the hook runs after period 200): the fault is that period's
+    assert res.fault_time == pytest.approx(201 * DT, abs=1e-9) and res.periods == 201
+    assert np.all(res.record.wheel_force[200:] == 0.0)
+
+
+# a classic CAN frame of n data bytes with an 11-bit id: 47 + 8 n bits before stuffing (ISO 11898-1)
+def _bits(n):
+    return 47 + 8 * n
+
+
+def test_frame_lengths_in_bits_by_hand():
+    # 8 bytes, 11-bit id: 47 + 64 = 111 bits; worst-case stuffing over SOF..CRC (34 + 64 = 98
+    # bits): one per 4 after the first, (98 - 1) // 4 = 24 more. 29-bit id: 67 + 64 = 131,
+    # stuffing over 54 + 64 = 118 bits: 29 more. An empty frame (SYNC): 47, 8 stuffed.
+    assert [frame_bits(8), frame_bits(8, stuffed=True)] == [111, 135]
+    assert [frame_bits(8, extended=True), frame_bits(8, extended=True, stuffed=True)] == [131, 160]
+    assert [frame_bits(0), frame_bits(0, stuffed=True)] == [47, 55]
+    with pytest.raises(ParameterError, match="data_bytes = 9: must be an integer 0..8"):
+        frame_bits(9)
+
+
+def test_a_bus_flooded_to_80_percent_with_garbage_on_the_drives_ids_runs_until_the_drives_stop():
+    # another node loads the bus to 80 % with random frames (seeded), and sends frames on the
+    # drives' own TPDO COB-IDs that no drive sends: the wrong length, and a statusword of no
+    # power state; the controller runs on, every such frame is counted; then the drives fall
+    # silent and the base goes to its safe state with the named fault. At 500 Hz: the drives'
+    # own traffic, 854 bits per SYNC (test_run_over_the_bus_prints_the_traffic_per_sync), is
+    # 42.7 % of the 2000 bits a 1 Mbit/s bus carries in 2 ms (at 1 kHz it alone is 85 %)
+    dt, bitrate, silent_at = 2e-3, 1e6, 300
+    heartbeat_bits = 3 * _bits(1) * dt / 0.05  # 3 drives, one 1-byte frame every 50 ms each
+    flood_bits = 0.8 * bitrate * dt - 854 - heartbeat_bits  # per period: 739 bits
+    rng = np.random.default_rng(23)
+    plant = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0), dt=dt), WALK, dt=dt, angle_resolution=0.0)
+    config = Cia402Config(dt=dt, read_wait=0.5, enable_timeout=5.0)  # a silent drive's read waits once
+    base = SimulatedCanopenBase(plant, units=UNITS, config=config)
+    rogue = can.Bus(interface="virtual", channel=base.channel)
+    sent = {"bits": 0.0, "garbage": 0}
+    before = {}
+    try:
+        def send(cob, data):
+            rogue.send(can.Message(arbitration_id=cob, is_extended_id=False, data=data))
+            sent["bits"] += _bits(len(data))
+
+        def hook(k, rec):
+            if k == silent_at:
+                before.update(base.traffic_summary(), repeated=int(np.count_nonzero(rec.flags[:k] & F_REPEATED)))
+                for node in NODES:
+                    base.drives.silence(node)
+            if k % 5 == 0:  # garbage on one drive's TPDO1 (8 bytes) and TPDO2 (4 bytes)
+                node = NODES[k // 5 % 3]
+                send(0x180 + node, b"\x01\x02\x03")                             # too short
+                send(0x280 + node, bytes(7))                                       # too long
+                send(0x180 + node, b"\x03\x00" + rng.bytes(6))                   # 0x0003: no state
+                sent["garbage"] += 3
+            while sent["bits"] < flood_bits * k:  # the flood: random frames of nodes 64..127
+                cob = int(rng.choice([0x180, 0x200, 0x280, 0x300, 0x380, 0x480, 0x580])) + int(rng.integers(64, 128))
+                send(cob, rng.bytes(int(rng.integers(0, 9))))
+        res = Runner(base, CompliantController(ControllerConfig(dt=dt)), RunnerConfig(realtime=False, callback_every=1),
+                     clock=VirtualClock()).run(0.7, on_period=hook)
+        base.settle(0.2)
+        rejected, fault = base.master.rejected_frames, base.master.fault
     finally:
         rogue.shutdown()
-        r.close()
-    assert res.first_fault == FAULT_NONE, res.reason
-    assert res.periods == 600
-    assert rejected == sent_garbage > 0
+        base.close()
+    # the load before the silence, counted on the bus by frame lengths: 80 % within 1 % (the
+    # heartbeats follow real time, not SYNCs: +-0.3 %; the last frames still in flight)
+    assert before["bus_load_percent"] == pytest.approx(80.0, abs=1.0)
+    assert before["bus_other_frames_per_sync"] > 5  # the flood: 739 bits of 79-bit frames on average
+    # the controller ran on every sample while the drives answered (none late; "lost" there are
+    # the answers to the SYNC just sent, on their way)
+    assert before["repeated"] == 0 and before["tpdo_late"] == 0 and before["tpdo_lost"] <= len(NODES)
+    assert np.all(res.record.fault[:silent_at] == FAULT_NONE)
+    assert rejected == sent["garbage"] > 100
+    # silent drives: the safe state with the named fault, within the drive timeout + 2 periods
+    assert res.first_fault in (FAULT_BASE, FAULT_STALE), res.reason
+    assert fault[0] == DriveFault.TPDO_MISSING, fault
+    t_silent = silent_at * dt
+    assert t_silent + CONFIG.tpdo_timeout - 1e-9 <= res.fault_time <= t_silent + CONFIG.tpdo_timeout + 2 * dt + 1e-9
+    k_fault = int(np.flatnonzero(res.record.fault != FAULT_NONE)[0])
+    assert np.all(res.record.wheel_force[k_fault:] == 0.0)
 
 
 def test_write_after_a_fault_raises_and_zero_keeps_the_safe_state(rig):

@@ -26,7 +26,10 @@ Per period (the runtime's rate is the SYNC rate):
   which retransmits) shifts that drive's count by one SYNC.
 
 Faults (:class:`DriveFault`, each named with its drive): heartbeat lost
-(no heartbeat for ``heartbeat_timeout``), EMCY received, statusword fault bit,
+(no heartbeat for ``heartbeat_timeout`` of bus time: the receive timestamps of
+the frames the master has taken in, so a master that falls behind its own
+receive queue, e.g. a loaded computer, does not take the heartbeats still
+queued for lost), EMCY received, statusword fault bit,
 a drive that left operation enabled, no TPDO for more than ``tpdo_timeout``
 (the runtime's drive timeout), a torque the drive did not apply (0x6077
 differs from the target by more than ``torque_tolerance`` for
@@ -36,10 +39,19 @@ disable voltage, the others quick stop, and ``write`` raises
 once, the controller goes safe and the run ends); :attr:`fault` keeps what
 happened, and zero writes keep the safe state without raising again.
 
-A frame of the wrong length on a drive's TPDO COB-ID (another node's garbage)
-is dropped and counted (:attr:`rejected_frames`); if the drive's own frames
-stop, that is the missing-TPDO fault. (CAN has no sender authentication: a
-frame of the right length on that COB-ID cannot be told from the drive's.)
+Frames on a drive's TPDO COB-IDs that the drive cannot have sent (another
+node's garbage) are dropped and counted in :attr:`rejected_frames`: the wrong
+length for the mapping, a statusword that shows no CiA 402 power state, or a
+second TPDO1 for one SYNC (a synchronous TPDO answers each SYNC once; the
+first one counts). If the drive's own frames stop, that is the missing-TPDO
+fault. (CAN has no sender authentication: a frame that passes these checks
+cannot be told from the drive's; the controller's encoder-jump check judges
+its position.)
+
+Counters of the cyclic exchange: :attr:`late_answers` (a drive's answer to
+the last SYNC not yet in when ``read`` came, so the sample was an older one)
+and :attr:`unanswered` (SYNCs a drive has not answered: lost, or still on
+their way).
 """
 
 from __future__ import annotations
@@ -131,7 +143,8 @@ class Cia402Config:
     torque_tolerance: per mille between target and actual torque still taken
     as applied; torque_refused_periods: SYNCs in a row beyond it that make a
     refusal (a drive's current loop needs a SYNC or two to follow);
-    sdo_timeout: s per SDO answer; enable_timeout: s for the state machine to
+    bitrate: the bus's bit rate, bit/s (set on the interface, e.g. ``ip link``;
+    here for the bus-load figures); sdo_timeout: s per SDO answer; enable_timeout: s for the state machine to
     reach operation enabled; read_wait: s that ``read`` waits for the answer to
     the last SYNC from every drive that answered the one before (0: never
     waits, as the protocol says; tests in lockstep use more).
@@ -143,12 +156,13 @@ class Cia402Config:
     tpdo_timeout: float = 0.02
     torque_tolerance: int = 1
     torque_refused_periods: int = 3
+    bitrate: float = 1e6
     sdo_timeout: float = 0.5
     enable_timeout: float = 1.0
     read_wait: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("dt", "heartbeat_period", "heartbeat_timeout", "tpdo_timeout", "sdo_timeout",
+        for name in ("dt", "heartbeat_period", "heartbeat_timeout", "tpdo_timeout", "bitrate", "sdo_timeout",
                      "enable_timeout"):
             check_positive(name, getattr(self, name))
         check_nonnegative("read_wait", self.read_wait)
@@ -209,14 +223,17 @@ class Cia402WheelBase:
         self._torque_actual = np.zeros((n, _RING), dtype=np.int64)
         self._target = np.zeros((n, _RING), dtype=np.int64)  # per mille sent before each SYNC
         self._velocity = np.zeros(n, dtype=np.int64)           # counts/s, newest TPDO2
-        self._heartbeat = np.full(n, math.nan)               # time.monotonic() of the last heartbeat
+        self._heartbeat = np.full(n, math.nan)               # bus time of each drive's last heartbeat, s
+        self._bus_time = math.nan                            # receive timestamp of the newest drive sample, s
         self._emcy: list[tuple[int, int]] = []                # (node id, error code) not yet judged
         self._refusing = np.zeros(n, dtype=np.int64)         # SYNCs in a row the torque was not applied
         self._judged = np.zeros(n, dtype=np.int64)           # the sample the refusal count last saw
         self._angle = np.zeros(n)
         self._per_mille = np.zeros(n, dtype=np.int64)
         self.syncs = 0
-        self.rejected_frames = 0  # frames on the drives' TPDO COB-IDs of the wrong length
+        self.rejected_frames = 0  # frames on the drives' TPDO COB-IDs no drive sent (module docstring)
+        self.late_answers = 0     # (drive, SYNC) answers not in when read came
+        self._read_sync = 0       # the SYNC the last read looked at
         self._tpdo_bytes = [(0, 0)] * n
         self.fault: tuple[DriveFault, int, str] = (DriveFault.NONE, 0, "")
         self.identity: list[dict] = []
@@ -262,7 +279,7 @@ class Cia402WheelBase:
                                     f"{MODE_CYCLIC_SYNC_TORQUE} (cyclic synchronous torque)")
         self._map_pdos(j, node)
         sdo(0x1017, 0, round(self.config.heartbeat_period * 1e3))
-        node.nmt.add_heartbeat_callback(lambda state, j=j: self._on_heartbeat(j))
+        node.nmt.add_heartbeat_callback(lambda state, j=j, nmt=node.nmt: self._on_heartbeat(j, nmt.timestamp))
         node.emcy.add_callback(lambda err, nid=node_id: self._on_emcy(nid, err))
         return node
 
@@ -297,16 +314,25 @@ class Cia402WheelBase:
     # --- the bus's callbacks (the network's receive thread) ------------------------------------
     def _on_tpdo1(self, j: int, m) -> None:
         with self._cond:
-            if len(m.data) != self._tpdo_bytes[j][0]:  # not the drive's frame: garbage on its COB-ID
+            # not the drive's frame (garbage on its COB-ID): the wrong length, a second answer to
+            # one SYNC, or a statusword of no power state
+            if len(m.data) != self._tpdo_bytes[j][0] or self._answered[j] >= self.syncs:
+                self.rejected_frames += 1
+                return
+            status = m[STATUSWORD[0]].raw
+            try:
+                decode_statusword(status)
+            except ParameterError:
                 self.rejected_frames += 1
                 return
             n = self._answered[j] + 1
             r = n % _RING
-            self._status[j, r] = m[STATUSWORD[0]].raw
+            self._status[j, r] = status
             self._counts[j, r] = m[POSITION_ACTUAL[0]].raw
             if self._has_torque_actual[j]:
                 self._torque_actual[j, r] = m[TORQUE_ACTUAL[0]].raw
             self._answered[j] = n
+            self._bus_time = m.timestamp if math.isnan(self._bus_time) else max(self._bus_time, m.timestamp)
             self._cond.notify_all()
 
     def _on_tpdo2(self, j: int, m) -> None:
@@ -316,8 +342,9 @@ class Cia402WheelBase:
             return
         self._velocity[j] = m[VELOCITY_ACTUAL[0]].raw
 
-    def _on_heartbeat(self, j: int) -> None:
-        self._heartbeat[j] = time.monotonic()
+    def _on_heartbeat(self, j: int, timestamp: float) -> None:
+        with self._cond:
+            self._heartbeat[j] = timestamp
 
     def _on_emcy(self, node_id: int, err) -> None:
         if err.code & 0xFF00:  # 0x00xx is "error reset / no error"
@@ -330,6 +357,9 @@ class Cia402WheelBase:
             if self.config.read_wait > 0.0:  # for the drives that answered the SYNC before this one
                 waited = self._answered >= self.syncs - 1
                 self._cond.wait_for(lambda: np.all(self._answered[waited] >= self.syncs), self.config.read_wait)
+            if self._read_sync != self.syncs:  # each (drive, SYNC) counted once
+                self._read_sync = self.syncs
+                self.late_answers += int(np.count_nonzero(self._answered < self.syncs))
             n = int(self._answered.min())
             if n == 0:
                 raise TimeoutError("no sample yet: a drive has not answered any SYNC (enable first)")
@@ -386,9 +416,8 @@ class Cia402WheelBase:
                 # hold the last command while the drive acts on its own (or has not answered yet)
                 commands[j] = int(step) if step is not None else (commands[j] if s is not None else 0)
             self._send(commands, zero)
-        with self._cond:
-            now = time.monotonic()
-            self._heartbeat[np.isnan(self._heartbeat)] = now  # the timeout runs from here on
+        with self._cond:  # a drive not heard yet: its timeout runs from the newest answer on
+            self._heartbeat[np.isnan(self._heartbeat)] = self._bus_time
 
     def disable(self) -> None:
         """Disable voltage on every drive (the wheels turn freely)."""
@@ -405,13 +434,26 @@ class Cia402WheelBase:
                 self.network.unsubscribe(node.tpdo.map[2].cob_id)
 
     @property
+    def answered(self) -> np.ndarray:
+        """SYNCs each drive has answered (its TPDO1s taken in), in wheel order."""
+        with self._cond:
+            return self._answered.copy()
+
+    @property
+    def unanswered(self) -> int:
+        """SYNCs sent that a drive has not answered, summed over the drives (lost or on their way)."""
+        with self._cond:
+            return int(np.sum(self.syncs - self._answered))
+
+    @property
     def velocity(self) -> np.ndarray:
         """The drives' newest velocity actual (0x606C) as wheel speeds, rad/s."""
         return np.array([u.wheel_speed(v) for u, v in zip(self.units, self._velocity)])
 
     # --- internals -------------------------------------------------------------------------
     def _send(self, controlwords, per_mille) -> None:
-        """Each drive's RPDO, then one SYNC; the bus's errors as OSError (the runtime's link down)."""
+        """Each drive's RPDO, then one SYNC; the bus's errors as OSError (the runtime's link down).
+        The SYNC is counted before it goes out: its answers may arrive before transmit returns."""
         s = self.syncs + 1
         try:
             for j, node in enumerate(self.nodes):
@@ -420,16 +462,16 @@ class Cia402WheelBase:
                 rx[TARGET_TORQUE[0]].raw = int(per_mille[j])
                 self._target[j, s % _RING] = per_mille[j] if controlwords[j] == Command.ENABLE_OPERATION else 0
                 rx.transmit()
+            with self._cond:
+                self.syncs = s
             self.network.sync.transmit()
         except can.CanError as e:
             raise OSError(f"CAN bus: {e}") from e
-        with self._cond:
-            self.syncs = s
 
     def _judge(self) -> None:
         """The newest sample's faults, in the order of :class:`DriveFault`; latches the first."""
-        now = time.monotonic()
         with self._cond:
+            heartbeat_age = self._bus_time - self._heartbeat  # NaN before the first: not judged
             emcy = list(self._emcy)
             answered = self._answered.copy()
             status = self._status[np.arange(len(self.nodes)), answered % _RING]
@@ -437,9 +479,10 @@ class Cia402WheelBase:
             target = self._target[np.arange(len(self.nodes)), answered % _RING]
         timeout_syncs = self.config.tpdo_timeout / self.dt
         for j, node_id in enumerate(self.node_ids):
-            if now - self._heartbeat[j] > self.config.heartbeat_timeout:
+            if heartbeat_age[j] > self.config.heartbeat_timeout:
                 return self._latch(DriveFault.HEARTBEAT_LOST, node_id,
-                                   f"last {now - self._heartbeat[j]:.3f} s ago, timeout {self.config.heartbeat_timeout} s")
+                                   f"last {heartbeat_age[j]:.3f} s before the drives' newest answer, "
+                                   f"timeout {self.config.heartbeat_timeout} s")
             for nid, code in emcy:
                 if nid == node_id:
                     return self._latch(DriveFault.EMCY, node_id, f"error code 0x{code:04X}")

@@ -13,7 +13,16 @@ any drive. Per SYNC, in this order (the order of a real CST drive):
 3. the plant (any :class:`ropod.interface.WheelBase`, e.g. the simulator's
    ``SimulatedWheelBase``, enabled here) holds those forces for one period;
 4. each drive samples its wheel angle (counts), the velocity over the period
-   (counts/s), the torque it applied, and sends its TPDOs.
+   (counts/s), the torque it applied, and sends its TPDOs; the plant's truth
+   after that SYNC is kept (:meth:`truth_at`, for the runtime's record).
+
+Heartbeat: each drive produces its own (0x700 + id, every 0x1017 ms, as the
+master set it) like a drive's firmware does, whatever else the process is
+doing: a timer thread sends the heartbeats that are due, and so does each SYNC
+before its TPDOs. (canopen's producer is a thread of its own that the busy
+lockstep threads can starve of the interpreter for longer than a heartbeat
+timeout on a loaded machine; then a drive that answers every SYNC would look
+dead. A drive's answer is never newer than its heartbeat schedule here.)
 
 Faults for tests (what goes wrong on a robot): :meth:`fail` (a drive fault:
 statusword fault bit and an EMCY), :meth:`send_emcy`, :meth:`stop_heartbeat`,
@@ -24,7 +33,9 @@ target).
 
 from __future__ import annotations
 
+import math
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -48,8 +59,10 @@ from .cia402 import (
 )
 
 EDS_PATH = Path(__file__).with_name("cia402_servo.eds")
+TRUTH_RING = 1024  # SYNCs of the plant's truth kept (a sample is never that far behind)
 SYNC_COB_ID = 0x80
-NMT_OPERATIONAL = 5  # canopen's state code of OPERATIONAL (NMT command 1, start)
+# the state byte of a heartbeat per NMT state (CiA 301)
+NMT_STATE_CODES = {"INITIALISING": 0, "STOPPED": 4, "OPERATIONAL": 5, "PRE-OPERATIONAL": 127}
 
 
 class _Drive:
@@ -65,6 +78,8 @@ class _Drive:
         self.counts = 0
         self.torque_actual = 0
         self.mapped = False
+        self.heartbeat_period = 0.0  # s, 0: off (the producer time 0x1017)
+        self.heartbeat_due = math.inf  # time.monotonic() of the next heartbeat
 
 
 class SimulatedDrives:
@@ -97,12 +112,22 @@ class SimulatedDrives:
                 round(u.rated_torque * 1e3))  # the motor's rated torque, mN m
             node.add_write_callback(self._on_write)
             network.add_node(node)
-            self.drives.append(_Drive(node, u))
+            drive = _Drive(node, u)
+            # the drive's own heartbeat producer instead of canopen's thread (module docstring)
+            node.nmt.start_heartbeat = lambda ms, d=drive: self._set_heartbeat(d, ms * 1e-3)
+            node.nmt.stop_heartbeat = lambda d=drive: self._set_heartbeat(d, 0.0)
+            self.drives.append(drive)
+        self._closed = threading.Event()
+        self._beat_changed = threading.Event()
+        self._beater = threading.Thread(target=self._beat, name="simulated drives' heartbeats", daemon=True)
+        self._beater.start()
         self._force = np.zeros(n)
         self._angle = np.asarray(plant.read()[1], dtype=float).copy()
         for d, a in zip(self.drives, self._angle):
             d.counts = int(d.units.counts(a))
         self.syncs = 0
+        self._truths = [None] * TRUTH_RING
+        self._truths[0] = plant.truth
         plant.enable()
         network.subscribe(0, self._on_nmt)  # after each node's own NMT handler
         network.subscribe(SYNC_COB_ID, self._on_sync)
@@ -117,6 +142,9 @@ class SimulatedDrives:
             if d.node.nmt.state == "OPERATIONAL" and not d.mapped:
                 d.node.rpdo.read(from_od=False)  # the mapping the master wrote over SDO
                 d.node.tpdo.read(from_od=False)
+                for m in d.node.tpdo.map.values():  # a drive does not take in frames on its own TPDO
+                    if m.cob_id:                     # COB-IDs (another node's garbage would become
+                        self.network.unsubscribe(m.cob_id, m.on_message)  # its next answer)
                 d.mapped = True
             elif d.node.nmt.state != "OPERATIONAL":
                 d.mapped = False
@@ -133,8 +161,33 @@ class SimulatedDrives:
                 if d.node.object_dictionary[index] is od:
                     d.node.data_store.setdefault(MODES_DISPLAY[0], {})[0] = bytes(data)
 
+    def _set_heartbeat(self, d: _Drive, period: float) -> None:
+        with self._lock:
+            d.heartbeat_period = period
+            d.heartbeat_due = time.monotonic() if period > 0.0 else math.inf  # the first one now
+        self._beat_changed.set()
+
+    def _send_due_heartbeats(self) -> float:
+        """Send every heartbeat that is due (one per drive, however late); the next one's due time.
+        Call with the lock held."""
+        now = time.monotonic()
+        for d in self.drives:
+            if d.heartbeat_due <= now:
+                self.network.send_message(0x700 + d.node.id, bytes([NMT_STATE_CODES[d.node.nmt.state]]))
+                late = now - d.heartbeat_due
+                d.heartbeat_due += d.heartbeat_period * (1 + math.floor(late / d.heartbeat_period))
+        return min(d.heartbeat_due for d in self.drives)
+
+    def _beat(self) -> None:
+        while not self._closed.is_set():
+            with self._lock:
+                due = self._send_due_heartbeats()
+            self._beat_changed.wait(min(max(due - time.monotonic(), 0.0), 0.1))
+            self._beat_changed.clear()
+
     def _on_sync(self, can_id, data, timestamp):
         with self._lock:
+            self._send_due_heartbeats()  # before the answer: never an answer newer than a heartbeat due
             dt = self.plant.dt
             for j, d in enumerate(self.drives):
                 controlword, target = self._rpdo(d)
@@ -150,6 +203,7 @@ class SimulatedDrives:
                 self._force[j] = float(d.units.wheel_force(applied))
             self.plant.write(self._force)
             self.syncs += 1
+            self._truths[self.syncs % TRUTH_RING] = self.plant.truth
             angle = np.asarray(self.plant.read()[1], dtype=float)
             for j, d in enumerate(self.drives):
                 counts = int(d.units.counts(angle[j]))
@@ -176,6 +230,16 @@ class SimulatedDrives:
                 var.raw = values[var.index]
             m.transmit()
 
+    def truth_at(self, sync: int):
+        """The plant's truth (:class:`ropod.sim.wheel_base.Truth`) after SYNC number ``sync`` (0:
+        before the first); ParameterError if that SYNC is not handled yet or too old to be kept."""
+        with self._lock:
+            truth = self._truths[sync % TRUTH_RING] if 0 <= self.syncs - sync < TRUTH_RING else None
+        if truth is None:
+            raise ParameterError(f"sync = {sync!r}: the drives have handled {self.syncs} SYNCs and keep "
+                                 f"the truth of the last {TRUTH_RING}")
+        return truth
+
     # --- faults (tests) ---------------------------------------------------------------------
     def _drive(self, node_id: int) -> _Drive:
         for d in self.drives:
@@ -196,7 +260,8 @@ class SimulatedDrives:
         self._drive(node_id).node.emcy.send(code, 0x08)
 
     def stop_heartbeat(self, node_id: int) -> None:
-        self._drive(node_id).node.nmt.stop_heartbeat()
+        """The drive's heartbeat producer stops (its NMT state machine hung, say); it still answers SYNCs."""
+        self._set_heartbeat(self._drive(node_id), 0.0)
 
     def silence(self, node_id: int) -> None:
         """The drive stops sending its TPDOs (a broken transmitter, a pulled cable)."""
@@ -213,8 +278,9 @@ class SimulatedDrives:
         self._drive(node_id).refusing = True
 
     def close(self) -> None:
-        for d in self.drives:
-            d.node.nmt.stop_heartbeat()
+        self._closed.set()
+        self._beat_changed.set()
+        self._beater.join()
         self.network.unsubscribe(SYNC_COB_ID, self._on_sync)
         self.network.unsubscribe(0, self._on_nmt)
 
