@@ -55,7 +55,7 @@ from rich.table import Table
 
 import ropod
 from ropod._jit import JIT
-from ropod.control.controller import CompliantController, ControllerConfig
+from ropod.control import CompliantController, ControllerConfig
 from ropod.params import AXES, SAMPLE_TIME, TABLE_I, AxisParams, RobotParams
 from ropod.plant.decoupled import plant_params
 from ropod.plant.sensors import IDEAL, Encoders

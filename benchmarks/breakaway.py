@@ -39,7 +39,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ropod.control.controller import ControllerConfig
+from ropod.control import ControllerConfig
 from ropod.params import AXES, TABLE_I, TABLE_IV
 from ropod.plant.decoupled import FrictionCurve
 from ropod.plant.presliding import DAMPING_RATIO_RANGE, STIFFNESS_RANGE, Bristles

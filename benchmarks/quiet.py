@@ -37,7 +37,7 @@ import control as ct
 import numpy as np
 
 from ropod.analysis.felt import measure_felt
-from ropod.control.controller import ControllerConfig
+from ropod.control import ControllerConfig
 from ropod.observer import filter_pole
 from ropod.params import TABLE_I
 from ropod.plant.sensors import DEFAULT_RESOLUTION, Encoders

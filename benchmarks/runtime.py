@@ -38,7 +38,7 @@ import time
 
 import numpy as np
 
-from ropod.control.controller import CompliantController, ControllerConfig
+from ropod.control import CompliantController, ControllerConfig
 from ropod.runtime import realtime
 from ropod.runtime.loopback import LoopbackBase
 from ropod.runtime.record import F_READ_FAILED, F_REPEATED, F_SKIPPED

@@ -19,10 +19,7 @@ import numpy as np
 import pytest
 
 from ropod.control.allocation import (
-    LIMIT_FORCE,
-    LIMIT_NONE,
-    LIMIT_NONFINITE,
-    LIMIT_POWER,
+    Limit,
     MAX_WHEEL_FORCE,
     MAX_WHEEL_POWER,
     WheelLimits,
@@ -90,16 +87,16 @@ def test_sweep_limits_direction_and_maximality():
     out = allocate(GEOMETRY, LIMITS, wrench, rim)
     codes = out.limit
     # the sweep exercises every branch (counts measured: printed on failure)
-    counts = {c: int(np.sum(codes == c)) for c in (LIMIT_NONE, LIMIT_FORCE, LIMIT_POWER)}
+    counts = {c: int(np.sum(codes == c)) for c in (Limit.NONE, Limit.FORCE, Limit.POWER)}
     assert all(v > 1000 for v in counts.values()), counts
-    assert not np.any(codes == LIMIT_NONFINITE)
+    assert not np.any(codes == Limit.NONFINITE)
 
     # limits hold strictly (the issue allows 1e-9 relative; the kernel's 8-ulp shrink gives 0)
     assert np.max(np.abs(out.forces)) <= LIMITS.max_force
     assert np.max(np.abs(out.forces * rim)) <= LIMITS.max_power
 
     # unsaturated: unchanged, bit for bit
-    free = codes == LIMIT_NONE
+    free = codes == Limit.NONE
     assert np.all(out.scale[free] == 1.0)
     A, w = GEOMETRY.wrench_to_force, wrench[free]
     f0 = A[None, :, 0] * w[:, 0, None] + A[None, :, 1] * w[:, 1, None] + A[None, :, 2] * w[:, 2, None]
@@ -125,7 +122,7 @@ def test_sweep_limits_direction_and_maximality():
     wheel = out.wheel[sat]
     f_bind = np.abs(out.forces[rows, wheel])
     p_bind = np.abs(out.forces[rows, wheel] * rim[rows, wheel])
-    is_force = codes[sat] == LIMIT_FORCE
+    is_force = codes[sat] == Limit.FORCE
     assert np.all(np.abs(f_bind[is_force] / LIMITS.max_force - 1) < 1e-14)
     assert np.all(np.abs(p_bind[~is_force] / LIMITS.max_power - 1) < 1e-14)
 
@@ -145,7 +142,7 @@ def test_four_wheels():
     out = allocate(g, LIMITS, wrench, rim)
     assert np.max(np.abs(out.forces)) <= LIMITS.max_force
     assert np.max(np.abs(out.forces * rim)) <= LIMITS.max_power
-    sat = out.limit != LIMIT_NONE
+    sat = out.limit != Limit.NONE
     assert np.max(np.linalg.norm(out.wrench[sat] - out.scale[sat, None] * wrench[sat], axis=1)
                   / np.linalg.norm(out.wrench[sat], axis=1)) < 1e-9
 
@@ -159,7 +156,7 @@ def test_closed_form_capacity_of_symmetric_base():
         w = np.zeros(3)
         w[axis] = 1000.0
         out = allocate(GEOMETRY, LIMITS, w)
-        assert out.limit == LIMIT_FORCE
+        assert out.limit == Limit.FORCE
         assert abs(out.wrench[axis] / capacity - 1) < 1e-14
         assert abs(out.scale - capacity / 1000.0) < 1e-14
 
@@ -169,10 +166,10 @@ def test_power_limit_at_speed():
     wz = 5.0  # rim speed 1 m/s; 103 N there would be 103 W < 150 W, so force binds first
     rim = GEOMETRY.rim_speeds([0, 0, wz])
     out = allocate(GEOMETRY, LIMITS, [0, 0, 100.0], rim)
-    assert out.limit == LIMIT_FORCE
+    assert out.limit == Limit.FORCE
     rim = GEOMETRY.rim_speeds([0, 0, 10.0])  # 2 m/s: 103 N would be 206 W
     out = allocate(GEOMETRY, LIMITS, [0, 0, 100.0], rim)
-    assert out.limit == LIMIT_POWER
+    assert out.limit == Limit.POWER
     # power per wheel = 150 W -> force 75 N -> Mz = 3 d 75 = 45 N m
     assert abs(out.wrench[2] / 45.0 - 1) < 1e-14
     assert np.max(np.abs(out.forces)) <= 75.0
@@ -180,16 +177,16 @@ def test_power_limit_at_speed():
 
 def test_zero_wrench_and_zero_speed():
     out = allocate(GEOMETRY, LIMITS, [0.0, 0.0, 0.0], GEOMETRY.rim_speeds([1, 1, 1]))
-    assert out.limit == LIMIT_NONE and out.scale == 1.0 and np.all(out.forces == 0.0)
+    assert out.limit == Limit.NONE and out.scale == 1.0 and np.all(out.forces == 0.0)
     # at rest no power limit binds, however small
     out = allocate(GEOMETRY, WheelLimits(max_power=1e-9), [50.0, 0.0, 0.0], np.zeros(3))
-    assert out.limit == LIMIT_NONE and out.scale == 1.0
+    assert out.limit == Limit.NONE and out.scale == 1.0
     out = allocate(GEOMETRY, LIMITS, [50.0, 0.0, 0.0])  # rim_speed=None: at rest
-    assert out.limit == LIMIT_NONE
+    assert out.limit == Limit.NONE
     # max_power = inf disables the power limit
     out = allocate(GEOMETRY, WheelLimits(max_power=math.inf), [0, 0, 100.0],
                    GEOMETRY.rim_speeds([0, 0, 100.0]))
-    assert out.limit == LIMIT_FORCE
+    assert out.limit == Limit.FORCE
 
 
 @pytest.mark.parametrize(
@@ -206,7 +203,7 @@ def test_zero_wrench_and_zero_speed():
 @pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # uncompiled path
 def test_nonfinite_gives_zero_force(wrench, rim):
     out = allocate(GEOMETRY, LIMITS, wrench, rim)
-    assert out.limit == LIMIT_NONFINITE and out.reason == "nonfinite"
+    assert out.limit == Limit.NONFINITE and out.reason == "nonfinite"
     assert out.scale == 0.0 and out.wheel == -1
     assert np.all(out.forces == 0.0) and np.all(out.wrench == 0.0)
 

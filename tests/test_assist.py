@@ -8,12 +8,7 @@ from conftest import DT
 
 from ropod.control.allocation import MAX_WHEEL_FORCE, MAX_WHEEL_POWER
 from ropod.control.assist import fade
-from ropod.control.controller import (
-    X_ACC,
-    X_ACC_USED,
-    CompliantController,
-    ControllerConfig,
-)
+from ropod.control import CompliantController, ControllerConfig
 from ropod.kinematics import OmniGeometry
 from ropod.sim import operator as op
 from ropod.sim.closed_loop import simulate
@@ -70,10 +65,10 @@ def test_acceleration_limit_caps_the_observed_acceleration():
     for k in range(3000):
         t = k * DT
         c.update(t, direction * 0.5 * 2.0 * t * t)
-        used.append(np.hypot(*c.state[:2, X_ACC_USED]))
-    assert np.hypot(*c.state[:2, X_ACC]) > 1.9
+        used.append(np.hypot(*c.state["acc_used"][:2]))
+    assert np.hypot(*c.state["acc"][:2]) > 1.9
     assert max(used) <= 0.5 * (1 + 1e-12)
-    np.testing.assert_allclose(c.state[:2, X_ACC_USED] / np.linalg.norm(c.state[:2, X_ACC_USED]),
+    np.testing.assert_allclose(c.state["acc_used"][:2] / np.linalg.norm(c.state["acc_used"][:2]),
                                direction[:2], atol=1e-9)  # direction kept
 
 

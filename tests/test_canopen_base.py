@@ -18,13 +18,8 @@ canopen = pytest.importorskip("canopen", reason="the hardware extra (canopen, py
 can = pytest.importorskip("can", reason="the hardware extra (python-can) is not installed")
 
 from ropod.analysis.coupling import coupled_base  # noqa: E402
-from ropod.control.controller import (  # noqa: E402
-    FAULT_BASE,
-    FAULT_NONE,
-    FAULT_STALE,
-    CompliantController,
-    ControllerConfig,
-)
+from ropod.control import CompliantController, ControllerConfig  # noqa: E402
+from ropod.control.faults import FAULT_BASE, FAULT_NONE, FAULT_STALE  # noqa: E402
 from ropod.hardware.canopen import (  # noqa: E402
     Cia402Config,
     DRIVE_FAULT_REASONS,

@@ -6,7 +6,7 @@ import math
 import pytest
 
 from ropod.config import ConfigFile, load_setup, parse_setup
-from ropod.control.controller import ControllerConfig
+from ropod.control import ControllerConfig
 from ropod.params import TABLE_III, ParameterError
 
 TOML = """

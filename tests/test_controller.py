@@ -6,20 +6,7 @@ import numpy as np
 import pytest
 from conftest import DT
 
-from ropod.control.controller import (
-    FAULT_ENCODER_JUMP,
-    FAULT_INACTIVE,
-    FAULT_INPUT_SHAPE,
-    FAULT_NONE,
-    FAULT_POSITION_NONFINITE,
-    FAULT_REFERENCE_NONFINITE,
-    FAULT_STALE,
-    FAULT_TIME_NONFINITE,
-    FAULT_TIME_NOT_INCREASING,
-    X_ALLOC_SCALE,
-    CompliantController,
-    ControllerConfig,
-)
+from ropod.control import CompliantController, ControllerConfig, Fault
 from ropod.params import TABLE_III, TABLE_IV, AxisParams
 
 
@@ -42,9 +29,9 @@ def test_lifecycle():
     with pytest.raises(RuntimeError):
         c.activate()  # not configured
     c.configure(ControllerConfig())
-    assert np.all(c.update(0.0, [1.0, 2.0, 3.0]) == 0.0) and c.fault == FAULT_INACTIVE
+    assert np.all(c.update(0.0, [1.0, 2.0, 3.0]) == 0.0) and c.fault == Fault.INACTIVE
     c.activate()
-    assert c.fault == FAULT_NONE
+    assert c.fault == Fault.NONE
     run_constant_velocity(c, [0.5, 0.0, 0.0], 100)
     assert c.update(0.1, [0.05, 0, 0])[0] != 0.0
     c.deactivate()
@@ -182,7 +169,7 @@ def test_hold_stays_through_the_speed_fade_and_its_torque_is_within_the_wheel_li
     c.activate()
     for k in range(51):
         c.update(k * DT, np.array([0.0, 0.0, 0.01 * k]))
-    assert c.state[0, X_ALLOC_SCALE] < 0.5  # the limit acted
+    assert c.state["alloc_scale"] < 0.5  # the limit acted
     assert np.abs(c.wheel_forces).max() <= config.wheel_limits.max_force * (1 + 1e-12)
     assert c.output[2] < 0.0  # still turning it back
 
@@ -223,15 +210,15 @@ def _warm(c, n=200):
 
 
 @pytest.mark.parametrize("fault,make", [
-    (FAULT_POSITION_NONFINITE, lambda t, p: (t, [np.nan, p[1], p[2]])),
-    (FAULT_POSITION_NONFINITE, lambda t, p: (t, [p[0], np.inf, p[2]])),
-    (FAULT_TIME_NONFINITE, lambda t, p: (np.nan, p)),
-    (FAULT_TIME_NOT_INCREASING, lambda t, p: (t - DT, p)),        # duplicate sample
-    (FAULT_TIME_NOT_INCREASING, lambda t, p: (t - 0.5, p)),       # time going backwards
-    (FAULT_STALE, lambda t, p: (t + 10 * DT, p + 0.005)),         # 10 periods missing (max_dt = 5 dt)
-    (FAULT_ENCODER_JUMP, lambda t, p: (t + DT, p + [0.1, 0, 0])),  # 0.1 m in 1 ms = 100 m/s
-    (FAULT_ENCODER_JUMP, lambda t, p: (t + DT, p + [0, 0, 2 * math.pi])),  # yaw wrap
-    (FAULT_INPUT_SHAPE, lambda t, p: (t + DT, p[:2])),
+    (Fault.POSITION_NONFINITE, lambda t, p: (t, [np.nan, p[1], p[2]])),
+    (Fault.POSITION_NONFINITE, lambda t, p: (t, [p[0], np.inf, p[2]])),
+    (Fault.TIME_NONFINITE, lambda t, p: (np.nan, p)),
+    (Fault.TIME_NOT_INCREASING, lambda t, p: (t - DT, p)),        # duplicate sample
+    (Fault.TIME_NOT_INCREASING, lambda t, p: (t - 0.5, p)),       # time going backwards
+    (Fault.STALE, lambda t, p: (t + 10 * DT, p + 0.005)),         # 10 periods missing (max_dt = 5 dt)
+    (Fault.ENCODER_JUMP, lambda t, p: (t + DT, p + [0.1, 0, 0])),  # 0.1 m in 1 ms = 100 m/s
+    (Fault.ENCODER_JUMP, lambda t, p: (t + DT, p + [0, 0, 2 * math.pi])),  # yaw wrap
+    (Fault.INPUT_SHAPE, lambda t, p: (t + DT, p[:2])),
 ])
 def test_untrustworthy_input_gives_safe_state(fault, make):
     c = active()
@@ -245,14 +232,14 @@ def test_untrustworthy_input_gives_safe_state(fault, make):
     assert np.all(out == 0.0) and c.fault == fault
     c.activate()
     c.update(t + 3 * DT, p)
-    assert c.fault == FAULT_NONE
+    assert c.fault == Fault.NONE
 
 
 def test_nonfinite_reference_gives_safe_state():
     c = active()
     t, p = _warm(c)
     out = c.update(t + DT, p + 0.0005, v_ref=[0.0, np.nan, 0.0])
-    assert np.all(out == 0.0) and c.fault == FAULT_REFERENCE_NONFINITE
+    assert np.all(out == 0.0) and c.fault == Fault.REFERENCE_NONFINITE
 
 
 def test_every_output_finite_for_any_finite_input():
@@ -278,11 +265,10 @@ def test_every_output_finite_for_any_finite_input():
 
 def test_overflowing_reference_gives_safe_state_not_inf():
     # k D_d v_ref with v_ref = 1e308 overflows to inf; the output check catches it.
-    from ropod.control.controller import FAULT_OUTPUT_NONFINITE
     c = active()
     t, p = _warm(c)
     out = c.update(t + DT, p + 0.0005, v_ref=[1e308, 0.0, 0.0])
-    assert np.all(out == 0.0) and c.fault == FAULT_OUTPUT_NONFINITE
+    assert np.all(out == 0.0) and c.fault == Fault.OUTPUT_NONFINITE
 
 
 def test_set_nominal_is_bumpless_while_active():

@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 from ropod.analysis.criteria import check, check_axis
 from ropod.cli import app
 from ropod.config import load_config, parse_config
-from ropod.control.controller import ControllerConfig
+from ropod.control import ControllerConfig
 from ropod.params import TABLE_I, TABLE_III, AxisParams, ParameterError
 
 runner = CliRunner()

@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from ropod.cli import app
 from ropod.config import load_setup
-from ropod.control.controller import ControllerConfig
+from ropod.control import ControllerConfig
 from ropod.params import TABLE_I
 
 EXAMPLES = sorted((Path(__file__).parent.parent / "examples").glob("*.*ml"))

@@ -6,7 +6,7 @@ import pytest
 
 from ropod.analysis.felt import expected_bounds, expected_felt, measure_felt
 from ropod.analysis.fit import fit_line
-from ropod.control.controller import ControllerConfig
+from ropod.control import ControllerConfig
 from ropod.params import AXES, TABLE_I, TABLE_III, TABLE_IV
 from ropod.report.reproduce import ENCODERS
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ropod.control.controller import FAULT_REASONS
+from ropod.control.faults import FAULT_REASONS
 from ropod.log import McapLogger, write_response
 from ropod.log import read as read_log
 from ropod.params import TABLE_I

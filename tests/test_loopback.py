@@ -19,7 +19,8 @@ import time
 import numpy as np
 import pytest
 
-from ropod.control.controller import FAULT_BASE, FAULT_DEADLINE, FAULT_NONE, CompliantController, ControllerConfig
+from ropod.control import CompliantController, ControllerConfig
+from ropod.control.faults import FAULT_BASE, FAULT_DEADLINE, FAULT_NONE
 from ropod.interface import WheelBase
 from ropod.params import ParameterError
 from ropod.runtime import loopback

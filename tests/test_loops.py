@@ -16,7 +16,7 @@ from ropod.analysis.loops import (
     ideal_closed_loop,
     position_loop,
 )
-from ropod.control.controller import ControllerConfig
+from ropod.control import ControllerConfig
 from ropod.params import TABLE_I, AxisParams, RobotParams
 
 s = sp.Symbol("s")

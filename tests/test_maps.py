@@ -9,7 +9,7 @@ from test_loops import Cp, Gd, Gn, Gr, K, Qo, Qv, c, derived, k, s
 from ropod.analysis.frequency import frictionless
 from ropod.analysis.loops import closed_loop
 from ropod.analysis.maps import STRATEGIES, characteristic, hurwitz, stability_map
-from ropod.control.controller import ControllerConfig
+from ropod.control import ControllerConfig
 from ropod.params import TABLE_I
 
 pr, pn, pd, qn, qd, vn, vd, cn, cd = sp.symbols("p_r p_n p_d q_n q_d v_n v_d c_n c_d")

@@ -7,7 +7,7 @@ import pytest
 from conftest import settled
 from scipy.signal import lfilter
 
-from ropod.control.controller import ControllerConfig
+from ropod.control import ControllerConfig
 from ropod.observer import filter_pole
 from ropod.params import TABLE_III, ObserverParams
 from ropod.plant.sensors import IDEAL, Encoders

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from ropod.control.controller import ControllerConfig, inner_loop_poles
+from ropod.control.config import ControllerConfig, inner_loop_poles
 from ropod.control.impedance import check_impedance_design
 from ropod.observer import filter_pole
 from ropod.params import (

@@ -13,7 +13,8 @@ import pytest
 from ropod.analysis.coupling import coupled_base
 from ropod.analysis.felt import expected_felt, fit_felt_run
 from ropod.control.allocation import WheelLimits
-from ropod.control.controller import (
+from ropod.control import CompliantController, ControllerConfig
+from ropod.control.faults import (
     FAULT_BASE,
     FAULT_DEADLINE,
     FAULT_ENCODER_JUMP,
@@ -21,8 +22,6 @@ from ropod.control.controller import (
     FAULT_POSITION_NONFINITE,
     FAULT_STALE,
     FAULT_TIME_NOT_INCREASING,
-    CompliantController,
-    ControllerConfig,
 )
 from ropod.interface import CurrentDrive, WheelBase
 from ropod.params import TABLE_III, TABLE_IV, ParameterError

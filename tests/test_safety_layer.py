@@ -1,6 +1,6 @@
 """One safety layer for every law: each law x each feature, and the default config carries it.
 
-The laws return a wrench (control/controller.py ``law_wrench``); the layer around
+The laws return a wrench (control/step.py ``law_wrench``); the layer around
 them fades the aid (Section IX-A: planar speed and the sustain rule on x and y, yaw
 rate on every axis),
 limits the acceleration the observer uses (IX-B), scales the wrench to the wheel
@@ -17,17 +17,7 @@ from conftest import DT
 
 from ropod.config import load_config
 from ropod.control.allocation import MAX_WHEEL_FORCE, MAX_WHEEL_POWER
-from ropod.control.controller import (
-    FAULT_ENCODER_JUMP,
-    FAULT_POSITION_NONFINITE,
-    FAULT_STALE,
-    FAULT_TIME_NONFINITE,
-    FAULT_TIME_NOT_INCREASING,
-    X_ACC,
-    X_ACC_USED,
-    CompliantController,
-    ControllerConfig,
-)
+from ropod.control import CompliantController, ControllerConfig, Fault
 from ropod.kinematics import OmniGeometry
 from ropod.sim import operator as op
 from ropod.sim.closed_loop import simulate
@@ -93,9 +83,9 @@ def test_acceleration_limit_caps_what_the_law_is_given(law):
     for k in range(1500):
         t = k * DT
         c.update(t, 0.5 * accel * t * t)
-        planar.append(np.hypot(*c.state[:2, X_ACC_USED]))
-        yaw.append(abs(c.state[2, X_ACC_USED]))
-    assert np.hypot(*c.state[:2, X_ACC]) > 1.0 and abs(c.state[2, X_ACC]) > 2.0
+        planar.append(np.hypot(*c.state["acc_used"][:2]))
+        yaw.append(abs(c.state["acc_used"][2]))
+    assert np.hypot(*c.state["acc"][:2]) > 1.0 and abs(c.state["acc"][2]) > 2.0
     assert max(planar) <= 0.5 * (1 + 1e-12) and max(yaw) <= 1.5 * (1 + 1e-12)
 
 
@@ -126,11 +116,11 @@ def test_wheels_within_force_and_power_limits(real, law):
 
 
 FAULTS = [
-    (FAULT_POSITION_NONFINITE, lambda t, p: (t, [np.nan, p[1], p[2]])),
-    (FAULT_TIME_NONFINITE, lambda t, p: (np.inf, p)),
-    (FAULT_TIME_NOT_INCREASING, lambda t, p: (t - DT, p)),
-    (FAULT_STALE, lambda t, p: (t + 10 * DT, p)),
-    (FAULT_ENCODER_JUMP, lambda t, p: (t + DT, p + [0.1, 0.0, 0.0])),
+    (Fault.POSITION_NONFINITE, lambda t, p: (t, [np.nan, p[1], p[2]])),
+    (Fault.TIME_NONFINITE, lambda t, p: (np.inf, p)),
+    (Fault.TIME_NOT_INCREASING, lambda t, p: (t - DT, p)),
+    (Fault.STALE, lambda t, p: (t + 10 * DT, p)),
+    (Fault.ENCODER_JUMP, lambda t, p: (t + DT, p + [0.1, 0.0, 0.0])),
 ]
 
 

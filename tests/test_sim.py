@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from ropod.control.controller import ControllerConfig
+from ropod.control import ControllerConfig
 from ropod.control.wheel_nominal import WheelNominal
 from ropod.params import AXES, AxisParams, ObserverParams
 from ropod.plant.decoupled import FrictionCurve, plant_params

@@ -908,7 +908,7 @@ def log_info_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """What a log holds: whether it is complete or where it was cut, messages per topic, faults."""
-    from .control.controller import FAULT_REASONS
+    from .control.faults import FAULT_REASONS
     from .log import read
 
     try:
@@ -930,7 +930,7 @@ def log_info_cmd(
 
 def _live_table(latest: dict, duration: float, dt: float) -> Table:
     """The live view: the newest period of the run (speed, push, aid, faults, timing)."""
-    from .control.controller import FAULT_REASONS
+    from .control.faults import FAULT_REASONS
     from .runtime.runner import F_MISSED, F_READ_FAILED, F_REPEATED
 
     table = Table(title="ropod run")

@@ -26,7 +26,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, Vali
 
 from .control.admittance import PositionController
 from .control.allocation import WheelLimits
-from .control.controller import LAWS, ControllerConfig
+from .control import LAWS, ControllerConfig
 from .control.wheel_nominal import WheelNominal
 from .kinematics import OmniGeometry
 from .params import AXES, TABLE_III, TABLE_IV, AxisParams, ObserverParams, ParameterError, RobotParams

@@ -77,7 +77,7 @@ from os import PathLike
 from typing import Self
 
 from . import __version__
-from .control.controller import FAULT_REASONS
+from .control.faults import FAULT_REASONS
 from .params import ParameterError, check_finite, check_positive
 
 PROFILE = "ros2"
@@ -126,7 +126,7 @@ MSG_DEFINITIONS = {
     STATUS: (
         "# Status of the ropod compliant controller in one control period.\n"
         "std_msgs/Header header      # stamp: the period's time; frame_id: base_link\n"
-        "int32 fault_code            # 0 = ok; codes of ropod.control.controller.FAULT_REASONS\n"
+        "int32 fault_code            # 0 = ok; codes of ropod.control.faults.Fault\n"
         "string fault_reason         # human-readable reason, \"ok\" when fault_code is 0\n"
         "float64 aid_factor_x        # speed fade alpha on x (1 = full assistance)\n"
         "float64 aid_factor_y        # speed fade alpha on y\n"

@@ -29,13 +29,21 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ._jit import njit_inline
 from .params import ObserverParams, check_positive
 
 MAX_ORDER = ObserverParams.MAX_ORDER
-# state layout of one axis' observer (3 chains of up to MAX_ORDER stages)
-Q_VEL, Q_ACC, Q_FORCE, L_FORCE = 0, MAX_ORDER, 2 * MAX_ORDER, 3 * MAX_ORDER
-N_OBSERVER_STATE = 3 * MAX_ORDER + 1
+# The observer's state, per axis x, y, phi: fields of its owner's state record (the
+# controller's, ropod.control.records.STATE), which :func:`observer_axis_step` reads by name.
+# Stage j of each chain of up to MAX_ORDER stages of Q; units of the quantity filtered.
+OBSERVER_FIELDS = (
+    ("q_vel", np.float64, (3, MAX_ORDER)),    # Q_1^(j+1) v (m/s, m/s, rad/s)
+    ("q_acc", np.float64, (3, MAX_ORDER)),    # Q_1^(j+1) D v (m/s^2, ...; stage 0 unused: c (v - Q_1 v))
+    ("q_force", np.float64, (3, MAX_ORDER)),  # Q_1^(j+1) L (F_c,n sgn(v) - F_in) (N, N, N m)
+    ("l_force", np.float64, (3,)),            # L (F_c,n sgn(v) - F_in) (N, N, N m)
+)
 
 
 def filter_pole(observer: ObserverParams, dt: float) -> float:
@@ -51,15 +59,14 @@ def derivative_gain(observer: ObserverParams, dt: float) -> float:
 
 
 @njit_inline
-def observer_axis_step(S, i, base, a, c_acc, order, a_v, damping_n, coulomb_n, velocity, sgn, f_in):
+def observer_axis_step(s, i, a, c_acc, order, a_v, damping_n, coulomb_n, velocity, sgn, f_in):
     """One observer update for one axis; returns (filtered acceleration, rest).
 
     The estimate is ``F_hat = M_n acc + rest``; the caller forms it, so that
     the acceleration can be saturated first (Section IX-B: a push harder than
     the acceleration limit is not observed, hence not assisted).
 
-    S[i, base:base + N_OBSERVER_STATE]: the axis' filter state, updated in place
-    (passed as array, row and offset: a row view per call costs more than the update).
+    s: a state record with the fields of OBSERVER_FIELDS; axis i's stages are updated in place.
     a, c_acc: stage pole and derivative gain; order: number of stages n.
     a_v: pole of the velocity low-pass L (already applied to ``velocity``).
     velocity: L-filtered backward-difference encoder velocity; sgn: friction sign in [-1, 1];
@@ -67,21 +74,21 @@ def observer_axis_step(S, i, base, a, c_acc, order, a_v, damping_n, coulomb_n, v
     """
     b = 1.0 - a
     # Q_1 v, and the filtered acceleration Q_1 D v = c (v - Q_1 v)
-    v_f = a * S[i, base + Q_VEL] + b * velocity
-    S[i, base + Q_VEL] = v_f
+    v_f = a * s.q_vel[i, 0] + b * velocity
+    s.q_vel[i, 0] = v_f
     acc = c_acc * (velocity - v_f)
     # the remaining n - 1 stages of Q on both
     for j in range(1, order):
-        v_f = a * S[i, base + Q_VEL + j] + b * v_f
-        S[i, base + Q_VEL + j] = v_f
-        acc = a * S[i, base + Q_ACC + j] + b * acc
-        S[i, base + Q_ACC + j] = acc
+        v_f = a * s.q_vel[i, j] + b * v_f
+        s.q_vel[i, j] = v_f
+        acc = a * s.q_acc[i, j] + b * acc
+        s.q_acc[i, j] = acc
     # Q^n L (F_c,n sgn(v) - F_in)
-    r = a_v * S[i, base + L_FORCE] + (1.0 - a_v) * (coulomb_n * sgn - f_in)
-    S[i, base + L_FORCE] = r
+    r = a_v * s.l_force[i] + (1.0 - a_v) * (coulomb_n * sgn - f_in)
+    s.l_force[i] = r
     for j in range(order):
-        r = a * S[i, base + Q_FORCE + j] + b * r
-        S[i, base + Q_FORCE + j] = r
+        r = a * s.q_force[i, j] + b * r
+        s.q_force[i, j] = r
     # (14) F_hat = Q L (G_n^-1 x - F_in), G_n^-1 = M_n s^2 + D_n s (+ nominal Coulomb):
     # F_hat = M_n acc + rest
     return acc, damping_n * v_f + r

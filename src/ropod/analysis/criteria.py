@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..control.controller import ControllerConfig, inner_loop_poles
+from ..control.config import ControllerConfig, inner_loop_poles
 from ..params import AXES, ParameterError, RobotParams
 from .frequency import frictionless
 from .loops import Margins, frequency_response, margins, position_loop, running_loop, running_margins

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.controller import ControllerConfig
+from ..control import ControllerConfig
 from ..params import AXES, AxisParams, IdentifiedRobot, ParameterError, RobotParams
 from ..plant.decoupled import FrictionCurve
 from ..plant.sensors import Encoders

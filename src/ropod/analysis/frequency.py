@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..control.controller import ControllerConfig
+from ..control import ControllerConfig
 from ..params import AXES, AxisParams, ParameterError, RobotParams
 from ..plant.sensors import IDEAL
 from ..sim.closed_loop import simulate

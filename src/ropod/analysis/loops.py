@@ -31,7 +31,7 @@ import control as ct
 import numpy as np
 from scipy.optimize import brentq
 
-from ..control.controller import ControllerConfig
+from ..control import ControllerConfig
 from ..observer import derivative_gain, filter_pole
 from ..params import AxisParams, ParameterError
 

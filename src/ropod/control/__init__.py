@@ -1,1 +1,8 @@
-"""Compliant control laws and the composed controller."""
+"""The compliant controller: laws, safety layer, allocation, and the composed CompliantController."""
+
+from .config import ControllerConfig
+from .controller import CompliantController
+from .faults import FAULT_REASONS, Fault
+from .records import LAWS, Law
+
+__all__ = ["FAULT_REASONS", "LAWS", "CompliantController", "ControllerConfig", "Fault", "Law"]

@@ -24,7 +24,7 @@ saturated factor is shrunk by ``SAFETY_ULPS`` units of rounding (about
 products, not only in exact arithmetic.
 
 Safe state: a non-finite wrench or rim speed (or unlimited forces that
-overflow) gives zero forces, ``scale = 0`` and ``LIMIT_NONFINITE``: zero force
+overflow) gives zero forces, ``scale = 0`` and ``Limit.NONFINITE``: zero force
 is the state of a holonomic base on free wheels that cannot hurt anyone.
 """
 
@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 
@@ -49,12 +50,16 @@ MAX_WHEEL_FORCE = 103.0
 # fades out anyway (Section IX-A).
 MAX_WHEEL_POWER = 150.0
 
-LIMIT_NONE = 0       # commanded wrench passed unchanged (scale = 1)
-LIMIT_FORCE = 1      # scaled: a wheel's force limit binds
-LIMIT_POWER = 2      # scaled: a wheel's power limit binds
-LIMIT_NONFINITE = 3  # non-finite input or overflow: zero forces (safe state)
-LIMIT_NAMES = {LIMIT_NONE: "none", LIMIT_FORCE: "force", LIMIT_POWER: "power",
-               LIMIT_NONFINITE: "nonfinite"}
+
+
+class Limit(IntEnum):
+    """What the allocation did to the commanded wrench (``Allocation.reason``: the name in lower case)."""
+
+    NONE = 0       # commanded wrench passed unchanged (scale = 1)
+    FORCE = 1      # scaled: a wheel's force limit binds
+    POWER = 2      # scaled: a wheel's power limit binds
+    NONFINITE = 3  # non-finite input or overflow: zero forces (safe state)
+
 
 SAFETY_ULPS = 8.0
 _SHRINK = 1.0 - SAFETY_ULPS * 2.0 ** -52
@@ -108,9 +113,9 @@ def allocate_wrench(wrench_to_force, max_force, max_power, wrench, rim_speed, fo
     if not ok:
         for i in range(n):
             forces[i] = 0.0
-        return 0.0, LIMIT_NONFINITE, -1
+        return 0.0, Limit.NONFINITE, -1
     scale = 1.0
-    code = LIMIT_NONE
+    code = Limit.NONE
     wheel = -1
     for i in range(n):
         # f0_i = sum_j A_ij w_j  (least-norm allocation)
@@ -119,21 +124,21 @@ def allocate_wrench(wrench_to_force, max_force, max_power, wrench, rim_speed, fo
         if not math.isfinite(f0):
             for k in range(n):
                 forces[k] = 0.0
-            return 0.0, LIMIT_NONFINITE, -1
+            return 0.0, Limit.NONFINITE, -1
         forces[i] = f0
         magnitude = abs(f0)
         # |scale f0_i| <= max_force
         if magnitude * scale > max_force:
             scale = max_force / magnitude
-            code = LIMIT_FORCE
+            code = Limit.FORCE
             wheel = i
         # |scale f0_i s_i| <= max_power
         power = magnitude * abs(rim_speed[i])
         if power * scale > max_power:
             scale = max_power / power
-            code = LIMIT_POWER
+            code = Limit.POWER
             wheel = i
-    if code != LIMIT_NONE:
+    if code != Limit.NONE:
         scale *= _SHRINK
         for i in range(n):
             forces[i] *= scale
@@ -159,7 +164,7 @@ class Allocation:
     forces: wheel forces (..., n), N along the drive directions.
     wrench: the wrench they produce (..., 3), ``scale x`` the commanded one.
     scale: common factor in [0, 1] applied to the commanded wrench.
-    limit: ``LIMIT_NONE`` / ``LIMIT_FORCE`` / ``LIMIT_POWER`` / ``LIMIT_NONFINITE``.
+    limit: ``Limit.NONE`` / ``Limit.FORCE`` / ``Limit.POWER`` / ``Limit.NONFINITE``.
     wheel: index of the wheel whose limit binds, -1 if none.
     """
 
@@ -172,13 +177,13 @@ class Allocation:
     @property
     def saturated(self):
         """True where the commanded wrench was not passed unchanged."""
-        return np.asarray(self.limit) != LIMIT_NONE if np.ndim(self.limit) else self.limit != LIMIT_NONE
+        return np.asarray(self.limit) != Limit.NONE if np.ndim(self.limit) else self.limit != Limit.NONE
 
     @property
     def reason(self) -> str | list[str]:
         if np.ndim(self.limit):
-            return [LIMIT_NAMES[int(c)] for c in np.ravel(self.limit)]
-        return LIMIT_NAMES[int(self.limit)]
+            return [Limit(int(c)).name.lower() for c in np.ravel(self.limit)]
+        return Limit(int(self.limit)).name.lower()
 
 
 def allocate(geometry: OmniGeometry, limits: WheelLimits, wrench, rim_speed=None) -> Allocation:
@@ -222,11 +227,7 @@ def allocate(geometry: OmniGeometry, limits: WheelLimits, wrench, rim_speed=None
 
 __all__ = [
     "Allocation",
-    "LIMIT_FORCE",
-    "LIMIT_NAMES",
-    "LIMIT_NONE",
-    "LIMIT_NONFINITE",
-    "LIMIT_POWER",
+    "Limit",
     "MAX_WHEEL_FORCE",
     "MAX_WHEEL_POWER",
     "SAFETY_ULPS",

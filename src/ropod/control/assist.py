@@ -36,7 +36,7 @@ explain. The aid of x and y fades out along a half cosine as w falls through the
 rule's (upper, lower).
 
 Friction along the twist (``ControllerConfig.twist_friction``, in
-``control/controller.py`` ``nominal_friction``): the nominal Coulomb friction
+``control/step.py`` ``nominal_friction``): the nominal Coulomb friction
 F_c,n,i s_i with s the gradient of the 4-norm of u = v / deadband,
 s_i = u_i^3 / |u|_4^3 (the ramp u inside), instead of sgn(v_i) per axis. Along
 one axis the two agree; off-axis the per-axis sum is the largest convex friction

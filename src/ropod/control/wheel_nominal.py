@@ -17,10 +17,11 @@ never exceeds the real one when ``c_n,j <= c_r,j`` on every wheel (the
 per-axis model's ``sum_i F_c,n,i |v_i|`` exceeds it whenever the base
 translates and turns at once: see docs/theory.md).
 
-Inputs: the wheel layout and per-wheel levels. Output: parameters for the
-controller kernel (:meth:`ControllerConfig.kernel_params`), the body damping
-matrix and the per-axis equivalent levels for the design checks of eqs.
-(20)/(34). No state.
+Inputs: the wheel layout (any number n >= 3 of wheels) and per-wheel levels.
+Output: the controller kernel's wheel records
+(:meth:`ControllerConfig.wheel_table`) and body damping matrix
+(:meth:`ControllerConfig.kernel_params`), and the per-axis equivalent levels
+for the design checks of eqs. (20)/(34). No state.
 """
 
 from __future__ import annotations
@@ -32,20 +33,16 @@ import numpy as np
 from ..kinematics import OmniGeometry
 from ..params import ParameterError, check_nonnegative, check_positive
 
-# The kernel keeps wheel j's parameters in row j of its (3, ...) parameter
-# array (three body axes, three wheels), so the model is for three wheels.
-N_MODEL_WHEELS = 3
 
-
-def _per_wheel(name: str, value) -> tuple[float, ...]:
+def _per_wheel(name: str, value, n_wheels: int) -> tuple[float, ...]:
     if isinstance(value, (int, float, np.integer, np.floating)):
-        value = (value,) * N_MODEL_WHEELS
+        value = (value,) * n_wheels
     try:
         values = tuple(value)
     except TypeError:
-        raise ParameterError(f"{name} = {value!r}: must be a number or {N_MODEL_WHEELS} numbers") from None
-    if len(values) != N_MODEL_WHEELS:
-        raise ParameterError(f"{name} = {value!r}: must have {N_MODEL_WHEELS} values, one per wheel")
+        raise ParameterError(f"{name} = {value!r}: must be a number or {n_wheels} numbers") from None
+    if len(values) != n_wheels:
+        raise ParameterError(f"{name} = {value!r}: must have {n_wheels} values, one per wheel")
     return tuple(check_nonnegative(f"{name}[{j}]", v) for j, v in enumerate(values))
 
 
@@ -57,7 +54,7 @@ class WheelNominal:
         number for all wheels or one per wheel.
     damping: d_n,j, viscous damping along the drive (N s/m), >= 0.
     roller_damping: d_r,n,j, viscous damping across the drive (N s/m), >= 0.
-    geometry: the wheel layout (exactly three wheels).
+    geometry: the wheel layout (any number of wheels; the values per wheel follow it).
     deadband: rim speed (m/s) below which sgn(s_j) is a linear ramp, > 0:
         0.01 m/s, the controller's translational friction deadband (one
         encoder count per period is 0.046 m/s of rim speed; the ramp keeps
@@ -77,12 +74,8 @@ class WheelNominal:
     def __post_init__(self) -> None:
         if not isinstance(self.geometry, OmniGeometry):
             raise ParameterError(f"geometry = {self.geometry!r}: must be an OmniGeometry")
-        if self.geometry.n_wheels != N_MODEL_WHEELS:
-            raise ParameterError(
-                f"geometry.n_wheels = {self.geometry.n_wheels!r}: the per-wheel nominal model needs "
-                f"exactly {N_MODEL_WHEELS} wheels (one per row of the kernel's parameters)")
         for name in ("coulomb", "damping", "roller_damping"):
-            object.__setattr__(self, name, _per_wheel(name, getattr(self, name)))
+            object.__setattr__(self, name, _per_wheel(name, getattr(self, name), self.geometry.n_wheels))
         object.__setattr__(self, "deadband", check_positive("deadband", self.deadband))
         if not isinstance(self.release, (bool, np.bool_)):
             raise ParameterError(f"release = {self.release!r}: must be True or False")
@@ -114,4 +107,4 @@ class WheelNominal:
         return (sgn * np.asarray(self.coulomb)) @ J + nu @ self.body_damping.T
 
 
-__all__ = ["N_MODEL_WHEELS", "WheelNominal"]
+__all__ = ["WheelNominal"]

@@ -19,7 +19,7 @@ from ..analysis.loops import (
     running_margins,
 )
 from ..analysis.maps import stability_map
-from ..control.controller import ControllerConfig
+from ..control import ControllerConfig
 from ..params import TABLE_I, TABLE_IV, AxisParams, RobotParams
 from .section import Bound, Difference, Row, Section, Within
 

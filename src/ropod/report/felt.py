@@ -9,7 +9,7 @@ from __future__ import annotations
 from matplotlib.figure import Figure
 
 from ..analysis.felt import FeltDynamics, expected_bounds, expected_felt
-from ..control.controller import ControllerConfig
+from ..control import ControllerConfig
 from ..params import TABLE_I, IdentifiedRobot
 from .plots import UNITS, force_speed_plot
 from .section import AllOf, Between, Row, Section, Within

@@ -8,7 +8,7 @@ from typing import Callable
 import numpy as np
 
 from ..analysis.felt import measure_felt, runs_per_axis
-from ..control.controller import ControllerConfig
+from ..control import ControllerConfig
 from ..params import AXES, TABLE_I
 from ..plant.sensors import DEFAULT_RESOLUTION, Encoders
 from .bode import bode_section, map_section

@@ -11,10 +11,11 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..analysis.loops import STRATEGIES
-from ..control.controller import ControllerConfig
+from ..control import ControllerConfig
 from ..params import TABLE_I
 from ..sim import operator as op
-from ..sim.closed_loop import Response, simulate
+from ..sim.closed_loop import simulate
+from ..sim.response import Response
 from .section import Bound, Row, Section, Within
 
 FADE = (0.75, 1.25)   # m/s, the experiment of Section IX-C

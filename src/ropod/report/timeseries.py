@@ -5,7 +5,7 @@ from __future__ import annotations
 from matplotlib.figure import Figure
 
 from ..params import AXES
-from ..sim.closed_loop import Response
+from ..sim.response import Response
 from .plots import UNITS
 
 

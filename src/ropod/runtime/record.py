@@ -28,7 +28,7 @@ from os import PathLike
 
 import numpy as np
 
-from ..sim.closed_loop import Response
+from ..sim.response import Response
 from .child import wait_started
 
 # per-period flags of the record
@@ -146,7 +146,7 @@ class RunRecord:
         shm.unlink()
 
     def to_response(self) -> Response:
-        """The run as a :class:`ropod.sim.closed_loop.Response` (for plots and CSV).
+        """The run as a :class:`ropod.sim.response.Response` (for plots and CSV).
 
         position and velocity are what the controller saw; push is the true
         push when the base knows it (simulation), else NaN.

@@ -61,18 +61,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..control.controller import (
-    A_FORCE,
-    FAULT_BASE,
-    FAULT_DEADLINE,
-    FAULT_NONE,
-    FAULT_REASONS,
-    FAULT_STALE,
-    X_ALPHA,
-    X_F_HAT,
-    X_VEL_LAW,
-    CompliantController,
-)
+from ..control.controller import CompliantController
+from ..control.faults import FAULT_BASE, FAULT_DEADLINE, FAULT_NONE, FAULT_REASONS, FAULT_STALE
 from ..params import ParameterError, check_positive
 from . import realtime
 from .record import (
@@ -256,8 +246,8 @@ class Runner:
         self._angle_to_body = np.ascontiguousarray(g.rim_to_twist * g.wheel_radius)
         self._wrench_to_force = np.ascontiguousarray(g.wrench_to_force)
         self._n_wheels = g.n_wheels
-        if controller.alloc.shape[0] not in (0, g.n_wheels):
-            raise ParameterError(f"controller geometry has {controller.alloc.shape[0]} wheels, "
+        if controller.wheels.shape[0] not in (0, g.n_wheels):
+            raise ParameterError(f"controller geometry has {controller.wheels.shape[0]} wheels, "
                                  f"the base {g.n_wheels}")
         # the sample's own gap (hardware time, whole periods) is judged by the same rule as the
         # loop's; half a period above it so that a gap of exactly the timeout is not lost to rounding
@@ -350,8 +340,8 @@ class Runner:
                     out = ctl.update(t_hw, position)
                     last_t_hw = t_hw
                     last_fresh = wake
-                    if ctl.alloc.shape[0]:
-                        command[:] = ctl.alloc[:, A_FORCE]
+                    if ctl.allocates:
+                        command[:] = ctl.wheels["force"]
                     else:
                         np.dot(self._wrench_to_force, out, out=command)
                 elif ctl.fault == FAULT_NONE and wake - last_fresh > timeout:
@@ -384,10 +374,10 @@ class Runner:
                 rec.done[k] = done - t_start
                 rec.t_hw[k] = t_hw
                 rec.position[k] = position
-                rec.velocity[k] = ctl.state[:, X_VEL_LAW]
-                rec.f_ext_hat[k] = ctl.state[:, X_F_HAT]
+                rec.velocity[k] = ctl.state["vel_law"]
+                rec.f_ext_hat[k] = ctl.state["f_hat"]
                 rec.force[k] = ctl.output
-                rec.aid_factor[k] = ctl.state[:, X_ALPHA]
+                rec.aid_factor[k] = ctl.state["alpha"]
                 rec.wheel_force[k] = command
                 rec.fault[k] = ctl.fault
                 rec.flags[k] |= flags

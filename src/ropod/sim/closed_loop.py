@@ -12,11 +12,15 @@ kernel gets the parameters of one of them (the other ``None``) and calls
 ``plant_step`` or ``omni_step``. Both keep body position and twist in columns
 S_POS, S_VEL of the state, so encoders and operator read them the same way.
 
-The kernel's optional inputs are ``None`` when unused: the omni parameters
-(then the decoupled plant runs), the encoder noise, the reference trajectory
-and the record. numba compiles one specialisation per combination and prunes
-the branches of a ``None`` argument, so a batch runs the loop without noise,
-references, record or omni plant in its code. :func:`simulate` passes noise
+The kernel takes its inputs in groups (:class:`Robot`, :class:`Controller`,
+:class:`Hand`, :class:`Sensor`, and optionally :class:`Reference` and
+:class:`Recording`). What is unused is ``None``: the omni plant's or the
+decoupled plant's parameters (the other runs), the encoder noise, the
+reference trajectory, the record. numba compiles one specialisation per
+combination and prunes the branches of a ``None`` argument (an argument of the
+function that tests it: the blocks that test a group's member are functions
+of their own), so a batch runs the loop without noise, references, record or
+omni plant in its code. :func:`simulate` passes noise
 always (a zero row for ideal encoders), so noisy and ideal single runs share
 one specialisation per plant. (With them present as arrays
 of zeros and run-time switches, the batch cost 45 instead of 39 ns per
@@ -37,6 +41,7 @@ configurations; both give the same floats (tests/test_sim.py).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -48,20 +53,12 @@ from .._jit import (
     njit_parallel,
     prange,
 )
-from ..control.controller import (
-    A_FORCE,
-    FAULT_NONE,
-    FAULT_REASONS,
-    N_CONTROLLER_STATE,
-    X_ALPHA,
-    X_F_HAT,
-    X_F_UNLIMITED,
-    CompliantController,
-    ControllerConfig,
-    controller_step,
-    kernel_structure,
-)
-from ..params import AXES, ParameterError, RobotParams, check_positive
+from ..control.config import ControllerConfig
+from ..control.controller import CompliantController
+from ..control.faults import Fault
+from ..control.records import STATE, records
+from ..control.step import controller_step, kernel_structure
+from ..params import ParameterError, RobotParams, check_positive
 from ..plant import omni as _omni
 from ..plant.decoupled import (
     N_PLANT_STATE,
@@ -76,10 +73,75 @@ from ..plant.decoupled import (
 from ..plant.omni import S_WORLD, OmniParams, OmniPlant, omni_step
 from ..plant.sensors import Encoders, quantise
 from .operator import N_OPERATOR_STATE, Operator, operator_push
+from .response import Response
 
 # encoders and operator read S_POS, S_VEL of either plant's state
 if (_omni.S_POS, _omni.S_VEL) != (S_POS, S_VEL):  # pragma: no cover - layout guard
     raise ImportError("omni and decoupled plant states must share the S_POS, S_VEL columns")
+
+
+class Robot(NamedTuple):
+    """The simulated base: one of ``decoupled`` (ropod.plant.decoupled's parameters, eq. 1) and
+    ``omni`` (ropod.plant.omni's) is given, the other None; ``state`` the plant's state."""
+
+    decoupled: np.ndarray | None
+    omni: np.ndarray | None
+    state: np.ndarray
+
+
+class Controller(NamedTuple):
+    """The controller's records (ropod.control.records): parameters and state, (1,) each, and wheels."""
+
+    params: np.ndarray
+    state: np.ndarray
+    wheels: np.ndarray
+
+
+class Hand(NamedTuple):
+    """The person (ropod.sim.operator): parameters, state, whether the hand tracks ``target``,
+    and the per-step scripted push (N, N, N m) and target velocity (m/s, m/s, rad/s)."""
+
+    params: np.ndarray
+    state: np.ndarray
+    tracking: bool
+    push: np.ndarray
+    target: np.ndarray
+
+
+class Sensor(NamedTuple):
+    """The encoders: resolution (3,) (m, m, rad; 0: ideal) and per-step noise (or None: none)."""
+
+    resolution: np.ndarray
+    noise: np.ndarray | None
+
+
+class Reference(NamedTuple):
+    """The controller's reference trajectory: velocity and acceleration, per step or constant."""
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+
+# one recorded sample: the true state, the push and what the controller did with it
+SAMPLE = np.dtype([
+    ("position", np.float64, (3,)),         # plant's body position (m, m, rad)
+    ("velocity", np.float64, (3,)),         # plant's body twist (m/s, m/s, rad/s)
+    ("push", np.float64, (3,)),             # the true push (N, N, N m)
+    ("force", np.float64, (3,)),            # the controller's applied wrench (N, N, N m)
+    ("f_ext_hat", np.float64, (3,)),        # the observer's estimate of the push (N, N, N m)
+    ("force_unlimited", np.float64, (3,)),  # the wrench without the acceleration limit (N, N, N m)
+    ("aid_factor", np.float64, (3,)),       # the fades' factor alpha (1)
+    ("world_pose", np.float64, (3,)),       # omni plant: world X, Y (m), yaw (rad); 0 for the decoupled
+    ("fault", np.int64),                    # the controller's Fault this period
+])
+SIGNALS = ("position", "velocity", "push", "force", "f_ext_hat", "force_unlimited", "aid_factor")
+
+
+class Recording(NamedTuple):
+    """Where the kernel records: samples (m,) SAMPLE, wheel_force (m, n_wheels) N along each drive."""
+
+    samples: np.ndarray
+    wheel_force: np.ndarray
 
 
 @njit_inline
@@ -88,130 +150,96 @@ def _at(arr, k, i):
     return arr[k, i] if arr.shape[0] > 1 else arr[0, i]
 
 
-# recorded signals, per axis
-SIGNALS = ("position", "velocity", "push", "force", "f_ext_hat", "force_unlimited", "aid_factor")
-R_POS, R_VEL, R_PUSH, R_FORCE, R_FHAT, R_UNLIMITED, R_ALPHA = range(len(SIGNALS))
+@njit_kernel
+def _measure(robot_state, resolution, noise, k, meas):
+    """The encoders read the plant's position at t_k: noise (None: none) and quantisation."""
+    for i in range(3):
+        x = robot_state[i, S_POS]
+        if noise is not None:
+            x += _at(noise, k, i)
+        meas[i] = quantise(x, resolution[i])
+
 
 @njit_kernel
-def closed_loop(cP, cS, cA, pP, wP, pS, oP, oS, tracking, push, target, noise, resolution,
-                v_ref, a_ref, dt, n_steps, every, rec, rec_wheel, rec_world, rec_fault, scratch,
+def _reference(reference, k, vr, ar):
+    """The reference of step k into vr, ar; None: x_ref = 0 (zeros written once, before the loop)."""
+    if reference is not None:
+        for i in range(3):
+            vr[i] = _at(reference.velocity, k, i)
+            ar[i] = _at(reference.acceleration, k, i)
+
+
+@njit_kernel
+def _record(samples, wheel_force, r, robot_state, omni, cs, wheels, allocates, hand, out, code):
+    """Sample r of the record: the true plant state, push, wrench and the controller's view."""
+    sample = samples[r]
+    for i in range(3):
+        sample.position[i] = robot_state[i, S_POS]
+        sample.velocity[i] = robot_state[i, S_VEL]
+        sample.push[i] = hand[i]
+        sample.force[i] = out[i]
+        sample.f_ext_hat[i] = cs.f_hat[i]
+        sample.force_unlimited[i] = cs.f_unlimited[i]
+        sample.aid_factor[i] = cs.alpha[i]
+    if allocates:
+        for j in range(wheels.shape[0]):
+            wheel_force[r, j] = wheels[j].force
+    sample.fault = code
+    if omni is not None:
+        for i in range(3):
+            sample.world_pose[i] = robot_state[i, S_WORLD]
+
+
+@njit_kernel
+def _plant(decoupled, omni, robot_state, force, dt, p_structure):
+    """The plant moves under force (N, N, N m) for dt; the one of decoupled, omni given runs."""
+    if decoupled is not None:
+        plant_step(decoupled, robot_state, force, dt, p_structure)
+    if omni is not None:
+        omni_step(omni, robot_state, force, dt)
+
+
+@njit_kernel
+def closed_loop(robot, controller, hand, sensor, reference, recording, dt, n_steps, every, scratch,
                 c_structure, p_structure):
     """Run ``n_steps`` periods; record every ``every``-th sample.
 
-    wP: None for the decoupled plant (pP (3, N_PLANT_PARAMS) drives ``plant_step``),
-    or the omni plant's (N_OMNI_PARAMS,) parameters (``omni_step``; pP None).
-    pS: the plant's state, (3, N_PLANT_STATE) or (3, N_OMNI_STATE).
-    Per-step inputs (push, target, noise, v_ref, a_ref) are (n_steps, 3) or
-    (1, 3) for constants; noise None: ideal encoders up to ``resolution``;
-    v_ref and a_ref both None: x_ref = 0. rec (m, 3, N_SIGNALS) takes the
-    signals of SIGNALS, rec_wheel (m, n_wheels) the wheel forces, rec_fault (m,)
-    the fault codes, rec_world (m, 3) the omni plant's world pose X, Y, yaw
-    (not written for the decoupled plant, which has none); all four None: no
-    record. scratch is a (6, 3) work array (the kernel allocates nothing).
+    robot, controller, hand, sensor: :class:`Robot`, :class:`Controller`, :class:`Hand`,
+    :class:`Sensor`. Per-step inputs (push, target, noise, the reference) are
+    (n_steps, 3) or (1, 3) for constants. reference: :class:`Reference`, or None for
+    x_ref = 0. recording: :class:`Recording` of ceil(n_steps / every) samples, or None.
+    scratch is a (6, 3) work array (the kernel allocates nothing).
     c_structure, p_structure: the controller's and the plant's kernel structure
     (``kernel_structure``, ``plant_structure``), constants of a
     batch's specialisation (:func:`_batch_kernel`), or GENERIC.
     Returns the first fault code (0 if none).
     """
-    meas, out, force, hand, vr, ar = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4], scratch[5]
+    meas, out, force, push, vr, ar = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4], scratch[5]
     out[:] = 0.0
-    if v_ref is None:
-        vr[:] = 0.0
-        ar[:] = 0.0
-    first_fault = FAULT_NONE
+    vr[:] = 0.0
+    ar[:] = 0.0
+    p, cs, wheels = controller.params[0], controller.state[0], controller.wheels
+    pS = robot.state
+    first_fault = Fault.NONE
     # counters, not k % every: that integer division per period was 13 ns per axis-step of a batch
     r, next_record = 0, 0
     for k in range(n_steps):
-        for i in range(3):
-            x = pS[i, S_POS]
-            if noise is not None:
-                x += _at(noise, k, i)
-            meas[i] = quantise(x, resolution[i])
-            if v_ref is not None:
-                vr[i] = _at(v_ref, k, i)
-                ar[i] = _at(a_ref, k, i)
-        code = controller_step(cP, cS, cA, k * dt, meas, vr, ar, out, c_structure)
-        if code != FAULT_NONE and first_fault == FAULT_NONE:
+        _measure(pS, sensor.resolution, sensor.noise, k, meas)
+        _reference(reference, k, vr, ar)
+        code = controller_step(p, cs, wheels, k * dt, meas, vr, ar, out, c_structure)
+        if code != Fault.NONE and first_fault == Fault.NONE:
             first_fault = code
         for i in range(3):
-            hand[i] = operator_push(oP, oS, i, _at(push, k, i), _at(target, k, i), pS[i, S_VEL], dt,
-                                    tracking)
-            force[i] = out[i] + hand[i]
-        if rec is not None and k == next_record:
-            for i in range(3):
-                rec[r, i, R_POS] = pS[i, S_POS]
-                rec[r, i, R_VEL] = pS[i, S_VEL]
-                rec[r, i, R_PUSH] = hand[i]
-                rec[r, i, R_FORCE] = out[i]
-                rec[r, i, R_FHAT] = cS[i, X_F_HAT]
-                rec[r, i, R_UNLIMITED] = cS[i, X_F_UNLIMITED]
-                rec[r, i, R_ALPHA] = cS[i, X_ALPHA]
-            for j in range(cA.shape[0]):
-                rec_wheel[r, j] = cA[j, A_FORCE]
-            rec_fault[r] = code
-            if wP is not None:
-                for i in range(3):
-                    rec_world[r, i] = pS[i, S_WORLD]
+            push[i] = operator_push(hand.params, hand.state, i, _at(hand.push, k, i), _at(hand.target, k, i),
+                                    pS[i, S_VEL], dt, hand.tracking)
+            force[i] = out[i] + push[i]
+        if recording is not None and k == next_record:
+            _record(recording.samples, recording.wheel_force, r, pS, robot.omni, cs, wheels, p.allocate,
+                    push, out, code)
             r += 1
             next_record += every
-        # (two tests, each on the argument that is None where its call must go: numba prunes
-        # a branch on a None argument, not one on an array)
-        if pP is not None:
-            plant_step(pP, pS, force, dt, p_structure)
-        if wP is not None:
-            omni_step(wP, pS, force, dt)
+        _plant(robot.decoupled, robot.omni, pS, force, dt, p_structure)
     return first_fault
-
-
-@dataclass(frozen=True)
-class Response:
-    """Time response of the closed loop (python-control style: named fields).
-
-    timepts (N,) s; position, velocity (N, 3) true plant state (m, m, rad /
-    m/s, m/s, rad/s); push (N, 3) the true push (N, N, N m); f_ext_hat (N, 3)
-    the observer's estimate; force (N, 3) the controller's applied wrench;
-    force_unlimited (N, 3) the wrench it would have commanded without the
-    acceleration limit (same state; before wheel limits); aid_factor (N, 3)
-    the speed fade alpha; wheel_force (N, n_wheels) N along each drive
-    direction; fault (N,) the fault code per sample; first_fault the first seen;
-    world_pose (N, 3) world X, Y (m) and yaw (rad) of the omni-wheel plant
-    (None for the decoupled plant, whose axes are not a rigid body's pose).
-    """
-
-    timepts: np.ndarray
-    position: np.ndarray
-    velocity: np.ndarray
-    push: np.ndarray
-    f_ext_hat: np.ndarray
-    force: np.ndarray
-    force_unlimited: np.ndarray
-    aid_factor: np.ndarray
-    wheel_force: np.ndarray
-    fault: np.ndarray
-    first_fault: int
-    world_pose: np.ndarray | None = None
-
-    @property
-    def reason(self) -> str:
-        return FAULT_REASONS[self.first_fault]
-
-    def signals(self) -> dict[str, np.ndarray]:
-        """Flat named columns with units, for CSV/JSON output."""
-        cols = {"time_s": self.timepts}
-        units = {"position": ("m", "m", "rad"), "velocity": ("m_per_s", "m_per_s", "rad_per_s"),
-                 "push": ("N", "N", "N_m"), "f_ext_hat": ("N", "N", "N_m"), "force": ("N", "N", "N_m"),
-                 "force_unlimited": ("N", "N", "N_m"), "aid_factor": ("1", "1", "1")}
-        for name, u in units.items():
-            arr = getattr(self, name)
-            for i, axis in enumerate(AXES):
-                cols[f"{name}_{axis}_{u[i]}"] = arr[:, i]
-        for j in range(self.wheel_force.shape[1]):
-            cols[f"wheel_force_{j}_N"] = self.wheel_force[:, j]
-        if self.world_pose is not None:
-            for i, name in enumerate(("X_m", "Y_m", "yaw_rad")):
-                cols[f"world_{name}"] = self.world_pose[:, i]
-        cols["fault"] = self.fault.astype(float)
-        return cols
 
 
 def _per_step(arr: np.ndarray, n: int, name: str) -> np.ndarray:
@@ -274,7 +302,7 @@ def simulate(real: RobotParams | None, operator: Operator, duration: float,
     if int(record_every) != record_every or record_every < 1:
         raise ParameterError(f"record_every = {record_every!r}: must be an integer >= 1")
     every = int(record_every)
-    pP, wP, pS = _plant_arrays(real, plant, friction, dt, initial_velocity)
+    robot = Robot(*_plant_arrays(real, plant, friction, dt, initial_velocity))
     controller = CompliantController(config)
     controller.activate()
     timepts = np.arange(n) * dt
@@ -284,36 +312,31 @@ def simulate(real: RobotParams | None, operator: Operator, duration: float,
     # compile is 20-40 s; the add costs nothing measurable at one robot)
     noise = encoders.noise(n) if any(tuple(encoders.noise_std)) else np.zeros((1, 3))
     if v_ref is None and a_ref is None:
-        vr = ar = None
+        reference = None
     else:
-        vr = _per_step(np.zeros(3) if v_ref is None else v_ref, n, "v_ref")
-        ar = _per_step(np.zeros(3) if a_ref is None else a_ref, n, "a_ref")
+        reference = Reference(_per_step(np.zeros(3) if v_ref is None else v_ref, n, "v_ref"),
+                              _per_step(np.zeros(3) if a_ref is None else a_ref, n, "a_ref"))
     m = (n + every - 1) // every
-    rec = np.zeros((m, 3, len(SIGNALS)))
-    rec_wheel = np.zeros((m, controller.alloc.shape[0]))
-    rec_world = np.zeros((m if wP is not None else 1, 3))
-    rec_fault = np.zeros(m, dtype=np.int64)
-    op_state = np.zeros((3, N_OPERATOR_STATE))
-    first = closed_loop(controller.params, controller.state, controller.alloc, pP, wP, pS,
-                        operator.kernel_params(), op_state, operator.tracking,
-                        push, target, noise, encoders.resolution_array(), vr, ar, dt, n, every,
-                        rec, rec_wheel, rec_world, rec_fault, np.zeros((6, 3)), GENERIC, GENERIC)
-    signals = {name: rec[:, :, j] for j, name in enumerate(SIGNALS)}
-    return Response(timepts=timepts[::every], **signals, wheel_force=rec_wheel, fault=rec_fault,
-                    first_fault=int(first), world_pose=rec_world if wP is not None else None)
+    recording = Recording(records(SAMPLE, m), np.zeros((m, len(controller.wheel_forces))))
+    hand = Hand(operator.kernel_params(), np.zeros((3, N_OPERATOR_STATE)), operator.tracking, push, target)
+    first = closed_loop(robot, Controller(controller.params, controller.kernel_state, controller.wheels), hand,
+                        Sensor(encoders.resolution_array(), noise), reference, recording, dt, n, every,
+                        np.zeros((6, 3)), GENERIC, GENERIC)
+    samples = recording.samples
+    return Response(timepts=timepts[::every], **{name: samples[name] for name in SIGNALS},
+                    wheel_force=recording.wheel_force, fault=samples["fault"], first_fault=int(first),
+                    world_pose=samples["world_pose"] if robot.omni is not None else None)
 
 
 @njit_parallel
-def _batch(cP, cA, pP, oP, tracking, push, target, resolution, dt, n_steps, final_pos, final_vel, faults,
-           c_structure, p_structure):
+def _batch(cP, cS, cW, pP, hand, resolution, dt, n_steps, final_pos, final_vel, faults, c_structure,
+           p_structure):
     for b in prange(cP.shape[0]):
-        cS = np.zeros((3, N_CONTROLLER_STATE))
-        alloc = cA.copy()  # its last columns are per-robot outputs
         pS = np.zeros((3, N_PLANT_STATE))
-        oS = np.zeros((3, N_OPERATOR_STATE))
+        own = Hand(hand.params, np.zeros((3, N_OPERATOR_STATE)), hand.tracking, hand.push, hand.target)
         # the decoupled plant, ideal encoders, x_ref = 0, no record (final states only)
-        faults[b] = closed_loop(cP[b], cS, alloc, pP[b], None, pS, oP, oS, tracking, push, target, None,
-                                resolution, None, None, dt, n_steps, n_steps, None, None, None, None,
+        faults[b] = closed_loop(Robot(pP[b], None, pS), Controller(cP[b:b + 1], cS[b:b + 1], cW[b]), own,
+                                Sensor(resolution, None), None, None, dt, n_steps, n_steps,
                                 np.zeros((6, 3)), c_structure, p_structure)
         for i in range(3):
             final_pos[b, i] = pS[i, S_POS]
@@ -333,9 +356,8 @@ def _batch_kernel(c_structure: int, p_structure: int):
     """
     key = (c_structure, p_structure)
     if key not in _BATCH_KERNELS:
-        def run(cP, cA, pP, oP, tracking, push, target, resolution, dt, n_steps, pos, vel, faults):
-            _batch(cP, cA, pP, oP, tracking, push, target, resolution, dt, n_steps, pos, vel, faults,
-                   c_structure, p_structure)
+        def run(cP, cS, cW, pP, hand, resolution, dt, n_steps, pos, vel, faults):
+            _batch(cP, cS, cW, pP, hand, resolution, dt, n_steps, pos, vel, faults, c_structure, p_structure)
         _BATCH_KERNELS[key] = njit_closure(run)
     return _BATCH_KERNELS[key]
 
@@ -372,14 +394,17 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
     if any(c.dt != dt or c.geometry != configs[0].geometry or c.wheel_limits != configs[0].wheel_limits
            for c in configs):
         raise ParameterError("configs: all must share one dt, geometry and wheel_limits")
-    cP = np.stack([c.kernel_params() for c in configs])
-    cA = configs[0].allocation_table()
+    cP = np.concatenate([c.kernel_params() for c in configs]).view(np.recarray)
+    tables = [c.wheel_table() for c in configs]
+    if len({t.shape for t in tables}) != 1:
+        raise ParameterError("configs: all must have the same number of wheels (geometry or wheel_nominal)")
+    cW = np.stack(tables).view(np.recarray)  # one table per robot: its last fields are the robot's outputs
     if isinstance(reals, np.ndarray):
         pP = np.ascontiguousarray(reals, dtype=float)
     else:
         pP = np.stack([plant_params(r, dt=dt) for r in reals])
     if cP.shape[0] == 1 and pP.shape[0] > 1:
-        cP = np.ascontiguousarray(np.broadcast_to(cP, (pP.shape[0],) + cP.shape[1:]))
+        cP, cW = np.repeat(cP, pP.shape[0]).view(np.recarray), np.repeat(cW, pP.shape[0], axis=0).view(np.recarray)
     if cP.shape[0] != pP.shape[0]:
         raise ParameterError(f"configs ({cP.shape[0]}) and reals ({pP.shape[0]}) differ in count")
     check_positive("duration", duration)
@@ -391,8 +416,7 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
     faults = np.zeros(B, dtype=np.int64)
     # the batch's kernel is compiled for what its robots may need (the first call with a
     # new structure compiles, later ones load it from the cache)
-    c_structure = kernel_structure(cP, cA)
-    _batch_kernel(c_structure, plant_structure(pP))(
-        cP, cA, pP, operator.kernel_params(), operator.tracking, push, target, encoders.resolution_array(),
-        dt, n, pos, vel, faults)
+    hand = Hand(operator.kernel_params(), np.zeros((3, N_OPERATOR_STATE)), operator.tracking, push, target)
+    _batch_kernel(kernel_structure(cP), plant_structure(pP))(
+        cP, records(STATE, B), cW, pP, hand, encoders.resolution_array(), dt, n, pos, vel, faults)
     return BatchResult(pos, vel, faults)

@@ -1,0 +1,140 @@
+"""The controller kernel's records: its parameters, its state and its wheels.
+
+Each is a NumPy structured dtype that numba reads by field (``p.mass_nominal[i]``,
+``s.fault``, ``w.force``): one parameter record and one state record per
+controller, one wheel record per wheel. Per-axis fields have shape (3,) in the
+order x, y, phi (``base_link``, REP-103); units are in the field comments
+(m, kg and N on x and y; rad, kg m^2 and N m on phi); aligned, so that numba
+loads every float from an aligned address. The records are declared
+once, here; :class:`~ropod.control.config.ControllerConfig` fills the
+parameters, :mod:`ropod.control.step` reads and writes them.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+
+from ..observer import OBSERVER_FIELDS
+
+
+class Law(IntEnum):
+    """What an axis' output is: the compliant law acting on it, a hold, or nothing."""
+
+    OFF = 0             # observer runs, output zero (estimation only, Fig. 5 without feedback)
+    IMPEDANCE = 1       # eq. (5) on the observer without its feedback loop (Fig. 6)
+    REJECTION = 2       # Fig. 5 with its feedback loop: F = -F_hat (disturbance rejection)
+    ADMITTANCE = 3      # eq. (6) + lead-lag position loop on the observer with its feedback loop (Fig. 7)
+    FORCE_FEEDBACK = 4  # F = K F_hat on the observer without its feedback loop (Fig. 8)
+    HOLD = 5            # an axis that is not compliant: position-controlled, F = K (x_hold - x) - D v
+
+
+# the laws a configuration names (ControllerConfig.law; HOLD is chosen per axis, not named)
+LAWS = {"off": Law.OFF, "impedance": Law.IMPEDANCE, "rejection": Law.REJECTION,
+        "admittance": Law.ADMITTANCE, "force-feedback": Law.FORCE_FEEDBACK}
+
+_AXES = (3,)
+
+PARAMS = np.dtype([
+    # --- per axis x, y, phi ---
+    ("law", np.int64, _AXES),                # Law of the axis
+    ("mass_nominal", np.float64, _AXES),     # M_n (kg, kg, kg m^2)
+    ("damping_nominal", np.float64, _AXES),  # D_n (N s/m, N s/m, N m s/rad); (W1): its diagonal
+    ("coulomb_nominal", np.float64, _AXES),  # F_c,n (N, N, N m); per wheel: power-equivalent (unused by W1)
+    ("mass_desired", np.float64, _AXES),     # M_d (kg, kg, kg m^2)
+    ("damping_desired", np.float64, _AXES),  # D_d (N s/m, N s/m, N m s/rad)
+    ("coulomb_desired", np.float64, _AXES),  # F_c,d (N, N, N m)
+    ("mass_ratio", np.float64, _AXES),       # M_n / M_d of eq. (5) with the whole aid (alpha = 1)
+    ("deadband", np.float64, _AXES),         # friction sign's ramp (m/s, m/s, rad/s)
+    ("max_speed", np.float64, _AXES),        # an encoder step implying more is a jump (m/s, m/s, rad/s)
+    ("damping_cross", np.float64, (3, 3)),   # (W1) nominal body damping matrix (N s/m ...); 0 per axis
+    ("pc_b0", np.float64, _AXES),            # admittance's lead-lag (Tustin): u = b0 e + b1 e' + a1 u'
+    ("pc_b1", np.float64, _AXES),            #   (N/m, N/m, N m/rad)
+    ("pc_a1", np.float64, _AXES),            #   (1)
+    ("hold_stiffness", np.float64, _AXES),   # a held axis' K (N/m, N/m, N m/rad)
+    ("hold_damping", np.float64, _AXES),     # a held axis' D (N s/m, N s/m, N m s/rad)
+    # --- observer (Section V) ---
+    ("observer_pole", np.float64),           # a = exp(-g dt) of one stage of Q
+    ("derivative_gain", np.float64),         # c = (1 - a) / (a dt) (1/s)
+    ("observer_order", np.int64),            # n, stages of Q (1..4)
+    ("velocity_pole", np.float64),           # pole a_v of the velocity low-pass L (0: off)
+    # --- the period ---
+    ("max_dt", np.float64),                  # longest accepted time between samples (s)
+    ("bump_decay", np.float64),              # exp(-dt / bumpless_time): bumpless offset's decay per period
+    # --- laws ---
+    ("force_gain", np.float64),              # K of force feedback (1)
+    ("twist_friction", np.bool_),            # nominal Coulomb friction along the twist's direction
+    ("wheel_model", np.bool_),               # (W1): nominal friction and damping per wheel (wheel records)
+    ("wheel_release", np.bool_),             # (W2): a wheel at rest gets its translational rim speed's sign
+    # --- safety layer (Section IX) ---
+    ("speed_fade_lo", np.float64),           # planar speed fade (m/s); inf, inf: none
+    ("speed_fade_hi", np.float64),
+    ("yaw_rate_fade_lo", np.float64),        # yaw rate fade (rad/s); inf, inf: none
+    ("yaw_rate_fade_hi", np.float64),
+    ("accel_limit", np.float64),             # planar acceleration norm the observer uses (m/s^2); inf: none
+    ("yaw_accel_limit", np.float64),         # yaw acceleration the observer uses (rad/s^2); inf: none
+    ("sustain_lo", np.float64),              # sustain rule's ramp (control/assist.py, 1); 0, 0: off
+    ("sustain_hi", np.float64),
+    ("allocate", np.bool_),                  # wrench -> wheel forces within the wheel limits (wheel records)
+], align=True)
+
+STATE = np.dtype([
+    # --- per axis x, y, phi ---
+    ("pos_prev", np.float64, _AXES),         # last encoder position (m, m, rad)
+    ("vel", np.float64, _AXES),              # backward-difference encoder velocity (m/s, m/s, rad/s)
+    ("vel_law", np.float64, _AXES),          # the same through L: the law's and the observer's velocity
+    ("acc", np.float64, _AXES),              # observer's filtered acceleration (m/s^2, m/s^2, rad/s^2)
+    ("acc_used", np.float64, _AXES),         # the same after the acceleration limit (IX-B)
+    ("rest", np.float64, _AXES),             # F_hat - M_n acc: the observer's other terms (N, N, N m)
+    ("f_hat", np.float64, _AXES),            # estimated push (N, N, N m)
+    ("f_cmd", np.float64, _AXES),            # wrench applied this period: the observer's F_in next one
+    ("f_unlimited", np.float64, _AXES),      # the law's wrench without the acceleration limit (N, N, N m)
+    ("alpha", np.float64, _AXES),            # the fades' aid factor (1), sustain rule not included
+    ("pos_d", np.float64, _AXES),            # admittance's x_d, a hold's x_hold (m, m, rad)
+    ("vel_dev", np.float64, _AXES),          # admittance's reference model velocity e' (m/s, ...)
+    ("pc_err", np.float64, _AXES),           # admittance's position loop: last error (m, m, rad)
+    ("pc_u", np.float64, _AXES),             #   and last output (N, N, N m)
+    ("bump", np.float64, _AXES),             # bumpless offset after a parameter change (N, N, N m)
+    *OBSERVER_FIELDS,                        # the observer's filter stages, per axis (ropod.observer)
+    ("t_prev", np.float64),                  # time of the last sample (s)
+    ("initialised", np.bool_),               # a first sample was taken
+    ("fault", np.int64),                     # Fault; latched until activate()
+    ("alloc_scale", np.float64),             # allocation's common scale of the last period (1)
+    ("alloc_limit", np.int64),               # allocation's Limit of the last period
+], align=True)
+
+WHEEL = np.dtype([
+    # parameters: the wheel's place in the base (ropod.kinematics) and limits
+    ("twist_to_rim", np.float64, (3,)),      # J_j: rim speed (m/s) per body twist (m/s, m/s, rad/s)
+    ("wrench_to_force", np.float64, (3,)),   # row j of J (J^T J)^-1: least-norm force (N) per wrench
+    ("max_force", np.float64),               # N along the drive
+    ("max_power", np.float64),               # W (inf: none)
+    ("rim_speed_margin", np.float64),        # m/s added to the estimated rim speed (quantisation)
+    ("coulomb_nominal", np.float64),         # (W1) c_n,j along the drive (N)
+    ("deadband", np.float64),                # (W1) rim speed of the friction sign's ramp (m/s)
+    # per period, written by the kernel
+    ("rim_speed", np.float64),               # |rim speed| judged for the coming period (m/s)
+    ("rim_prev", np.float64),                # last period's encoder rim speed (m/s)
+    ("force", np.float64),                   # commanded force along the drive (N)
+], align=True)
+
+
+def records(dtype: np.dtype, shape) -> np.recarray:
+    """Zeroed records of ``dtype``, as a ``np.recarray``: numba reads it as the plain array it
+    is, and the kernels' attribute access (``p.law``, ``W[j].force``) also runs without
+    numba (``NUMBA_DISABLE_JIT=1``), where a plain structured array's element has no attributes."""
+    return np.zeros(shape, dtype).view(np.recarray)
+
+
+def params_record() -> np.recarray:
+    """One zeroed parameter record, as a (1,) array (the kernel takes ``P[0]``)."""
+    return records(PARAMS, 1)
+
+
+def state_record() -> np.recarray:
+    """One zeroed state record, as a (1,) array."""
+    return records(STATE, 1)
+
+
+__all__ = ["LAWS", "PARAMS", "STATE", "WHEEL", "Law", "params_record", "records", "state_record"]

@@ -1,0 +1,482 @@
+"""The controller's per-period kernel: measure -> observer -> law -> safety -> allocation -> faults.
+
+:func:`controller_step` is one control period for one robot over the records of
+:mod:`ropod.control.records` (parameters ``p``, state ``s``, wheels ``W``), in
+plain scalar arithmetic that numba compiles; it serves one robot in real time
+(:func:`controller_update`) and batches of robots in sweeps alike. Each block
+of the thesis is a function of its own, in the order the period runs them:
+the inputs checked (:func:`check_sample`), the encoder velocity
+(:func:`measure`), the disturbance observer (:func:`observe`, Section V), the
+safety layer's acceleration limit and aid factors (:func:`limit_acceleration`,
+:func:`aid_factors`, Section IX), the compliant laws (:func:`apply_laws`,
+eqs. 5 and 6, Figs. 6-8), the allocation (:func:`allocate`) and the output
+check (:func:`commit`).
+
+Safe state: zero force and torque on every axis, latched in ``s.fault``
+(:class:`~ropod.control.faults.Fault`) until the state is cleared.
+"""
+
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+
+import numpy as np
+
+from .._jit import GENERIC, has, njit_inline, njit_kernel
+from ..observer import friction_sign, observer_axis_step, saturate_norm
+from .admittance import lead_lag_step, reference_model_step
+from .allocation import allocate_wrench
+from .assist import fade, faded, faded_force_gain, sustain_factor
+from .faults import Fault
+from .force_feedback import force_feedback_force
+from .impedance import impedance_force
+from .records import Law
+
+# a zero friction deadband is a plain sign: the direction's scale then (m/s, rad/s)
+MIN_DEADBAND = 1e-9
+# the sustain rule judges a motion e' = v - v_ref above this fraction of the friction deadband
+# (0.1: 1 mm/s, 5 mrad/s by default; well below the flicker of one count at rest, 5 mm/s filtered)
+SUSTAIN_MOTION = 0.1
+# the order p of the friction norm (an even integer; control/assist.py)
+FRICTION_NORM = 4
+
+
+class Structure(IntEnum):
+    """Bit positions of a kernel's *structure* (``ropod._jit.has``).
+
+    The discrete choices of a configuration (laws, observer order, per-wheel model,
+    fades, acceleration limits, allocation). A batch's kernel holds only the code its
+    configuration runs: no other laws, no loop over the observer's order, no fade or
+    limit it does not have. With the plant's own structure (ropod.plant.decoupled)
+    that took a 10^4-robot batch from 39 to 26 ns per axis-step on one thread. Every
+    pruned path is a no-op for the configurations without it (an infinite fade or
+    limit, an unused law), so the results are the same bit for bit.
+    """
+
+    LAWS = 0          # bit LAWS + law: that Law acts on some axis (bits 0..5)
+    ORDER = 6         # bits 6..8: the observer's order (1..4), a value, not a flag
+    WHEEL_MODEL = 9   # (W1) nominal friction per wheel
+    FADE_T = 10       # planar speed fade
+    FADE_R = 11       # yaw rate fade
+    ACC_T = 12        # planar acceleration limit
+    ACC_R = 13        # yaw acceleration limit
+    ALLOC = 14        # allocation to the wheels
+
+
+ORDER_MASK = 7  # the three bits of Structure.ORDER
+
+
+def kernel_structure(P: np.ndarray) -> int:
+    """What the controllers of parameter records P (any shape) may need, as one int: a
+    choice's bit is set when any of them uses it (its code is then compiled and the
+    parameters decide at run time, as in GENERIC). Read from the values the kernel
+    reads, so it cannot disagree with them. GENERIC when the observer orders differ
+    (the order is a constant, not a bit).
+    """
+    P = np.asarray(P)
+    orders = np.unique(P["observer_order"])
+    if orders.size != 1:
+        return GENERIC
+    s = int(orders[0]) << Structure.ORDER
+    for law in np.unique(P["law"]):
+        s |= 1 << (Structure.LAWS + int(law))
+    for bit, used in ((Structure.WHEEL_MODEL, P["wheel_model"]),
+                      (Structure.FADE_T, np.isfinite(P["speed_fade_lo"])),
+                      (Structure.FADE_R, np.isfinite(P["yaw_rate_fade_lo"])),
+                      (Structure.ACC_T, np.isfinite(P["accel_limit"])),
+                      (Structure.ACC_R, np.isfinite(P["yaw_accel_limit"])),
+                      (Structure.ALLOC, P["allocate"])):
+        s |= int(bool(np.any(used))) << bit
+    return s
+
+
+@njit_inline
+def enter_safe_state(s, W, out, code):
+    s.fault = code
+    for i in range(3):
+        s.f_cmd[i] = 0.0
+        out[i] = 0.0
+    for j in range(W.shape[0]):
+        W[j].force = 0.0
+    return code
+
+
+@njit_inline
+def nonfinite_sum(v):
+    """(v0 - v0) + (v1 - v1) + (v2 - v2): 0 when the three values are finite, NaN otherwise."""
+    return (v[0] - v[0]) + (v[1] - v[1]) + (v[2] - v[2])
+
+
+@njit_inline
+def wheel_friction(p, s, W, i):
+    """(W1) nominal Coulomb friction on axis i: sum_j J_ji c_n,j sgn(J_j nu), any number of wheels."""
+    f = 0.0
+    for j in range(W.shape[0]):
+        w = W[j]
+        translation = w.twist_to_rim[0] * s.vel_law[0] + w.twist_to_rim[1] * s.vel_law[1]
+        sgn = friction_sign(translation + w.twist_to_rim[2] * s.vel_law[2], w.deadband)
+        if p.wheel_release:
+            # (W2) a wheel that moves less than the translation would move it (held by
+            # stiction while the base pivots) is compensated along its translational rim speed
+            release = friction_sign(translation, w.deadband)
+            if abs(release) > abs(sgn):
+                sgn = release
+        f += w.twist_to_rim[i] * w.coulomb_nominal * sgn
+    return f
+
+
+@njit_inline
+def nominal_friction(p, s, W, i, wheel_model):
+    """Nominal Coulomb friction on axis i (N or N m) at the law's velocity ``s.vel_law``.
+
+    Per axis (eq. 1): F_c,n sgn(v_i), or with ``twist_friction`` F_c,n s_i(nu), s the
+    direction of the whole twist (control/assist.py). Per wheel (W1, ``wheel_model``):
+    :func:`wheel_friction`.
+    """
+    if wheel_model:
+        return wheel_friction(p, s, W, i)
+    if not p.twist_friction:
+        return p.coulomb_nominal[i] * friction_sign(s.vel_law[i], p.deadband[i])
+    # the Coulomb friction of the whole twist, direction kept (control/assist.py): the
+    # gradient of the p-norm of the speeds in deadband units, the plain ramp inside it
+    norm_p = 0.0
+    for l in range(3):
+        norm_p += (s.vel_law[l] / max(p.deadband[l], MIN_DEADBAND)) ** FRICTION_NORM
+    u = s.vel_law[i] / max(p.deadband[i], MIN_DEADBAND)
+    if norm_p <= 1.0:
+        return p.coulomb_nominal[i] * u
+    return p.coulomb_nominal[i] * u ** (FRICTION_NORM - 1) / norm_p ** (1.0 - 1.0 / FRICTION_NORM)
+
+
+@njit_inline
+def damping_cross(p, i, v0, v1, v2):
+    """Off-diagonal nominal damping of axis i: sum_{l != i} D_il v_l (0 per axis)."""
+    v = (v0, v1, v2)
+    f = 0.0
+    for l in range(3):
+        if l != i:
+            f += p.damping_cross[i, l] * v[l]
+    return f
+
+
+@njit_inline
+def sustain(p, s, v_ref):
+    """The sustain rule's factor in [0, 1] from the estimated push ``s.f_hat`` (control/assist.py).
+
+    Over the compliant axes, with e' = v - v_ref the motion the push must ask for: the
+    power of the estimated push the felt friction sees, (F_hat - M_d a) . e', against the
+    power the felt Coulomb friction takes, sum F_c,d |e'|; 1 when e' is below
+    SUSTAIN_MOTION of the friction deadband on every axis (nothing to sustain; a
+    rounding-level e' has no direction) or without the rule.
+    """
+    if not p.sustain_hi > 0.0:
+        return 1.0
+    push_power = 0.0
+    felt_power = 0.0
+    moving = False
+    for i in range(3):
+        if p.law[i] != Law.OFF and p.law[i] != Law.HOLD:
+            v = s.vel_law[i] - v_ref[i]
+            # (2): the push the felt friction sees, F_hat - M_d e'' (a base slowing down as
+            # the felt one does is not sustained; one that does not slow down is)
+            push_power += (s.f_hat[i] - p.mass_desired[i] * s.acc_used[i]) * v
+            felt_power += p.coulomb_desired[i] * abs(v)
+            moving = moving or abs(v) > SUSTAIN_MOTION * p.deadband[i]
+    if not (moving and felt_power > 0.0):
+        return 1.0
+    return sustain_factor(push_power / felt_power, p.sustain_lo, p.sustain_hi)
+
+
+@njit_inline
+def impedance_wrench(p, s, i, wheel_model, alpha, mass_d, damping_d, f_hat, friction_n, v_ref, a_ref):
+    """(5) on axis i with the faded desired dynamics: (force N or torque N m, d force / d F_hat)."""
+    v_law = s.vel_law[i]
+    # with the whole aid the mass ratio is a parameter (this division headed the law's chain)
+    k = p.mass_ratio[i] if alpha == 1.0 else p.mass_nominal[i] / mass_d
+    sgn_e = friction_sign(v_law - v_ref, p.deadband[i])
+    if wheel_model:
+        # (5) with the nominal friction and damping of (W1); the fade moves the desired
+        # friction towards the nominal one as a force (alpha = 0, x_ref = 0: zero force)
+        force = impedance_force(
+            p.mass_nominal[i], p.damping_nominal[i], friction_n, k, damping_d,
+            faded(friction_n, p.coulomb_desired[i] * sgn_e, alpha), f_hat, v_law, 1.0, 1.0, v_ref, a_ref)
+        force += (1.0 - k * (1.0 - alpha)) * damping_cross(p, i, s.vel_law[0], s.vel_law[1], s.vel_law[2])
+    else:
+        force = impedance_force(
+            p.mass_nominal[i], p.damping_nominal[i], friction_n, k, damping_d,
+            faded(p.coulomb_nominal[i], p.coulomb_desired[i], alpha), f_hat, v_law, 1.0, sgn_e, v_ref, a_ref)
+    return force, k - 1.0
+
+
+@njit_inline
+def admittance_wrench(p, s, i, alpha, mass_d, damping_d, f_hat, friction_n, position, v_ref, dt):
+    """(6) and the position loop of Fig. 7 on axis i: (force N or torque N m, 0)."""
+    # (6) with the faded desired dynamics: the reference the position loop holds is the
+    # felt base of IX-A (the nominal one at alpha = 0)
+    x_d, v_dev = reference_model_step(
+        s.pos_d[i], s.vel_dev[i], f_hat, v_ref, mass_d, damping_d,
+        faded(p.coulomb_nominal[i], p.coulomb_desired[i], alpha),
+        friction_sign(s.vel_dev[i], p.deadband[i]), dt)
+    err = x_d - position
+    u = lead_lag_step(err, s.pc_err[i], s.pc_u[i], p.pc_b0[i], p.pc_b1[i], p.pc_a1[i])
+    s.pos_d[i] = x_d
+    s.vel_dev[i] = v_dev
+    s.pc_err[i] = err
+    s.pc_u[i] = u
+    # Fig. 7: position loop on the base made nominal by the observer's feedback
+    return u - f_hat + friction_n, 0.0
+
+
+@njit_inline
+def law_wrench(p, s, i, structure, wheel_model, alpha, mass_d, damping_d, f_hat, friction_n,
+               position, v_ref, a_ref, dt):
+    """The compliant law of axis i: (force N or torque N m, d force / d F_hat).
+
+    ``dt`` (s) is the time that really passed since the last sample (one period, or a
+    few across a lost period): the admittance reference model integrates over it.
+
+    The law computes a wrench and nothing else: the safety layer (:func:`apply_laws`)
+    chose the desired dynamics it is given (``mass_d``, ``damping_d`` and the Coulomb level
+    faded by ``alpha``, Section IX-A), limited the acceleration inside ``f_hat`` (IX-B),
+    and applies the fade's zero, the wheel limits and the faults to what it returns.
+    """
+    law = p.law[i]
+    # (each law's test first asks the structure, a constant in a batch, whether it is used)
+    if has(structure, Structure.LAWS + Law.IMPEDANCE, True) and law == Law.IMPEDANCE:
+        return impedance_wrench(p, s, i, wheel_model, alpha, mass_d, damping_d, f_hat, friction_n,
+                                v_ref, a_ref)
+    if has(structure, Structure.LAWS + Law.ADMITTANCE, True) and law == Law.ADMITTANCE:
+        return admittance_wrench(p, s, i, alpha, mass_d, damping_d, f_hat, friction_n, position, v_ref, dt)
+    if has(structure, Structure.LAWS + Law.FORCE_FEEDBACK, True) and law == Law.FORCE_FEEDBACK:
+        gain = faded_force_gain(p.force_gain, alpha)
+        return force_feedback_force(gain, f_hat), gain
+    if has(structure, Structure.LAWS + Law.REJECTION, True) and law == Law.REJECTION:
+        return -f_hat, 0.0
+    if has(structure, Structure.LAWS + Law.HOLD, True) and law == Law.HOLD:
+        # an axis that is not compliant is position-controlled (Section VIII: "x, y compliant,
+        # yaw position-controlled"): a PD on the encoder position about x_hold, the position at
+        # activation (docs/safety.md, "Heading hold"); no fade or aid acts on it
+        return p.hold_stiffness[i] * (s.pos_d[i] - position) - p.hold_damping[i] * s.vel_law[i], 0.0
+    return 0.0, 0.0
+
+
+@njit_inline
+def check_sample(p, s, W, t, position, v_ref, a_ref, out):
+    """The inputs judged before anything is computed: (Fault, dt s; 0 on a first sample).
+
+    A latched fault stays; non-finite inputs, time not increasing, a stale sample or an
+    encoder jump enter the safe state; the first sample initialises (no velocity yet,
+    no assistance).
+    """
+    if s.fault != 0:
+        return enter_safe_state(s, W, out, s.fault), 0.0
+    # x - x is 0 for a finite x and NaN for inf or NaN: one test of the sum on the common path
+    # instead of ten branches (a batch's closed loop is instruction-bound); only when it fails
+    # are the inputs tested one by one, for the fault code
+    if not (t - t + nonfinite_sum(position) + nonfinite_sum(v_ref) + nonfinite_sum(a_ref)) == 0.0:
+        if not math.isfinite(t):
+            return enter_safe_state(s, W, out, Fault.TIME_NONFINITE), 0.0
+        if not nonfinite_sum(position) == 0.0:
+            return enter_safe_state(s, W, out, Fault.POSITION_NONFINITE), 0.0
+        return enter_safe_state(s, W, out, Fault.REFERENCE_NONFINITE), 0.0
+    if not s.initialised:
+        for i in range(3):
+            s.pos_prev[i] = position[i]
+            s.pos_d[i] = position[i]  # admittance's x_d and a hold's x_hold start where the robot is
+            s.f_cmd[i] = 0.0
+            out[i] = 0.0
+        s.t_prev = t
+        s.initialised = True
+        for j in range(W.shape[0]):
+            W[j].force = 0.0
+        return Fault.NONE, 0.0
+    # dt: the real time since the last sample. Lost periods up to max_dt (a runtime sets it
+    # to its drive timeout) are stepped across with it: the velocity, the encoder-jump test
+    # and the admittance reference model use it; the filters (L, Q, c_acc, the position
+    # loop) hold their one-period discretisation for the step (a documented hold:
+    # docs/runtime.md measures the felt dynamics with lost periods against a clean run)
+    dt = t - s.t_prev
+    if not dt > 0.0:
+        return enter_safe_state(s, W, out, Fault.TIME_NOT_INCREASING), dt
+    if dt > p.max_dt:
+        return enter_safe_state(s, W, out, Fault.STALE), dt
+    for i in range(3):
+        if abs(position[i] - s.pos_prev[i]) > p.max_speed[i] * dt:
+            return enter_safe_state(s, W, out, Fault.ENCODER_JUMP), dt
+    return Fault.NONE, dt
+
+
+@njit_inline
+def measure(p, s, position, dt):
+    """Encoder velocity: the backward difference v and through the low-pass L, per axis."""
+    inv_dt = 1.0 / dt
+    for i in range(3):
+        velocity = (position[i] - s.pos_prev[i]) * inv_dt
+        s.vel_law[i] = p.velocity_pole * s.vel_law[i] + (1.0 - p.velocity_pole) * velocity
+        s.vel[i] = velocity
+
+
+@njit_inline
+def observe(p, s, W, wheel_model, order):
+    """Section V, per axis: F_hat = M_n acc + rest (the acceleration is saturated later)."""
+    for i in range(3):
+        acc, rest = observer_axis_step(
+            s, i, p.observer_pole, p.derivative_gain, order, p.velocity_pole,
+            p.damping_nominal[i], nominal_friction(p, s, W, i, wheel_model), s.vel_law[i], 1.0, s.f_cmd[i])
+        s.acc[i] = acc
+        s.rest[i] = rest
+    if wheel_model:  # (W1): the coupled damping acts on every axis' Q-filtered velocity
+        last = order - 1
+        for i in range(3):
+            s.rest[i] += damping_cross(p, i, s.q_vel[0, last], s.q_vel[1, last], s.q_vel[2, last])
+
+
+@njit_inline
+def limit_acceleration(p, s, structure):
+    """IX-B: the acceleration the observer uses, planar norm and yaw limited, and F_hat with it.
+
+    (Without a limit, the limit is inf and the generic path's saturation is a no-op.)
+    """
+    acc_x, acc_y = s.acc[0], s.acc[1]
+    if has(structure, Structure.ACC_T, True):
+        acc_x, acc_y = saturate_norm(acc_x, acc_y, p.accel_limit)
+    acc_phi = s.acc[2]
+    if has(structure, Structure.ACC_R, True):
+        acc_phi = min(max(acc_phi, -p.yaw_accel_limit), p.yaw_accel_limit)
+    for i in range(3):
+        acc_used = acc_x if i == 0 else (acc_y if i == 1 else acc_phi)
+        s.acc_used[i] = acc_used
+        s.f_hat[i] = p.mass_nominal[i] * acc_used + s.rest[i]
+
+
+@njit_inline
+def aid_factors(p, s, structure):
+    """IX-A: the fades' aid factors (translation, yaw) from the planar speed and the yaw rate.
+
+    Without a fade its speeds are inf and its factor is 1; the square root only where the
+    fade acts. The yaw-rate fade acts on every axis (rotation mixes the wheels' rim speeds,
+    where the per-axis model and the aid built on it are wrong), the planar speed fade on
+    x and y (docs/safety.md).
+    """
+    alpha_t = 1.0
+    if has(structure, Structure.FADE_T, True):
+        speed_sq = s.vel_law[0] ** 2 + s.vel_law[1] ** 2
+        if speed_sq > p.speed_fade_lo ** 2:
+            alpha_t = fade(math.sqrt(speed_sq), p.speed_fade_lo, p.speed_fade_hi)
+    alpha_r = 1.0
+    if has(structure, Structure.FADE_R, True):
+        alpha_r = fade(abs(s.vel_law[2]), p.yaw_rate_fade_lo, p.yaw_rate_fade_hi)
+    return alpha_t * alpha_r, alpha_r
+
+
+@njit_inline
+def apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, position, v_ref, a_ref, out, dt):
+    """Each axis' law on the desired dynamics the safety layer moved towards the nominal ones (IX-A).
+
+    alpha_t: aid factor of x and y (fades and sustain rule), faded_t: the fades' part of it
+    (recorded), alpha_r: the yaw axis' (the yaw-rate fade). Writes the wrench to ``out``.
+    """
+    for i in range(3):
+        alpha = alpha_t if i < 2 else alpha_r
+        friction_n = nominal_friction(p, s, W, i, wheel_model)
+        f_hat = s.f_hat[i]
+        # what the unsaturated acceleration would add to F_hat (for the F_hat gain below)
+        hidden = p.mass_nominal[i] * (s.acc[i] - s.acc_used[i])
+        mass_d = faded(p.mass_nominal[i], p.mass_desired[i], alpha)
+        damping_d = faded(p.damping_nominal[i], p.damping_desired[i], alpha)
+        force, gain = law_wrench(p, s, i, structure, wheel_model, alpha, mass_d, damping_d, f_hat,
+                                 friction_n, position[i], v_ref[i], a_ref[i], dt)
+        if alpha == 0.0 and p.law[i] != Law.HOLD:
+            # no aid at all: zero wrench whatever the law (a hold is no aid: it stays), and a position
+            # loop's reference re-anchored on the measured state (it holds nothing, resumes without a jump)
+            force, gain = 0.0, 0.0
+            s.pos_d[i] = position[i]
+            s.vel_dev[i] = s.vel_law[i] - v_ref[i]
+            s.pc_err[i] = 0.0
+            s.pc_u[i] = 0.0
+        s.pos_prev[i] = position[i]
+        s.alpha[i] = faded_t if i < 2 else alpha_r
+        s.f_unlimited[i] = force + gain * hidden
+        # bumpless change of parameters: the offset to the old law's output decays
+        out[i] = force + s.bump[i]
+        s.bump[i] *= p.bump_decay
+    s.t_prev = t
+
+
+@njit_inline
+def allocate(s, W, out):
+    """Wheel forces within force and power limits, one common scale applied to ``out``.
+
+    Rim speed for the power limit, judged for the coming period: the encoder speed
+    is the mean of the last one (half a period old) and the wheel keeps
+    accelerating for one more, so take |s| + 2 |s - s_prev| (>= 1.5 a dt ahead),
+    or the filtered speed if larger (it lags, but has no one-count flicker),
+    plus a margin for the encoder's quantisation (a count per period).
+    """
+    for j in range(W.shape[0]):
+        w = W[j]
+        raw = w.twist_to_rim[0] * s.vel[0] + w.twist_to_rim[1] * s.vel[1] + w.twist_to_rim[2] * s.vel[2]
+        filt = (w.twist_to_rim[0] * s.vel_law[0] + w.twist_to_rim[1] * s.vel_law[1]
+                + w.twist_to_rim[2] * s.vel_law[2])
+        ahead = abs(raw) + 2.0 * abs(raw - w.rim_prev)
+        w.rim_prev = raw
+        w.rim_speed = (ahead if ahead > abs(filt) else abs(filt)) + w.rim_speed_margin
+    scale, limit, wheel = allocate_wrench(W.wrench_to_force, W[0].max_force, W[0].max_power,
+                                          out, W.rim_speed, W.force)
+    s.alloc_scale = scale
+    s.alloc_limit = limit
+    for i in range(3):
+        out[i] *= scale  # the applied wrench J^T f = scale * commanded (linear allocation)
+
+
+@njit_inline
+def commit(s, W, out):
+    """A finite wrench becomes the observer's F_in next period: what the motors really apply."""
+    for i in range(3):
+        if not math.isfinite(out[i]):
+            return enter_safe_state(s, W, out, Fault.OUTPUT_NONFINITE)
+        s.f_cmd[i] = out[i]
+    return Fault.NONE
+
+
+@njit_inline
+def controller_step(p, s, W, t, position, v_ref, a_ref, out, structure):
+    """One control period for one robot; returns a Fault (0 = ok).
+
+    p, s: the parameter and state records (records.PARAMS, records.STATE).
+    W: (n_wheels,) records.WHEEL: the wheels of the per-wheel model and the allocation.
+    t: sample time (s); position: encoder positions x, y (m), phi (rad);
+    v_ref, a_ref: reference velocity and acceleration (zero for x_ref = 0).
+    out: applied body force x, y (N) and torque phi (N m), written in place.
+    structure: :func:`kernel_structure` of p (a compile-time constant), or GENERIC.
+    """
+    code, dt = check_sample(p, s, W, t, position, v_ref, a_ref, out)
+    if code != Fault.NONE or dt == 0.0:
+        return code
+    measure(p, s, position, dt)
+    wheel_model = has(structure, Structure.WHEEL_MODEL, p.wheel_model)
+    order = p.observer_order if structure < 0 else (structure >> Structure.ORDER) & ORDER_MASK
+    observe(p, s, W, wheel_model, order)
+    limit_acceleration(p, s, structure)
+    alpha_t, alpha_r = aid_factors(p, s, structure)
+    faded_t = alpha_t  # the fades' factor of x and y, recorded (s.alpha); the sustain rule's is not
+    alpha_t *= sustain(p, s, v_ref)
+    apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, position, v_ref, a_ref, out, dt)
+    if has(structure, Structure.ALLOC, True) and p.allocate:
+        allocate(s, W, out)
+    return commit(s, W, out)
+
+
+@njit_kernel
+def controller_update(P, S, W, t, position, io):
+    """controller_step for a caller outside numba: P, S (1,) records; io rows are v_ref, a_ref, out.
+
+    Fewer arguments: numba's dispatcher costs about 1.2 us a call from Python
+    plus about 0.08 us per array argument, most of the real-time update's cost.
+    """
+    return controller_step(P[0], S[0], W, t, position, io[0], io[1], io[2], GENERIC)
+
+
+__all__ = ["MIN_DEADBAND", "SUSTAIN_MOTION", "FRICTION_NORM", "Structure", "controller_step",
+           "controller_update", "enter_safe_state", "kernel_structure"]
