@@ -62,3 +62,12 @@ def test_nothing_low_imports_anything_high():
                     or (room == "hardware" and target not in HARDWARE_MAY_IMPORT)):
                 violations.append(f"{path.relative_to(ROOT)} imports {target}")
     assert not violations, violations
+
+
+def test_the_run_record_shares_the_response_type_not_the_simulator():
+    # DESIGN.md: the runtime never imports sim internals; the result type it shares with the
+    # simulator and the report lives low, in sim/response.py
+    source = (ROOT / "runtime" / "record.py").read_text()
+    modules = {node.module for node in ast.walk(ast.parse(source)) if isinstance(node, ast.ImportFrom)}
+    assert "sim.response" in modules and not any(m and m.startswith("sim.") and m != "sim.response"
+                                                  for m in modules), modules
