@@ -21,7 +21,7 @@ from ropod.control.controller import ControllerConfig
 from ropod.identify import friction as fr
 from ropod.identify import quick_mass as qm
 from ropod.identify.batch import quick_mass_batch, tracking_batch
-from ropod.identify.common import FAIL_NO_MOTION, IdentificationError, drive
+from ropod.identify.common import IdentificationError, Status, drive
 from ropod.identify.procedures import (
     identify_nominal,
     measure_friction,
@@ -138,9 +138,8 @@ def test_static_friction_estimate_is_at_least_the_static_friction(plants):
 
 
 def _run_kernel(base, axis, P):
-    S = np.zeros(qm.N_QS)
-    qm.quick_mass_init(S)
-    n, _ = drive(base, axis, qm.quick_mass_step, P, S, int(P[qm.P_MAX_STEPS]) + 1)
+    S = qm.quick_mass_state()
+    n, _ = drive(base, axis, qm.quick_mass_step, P, S, int(P["max_steps"][0]) + 1)
     return qm.result_from_state(axis, qm.DEFAULT_CONFIG[axis], S, n, base.dt)
 
 
@@ -154,13 +153,13 @@ def test_feedforward_below_static_friction_breaks_the_guarantee():
     load = LoadModel(mass=300.0, rolling_resistance=0.015, static_ratio=1.25)
     truth = loaded(REAL, friction, load)[0].x.mass
     P = qm.DEFAULT_CONFIG["x"].kernel_params(DT)
-    P[qm.P_FF_SCALE] = 0.6
-    P[qm.P_N_PASSES] = 1
-    P[qm.P_MARGIN] = -np.inf
+    P["feedforward_scale"] = 0.6
+    P["n_passes"] = 1
+    P["certify_margin"] = -np.inf
     unsafe = _run_kernel(SimulatedBase(REAL, friction, load, Encoders(noise_std=NOISE, seed=1)), "x", P)
     assert unsafe.ok and unsafe.mass > truth
-    P[qm.P_N_PASSES] = 3
-    P[qm.P_MARGIN] = qm.DEFAULT_CONFIG["x"].certify_margin
+    P["n_passes"] = 3
+    P["certify_margin"] = qm.DEFAULT_CONFIG["x"].certify_margin
     safe = _run_kernel(SimulatedBase(REAL, friction, load, Encoders(noise_std=NOISE, seed=1)), "x", P)
     assert safe.ok and not safe.passes[0].certified and safe.passes[0].predicted_bias < 0
     assert safe.passes[-1].feedforward > safe.passes[0].feedforward
@@ -198,17 +197,16 @@ def test_in_phase_mass_is_exact_when_the_residual_is_along_the_velocity():
     base = SimulatedBase(real, encoders=Encoders(resolution=0.0))
     config = qm.DEFAULT_CONFIG["x"]
     P = config.kernel_params(DT)
-    S = np.zeros(qm.N_QS)
-    qm.quick_mass_init(S)
-    qm._start_sine(P, S, 60.0, 10.0, 0.0)
+    S = qm.quick_mass_state()
+    qm._start_sine(S[0], 60.0, 10.0, 0.0)
     base.enable()
     force = np.zeros(3)
     for _ in range(config.sine_periods() * config.period_steps(DT)):
         force[0] = qm.quick_mass_step(P, S, base.read()[1][0])
         base.write(force)
-    row = qm.S_PASSES
-    assert S[row + qm.F_MIP] == pytest.approx(36.5, rel=1e-5)
-    assert S[row + qm.F_MHAT] < 36.5 and S[row + qm.F_CERT] == 1.0
+    first = S["passes"][0, 0]
+    assert first["in_phase_mass"] == pytest.approx(36.5, rel=1e-5)
+    assert first["mass"] < 36.5 and first["certified"]
 
 
 def test_measured_velocity_sign_compensation_runs_away():
@@ -262,7 +260,7 @@ def test_fits_contain_the_truth_in_90_of_100_repetitions(axis):
     truth = REAL.axis(axis)
     hits_d = hits_c = 0
     for P, S, _ in out:
-        assert S[fr.U_STATUS] == fr.DONE
+        assert S["status"][0] == Status.DONE
         f = fr.friction_from_windows(axis, fr.window_stats(P, S, DT), True, "ok", 0.0, 0.0)
         hits_d += f.damping.contains(truth.damping)
         hits_c += f.coulomb.contains(truth.coulomb)
@@ -482,7 +480,7 @@ class BlockWhenSineStarts:
 def test_no_motion_measured():
     base = SimulatedBase(encoders=Encoders(noise_std=NOISE, seed=3))
     result = quick_mass(BlockWhenSineStarts(base, "x"), "x")
-    assert not result.ok and result.code == FAIL_NO_MOTION
+    assert not result.ok and result.code == Status.NO_MOTION
     assert result.reason.startswith("no motion measured at 4 Hz")
     assert result.static_friction > 26.87  # the ramps had worked
     assert _stopped(base)

@@ -26,38 +26,37 @@ from ..plant.decoupled import (
 )
 from ..plant.sensors import Encoders, quantise
 from ..sim.base import _NOISE_BLOCK, MAX_BODY_FORCE
-from .common import RUNNING, axis_index
+from .common import Status, axis_index
 from .friction import (
     DEFAULT_TRACKING,
-    T_MAX_STEPS,
     TrackingConfig,
-    state_size,
-    tracking_init,
-    tracking_step,
+    tracking_period,
+    tracking_state,
 )
 from .friction import kernel_params as tracking_params
 from .quick_mass import (
     DEFAULT_CONFIG,
-    N_QS,
-    P_MAX_STEPS,
     QuickMassConfig,
     QuickMassResult,
     clip,
-    quick_mass_init,
-    quick_mass_step,
+    quick_mass_period,
+    quick_mass_state,
     result_from_state,
 )
 
 
 @njit_parallel
 def _quick_mass_block(QP, QS, pp, ps, axis, noise, resolution, max_force, dt, periods, k0, n_steps):
-    """Advance every robot b by up to ``n_steps`` periods (k0 .. k0 + n_steps - 1)."""
+    """Advance every robot b (its state record ``QS[b]``, the parameters ``QP[0]``) by up to
+    ``n_steps`` periods (k0 .. k0 + n_steps - 1)."""
     for b in prange(pp.shape[0]):
+        p = QP[0]  # read inside the parallel loop: numba cannot hand a record into it
+        s = QS[b]
         for j in range(n_steps):
-            if QS[b, 0] != RUNNING or k0 + j >= QP[P_MAX_STEPS] + 1:
+            if s.status != Status.RUNNING or k0 + j >= p.max_steps + 1:
                 break
             x = quantise(ps[b, axis, S_POS] + noise[b, j], resolution[b])
-            f = clip(quick_mass_step(QP, QS[b], x), max_force)
+            f = clip(quick_mass_period(p, s, x), max_force)
             plant_axis_step(pp[b], ps[b], axis, f, dt)
             periods[b] += 1
 
@@ -83,7 +82,7 @@ def _run_blocks(block, params, states, max_steps, reals, axis, frictions, encode
     periods = np.zeros(n, dtype=np.int64)
     limit = float(tuple(max_force)[i]) if not np.isscalar(max_force) else float(max_force)
     k0 = 0
-    while k0 <= max_steps and np.any(states[:, 0] == RUNNING):
+    while k0 <= max_steps and np.any(states["status"] == Status.RUNNING):
         for b in range(n):
             if rngs[b] is not None:
                 noise[b] = (rngs[b].standard_normal((_NOISE_BLOCK, 3)) * stds[b])[:, i]
@@ -103,25 +102,26 @@ def quick_mass_batch(reals: list[RobotParams], axis: str, config: QuickMassConfi
     """
     config = config or DEFAULT_CONFIG[axis]
     QP = config.kernel_params(dt)
-    QS = np.zeros((len(reals), N_QS))
-    for b in range(len(reals)):
-        quick_mass_init(QS[b])
-    periods = _run_blocks(_quick_mass_block, QP, QS, QP[P_MAX_STEPS], reals, axis, frictions, encoders,
+    QS = np.repeat(quick_mass_state(), len(reals))
+    periods = _run_blocks(_quick_mass_block, QP, QS, QP["max_steps"][0], reals, axis, frictions, encoders,
                           dt, max_force)
-    return [result_from_state(axis, config, QS[b], int(periods[b]), dt) for b in range(len(reals))]
+    return [result_from_state(axis, config, QS[b:b + 1], int(periods[b]), dt) for b in range(len(reals))]
 
 
 
 
 @njit_parallel
 def _tracking_block(TP, TS, pp, ps, axis, noise, resolution, max_force, dt, periods, k0, n_steps):
-    """Advance every robot b by up to ``n_steps`` periods of the tracked experiments."""
+    """Advance every robot b (its state record ``TS[b]``, the parameters ``TP[0]``) by up to
+    ``n_steps`` periods of the tracked experiments."""
     for b in prange(pp.shape[0]):
+        p = TP[0]  # read inside the parallel loop: numba cannot hand a record into it
+        s = TS[b]
         for j in range(n_steps):
-            if TS[b, 0] != RUNNING or k0 + j >= TP[T_MAX_STEPS] + 1:
+            if s.status != Status.RUNNING or k0 + j >= p.max_steps + 1:
                 break
             x = quantise(ps[b, axis, S_POS] + noise[b, j], resolution[b])
-            f = clip(tracking_step(TP, TS[b], x), max_force)
+            f = clip(tracking_period(p, s, x), max_force)
             plant_axis_step(pp[b], ps[b], axis, f, dt)
             periods[b] += 1
 
@@ -133,16 +133,15 @@ def tracking_batch(reals: list[RobotParams], axis: str, runs, config: TrackingCo
     """The tracked experiments ``runs`` (see :mod:`ropod.identify.friction`) on each robot.
 
     Returns per robot ``(P, S, periods)``: the kernel parameters, its final
-    state and the periods run, for :func:`ropod.identify.friction.window_stats`.
+    state (one-element record arrays) and the periods run, for
+    :func:`ropod.identify.friction.window_stats`.
     """
     config = config or DEFAULT_TRACKING[axis]
     TP = tracking_params(runs, config, dt)
-    TS = np.zeros((len(reals), state_size(len(runs))))
-    for b in range(len(reals)):
-        tracking_init(TS[b])
-    periods = _run_blocks(_tracking_block, TP, TS, TP[T_MAX_STEPS], reals, axis, frictions, encoders,
+    TS = np.repeat(tracking_state(), len(reals))
+    periods = _run_blocks(_tracking_block, TP, TS, TP["max_steps"][0], reals, axis, frictions, encoders,
                           dt, max_force)
-    return [(TP, TS[b], int(periods[b])) for b in range(len(reals))]
+    return [(TP, TS[b:b + 1], int(periods[b])) for b in range(len(reals))]
 
 
 __all__ = ["quick_mass_batch", "tracking_batch"]

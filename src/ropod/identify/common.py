@@ -1,12 +1,13 @@
-"""What every identification procedure shares: failure reasons, the safe stop, the drive loop.
+"""What every identification procedure shares: its status, the safe stop, the drive loop.
 
-A procedure is a compiled per-period kernel ``force = step(P, S, position)``
-(parameters ``P``, state ``S``, the encoder position of the identified axis)
-that reports its progress in ``S[0]`` (:data:`RUNNING`, :data:`DONE` or a
-failure code). :func:`drive` runs such a kernel against any
-:class:`ropod.interface.Base`, one ``read`` and one ``write`` per period; the
-batch runners of :mod:`ropod.identify.batch` run the *same* kernels against
-the plant kernel for sweeps over many simulated robots.
+A procedure is a compiled per-period kernel ``force = step(P, S, position)``:
+``P`` its parameters and ``S`` its state, each a one-element NumPy structured
+array of the record type declared beside the kernel, and the encoder position
+of the identified axis. The state's ``status`` field (a :class:`Status`) is
+RUNNING, DONE or why the procedure stopped. :func:`drive` runs such a kernel
+against any :class:`ropod.interface.Base`, one ``read`` and one ``write`` per
+period; the batch runners of :mod:`ropod.identify.batch` run the *same*
+kernels against the plant kernel for sweeps over many simulated robots.
 
 Safe stop: whatever ends a procedure (success, a failure the kernel detects,
 an exception in the caller's base), the last thing written is zero force; on
@@ -15,38 +16,49 @@ failure the base is also disabled.
 
 from __future__ import annotations
 
+from enum import IntEnum
+
 import numpy as np
 
-from .._jit import njit_inline
+from .._jit import JIT, njit_inline
 from ..params import AXES, ParameterError
 
-RUNNING = 0.0
-DONE = 1.0
-# failure codes (S[0] >= FAIL_MIN)
-FAIL_FORCE_LIMIT = 2.0       # force limit reached before breakaway
-FAIL_NO_REST = 3.0           # never came to rest after a step of the procedure
-FAIL_NO_MOTION = 4.0         # no motion measured at the excitation
-FAIL_AMPLITUDE = 5.0         # force limit leaves no sine amplitude that dominates friction
-FAIL_NOT_CERTIFIED = 6.0     # over-compensation (the guarantee's condition) never verified
-FAIL_TRAVEL = 7.0            # travel limit exceeded (the robot ran away)
-FAIL_TIMEOUT = 8.0           # the procedure took longer than its own upper bound
-FAIL_TRACKING = 9.0          # tracking controller lost the reference (blocked or force limit)
-FAIL_MIN = FAIL_FORCE_LIMIT
+class Status(IntEnum):
+    """A procedure's progress, the ``status`` field of its state: running, done or why it stopped.
+
+    Every code from FORCE_LIMIT on is a failure (:attr:`failed`); its words are in :data:`REASONS`.
+    """
+
+    RUNNING = 0
+    DONE = 1
+    FORCE_LIMIT = 2      # force limit reached before breakaway
+    NO_REST = 3          # never came to rest after a step of the procedure
+    NO_MOTION = 4        # no motion measured at the excitation
+    AMPLITUDE = 5        # force limit leaves no sine amplitude that dominates friction
+    NOT_CERTIFIED = 6    # over-compensation (the guarantee's condition) never verified
+    TRAVEL = 7           # travel limit exceeded (the robot ran away)
+    TIMEOUT = 8          # the procedure took longer than its own upper bound
+    TRACKING = 9         # tracking controller lost the reference (blocked or force limit)
+
+    @property
+    def failed(self) -> bool:
+        return self >= Status.FORCE_LIMIT
+
 
 REASONS = {
-    FAIL_FORCE_LIMIT: "force limit reached before breakaway (blocked, e.g. against a wall, or "
-                      "static friction above the force limit)",
-    FAIL_NO_REST: "the axis did not come to rest after the force was removed",
-    FAIL_NO_MOTION: "no motion measured at the excitation frequency (blocked, or below the "
-                    "encoder resolution)",
-    FAIL_AMPLITUDE: "force limit: the sine amplitude left next to the friction feed-forward "
-                    "cannot dominate the friction",
-    FAIL_NOT_CERTIFIED: "the friction feed-forward was never measured to over-compensate the "
-                        "friction, so the estimate is not guaranteed below the true mass",
-    FAIL_TRAVEL: "travel limit exceeded",
-    FAIL_TIMEOUT: "the procedure exceeded its time limit",
-    FAIL_TRACKING: "the tracking controller lost the reference (force limit reached or "
-                   "no motion: blocked?)",
+    Status.FORCE_LIMIT: "force limit reached before breakaway (blocked, e.g. against a wall, or "
+                        "static friction above the force limit)",
+    Status.NO_REST: "the axis did not come to rest after the force was removed",
+    Status.NO_MOTION: "no motion measured at the excitation frequency (blocked, or below the "
+                      "encoder resolution)",
+    Status.AMPLITUDE: "force limit: the sine amplitude left next to the friction feed-forward "
+                      "cannot dominate the friction",
+    Status.NOT_CERTIFIED: "the friction feed-forward was never measured to over-compensate the "
+                          "friction, so the estimate is not guaranteed below the true mass",
+    Status.TRAVEL: "travel limit exceeded",
+    Status.TIMEOUT: "the procedure exceeded its time limit",
+    Status.TRACKING: "the tracking controller lost the reference (force limit reached or "
+                     "no motion: blocked?)",
 }
 
 
@@ -54,10 +66,10 @@ class IdentificationError(RuntimeError):
     """A procedure could not succeed; the base was stopped (zero force, disabled).
 
     axis: the axis being identified; reason: what went wrong, in words;
-    code: the failure code (one of the ``FAIL_*`` constants).
+    code: the failure (a :class:`Status`), if a procedure's kernel found it.
     """
 
-    def __init__(self, axis: str, reason: str, code: float | None = None):
+    def __init__(self, axis: str, reason: str, code: Status | None = None):
         super().__init__(f"{axis}: {reason}")
         self.axis = axis
         self.reason = reason
@@ -79,16 +91,36 @@ def safe_stop(base, disable: bool) -> None:
             base.disable()
 
 
+def compiled(step, P: np.ndarray, S: np.ndarray):
+    """``step`` as called from Python with (P, S, float): its compiled entry for these types.
+
+    A call through numba's dispatcher first types its arguments, and a structured array
+    is typed by a fingerprint lookup: measured 0.3 us per record argument, a fifth of a
+    quick mass period (benchmarks/identify.py). The entry compiled (or loaded from the
+    cache) for exactly the types of ``P`` and ``S`` skips that; ``drive`` passes only
+    these very arrays and Python floats to it. Without numba, ``step`` itself.
+    """
+    if not JIT or not hasattr(step, "compile"):
+        return step
+    from numba import float64, typeof
+    return step.compile((typeof(P), typeof(S), float64))
+
+
 def drive(base, axis: str, step, P: np.ndarray, S: np.ndarray, max_periods: int,
           progress=None, progress_every: int = 1000) -> tuple[int, np.ndarray]:
     """Run kernel ``step`` on ``axis`` of ``base`` until it stops; returns (periods, positions).
 
-    ``positions`` are the encoder readings of the axis, one per period. The
+    ``P`` and ``S``: the kernel's parameter and state records (one-element structured
+    arrays); ``positions`` are the encoder readings of the axis, one per period. The
     kernel is given only the encoder position; the base sees only the force.
     Stops after ``max_periods`` in any case. Whatever happens, the last write
     is zero force; on a failure (or an exception) the base is disabled.
     """
     i = axis_index(axis)
+    call = compiled(step, P, S)
+    status = S["status"]  # a view: the kernel's writes show
+    # plain ints: a numpy integer compared with an IntEnum member costs 10 us
+    running, done = int(Status.RUNNING), int(Status.DONE)
     force = np.zeros(3)
     positions = np.empty(max_periods + 1)
     n = 0
@@ -99,48 +131,65 @@ def drive(base, axis: str, step, P: np.ndarray, S: np.ndarray, max_periods: int,
             _, position = base.read()
             x = float(position[i])
             positions[n] = x
-            force[i] = step(P, S, x)
+            force[i] = call(P, S, x)
             base.write(force)
             n += 1
             if progress is not None and n % progress_every == 0:
                 progress()
-            if S[0] != RUNNING:
+            if status[0] != running:
                 break
-        ok = S[0] == DONE
+        ok = status[0] == done
     finally:
         safe_stop(base, disable=not ok)
     return n, positions[:n]
 
 
-__all__ = [
-    "DONE", "FAIL_AMPLITUDE", "FAIL_FORCE_LIMIT", "FAIL_MIN", "FAIL_NOT_CERTIFIED",
-    "FAIL_NO_MOTION", "FAIL_NO_REST", "FAIL_TIMEOUT", "FAIL_TRACKING", "FAIL_TRAVEL",
-    "IdentificationError", "REASONS", "RUNNING", "axis_index", "drive", "safe_stop",
+# The fields of a block of readings at rest, in every state that waits for rest
+# (m or rad as the axis; counts in readings). Declared once: each procedure's state
+# dtype includes them, and rest_block reads them by name.
+REST_FIELDS = [
+    ("rest_n", np.int64),      # readings in the current block
+    ("rest_sum", np.float64),  # their sum (m or rad)
+    ("rest_min", np.float64),  # their least (m or rad)
+    ("rest_max", np.float64),  # their largest (m or rad)
+    ("rest_prev", np.float64), # the previous block's mean (m or rad); NaN before the first
+    ("wait", np.int64),        # readings waited for rest in all
 ]
 
 
 @njit_inline
-def rest_block(S, n, total, low, high, prev, wait, x, steps):
-    """Accumulate one encoder reading ``x`` of a block of ``steps`` readings at rest.
+def rest_block(s, x, steps):
+    """Accumulate one encoder reading ``x`` into the block at rest of state record ``s``.
 
-    S[n], S[total], S[low], S[high]: count, sum, min, max of the block;
-    S[prev]: the previous block's mean; S[wait]: readings waited in all.
+    ``s`` has the :data:`REST_FIELDS`; a block is ``steps`` readings.
     Returns (block complete, |mean - previous mean|, max - min); a complete
     block starts the next one (its mean becomes the previous).
     """
-    if S[n] == 0.0:
-        S[low] = x
-        S[high] = x
-        S[total] = 0.0
-    S[total] += x
-    S[low] = min(S[low], x)
-    S[high] = max(S[high], x)
-    S[n] += 1.0
-    S[wait] += 1.0
-    if S[n] < steps:
+    if s.rest_n == 0:
+        s.rest_min = x
+        s.rest_max = x
+        s.rest_sum = 0.0
+    s.rest_sum += x
+    s.rest_min = min(s.rest_min, x)
+    s.rest_max = max(s.rest_max, x)
+    s.rest_n += 1
+    s.wait += 1
+    if s.rest_n < steps:
         return False, 0.0, 0.0
-    mean = S[total] / S[n]
-    moved = abs(mean - S[prev])  # NaN for the first block (prev NaN): never "steady"
-    S[prev] = mean
-    S[n] = 0.0
-    return True, moved, S[high] - S[low]
+    mean = s.rest_sum / s.rest_n
+    moved = abs(mean - s.rest_prev)  # NaN for the first block (prev NaN): never "steady"
+    s.rest_prev = mean
+    s.rest_n = 0
+    return True, moved, s.rest_max - s.rest_min
+
+
+@njit_inline
+def start_rest(s):
+    """Begin waiting for rest: a new block, no previous mean, no readings waited."""
+    s.wait = 0
+    s.rest_n = 0
+    s.rest_prev = np.nan
+
+
+__all__ = ["REASONS", "REST_FIELDS", "IdentificationError", "Status", "axis_index", "compiled", "drive",
+           "rest_block", "safe_stop", "start_rest"]

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 
@@ -55,53 +56,92 @@ from .._jit import njit
 from ..analysis.fit import Estimate, LineFit, fit_line
 from ..params import ParameterError, check_nonnegative, check_positive
 from .common import (
-    DONE,
-    FAIL_NO_REST,
-    FAIL_TIMEOUT,
-    FAIL_TRACKING,
     REASONS,
-    RUNNING,
+    REST_FIELDS,
     IdentificationError,
+    Status,
     axis_index,
     drive,
     rest_block,
+    start_rest,
 )
 
-MAX_SEGMENTS = 4
-MAX_RUNS = 64
+MAX_SEGMENTS = 4  # segments of constant acceleration per run at most (capacity of the records)
+MAX_RUNS = 64     # runs per experiment at most (capacity of the records)
 
-# --- parameter layout: header, then one block per run ------------------------------
-(T_DT, T_KP, T_KD, T_POLE_V, T_MASS_FF, T_FMAX, T_MAX_ERROR, T_SAT_STEPS, T_REST_STEPS,
- T_REST_TIMEOUT, T_REST_TOL, T_N_RUNS, T_MAX_STEPS) = range(13)
-N_TP_HEADER = 13
-# run block: n_segments, (duration, acceleration) x MAX_SEGMENTS, window start, window end
-R_NSEG, R_SEG = 0, 1
-R_WIN0 = R_SEG + 2 * MAX_SEGMENTS
-R_WIN1 = R_WIN0 + 1
-N_RUN_FIELDS = R_WIN1 + 1
 
-# --- state layout ----------------------------------------------------------------------
-TPH_TRACK, TPH_REST, TPH_END = 0.0, 1.0, 2.0
-(U_STATUS, U_PHASE, U_RUN, U_J, U_K, U_XSTART, U_VF, U_XPREV, U_SAT, U_WIN_X0,
- U_REST_N, U_REST_SUM, U_REST_MIN, U_REST_MAX, U_REST_PREV, U_WAIT,
- U_TRAVEL_MIN, U_TRAVEL_MAX, U_MAX_ERR) = range(19)
-N_TS_HEADER = 19
-# per run accumulators: n, sum u, sum tau^0..4, sum x, x tau, x tau^2 (x relative to window start)
-A_N, A_SU, A_T0, A_T1, A_T2, A_T3, A_T4, A_X, A_XT, A_XT2 = range(10)
-N_ACC = 10
+class Phase(IntEnum):
+    """Where the tracked experiments are (state field ``phase``)."""
+
+    TRACK = 0  # tracking a run's reference
+    REST = 1   # zero force until the encoder is still
+    END = 2    # done or failed: zero force
+
+
+# One run's reference and window (kernel_params), units of the axis: m or rad.
+RUN = np.dtype([
+    ("n_segments", np.int64),                             # segments in use
+    ("duration", np.float64, (MAX_SEGMENTS,)),            # s: each segment's length
+    ("acceleration", np.float64, (MAX_SEGMENTS,)),        # m/s^2: each segment's acceleration
+    ("window_start", np.float64),                         # s from the run's start
+    ("window_end", np.float64),                           # s from the run's start
+])
+
+# The kernel's parameters (kernel_params), units of the axis: N, m or N m, rad.
+PARAMS = np.dtype([
+    ("dt", np.float64),              # s, the period
+    ("kp", np.float64),              # N/m: position gain, M_g w_c^2
+    ("kd", np.float64),              # N s/m: velocity gain, 2 zeta M_g w_c
+    ("pole_v", np.float64),          # 1: the velocity low-pass's pole per period
+    ("mass_ff", np.float64),         # kg: M_g of the acceleration feed-forward
+    ("max_force", np.float64),       # N: force limit
+    ("max_error", np.float64),       # m: tracking error that aborts
+    ("sat_steps", np.int64),         # periods at the force limit that abort
+    ("rest_steps", np.int64),        # periods of one block at rest
+    ("rest_timeout", np.int64),      # periods waited for rest at most
+    ("rest_tolerance", np.float64),  # m: allowed change of a block mean at rest
+    ("n_runs", np.int64),            # runs in use
+    ("max_steps", np.int64),         # periods the experiments may take at most
+    ("runs", RUN, (MAX_RUNS,)),
+])
+
+# One run's window sums, tau the time since the window's start (s), x relative to the
+# position at its start (m or rad); the fit x = c0 + c1 tau + c2 tau^2 is solved from them.
+WINDOW = np.dtype([
+    ("n", np.int64),                      # samples in the window
+    ("force_sum", np.float64),            # N: sum of the commanded force
+    ("tau_sums", np.float64, (5,)),       # s^m: sum of tau^m, m = 0..4
+    ("x_sums", np.float64, (3,)),         # m s^m: sum of x tau^m, m = 0..2
+])
+
+# The kernel's state (tracking_state), units of the axis: N, m or N m, rad.
+STATE = np.dtype([
+    ("status", np.int64),            # Status: RUNNING, DONE or why it stopped
+    ("phase", np.int64),             # Phase
+    ("run", np.int64),               # the current run
+    ("j", np.int64),                 # periods since the phase began
+    ("k", np.int64),                 # periods since the start
+    ("x_start", np.float64),         # m: position the run's reference starts from
+    ("v_filtered", np.float64),      # m/s: low-passed encoder velocity
+    ("x_prev", np.float64),          # m: the previous reading
+    ("saturated", np.int64),         # periods at the force limit in a row
+    ("window_x0", np.float64),       # m: position at the window's start
+    *REST_FIELDS,
+    ("travel_min", np.float64),      # m: least reading so far
+    ("travel_max", np.float64),      # m: largest reading so far
+    ("windows", WINDOW, (MAX_RUNS,)),
+])
 
 
 @njit
-def reference(P, run, t):
-    """Reference (x, v, a) at time t of run ``run``: segments of constant acceleration from rest."""
-    base = N_TP_HEADER + run * N_RUN_FIELDS
+def reference(r, t):
+    """Reference (x, v, a) at time t of run record ``r``: segments of constant acceleration from rest."""
     x = 0.0
     v = 0.0
-    n_seg = int(P[base + R_NSEG])
     t0 = 0.0
-    for s in range(n_seg):
-        dur = P[base + R_SEG + 2 * s]
-        acc = P[base + R_SEG + 2 * s + 1]
+    for seg in range(r.n_segments):
+        dur = r.duration[seg]
+        acc = r.acceleration[seg]
         if t < t0 + dur:
             tau = t - t0
             # constant acceleration: x = x0 + v0 tau + a tau^2 / 2
@@ -113,116 +153,132 @@ def reference(P, run, t):
 
 
 @njit
-def run_duration(P, run):
-    base = N_TP_HEADER + run * N_RUN_FIELDS
+def run_duration(r):
     total = 0.0
-    for s in range(int(P[base + R_NSEG])):
-        total += P[base + R_SEG + 2 * s]
+    for seg in range(r.n_segments):
+        total += r.duration[seg]
     return total
 
 
-@njit
-def tracking_init(S):
-    S[:] = 0.0
-    S[U_STATUS] = RUNNING
-    S[U_PHASE] = TPH_TRACK
-    S[U_REST_PREV] = np.nan
+def tracking_state() -> np.ndarray:
+    """A fresh state record (one-element array of :data:`STATE`): RUNNING, tracking run 0."""
+    S = np.zeros(1, STATE)
+    S["status"] = Status.RUNNING
+    S["phase"] = Phase.TRACK
+    S["rest_prev"] = np.nan
+    return S
 
 
 @njit
-def _tfail(S, code):
-    S[U_STATUS] = code
-    S[U_PHASE] = TPH_END
+def _tfail(s, code):
+    s.status = code
+    s.phase = Phase.END
+    return 0.0
+
+
+@njit
+def _accumulate(s, w, x, u, tau):
+    """One sample of the run's window sums ``w`` (a WINDOW record)."""
+    if w.n == 0:
+        s.window_x0 = x
+    xr = x - s.window_x0
+    w.n += 1
+    w.force_sum += u
+    tp = 1.0
+    for m in range(5):
+        w.tau_sums[m] += tp
+        if m < 3:
+            w.x_sums[m] += xr * tp
+        tp *= tau
+
+
+@njit
+def _track(p, s, x, j):
+    """TRACK: the PD position controller on the run's reference (module docstring)."""
+    dt = p.dt
+    run = s.run
+    r = p.runs[run]
+    t = j * dt
+    x_ref, v_ref, a_ref = reference(r, t)
+    err = s.x_start + x_ref - x
+    if abs(err) > p.max_error:
+        return _tfail(s, Status.TRACKING)
+    u = p.mass_ff * a_ref + p.kp * err + p.kd * (v_ref - s.v_filtered)
+    if u > p.max_force or u < -p.max_force:
+        u = p.max_force if u > 0.0 else -p.max_force
+        s.saturated += 1
+        if s.saturated > p.sat_steps:
+            return _tfail(s, Status.TRACKING)
+    else:
+        s.saturated = 0
+    if t >= r.window_start and t < r.window_end:
+        _accumulate(s, s.windows[run], x, u, t - r.window_start)
+    if t + dt >= run_duration(r):
+        s.phase = Phase.REST
+        s.j = 0
+        start_rest(s)
+    return u
+
+
+@njit
+def _rest(p, s, x):
+    """REST: zero force until block means of the encoder stop changing (as quick_mass)."""
+    complete, moved, spread = rest_block(s, x, p.rest_steps)
+    if complete and moved <= p.rest_tolerance and spread <= 4.0 * p.rest_tolerance:
+        if s.run + 1 >= p.n_runs:
+            s.status = Status.DONE
+            s.phase = Phase.END
+            return 0.0
+        s.run += 1
+        s.phase = Phase.TRACK
+        s.j = 0
+        s.x_start = x
+        s.saturated = 0
+        return 0.0
+    if s.wait >= p.rest_timeout:
+        return _tfail(s, Status.NO_REST)
+    return 0.0
+
+
+@njit
+def tracking_period(p, s, x):
+    """One period of the tracked-reference experiments on records ``p`` (PARAMS), ``s`` (STATE).
+
+    x: encoder position of the axis (m or rad). Returns the force to apply; zero once
+    ``s.status`` is not RUNNING. Per-run window sums in ``s.windows``.
+    """
+    if s.status != Status.RUNNING:
+        return 0.0
+    k = s.k
+    s.k = k + 1
+    dt = p.dt
+    if k == 0:
+        s.travel_min = x
+        s.travel_max = x
+        s.x_start = x
+        s.x_prev = x
+    s.travel_min = min(s.travel_min, x)
+    s.travel_max = max(s.travel_max, x)
+    if k >= p.max_steps:
+        return _tfail(s, Status.TIMEOUT)
+    # encoder velocity: backward difference through a first-order low-pass
+    velocity = (x - s.x_prev) / dt
+    s.v_filtered = p.pole_v * s.v_filtered + (1.0 - p.pole_v) * velocity
+    s.x_prev = x
+    j = s.j
+    s.j = j + 1
+    if s.phase == Phase.TRACK:
+        return _track(p, s, x, j)
+    if s.phase == Phase.REST:
+        return _rest(p, s, x)
     return 0.0
 
 
 @njit
 def tracking_step(P, S, x):
-    """One period of the tracked-reference experiments; returns the force to apply.
-
-    x: encoder position of the axis (m or rad). ``S[U_STATUS]``: RUNNING, DONE
-    or a failure code (zero force from then on). Per-run window sums in ``S``.
-    """
-    if S[U_STATUS] != RUNNING:
-        return 0.0
-    k = S[U_K]
-    S[U_K] = k + 1.0
-    dt = P[T_DT]
-    if k == 0.0:
-        S[U_TRAVEL_MIN] = x
-        S[U_TRAVEL_MAX] = x
-        S[U_XSTART] = x
-        S[U_XPREV] = x
-    S[U_TRAVEL_MIN] = min(S[U_TRAVEL_MIN], x)
-    S[U_TRAVEL_MAX] = max(S[U_TRAVEL_MAX], x)
-    if k >= P[T_MAX_STEPS]:
-        return _tfail(S, FAIL_TIMEOUT)
-    # encoder velocity: backward difference through a first-order low-pass
-    velocity = (x - S[U_XPREV]) / dt
-    S[U_VF] = P[T_POLE_V] * S[U_VF] + (1.0 - P[T_POLE_V]) * velocity
-    S[U_XPREV] = x
-    run = int(S[U_RUN])
-    j = S[U_J]
-    S[U_J] = j + 1.0
-
-    if S[U_PHASE] == TPH_TRACK:
-        t = j * dt
-        x_ref, v_ref, a_ref = reference(P, run, t)
-        err = S[U_XSTART] + x_ref - x
-        S[U_MAX_ERR] = max(S[U_MAX_ERR], abs(err))
-        if abs(err) > P[T_MAX_ERROR]:
-            return _tfail(S, FAIL_TRACKING)
-        u = P[T_MASS_FF] * a_ref + P[T_KP] * err + P[T_KD] * (v_ref - S[U_VF])
-        if u > P[T_FMAX] or u < -P[T_FMAX]:
-            u = P[T_FMAX] if u > 0.0 else -P[T_FMAX]
-            S[U_SAT] += 1.0
-            if S[U_SAT] > P[T_SAT_STEPS]:
-                return _tfail(S, FAIL_TRACKING)
-        else:
-            S[U_SAT] = 0.0
-        base = N_TP_HEADER + run * N_RUN_FIELDS
-        if t >= P[base + R_WIN0] and t < P[base + R_WIN1]:
-            acc = N_TS_HEADER + run * N_ACC
-            if S[acc + A_N] == 0.0:
-                S[U_WIN_X0] = x
-            tau = t - P[base + R_WIN0]
-            xr = x - S[U_WIN_X0]
-            S[acc + A_N] += 1.0
-            S[acc + A_SU] += u
-            tp = 1.0
-            for m in range(5):
-                S[acc + A_T0 + m] += tp
-                if m < 3:
-                    S[acc + A_X + m] += xr * tp
-                tp *= tau
-        if t + dt >= run_duration(P, run):
-            S[U_PHASE] = TPH_REST
-            S[U_J] = 0.0
-            S[U_WAIT] = 0.0
-            S[U_REST_N] = 0.0
-            S[U_REST_PREV] = np.nan
-        return u
-
-    if S[U_PHASE] == TPH_REST:
-        # zero force until block means of the encoder stop changing (as quick_mass)
-        complete, moved, spread = rest_block(S, U_REST_N, U_REST_SUM, U_REST_MIN, U_REST_MAX,
-                                             U_REST_PREV, U_WAIT, x, P[T_REST_STEPS])
-        if complete:
-            if moved <= P[T_REST_TOL] and spread <= 4.0 * P[T_REST_TOL]:
-                if run + 1 >= P[T_N_RUNS]:
-                    S[U_STATUS] = DONE
-                    S[U_PHASE] = TPH_END
-                    return 0.0
-                S[U_RUN] = run + 1.0
-                S[U_PHASE] = TPH_TRACK
-                S[U_J] = 0.0
-                S[U_XSTART] = x
-                S[U_SAT] = 0.0
-                return 0.0
-        if S[U_WAIT] >= P[T_REST_TIMEOUT]:
-            return _tfail(S, FAIL_NO_REST)
-        return 0.0
-    return 0.0
+    """One period on the one-element record arrays ``P`` (PARAMS) and ``S`` (STATE), as
+    :func:`ropod.identify.common.drive` calls it; returns the force (N or N m)."""
+    return tracking_period(P[0], S[0], x)
 
 
 @dataclass(frozen=True)
@@ -270,24 +326,17 @@ class TrackingConfig:
             raise ParameterError(f"accel_skip = {self.accel_skip!r}: must be < accel_time "
                                  f"({self.accel_time!r})")
 
-    def header(self, dt: float, n_runs: int, max_steps: int) -> np.ndarray:
+    def gains(self, dt: float) -> dict[str, float]:
+        """The controller's fields of the kernel's parameters (:data:`PARAMS`) at period ``dt`` (s)."""
         check_positive("dt", dt)
         w = 2.0 * math.pi * self.bandwidth_hz
-        h = np.zeros(N_TP_HEADER)
-        h[T_DT] = dt
-        h[T_KP] = self.mass_guess * w * w
-        h[T_KD] = 2.0 * self.damping_ratio * self.mass_guess * w
-        h[T_POLE_V] = math.exp(-2.0 * math.pi * self.velocity_cutoff_hz * dt)
-        h[T_MASS_FF] = self.mass_guess
-        h[T_FMAX] = self.max_force
-        h[T_MAX_ERROR] = self.max_error
-        h[T_SAT_STEPS] = max(1, round(self.saturation_time / dt))
-        h[T_REST_STEPS] = max(2, round(self.rest_time / dt))
-        h[T_REST_TIMEOUT] = max(2, round(self.rest_timeout / dt))
-        h[T_REST_TOL] = self.rest_tolerance
-        h[T_N_RUNS] = n_runs
-        h[T_MAX_STEPS] = max_steps
-        return h
+        return {"dt": dt, "kp": self.mass_guess * w * w, "kd": 2.0 * self.damping_ratio * self.mass_guess * w,
+                "pole_v": math.exp(-2.0 * math.pi * self.velocity_cutoff_hz * dt),
+                "mass_ff": self.mass_guess, "max_force": self.max_force, "max_error": self.max_error,
+                "sat_steps": max(1, round(self.saturation_time / dt)),
+                "rest_steps": max(2, round(self.rest_time / dt)),
+                "rest_timeout": max(2, round(self.rest_timeout / dt)),
+                "rest_tolerance": self.rest_tolerance}
 
 
 # Defaults per axis (x, y: m/s, m/s^2, kg; phi: rad/s, rad/s^2, kg m^2), spanning the
@@ -335,27 +384,26 @@ def accel_runs(accels, config: TrackingConfig) -> list[tuple[list[tuple[float, f
 
 
 def kernel_params(runs, config: TrackingConfig, dt: float) -> np.ndarray:
-    """Header plus one block per run, for :func:`tracking_step`."""
+    """The kernel's parameter record (one-element array of :data:`PARAMS`) for ``runs``."""
     if not 1 <= len(runs) <= MAX_RUNS:
         raise ParameterError(f"runs: must be 1..{MAX_RUNS} (got {len(runs)})")
     total = sum(sum(d for d, _ in segs) + config.rest_timeout for segs, _, _ in runs)
-    P = np.zeros(N_TP_HEADER + len(runs) * N_RUN_FIELDS)
-    P[:N_TP_HEADER] = config.header(dt, len(runs), int(math.ceil(total / dt)) + 10)
-    for r, (segs, w0, w1) in enumerate(runs):
+    P = np.zeros(1, PARAMS)
+    for name, value in config.gains(dt).items():
+        P[name] = value
+    P["n_runs"] = len(runs)
+    P["max_steps"] = int(math.ceil(total / dt)) + 10
+    for n, (segs, w0, w1) in enumerate(runs):
         if not 1 <= len(segs) <= MAX_SEGMENTS:
-            raise ParameterError(f"run {r}: must have 1..{MAX_SEGMENTS} segments")
-        base = N_TP_HEADER + r * N_RUN_FIELDS
-        P[base + R_NSEG] = len(segs)
-        for s, (dur, acc) in enumerate(segs):
-            P[base + R_SEG + 2 * s] = check_nonnegative("segment duration", dur)
-            P[base + R_SEG + 2 * s + 1] = acc
-        P[base + R_WIN0] = w0
-        P[base + R_WIN1] = w1
+            raise ParameterError(f"run {n}: must have 1..{MAX_SEGMENTS} segments")
+        r = P["runs"][0, n]
+        r["n_segments"] = len(segs)
+        for k, (dur, acc) in enumerate(segs):
+            r["duration"][k] = check_nonnegative("segment duration", dur)
+            r["acceleration"][k] = acc
+        r["window_start"] = w0
+        r["window_end"] = w1
     return P
-
-
-def state_size(n_runs: int) -> int:
-    return N_TS_HEADER + n_runs * N_ACC
 
 
 @dataclass(frozen=True)
@@ -370,31 +418,32 @@ class WindowStats:
 
 
 def window_stats(P: np.ndarray, S: np.ndarray, dt: float) -> list[WindowStats]:
-    """Per-run window statistics from a finished kernel state (runs with a full window only)."""
+    """Per-run window statistics from a finished kernel state (runs with a full window only).
+
+    P, S: the one-element :data:`PARAMS` and :data:`STATE` arrays of the run.
+    """
+    p, s = P[0], S[0]
     out = []
-    for r in range(int(P[T_N_RUNS])):
-        acc = N_TS_HEADER + r * N_ACC
-        n = S[acc + A_N]
-        base = N_TP_HEADER + r * N_RUN_FIELDS
-        expected = int(round((P[base + R_WIN1] - P[base + R_WIN0]) / dt))
+    for r, w in zip(p["runs"][:p["n_runs"]], s["windows"]):
+        n = w["n"]
+        expected = int(round((r["window_end"] - r["window_start"]) / dt))
         if n < max(3, expected - 1):
             break
-        t = S[acc + A_T0:acc + A_T0 + 5]
+        t = w["tau_sums"]
         # least squares x = c0 + c1 tau + c2 tau^2 from the window sums
         normal = np.array([[t[0], t[1], t[2]], [t[1], t[2], t[3]], [t[2], t[3], t[4]]])
-        rhs = S[acc + A_X:acc + A_X + 3]
-        c0, c1, c2 = np.linalg.solve(normal, rhs)
+        c0, c1, c2 = np.linalg.solve(normal, w["x_sums"])
         length = n * dt
-        direction = 1.0 if P[base + R_SEG + 1] > 0.0 else -1.0
-        out.append(WindowStats(direction, float(S[acc + A_SU] / n), float(c1 + c2 * length),
+        direction = 1.0 if r["acceleration"][0] > 0.0 else -1.0
+        out.append(WindowStats(direction, float(w["force_sum"] / n), float(c1 + c2 * length),
                                float(2.0 * c2), int(n)))
     return out
 
 
 def _failure_reason(S: np.ndarray, config: TrackingConfig) -> str:
-    status = float(S[U_STATUS])
-    if status == FAIL_TRACKING:
-        return (f"tracking lost in run {int(S[U_RUN]) + 1}: error above {config.max_error:g} or "
+    status = Status(int(S["status"][0]))
+    if status == Status.TRACKING:
+        return (f"tracking lost in run {int(S['run'][0]) + 1}: error above {config.max_error:g} or "
                 f"force at the limit {config.max_force:g} for {config.saturation_time:g} s "
                 "(blocked, or too heavy)")
     return REASONS.get(status, "did not finish")
@@ -454,9 +503,8 @@ class InertiaFit:
 
 def _run_tracked(base, axis, runs, config, progress):
     P = kernel_params(runs, config, base.dt)
-    S = np.zeros(state_size(len(runs)))
-    tracking_init(S)
-    periods, _ = drive(base, axis, tracking_step, P, S, int(P[T_MAX_STEPS]) + 1, progress)
+    S = tracking_state()
+    periods, _ = drive(base, axis, tracking_step, P, S, int(P["max_steps"][0]) + 1, progress)
     return P, S, periods
 
 
@@ -484,12 +532,13 @@ def _measure(base, axis, values, name, noun, runs_of, result_of, config, progres
     if len(np.unique(values)) < 3:
         raise ParameterError(f"{name} = {values!r}: needs >= 3 distinct {noun} for the bounds")
     P, S, periods = _run_tracked(base, axis, runs_of(values, config), config, progress)
-    ok = S[U_STATUS] == DONE
+    status = Status(int(S["status"][0]))
+    ok = status == Status.DONE
     reason = "ok" if ok else _failure_reason(S, config)
     result = result_of(window_stats(P, S, base.dt), ok, reason,
-                       float(S[U_TRAVEL_MAX] - S[U_TRAVEL_MIN]), periods * base.dt)
+                       float(S["travel_max"][0] - S["travel_min"][0]), periods * base.dt)
     if raise_on_failure and not ok:
-        raise IdentificationError(axis, reason, float(S[U_STATUS]))
+        raise IdentificationError(axis, reason, status)
     return result
 
 
@@ -517,8 +566,9 @@ def measure_inertia(base, axis: str, damping: float, coulomb: float, accels=None
 
 
 __all__ = [
-    "ACCELS", "DEFAULT_TRACKING", "FrictionFit", "InertiaFit", "SPEEDS", "TrackingConfig",
-    "WindowStats", "accel_runs", "friction_from_windows", "inertia_from_windows", "kernel_params",
-    "measure_friction", "measure_inertia", "reference", "speed_runs", "state_size",
-    "tracking_init", "tracking_step", "window_stats",
+    "ACCELS", "DEFAULT_TRACKING", "MAX_RUNS", "MAX_SEGMENTS", "PARAMS", "RUN", "SPEEDS", "STATE", "WINDOW",
+    "FrictionFit", "InertiaFit", "Phase", "TrackingConfig", "WindowStats", "accel_runs",
+    "friction_from_windows", "inertia_from_windows", "kernel_params", "measure_friction",
+    "measure_inertia", "reference", "speed_runs", "tracking_period", "tracking_state", "tracking_step",
+    "window_stats",
 ]

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import ParameterError, check_positive
-from .common import DONE, FAIL_FORCE_LIMIT, REASONS, RUNNING, IdentificationError, axis_index, drive
+from .common import REASONS, IdentificationError, Status, axis_index, drive
 
 # Fewer pre-sliding counts than this and sigma0 is reported as a lower bound only.
 MIN_COUNTS = 4.0
@@ -95,24 +95,42 @@ class PreslidingFit:
                 "resolved": self.resolved, "counts": self.counts, "rms_residual": self.rms_residual}
 
 
+# The ramp's parameters and state (measure_presliding), units of the axis: N, m or N m, rad.
+PARAMS = np.dtype([
+    ("force_step", np.float64),    # N: rise of the force per period, rate dt
+    ("max_force", np.float64),     # N: the force that ends the ramp as a failure
+    ("travel", np.float64),        # m: displacement from the rest position that ends the ramp
+    ("settle_steps", np.int64),    # periods of zero force after it
+    ("rest_steps", np.int64),      # periods of zero force before it
+])
+STATE = np.dtype([
+    ("status", np.int64),          # Status: RUNNING, DONE or FORCE_LIMIT
+    ("k", np.int64),               # periods since the start
+    ("x_ref", np.float64),         # m: the rest position, mean of the readings at rest
+    ("settled", np.int64),         # periods of zero force after the ramp
+    ("direction", np.float64),     # +1 or -1: the sense of the push
+])
+
+
 def _ramp_step(P, S, x):
-    """Per-period kernel (P: rate*dt, max_force, travel, settle periods, rest periods;
-    S: status, period, rest mean, settled periods, direction). Returns the force."""
-    k = S[1]
-    S[1] += 1.0
-    if k < P[4]:  # at rest: the reference position is the mean of these readings (noise)
-        S[2] += x / P[4]
+    """Per-period kernel on the one-element :data:`PARAMS` and :data:`STATE` arrays: rest,
+    then the ramp until the travel (or the force limit), then zero force. Returns the force."""
+    p, s = P[0], S[0]
+    k = s["k"]
+    s["k"] += 1
+    if k < p["rest_steps"]:  # at rest: the reference position is the mean of these readings (noise)
+        s["x_ref"] += x / p["rest_steps"]
         return 0.0
-    if S[3] > 0.0 or abs(x - S[2]) >= P[2]:
-        S[3] += 1.0
-        if S[3] >= P[3]:
-            S[0] = DONE
+    if s["settled"] > 0 or abs(x - s["x_ref"]) >= p["travel"]:
+        s["settled"] += 1
+        if s["settled"] >= p["settle_steps"]:
+            s["status"] = Status.DONE
         return 0.0
-    force = P[0] * (k - P[4])
-    if force > P[1]:
-        S[0] = FAIL_FORCE_LIMIT
+    force = p["force_step"] * (k - p["rest_steps"])
+    if force > p["max_force"]:
+        s["status"] = Status.FORCE_LIMIT
         return 0.0
-    return S[4] * force
+    return s["direction"] * force
 
 
 def fit_presliding(force, displacement, resolution: float, axis: str = "x") -> PreslidingFit:
@@ -183,16 +201,18 @@ def measure_presliding(base, axis: str, resolution: float, config: RampConfig | 
         raise ParameterError(f"direction = {direction!r}: must be +1 or -1")
     dt = base.dt
     rest = round(config.rest / dt)
-    P = np.array([config.rate * dt, config.max_force, config.travel, round(config.settle / dt), rest])
-    S = np.array([RUNNING, 0.0, 0.0, 0.0, float(direction)])
-    max_periods = int(rest + config.max_force / config.rate / dt + P[3] + 10)
+    P = np.array([(config.rate * dt, config.max_force, config.travel, round(config.settle / dt), rest)],
+                 dtype=PARAMS)
+    S = np.array([(Status.RUNNING, 0, 0.0, 0, float(direction))], dtype=STATE)
+    max_periods = int(rest + config.max_force / config.rate / dt + P["settle_steps"][0] + 10)
     n, positions = drive(base, axis, _ramp_step, P, S, max_periods)
-    if S[0] != DONE:
-        raise IdentificationError(axis, REASONS.get(S[0], "the ramp did not finish"), S[0])
+    status = Status(int(S["status"][0]))
+    if status != Status.DONE:
+        raise IdentificationError(axis, REASONS.get(status, "the ramp did not finish"), status)
     # the ramp's force of period rest + k is rate dt k; the reading of the next period is
     # the position after it
-    ramp = np.arange(n - rest - 1) * P[0]
-    disp = direction * (positions[rest + 1:] - S[2])
+    ramp = np.arange(n - rest - 1) * P["force_step"][0]
+    disp = direction * (positions[rest + 1:] - S["x_ref"][0])
     moving = np.nonzero(np.abs(disp) >= config.travel)[0]
     end = moving[0] if len(moving) else len(disp)
     return fit_presliding(ramp[:end], disp[:end], resolution, axis)

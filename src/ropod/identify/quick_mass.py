@@ -101,59 +101,123 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 
 from .._jit import njit
 from ..params import ParameterError, check_nonnegative, check_positive
 from .common import (
-    DONE,
-    FAIL_AMPLITUDE,
-    FAIL_FORCE_LIMIT,
-    FAIL_MIN,
-    FAIL_NO_MOTION,
-    FAIL_NO_REST,
-    FAIL_NOT_CERTIFIED,
-    FAIL_TIMEOUT,
-    FAIL_TRAVEL,
     REASONS,
-    RUNNING,
+    REST_FIELDS,
     IdentificationError,
+    Status,
     axis_index,
     drive,
     rest_block,
+    start_rest,
 )
 
-MAX_RAMPS = 16
-MAX_PASSES = 6
+MAX_RAMPS = 16   # breakaway ramps at most, the scout included (capacity of the state record)
+MAX_PASSES = 6   # sine passes at most (capacity of the state record)
 
-# --- parameter layout ----------------------------------------------------------
-(P_DT, P_FMAX, P_RAMP_RATE, P_PRELOAD_FRACTION, P_PRELOAD_STEPS, P_N_RAMPS, P_CAL_STEPS,
- P_REST_STEPS, P_REST_TIMEOUT, P_THRESHOLD, P_PERIOD_STEPS, P_AMP_RATIO, P_FORCE_FRACTION,
- P_MIN_AMP_RATIO, P_MIN_SINE_FORCE, P_N_FADE, P_N_SETTLE, P_N_MEASURE, P_N_PASSES,
- P_TARGET_BIAS, P_MARGIN, P_MIN_SNR, P_MIN_AMPLITUDE, P_MAX_TRAVEL, P_MAX_STEPS,
- P_FF_SCALE, P_SCOUT_RATE) = range(27)
-N_QP = 27
 
-# --- state layout ----------------------------------------------------------------
-PH_CAL, PH_RAMP, PH_REST, PH_SINE, PH_END = 0.0, 1.0, 2.0, 3.0, 4.0
-(S_STATUS, S_PHASE, S_J, S_K, S_NEXT,
- S_CAL_SUM, S_CAL_MIN, S_CAL_MAX, S_SPAN, S_THRESHOLD, S_XREF,
- S_RAMP_I, S_FORCE, S_FS_MAX,
- S_REST_SUM, S_REST_MIN, S_REST_MAX, S_REST_N, S_WAIT,
- S_X_FIRST, S_TRAVEL_MIN, S_TRAVEL_MAX,
- S_PASS, S_AMP, S_FF, S_X1, S_X2, S_U1, S_U2, S_C1, S_C2, S_XSTART,
- S_ACOS, S_ASIN, S_UCOS, S_USIN, S_CCOS, S_CSIN, S_NWIN,
- S_BEST, S_MASS, S_SCOUT, S_NCOS, S_NSIN, S_REST_PREV) = range(45)
-S_BREAKAWAY = 45                          # MAX_RAMPS slots: |force| at each detection
-S_PASSES = S_BREAKAWAY + MAX_RAMPS        # MAX_PASSES x N_PASS_FIELDS
-# per pass: amplitude A, feed-forward F_ff, M_hat, in-phase mass, predicted bias, g, certified,
-# position amplitude (m or rad), signal-to-floor ratio
-F_AMP, F_FF, F_MHAT, F_MIP, F_BIAS, F_G, F_CERT, F_XAMP, F_SNR = range(9)
-N_PASS_FIELDS = 9
-N_QS = S_PASSES + MAX_PASSES * N_PASS_FIELDS
-# what to do after a REST
-NEXT_RAMP, NEXT_SINE = 0.0, 1.0
+class Phase(IntEnum):
+    """Where the procedure is (state field ``phase``; module docstring, "State machine")."""
+
+    CAL = 0    # measuring the encoder's rest band
+    RAMP = 1   # a breakaway ramp
+    REST = 2   # zero force until the encoder is still
+    SINE = 3   # a sine pass with friction feed-forward
+    END = 4    # done or failed: zero force
+
+
+# The kernel's parameters (QuickMassConfig.kernel_params), units of the axis: N, m or N m, rad.
+PARAMS = np.dtype([
+    ("dt", np.float64),                   # s, the period
+    ("max_force", np.float64),            # N: the largest force commanded
+    ("scout_rate", np.float64),           # N/s: rise of the scouting ramp
+    ("ramp_rate", np.float64),            # 1/s: rise of a slow ramp, a fraction of the scouted level per s
+    ("preload_fraction", np.float64),     # 1: the slow ramps' preload, a fraction of the scouted level
+    ("preload_steps", np.int64),          # periods of the rise to the preload
+    ("n_ramps", np.int64),                # slow ramps (after the scout)
+    ("cal_steps", np.int64),              # periods of rest-band measurement
+    ("rest_steps", np.int64),             # periods of one block at rest
+    ("rest_timeout", np.int64),           # periods waited for rest at most
+    ("threshold", np.float64),            # m: least travel that counts as motion
+    ("period_steps", np.int64),           # periods of one sine period
+    ("amplitude_ratio", np.float64),      # 1: sine amplitude / F_s_hat
+    ("force_fraction", np.float64),       # 1: share of max_force the sine and feed-forward may use
+    ("min_amplitude_ratio", np.float64),  # 1: least sine amplitude / F_s_hat
+    ("min_sine_force", np.float64),       # N: least sine amplitude
+    ("n_fade", np.int64),                 # sine periods of envelope fade, each end
+    ("n_settle", np.int64),               # sine periods of settling
+    ("n_measure", np.int64),              # sine periods of the DFT window
+    ("n_passes", np.int64),               # sine passes at most
+    ("target_bias", np.float64),          # 1: predicted underestimate a raised feed-forward aims for
+    ("certify_margin", np.float64),       # 1: least measured underestimate of a certified pass
+    ("min_snr", np.float64),              # 1: least fundamental / DFT floor at 1.5 w
+    ("min_amplitude", np.float64),        # m: least position amplitude that counts as motion
+    ("max_travel", np.float64),           # m: peak-to-peak travel that aborts
+    ("max_steps", np.int64),              # periods the procedure may take at most
+    ("feedforward_scale", np.float64),    # 1: F_ff / F_s_hat of the first pass
+])
+
+# One sine pass's figures (the row behind SinePass, same names), units of the axis.
+PASS = np.dtype([
+    ("amplitude", np.float64),            # N: A; 0 for a pass not run
+    ("feedforward", np.float64),          # N: F_ff
+    ("mass", np.float64),                 # kg: M_hat = |U| / |a|
+    ("in_phase_mass", np.float64),        # kg: Re((U + C) conj a) / |a|^2
+    ("predicted_bias", np.float64),       # 1: 1 - M_hat / in_phase_mass
+    ("friction_fundamental", np.float64), # N (DFT units of the window): g
+    ("position_amplitude", np.float64),   # m: the fundamental's position amplitude
+    ("snr", np.float64),                  # 1: fundamental / DFT floor at 1.5 w
+    ("certified", np.bool_),              # predicted_bias >= certify_margin
+])
+
+# The kernel's state (quick_mass_state), units of the axis: N, m or N m, rad.
+STATE = np.dtype([
+    ("status", np.int64),                 # Status: RUNNING, DONE or why it stopped
+    ("phase", np.int64),                  # Phase
+    ("k", np.int64),                      # periods since the start
+    ("j", np.int64),                      # periods since the phase began
+    ("sine_next", np.bool_),              # what the current rest leads to: a sine pass (or the end), else a ramp
+    ("cal_sum", np.float64),              # m: sum of the rest-band readings
+    ("cal_min", np.float64),              # m: their least
+    ("cal_max", np.float64),              # m: their largest
+    ("threshold", np.float64),            # m: travel that counts as motion (>= twice the rest band)
+    ("x_ref", np.float64),                # m: the rest position a ramp's travel is measured from
+    ("ramp", np.int64),                   # ramps done (ramp 0 is the scout)
+    ("force", np.float64),                # N: the ramp's force over the last period
+    ("scout", np.float64),                # N: the scout's breakaway level
+    ("static_friction", np.float64),      # N: F_s_hat, the largest slow-ramp breakaway
+    *REST_FIELDS,
+    ("travel_min", np.float64),           # m: least reading so far
+    ("travel_max", np.float64),           # m: largest reading so far
+    ("sine_pass", np.int64),              # the current sine pass
+    ("amplitude", np.float64),            # N: its A
+    ("feedforward", np.float64),          # N: its F_ff
+    ("x1", np.float64),                   # m: the previous reading
+    ("x2", np.float64),                   # m: the one before
+    ("u1", np.float64),                   # N: the sine force of the last period
+    ("u2", np.float64),                   # N: of the one before
+    ("c1", np.float64),                   # N: the feed-forward of the last period
+    ("c2", np.float64),                   # N: of the one before
+    ("a_cos", np.float64),                # m/s^2: windowed DFT of the acceleration, cosine sum
+    ("a_sin", np.float64),                # m/s^2: its sine sum
+    ("u_cos", np.float64),                # N: of the sine force
+    ("u_sin", np.float64),
+    ("c_cos", np.float64),                # N: of the feed-forward
+    ("c_sin", np.float64),
+    ("noise_cos", np.float64),            # m/s^2: of the acceleration at 1.5 w (the floor)
+    ("noise_sin", np.float64),
+    ("n_window", np.int64),               # samples in the window so far
+    ("best", np.int64),                   # the certified pass with the largest estimate; -1: none yet
+    ("mass", np.float64),                 # kg: its estimate
+    ("breakaway", np.float64, (MAX_RAMPS,)),# N: |force| at each ramp's detection
+    ("passes", PASS, (MAX_PASSES,)),
+])
 
 
 @njit
@@ -201,74 +265,72 @@ def clip(value, limit):
 
 
 @njit
-def _fail(S, code):
-    S[S_STATUS] = code
-    S[S_PHASE] = PH_END
+def _fail(s, code):
+    s.status = code
+    s.phase = Phase.END
     return 0.0
 
 
 @njit
-def _start_rest(S, next_action):
-    S[S_PHASE] = PH_REST
-    S[S_NEXT] = next_action
-    S[S_J] = 0.0
-    S[S_WAIT] = 0.0
-    S[S_REST_N] = 0.0
-    S[S_REST_PREV] = np.nan
+def _start_rest(s, sine_next):
+    s.phase = Phase.REST
+    s.sine_next = sine_next
+    s.j = 0
+    start_rest(s)
 
 
 @njit
-def _start_ramp(S):
-    S[S_PHASE] = PH_RAMP
-    S[S_J] = 0.0
-    S[S_FORCE] = 0.0
+def _start_ramp(s):
+    s.phase = Phase.RAMP
+    s.j = 0
+    s.force = 0.0
 
 
 @njit
-def _start_sine(P, S, amplitude, feedforward, x):
-    S[S_PHASE] = PH_SINE
-    S[S_J] = 0.0
-    S[S_AMP] = amplitude
-    S[S_FF] = feedforward
-    S[S_X1] = x
-    S[S_X2] = x
-    S[S_XSTART] = x
-    for idx in (S_U1, S_U2, S_C1, S_C2, S_ACOS, S_ASIN, S_UCOS, S_USIN, S_CCOS, S_CSIN, S_NWIN,
-                S_NCOS, S_NSIN):
-        S[idx] = 0.0
+def _start_sine(s, amplitude, feedforward, x):
+    s.phase = Phase.SINE
+    s.j = 0
+    s.amplitude = amplitude
+    s.feedforward = feedforward
+    s.x1 = x
+    s.x2 = x
+    s.u1 = s.u2 = s.c1 = s.c2 = 0.0
+    s.a_cos = s.a_sin = s.u_cos = s.u_sin = s.c_cos = s.c_sin = 0.0
+    s.noise_cos = s.noise_sin = 0.0
+    s.n_window = 0
+
+
+def quick_mass_state() -> np.ndarray:
+    """A fresh state record (one-element array of :data:`STATE`): RUNNING, measuring the rest band."""
+    S = np.zeros(1, STATE)
+    S["status"] = Status.RUNNING
+    S["phase"] = Phase.CAL
+    S["cal_min"] = np.inf
+    S["cal_max"] = -np.inf
+    S["best"] = -1
+    return S
 
 
 @njit
-def quick_mass_init(S):
-    S[:] = 0.0
-    S[S_STATUS] = RUNNING
-    S[S_PHASE] = PH_CAL
-    S[S_CAL_MIN] = np.inf
-    S[S_CAL_MAX] = -np.inf
-    S[S_BEST] = -1.0
-
-
-@njit
-def _finish_pass(P, S):
-    """Evaluate the pass's DFTs (module docstring) and store its row."""
-    p = int(S[S_PASS])
-    row = S_PASSES + p * N_PASS_FIELDS
+def _finish_pass(p, s):
+    """Evaluate the pass's DFTs (module docstring) and store its row; False: no motion measured."""
+    row = s.passes[s.sine_pass]
     # X = sum x_k exp(-i theta_k)
-    a_re, a_im = S[S_ACOS], -S[S_ASIN]
-    u_re, u_im = S[S_UCOS], -S[S_USIN]
-    c_re, c_im = S[S_CCOS], -S[S_CSIN]
+    a_re, a_im = s.a_cos, -s.a_sin
+    u_re, u_im = s.u_cos, -s.u_sin
+    c_re, c_im = s.c_cos, -s.c_sin
     a2 = a_re * a_re + a_im * a_im
-    n = S[S_NWIN]
-    omega = 2.0 * math.pi / (P[P_PERIOD_STEPS] * P[P_DT])
+    n = s.n_window
+    omega = 2.0 * math.pi / (p.period_steps * p.dt)
     # amplitude: the Hann window's coherent gain is 1/2, so |sum| = amplitude n / 4
     x_amp = 4.0 * math.sqrt(a2) / n / (omega * omega)
-    floor = math.sqrt(S[S_NCOS] * S[S_NCOS] + S[S_NSIN] * S[S_NSIN])
+    floor = math.sqrt(s.noise_cos * s.noise_cos + s.noise_sin * s.noise_sin)
     snr = math.sqrt(a2) / floor if floor > 0.0 else np.inf
-    S[row + F_AMP] = S[S_AMP]
-    S[row + F_FF] = S[S_FF]
-    S[row + F_XAMP] = x_amp
-    S[row + F_SNR] = snr
-    if not (x_amp >= P[P_MIN_AMPLITUDE] and snr >= P[P_MIN_SNR]):
+    row.amplitude = s.amplitude
+    row.feedforward = s.feedforward
+    row.position_amplitude = x_amp
+    row.snr = snr
+    if not (x_amp >= p.min_amplitude and snr >= p.min_snr):
         return False
     m_hat = math.sqrt(u_re * u_re + u_im * u_im) / math.sqrt(a2)
     # W = (U + C) / a = M (1 - i kappa):  M_ip = Re W,  g = kappa M |a| = -Im W |a|
@@ -276,206 +338,236 @@ def _finish_pass(P, S):
     w_re = (f_re * a_re + f_im * a_im) / a2
     w_im = (f_im * a_re - f_re * a_im) / a2
     bias = 1.0 - m_hat / w_re if w_re > 0.0 else -np.inf
-    S[row + F_MHAT] = m_hat
-    S[row + F_MIP] = w_re
-    S[row + F_BIAS] = bias
-    S[row + F_G] = -w_im * math.sqrt(a2)
-    certified = bias >= P[P_MARGIN]
-    S[row + F_CERT] = 1.0 if certified else 0.0
-    if certified and (S[S_BEST] < 0.0 or m_hat > S[S_MASS]):
-        S[S_BEST] = p
-        S[S_MASS] = m_hat
+    row.mass = m_hat
+    row.in_phase_mass = w_re
+    row.predicted_bias = bias
+    row.friction_fundamental = -w_im * math.sqrt(a2)
+    row.certified = bias >= p.certify_margin
+    if row.certified and (s.best < 0 or m_hat > s.mass):
+        s.best = s.sine_pass
+        s.mass = m_hat
     return True
 
 
 @njit
-def _next_feedforward(P, S):
+def _next_feedforward(p, s):
     """Raised feed-forward for the next pass: predicted bias = target (module docstring)."""
-    p = int(S[S_PASS])
-    row = S_PASSES + p * N_PASS_FIELDS
-    u_re, u_im = S[S_UCOS], -S[S_USIN]
-    c_re, c_im = S[S_CCOS], -S[S_CSIN]
-    g = max(S[row + F_G], 0.0)
+    u_re, u_im = s.u_cos, -s.u_sin
+    c_re, c_im = s.c_cos, -s.c_sin
+    g = max(s.passes[s.sine_pass].friction_fundamental, 0.0)
     u2 = u_re * u_re + u_im * u_im
     c2 = c_re * c_re + c_im * c_im
     if c2 <= 0.0:
-        return S[S_FF]
+        return s.feedforward
     uc = u_re * c_re + u_im * c_im
-    rhs = g * g + u2 / (1.0 - P[P_TARGET_BIAS]) ** 2
+    rhs = g * g + u2 / (1.0 - p.target_bias) ** 2
     # |U + s C|^2 = u2 + 2 s uc + s^2 c2 = rhs, positive root
     disc = uc * uc - c2 * (u2 - rhs)
-    s = (-uc + math.sqrt(max(disc, 0.0))) / c2
+    root = (-uc + math.sqrt(max(disc, 0.0))) / c2
     # raise only: F_ff >= F_s_hat is the guarantee's condition
-    return max(s, 1.0) * S[S_FF]
+    return max(root, 1.0) * s.feedforward
+
+
+@njit
+def _calibrate(p, s, x, j):
+    """CAL: the rest band of the encoder (noise and quantisation) before anything moves."""
+    s.cal_sum += x
+    s.cal_min = min(s.cal_min, x)
+    s.cal_max = max(s.cal_max, x)
+    if j + 1.0 >= p.cal_steps:
+        s.threshold = max(p.threshold, 2.0 * (s.cal_max - s.cal_min))
+        s.x_ref = s.cal_sum / p.cal_steps
+        _start_ramp(s)
+    return 0.0
+
+
+@njit
+def _ramp(p, s, x, j):
+    """RAMP: ramp 0 scouts (fast, from zero); ramps 1..n_ramps jump to a preload below
+    the scouted level and rise slowly from there: F_s_hat = their maximum."""
+    i = s.ramp
+    direction = 1.0 if i % 2 == 0 else -1.0
+    if abs(x - s.x_ref) > s.threshold:
+        # breakaway: the force applied over the last period moved it past the band
+        level = abs(s.force)
+        s.breakaway[i] = level
+        if i == 0:
+            s.scout = level
+        else:
+            s.static_friction = max(s.static_friction, level)
+        s.ramp = i + 1
+        s.force = 0.0
+        _start_rest(s, not i < p.n_ramps)
+        return 0.0
+    dt = p.dt
+    t = (j + 1.0) * dt
+    if i == 0:
+        level = p.scout_rate * t
+    else:
+        preload = p.preload_fraction * s.scout
+        n_pre = p.preload_steps
+        if j + 1.0 <= n_pre:
+            level = preload * (j + 1.0) / n_pre
+        else:
+            # slow part: ramp_rate is a fraction of the scouted level per second
+            level = preload + p.ramp_rate * s.scout * (t - n_pre * dt)
+    if level > p.max_force:
+        return _fail(s, Status.FORCE_LIMIT)
+    s.force = direction * level
+    return s.force
+
+
+@njit
+def _rest(p, s, x):
+    """REST: zero force until the mean encoder position of a block stays within a quarter
+    threshold of the previous block's (and no reading strays by more than a threshold):
+    robust to the noise level and to where the rest position sits on the encoder grid."""
+    complete, moved, spread = rest_block(s, x, p.rest_steps)
+    if complete:
+        steady = moved <= 0.25 * s.threshold  # False for NaN
+        if steady and spread <= s.threshold:
+            s.x_ref = s.rest_prev  # this block's mean
+            if not s.sine_next:
+                _start_ramp(s)
+                return 0.0
+            return _next_pass(p, s, x)
+    if s.wait >= p.rest_timeout:
+        return _fail(s, Status.NO_REST)
+    return 0.0
+
+
+@njit
+def _next_pass(p, s, x):
+    """At rest after the ramps or a pass: the first sine pass, a raised one, or the finish."""
+    fs = s.static_friction
+    f_avail = p.force_fraction * p.max_force
+    if s.sine_pass == 0 and s.amplitude == 0.0:
+        amp = min(max(p.amplitude_ratio * fs, p.min_sine_force), f_avail - fs)
+        if not (amp >= p.min_amplitude_ratio * fs and amp >= p.min_sine_force):
+            return _fail(s, Status.AMPLITUDE)
+        _start_sine(s, amp, min(p.feedforward_scale * fs, f_avail - amp), x)
+        return 0.0
+    # a certified pass ends it: later passes could only raise F_ff (more bias)
+    if s.passes[s.sine_pass].certified or s.sine_pass + 1 >= p.n_passes:
+        return _finish(s)
+    amp = s.amplitude
+    ff = min(_next_feedforward(p, s), f_avail - amp)
+    s.sine_pass += 1
+    _start_sine(s, amp, ff, x)
+    return 0.0
+
+
+@njit
+def _finish(s):
+    """The end: DONE with the best certified pass, or NOT_CERTIFIED if none was."""
+    if s.best < 0:
+        return _fail(s, Status.NOT_CERTIFIED)
+    s.status = Status.DONE
+    s.phase = Phase.END
+    return 0.0
+
+
+@njit
+def _accumulate(p, s, x, m, omega, win_start, win_end):
+    """One sample of the pass's Hann-windowed DFTs: a_m = (x_{m+1} - 2 x_m + x_{m-1}) / dt^2."""
+    dt = p.dt
+    acc = (x - 2.0 * s.x1 + s.x2) / (dt * dt)
+    u_bar = 0.5 * (s.u1 + s.u2)
+    c_bar = 0.5 * (s.c1 + s.c2)
+    theta = omega * m * dt
+    # Hann weight over the window: no edge terms from the double difference
+    # (it would otherwise add the noisy end velocities / dt), no leakage
+    weight = 0.5 - 0.5 * math.cos(2.0 * math.pi * (m - win_start) / (win_end - win_start))
+    cs = weight * math.cos(theta)
+    sn = weight * math.sin(theta)
+    s.a_cos += acc * cs
+    s.a_sin += acc * sn
+    s.u_cos += u_bar * cs
+    s.u_sin += u_bar * sn
+    s.c_cos += c_bar * cs
+    s.c_sin += c_bar * sn
+    s.noise_cos += acc * weight * math.cos(1.5 * theta)
+    s.noise_sin += acc * weight * math.sin(1.5 * theta)
+    s.n_window += 1
+
+
+@njit
+def _sine(p, s, x, j):
+    """SINE: the pass's force (sine plus the feed-forward timed to the ideal velocity) and its DFTs."""
+    dt = p.dt
+    n_period = p.period_steps
+    omega = 2.0 * math.pi / (n_period * dt)
+    n_fade = p.n_fade * n_period
+    win_start = n_fade + p.n_settle * n_period
+    win_end = win_start + p.n_measure * n_period
+    n_total = win_end + n_fade
+    # sample j-1 is complete now: a_{j-1} = (x_j - 2 x_{j-1} + x_{j-2}) / dt^2
+    m = j - 1.0
+    if m >= win_start and m < win_end:
+        _accumulate(p, s, x, m, omega, win_start, win_end)
+        if m + 1.0 >= win_end and not _finish_pass(p, s):
+            return _fail(s, Status.NO_MOTION)
+    s.x2 = s.x1
+    s.x1 = x
+    if j >= n_total:
+        s.u2 = s.u1
+        s.u1 = 0.0
+        _start_rest(s, True)
+        return 0.0
+    # force over [t_j, t_j+1), evaluated at the middle of the period
+    tau = (j + 0.5) * dt
+    shape, velocity = sine_shape(tau, omega, n_fade * dt, n_total * dt)
+    u_sine = s.amplitude * shape
+    u_ff = 0.0
+    if velocity > 0.0:
+        u_ff = s.feedforward
+    elif velocity < 0.0:
+        u_ff = -s.feedforward
+    s.u2 = s.u1
+    s.u1 = u_sine
+    s.c2 = s.c1
+    s.c1 = u_ff
+    return clip(u_sine + u_ff, p.max_force)
+
+
+@njit
+def quick_mass_period(p, s, x):
+    """One period of the quick mass procedure on records ``p`` (PARAMS), ``s`` (STATE).
+
+    x: the encoder position of the identified axis (m or rad) at this sample.
+    Returns the force (N or N m) to apply; zero once ``s.status`` is not RUNNING.
+    """
+    if s.status != Status.RUNNING:
+        return 0.0
+    k = s.k
+    s.k = k + 1
+    if k == 0:
+        s.travel_min = x
+        s.travel_max = x
+    s.travel_min = min(s.travel_min, x)
+    s.travel_max = max(s.travel_max, x)
+    if s.travel_max - s.travel_min > p.max_travel:
+        return _fail(s, Status.TRAVEL)
+    if k >= p.max_steps:
+        return _fail(s, Status.TIMEOUT)
+    j = s.j
+    s.j = j + 1
+    if s.phase == Phase.CAL:
+        return _calibrate(p, s, x, j)
+    if s.phase == Phase.RAMP:
+        return _ramp(p, s, x, j)
+    if s.phase == Phase.REST:
+        return _rest(p, s, x)
+    if s.phase == Phase.SINE:
+        return _sine(p, s, x, j)
+    return 0.0
 
 
 @njit
 def quick_mass_step(P, S, x):
-    """One period of the quick mass procedure; returns the force (N or N m) to apply.
-
-    x: the encoder position of the identified axis (m or rad) at this sample.
-    Progress and result live in ``S`` (``S[S_STATUS]``: RUNNING, DONE or a
-    failure code; the force is zero from then on).
-    """
-    if S[S_STATUS] != RUNNING:
-        return 0.0
-    k = S[S_K]
-    S[S_K] = k + 1.0
-    if k == 0.0:
-        S[S_X_FIRST] = x
-        S[S_TRAVEL_MIN] = x
-        S[S_TRAVEL_MAX] = x
-    S[S_TRAVEL_MIN] = min(S[S_TRAVEL_MIN], x)
-    S[S_TRAVEL_MAX] = max(S[S_TRAVEL_MAX], x)
-    if S[S_TRAVEL_MAX] - S[S_TRAVEL_MIN] > P[P_MAX_TRAVEL]:
-        return _fail(S, FAIL_TRAVEL)
-    if k >= P[P_MAX_STEPS]:
-        return _fail(S, FAIL_TIMEOUT)
-    phase = S[S_PHASE]
-    dt = P[P_DT]
-    j = S[S_J]
-    S[S_J] = j + 1.0
-
-    if phase == PH_CAL:
-        # rest band of the encoder (noise and quantisation) before anything moves
-        S[S_CAL_SUM] += x
-        S[S_CAL_MIN] = min(S[S_CAL_MIN], x)
-        S[S_CAL_MAX] = max(S[S_CAL_MAX], x)
-        if j + 1.0 >= P[P_CAL_STEPS]:
-            span = S[S_CAL_MAX] - S[S_CAL_MIN]
-            S[S_SPAN] = span
-            S[S_THRESHOLD] = max(P[P_THRESHOLD], 2.0 * span)
-            S[S_XREF] = S[S_CAL_SUM] / P[P_CAL_STEPS]
-            _start_ramp(S)
-        return 0.0
-
-    if phase == PH_RAMP:
-        # ramp 0 scouts (fast, from zero); ramps 1..n_ramps jump to a preload below
-        # the scouted level and rise slowly from there: F_s_hat = their maximum
-        i = int(S[S_RAMP_I])
-        direction = 1.0 if i % 2 == 0 else -1.0
-        if abs(x - S[S_XREF]) > S[S_THRESHOLD]:
-            # breakaway: the force applied over the last period moved it past the band
-            level = abs(S[S_FORCE])
-            S[S_BREAKAWAY + i] = level
-            if i == 0:
-                S[S_SCOUT] = level
-            else:
-                S[S_FS_MAX] = max(S[S_FS_MAX], level)
-            S[S_RAMP_I] = i + 1.0
-            S[S_FORCE] = 0.0
-            _start_rest(S, NEXT_RAMP if i < P[P_N_RAMPS] else NEXT_SINE)
-            return 0.0
-        t = (j + 1.0) * dt
-        if i == 0:
-            level = P[P_SCOUT_RATE] * t
-        else:
-            preload = P[P_PRELOAD_FRACTION] * S[S_SCOUT]
-            n_pre = P[P_PRELOAD_STEPS]
-            if j + 1.0 <= n_pre:
-                level = preload * (j + 1.0) / n_pre
-            else:
-                # slow part: ramp_rate is a fraction of the scouted level per second
-                level = preload + P[P_RAMP_RATE] * S[S_SCOUT] * (t - n_pre * dt)
-        if level > P[P_FMAX]:
-            return _fail(S, FAIL_FORCE_LIMIT)
-        S[S_FORCE] = direction * level
-        return S[S_FORCE]
-
-    if phase == PH_REST:
-        # zero force until the mean encoder position of a block stays within a
-        # quarter threshold of the previous block's (and no reading strays by more
-        # than a threshold): robust to the noise level and to where the rest
-        # position sits on the encoder grid
-        complete, moved, spread = rest_block(S, S_REST_N, S_REST_SUM, S_REST_MIN, S_REST_MAX,
-                                             S_REST_PREV, S_WAIT, x, P[P_REST_STEPS])
-        if complete:
-            steady = moved <= 0.25 * S[S_THRESHOLD]  # False for NaN
-            if steady and spread <= S[S_THRESHOLD]:
-                S[S_XREF] = S[S_REST_PREV]  # this block's mean
-                if S[S_NEXT] == NEXT_RAMP:
-                    _start_ramp(S)
-                    return 0.0
-                # the next sine pass (or the end)
-                fs = S[S_FS_MAX]
-                f_avail = P[P_FORCE_FRACTION] * P[P_FMAX]
-                if S[S_PASS] == 0.0 and S[S_AMP] == 0.0:
-                    amp = min(max(P[P_AMP_RATIO] * fs, P[P_MIN_SINE_FORCE]), f_avail - fs)
-                    if not (amp >= P[P_MIN_AMP_RATIO] * fs and amp >= P[P_MIN_SINE_FORCE]):
-                        return _fail(S, FAIL_AMPLITUDE)
-                    _start_sine(P, S, amp, min(P[P_FF_SCALE] * fs, f_avail - amp), x)
-                    return 0.0
-                p = int(S[S_PASS])
-                row = S_PASSES + p * N_PASS_FIELDS
-                # a certified pass ends it: later passes could only raise F_ff (more bias)
-                if S[row + F_CERT] == 1.0 or p + 1 >= P[P_N_PASSES]:
-                    if S[S_BEST] < 0.0:
-                        return _fail(S, FAIL_NOT_CERTIFIED)
-                    S[S_STATUS] = DONE
-                    S[S_PHASE] = PH_END
-                    return 0.0
-                amp = S[S_AMP]
-                ff = min(_next_feedforward(P, S), f_avail - amp)
-                S[S_PASS] = p + 1.0
-                _start_sine(P, S, amp, ff, x)
-                return 0.0
-        if S[S_WAIT] >= P[P_REST_TIMEOUT]:
-            return _fail(S, FAIL_NO_REST)
-        return 0.0
-
-    if phase == PH_SINE:
-        n_period = P[P_PERIOD_STEPS]
-        omega = 2.0 * math.pi / (n_period * dt)
-        n_fade = P[P_N_FADE] * n_period
-        win_start = n_fade + P[P_N_SETTLE] * n_period
-        win_end = win_start + P[P_N_MEASURE] * n_period
-        n_total = win_end + n_fade
-        # sample j-1 is complete now: a_{j-1} = (x_j - 2 x_{j-1} + x_{j-2}) / dt^2
-        m = j - 1.0
-        if m >= win_start and m < win_end:
-            acc = (x - 2.0 * S[S_X1] + S[S_X2]) / (dt * dt)
-            u_bar = 0.5 * (S[S_U1] + S[S_U2])
-            c_bar = 0.5 * (S[S_C1] + S[S_C2])
-            theta = omega * m * dt
-            # Hann weight over the window: no edge terms from the double difference
-            # (it would otherwise add the noisy end velocities / dt), no leakage
-            weight = 0.5 - 0.5 * math.cos(2.0 * math.pi * (m - win_start) / (win_end - win_start))
-            cs = weight * math.cos(theta)
-            sn = weight * math.sin(theta)
-            S[S_ACOS] += acc * cs
-            S[S_ASIN] += acc * sn
-            S[S_UCOS] += u_bar * cs
-            S[S_USIN] += u_bar * sn
-            S[S_CCOS] += c_bar * cs
-            S[S_CSIN] += c_bar * sn
-            S[S_NCOS] += acc * weight * math.cos(1.5 * theta)
-            S[S_NSIN] += acc * weight * math.sin(1.5 * theta)
-            S[S_NWIN] += 1.0
-            if m + 1.0 >= win_end:
-                if not _finish_pass(P, S):
-                    return _fail(S, FAIL_NO_MOTION)
-        S[S_X2] = S[S_X1]
-        S[S_X1] = x
-        if j >= n_total:
-            S[S_U2] = S[S_U1]
-            S[S_U1] = 0.0
-            _start_rest(S, NEXT_SINE)
-            return 0.0
-        # force over [t_j, t_j+1), evaluated at the middle of the period
-        tau = (j + 0.5) * dt
-        shape, velocity = sine_shape(tau, omega, n_fade * dt, n_total * dt)
-        u_sine = S[S_AMP] * shape
-        u_ff = 0.0
-        if velocity > 0.0:
-            u_ff = S[S_FF]
-        elif velocity < 0.0:
-            u_ff = -S[S_FF]
-        S[S_U2] = S[S_U1]
-        S[S_U1] = u_sine
-        S[S_C2] = S[S_C1]
-        S[S_C1] = u_ff
-        return clip(u_sine + u_ff, P[P_FMAX])
-    return 0.0
+    """One period on the one-element record arrays ``P`` (PARAMS) and ``S`` (STATE), as
+    :func:`ropod.identify.common.drive` calls it; returns the force (N or N m)."""
+    return quick_mass_period(P[0], S[0], x)
 
 
 @dataclass(frozen=True)
@@ -588,35 +680,21 @@ class QuickMassConfig:
         return int(math.ceil((self.calibration_time + ramps + sines) / dt)) + 10
 
     def kernel_params(self, dt: float) -> np.ndarray:
+        """The kernel's parameter record (one-element array of :data:`PARAMS`) at period ``dt`` (s)."""
         check_positive("dt", dt)
-        P = np.zeros(N_QP)
-        P[P_DT] = dt
-        P[P_FMAX] = self.max_force
-        P[P_RAMP_RATE] = self.ramp_rate
-        P[P_PRELOAD_FRACTION] = self.preload_fraction
-        P[P_PRELOAD_STEPS] = max(1, round(self.preload_time / dt))
-        P[P_N_RAMPS] = self.n_ramps
-        P[P_CAL_STEPS] = max(1, round(self.calibration_time / dt))
-        P[P_REST_STEPS] = max(2, round(self.rest_time / dt))
-        P[P_REST_TIMEOUT] = max(2, round(self.rest_timeout / dt))
-        P[P_THRESHOLD] = self.threshold
-        P[P_PERIOD_STEPS] = self.period_steps(dt)
-        P[P_AMP_RATIO] = self.amplitude_ratio
-        P[P_FORCE_FRACTION] = self.force_fraction
-        P[P_MIN_AMP_RATIO] = self.min_amplitude_ratio
-        P[P_MIN_SINE_FORCE] = self.min_sine_force
-        P[P_N_FADE] = self.n_fade
-        P[P_N_SETTLE] = self.n_settle
-        P[P_N_MEASURE] = self.n_measure
-        P[P_N_PASSES] = self.n_passes
-        P[P_TARGET_BIAS] = self.target_bias
-        P[P_MARGIN] = self.certify_margin
-        P[P_MIN_SNR] = self.min_snr
-        P[P_MIN_AMPLITUDE] = self.min_amplitude
-        P[P_MAX_TRAVEL] = self.max_travel
-        P[P_MAX_STEPS] = self.max_steps(dt)
-        P[P_FF_SCALE] = self.feedforward_scale
-        P[P_SCOUT_RATE] = self.scout_rate
+        P = np.zeros(1, PARAMS)
+        for name in ("max_force", "scout_rate", "ramp_rate", "preload_fraction", "n_ramps",
+                     "threshold", "amplitude_ratio", "force_fraction", "min_amplitude_ratio",
+                     "min_sine_force", "n_fade", "n_settle", "n_measure", "n_passes", "target_bias",
+                     "certify_margin", "min_snr", "min_amplitude", "max_travel", "feedforward_scale"):
+            P[name] = getattr(self, name)
+        P["dt"] = dt
+        P["preload_steps"] = max(1, round(self.preload_time / dt))
+        P["cal_steps"] = max(1, round(self.calibration_time / dt))
+        P["rest_steps"] = max(2, round(self.rest_time / dt))
+        P["rest_timeout"] = max(2, round(self.rest_timeout / dt))
+        P["period_steps"] = self.period_steps(dt)
+        P["max_steps"] = self.max_steps(dt)
         return P
 
 
@@ -676,7 +754,7 @@ class QuickMassResult:
     travel: float
     duration: float
     frequency_hz: float
-    code: float = DONE
+    code: Status = Status.DONE
 
     def as_dict(self) -> dict:
         return {
@@ -689,49 +767,50 @@ class QuickMassResult:
 
 def result_from_state(axis: str, config: QuickMassConfig, S: np.ndarray, periods: int,
                       dt: float) -> QuickMassResult:
-    """Read a finished kernel state into a :class:`QuickMassResult`."""
-    status = float(S[S_STATUS])
-    n_ramps = int(S[S_RAMP_I])
-    n_passes = int(S[S_PASS]) + 1 if S[S_AMP] > 0.0 else 0
-    passes = []
-    for p in range(n_passes):
-        row = S_PASSES + p * N_PASS_FIELDS
-        if S[row + F_AMP] == 0.0:
-            continue
-        passes.append(SinePass(float(S[row + F_AMP]), float(S[row + F_FF]), float(S[row + F_MHAT]),
-                               float(S[row + F_MIP]), float(S[row + F_BIAS]), float(S[row + F_G]),
-                               float(S[row + F_XAMP]), float(S[row + F_SNR]),
-                               bool(S[row + F_CERT] == 1.0)))
-    ok = status == DONE
+    """Read a finished kernel state (one-element :data:`STATE` array) into a :class:`QuickMassResult`."""
+    s = S[0]
+    status = Status(int(s["status"]))
+    n_ramps = int(s["ramp"])
+    n_passes = int(s["sine_pass"]) + 1 if s["amplitude"] > 0.0 else 0
+    passes = tuple(SinePass(**{name: row[name].item() for name in PASS.names})
+                   for row in s["passes"][:n_passes] if row["amplitude"] != 0.0)
+    ok = status == Status.DONE
     if ok:
         reason = "ok"
-    elif status >= FAIL_MIN:
-        reason = REASONS[status]
-        if status == FAIL_FORCE_LIMIT:
-            direction = "+" if n_ramps % 2 == 0 else "-"
-            reason = (f"force limit {config.max_force:g} reached before breakaway in the "
-                      f"{direction} direction (ramp {n_ramps + 1} of {config.n_ramps + 1}): "
-                      "blocked (e.g. against a wall), or static friction above the limit")
-        elif status == FAIL_AMPLITUDE:
-            reason = (f"force limit: static friction {S[S_FS_MAX]:.4g} leaves at most "
-                      f"{config.force_fraction * config.max_force - S[S_FS_MAX]:.4g} of sine "
-                      f"amplitude, below {config.min_amplitude_ratio:g} x static friction")
-        elif status == FAIL_NO_MOTION and passes:
-            last = passes[-1]
-            reason = (f"no motion measured at {config.frequency_hz:g} Hz: position amplitude "
-                      f"{last.position_amplitude:.3g} (needs >= {config.min_amplitude:g}), "
-                      f"{last.snr:.3g} x the noise floor (needs >= {config.min_snr:g}): "
-                      "blocked, or too heavy for the force limit")
-        elif status == FAIL_TRAVEL:
-            reason = f"travel limit {config.max_travel:g} exceeded (the robot ran away)"
+    elif status.failed:
+        reason = _failure_reason(status, config, s, passes)
     else:
         reason = "did not finish"
     return QuickMassResult(
-        axis=axis, ok=ok, reason=reason, mass=float(S[S_MASS]) if ok else math.nan,
-        static_friction=float(S[S_FS_MAX]),
-        breakaway=tuple(float(v) for v in S[S_BREAKAWAY:S_BREAKAWAY + n_ramps]),
-        passes=tuple(passes), travel=float(S[S_TRAVEL_MAX] - S[S_TRAVEL_MIN]),
+        axis=axis, ok=ok, reason=reason, mass=float(s["mass"]) if ok else math.nan,
+        static_friction=float(s["static_friction"]),
+        breakaway=tuple(float(v) for v in s["breakaway"][:n_ramps]),
+        passes=passes, travel=float(s["travel_max"] - s["travel_min"]),
         duration=periods * dt, frequency_hz=config.frequency_hz, code=status)
+
+
+def _failure_reason(status: Status, config: QuickMassConfig, s, passes: tuple[SinePass, ...]) -> str:
+    """Why the procedure stopped, with the figures of the failure."""
+    if status == Status.FORCE_LIMIT:
+        n_ramps = int(s["ramp"])
+        direction = "+" if n_ramps % 2 == 0 else "-"
+        return (f"force limit {config.max_force:g} reached before breakaway in the "
+                f"{direction} direction (ramp {n_ramps + 1} of {config.n_ramps + 1}): "
+                "blocked (e.g. against a wall), or static friction above the limit")
+    if status == Status.AMPLITUDE:
+        fs = float(s["static_friction"])
+        return (f"force limit: static friction {fs:.4g} leaves at most "
+                f"{config.force_fraction * config.max_force - fs:.4g} of sine "
+                f"amplitude, below {config.min_amplitude_ratio:g} x static friction")
+    if status == Status.NO_MOTION and passes:
+        last = passes[-1]
+        return (f"no motion measured at {config.frequency_hz:g} Hz: position amplitude "
+                f"{last.position_amplitude:.3g} (needs >= {config.min_amplitude:g}), "
+                f"{last.snr:.3g} x the noise floor (needs >= {config.min_snr:g}): "
+                "blocked, or too heavy for the force limit")
+    if status == Status.TRAVEL:
+        return f"travel limit {config.max_travel:g} exceeded (the robot ran away)"
+    return REASONS[status]
 
 
 def quick_mass(base, axis: str, config: QuickMassConfig | None = None, *, progress=None,
@@ -745,14 +824,14 @@ def quick_mass(base, axis: str, config: QuickMassConfig | None = None, *, progre
     axis_index(axis)
     config = config or DEFAULT_CONFIG[axis]
     P = config.kernel_params(base.dt)
-    S = np.zeros(N_QS)
-    quick_mass_init(S)
-    periods, _ = drive(base, axis, quick_mass_step, P, S, int(P[P_MAX_STEPS]) + 1, progress)
+    S = quick_mass_state()
+    periods, _ = drive(base, axis, quick_mass_step, P, S, int(P["max_steps"][0]) + 1, progress)
     result = result_from_state(axis, config, S, periods, base.dt)
     if raise_on_failure and not result.ok:
         raise IdentificationError(axis, result.reason, result.code)
     return result
 
 
-__all__ = ["DEFAULT_CONFIG", "QuickMassConfig", "QuickMassResult", "SinePass", "quick_mass",
-           "quick_mass_init", "quick_mass_step", "result_from_state", "sine_shape"]
+__all__ = ["DEFAULT_CONFIG", "MAX_PASSES", "MAX_RAMPS", "PARAMS", "PASS", "STATE", "Phase",
+           "QuickMassConfig", "QuickMassResult", "SinePass", "clip", "quick_mass", "quick_mass_period",
+           "quick_mass_state", "quick_mass_step", "result_from_state", "sine_shape"]
