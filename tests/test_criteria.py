@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from ropod.analysis.criteria import check, check_axis
+from ropod.analysis.criteria import AxisReport, check, check_axis, exit_failures
 from ropod.cli import app
 from ropod.config import load_config, parse_config
 from ropod.control.controller import ControllerConfig
-from ropod.params import TABLE_I, TABLE_III, AxisParams, ParameterError
+from ropod.params import TABLE_I, TABLE_III, TABLE_IV, AxisParams, ParameterError
 
 runner = CliRunner()
 REAL = {a: {"mass": p.mass, "damping": p.damping, "coulomb": p.coulomb}
@@ -366,3 +366,31 @@ def test_without_velocity_filter_only_the_discrete_loop_exists():
     assert "closed-loop poles, loop as it runs (continuous)" not in rows
     assert rows["closed-loop poles, kernel at 1000 Hz (discrete)"].passed
     assert np.isfinite(r.margins_discrete.gain_margin)
+
+
+def test_exit_failures_are_the_failed_rows_the_verdict_uses():
+    # The thesis's presets pass; nominal 43.8 kg with desired 5 kg on x fails eq. (20) by
+    # M_r - M_n + M_d = 36.5 - 43.8 + 5 = -2.3 (as the CLI test above), and the rows shown
+    # beside the verdict (the continuous loop) are not among the failures even when they fail.
+    assert exit_failures(check(ControllerConfig(), TABLE_I.value)) == []
+    heavy = ControllerConfig(nominal=TABLE_III.replace_axis("x", AxisParams(43.8, TABLE_III.x.damping,
+                                                                            TABLE_III.x.coulomb)),
+                             desired=TABLE_IV.replace_axis("x", AxisParams(5.0, TABLE_IV.x.damping,
+                                                                           TABLE_IV.x.coulomb)))
+    reports = check(heavy, TABLE_I.value)
+    failed = exit_failures(reports)
+    assert {c.axis for c in failed} == {"x"}
+    assert next(c for c in failed if c.name == "eq. (20) felt mass").margin == pytest.approx(-2.3, abs=1e-9)
+    shown = [c for r in reports for c in r.criteria if not c.used_by_exit_code and not c.passed]
+    assert shown and not set(map(id, shown)) & set(map(id, failed))
+    assert all(not c.passed and c.used_by_exit_code for c in failed)
+
+
+def test_axis_report_slowest_poles_and_outermost_discrete_pole():
+    # made by hand: the slowest poles are those with the largest real part (-0.01, then the
+    # pair at -0.1, then -1); the outermost z-plane pole is -0.9 (|0.3 + 0.4j| = 0.5)
+    r = AxisReport("y", [], np.array([-1.0, -0.1 + 2j, -0.1 - 2j, -5.0, -0.01]),
+                   np.array([0.5, -0.9, 0.3 + 0.4j]), None, None, None)
+    assert r.slowest_poles(4) == [-0.01, -0.1 + 2j, -0.1 - 2j, -1.0]
+    assert r.max_abs_pole_discrete == 0.9
+    assert AxisReport("y", [], None, np.array([0.5]), None, None, None).slowest_poles() == []

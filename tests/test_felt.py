@@ -4,8 +4,15 @@ import math
 
 import pytest
 
-from ropod.analysis.felt import expected_bounds, expected_felt, measure_felt
-from ropod.analysis.fit import fit_line
+from ropod.analysis.felt import (
+    FeltDynamics,
+    check_felt,
+    expected_bounds,
+    expected_felt,
+    felt_walk_least_duration,
+    measure_felt,
+)
+from ropod.analysis.fit import Estimate, LineFit, fit_line
 from ropod.control.controller import ControllerConfig
 from ropod.params import AXES, TABLE_I, TABLE_III, TABLE_IV
 from ropod.report.reproduce import ENCODERS
@@ -80,3 +87,36 @@ def test_line_fit_bounds_match_textbook():
     assert fit.slope.value == pytest.approx(1.96, rel=1e-12)
     assert fit.intercept.value == pytest.approx(1.06, rel=1e-12)
     assert fit.slope.half_width == pytest.approx(t * s / math.sqrt(5.0), rel=1e-9)
+
+
+def _felt(mass, damping, coulomb):
+    """Felt dynamics of x with these values (intervals +-1 %; the check uses the values)."""
+    def est(v):
+        return Estimate(v, 0.99 * v, 1.01 * v)
+    return FeltDynamics("x", *([None] * 4), LineFit(est(damping), est(coulomb), 0.0, 12, 0.95),
+                        LineFit(est(mass), est(0.0), 0.0, 4, 0.95))
+
+
+def test_check_felt_bounds_are_eq28_over_table_i():
+    # Hand-computed from Tables I, III, IV on x with eq. (28), felt = desired + real - nominal:
+    # mass 18 + 36.5 - 33 = 21.5 kg (Table V), +-5 %: 20.425 .. 22.575; damping at Table I's
+    # 95 % ends 1.5 + (1.379 .. 2.325) - 1.3795 = 1.4995 .. 2.4455 N s/m; Coulomb
+    # 5 + (26.306 .. 27.434) - 26.3055 = 5.0005 .. 6.1285 N. Tolerance 1e-12: sums of the
+    # printed decimals, exact up to their binary rounding.
+    checks = check_felt(_felt(22.5, 2.0, 5.5), TABLE_I, TABLE_III.x, TABLE_IV.x)
+    for name, expected, lo, hi in (("mass", 21.5, 20.425, 22.575), ("damping", 1.9725, 1.4995, 2.4455),
+                                   ("coulomb", 5.5645, 5.0005, 6.1285)):
+        c = checks[name]
+        assert (c.expected, c.bound_lower, c.bound_upper) == pytest.approx((expected, lo, hi), abs=1e-12)
+        assert c.passed, name
+    # just outside each bound: 22.6 kg > 22.575, 2.45 > 2.4455, 5.0 < 5.0005
+    outside = check_felt(_felt(22.6, 2.45, 5.0), TABLE_I, TABLE_III.x, TABLE_IV.x)
+    assert not any(c.passed for c in outside.values())
+    row = checks["mass"].as_dict()
+    assert (row["measured"], row["ci95_lower"], row["ci95_upper"]) == (22.5, 0.99 * 22.5, 1.01 * 22.5)
+
+
+def test_felt_walk_least_duration_is_one_cycle_of_the_walk():
+    # felt_walk_profile: 1 s to the low speed, then per acceleration a (0.1, 0.2, 0.3 m/s^2 on x)
+    # two 2 s holds and two ramps of (0.7 - 0.1) / a s: 1 + 3 x 4 + 2 x 0.6 x (10 + 5 + 10/3) = 35 s
+    assert felt_walk_least_duration("x") == pytest.approx(35.0, abs=1e-9)

@@ -338,3 +338,16 @@ def test_log_info_says_where_a_file_was_cut(streamed, tmp_path):
     assert info["first_fault"] == "none"
     res = CliRunner().invoke(app, ["log", "info", str(tmp_path / "missing.mcap")])
     assert res.exit_code == 2 and "missing.mcap" in res.output and "Traceback" not in res.output
+
+
+def test_first_fault_is_the_first_nonzero_code_and_its_time(tmp_path):
+    # status messages at 0, 1, 2, 3 ms with codes 0, 0, 5, 2: the first fault is code 5 at 2 ms
+    # (log times are the period times in ns); a log without a fault has none
+    zero = [0.0, 0.0, 0.0]
+    for name, codes, expected in (("faulty", [0, 0, 5, 2], (2_000_000, 5)), ("clean", [0, 0], None)):
+        path = tmp_path / f"{name}.mcap"
+        with McapLogger(path) as logger:
+            for k, code in enumerate(codes):
+                logger.log(k * 1e-3, position=zero, velocity=zero, f_ext_hat=zero, force=zero,
+                           aid_factor=[1.0, 1.0, 1.0], wheel_force=[], fault=code)
+        assert read_log(path).first_fault() == expected

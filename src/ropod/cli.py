@@ -36,7 +36,13 @@ from rich.table import Table
 from typer import _click as click
 from typer.core import TyperGroup
 
-from .analysis.felt import expected_bounds, expected_felt, measure_felt, runs_per_axis
+from .analysis.felt import (
+    FELT_MASS_TOLERANCE,
+    check_felt,
+    felt_walk_least_duration,
+    measure_felt,
+    runs_per_axis,
+)
 from .control.controller import ControllerConfig
 from .params import (
     AXES,
@@ -49,7 +55,7 @@ from .params import (
 )
 from .plant.sensors import DEFAULT_RESOLUTION, Encoders
 from .sim import operator as op
-from .sim.closed_loop import Response, simulate
+from .sim.closed_loop import simulate
 
 EXIT_FAILED, EXIT_USAGE, EXIT_BUG = 1, 2, 70  # 70: EX_SOFTWARE of sysexits.h
 
@@ -341,25 +347,6 @@ def _operator(scenario: Scenario, axis: str, amplitude: float, start: float, len
     return op.Operator(label="none")
 
 
-def _summary(r: Response, axis: str) -> dict:
-    i = AXES.index(axis)
-    unit = {"x": ("m", "N"), "y": ("m", "N"), "phi": ("rad", "N_m")}[axis]
-    pushing = np.abs(r.push[:, i]) > 0
-    est_err = (float(np.sqrt(np.mean((r.f_ext_hat[pushing, i] - r.push[pushing, i]) ** 2)))
-               if pushing.any() else 0.0)
-    return {
-        "axis": axis,
-        "duration_s": float(r.timepts[-1] + (r.timepts[1] - r.timepts[0])),
-        f"travel_{unit[0]}": float(r.position[-1, i]),
-        f"peak_speed_{unit[0]}_per_s": float(np.abs(r.velocity[:, i]).max()),
-        f"final_speed_{unit[0]}_per_s": float(r.velocity[-1, i]),
-        f"peak_push_{unit[1]}": float(np.abs(r.push[:, i]).max()),
-        f"peak_assist_{unit[1]}": float(np.abs(r.force[:, i]).max()),
-        f"push_estimate_rms_error_{unit[1]}": est_err,
-        "fault": r.reason,
-    }
-
-
 @app.command("simulate")
 def simulate_cmd(
     ctx: typer.Context,
@@ -389,6 +376,8 @@ def simulate_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Simulate the robot (Table I, or the config's real base) pushed by a person, with the compliant controller."""
+    from .sim.summary import response_summary
+
     a = axis.value
     try:
         if config_path:
@@ -412,7 +401,7 @@ def simulate_cmd(
         r = simulate(real, operator, duration, config, encoders=encoders)
     except ParameterError as err:
         _fail(err)
-    summary = _summary(r, a)
+    summary = response_summary(r, a)
     if csv_path:
         cols = r.signals()
         with open(csv_path, "w", newline="") as fh:
@@ -432,11 +421,6 @@ def simulate_cmd(
         response_figure(r, a, title=f"{scenario.value} on {a}").savefig(plot, dpi=120)
         summary["plot"] = str(plot)
     _print_summary(summary, f"simulate: {scenario.value} on {a}", as_json)
-
-
-# the felt mass passes within this fraction of eq. (28): the thesis weighed the mass (no
-# interval in Table I), and the constant-acceleration fit resolves it to about 2 %
-FELT_MASS_TOLERANCE = 0.05
 
 
 def _digits(*values: float) -> int | None:
@@ -478,19 +462,8 @@ def measure_compliance_cmd(
         task = progress.add_task(f"measuring felt dynamics on {a}", total=runs_per_axis(a))
         felt = measure_felt(TABLE_I.value, config, a, encoders=ENCODERS,
                             progress=lambda: progress.advance(task))
-    expected = expected_felt(TABLE_I.value.axis(a), config.nominal.axis(a), config.desired.axis(a))
-    lo, hi = expected_bounds(TABLE_I, a, config.nominal.axis(a), config.desired.axis(a))
-    rows = {}
-    for name in ("mass", "damping", "coulomb"):
-        est = getattr(felt, name)
-        exp = getattr(expected, name)
-        if name == "mass":
-            low, high = (1.0 - FELT_MASS_TOLERANCE) * exp, (1.0 + FELT_MASS_TOLERANCE) * exp
-        else:  # eq. (28) at both ends of Table I's 95 % intervals
-            low, high = getattr(lo, name), getattr(hi, name)
-        rows[name] = {"measured": est.value, "ci95_lower": est.lower, "ci95_upper": est.upper,
-                      "expected_eq28": exp, "bound_lower": low, "bound_upper": high,
-                      "passed": bool(low <= est.value <= high)}
+    checks = check_felt(felt, TABLE_I, config.nominal.axis(a), config.desired.axis(a))
+    rows = {name: c.as_dict() for name, c in checks.items()}
     units = {"mass": "kg" if a != "phi" else "kg_m2", "damping": "N_s_per_m" if a != "phi" else "N_m_s_per_rad",
              "coulomb": "N" if a != "phi" else "N_m"}
     result = {"axis": a, "units": units, **rows,
@@ -599,7 +572,7 @@ def check_cmd(
     continuous rows are shown, not used). Exits 1 when one of those fails, 2 when
     the config itself is invalid.
     """
-    from .analysis.criteria import check
+    from .analysis.criteria import check, exit_failures
     from .config import load_config
 
     if config_path and config_option:
@@ -613,7 +586,7 @@ def check_cmd(
         reports = check(config, real)
     except ParameterError as err:
         _fail(err)
-    failed = [c for r in reports for c in r.criteria if not c.passed and c.used_by_exit_code]
+    failed = exit_failures(reports)
     if as_json:
         print(json.dumps({
             "law": config.law, "real_given": real is not None, "passed": not failed,
@@ -623,7 +596,7 @@ def check_cmd(
                           "continuous": {"poles_rad_per_s": _poles_json(r.poles),
                                          "margins_at_motor_force": r.margins and r.margins.as_dict()},
                           "discrete": {"poles_z": _poles_json(r.poles_discrete),
-                                       "max_abs_pole": float(np.abs(r.poles_discrete).max()),
+                                       "max_abs_pole": r.max_abs_pole_discrete,
                                        "margins_at_motor_force": r.margins_discrete.as_dict()}},
                       "nominal_model_position_loop": r.nominal_model_margins and r.nominal_model_margins.as_dict()}
                      for r in reports]}, indent=2))
@@ -639,8 +612,8 @@ def check_cmd(
                               verdict if c.used_by_exit_code else verdict + " (shown)")
             console.print(table)
             if r.poles is not None:
-                slow = sorted(r.poles, key=lambda p: -p.real)[:4]
-                console.print(escape("  slowest poles, continuous [rad/s]: ") + ", ".join(f"{p:.4g}" for p in slow))
+                console.print(escape("  slowest poles, continuous [rad/s]: ")
+                              + ", ".join(f"{p:.4g}" for p in r.slowest_poles(4)))
             console.print("  loop at the motor force, discrete (as the kernel runs): "
                           + escape(_margins_text(r.margins_discrete)))
             console.print("  loop at the motor force, continuous: " + escape(_margins_text(r.margins)))
@@ -785,9 +758,9 @@ def run_cmd(
     A real robot runs the same ropod.runtime.runner.Runner on its own
     implementation of ropod.interface.WheelBase (docs/runtime.md).
     """
-    from .analysis.felt import fit_felt_run
     from .control.controller import CompliantController
-    from .runtime.runner import F_REPEATED, Runner, RunnerConfig
+    from .runtime.figures import felt_of_run, truth_summary
+    from .runtime.runner import Runner, RunnerConfig
     from .runtime.scenarios import factory, world
 
     if sim == loopback:
@@ -795,7 +768,7 @@ def run_cmd(
                              rule="choose one base: --sim or --loopback"))
     if drop and not loopback:
         _fail(ParameterError(f"drop = {drop!r}: only the loopback base drops samples"))
-    if scenario == "felt" and duration < (least := _felt_run_least_duration()):
+    if scenario == "felt" and duration < (least := felt_walk_least_duration()):
         _fail(ParameterError(field="--duration", value=duration,
                              rule=f"must be >= {least:g} s with --scenario felt (one full cycle of the walk to fit)"))
     try:
@@ -866,20 +839,13 @@ def run_cmd(
     summary = {"base": "loopback" if loopback else "sim", "scenario": scenario,
                "unevenness": list(factors), "wheel_model": wheel_model, **result.summary(), **link}
     q = result.record
-    if np.isfinite(q.truth_world_pose).any():  # a simulated base: where it went
-        pose = q.truth_world_pose[np.isfinite(q.truth_world_pose[:, 0])]
-        summary.update({"true_final_x_m": float(pose[-1, 0]), "true_final_y_m": float(pose[-1, 1]),
-                        "true_final_yaw_rad": float(pose[-1, 2]),
-                        "true_max_yaw_rate_rad_per_s": float(np.nanmax(np.abs(q.truth_velocity[:, 2])))})
+    summary.update(truth_summary(q))  # a simulated base: where it went
     if scenario == "felt" and result.first_fault:
         summary["felt"] = "not fitted: the run ended in the safe state"
     elif scenario == "felt":
-        fresh = np.isfinite(q.t_hw) & ((q.flags & F_REPEATED) == 0)  # one row per hardware sample
-        felt = fit_felt_run(q.t_hw[fresh], q.truth_velocity[fresh], q.truth_push[fresh], "x")
-        summary.update({"felt_mass_x_kg": felt.mass, "felt_damping_x_N_s_per_m": felt.damping,
-                        "felt_coulomb_x_N": felt.coulomb})
-        real_x = probe.params.equivalent_decoupled().x
-        summary["expected_mass_x_kg"] = expected_felt(real_x, config.nominal.x, config.desired.x).mass
+        run = felt_of_run(q, probe.params.equivalent_decoupled().x, config.nominal.x, config.desired.x)
+        summary.update({"felt_mass_x_kg": run.felt.mass, "felt_damping_x_N_s_per_m": run.felt.damping,
+                        "felt_coulomb_x_N": run.felt.coulomb, "expected_mass_x_kg": run.expected.mass})
     if mcap_path:
         summary["mcap"] = str(mcap_path)
     if plot:
@@ -890,12 +856,6 @@ def run_cmd(
     _print_summary(summary, f"run --{summary['base']}: {scenario}, {duration:g} s", as_json)
     if result.first_fault:
         raise typer.Exit(code=EXIT_FAILED)
-
-
-def _felt_run_least_duration() -> float:
-    """s: the felt walk's first full cycle of speeds and ramps, the least a fit of its three parameters needs."""
-    from .analysis.felt import felt_walk_profile
-    return float(felt_walk_profile("x", math.nextafter(1.0, 2.0))[0][-1])
 
 
 log_app = typer.Typer(no_args_is_help=True, help="MCAP logs of runs: read them, even when cut by a crash.")
@@ -921,9 +881,9 @@ def log_info_cmd(
         summary[f"{topic} messages"] = len(msgs)
         if msgs:
             summary[f"{topic} span_s"] = f"{msgs[0][0] * 1e-9:.3f} .. {msgs[-1][0] * 1e-9:.3f}"
-    faults = [(t, code) for t, code in contents.fault_codes() if code]
-    summary["first_fault"] = (f"{FAULT_REASONS.get(faults[0][1], faults[0][1])} at {faults[0][0] * 1e-9:.3f} s"
-                              if faults else "none")
+    first = contents.first_fault()
+    summary["first_fault"] = (f"{FAULT_REASONS.get(first[1], first[1])} at {first[0] * 1e-9:.3f} s"
+                              if first else "none")
     summary["source"] = contents.metadata.get("ropod", {}).get("source", "")
     _print_summary(summary, f"log {path.name}", as_json)
 

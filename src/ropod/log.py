@@ -402,6 +402,10 @@ class LogContents:
         at = 4 + _STATUS_CODE_OFFSET  # after the 4-byte encapsulation header
         return [(t, _STATUS_CODE.unpack_from(data, at)[0]) for t, data in self.messages.get(TOPIC_STATUS, [])]
 
+    def first_fault(self) -> tuple[int, int] | None:
+        """(log_time ns, fault code) of the first status message with a fault; None if none has one."""
+        return next(((t, code) for t, code in self.fault_codes() if code), None)
+
 
 def _whole_records_end(data: bytes) -> tuple[int, bool]:
     """(end of the last whole record, whether the footer and closing magic are there)."""

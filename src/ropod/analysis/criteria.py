@@ -59,6 +59,16 @@ class AxisReport:
     margins_discrete: Margins    # the kernel's loop broken at the motor force
     nominal_model_margins: Margins | None  # admittance: C_p G_n, Q = 1 (the thesis's Section VI-D view)
 
+    @property
+    def max_abs_pole_discrete(self) -> float:
+        """|z| of the kernel's loop's outermost pole (< 1: stable)."""
+        return float(np.abs(self.poles_discrete).max())
+
+    def slowest_poles(self, count: int = 4) -> list[complex]:
+        """The ``count`` continuous poles with the largest real part (rad/s), slowest first;
+        empty without a continuous form."""
+        return [] if self.poles is None else sorted(self.poles, key=lambda p: -p.real)[:count]
+
 
 def _ideal_criteria(axis, strategy, real, nominal, desired, gain) -> list[tuple[str, str, float, bool]]:
     if strategy in ("impedance", "admittance"):
@@ -127,3 +137,8 @@ def check_axis(config: ControllerConfig, real: RobotParams | None, axis: str) ->
 def check(config: ControllerConfig, real: RobotParams | None = None) -> list[AxisReport]:
     """Reports for every compliant axis."""
     return [check_axis(config, real, axis) for axis in AXES if axis in config.compliant_axes]
+
+
+def exit_failures(reports: list[AxisReport]) -> list[Criterion]:
+    """The failed criteria among those the verdict uses (``used_by_exit_code``); empty: it passes."""
+    return [c for r in reports for c in r.criteria if not c.passed and c.used_by_exit_code]

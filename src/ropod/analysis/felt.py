@@ -13,6 +13,7 @@ and the bounds the real parameters' confidence intervals (Table I) imply.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +83,48 @@ class FeltDynamics:
     @property
     def mass(self) -> Estimate:
         return self.mass_fit.slope
+
+
+# The felt mass passes within this fraction of eq. (28): the thesis weighed the mass (no
+# interval in Table I), and the constant-acceleration fit resolves it to about 2 %.
+FELT_MASS_TOLERANCE = 0.05
+
+
+@dataclass(frozen=True)
+class FeltCheck:
+    """One felt parameter against eq. (28): measured (with its 95 % interval), the eq. (28)
+    value and the bounds it must lie in (units of the parameter); passed: inside them."""
+
+    measured: Estimate
+    expected: float
+    bound_lower: float
+    bound_upper: float
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.bound_lower <= self.measured.value <= self.bound_upper)
+
+    def as_dict(self) -> dict:
+        return {"measured": self.measured.value, "ci95_lower": self.measured.lower,
+                "ci95_upper": self.measured.upper, "expected_eq28": self.expected,
+                "bound_lower": self.bound_lower, "bound_upper": self.bound_upper, "passed": self.passed}
+
+
+def check_felt(felt: FeltDynamics, real: IdentifiedRobot, nominal: AxisParams,
+               desired: AxisParams) -> dict[str, FeltCheck]:
+    """The Section VIII verdicts of ``felt`` (one axis) for the real robot ``real``.
+
+    Mass: eq. (28) at the real robot's value, +- :data:`FELT_MASS_TOLERANCE`; damping and
+    Coulomb friction: eq. (28) at both ends of the real robot's 95 % intervals (Table I).
+    """
+    expected = expected_felt(real.value.axis(felt.axis), nominal, desired)
+    lo, hi = expected_bounds(real, felt.axis, nominal, desired)
+    checks = {"mass": FeltCheck(felt.mass, expected.mass, (1.0 - FELT_MASS_TOLERANCE) * expected.mass,
+                                (1.0 + FELT_MASS_TOLERANCE) * expected.mass)}
+    for name in ("damping", "coulomb"):
+        checks[name] = FeltCheck(getattr(felt, name), getattr(expected, name), getattr(lo, name),
+                                 getattr(hi, name))
+    return checks
 
 
 def _hold_push(real: RobotParams | None, config: ControllerConfig, axis: str, speed: float,
@@ -177,6 +220,12 @@ def felt_walk_profile(axis: str, duration: float) -> tuple[np.ndarray, np.ndarra
                 times.append(t)
                 speeds.append(v)
     return np.array(times), np.array(speeds)
+
+
+def felt_walk_least_duration(axis: str = "x") -> float:
+    """s: the felt walk's first full cycle of speeds and ramps, the least a fit of its three
+    parameters (:func:`fit_felt_run`) needs."""
+    return float(felt_walk_profile(axis, math.nextafter(1.0, 2.0))[0][-1])
 
 
 def felt_walk(axis: str, duration: float, **hand) -> Operator:

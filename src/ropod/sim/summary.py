@@ -1,0 +1,39 @@
+"""Figures of one axis of a simulated response: travel, speeds, push and assistance peaks,
+and how well the observer estimated the push (what ``ropod simulate`` prints)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..params import AXES
+from .closed_loop import Response
+
+
+def response_summary(response: Response, axis: str) -> dict:
+    """JSON-ready figures of ``axis`` of ``response``, units in the keys (m or rad, N or N m).
+
+    travel: the final position; peak and final speed; peak true push and peak assistance
+    (the controller's force); push_estimate_rms_error: RMS of the observer's estimate minus
+    the true push over the periods with a push (0 if there is none); fault: the reason of
+    the first fault.
+    """
+    r = response
+    i = AXES.index(axis)
+    unit = {"x": ("m", "N"), "y": ("m", "N"), "phi": ("rad", "N_m")}[axis]
+    pushing = np.abs(r.push[:, i]) > 0
+    est_err = (float(np.sqrt(np.mean((r.f_ext_hat[pushing, i] - r.push[pushing, i]) ** 2)))
+               if pushing.any() else 0.0)
+    return {
+        "axis": axis,
+        "duration_s": float(r.timepts[-1] + (r.timepts[1] - r.timepts[0])),
+        f"travel_{unit[0]}": float(r.position[-1, i]),
+        f"peak_speed_{unit[0]}_per_s": float(np.abs(r.velocity[:, i]).max()),
+        f"final_speed_{unit[0]}_per_s": float(r.velocity[-1, i]),
+        f"peak_push_{unit[1]}": float(np.abs(r.push[:, i]).max()),
+        f"peak_assist_{unit[1]}": float(np.abs(r.force[:, i]).max()),
+        f"push_estimate_rms_error_{unit[1]}": est_err,
+        "fault": r.reason,
+    }
+
+
+__all__ = ["response_summary"]
