@@ -1,7 +1,8 @@
 """Benchmark: the quick mass kernel (Section VII-A), one robot through the protocol and a batch.
 
 ``python benchmarks/identify.py [--repeats N] [--robots N]``. Three figures, each the
-median of ``repeats`` runs after one untimed run (JIT compile or cache load):
+least of ``repeats`` runs after one untimed run (JIT compile or cache load): on a shared
+machine the least disturbed run is the one that measures the code:
 
 (1) kernel: :func:`ropod.identify.quick_mass.quick_mass` on x against a replay base
     that returns the encoder readings of a recorded simulated run (no plant, its
@@ -74,35 +75,35 @@ class Replay:
         pass
 
 
-def median_time(run, repeats):
+def least_time(run, repeats):
     run()
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
         run()
         times.append(time.perf_counter() - start)
-    return float(np.median(times))
+    return min(times)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--robots", type=int, default=200)
     args = parser.parse_args()
 
     recording = Recording(SimulatedBase(encoders=NOISE))
     reference = quick_mass(recording, "x")
     periods = len(recording.reads)
-    kernel = median_time(lambda: quick_mass(Replay(recording.reads, recording.dt), "x"), args.repeats)
+    kernel = least_time(lambda: quick_mass(Replay(recording.reads, recording.dt), "x"), args.repeats)
     assert quick_mass(Replay(recording.reads, recording.dt), "x").mass == reference.mass
-    protocol = median_time(lambda: quick_mass(SimulatedBase(encoders=NOISE), "x"), args.repeats)
+    protocol = least_time(lambda: quick_mass(SimulatedBase(encoders=NOISE), "x"), args.repeats)
 
     rng = np.random.default_rng(0)
     x = TABLE_I.value.x
     robots = [TABLE_I.value.replace_axis("x", AxisParams(m, x.damping, x.coulomb))
               for m in np.exp(rng.uniform(np.log(36.5), np.log(500.0), args.robots))]
     results = []
-    batch = median_time(lambda: results.append(quick_mass_batch(robots, "x")), args.repeats)
+    batch = least_time(lambda: results.append(quick_mass_batch(robots, "x")), args.repeats)
     batch_periods = sum(round(r.duration / recording.dt) for r in results[-1])
     figures = {"kernel_us_per_period": kernel / periods * 1e6,
                "protocol_us_per_period": protocol / periods * 1e6,

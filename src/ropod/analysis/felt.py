@@ -87,7 +87,7 @@ class FeltDynamics:
 
 # The felt mass passes within this fraction of eq. (28): the thesis weighed the mass (no
 # interval in Table I), and the constant-acceleration fit resolves it to about 2 %.
-FELT_MASS_TOLERANCE = 0.05
+FELT_MASS_TOLERANCE = 0.05  # a fraction of the eq. (28) mass
 
 
 @dataclass(frozen=True)

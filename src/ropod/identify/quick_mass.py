@@ -132,7 +132,8 @@ class Phase(IntEnum):
     END = 4    # done or failed: zero force
 
 
-# The kernel's parameters (QuickMassConfig.kernel_params), units of the axis: N, m or N m, rad.
+# The kernel's parameters (QuickMassConfig.kernel_params). Units of the axis: N, m, kg on x and y;
+# N m, rad, kg m^2 on phi (the comments name the first).
 PARAMS = np.dtype([
     ("dt", np.float64),                   # s, the period
     ("max_force", np.float64),            # N: the largest force commanded
@@ -163,26 +164,26 @@ PARAMS = np.dtype([
     ("feedforward_scale", np.float64),    # 1: F_ff / F_s_hat of the first pass
 ])
 
-# One sine pass's figures (the row behind SinePass, same names), units of the axis.
+# One sine pass's figures (the row behind SinePass, same names), units of the axis as above.
 PASS = np.dtype([
     ("amplitude", np.float64),            # N: A; 0 for a pass not run
     ("feedforward", np.float64),          # N: F_ff
     ("mass", np.float64),                 # kg: M_hat = |U| / |a|
     ("in_phase_mass", np.float64),        # kg: Re((U + C) conj a) / |a|^2
     ("predicted_bias", np.float64),       # 1: 1 - M_hat / in_phase_mass
-    ("friction_fundamental", np.float64), # N (DFT units of the window): g
+    ("friction_fundamental", np.float64),  # N (DFT units of the window): g
     ("position_amplitude", np.float64),   # m: the fundamental's position amplitude
     ("snr", np.float64),                  # 1: fundamental / DFT floor at 1.5 w
     ("certified", np.bool_),              # predicted_bias >= certify_margin
 ])
 
-# The kernel's state (quick_mass_state), units of the axis: N, m or N m, rad.
+# The kernel's state (quick_mass_state), units of the axis as above.
 STATE = np.dtype([
     ("status", np.int64),                 # Status: RUNNING, DONE or why it stopped
     ("phase", np.int64),                  # Phase
     ("k", np.int64),                      # periods since the start
     ("j", np.int64),                      # periods since the phase began
-    ("sine_next", np.bool_),              # what the current rest leads to: a sine pass (or the end), else a ramp
+    ("sine_next", np.bool_),              # the current rest leads to a sine pass (or the end), else a ramp
     ("cal_sum", np.float64),              # m: sum of the rest-band readings
     ("cal_min", np.float64),              # m: their least
     ("cal_max", np.float64),              # m: their largest
@@ -215,7 +216,7 @@ STATE = np.dtype([
     ("n_window", np.int64),               # samples in the window so far
     ("best", np.int64),                   # the certified pass with the largest estimate; -1: none yet
     ("mass", np.float64),                 # kg: its estimate
-    ("breakaway", np.float64, (MAX_RAMPS,)),# N: |force| at each ramp's detection
+    ("breakaway", np.float64, (MAX_RAMPS,)),  # N: |force| at each ramp's detection
     ("passes", PASS, (MAX_PASSES,)),
 ])
 
