@@ -5,8 +5,8 @@ import pytest
 
 from ropod.analysis.felt import felt_walk_profile
 from ropod.params import TABLE_I, TABLE_III, TABLE_IV, AxisParams
-from ropod.runtime.figures import felt_of_run, truth_summary
-from ropod.runtime.record import F_REPEATED, RunRecord
+from ropod.runtime.figures import felt_of_run, period_counts, truth_summary
+from ropod.runtime.record import F_MISSED, F_READ_FAILED, F_REPEATED, RunRecord
 
 DT = 1e-3
 
@@ -62,3 +62,11 @@ def test_truth_summary_is_the_last_known_pose_and_the_largest_yaw_rate():
     assert truth_summary(rec) == {"true_final_x_m": 0.4, "true_final_y_m": -0.5, "true_final_yaw_rad": 0.6,
                                   "true_max_yaw_rate_rad_per_s": 2.0}
     assert truth_summary(_record(5)) == {}  # a real base knows no truth
+
+
+def test_period_counts_count_each_flag_among_the_first_rows():
+    rec = _record(6)
+    # rows 0..5: late, repeated, late and read failed, nothing, repeated, late (beyond the 5 counted)
+    rec.flags[:] = [F_MISSED, F_REPEATED, F_MISSED | F_READ_FAILED, 0, F_REPEATED, F_MISSED]
+    assert period_counts(rec, 5) == (2, 2, 1)
+    assert period_counts(rec, 0) == (0, 0, 0)

@@ -891,7 +891,7 @@ def log_info_cmd(
 def _live_table(latest: dict, duration: float, dt: float) -> Table:
     """The live view: the newest period of the run (speed, push, aid, faults, timing)."""
     from .control.controller import FAULT_REASONS
-    from .runtime.runner import F_MISSED, F_READ_FAILED, F_REPEATED
+    from .runtime.figures import period_counts
 
     table = Table(title="ropod run")
     table.add_column("signal")
@@ -907,10 +907,7 @@ def _live_table(latest: dict, duration: float, dt: float) -> Table:
     table.add_row("estimated push (N, N m)", *(f"{v:+.1f}" for v in rec.f_ext_hat[k]))
     table.add_row("assistance (N, N m)", *(f"{v:+.1f}" for v in rec.force[k]))
     table.add_row("aid factor", *(f"{v:.2f}" for v in rec.aid_factor[k]))
-    flags = rec.flags[:k + 1]
-    table.add_row("missed / repeated / lost", str(int(np.count_nonzero(flags & F_MISSED))),
-                  str(int(np.count_nonzero(flags & F_REPEATED))),
-                  str(int(np.count_nonzero(flags & F_READ_FAILED))))
+    table.add_row("missed / repeated / lost", *(str(c) for c in period_counts(rec, k + 1)))
     code = int(rec.fault[k])
     table.add_row("fault", f"[red]{FAULT_REASONS[code]}[/red]" if code else "[green]ok[/green]", "", "")
     return table

@@ -1,7 +1,7 @@
 """What a run's record tells beyond the runner's timing: where a simulated base went, and the
-felt dynamics of a felt walk (Section VIII, eq. (28)).
+felt dynamics of a felt walk (Section VIII, eq. (28)); and the period counts of a run going on.
 
-Both read the simulator's truth columns of :class:`ropod.runtime.record.RunRecord`
+The first two read the simulator's truth columns of :class:`ropod.runtime.record.RunRecord`
 (NaN on a real base, which cannot know them): the true world pose and twist, and the
 true push. One row per hardware sample: periods that repeated a sample (the base had
 no new one) would count it twice in a fit.
@@ -15,7 +15,14 @@ import numpy as np
 
 from ..analysis.felt import expected_felt, fit_felt_run
 from ..params import AxisParams
-from .record import F_REPEATED, RunRecord
+from .record import F_MISSED, F_READ_FAILED, F_REPEATED, RunRecord
+
+
+def period_counts(record: RunRecord, periods: int) -> tuple[int, int, int]:
+    """Among the first ``periods`` rows: periods that finished late (missed), that repeated
+    the previous sample (repeated), and whose read failed (lost)."""
+    flags = record.flags[:periods]
+    return tuple(int(np.count_nonzero(flags & bit)) for bit in (F_MISSED, F_REPEATED, F_READ_FAILED))
 
 
 def truth_summary(record: RunRecord) -> dict:
@@ -54,4 +61,4 @@ def felt_of_run(record: RunRecord, real: AxisParams, nominal: AxisParams, desire
     return FeltRun(axis, felt, expected_felt(real, nominal, desired))
 
 
-__all__ = ["FeltRun", "felt_of_run", "truth_summary"]
+__all__ = ["FeltRun", "felt_of_run", "period_counts", "truth_summary"]
