@@ -11,7 +11,11 @@ The issue's acceptance, each with the number it was measured at:
 - procedures that cannot succeed stop with zero force and a clear reason.
 """
 
+import json
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -241,6 +245,31 @@ def test_quick_mass_reports_travel_duration_and_passes():
     assert 5.0 < result.duration < 20.0  # s
     d = result.as_dict()
     assert d["mass"] == result.mass and d["passes"][0]["certified"]
+
+
+PYTHON_PATH_SCRIPT = """
+import json
+from ropod.identify.friction import measure_friction
+from ropod.identify.quick_mass import quick_mass
+from ropod.plant.sensors import Encoders
+from ropod.sim.base import SimulatedBase
+q = quick_mass(SimulatedBase(encoders=Encoders(noise_std=2e-5, seed=5)), "y")
+f = measure_friction(SimulatedBase(encoders=Encoders(noise_std=2e-5, seed=7)), "x", [0.2, 0.5, 0.8])
+print(json.dumps([q.mass, q.static_friction, q.travel, *q.breakaway, *f.forces, *f.speeds]))
+"""
+
+
+def test_python_path_equals_compiled_path():
+    # The kernels on records are one source: with NUMBA_DISABLE_JIT=1 they run as plain
+    # Python on the same record arrays and must give the compiled numbers (measured equal
+    # bit for bit; 1e-9 relative allows the few ulps an FMA contraction by LLVM could add).
+    out = {}
+    for flag in ("0", "1"):
+        env = dict(os.environ, NUMBA_DISABLE_JIT=flag)
+        proc = subprocess.run([sys.executable, "-c", PYTHON_PATH_SCRIPT], env=env, capture_output=True,
+                              text=True, check=True)
+        out[flag] = json.loads(proc.stdout)
+    np.testing.assert_allclose(out["0"], out["1"], rtol=1e-9, atol=0.0)
 
 
 # --------------------------------------------------------------------------

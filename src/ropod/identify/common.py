@@ -94,11 +94,12 @@ def safe_stop(base, disable: bool) -> None:
 def compiled(step, P: np.ndarray, S: np.ndarray):
     """``step`` as called from Python with (P, S, float): its compiled entry for these types.
 
-    A call through numba's dispatcher first types its arguments, and a structured array
-    is typed by a fingerprint lookup: measured 0.3 us per record argument, a fifth of a
-    quick mass period (benchmarks/identify.py). The entry compiled (or loaded from the
-    cache) for exactly the types of ``P`` and ``S`` skips that; ``drive`` passes only
-    these very arrays and Python floats to it. Without numba, ``step`` itself.
+    A call through numba's dispatcher first types its arguments: a structured array by a
+    fingerprint lookup (0.3 us per argument), a recarray (:func:`record_array`) by
+    Python-level ``typeof`` (5 us), against 0.2 us for a whole quick mass period
+    (benchmarks/README.md). The entry compiled (or loaded from the cache) for exactly the
+    types of ``P`` and ``S`` skips that; ``drive`` passes only these very arrays and
+    Python floats to it. Without numba, ``step`` itself.
     """
     if not JIT or not hasattr(step, "compile"):
         return step
@@ -142,6 +143,16 @@ def drive(base, axis: str, step, P: np.ndarray, S: np.ndarray, max_periods: int,
     finally:
         safe_stop(base, disable=not ok)
     return n, positions[:n]
+
+
+def record_array(dtype: np.dtype) -> np.ndarray:
+    """A zeroed one-element array of the record type ``dtype``: a kernel's parameters or state.
+
+    A ``np.recarray``: without numba the kernels run as plain Python, and ``S[0].field``
+    then reads and writes the field as the compiled kernels do (numba types it as an
+    ordinary array of records).
+    """
+    return np.zeros(1, dtype).view(np.recarray)
 
 
 # The fields of a block of readings at rest, in every state that waits for rest
@@ -192,4 +203,4 @@ def start_rest(s):
 
 
 __all__ = ["REASONS", "REST_FIELDS", "IdentificationError", "Status", "axis_index", "compiled", "drive",
-           "rest_block", "safe_stop", "start_rest"]
+           "record_array", "rest_block", "safe_stop", "start_rest"]

@@ -62,6 +62,7 @@ from .common import (
     Status,
     axis_index,
     drive,
+    record_array,
     rest_block,
     start_rest,
 )
@@ -85,7 +86,7 @@ RUN = np.dtype([
     ("acceleration", np.float64, (MAX_SEGMENTS,)),        # m/s^2: each segment's acceleration
     ("window_start", np.float64),                         # s from the run's start
     ("window_end", np.float64),                           # s from the run's start
-])
+], align=True)
 
 # The kernel's parameters (kernel_params), units of the axis: N, m or N m, rad.
 PARAMS = np.dtype([
@@ -103,7 +104,7 @@ PARAMS = np.dtype([
     ("n_runs", np.int64),            # runs in use
     ("max_steps", np.int64),         # periods the experiments may take at most
     ("runs", RUN, (MAX_RUNS,)),
-])
+], align=True)
 
 # One run's window sums, tau the time since the window's start (s), x relative to the
 # position at its start (m or rad); the fit x = c0 + c1 tau + c2 tau^2 is solved from them.
@@ -112,7 +113,7 @@ WINDOW = np.dtype([
     ("force_sum", np.float64),            # N: sum of the commanded force
     ("tau_sums", np.float64, (5,)),       # s^m: sum of tau^m, m = 0..4
     ("x_sums", np.float64, (3,)),         # m s^m: sum of x tau^m, m = 0..2
-])
+], align=True)
 
 # The kernel's state (tracking_state), units of the axis: N, m or N m, rad.
 STATE = np.dtype([
@@ -130,7 +131,7 @@ STATE = np.dtype([
     ("travel_min", np.float64),      # m: least reading so far
     ("travel_max", np.float64),      # m: largest reading so far
     ("windows", WINDOW, (MAX_RUNS,)),
-])
+], align=True)
 
 
 @njit
@@ -162,7 +163,7 @@ def run_duration(r):
 
 def tracking_state() -> np.ndarray:
     """A fresh state record (one-element array of :data:`STATE`): RUNNING, tracking run 0."""
-    S = np.zeros(1, STATE)
+    S = record_array(STATE)
     S["status"] = Status.RUNNING
     S["phase"] = Phase.TRACK
     S["rest_prev"] = np.nan
@@ -388,7 +389,7 @@ def kernel_params(runs, config: TrackingConfig, dt: float) -> np.ndarray:
     if not 1 <= len(runs) <= MAX_RUNS:
         raise ParameterError(f"runs: must be 1..{MAX_RUNS} (got {len(runs)})")
     total = sum(sum(d for d, _ in segs) + config.rest_timeout for segs, _, _ in runs)
-    P = np.zeros(1, PARAMS)
+    P = record_array(PARAMS)
     for name, value in config.gains(dt).items():
         P[name] = value
     P["n_runs"] = len(runs)

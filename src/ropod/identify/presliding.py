@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import ParameterError, check_positive
-from .common import REASONS, IdentificationError, Status, axis_index, drive
+from .common import REASONS, IdentificationError, Status, axis_index, drive, record_array
 
 # Fewer pre-sliding counts than this and sigma0 is reported as a lower bound only.
 MIN_COUNTS = 4.0
@@ -102,35 +102,35 @@ PARAMS = np.dtype([
     ("travel", np.float64),        # m: displacement from the rest position that ends the ramp
     ("settle_steps", np.int64),    # periods of zero force after it
     ("rest_steps", np.int64),      # periods of zero force before it
-])
+], align=True)
 STATE = np.dtype([
     ("status", np.int64),          # Status: RUNNING, DONE or FORCE_LIMIT
     ("k", np.int64),               # periods since the start
     ("x_ref", np.float64),         # m: the rest position, mean of the readings at rest
     ("settled", np.int64),         # periods of zero force after the ramp
     ("direction", np.float64),     # +1 or -1: the sense of the push
-])
+], align=True)
 
 
 def _ramp_step(P, S, x):
-    """Per-period kernel on the one-element :data:`PARAMS` and :data:`STATE` arrays: rest,
-    then the ramp until the travel (or the force limit), then zero force. Returns the force."""
+    """Per-period kernel on the one-element :data:`PARAMS` and :data:`STATE` record arrays:
+    rest, then the ramp until the travel (or the force limit), then zero force. Returns the force."""
     p, s = P[0], S[0]
-    k = s["k"]
-    s["k"] += 1
-    if k < p["rest_steps"]:  # at rest: the reference position is the mean of these readings (noise)
-        s["x_ref"] += x / p["rest_steps"]
+    k = s.k
+    s.k += 1
+    if k < p.rest_steps:  # at rest: the reference position is the mean of these readings (noise)
+        s.x_ref += x / p.rest_steps
         return 0.0
-    if s["settled"] > 0 or abs(x - s["x_ref"]) >= p["travel"]:
-        s["settled"] += 1
-        if s["settled"] >= p["settle_steps"]:
-            s["status"] = Status.DONE
+    if s.settled > 0 or abs(x - s.x_ref) >= p.travel:
+        s.settled += 1
+        if s.settled >= p.settle_steps:
+            s.status = Status.DONE
         return 0.0
-    force = p["force_step"] * (k - p["rest_steps"])
-    if force > p["max_force"]:
-        s["status"] = Status.FORCE_LIMIT
+    force = p.force_step * (k - p.rest_steps)
+    if force > p.max_force:
+        s.status = Status.FORCE_LIMIT
         return 0.0
-    return s["direction"] * force
+    return s.direction * force
 
 
 def fit_presliding(force, displacement, resolution: float, axis: str = "x") -> PreslidingFit:
@@ -201,9 +201,11 @@ def measure_presliding(base, axis: str, resolution: float, config: RampConfig | 
         raise ParameterError(f"direction = {direction!r}: must be +1 or -1")
     dt = base.dt
     rest = round(config.rest / dt)
-    P = np.array([(config.rate * dt, config.max_force, config.travel, round(config.settle / dt), rest)],
-                 dtype=PARAMS)
-    S = np.array([(Status.RUNNING, 0, 0.0, 0, float(direction))], dtype=STATE)
+    P = record_array(PARAMS)
+    P["force_step"], P["max_force"], P["travel"] = config.rate * dt, config.max_force, config.travel
+    P["settle_steps"], P["rest_steps"] = round(config.settle / dt), rest
+    S = record_array(STATE)
+    S["status"], S["direction"] = Status.RUNNING, float(direction)
     max_periods = int(rest + config.max_force / config.rate / dt + P["settle_steps"][0] + 10)
     n, positions = drive(base, axis, _ramp_step, P, S, max_periods)
     status = Status(int(S["status"][0]))

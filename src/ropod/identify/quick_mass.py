@@ -114,6 +114,7 @@ from .common import (
     Status,
     axis_index,
     drive,
+    record_array,
     rest_block,
     start_rest,
 )
@@ -162,7 +163,7 @@ PARAMS = np.dtype([
     ("max_travel", np.float64),           # m: peak-to-peak travel that aborts
     ("max_steps", np.int64),              # periods the procedure may take at most
     ("feedforward_scale", np.float64),    # 1: F_ff / F_s_hat of the first pass
-])
+], align=True)
 
 # One sine pass's figures (the row behind SinePass, same names), units of the axis as above.
 PASS = np.dtype([
@@ -175,7 +176,7 @@ PASS = np.dtype([
     ("position_amplitude", np.float64),   # m: the fundamental's position amplitude
     ("snr", np.float64),                  # 1: fundamental / DFT floor at 1.5 w
     ("certified", np.bool_),              # predicted_bias >= certify_margin
-])
+], align=True)
 
 # The kernel's state (quick_mass_state), units of the axis as above.
 STATE = np.dtype([
@@ -218,7 +219,7 @@ STATE = np.dtype([
     ("mass", np.float64),                 # kg: its estimate
     ("breakaway", np.float64, (MAX_RAMPS,)),  # N: |force| at each ramp's detection
     ("passes", PASS, (MAX_PASSES,)),
-])
+], align=True)
 
 
 @njit
@@ -303,7 +304,7 @@ def _start_sine(s, amplitude, feedforward, x):
 
 def quick_mass_state() -> np.ndarray:
     """A fresh state record (one-element array of :data:`STATE`): RUNNING, measuring the rest band."""
-    S = np.zeros(1, STATE)
+    S = record_array(STATE)
     S["status"] = Status.RUNNING
     S["phase"] = Phase.CAL
     S["cal_min"] = np.inf
@@ -683,7 +684,7 @@ class QuickMassConfig:
     def kernel_params(self, dt: float) -> np.ndarray:
         """The kernel's parameter record (one-element array of :data:`PARAMS`) at period ``dt`` (s)."""
         check_positive("dt", dt)
-        P = np.zeros(1, PARAMS)
+        P = record_array(PARAMS)
         for name in ("max_force", "scout_rate", "ramp_rate", "preload_fraction", "n_ramps",
                      "threshold", "amplitude_ratio", "force_fraction", "min_amplitude_ratio",
                      "min_sine_force", "n_fade", "n_settle", "n_measure", "n_passes", "target_bias",
