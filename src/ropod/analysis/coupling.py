@@ -65,7 +65,8 @@ from ..params import TABLE_I, ParameterError, RobotParams
 from ..plant.omni import OmniParams, OmniPlant
 from ..plant.sensors import Encoders
 from .felt import FeltDynamics, measure_felt
-from ..sim.closed_loop import Response, simulate
+from ..sim.closed_loop import simulate
+from ..sim.response import Response
 from ..sim.operator import Operator
 
 # |yaw rate| (rad/s) above which a run counts as unstable: above the upper end
