@@ -43,9 +43,6 @@ NJIT_DECORATORS = {"njit", "njit_kernel", "njit_inline", "njit_parallel", "njit_
 # keeps it clean). Relative to src/ropod. (kinematics.py and plant/presliding.py, converted
 # by the same branch as the plants, have no table to list.)
 NOT_YET_CONVERTED = {
-    # identification kernels
-    "identify/quick_mass.py",
-    "identify/friction.py",
     # plants, their geometry and the parts of the simulator that drive them
     "plant/decoupled.py",
     "plant/omni.py",
