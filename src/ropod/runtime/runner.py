@@ -167,7 +167,8 @@ class RunnerConfig:
 class RunResult:
     """What a run measured.
 
-    periods: periods run (fewer than scheduled when the base was lost);
+    periods: periods run (fewer than scheduled when the base was lost; every period
+    of the run, also when the record kept only the last ones, ``history``);
     deadline_misses: periods that ran but finished late; lost_periods: periods
     skipped because the loop woke more than a period late; unseen_samples:
     hardware periods whose sample the controller never got (it stepped across
@@ -271,7 +272,8 @@ class Runner:
         warm.update(self.dt, np.zeros(3))
 
     def run(self, duration: float, on_period: Callable | None = None, log_path=None,
-            log_metadata: dict | None = None) -> RunResult:
+            log_metadata: dict | None = None, *, reference: np.ndarray | None = None,
+            history: int | None = None) -> RunResult:
         """Run for ``duration`` s of the clock (less if the base is lost); returns what was measured.
 
         on_period(k, record): called every ``callback_every`` periods with the
@@ -280,13 +282,31 @@ class Runner:
         file (:mod:`ropod.log`) from a separate process that reads the record
         from shared memory every 50 ms (:class:`ropod.runtime.record.LogProcess`):
         the loop pays nothing for it, and a crash of this process loses only
-        the data not yet written (at most 50 ms plus the open chunk).
+        the data not yet written (at most 50 ms plus the open chunk). A true
+        return value of ``on_period`` ends the run there (zero write, disable).
+
+        reference: (3,) reference velocity of the controller (m/s, m/s, rad/s,
+        body axes), read every period; the caller changes it in place (e.g. from
+        ``on_period``). None: x_ref = 0.
+        history: keep only the last ``history`` periods in the record (a ring;
+        the result's counts and quantiles are then over those periods); with it
+        ``duration`` may be ``math.inf`` (a run until ``on_period`` ends it). Not
+        with ``log_path``.
         """
         dt = self.dt
-        n_periods = int(round(check_positive("duration", duration) / dt))
+        if history is not None:
+            if isinstance(history, bool) or not isinstance(history, (int, np.integer)) or history < 1:
+                raise ParameterError(f"history = {history!r}: must be an integer >= 1 (periods)")
+            if log_path is not None:
+                raise ParameterError("history: a ring record cannot be logged (log_path); log a bounded run")
+        if not (history is not None and duration == math.inf):
+            check_positive("duration", duration)
+        n_periods = int(round(duration / dt)) if math.isfinite(duration) else None
+        cap = n_periods if history is None else (history if n_periods is None else min(history, n_periods))
+        end = math.inf if n_periods is None else n_periods
         base, ctl, clock, cfg = self.base, self.controller, self.clock, self.config
         timeout = cfg.drive_timeout
-        rec = RunRecord.empty(n_periods, self._n_wheels, shared=log_path is not None)
+        rec = RunRecord.empty(cap, self._n_wheels, shared=log_path is not None)
         truth_of = hasattr(base, "truth")
         command = np.zeros(self._n_wheels)
         position = np.zeros(3)
@@ -311,33 +331,44 @@ class Runner:
         t_start = clock.now()  # period k is scheduled at t_start + (k + 1) dt
         # clock times of the last fresh sample, good read and period finished on time
         last_fresh = last_ok_read = last_on_time = t_start
+        # a ring record (history) keeps rows k % cap; rows of skipped periods that it reuses are
+        # cleared (NaN) so that they cannot show an older period's data
+        ring = () if history is None else (rec.wake, rec.read_done, rec.update_done, rec.done, rec.t_hw,
+                                           rec.position, rec.velocity, rec.f_ext_hat, rec.force,
+                                           rec.aid_factor, rec.truth_velocity, rec.truth_push,
+                                           rec.truth_world_pose)
         k = 0
         try:
-            while k < n_periods:
+            while k < end:
                 t_sched = t_start + (k + 1) * dt
                 clock.sleep_until(t_sched)
                 wake = clock.now()
                 lost = int((wake - t_sched) // dt)
                 if lost >= 1:  # lost whole periods: skip them, never run a burst
-                    lost = min(lost, n_periods - k)
-                    rec.flags[k:k + lost] |= F_SKIPPED
-                    rec.timepts[k:k + lost] = (np.arange(k, k + lost) + 1) * dt
-                    rec.wheel_force[k:k + lost] = command  # what the drives hold meanwhile
-                    rec.fault[k:k + lost] = ctl.fault
+                    lost = min(lost, end - k)
+                    skipped = np.arange(max(k, k + lost - cap), k + lost)  # the record keeps these
+                    rows = skipped % cap
+                    for column in ring:
+                        column[rows] = np.nan
+                    rec.flags[rows] = F_SKIPPED
+                    rec.timepts[rows] = (skipped + 1) * dt
+                    rec.wheel_force[rows] = command  # what the drives hold meanwhile
+                    rec.fault[rows] = ctl.fault
                     k += lost
-                    if k >= n_periods:
+                    if k >= end:
                         break
                     t_sched = t_start + (k + 1) * dt
                 flags = 0
+                i = k % cap  # the record's row (k unless the record is a ring)
                 try:
                     t_hw, angle = base.read()
                     read_ok = True
                     last_ok_read = wake
                     if truth_of:  # a simulated base: the true state of this sample
                         truth = base.truth
-                        rec.truth_velocity[k] = truth.velocity
-                        rec.truth_push[k] = truth.push
-                        rec.truth_world_pose[k] = truth.world_pose
+                        rec.truth_velocity[i] = truth.velocity
+                        rec.truth_push[i] = truth.push
+                        rec.truth_world_pose[i] = truth.world_pose
                 except (TimeoutError, OSError) as e:
                     base_error = base_error or str(e)
                     t_hw, angle, read_ok = math.nan, None, False
@@ -347,7 +378,7 @@ class Runner:
                     flags |= F_REPEATED
                 if read_ok and not (flags & F_REPEATED):
                     np.dot(self._angle_to_body, angle, out=position)
-                    out = ctl.update(t_hw, position)
+                    out = ctl.update(t_hw, position, reference)
                     last_t_hw = t_hw
                     last_fresh = wake
                     if ctl.alloc.shape[0]:
@@ -377,26 +408,26 @@ class Runner:
                     flags |= F_MISSED
                 else:
                     last_on_time = done
-                rec.timepts[k] = (k + 1) * dt
-                rec.wake[k] = wake - t_start
-                rec.read_done[k] = t_read - t_start
-                rec.update_done[k] = t_update - t_start
-                rec.done[k] = done - t_start
-                rec.t_hw[k] = t_hw
-                rec.position[k] = position
-                rec.velocity[k] = ctl.state[:, X_VEL_LAW]
-                rec.f_ext_hat[k] = ctl.state[:, X_F_HAT]
-                rec.force[k] = ctl.output
-                rec.aid_factor[k] = ctl.state[:, X_ALPHA]
-                rec.wheel_force[k] = command
-                rec.fault[k] = ctl.fault
-                rec.flags[k] |= flags
+                rec.timepts[i] = (k + 1) * dt
+                rec.wake[i] = wake - t_start
+                rec.read_done[i] = t_read - t_start
+                rec.update_done[i] = t_update - t_start
+                rec.done[i] = done - t_start
+                rec.t_hw[i] = t_hw
+                rec.position[i] = position
+                rec.velocity[i] = ctl.state[:, X_VEL_LAW]
+                rec.f_ext_hat[i] = ctl.state[:, X_F_HAT]
+                rec.force[i] = ctl.output
+                rec.aid_factor[i] = ctl.state[:, X_ALPHA]
+                rec.wheel_force[i] = command
+                rec.fault[i] = ctl.fault
+                rec.flags[i] = flags
                 k += 1
-                rec.n = k
+                rec.n = min(k, cap)
                 if ctl.fault == FAULT_BASE or base_lost:
                     break  # nobody to command: end the run now, not after the rest of duration
-                if on_period is not None and k % cfg.callback_every == 0:
-                    on_period(k, rec)
+                if on_period is not None and k % cfg.callback_every == 0 and on_period(k, rec):
+                    break  # the caller ended the run
         finally:
             realtime.leave(rt)
             command[:] = 0.0
@@ -407,8 +438,12 @@ class Runner:
                     final_failures += 1  # nobody to tell: the drives' own watchdog has to act
             if log is not None:
                 log.finish()  # the finished periods; the record moves to private memory
-        n = rec.n = k
-        if n < n_periods:  # ended early (the base was lost): the record holds what ran
+        n = rec.n = min(k, cap)
+        if k > cap:  # a ring that went round: its rows in the order they ran
+            rec = RunRecord(**{f.name: np.roll(getattr(rec, f.name), -(k % cap), axis=0)
+                               for f in dataclasses.fields(RunRecord) if f.name not in ("count", "shm")},
+                            count=np.array([n], dtype=np.int64))
+        elif n < cap:  # ended early (the base was lost, or the caller ended it): what ran
             rec = rec.trimmed()
         flags = rec.flags[:n]
 
@@ -422,7 +457,7 @@ class Runner:
         periods = np.diff(np.where(ran, wake, np.nan))
         fed = rec.t_hw[:n][ran & ((flags & (F_REPEATED | F_READ_FAILED)) == 0)]
         unseen = int(np.sum(np.maximum(np.round(np.diff(fed) / dt) - 1.0, 0.0)))
-        return RunResult(dt, n, count(F_MISSED), count(F_SKIPPED), unseen, count(F_REPEATED),
+        return RunResult(dt, k, count(F_MISSED), count(F_SKIPPED), unseen, count(F_REPEATED),
                          count(F_READ_FAILED), count(F_WRITE_FAILED) + final_failures, first_fault,
                          fault_time,
                          _quantiles_us(np.abs(periods - dt)),
