@@ -1,0 +1,335 @@
+"""The ROS 2 node over real DDS: a node process on its own domain, driven from this process.
+
+One node process for the module (``python -m ropod.ros2 --base sim``), on a
+ROS_DOMAIN_ID this run holds a lock on (parallel runs on one machine take
+different ones) with discovery on this machine only. The test node drives the
+lifecycle through lifecycle_msgs services, pushes the simulated base through
+its push input and judges what it receives. Every wait is on a message or a
+reply, with a timeout; nothing sleeps a fixed time.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy", reason="ROS 2's Python packages are not installed (pip install 'ropod[ros]')")
+pytest.importorskip("std_srvs", reason="std_srvs is not installed (pip install 'ropod[ros]')")
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from geometry_msgs.msg import Twist, Wrench, WrenchStamped  # noqa: E402
+from lifecycle_msgs.msg import State, Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
+from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from ropod.control.controller import FAULT_BASE, FAULT_REASONS  # noqa: E402
+from ropod.runtime.scenarios import world  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PARAMS = ROOT / "examples" / "ros2" / "ropod_params.yaml"
+# the base the node simulates (scenarios.world, the same call), for the expected values
+SIM = world("idle", 1.0).params
+EQUIVALENT = SIM.equivalent_decoupled()
+OBSERVER_HZ = 1.0
+# the push: off-axis (60 deg from x), above the breakaway friction along every direction
+PUSH = 60.0 * np.array([math.cos(math.radians(60.0)), math.sin(math.radians(60.0))])
+PUSH_TIME = 2.0  # s
+TURN = 10.0  # N m, the second phase's torque (above the yaw friction, 9.3 N m): the path curves
+
+
+def _lock_domain():
+    """A ROS_DOMAIN_ID no other run on this machine holds (a lock file per id, held by this process)."""
+    for domain in range(11, 101):
+        f = open(f"/tmp/ropod-test-ros-domain-{domain}.lock", "w")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return domain, f
+        except OSError:
+            f.close()
+    pytest.skip("no free ROS_DOMAIN_ID in 11..100 on this machine")
+
+
+class Probe:
+    """The test's node: clients of the node's services, subscriptions that keep what came."""
+
+    def __init__(self, context):
+        self.node = rclpy.create_node("ropod_test_probe", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.got: dict[str, list] = {k: [] for k in ("estimate", "odom", "true_odom", "true_push", "diag", "joints")}
+        n = self.node
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        n.create_subscription(WrenchStamped, "/ropod/wrench_estimate", self.got["estimate"].append, qos)
+        n.create_subscription(Odometry, "/odom", self.got["odom"].append, qos)
+        n.create_subscription(Odometry, "/ropod/sim/true_odom", self.got["true_odom"].append, qos)
+        n.create_subscription(WrenchStamped, "/ropod/sim/true_push", self.got["true_push"].append, qos)
+        n.create_subscription(DiagnosticArray, "/diagnostics", self.got["diag"].append, qos)
+        from sensor_msgs.msg import JointState
+        n.create_subscription(JointState, "/joint_states", self.got["joints"].append, qos)
+        self.push_pub = n.create_publisher(Wrench, "/ropod/sim/push", 10)
+        self.cmd_pub = n.create_publisher(Twist, "/cmd_vel", 10)
+
+    def call(self, srv_type, name: str, request, timeout: float = 60.0):
+        client = self.node.create_client(srv_type, name)
+        try:
+            assert client.wait_for_service(timeout_sec=timeout), f"{name} did not appear within {timeout} s"
+            future = client.call_async(request)
+            self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+            assert future.done(), f"{name} did not answer within {timeout} s"
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def transition(self, transition_id: int, timeout: float = 120.0) -> bool:
+        return self.call(ChangeState, "/ropod/change_state",
+                         ChangeState.Request(transition=Transition(id=transition_id)), timeout).success
+
+    def state(self) -> int:
+        return self.call(GetState, "/ropod/get_state", GetState.Request()).current_state.id
+
+    def set_double(self, name: str, value: float):
+        p = ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+        return self.call(SetParameters, "/ropod/set_parameters", SetParameters.Request(parameters=[p])).results[0]
+
+    def get(self, name: str):
+        return self.call(GetParameters, "/ropod/get_parameters", GetParameters.Request(names=[name])).values[0]
+
+    def wait(self, predicate, timeout: float, what: str):
+        give_up = time.monotonic() + timeout
+        while time.monotonic() < give_up:
+            self.executor.spin_once(timeout_sec=0.05)
+            if predicate():
+                return
+        raise AssertionError(f"{what}: not within {timeout} s")
+
+    def push(self, fx: float, fy: float, mz: float) -> None:
+        msg = Wrench()
+        msg.force.x, msg.force.y, msg.torque.z = fx, fy, mz
+        self.push_pub.publish(msg)
+
+
+@pytest.fixture(scope="module")
+def ros():
+    domain, lock = _lock_domain()
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; the discovery range above says it
+    os.environ.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    # the test's parameters over the example file: the estimation-only law (the observer's
+    # estimate against the push without the law's feedback), the nominal model equal to the
+    # simulated base's (eq. 1 on the equivalent axes), no acceleration limit (IX-B would cap
+    # the observer's acceleration below the push's 0.8 m/s^2); a loaded test machine gets the
+    # plain scheduler and a 0.5 s watchdog, not SCHED_FIFO on a shared core
+    args = ["-p", "law:=off", "-p", "accel_limit:=off", "-p", "twist_friction:=false",
+            "-p", "runtime.realtime:=false", "-p", "runtime.drive_timeout:=0.5",
+            "-p", "ros.diagnostics_rate_hz:=10.0"]
+    for axis in ("x", "y", "phi"):
+        a = EQUIVALENT.axis(axis)
+        for name in ("mass", "damping", "coulomb"):
+            args += ["-p", f"nominal.{axis}.{name}:={float(getattr(a, name))!r}"]
+    proc = subprocess.Popen([sys.executable, "-m", "ropod.ros2", "--base", "sim", "--config", str(PARAMS),
+                             "--ros-args", *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    probe = Probe(context)
+    probe.proc = proc
+    try:
+        client = probe.node.create_client(GetState, "/ropod/get_state")
+        if not client.wait_for_service(timeout_sec=90.0):  # the node's imports take seconds on a loaded machine
+            proc.send_signal(signal.SIGINT)
+            out, err = proc.communicate(timeout=30)
+            pytest.fail(f"the node did not offer its lifecycle services within 90 s; its output:\n{out}\n{err}")
+        probe.node.destroy_client(client)
+        yield probe
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        probe.node.destroy_node()
+        rclpy.shutdown(context=context)
+        lock.close()
+
+
+def test_out_of_range_parameter_is_rejected_with_the_reason(ros):
+    # below the descriptor's range (from the schema: mass >= 0.001 kg): refused by its range
+    result = ros.set_double("nominal.x.mass", -1.0)
+    assert not result.successful and "out of range" in result.reason.lower(), result.reason
+    # on the closed range's edge but not allowed (> 0): refused by the config's own validation,
+    # which names the field and the rule
+    result = ros.set_double("observer.bandwidth_hz", 0.0)
+    assert not result.successful, result.reason
+    assert "observer.bandwidth_hz" in result.reason and "> 0" in result.reason, result.reason
+    assert ros.get("observer.bandwidth_hz").double_value == OBSERVER_HZ  # unchanged
+    assert ros.get("nominal.x.mass").double_value == EQUIVALENT.x.mass  # the override from --ros-args
+
+
+def test_lifecycle_configure_and_activate(ros):
+    assert ros.state() == State.PRIMARY_STATE_UNCONFIGURED
+    assert ros.transition(Transition.TRANSITION_CONFIGURE)
+    assert ros.state() == State.PRIMARY_STATE_INACTIVE
+    assert ros.transition(Transition.TRANSITION_ACTIVATE)
+    assert ros.state() == State.PRIMARY_STATE_ACTIVE
+    ros.wait(lambda: len(ros.got["odom"]) > 10, 30.0, "odom messages after activation")
+    odom = ros.got["odom"][-1]
+    assert (odom.header.frame_id, odom.child_frame_id) == ("odom", "base_link")  # REP-105
+    joints = ros.got["joints"][-1]
+    assert len(joints.name) == SIM.geometry.n_wheels and len(joints.position) == SIM.geometry.n_wheels
+
+
+def _t(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+@pytest.fixture(scope="module")
+def pushed(ros):
+    """The base pushed off-axis for PUSH_TIME, then with a torque as well for 1 s (the path curves)."""
+    for k in ros.got.values():
+        k.clear()
+    # the push input holds its value: one message sets it (re-sent until the node's world has it)
+    ros.push(*PUSH, 0.0)
+    ros.wait(lambda: any(m.wrench.force.x != 0.0 for m in ros.got["true_push"]), 10.0, "the push reaching the base")
+    t_push = next(_t(m) for m in ros.got["true_push"] if m.wrench.force.x != 0.0)
+    ros.wait(lambda: ros.got["true_push"] and _t(ros.got["true_push"][-1]) > t_push + PUSH_TIME, 20.0,
+             "the push's time")
+    ros.push(*PUSH, TURN)
+    ros.wait(lambda: ros.got["true_push"] and ros.got["true_push"][-1].wrench.torque.z != 0.0
+             and _t(ros.got["true_push"][-1]) > t_push + PUSH_TIME + 1.0, 20.0, "1 s of push and torque")
+    ros.push(0.0, 0.0, 0.0)
+    return t_push
+
+
+def test_wrench_estimate_tracks_the_push_within_the_observers_bandwidth(ros, pushed):
+    t_push = pushed
+    estimate = {round(_t(m), 4): np.array([m.wrench.force.x, m.wrench.force.y]) for m in ros.got["estimate"]}
+    truth = {round(_t(m), 4): m for m in ros.got["true_odom"]}
+    times = sorted(t for t in estimate if t_push <= t < t_push + PUSH_TIME and t in truth)
+    assert len(times) > 100, len(times)  # 100 Hz for 2 s, some lost on a loaded machine
+    omega = 2.0 * math.pi * OBSERVER_HZ
+    # the true friction along the push (60 deg): wheel 0 drives at 150 deg, across the motion, so
+    # it rolls on its rollers; the other two slide with opposite rim speeds, their friction
+    # torques cancel and their forces sum to c_wheel sqrt(3) against the motion: the base goes
+    # straight along the push (asserted below), its Coulomb friction J^T (c sign(J u)) with
+    # wheel 0's sign zero. Masses and damping are the base's own (EQUIVALENT, isotropic
+    # damping for equal wheels), so what the estimate sees besides the push is that friction
+    # against the nominal per-axis c_i sign(u_i) of eq. (1) (law off: no motor force)
+    u = np.array([PUSH[0], PUSH[1], 0.0]) / np.linalg.norm(PUSH)
+    J = np.asarray(SIM.geometry.twist_to_rim)
+    rim = J @ u
+    signs = np.where(np.abs(rim) < 1e-9, 0.0, np.sign(rim))
+    assert np.count_nonzero(signs) == 2
+    true_friction = J.T @ (np.array([w.coulomb for w in SIM.wheels]) * signs)
+    nominal_friction = np.array([EQUIVALENT.x.coulomb * np.sign(u[0]), EQUIVALENT.y.coulomb * np.sign(u[1])])
+    seen = PUSH - (true_friction[:2] - nominal_friction)
+    # a loaded machine loses periods, and a lost period does not step the observer's filters
+    # (they hold their one-period discretisation): Q then settles later, never sooner; the
+    # share of lost periods comes from /diagnostics
+    values = {kv.key: kv.value for m in ros.got["diag"] for s in m.status for kv in s.values}
+    lost_share = int(values["lost_periods"]) / max(int(values["periods"]), 1)
+    settled = 5.0 / (omega * (1.0 - lost_share))  # 5 time constants of the slowed Q
+    assert settled < PUSH_TIME - 0.3, (lost_share, settled)  # else the machine is too loaded to judge
+    rising, late = [], []
+    for t in times:
+        v = truth[t].twist.twist
+        if t > t_push + 0.5:  # moving: straight along the push
+            assert abs(math.degrees(math.atan2(v.linear.y, v.linear.x)) - 60.0) < 1.0, (v.linear.x, v.linear.y)
+        # first-order Q at the observer's bandwidth: the step response 1 - exp(-omega t)
+        bound = np.linalg.norm(seen) * (1.0 - math.exp(-omega * (t - t_push)))
+        if t < t_push + settled:
+            rising.append(np.linalg.norm(estimate[t]) - bound)
+        else:
+            late.append(np.linalg.norm(estimate[t] - seen))
+    # tolerances: the message period (10 ms) of the push's onset, at most 60 N x omega x 10 ms =
+    # 3.8 N of the bound's rise, while rising; once settled, the velocity low-pass (20 Hz) and the
+    # friction sign's 0.01 m/s deadband have passed, the encoder counts' noise through the 1 Hz
+    # Q is below 0.1 N, and what is left is the part of Q's tail left at 5 time constants,
+    # 0.7 % of 74 N = 0.5 N: 1.5 N
+    assert max(rising) < 4.0, max(rising)
+    assert len(late) > 10 and max(late) < 1.5, (len(late), max(late))
+
+
+def test_odometry_integrates_the_motion(ros, pushed):
+    odom = {round(_t(m), 4): m.pose.pose for m in ros.got["odom"]}
+    truth = {round(_t(m), 4): m.pose.pose for m in ros.got["true_odom"]}
+    common = sorted(set(odom) & set(truth))
+    assert len(common) > 200, len(common)
+
+    def xyyaw(p):
+        return np.array([p.position.x, p.position.y, 2.0 * math.atan2(p.orientation.z, p.orientation.w)])
+    err = np.array([xyyaw(odom[t]) - xyyaw(truth[t]) for t in common])
+    end = xyyaw(truth[common[-1]])
+    assert np.hypot(*end[:2]) > 0.5 and abs(end[2]) > 0.1, end  # it went somewhere, and turned
+    # tolerance: the encoders' counts (8192 per wheel turn: 4.6e-5 m of rim travel) give the
+    # body positions to 1e-4 m and the heading to 2.3e-4 rad at every sample (they do not
+    # accumulate); the heading's count error over a 1 m path moves X, Y by 2.3e-4 m
+    assert np.abs(err[:, :2]).max() < 1e-3, np.abs(err[:, :2]).max()
+    assert np.abs(err[:, 2]).max() < 1e-3, np.abs(err[:, 2]).max()
+
+
+def test_stale_cmd_vel_means_zero_reference(ros):
+    def latest_value(key):
+        msgs = [m for m in ros.got["diag"] if m.status]
+        values = {kv.key: kv.value for kv in msgs[-1].status[0].values} if msgs else {}
+        return values.get(key)
+    twist = Twist()
+    twist.linear.x = 0.2
+    ros.got["diag"].clear()
+    ros.wait(lambda: (ros.cmd_pub.publish(twist), latest_value("reference_stale") == "false")[1], 10.0,
+             "a fresh cmd_vel")
+    sent = time.monotonic()
+    ros.wait(lambda: latest_value("reference_stale") == "true", 10.0, "the reference going stale")
+    # stale no sooner than the 0.5 s timeout (the diagnostics come at 10 Hz: not much later)
+    assert time.monotonic() - sent >= 0.5 - 0.1
+
+
+def test_diagnostics_report_an_injected_base_fault(ros):
+    ros.got["diag"].clear()
+    assert ros.call(Trigger, "/ropod/sim/lose_base", Trigger.Request()).success
+
+    def error():
+        for m in ros.got["diag"]:
+            for s in m.status:
+                if s.level == DiagnosticStatus.ERROR:
+                    return s
+        return None
+    ros.wait(lambda: error() is not None, 15.0, "an ERROR on /diagnostics")
+    values = {kv.key: kv.value for kv in error().values}
+    assert values["fault"] == str(FAULT_BASE) and values["reason"] == FAULT_REASONS[FAULT_BASE], values
+    assert "injected" in values["base_error"], values
+
+
+def test_sigint_ends_in_the_safe_state(ros):
+    # a new run on the base (it answers again once enabled), then Ctrl-C while it runs
+    assert ros.transition(Transition.TRANSITION_DEACTIVATE)
+    assert ros.transition(Transition.TRANSITION_ACTIVATE)
+    n = len(ros.got["odom"])
+    ros.wait(lambda: len(ros.got["odom"]) > n + 10, 20.0, "odom from the new run")
+    ros.push(*PUSH, 0.0)  # the base is moving when the signal comes
+    ros.proc.send_signal(signal.SIGINT)
+    out, err = ros.proc.communicate(timeout=30)
+    assert ros.proc.returncode == 0, err[-3000:]
+    end = json.loads(out.strip().splitlines()[-1])
+    assert end["safe_state"] and end["last_run"] is not None, end
+    run = end["last_run"]
+    # the run's closing write: zero force on every wheel, then the drives disabled
+    assert run["enabled_after"] is False and run["applied_wheel_force_after"] == [0.0] * SIM.geometry.n_wheels, run
+    assert run["first_fault"] == 0, run  # ended by the signal, not by a fault
