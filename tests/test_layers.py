@@ -12,7 +12,7 @@ import ropod
 
 LEVEL = {"_jit": 0, "params": 0, "kinematics": 1, "observer": 2, "control": 3, "plant": 3,
          "interface": 3, "sim": 4, "analysis": 5, "identify": 6, "config": 7, "log": 7, "runtime": 7,
-         "report": 7, "hardware": 7, "cli": 8}
+         "report": 7, "hardware": 7, "ros2": 8, "cli": 9}
 PLANT_MAY_IMPORT = {"_jit", "params", "kinematics", "plant"}
 # real bases: the protocol, parameters and geometry, the runtime's record types; never the
 # controller or the simulator (a simulated drive is handed its plant from outside)

@@ -928,6 +928,42 @@ def log_info_cmd(
     _print_summary(summary, f"log {path.name}", as_json)
 
 
+def _readable_config(ctx, param, value: Path | None) -> Path | None:
+    """A config file that exists and reads as UTF-8 text (its fields are checked by the command)."""
+    if value is not None:
+        from .config import read_config_text
+        read_config_text(value, field=_name(param))
+    return value
+
+
+@app.command("ros2", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def ros2_cmd(
+    ctx: typer.Context,
+    config_path: Path | None = typer.Option(None, "--config", callback=_readable_config,
+                                            help="ROS 2 parameter file (/**: ros__parameters:) or a TOML/YAML "
+                                                 "config; parameters given after --ros-args win over it."),
+    base: str = typer.Option("sim", help="sim: the simulated omni-wheel base in the runtime process; "
+                                         "loopback: that base in a second process, over UDP on 127.0.0.1."),
+) -> None:
+    """The compliant base as a ROS 2 lifecycle node (needs ropod[ros]; docs/ros2.md).
+
+    Starts unconfigured: configure, activate, deactivate, cleanup and shutdown through
+    the lifecycle services (ros2 lifecycle set /ropod configure). Arguments after
+    --ros-args go to ROS (remapping, -p name:=value, --params-file). SIGINT or SIGTERM:
+    the safe state first (zero wheel forces, drives disabled), then the node ends.
+    """
+    try:
+        from .ros2.node import main
+    except ImportError as err:
+        _fail(ParameterError(field="ros2", value=str(err),
+                             rule="needs ROS 2's Python packages: pip install 'ropod[ros]'"))
+    try:
+        code = main(config_path, base, list(ctx.args))
+    except ParameterError as err:
+        _fail(err)
+    raise typer.Exit(code=code)
+
+
 def _live_table(latest: dict, duration: float, dt: float) -> Table:
     """The live view: the newest period of the run (speed, push, aid, faults, timing)."""
     from .control.controller import FAULT_REASONS

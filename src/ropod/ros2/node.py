@@ -334,7 +334,15 @@ def main(config: Path | None = None, base: str = "sim", ros_args: list[str] | No
     Prints one JSON line at the end: how the node ended (the last run's summary,
     whether the drives were left disabled with zero force).
     """
+    if base not in BASES:
+        raise ParameterError(field="--base", value=base, rule=f"must be one of {', '.join(BASES)}")
     overrides = overrides_from(config)
+    decls = {d.name: d for d in declarations()}
+    for key, value in overrides.items():  # the file's errors before any node starts
+        if key not in decls:
+            raise ParameterError(field=key, value=value, rule="unknown field")
+    validate({**{n: d.default for n, d in decls.items()},
+              **{k: _coerce(v, decls[k]) for k, v in overrides.items()}}, decls)
     rclpy.init(args=["ropod", *(ros_args or [])], signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
