@@ -41,7 +41,7 @@ from multiprocessing import shared_memory
 import numpy as np
 
 from ..config import Setup
-from ..control.controller import FAULT_NONE, CompliantController
+from ..control.controller import FAULT_NONE, FAULT_REASONS, CompliantController
 from ..kinematics import integrate_pose
 from ..params import ParameterError
 from ..runtime.child import wait_started
@@ -316,7 +316,11 @@ class _Loop:
         result = self.runner.run(math.inf, on_period=self.on_period, reference=self.reference,
                                  history=HISTORY)
         final = self.base.truth if hasattr(self.base, "truth") and self.base.truth is not None else None
-        self.conn.send(("stopped", {**result.summary(), "enabled_after": getattr(
+        # the controller's fault as the run ended (the summary's first fault may be an earlier
+        # one of the kept record, e.g. the safe mode's inactive controller)
+        end_fault = FAULT_NONE if self.mode == "safe" else int(self.controller.fault)
+        self.conn.send(("stopped", {**result.summary(), "end_fault": end_fault,
+                                    "end_fault_reason": FAULT_REASONS[end_fault], "enabled_after": getattr(
             getattr(self.base, "inner", self.base), "enabled", None),
             "applied_wheel_force_after": None if final is None else final.applied_wheel_force.tolist()}))
 

@@ -243,7 +243,7 @@ class CompliantBaseNode(LifecycleNode):
             if msg[0] == "stopped" and msg[1] is not None:  # the run ended by itself (the base was lost)
                 self.final = msg[1]
                 runtime.running = False
-                self.get_logger().error(f"the run ended: {msg[1]['first_fault_reason']}"
+                self.get_logger().error(f"the run ended: {msg[1]['end_fault_reason']}"
                                         + (f" ({msg[1]['base_error']})" if msg[1]["base_error"] else ""))
                 self.publish_diagnostics()
         rows = runtime.queue.drain()

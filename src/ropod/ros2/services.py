@@ -24,7 +24,8 @@ from __future__ import annotations
 
 from std_srvs.srv import SetBool, Trigger
 
-# the time the quick mass procedure may take on the simulated base, s (about 3 s measured)
+# the time the quick mass procedure may take, s: on the simulated base it runs about 42 s of
+# procedure in 45 s (measured), during which the executor serves nothing else
 IDENTIFY_TIMEOUT = 300.0
 
 

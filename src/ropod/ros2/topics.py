@@ -119,7 +119,7 @@ def diagnostics(stamp, node_state: str, row, dropped: int, final: dict | None,
             "reference_stale": "true" if row["reference_stale"] else "false",
             **{f"aid_factor_{a}": f"{float(v):.3f}" for a, v in zip(("x", "y", "phi"), row["aid_factor"])}})
     if final is not None:
-        fault = fault or int(final.get("first_fault", FAULT_NONE))
+        fault = fault or int(final["end_fault"])
         values.update({"run_ended": "true", "base_error": str(final.get("base_error") or "")})
         for key in ("deadline_misses", "lost_periods", "read_failures", "periods"):
             values[key] = str(final[key])
