@@ -96,7 +96,7 @@ class Probe:
         finally:
             self.node.destroy_client(client)
 
-    def transition(self, transition_id: int, timeout: float = 120.0) -> bool:
+    def transition(self, transition_id: int, timeout: float = 300.0) -> bool:  # configure may compile kernels
         return self.call(ChangeState, "/ropod/change_state",
                          ChangeState.Request(transition=Transition(id=transition_id)), timeout).success
 

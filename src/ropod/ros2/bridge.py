@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import multiprocessing
+import os
 import signal
 import time
 from multiprocessing import shared_memory
@@ -213,14 +214,15 @@ class _Loop:
             self.base = LoopbackBase(factory("idle", 1.0, dt=dt), realtime=setup.runner.realtime)
         else:
             self.base = LosableBase(world("idle", 1.0, dt=dt))
-        self.base.read()
-        self.base.write(np.zeros(self.base.geometry.n_wheels))  # the base's kernels now (disabled: no force)
+            self.base.read()  # the plant's kernels now, not in the first period (disabled: no force)
+            self.base.write(np.zeros(self.base.geometry.n_wheels))
         self.config = setup.controller
         self.controller = CompliantController(self.config)
         runner_config = dataclasses.replace(setup.runner, callback_every=publish_every)
         self.runner = Runner(self.base, self.controller, runner_config)
         self.config = self.controller.config  # with the runner's max_dt
         self.reference = np.zeros(3)
+        self._parent = os.getppid()
         self.mode = "compliant"
         self.pose = np.zeros(3)
         self.increment = np.zeros(3)
@@ -228,6 +230,8 @@ class _Loop:
 
     # --- the callback of the running loop -----------------------------------
     def on_period(self, k: int, rec) -> bool:
+        if os.getppid() != self._parent:  # the node is gone: end the run (zero write, disable)
+            return True
         stop = False
         while self.conn.poll():
             stop = self.command(*self.conn.recv()) or stop
@@ -383,8 +387,11 @@ def _child_main(setup, base_kind, publish_every, n_wheels, rows, queue_name, inp
         if loop is not None:
             loop.close()
         loop = inputs = None  # the views into the shared memory go before it closes
-        queue.close()
-        inputs_shm.close()
+        try:
+            queue.close()
+            inputs_shm.close()
+        except BufferError:  # an exception's traceback still holds a view: the exit unmaps it
+            pass
 
 
 class RuntimeProcess:
@@ -410,7 +417,9 @@ class RuntimeProcess:
         geometry = setup.controller.geometry
         n_wheels = geometry.n_wheels if geometry is not None else 3
         self.queue = StateQueue(state_dtype(n_wheels), rows)
-        self._proc = ctx.Process(target=_child_main, name="ropod-runtime", daemon=True, args=(
+        # not a daemon: it starts the loopback server; it ends its run and exits when this
+        # process is gone (on_period and its idle loop watch the parent)
+        self._proc = ctx.Process(target=_child_main, name="ropod-runtime", daemon=False, args=(
             setup, base, publish_every, n_wheels, rows, self.queue.shm.name, self._inputs_shm.name,
             timeout, child))
         self._proc.start()
