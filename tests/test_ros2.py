@@ -129,6 +129,7 @@ def ros():
     domain, lock = _lock_domain()
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; the discovery range above says it
+    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
     os.environ.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
     # the test's parameters over the example file: the estimation-only law (the observer's
     # estimate against the push without the law's feedback), the nominal model equal to the
@@ -168,6 +169,11 @@ def ros():
         probe.node.destroy_node()
         rclpy.shutdown(context=context)
         lock.close()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def test_out_of_range_parameter_is_rejected_with_the_reason(ros):
@@ -350,6 +356,20 @@ def test_safe_mode_commands_zero_and_says_so(active):
     reply = ros.call(Trigger, "/ropod/set_mode/compliant", Trigger.Request())
     assert reply.success, reply.message
     ros.push(0.0, 0.0, 0.0)
+
+
+def test_configure_refuses_a_design_that_fails_a_criterion():
+    # what configure runs before it starts anything: ropod check's criteria. A heavier nominal
+    # y mass with a large force-feedback gain breaks the corrected eq. (27) on the Table I
+    # base: (M_r - M_n) K + M_r = (36.5 - 80) 2 + 36.5 = -50.5 < 0 (tests/test_criteria.py)
+    from ropod.config import parse_setup
+    from ropod.params import AXES, TABLE_I, ParameterError
+    from ropod.ros2.node import check_design
+    real = {a: vars(TABLE_I.value.axis(a)) for a in AXES}
+    setup = parse_setup({"law": "force-feedback", "force_gain": 2.0, "nominal": {"y": {"mass": 80.0}},
+                         "real": real})
+    with pytest.raises(ParameterError, match=r"eq\. \(27\) mass \(corrected sign\) \(y\)"):
+        check_design(setup)
 
 
 def test_state_queue_counts_what_the_executor_missed():
