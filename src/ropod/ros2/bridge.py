@@ -19,10 +19,10 @@ inherited), and talks to the node through
   faults, stop), polled without waiting at the same moments; the loop's
   replies (started, stopped with its result, identification) go back on it.
 
-Modes (``set_mode``): ``compliant`` (the configured law, the reference blended
-as the thesis's controllers do), ``reference-only`` (the same law with the
-desired dynamics equal to the nominal ones: no assistance of a push, the
-reference still driven) and ``safe`` (the controller deactivated: zero
+Modes (``set_mode``): ``compliant`` (the configured law with the reference as
+its ``x_ref``, as the thesis's controllers take one), ``reference-only`` (the
+same law with the desired dynamics equal to the nominal ones: no assistance of
+a push, the reference still the law's) and ``safe`` (the controller deactivated: zero
 wheel forces every period, the drives enabled). A change between the first
 two re-activates the controller (its observer restarts from the next sample,
 one period of zero force); none leaves a latched fault (only a new

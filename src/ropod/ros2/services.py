@@ -3,9 +3,9 @@
 =================================  ==================  ==========================================
 service                            type                does
 =================================  ==================  ==========================================
-``~/set_mode/compliant``           std_srvs/Trigger    the configured law, cmd_vel blended in
+``~/set_mode/compliant``           std_srvs/Trigger    the configured law, cmd_vel its reference
 ``~/set_mode/reference_only``      std_srvs/Trigger    no assistance (desired = nominal dynamics),
-                                                       cmd_vel still driven
+                                                       cmd_vel still the law's reference
 ``~/set_mode/safe``                std_srvs/Trigger    zero wheel forces, drives enabled
 ``~/identify``                     std_srvs/SetBool    quick mass procedure (Section VII) on every
                                                        axis; ``data: true`` also applies the fit
