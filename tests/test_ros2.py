@@ -49,7 +49,7 @@ EQUIVALENT = SIM.equivalent_decoupled()
 OBSERVER_HZ = 1.0
 # the push: off-axis (60 deg from x), above the breakaway friction along every direction
 PUSH = 60.0 * np.array([math.cos(math.radians(60.0)), math.sin(math.radians(60.0))])
-PUSH_TIME = 2.0  # s
+PUSH_TIME = 3.0  # s: Q settles within it unless more than 70 % of the periods are lost
 TURN = 10.0  # N m, the second phase's torque (above the yaw friction, 9.3 N m): the path curves
 
 
@@ -189,6 +189,20 @@ def test_out_of_range_parameter_is_rejected_with_the_reason(ros):
     assert ros.get("nominal.x.mass").double_value == EQUIVALENT.x.mass  # the override from --ros-args
 
 
+def test_parameters_are_described_with_the_schemas_unit_and_range(ros):
+    from rcl_interfaces.srv import DescribeParameters
+
+    from ropod.config import MASS_BOUNDS
+    d, = ros.call(DescribeParameters, "/ropod/describe_parameters",
+                  DescribeParameters.Request(names=["nominal.x.mass"])).descriptors
+    r, = d.floating_point_range
+    assert (r.from_value, r.to_value) == MASS_BOUNDS and "kg" in d.description, d
+    d, = ros.call(DescribeParameters, "/ropod/describe_parameters",
+                  DescribeParameters.Request(names=["observer.order"])).descriptors
+    r, = d.integer_range
+    assert (r.from_value, r.to_value) == (1, 4), d  # ObserverParams.MAX_ORDER
+
+
 def test_lifecycle_configure_and_activate(ros):
     assert ros.state() == State.PRIMARY_STATE_UNCONFIGURED
     assert ros.transition(Transition.TRANSITION_CONFIGURE)
@@ -240,7 +254,7 @@ def test_wrench_estimate_tracks_the_push_within_the_observers_bandwidth(ros, pus
     estimate = {round(_t(m), 4): np.array([m.wrench.force.x, m.wrench.force.y]) for m in ros.got["estimate"]}
     truth = {round(_t(m), 4): m for m in ros.got["true_odom"]}
     times = sorted(t for t in estimate if t_push <= t < t_push + PUSH_TIME and t in truth)
-    assert len(times) > 100, len(times)  # 100 Hz for 2 s, some lost on a loaded machine
+    assert len(times) > 100, len(times)  # 100 Hz for 3 s, some lost on a loaded machine
     omega = 2.0 * math.pi * OBSERVER_HZ
     # the true friction along the push (60 deg): wheel 0 drives at 150 deg, across the motion, so
     # it rolls on its rollers; the other two slide with opposite rim speeds, their friction
@@ -283,8 +297,9 @@ def test_wrench_estimate_tracks_the_push_within_the_observers_bandwidth(ros, pus
     # (the filters step across the gap with their one-period discretisation) stray further:
     # 3 N (measured under a load of 5 on 2 cores, 21-33 % of the periods lost: mean 0.36-0.37 N,
     # largest 0.83-2.2 N)
-    assert max(rising) < 4.0, max(rising)
-    assert len(late) > 10 and np.mean(late) < 1.0 and max(late) < 3.0, (len(late), np.mean(late), max(late))
+    assert max(rising) < 4.0, (max(rising), lost_share)
+    assert len(late) > 10 and np.mean(late) < 1.0 and max(late) < 3.0, (len(late), np.mean(late), max(late),
+                                                                         lost_share)
 
 
 def test_odometry_integrates_the_motion(ros, pushed):
@@ -300,7 +315,8 @@ def test_odometry_integrates_the_motion(ros, pushed):
     assert np.hypot(*end[:2]) > 0.5 and abs(end[2]) > 0.1, end  # it went somewhere, and turned
     # tolerance: the encoders' counts (8192 per wheel turn: 4.6e-5 m of rim travel) give the
     # body positions to 1e-4 m and the heading to 2.3e-4 rad at every sample (they do not
-    # accumulate); the heading's count error over a 1 m path moves X, Y by 2.3e-4 m
+    # accumulate); half a count of heading (1.15e-4 rad) along the 4 m path moves X, Y by
+    # 4.6e-4 m at most
     assert np.abs(err[:, :2]).max() < 1e-3, np.abs(err[:, :2]).max()
     assert np.abs(err[:, 2]).max() < 1e-3, np.abs(err[:, 2]).max()
 
