@@ -440,3 +440,33 @@ def test_encoder_noise_couples_the_decoupled_controller_not_the_wheel_model():
     # the decoupled controller's problem was real (19.29 kg, 0.43 rad/s); the safety layer's
     # friction along the twist and sustain rule (docs/safety.md) remove it: measured 21.51 kg
     assert fits["decoupled"].mass == pytest.approx(21.5, rel=0.05)
+
+
+def test_a_ring_record_is_the_tail_of_the_whole_one():
+    # the same run kept whole and as a ring of 700 periods (history, what a run without an end
+    # keeps): the ring holds the whole record's last 700 rows, in order; a slow read at read
+    # 1397 loses the periods after it, across the ring's wrap at period 1400
+    def go(**kwargs):
+        clock = VirtualClock()
+        sim = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), WALK)
+        base = FaultyBase(sim, [Fault("slow", 1397, 1398, value=5.5e-3)], clock=clock)
+        return Runner(base, CompliantController(ControllerConfig()), clock=clock).run(2.0, **kwargs)
+    whole, ring = go(), go(history=700)
+    assert ring.periods == whole.periods == 2000
+    skipped = np.flatnonzero(whole.record.flags & F_SKIPPED)
+    assert skipped.size and skipped.min() < 1400 <= skipped.max(), skipped  # across the wrap
+    for name in ("timepts", "wake", "t_hw", "position", "f_ext_hat", "wheel_force", "flags", "fault"):
+        np.testing.assert_array_equal(getattr(ring.record, name), getattr(whole.record, name)[-700:],
+                                      err_msg=name)
+    assert ring.lost_periods == np.count_nonzero(whole.record.flags[-700:] & F_SKIPPED)
+
+
+def test_on_period_ends_a_run_without_an_end():
+    clock = VirtualClock()
+    sim = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), WALK)
+    runner = Runner(sim, CompliantController(ControllerConfig()), RunnerConfig(callback_every=10), clock=clock)
+    result = runner.run(math.inf, on_period=lambda k, rec: k >= 1230, history=500)
+    assert result.periods == 1230 and result.record.timepts.shape == (500,)
+    assert result.record.timepts[-1] == pytest.approx(1.230, abs=1e-12) and not sim.enabled
+    with pytest.raises(ParameterError, match="duration"):
+        runner.run(math.inf)  # without a ring an endless run has no record to keep
