@@ -425,8 +425,13 @@ def test_diagnostics_report_an_injected_base_fault(active):
 
 def test_sigint_ends_in_the_safe_state(active):
     ros = active
-    # a new run on the base (it answers again once enabled), then Ctrl-C while it runs
+    # cleanup and a new configuration (a new runtime process), a new run on the base (it
+    # answers again once enabled), then Ctrl-C while it runs
     assert ros.transition(Transition.TRANSITION_DEACTIVATE)
+    assert ros.transition(Transition.TRANSITION_CLEANUP)
+    assert ros.state() == State.PRIMARY_STATE_UNCONFIGURED
+    assert ros.set_double("observer.bandwidth_hz", 2.0).successful  # unconfigured: every field may change
+    assert ros.transition(Transition.TRANSITION_CONFIGURE)
     assert ros.transition(Transition.TRANSITION_ACTIVATE)
     n = len(ros.got["odom"])
     ros.wait(lambda: len(ros.got["odom"]) > n + 10, 20.0, "odom from the new run")

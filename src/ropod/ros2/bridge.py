@@ -205,7 +205,7 @@ class _Loop:
 
     def __init__(self, setup: Setup, base_kind: str, publish_every: int, queue: StateQueue,
                  inputs: np.ndarray, timeout: float, conn):
-        from ..runtime.runner import Runner, RunnerConfig
+        from ..runtime.runner import Runner
         from ..runtime.scenarios import factory, world
         dt = setup.controller.dt
         self.setup, self.conn, self.queue, self.inputs, self.timeout = setup, conn, queue, inputs, timeout
