@@ -389,7 +389,7 @@ def test_configure_refuses_a_design_that_fails_a_criterion():
 
 
 def test_state_queue_counts_what_the_executor_missed():
-    from ropod.ros2.bridge import StateQueue, state_dtype
+    from ropod.ros2.queue import StateQueue, state_dtype
     q = StateQueue(state_dtype(3), rows=4)
     try:
         for k in range(1, 11):  # ten rows into a ring of four, nobody reading

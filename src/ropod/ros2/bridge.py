@@ -5,8 +5,8 @@ loop (:class:`ropod.runtime.runner.Runner` on the base) runs in a child
 process started at ``configure`` (``spawn``: no state of rclpy or DDS is
 inherited), and talks to the node through
 
-* the **state queue** (:class:`StateQueue`): a ring of ``queue_rows`` rows in
-  shared memory, one row (:func:`state_dtype`, named fields) every
+* the **state queue** (:class:`ropod.ros2.queue.StateQueue`): a ring of ``queue_rows``
+  rows in shared memory, one row (named fields) every
   ``publish_every`` periods, written by the loop without a lock or a system
   call; the executor drains it. When the executor falls behind, the loop
   overwrites the oldest rows: it never waits, and the rows lost are counted
@@ -47,6 +47,8 @@ from ..kinematics import integrate_pose
 from ..params import ParameterError
 from ..runtime.child import wait_started
 from ..runtime.record import F_MISSED, F_READ_FAILED, F_SKIPPED
+from .bases import BodyAxes, LosableBase
+from .queue import StateQueue, state_dtype
 
 MODES = ("compliant", "reference-only", "safe")
 BASES = ("sim", "loopback")
@@ -54,145 +56,8 @@ BASES = ("sim", "loopback")
 HISTORY = 10_000
 
 
-def state_dtype(n_wheels: int) -> np.dtype:
-    """One row of the state queue (units in the comments)."""
-    return np.dtype([
-        ("stamp", np.float64),            # wall-clock time of the sample's period, s (ROS time)
-        ("t", np.float64),                # s since the run's start (scheduled)
-        ("position", np.float64, 3),      # encoder-derived body-axis positions, m, m, rad
-        ("pose", np.float64, 3),          # odom-frame pose X, Y (m), yaw (rad), from the encoders
-        ("velocity", np.float64, 3),      # controller's filtered twist, m/s, m/s, rad/s (base_link)
-        ("f_ext_hat", np.float64, 3),     # estimated push, N, N, N m (base_link)
-        ("force", np.float64, 3),         # commanded body wrench, N, N, N m (base_link)
-        ("aid_factor", np.float64, 3),    # the fades' factor, 1
-        ("reference", np.float64, 3),     # the reference velocity in use, m/s, m/s, rad/s
-        ("wheel_force", np.float64, n_wheels),  # drive commands, N along each drive
-        ("true_pose", np.float64, 3),     # simulated bases only (else NaN): true world pose, m, m, rad
-        ("true_velocity", np.float64, 3),  # ... true twist, m/s, m/s, rad/s (base_link)
-        ("true_push", np.float64, 3),     # ... the push the base got, N, N, N m (base_link)
-        ("fault", np.int64),              # the controller's fault code (FAULT_REASONS)
-        ("mode", np.int64),               # index into MODES
-        ("reference_stale", np.int64),    # 1: no cmd_vel for longer than the timeout (zero reference)
-        ("periods", np.int64),            # periods run so far
-        ("deadline_misses", np.int64),    # periods that finished late, so far
-        ("lost_periods", np.int64),       # periods skipped (woken late), so far
-        ("read_failures", np.int64),      # reads that failed, so far
-    ])
-
-
-class StateQueue:
-    """A single-producer, single-consumer ring of rows in shared memory (see the module docstring).
-
-    The first 8 bytes count the rows ever written (``written``); row ``j`` lives at
-    ``j % rows``. The producer fills the row, then advances the count; the consumer
-    reads the rows it has not seen, then checks that none of them was overwritten
-    meanwhile (those are dropped, counted in ``dropped``).
-    """
-
-    def __init__(self, dtype: np.dtype, rows: int, name: str | None = None):
-        self.dtype, self.rows = dtype, rows
-        size = 8 + rows * dtype.itemsize
-        self.shm = shared_memory.SharedMemory(create=name is None, size=size, name=name)
-        self._owner = name is None
-        self.count = np.frombuffer(self.shm.buf, dtype=np.int64, count=1)
-        self.data = np.frombuffer(self.shm.buf, dtype=dtype, count=rows, offset=8)
-        if self._owner:
-            self.count[0] = 0
-        self.read_to = 0
-        self.dropped = 0
-
-    def next_row(self):
-        """The row the producer fills next (call :meth:`commit` after filling it)."""
-        return self.data[int(self.count[0]) % self.rows]
-
-    def commit(self) -> None:
-        self.count[0] += 1
-
-    def drain(self) -> np.ndarray:
-        """The rows written since the last drain (a copy), oldest first; overwritten ones are dropped."""
-        written = int(self.count[0])
-        start = max(self.read_to, written - self.rows)
-        rows = self.data[np.arange(start, written) % self.rows].copy()
-        after = int(self.count[0])  # rows the producer overwrote while they were copied
-        spoiled = max(0, min(after - self.rows - start, written - start))
-        self.dropped += (start - self.read_to) + spoiled
-        self.read_to = written
-        return rows[spoiled:]
-
-    def close(self) -> None:
-        self.count = self.data = None
-        self.shm.close()
-        if self._owner:
-            self.shm.unlink()
-
-
 # inputs: reference (3), its arrival time on time.monotonic (s; -inf: none yet)
 N_INPUTS = 4
-
-
-class LosableBase:
-    """The simulated base, plus one world control: :meth:`lose` (the drives stop answering).
-
-    Every read after ``lose()`` raises ``TimeoutError``, as a base whose link is
-    gone does, until the drives are enabled again (the next activation); the
-    runner's drive timeout turns that into ``FAULT_BASE``.
-    """
-
-    def __init__(self, inner):
-        self.inner, self.dt, self.geometry = inner, inner.dt, inner.geometry
-        self.lost = False
-
-    def read(self):
-        if self.lost:
-            raise TimeoutError("the simulated base stopped answering (injected: lose_base)")
-        return self.inner.read()
-
-    def write(self, wheel_force) -> None:
-        self.inner.write(wheel_force)
-
-    def enable(self) -> None:
-        self.lost = False  # drives that are enabled again answer again
-        self.inner.enable()
-
-    def disable(self) -> None:
-        self.inner.disable()
-
-    @property
-    def truth(self):
-        return self.inner.truth
-
-    def lose(self) -> None:
-        self.lost = True
-
-    def set_extra_push(self, wrench) -> None:
-        self.inner.set_extra_push(wrench)
-
-
-class BodyAxes:
-    """A wheel-level base seen as a body-axis :class:`ropod.interface.Base` (for the quick mass procedure).
-
-    read: wheel angles -> body-axis positions ``(J^T J)^-1 J^T r theta``; write: a body
-    wrench -> wheel forces ``J (J^T J)^-1 F`` (the runner's own maps).
-    """
-
-    def __init__(self, inner):
-        g = inner.geometry
-        self.inner, self.dt = inner, inner.dt
-        self._angle_to_body = g.rim_to_twist * g.wheel_radius
-        self._wrench_to_force = g.wrench_to_force
-
-    def read(self):
-        t, angle = self.inner.read()
-        return t, self._angle_to_body @ angle
-
-    def write(self, force) -> None:
-        self.inner.write(self._wrench_to_force @ np.asarray(force, dtype=float))
-
-    def enable(self) -> None:
-        self.inner.enable()
-
-    def disable(self) -> None:
-        self.inner.disable()
 
 
 def _mode_config(config, mode: str):
@@ -502,5 +367,4 @@ class RuntimeProcess:
         self._inputs_shm.unlink()
 
 
-__all__ = ["BASES", "BodyAxes", "HISTORY", "LosableBase", "MODES", "RuntimeProcess", "StateQueue",
-           "state_dtype"]
+__all__ = ["BASES", "HISTORY", "MODES", "RuntimeProcess"]
