@@ -36,7 +36,7 @@ from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
+from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from ropod.control.controller import FAULT_BASE, FAULT_REASONS  # noqa: E402
 from ropod.runtime.scenarios import world  # noqa: E402
@@ -423,7 +423,7 @@ def test_diagnostics_report_an_injected_base_fault(active):
     assert "injected" in values["base_error"], values
 
 
-def test_sigint_ends_in_the_safe_state(active):
+def test_cleanup_identify_and_sigint_ending_in_the_safe_state(active):
     ros = active
     # cleanup and a new configuration (a new runtime process), a new run on the base (it
     # answers again once enabled), then Ctrl-C while it runs
@@ -432,6 +432,17 @@ def test_sigint_ends_in_the_safe_state(active):
     assert ros.state() == State.PRIMARY_STATE_UNCONFIGURED
     assert ros.set_double("observer.bandwidth_hz", 2.0).successful  # unconfigured: every field may change
     assert ros.transition(Transition.TRANSITION_CONFIGURE)
+    # inactive: the quick mass procedure on the base, its fit applied to nominal.*
+    reply = ros.call(SetBool, "/ropod/identify", SetBool.Request(data=True), timeout=300.0)
+    assert reply.success, reply.message
+    answer = json.loads(reply.message)
+    assert answer["applied"], answer
+    for axis, key in (("x", "mass_kg"), ("y", "mass_kg"), ("phi", "mass_kg_m2")):
+        assert ros.get(f"nominal.{axis}.mass").double_value == answer["fit"][axis][key]
+    # along x the omni base's equivalent axis is exact (equal wheels, symmetric layout), so the
+    # procedure's own accuracy holds there: largest underestimate 4.0 % over its 200 property-test
+    # plants (identify/quick_mass.py); y and yaw couple through the wheels and are not judged here
+    assert answer["fit"]["x"]["mass_kg"] == pytest.approx(SIM.mass, rel=0.04), answer["fit"]["x"]
     assert ros.transition(Transition.TRANSITION_ACTIVATE)
     n = len(ros.got["odom"])
     ros.wait(lambda: len(ros.got["odom"]) > n + 10, 20.0, "odom from the new run")

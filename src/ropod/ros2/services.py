@@ -24,8 +24,8 @@ from __future__ import annotations
 
 from std_srvs.srv import SetBool, Trigger
 
-# the time the quick mass procedure may take, s: on the simulated base it runs about 42 s of
-# procedure in 45 s (measured), during which the executor serves nothing else
+# the time the quick mass procedure may take, s: on the simulated base its 42 s of procedure
+# took 9.9 s through the service (measured, loaded machine); the executor serves nothing else meanwhile
 IDENTIFY_TIMEOUT = 300.0
 
 
