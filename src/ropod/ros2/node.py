@@ -109,7 +109,7 @@ class CompliantBaseNode(LifecycleNode):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", topics.DIAGNOSTICS_QOS)
         rate = self.get_parameter("ros.diagnostics_rate_hz").value
         period = 1.0 / rate if isinstance(rate, float) and 0.0 < rate <= 100.0 else 1.0
-        self.create_timer(period, self.publish_diagnostics)
+        self._diagnostics_timer = self.create_timer(period, self.publish_diagnostics)
         self.service_handles = create_services(self)
 
     # --- parameters ------------------------------------------------------
@@ -117,7 +117,9 @@ class CompliantBaseNode(LifecycleNode):
         return {name: self.get_parameter(name).value for name in self._decls}
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        changes = {p.name: p.value for p in params}
+        changes = {p.name: p.value for p in params if p.name in self._decls}  # not rclpy's own (use_sim_time)
+        if not changes:
+            return SetParametersResult(successful=True)
         try:
             setup, settings = validate({**self.values(), **changes}, self._decls)
             if self.phase != "unconfigured":
@@ -154,6 +156,8 @@ class CompliantBaseNode(LifecycleNode):
         except (ParameterError, RuntimeError, TimeoutError) as err:
             return self._fail("configure", err)
         self.setup, self.settings, self.note, self.final, self.row = setup, settings, "", None, None
+        self.destroy_timer(self._diagnostics_timer)  # at the configured rate from now on
+        self._diagnostics_timer = self.create_timer(1.0 / settings.diagnostics_rate_hz, self.publish_diagnostics)
         self.joints = topics.WheelJoints(self.runtime.geometry, settings.base_frame)
         pub = self.create_lifecycle_publisher
         self.estimate_pub = pub(WrenchStamped, "~/wrench_estimate", topics.STATE_QOS)
