@@ -225,6 +225,7 @@ class CompliantBaseNode(LifecycleNode):
             else:
                 self.destroy_subscription(entity)
         self._entities = []
+        self.row = None  # no loop: no state to report
         if self.runtime is not None:
             self.runtime.close()
             self.runtime = None
