@@ -76,11 +76,11 @@ Fade = Annotated[tuple[_real(ge=0.0), _real(gt=0.0)] | None, BeforeValidator(_of
 Limit = Annotated[_real(gt=0.0) | None, BeforeValidator(_off)]
 
 
-class _Section(BaseModel):
+class ConfigSection(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class Axis(_Section):
+class Axis(ConfigSection):
     """One axis of eq. (1): mass * a + damping * v + coulomb * sign(v) = F; a field left out keeps the preset."""
 
     mass: Mass = None
@@ -98,7 +98,7 @@ class Axis(_Section):
         return replace(preset, **values)
 
 
-class Robot(_Section):
+class Robot(ConfigSection):
     """The three body axes x, y (translation) and phi (yaw, REP-103)."""
 
     x: Axis = Axis()
@@ -110,14 +110,14 @@ class Robot(_Section):
                                                        f"{where}.{a}") for a in AXES})
 
 
-class Observer(_Section):
+class Observer(ConfigSection):
     """Disturbance-observer filter Q(s) = (g / (s + g))^order, g = 2 pi bandwidth_hz (Section IV)."""
 
     bandwidth_hz: _real(gt=0.0, le=1e3) = Field(_default(ObserverParams, "bandwidth_hz"), description="corner of Q, Hz (thesis: 1 Hz)")
     order: Annotated[int, Strict(), Field(ge=1, le=ObserverParams.MAX_ORDER, description="order of Q")] = _default(ObserverParams, "order")
 
 
-class PositionLoop(_Section):
+class PositionLoop(ConfigSection):
     """Admittance's inner lead-lag position controller on one axis (Section V)."""
 
     gain: _real(gt=0.0) = Field(_default(PositionController, "gain"), description="N/m (x, y) or N m/rad (phi)")
@@ -125,13 +125,13 @@ class PositionLoop(_Section):
     pole_hz: _real(gt=0.0) = Field(_default(PositionController, "pole_hz"), description="lead-lag pole, Hz")
 
 
-class PositionLoops(_Section):
+class PositionLoops(ConfigSection):
     x: PositionLoop | None = None
     y: PositionLoop | None = None
     phi: PositionLoop | None = None
 
 
-class Geometry(_Section):
+class Geometry(ConfigSection):
     """Omni-wheel layout (body frame base_link, REP-103); default: three wheels 120 deg apart."""
 
     wheel_radius: _real(gt=0.0, le=10.0) = Field(_default(OmniGeometry, "wheel_radius"), description="m")
@@ -145,7 +145,7 @@ class Geometry(_Section):
         return OmniGeometry(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
 
 
-class Wheels(_Section):
+class Wheels(ConfigSection):
     """Actuation limits of each wheel motor (Section VII-B)."""
 
     max_force: _real(gt=0.0, le=FORCE_MAX) = Field(_default(WheelLimits, "max_force"), description="largest force along the drive, N")
@@ -153,7 +153,7 @@ class Wheels(_Section):
                                                                            "motor, W (inf: none)")
 
 
-class WheelModel(_Section):
+class WheelModel(ConfigSection):
     """Nominal friction and damping per wheel (docs/theory.md, eq. W1), in place of the per-axis ones."""
 
     coulomb: NonNegative3 = Field(description="Coulomb friction along each wheel's drive, N")
@@ -164,7 +164,7 @@ class WheelModel(_Section):
                                                                  "base's motion")
 
 
-class EncoderModel(_Section):
+class EncoderModel(ConfigSection):
     """Encoder model of the simulated base: round((x + noise) / resolution) * resolution."""
 
     resolution: NonNegative3 = Field(description="count size per axis, m, m, rad (0: ideal)",
@@ -173,7 +173,7 @@ class EncoderModel(_Section):
     seed: Annotated[int, Strict(), Field(ge=0)] = Field(_default(Encoders, "seed"), description="seed of the noise")
 
 
-class Runtime(_Section):
+class Runtime(ConfigSection):
     """The fixed-rate runner (its rate is 1 / dt)."""
 
     deadline: _real(gt=0.0, le=1.0) = Field(_default(RunnerConfig, "deadline"), description="fraction of the period by which the write is done")
@@ -189,7 +189,7 @@ class Runtime(_Section):
                                                                    description="SCHED_FIFO priority 1..99 (0: not raised)")
 
 
-class ConfigFile(_Section):
+class ConfigFile(ConfigSection):
     """A ropod configuration file. Every field is optional (the thesis presets otherwise)."""
 
     law: Literal[tuple(sorted(LAWS))] | None = Field(None, description="compliant law (default impedance)")
@@ -260,7 +260,7 @@ def _path(loc: tuple) -> str:
     return out
 
 
-def _parameter_error(err: ValidationError) -> ParameterError:
+def parameter_error(err: ValidationError) -> ParameterError:
     first = err.errors()[0]
     rule = first["msg"].replace("Input should be", "must be")
     for words, sign in (("greater than or equal to", ">="), ("less than or equal to", "<="),
@@ -289,7 +289,7 @@ def parse_setup(data: dict) -> Setup:
     try:
         file = ConfigFile.model_validate(data)
     except ValidationError as err:
-        raise _parameter_error(err) from None
+        raise parameter_error(err) from None
     kwargs = {k: getattr(file, k) for k in _CONTROLLER_FIELDS if k in file.model_fields_set}
     if file.compliant_axes is not None:
         kwargs["compliant_axes"] = tuple(file.compliant_axes)
