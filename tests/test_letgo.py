@@ -61,7 +61,7 @@ def test_yaw_rate_never_exceeds_one_radian_per_second(let_go, law, configuration
 
 NOT_MET = pytest.mark.xfail(strict=True, reason=(
     "not met yet: measured at rest in 69 (x, y, yaw) and 97 (x, y; the other 3 stop later) of 100 "
-    "for impedance, 77 (x, y, yaw) for admittance; the others keep pivoting about stuck wheels at "
+    "for impedance, 78 (x, y, yaw) for admittance; the others keep pivoting about stuck wheels at "
     "0.1-0.2 m/s, 0.3-0.4 rad/s, where the per-axis nominal friction exceeds the base's and biases "
     "the estimated push (docs/safety.md)"))
 

@@ -20,6 +20,7 @@ from ropod.control.allocation import MAX_WHEEL_FORCE, MAX_WHEEL_POWER
 from ropod.control import CompliantController, ControllerConfig, Fault
 from ropod.kinematics import OmniGeometry
 from ropod.sim import operator as op
+from ropod.params import TABLE_I, TABLE_III, TABLE_IV
 from ropod.sim.closed_loop import simulate
 
 LAWS = ("impedance", "admittance", "force-feedback")
@@ -182,3 +183,58 @@ def test_default_config_file_carries_the_fades_for_every_law(tmp_path, law):
     for k in range(3000):
         c.update(k * DT, v * k * DT)
     np.testing.assert_allclose(c.aid_factor, [0.5, 0.5, 1.0], atol=1e-6)
+
+
+# --- above the acceleration limit the aid stays what it was at the limit, every law -------------
+# Section IX-B: "accelerating faster than this limit is still possible, however this additional
+# force has to be provided entirely by the user". A constant 60 N push along x and along y (a
+# scripted force, so no hand loop rings: a PI hand around the admittance base rings at 2-3 Hz,
+# docs/safety.md) accelerates the Table I base, once with the 0.5 m/s^2 limit and once without.
+# With the observer settled (Q = 1) the push is M_felt a + c(v) without the limit (M_felt of
+# eq. (19) for impedance and admittance with its position loop tracking, (26) for force feedback;
+# c(v) the felt damping and friction), and with the aid frozen at its value at the limit,
+# (M_r - M_felt) a_lim, it is M_r a - (M_r - M_felt) a_lim + c(v). The same push at the same
+# speed v gives the acceleration with the limit from the one without:
+#     a_lim_run(v) = (M_felt a_free(v) + (M_r - M_felt) a_lim) / M_r.
+# (Along 30 deg the decoupled base's per-axis friction meets the twist-direction friction
+# compensation, which differs between the two runs' velocity directions: 0.03 m/s^2, not the
+# limit's doing; hence the two axes.)
+A_LIM, PUSH, DURATION = 0.5, 60.0, 3.0
+HEADINGS = {"x": 0.0, "y": math.pi / 2}
+SPEEDS = (2.0, 2.5)  # m/s along the push, reached after 1.3-2.2 s: the 1 Hz observer has settled
+
+
+def felt_mass(law: str) -> float:
+    real, nominal, desired = TABLE_I.value.x.mass, TABLE_III.x.mass, TABLE_IV.x.mass  # x and y alike
+    if law == "force-feedback":
+        k = ControllerConfig().force_gain
+        return (real - k * nominal + k * real) / (k + 1.0)  # (26)
+    return real - nominal + desired  # (19)
+
+
+def acceleration_at_speeds(law: str, limit, heading: float) -> np.ndarray:
+    c, s = math.cos(heading), math.sin(heading)
+    push = op.free_push(lambda t: np.outer(np.ones_like(t), [PUSH * c, PUSH * s, 0.0]), "constant push")
+    r = simulate(TABLE_I.value, push, DURATION, ControllerConfig(law=law, accel_limit=limit, speed_fade=None))
+    speed = r.velocity[:, 0] * c + r.velocity[:, 1] * s
+    out = []
+    for v in SPEEDS:  # the slope of the speed over the 0.2 s around the time it passes v
+        k = int(np.argmax(speed >= v))
+        m = slice(k - 100, k + 100)
+        out.append(np.polyfit(r.timepts[m], speed[m], 1)[0])
+    return np.array(out)
+
+
+@pytest.mark.parametrize("axis", sorted(HEADINGS))
+@pytest.mark.parametrize("law", LAWS)
+def test_above_the_limit_the_aid_stays_what_it_was_at_the_limit(law, axis):
+    m_real, m_felt = TABLE_I.value.x.mass, felt_mass(law)
+    a_free = acceleration_at_speeds(law, None, HEADINGS[axis])
+    a_limited = acceleration_at_speeds(law, A_LIM, HEADINGS[axis])
+    assert np.all(a_free > 2 * A_LIM)  # the push is well above the limit
+    expected = (m_felt * a_free + (m_real - m_felt) * A_LIM) / m_real
+    # 0.01 m/s^2: the 1 Hz observer lags the terms that ramp with the speed (D_n (a_free - a_lim) / g
+    # = 1.4 x 0.8 / 6.3 = 0.18 N, 0.005 m/s^2 on 36.5 kg; measured 0.003-0.006); its start has
+    # decayed to e^(-2 pi 1.3) = 3e-4. A reference model blind to the hidden push gives
+    # (M_felt a_free + M_n a_lim) / (M_r + M_d), 0.36 m/s^2 lower
+    np.testing.assert_allclose(a_limited, expected, atol=0.01)

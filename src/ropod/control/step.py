@@ -213,9 +213,12 @@ def impedance_wrench(p, s, i, wheel_model, alpha, mass_d, damping_d, f_hat, fric
 def admittance_wrench(p, s, i, alpha, mass_d, damping_d, f_hat, friction_n, position, v_ref, dt):
     """(6) and the position loop of Fig. 7 on axis i: (force N or torque N m, 0)."""
     # (6) with the faded desired dynamics: the reference the position loop holds is the
-    # felt base of IX-A (the nominal one at alpha = 0)
+    # felt base of IX-A (the nominal one at alpha = 0). IX-B: the acceleration the limit kept
+    # out of F_hat moves the reference unaided, M_d x_d'' = F_hat + M_d (a - a_used), so the aid
+    # stays what it was at the limit; without it the position loop held the base to a reference
+    # that never saw the extra push (M_n (a - a_lim) more to push: M_r + M_d felt, docs/safety.md)
     x_d, v_dev = reference_model_step(
-        s.pos_d[i], s.vel_dev[i], f_hat, v_ref, mass_d, damping_d,
+        s.pos_d[i], s.vel_dev[i], f_hat + mass_d * (s.acc[i] - s.acc_used[i]), v_ref, mass_d, damping_d,
         faded(p.coulomb_nominal[i], p.coulomb_desired[i], alpha),
         friction_sign(s.vel_dev[i], p.deadband[i]), dt)
     err = x_d - position
