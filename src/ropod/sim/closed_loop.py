@@ -17,10 +17,10 @@ The kernel takes its inputs in groups (:class:`Robot`, :class:`Controller`,
 :class:`Recording`). What is unused is ``None``: the omni plant's or the
 decoupled plant's parameters (the other runs), the encoder noise, the
 reference trajectory, the record. numba compiles one specialisation per
-combination and prunes the branches of a ``None`` argument (an argument of the
-function that tests it: the blocks that test a group's member are functions
-of their own), so a batch runs the loop without noise, references, record or
-omni plant in its code. :func:`simulate` passes noise
+combination and prunes the branches of a ``None`` argument (of the function
+that tests it, not a member of a group: :func:`closed_loop` hands the members
+that may be None on to its loop as arguments), so a batch runs the loop
+without noise, references, record or omni plant in its code. :func:`simulate` passes noise
 always (a zero row for ideal encoders), so noisy and ideal single runs share
 one specialisation per plant. (With them present as arrays
 of zeros and run-time switches, the batch cost 45 instead of 39 ns per
@@ -151,16 +151,6 @@ def _at(arr, k, i):
 
 
 @njit_kernel
-def _measure(robot_state, resolution, noise, k, meas):
-    """The encoders read the plant's position at t_k: noise (None: none) and quantisation."""
-    for i in range(3):
-        x = robot_state[i, S_POS]
-        if noise is not None:
-            x += _at(noise, k, i)
-        meas[i] = quantise(x, resolution[i])
-
-
-@njit_kernel
 def _reference(reference, k, vr, ar):
     """The reference of step k into vr, ar; None: x_ref = 0 (zeros written once, before the loop)."""
     if reference is not None:
@@ -191,15 +181,6 @@ def _record(samples, wheel_force, r, robot_state, omni, cs, wheels, allocates, h
 
 
 @njit_kernel
-def _plant(decoupled, omni, robot_state, force, dt, p_structure):
-    """The plant moves under force (N, N, N m) for dt; the one of decoupled, omni given runs."""
-    if decoupled is not None:
-        plant_step(decoupled, robot_state, force, dt, p_structure)
-    if omni is not None:
-        omni_step(omni, robot_state, force, dt)
-
-
-@njit_kernel
 def closed_loop(robot, controller, hand, sensor, reference, recording, dt, n_steps, every, scratch,
                 c_structure, p_structure):
     """Run ``n_steps`` periods; record every ``every``-th sample.
@@ -214,17 +195,30 @@ def closed_loop(robot, controller, hand, sensor, reference, recording, dt, n_ste
     batch's specialisation (:func:`_batch_kernel`), or GENERIC.
     Returns the first fault code (0 if none).
     """
+    # the members that may be None are handed on as arguments, where numba prunes their branches
+    return _periods(robot.decoupled, robot.omni, sensor.noise, reference, recording, robot.state, controller,
+                    hand, sensor.resolution, dt, n_steps, every, scratch, c_structure, p_structure)
+
+
+@njit_kernel
+def _periods(decoupled, omni, noise, reference, recording, pS, controller, hand, resolution, dt, n_steps, every,
+             scratch, c_structure, p_structure):
+    """:func:`closed_loop`'s periods, its optional members (None: unused) as arguments of their own."""
     meas, out, force, push, vr, ar = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4], scratch[5]
     out[:] = 0.0
     vr[:] = 0.0
     ar[:] = 0.0
     p, cs, wheels = controller.params[0], controller.state[0], controller.wheels
-    pS = robot.state
     first_fault = Fault.NONE
     # counters, not k % every: that integer division per period was 13 ns per axis-step of a batch
     r, next_record = 0, 0
     for k in range(n_steps):
-        _measure(pS, sensor.resolution, sensor.noise, k, meas)
+        # the encoders read the plant's position at t_k: noise and quantisation
+        for i in range(3):
+            x = pS[i, S_POS]
+            if noise is not None:
+                x += _at(noise, k, i)
+            meas[i] = quantise(x, resolution[i])
         _reference(reference, k, vr, ar)
         code = controller_step(p, cs, wheels, k * dt, meas, vr, ar, out, c_structure)
         if code != Fault.NONE and first_fault == Fault.NONE:
@@ -234,11 +228,14 @@ def closed_loop(robot, controller, hand, sensor, reference, recording, dt, n_ste
                                     pS[i, S_VEL], dt, hand.tracking)
             force[i] = out[i] + push[i]
         if recording is not None and k == next_record:
-            _record(recording.samples, recording.wheel_force, r, pS, robot.omni, cs, wheels, p.allocate,
-                    push, out, code)
+            _record(recording.samples, recording.wheel_force, r, pS, omni, cs, wheels, p.allocate, push, out, code)
             r += 1
             next_record += every
-        _plant(robot.decoupled, robot.omni, pS, force, dt, p_structure)
+        # the plant moves under the wrench and the push for dt (the one of the two plants given)
+        if decoupled is not None:
+            plant_step(decoupled, pS, force, dt, p_structure)
+        if omni is not None:
+            omni_step(omni, pS, force, dt)
     return first_fault
 
 
