@@ -190,6 +190,9 @@ class CompliantController:
 _CONTIGUOUS = (8,)  # strides of a C-contiguous float64 (3,) array
 
 
+_ENTRY_POINTS: dict = {}
+
+
 def _compiled_update(params, state, wheels, io):
     """controller_update's compiled specialisation for these records, called without numba's dispatcher.
 
@@ -197,11 +200,15 @@ def _compiled_update(params, state, wheels, io):
     Python-level lookup of ~0.5 us per record array (a plain float array has a C fast
     path), so the real-time update calls the compiled entry point of the one
     specialisation its arguments have (their types never change for a configured
-    controller; ``update`` hands it a C-contiguous float64 position). Without numba: the
+    controller; ``update`` hands it a C-contiguous float64 position). Looked up once per
+    process (finding it costs ~0.7 ms, more than a short simulation). Without numba: the
     Python function.
     """
     if not JIT:
         return controller_update
-    from numba import typeof
-    signature = tuple(typeof(a) for a in (params, state, wheels, 0.0, np.zeros(3), io))
-    return controller_update.compile(signature)
+    key = (params.dtype, state.dtype, wheels.dtype)
+    if key not in _ENTRY_POINTS:
+        from numba import typeof
+        signature = tuple(typeof(a) for a in (params, state, wheels, 0.0, np.zeros(3), io))
+        _ENTRY_POINTS[key] = controller_update.compile(signature)
+    return _ENTRY_POINTS[key]

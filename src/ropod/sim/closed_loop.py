@@ -150,34 +150,29 @@ def _at(arr, k, i):
     return arr[k, i] if arr.shape[0] > 1 else arr[0, i]
 
 
-@njit_kernel
+@njit_inline
 def _reference(reference, k, vr, ar):
-    """The reference of step k into vr, ar; None: x_ref = 0 (zeros written once, before the loop)."""
-    if reference is not None:
-        for i in range(3):
-            vr[i] = _at(reference.velocity, k, i)
-            ar[i] = _at(reference.acceleration, k, i)
+    """The reference of step k into vr, ar (x_ref = 0 without one: zeros, written before the loop)."""
+    for i in range(3):
+        vr[i] = _at(reference.velocity, k, i)
+        ar[i] = _at(reference.acceleration, k, i)
 
 
-@njit_kernel
-def _record(samples, wheel_force, r, robot_state, omni, cs, wheels, allocates, hand, out, code):
-    """Sample r of the record: the true plant state, push, wrench and the controller's view."""
-    sample = samples[r]
+@njit_inline
+def _record(sample, wheel_force, robot_state, cs, wheels, allocates, push, out, code):
+    """A recorded sample: the true plant state, push, wrench and the controller's view."""
     for i in range(3):
         sample.position[i] = robot_state[i, S_POS]
         sample.velocity[i] = robot_state[i, S_VEL]
-        sample.push[i] = hand[i]
+        sample.push[i] = push[i]
         sample.force[i] = out[i]
         sample.f_ext_hat[i] = cs.f_hat[i]
         sample.force_unlimited[i] = cs.f_unlimited[i]
         sample.aid_factor[i] = cs.alpha[i]
     if allocates:
         for j in range(wheels.shape[0]):
-            wheel_force[r, j] = wheels[j].force
+            wheel_force[j] = wheels[j].force
     sample.fault = code
-    if omni is not None:
-        for i in range(3):
-            sample.world_pose[i] = robot_state[i, S_WORLD]
 
 
 @njit_kernel
@@ -219,7 +214,8 @@ def _periods(decoupled, omni, noise, reference, recording, pS, controller, hand,
             if noise is not None:
                 x += _at(noise, k, i)
             meas[i] = quantise(x, resolution[i])
-        _reference(reference, k, vr, ar)
+        if reference is not None:
+            _reference(reference, k, vr, ar)
         code = controller_step(p, cs, wheels, k * dt, meas, vr, ar, out, c_structure)
         if code != Fault.NONE and first_fault == Fault.NONE:
             first_fault = code
@@ -228,7 +224,11 @@ def _periods(decoupled, omni, noise, reference, recording, pS, controller, hand,
                                     pS[i, S_VEL], dt, hand.tracking)
             force[i] = out[i] + push[i]
         if recording is not None and k == next_record:
-            _record(recording.samples, recording.wheel_force, r, pS, omni, cs, wheels, p.allocate, push, out, code)
+            sample = recording.samples[r]
+            _record(sample, recording.wheel_force[r], pS, cs, wheels, p.allocate, push, out, code)
+            if omni is not None:  # the omni plant's world pose (the decoupled plant has none)
+                for i in range(3):
+                    sample.world_pose[i] = pS[i, S_WORLD]
             r += 1
             next_record += every
         # the plant moves under the wrench and the push for dt (the one of the two plants given)
