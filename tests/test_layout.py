@@ -49,11 +49,6 @@ NOT_YET_CONVERTED = {
     "sim/wheel_base.py",
     "sim/operator.py",
     "sim/base.py",
-    # code tables that are to become IntEnum / IntFlag in their own modules (not index tables
-    # of a kernel, but numbered by hand all the same): the command line's exit codes, a run
-    # record's per-period flags
-    "cli.py",
-    "runtime/record.py",
 }
 
 

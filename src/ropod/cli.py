@@ -17,7 +17,7 @@ import sys
 import tempfile
 import time
 import traceback
-from enum import Enum
+from enum import Enum, IntEnum
 from pathlib import Path
 
 import numpy as np
@@ -57,7 +57,17 @@ from .plant.sensors import DEFAULT_RESOLUTION, Encoders
 from .sim import operator as op
 from .sim.closed_loop import simulate
 
-EXIT_FAILED, EXIT_USAGE, EXIT_BUG = 1, 2, 70  # 70: EX_SOFTWARE of sysexits.h
+
+
+class ExitCode(IntEnum):
+    """The command line's exit codes (0: success)."""
+
+    FAILED = 1  # a criterion or check failed, or the run ended in the safe state
+    USAGE = 2   # bad input: an option, a file, a value (one line says which)
+    BUG = 70    # EX_SOFTWARE of sysexits.h: a crash inside ropod
+
+
+EXIT_FAILED, EXIT_USAGE, EXIT_BUG = ExitCode
 
 
 def _report_to() -> str:

@@ -20,6 +20,7 @@ logger itself dies, the file keeps every complete chunk (:mod:`ropod.log`).
 
 from __future__ import annotations
 
+import enum
 import math
 import multiprocessing
 from dataclasses import dataclass
@@ -31,8 +32,20 @@ import numpy as np
 from ..sim.response import Response
 from .child import wait_started
 
-# per-period flags of the record
-F_MISSED, F_REPEATED, F_READ_FAILED, F_SKIPPED, F_WRITE_FAILED = 1, 2, 4, 8, 16
+
+
+class PeriodFlag(enum.IntFlag):
+    """What happened in one period of a run: the bits of :attr:`RunRecord.flags`."""
+
+    MISSED = 1        # the period's work ended after its deadline (RunnerConfig.deadline periods)
+    REPEATED = 2      # the base gave the same sample as the period before (no new encoder reading)
+    READ_FAILED = 4   # the read failed or timed out
+    SKIPPED = 8       # the period was lost whole (the loop woke too late to run it)
+    WRITE_FAILED = 16  # the write of the wheel forces to the base failed (the link is down)
+
+
+# the same bits as plain ints, for the 1 kHz loop (an IntFlag's | is Python code)
+F_MISSED, F_REPEATED, F_READ_FAILED, F_SKIPPED, F_WRITE_FAILED = (int(f) for f in PeriodFlag)
 
 # (name, dtype, columns: 0 = a scalar per period, "wheels" = one per wheel)
 _LAYOUT = (("timepts", np.float64, 0), ("wake", np.float64, 0), ("read_done", np.float64, 0),
@@ -226,5 +239,5 @@ class LogProcess:
         self.rec.release()
 
 
-__all__ = ["F_MISSED", "F_READ_FAILED", "F_REPEATED", "F_SKIPPED", "F_WRITE_FAILED", "LogProcess",
+__all__ = ["PeriodFlag", "F_MISSED", "F_READ_FAILED", "F_REPEATED", "F_SKIPPED", "F_WRITE_FAILED", "LogProcess",
            "RunRecord", "log_rows"]
