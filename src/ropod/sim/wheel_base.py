@@ -34,7 +34,6 @@ from .._jit import njit_kernel
 from ..kinematics import OmniGeometry
 from ..params import ParameterError, check_finite, check_nonnegative, check_positive
 from ..plant.omni import (
-    N_WHEELS,
     S_POS,
     S_VEL,
     S_WORLD,
@@ -161,7 +160,7 @@ class SimulatedWheelBase:
         self._plant = plant
         self.geometry: OmniGeometry = plant.params_obj.geometry
         n = self.geometry.n_wheels
-        self._rim_rows = np.ascontiguousarray(self.geometry.twist_to_rim) / self.geometry.wheel_radius
+        self._rim_rows = np.ascontiguousarray(self.geometry.twist_to_wheel)
         self._w2b = np.ascontiguousarray(self.geometry.force_to_wrench, dtype=float)
         self.angle_resolution = check_nonnegative("angle_resolution", angle_resolution)
         self.noise_std = check_nonnegative("noise_std", noise_std)
@@ -216,13 +215,13 @@ class SimulatedWheelBase:
     @property
     def truth(self) -> Truth:
         s = self._plant.state
-        return Truth(self._k * self.dt, s[:, S_POS].copy(), s[:, S_VEL].copy(), s[:, S_WORLD].copy(),
+        return Truth(self._k * self.dt, s[:3, S_POS].copy(), s[:3, S_VEL].copy(), s[:3, S_WORLD].copy(),
                      self._push.copy(), self._applied.copy())
 
     def truth_vector(self) -> list[float]:
         """push, velocity and world pose of :attr:`truth` as 9 floats (cheap, for a wire)."""
         s = self._plant.state
-        return [*self._push.tolist(), *s[:, S_VEL].tolist(), *s[:, S_WORLD].tolist()]
+        return [*self._push.tolist(), *s[:3, S_VEL].tolist(), *s[:3, S_WORLD].tolist()]
 
     @property
     def enabled(self) -> bool:
@@ -267,16 +266,16 @@ class SimulatedWheelBase:
     def carry(self, load: LoadModel) -> None:
         """Put ``load`` on the base now (e.g. 464 kg on the 36 kg base: 500 kg in all).
 
-        Mass and yaw inertia grow as :class:`LoadModel` says; each wheel carries a
-        third of the added normal force, so its Coulomb (and static) friction grows
-        by ``rolling_resistance N / 3`` and its drive damping by
-        ``damping_per_newton N / 3``. Momentum is kept (the load, at rest, is
+        Mass and yaw inertia grow as :class:`LoadModel` says; each of the n wheels carries
+        an n-th of the added normal force N, so its Coulomb (and static) friction grows
+        by ``rolling_resistance N / n`` and its drive damping by
+        ``damping_per_newton N / n``. Momentum is kept (the load, at rest, is
         picked up inelastically), so the twist drops by the mass and inertia ratios.
         """
         if not isinstance(load, LoadModel):
             raise ParameterError(f"load = {load!r}: must be a LoadModel")
         old = self._plant.params_obj
-        share = load.mass * load.gravity / N_WHEELS
+        share = load.mass * load.gravity / self.geometry.n_wheels
         wheels = tuple(WheelFriction(w.damping + load.damping_per_newton * share,
                                      w.coulomb + load.rolling_resistance * share,
                                      w.static + load.static_ratio * load.rolling_resistance * share,
@@ -284,7 +283,7 @@ class SimulatedWheelBase:
         new = OmniParams(old.mass + load.mass, old.inertia + load.mass * load.radius_of_gyration ** 2,
                          wheels, old.geometry, old.coriolis, old.substeps)
         s = self._plant.state
-        v = s[:, S_VEL] * np.array([old.mass / new.mass, old.mass / new.mass, old.inertia / new.inertia])
+        v = s[:3, S_VEL] * np.array([old.mass / new.mass, old.mass / new.mass, old.inertia / new.inertia])
         self._plant.params_obj = new
         self._plant.params = omni_params(new)
         omni_set_velocity(self._plant.params, s, float(v[0]), float(v[1]), float(v[2]))
