@@ -182,16 +182,35 @@ from ..params import (
 from .exponential import phi1, phi2
 from .presliding import MAX_SUBSTEPS, NUMERICAL_DAMPING_RATIO, Bristles, bristle_step, check_level
 
-# packed parameter layout (1-D) of a base with n >= 3 wheels; the offsets past
-# the header are functions of n (the _o_* helpers, used by the packing too)
-O_MASS, O_INERTIA, O_NSUB, O_CORIOLIS, O_NWHEELS = 0, 1, 2, 3, 4
-O_J = 5  # J (n x 3, row-major): body twist -> rim speeds; then, at _o_*(n):
-#   J+ (3 x n): rim speeds -> body twist ((J^T J)^-1 J^T; J^-1 for three wheels)
-#   M_w = J+^T M_b J+ (n x n, kg); D_w = diag(d) + J+^T L^T D_r L J+ (n x n, N s/m)
-#   c_j, static_j (n each, N); per mode m (bitmask of free wheels, 2^n of them):
-#   V (n x 3, rows = wheels), mu (3, 1/s), H (n x 3, holding split of the stuck wheels);
-#   bristle stiffness, damping (n each, N/m, N s/m; 0: rigid), highest bristle mode (rad/s);
-#   M_b, D_b (3 x 3 each: body mass and damping, for the redundant wheels' pre-sliding)
+
+def omni_record(n: int) -> np.dtype:
+    """The omni kernel's parameters for a base of n >= 3 wheels: one record (the shapes depend
+    on n, so numba compiles one kernel per wheel count), held as an array of shape (1,) that
+    the kernels read as ``P[0]``; filled by :func:`omni_params`. Units in the field comments."""
+    f8 = np.float64
+    return np.dtype([
+        ("mass", f8),                      # M, kg
+        ("inertia", f8),                   # I about the body origin (yaw), kg m^2
+        ("substeps", np.int64),            # sub-steps per control period
+        ("coriolis", np.bool_),            # the rotating-frame term M wz (vy, -vx) of (O1)
+        ("n_wheels", np.int64),            # n
+        ("twist_to_rim", f8, (n, 3)),      # J: body twist -> rim speeds (1, 1, m)
+        ("rim_to_twist", f8, (3, n)),      # J+ = (J^T J)^-1 J^T: rim speeds -> twist (J^-1, 3 wheels)
+        ("mass_wheel", f8, (n, n)),        # M_w = J+^T M_b J+, kg
+        ("damping_wheel", f8, (n, n)),     # D_w = diag(d) + J+^T L^T D_r L J+, N s/m
+        ("coulomb", f8, (n,)),             # c_j, N
+        ("static", f8, (n,)),              # static_j, N
+        ("mode_rim", f8, (1 << n, n, 3)),  # V of mode m (free bitmask): modal coordinate k -> rim speed of j
+        ("mode_rate", f8, (1 << n, 3)),    # mu of mode m, 1/s
+        ("mode_hold", f8, (1 << n, n, 3)),  # H of mode m: constraint wrench -> stuck wheels' holding, N
+        ("bristle_stiffness", f8, (n,)),   # sigma0_j, N/m; 0: rigid wheels
+        ("bristle_damping", f8, (n,)),     # sigma1_j, N s/m
+        ("bristle_omega", f8),             # highest bristle mode of the base, rad/s: sets the sub-steps
+        ("body_mass", f8, (3, 3)),         # M_b = diag(M, M, I)
+        ("body_damping", f8, (3, 3)),      # D_b = J^T diag(d) J + L^T diag(d_r) L
+    ], align=True)
+
+
 # state layout (columns; rows: body axes for POS, VEL, WORLD, DIAG, wheels for the others)
 S_POS, S_VEL, S_RIM, S_WORLD, S_DIAG = 0, 1, 2, 3, 4
 S_BRISTLE = 5  # bristle deflection of wheel j (m), with pre-sliding
@@ -204,97 +223,11 @@ MAX_WHEELS = 8  # 2^n modes are precomputed: 256 for eight wheels (four two-whee
 
 
 # --------------------------------------------------------------------------
-# kernel helpers (scalar arithmetic over the packed array, no allocation)
+# kernel helpers (scalar arithmetic over the parameter record p = P[0], no allocation)
 # --------------------------------------------------------------------------
 
 @njit_inline
-def _o_jinv(n):
-    return O_J + 3 * n
-
-
-@njit_inline
-def _o_mw(n):
-    return O_J + 6 * n
-
-
-@njit_inline
-def _o_dw(n):
-    return O_J + 6 * n + n * n
-
-
-@njit_inline
-def _o_coulomb(n):
-    return O_J + 6 * n + 2 * n * n
-
-
-@njit_inline
-def _o_static(n):
-    return O_J + 7 * n + 2 * n * n
-
-
-@njit_inline
-def _o_modes(n):
-    return O_J + 8 * n + 2 * n * n
-
-
-@njit_inline
-def _mode_size(n):
-    return 6 * n + 3
-
-
-@njit_inline
-def _o_sigma0(n):
-    return _o_modes(n) + (1 << n) * _mode_size(n)
-
-
-@njit_inline
-def _o_body(n):
-    """Offset of M_b (3 x 3), followed by D_b (3 x 3)."""
-    return _o_sigma0(n) + 2 * n + 1
-
-
-@njit_inline
-def omni_params_size(n):
-    return _o_body(n) + 18
-
-
-@njit_inline
-def _n(P):
-    return int(P[O_NWHEELS])
-
-
-@njit_inline
-def _Jinv(P, n, i, j):
-    return P[O_J + 3 * n + n * i + j]
-
-
-@njit_inline
-def _Mw(P, n, j, l):
-    return P[O_J + 6 * n + n * j + l]
-
-
-@njit_inline
-def _Dw(P, n, j, l):
-    return P[O_J + 6 * n + n * n + n * j + l]
-
-
-@njit_inline
-def _V(P, n, m, j, k):
-    return P[_o_modes(n) + m * _mode_size(n) + 3 * j + k]
-
-
-@njit_inline
-def _mu(P, n, m, k):
-    return P[_o_modes(n) + m * _mode_size(n) + 3 * n + k]
-
-
-@njit_inline
-def _H(P, n, m, j, i):
-    return P[_o_modes(n) + m * _mode_size(n) + 3 * n + 3 + 3 * j + i]
-
-
-@njit_inline
-def _modal_start(P, S, n, m):
+def _modal_start(p, S, n, m):
     """Modal coordinates of mode m: q = V^T M_w s, g = V^T (f - sigma c) (free wheels)."""
     q0 = 0.0
     q1 = 0.0
@@ -307,14 +240,14 @@ def _modal_start(P, S, n, m):
             continue
         ms = 0.0
         for l in range(n):
-            ms += _Mw(P, n, j, l) * S[l, S_RIM]
-        force = S[j, S_FORCE] - S[j, S_SIGN] * P[_o_coulomb(n) + j]
-        q0 += _V(P, n, m, j, 0) * ms
-        q1 += _V(P, n, m, j, 1) * ms
-        q2 += _V(P, n, m, j, 2) * ms
-        g0 += _V(P, n, m, j, 0) * force
-        g1 += _V(P, n, m, j, 1) * force
-        g2 += _V(P, n, m, j, 2) * force
+            ms += p.mass_wheel[j, l] * S[l, S_RIM]
+        force = S[j, S_FORCE] - S[j, S_SIGN] * p.coulomb[j]
+        q0 += p.mode_rim[m, j, 0] * ms
+        q1 += p.mode_rim[m, j, 1] * ms
+        q2 += p.mode_rim[m, j, 2] * ms
+        g0 += p.mode_rim[m, j, 0] * force
+        g1 += p.mode_rim[m, j, 1] * force
+        g2 += p.mode_rim[m, j, 2] * force
     return q0, q1, q2, g0, g1, g2
 
 
@@ -327,28 +260,28 @@ def _q_at(q, g, mu, t):
 
 
 @njit_inline
-def _rim_at(P, n, m, j, q0, q1, q2, g0, g1, g2, t):
+def _rim_at(p, n, m, j, q0, q1, q2, g0, g1, g2, t):
     """Rim speed of free wheel j at time t in mode m (closed form)."""
-    a, _ = _q_at(q0, g0, _mu(P, n, m, 0), t)
-    b, _ = _q_at(q1, g1, _mu(P, n, m, 1), t)
-    c, _ = _q_at(q2, g2, _mu(P, n, m, 2), t)
-    return _V(P, n, m, j, 0) * a + _V(P, n, m, j, 1) * b + _V(P, n, m, j, 2) * c
+    a, _ = _q_at(q0, g0, p.mode_rate[m, 0], t)
+    b, _ = _q_at(q1, g1, p.mode_rate[m, 1], t)
+    c, _ = _q_at(q2, g2, p.mode_rate[m, 2], t)
+    return p.mode_rim[m, j, 0] * a + p.mode_rim[m, j, 1] * b + p.mode_rim[m, j, 2] * c
 
 
 @njit_inline
-def _residual(P, S, n, j):
+def _residual(p, S, n, j):
     """Row j of (O2) left over at the accelerations S_ACC: f_j - D_w[j] s - M_w[j] a (N)."""
     lam = S[j, S_FORCE]
     for l in range(n):
-        lam -= _Dw(P, n, j, l) * S[l, S_RIM]
-    acc = _Mw(P, n, j, 0) * S[0, S_ACC]
+        lam -= p.damping_wheel[j, l] * S[l, S_RIM]
+    acc = p.mass_wheel[j, 0] * S[0, S_ACC]
     for l in range(1, n):
-        acc += _Mw(P, n, j, l) * S[l, S_ACC]
+        acc += p.mass_wheel[j, l] * S[l, S_ACC]
     return lam - acc
 
 
 @njit_inline
-def _holds(P, S, n, m, static_tol):
+def _holds(p, S, n, m, static_tol):
     """Whether every stuck wheel of mode m holds, |lambda_j| <= static_j, at the accelerations S_ACC.
 
     Three wheels (J square): lambda_j is the residual of row j of (O2). More wheels: the
@@ -357,45 +290,45 @@ def _holds(P, S, n, m, static_tol):
     """
     if n == 3:
         for j in range(n):
-            if (m >> j) & 1 == 0 and abs(_residual(P, S, n, j)) > P[_o_static(n) + j] * static_tol:
+            if (m >> j) & 1 == 0 and abs(_residual(p, S, n, j)) > p.static[j] * static_tol:
                 return False
         return True
     w0 = 0.0
     w1 = 0.0
     w2 = 0.0
     for j in range(n):
-        r = _residual(P, S, n, j) - S[j, S_SIGN] * P[_o_coulomb(n) + j]
-        w0 += P[O_J + 3 * j] * r
-        w1 += P[O_J + 3 * j + 1] * r
-        w2 += P[O_J + 3 * j + 2] * r
+        r = _residual(p, S, n, j) - S[j, S_SIGN] * p.coulomb[j]
+        w0 += p.twist_to_rim[j, 0] * r
+        w1 += p.twist_to_rim[j, 1] * r
+        w2 += p.twist_to_rim[j, 2] * r
     for j in range(n):
         if (m >> j) & 1 == 1:
             continue
-        lam = _H(P, n, m, j, 0) * w0 + _H(P, n, m, j, 1) * w1 + _H(P, n, m, j, 2) * w2
-        if abs(lam) > P[_o_static(n) + j] * static_tol:
+        lam = p.mode_hold[m, j, 0] * w0 + p.mode_hold[m, j, 1] * w1 + p.mode_hold[m, j, 2] * w2
+        if abs(lam) > p.static[j] * static_tol:
             return False
     return True
 
 
 @njit_inline
-def _consistent(P, S, n, m, static_tol):
+def _consistent(p, S, n, m, static_tol):
     """Whether mode m (free bitmask) with the signs S_SIGN is consistent at the current state.
 
     Free wheels at rest must accelerate along their sign; stuck wheels must hold (:func:`_holds`).
     """
-    q0, q1, q2, g0, g1, g2 = _modal_start(P, S, n, m)
+    q0, q1, q2, g0, g1, g2 = _modal_start(p, S, n, m)
     # free accelerations a_j = sum_k V[j,k] (g_k - mu_k q_k), zero for the stuck wheels
     for j in range(n):
         if (m >> j) & 1 == 0:
             S[j, S_ACC] = 0.0
             continue
-        aj = (_V(P, n, m, j, 0) * (g0 - _mu(P, n, m, 0) * q0)
-              + _V(P, n, m, j, 1) * (g1 - _mu(P, n, m, 1) * q1)
-              + _V(P, n, m, j, 2) * (g2 - _mu(P, n, m, 2) * q2))
+        aj = (p.mode_rim[m, j, 0] * (g0 - p.mode_rate[m, 0] * q0)
+              + p.mode_rim[m, j, 1] * (g1 - p.mode_rate[m, 1] * q1)
+              + p.mode_rim[m, j, 2] * (g2 - p.mode_rate[m, 2] * q2))
         if S[j, S_RIM] == 0.0 and not S[j, S_SIGN] * aj > 0.0:
             return False
         S[j, S_ACC] = aj
-    return _holds(P, S, n, m, static_tol)
+    return _holds(p, S, n, m, static_tol)
 
 
 @njit_inline
@@ -418,7 +351,7 @@ def _popcount(bits):
 
 
 @njit_inline
-def _mode(P, S, n):
+def _mode(p, S, n):
     """Free-wheel bitmask m of the current state, its signs sigma_j into S_SIGN.
 
     Enumerates stuck subsets of the wheels at rest, largest first, then the
@@ -443,29 +376,29 @@ def _mode(P, S, n):
                     continue
                 for j in range(n):
                     S[j, S_SIGN] = _sign_of(S, j, rest, breaking, back)
-                if _consistent(P, S, n, full & ~stuck, 1.0):
+                if _consistent(p, S, n, full & ~stuck, 1.0):
                     return full & ~stuck
     return -1
 
 
 @njit_inline
-def _advance(P, S, n, m, q0, q1, q2, g0, g1, g2, t):
+def _advance(p, S, n, m, q0, q1, q2, g0, g1, g2, t):
     """Move the state by t in mode m: rim speeds and body positions (closed form).
 
     Returns the body increment (dx, dy, dphi) = J+ int s dt.
     """
-    a, ia = _q_at(q0, g0, _mu(P, n, m, 0), t)
-    b, ib = _q_at(q1, g1, _mu(P, n, m, 1), t)
-    c, ic = _q_at(q2, g2, _mu(P, n, m, 2), t)
+    a, ia = _q_at(q0, g0, p.mode_rate[m, 0], t)
+    b, ib = _q_at(q1, g1, p.mode_rate[m, 1], t)
+    c, ic = _q_at(q2, g2, p.mode_rate[m, 2], t)
     for j in range(n):
         if (m >> j) & 1 == 0:
             S[j, S_WORK] = 0.0
             continue  # stuck: s_j stays exactly 0
-        S[j, S_RIM] = _V(P, n, m, j, 0) * a + _V(P, n, m, j, 1) * b + _V(P, n, m, j, 2) * c
-        S[j, S_WORK] = _V(P, n, m, j, 0) * ia + _V(P, n, m, j, 1) * ib + _V(P, n, m, j, 2) * ic
-    dx = _rim_to_body(P, S, n, 0, S_WORK)
-    dy = _rim_to_body(P, S, n, 1, S_WORK)
-    dphi = _rim_to_body(P, S, n, 2, S_WORK)
+        S[j, S_RIM] = p.mode_rim[m, j, 0] * a + p.mode_rim[m, j, 1] * b + p.mode_rim[m, j, 2] * c
+        S[j, S_WORK] = p.mode_rim[m, j, 0] * ia + p.mode_rim[m, j, 1] * ib + p.mode_rim[m, j, 2] * ic
+    dx = _rim_to_body(p, S, n, 0, S_WORK)
+    dy = _rim_to_body(p, S, n, 1, S_WORK)
+    dphi = _rim_to_body(p, S, n, 2, S_WORK)
     S[0, S_POS] += dx
     S[1, S_POS] += dy
     S[2, S_POS] += dphi
@@ -473,11 +406,11 @@ def _advance(P, S, n, m, q0, q1, q2, g0, g1, g2, t):
 
 
 @njit_inline
-def _rim_to_body(P, S, n, i, column):
+def _rim_to_body(p, S, n, i, column):
     """Body component i of J+ applied to the per-wheel column ``column`` of S."""
-    acc = _Jinv(P, n, i, 0) * S[0, column]
+    acc = p.rim_to_twist[i, 0] * S[0, column]
     for j in range(1, n):
-        acc += _Jinv(P, n, i, j) * S[j, column]
+        acc += p.rim_to_twist[i, j] * S[j, column]
     return acc
 
 
@@ -489,14 +422,14 @@ def _world_update(S, dx, dy, dphi):
 
 
 @njit_inline
-def _twist_from_rim(P, S, n):
+def _twist_from_rim(p, S, n):
     # nu = J+ s  (O2)
     for i in range(3):
-        S[i, S_VEL] = _rim_to_body(P, S, n, i, S_RIM)
+        S[i, S_VEL] = _rim_to_body(p, S, n, i, S_RIM)
 
 
 @njit_inline
-def _hold_projection(P, S, n, m, zero):
+def _hold_projection(p, S, n, m, zero):
     """s (in S_WORK) projected M_w-orthogonally onto the motions of mode m (wheels ``zero`` at rest).
 
     Three wheels: s_F += M_FF^-1 M_FZ s_Z (M_FF^-1 = V V^T), then s_Z = 0. More wheels: the
@@ -506,22 +439,22 @@ def _hold_projection(P, S, n, m, zero):
         acc = 0.0
         for l in range(n):
             if n != 3 or (zero >> l) & 1:
-                acc += _Mw(P, n, j, l) * S[l, S_WORK]
+                acc += p.mass_wheel[j, l] * S[l, S_WORK]
         S[j, S_ACC] = acc
     w0 = 0.0
     w1 = 0.0
     w2 = 0.0
     for j in range(n):
-        w0 += _V(P, n, m, j, 0) * S[j, S_ACC]
-        w1 += _V(P, n, m, j, 1) * S[j, S_ACC]
-        w2 += _V(P, n, m, j, 2) * S[j, S_ACC]
+        w0 += p.mode_rim[m, j, 0] * S[j, S_ACC]
+        w1 += p.mode_rim[m, j, 1] * S[j, S_ACC]
+        w2 += p.mode_rim[m, j, 2] * S[j, S_ACC]
     for j in range(n):
-        step = _V(P, n, m, j, 0) * w0 + _V(P, n, m, j, 1) * w1 + _V(P, n, m, j, 2) * w2
+        step = p.mode_rim[m, j, 0] * w0 + p.mode_rim[m, j, 1] * w1 + p.mode_rim[m, j, 2] * w2
         S[j, S_WORK] = S[j, S_WORK] + step if n == 3 else step
 
 
 @njit_inline
-def _coriolis(P, S, n, dphi, hold_rest=True):
+def _coriolis(p, S, n, dphi, hold_rest=True):
     """Coriolis split: rotate the translational twist by -dphi, keep wheels at rest at rest.
 
     The rotation is the exact flow of dv/dt = wz (vy, -vx) (it keeps the kinetic
@@ -541,17 +474,17 @@ def _coriolis(P, S, n, dphi, hold_rest=True):
     vx, vy = c * vx + s * vy, -s * vx + c * vy
     wz = S[2, S_VEL]
     for j in range(n):
-        S[j, S_WORK] = P[O_J + 3 * j] * vx + P[O_J + 3 * j + 1] * vy + P[O_J + 3 * j + 2] * wz
+        S[j, S_WORK] = p.twist_to_rim[j, 0] * vx + p.twist_to_rim[j, 1] * vy + p.twist_to_rim[j, 2] * wz
     m = ((1 << n) - 1) & ~zero
     if zero != 0 and m != 0:
-        _hold_projection(P, S, n, m, zero)
+        _hold_projection(p, S, n, m, zero)
     for j in range(n):
         S[j, S_RIM] = 0.0 if (zero >> j) & 1 else S[j, S_WORK]
-    _twist_from_rim(P, S, n)
+    _twist_from_rim(p, S, n)
 
 
 @njit_inline
-def _stop_event(P, S, n, m, q0, q1, q2, g0, g1, g2, t_left):
+def _stop_event(p, S, n, m, q0, q1, q2, g0, g1, g2, t_left):
     """(time, wheel) of the first sliding wheel to stop within t_left in mode m; wheel -1: none.
 
     A sign change in (0, t] is located by bisection on the closed form.
@@ -562,13 +495,13 @@ def _stop_event(P, S, n, m, q0, q1, q2, g0, g1, g2, t_left):
         if (m >> j) & 1 == 0:
             continue
         sj = S[j, S_SIGN]
-        if sj * _rim_at(P, n, m, j, q0, q1, q2, g0, g1, g2, t_event) > 0.0:
+        if sj * _rim_at(p, n, m, j, q0, q1, q2, g0, g1, g2, t_event) > 0.0:
             continue
         lo = 0.0
         hi = t_event
         for _ in range(BISECTION_STEPS):
             mid = 0.5 * (lo + hi)
-            if sj * _rim_at(P, n, m, j, q0, q1, q2, g0, g1, g2, mid) > 0.0:
+            if sj * _rim_at(p, n, m, j, q0, q1, q2, g0, g1, g2, mid) > 0.0:
                 lo = mid
             else:
                 hi = mid
@@ -578,7 +511,7 @@ def _stop_event(P, S, n, m, q0, q1, q2, g0, g1, g2, t_left):
 
 
 @njit_inline
-def _substep(P, S, n, h):
+def _substep(p, S, n, h):
     """One sub-step h of the rigid wheels (module docstring, steps 1-3); returns the body increment."""
     t_left = h
     n_events = 0
@@ -586,20 +519,20 @@ def _substep(P, S, n, h):
     by = 0.0
     bphi = 0.0
     while t_left > 0.0:
-        m = _mode(P, S, n)
+        m = _mode(p, S, n)
         if m < 0:
             S[D_NO_MODE, S_DIAG] += 1.0
             break
         if m == 0:
             break  # all wheels stuck: the body is at rest for the rest of the sub-step
-        q0, q1, q2, g0, g1, g2 = _modal_start(P, S, n, m)
+        q0, q1, q2, g0, g1, g2 = _modal_start(p, S, n, m)
         t_event = t_left
         wheel = -1
         if n_events < MAX_EVENTS:
-            t_event, wheel = _stop_event(P, S, n, m, q0, q1, q2, g0, g1, g2, t_left)
+            t_event, wheel = _stop_event(p, S, n, m, q0, q1, q2, g0, g1, g2, t_left)
         else:
             S[D_EVENT_CAP, S_DIAG] += 1.0
-        dx, dy, dphi = _advance(P, S, n, m, q0, q1, q2, g0, g1, g2, t_event)
+        dx, dy, dphi = _advance(p, S, n, m, q0, q1, q2, g0, g1, g2, t_event)
         bx += dx
         by += dy
         bphi += dphi
@@ -617,25 +550,26 @@ def _substep(P, S, n, h):
 def omni_step(P, S, wrench, dt):
     """Advance the base by ``dt`` s under the body wrench ``wrench[3]`` (N, N, N m) held constant.
 
-    P: packed parameters (:func:`omni_params`); S: state (max(3, n), N_OMNI_STATE), see the
-    module docstring. Allocation-free.
+    P: the parameter record (:func:`omni_params`, read as ``P[0]``); S: state
+    (max(3, n), N_OMNI_STATE), see the module docstring. Allocation-free.
     """
-    n = _n(P)
-    if P[_o_sigma0(n)] > 0.0:
-        _presliding_step(P, S, n, wrench, dt)
+    p = P[0]
+    n = p.n_wheels
+    if p.bristle_stiffness[0] > 0.0:
+        _presliding_step(p, S, n, wrench, dt)
         return
-    nsub = int(P[O_NSUB])
+    nsub = p.substeps
     h = dt / nsub
     # f = J+^T W (O2), the wheel-space applied force, constant over the period
     for j in range(n):
-        S[j, S_FORCE] = (_Jinv(P, n, 0, j) * wrench[0] + _Jinv(P, n, 1, j) * wrench[1]
-                         + _Jinv(P, n, 2, j) * wrench[2])
+        S[j, S_FORCE] = (p.rim_to_twist[0, j] * wrench[0] + p.rim_to_twist[1, j] * wrench[1]
+                         + p.rim_to_twist[2, j] * wrench[2])
     for _ in range(nsub):
-        bx, by, bphi = _substep(P, S, n, h)
+        bx, by, bphi = _substep(p, S, n, h)
         _world_update(S, bx, by, bphi)
-        _twist_from_rim(P, S, n)
-        if P[O_CORIOLIS] != 0.0 and bphi != 0.0:
-            _coriolis(P, S, n, bphi)
+        _twist_from_rim(p, S, n)
+        if p.coriolis and bphi != 0.0:
+            _coriolis(p, S, n, bphi)
 
 
 @njit_inline
@@ -653,57 +587,56 @@ def _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2):
 
 
 @njit_inline
-def _presliding_step(P, S, n, wrench, dt):
+def _presliding_step(p, S, n, wrench, dt):
     """The base with LuGre bristles on every wheel (:mod:`ropod.plant.presliding`) over ``dt``.
 
     No stuck sets: each wheel's friction is its bristles' impulse ``I0_j + I1_j s1_j`` (L3),
     implicit in the end speeds of each sub-step h (:func:`_bristle_wheels3`,
     :func:`_bristle_body`); sub-steps keep the bristle modes' numerical damping bounded.
     """
-    nsub = max(int(P[O_NSUB]), min(MAX_SUBSTEPS, math.ceil(
-        P[_o_sigma0(n) + 2 * n] * dt / (2.0 * NUMERICAL_DAMPING_RATIO))))
+    nsub = max(p.substeps, min(MAX_SUBSTEPS, math.ceil(
+        p.bristle_omega * dt / (2.0 * NUMERICAL_DAMPING_RATIO))))
     h = dt / nsub
     for _ in range(nsub):
         if n == 3:
-            dx, dy, dphi = _bristle_wheels3(P, S, wrench, h)
+            dx, dy, dphi = _bristle_wheels3(p, S, wrench, h)
         else:
-            dx, dy, dphi = _bristle_body(P, S, n, wrench, h)
+            dx, dy, dphi = _bristle_body(p, S, n, wrench, h)
         S[0, S_POS] += dx
         S[1, S_POS] += dy
         S[2, S_POS] += dphi
         _world_update(S, dx, dy, dphi)
-        _twist_from_rim(P, S, n)
-        if P[O_CORIOLIS] != 0.0 and dphi != 0.0:
-            _coriolis(P, S, n, dphi, False)
+        _twist_from_rim(p, S, n)
+        if p.coriolis and dphi != 0.0:
+            _coriolis(p, S, n, dphi, False)
 
 
 @njit_inline
-def _bristle_wheels3(P, S, wrench, h):
+def _bristle_wheels3(p, S, wrench, h):
     """One bristle sub-step of three wheels in wheel space; returns the body increment J^-1 h s1.
 
     (O2) implicit: (M_w + h D_w + diag(I1)) s1 = M_w s0 + h f - I0, f = J^-T W.
     """
-    o_mw, o_dw, o_jinv, o_c, o_s0 = _o_mw(3), _o_dw(3), _o_jinv(3), _o_coulomb(3), _o_sigma0(3)
-    o_s1 = o_s0 + 3
-    f0 = P[o_jinv + 0] * wrench[0] + P[o_jinv + 3] * wrench[1] + P[o_jinv + 6] * wrench[2]
-    f1 = P[o_jinv + 1] * wrench[0] + P[o_jinv + 4] * wrench[1] + P[o_jinv + 7] * wrench[2]
-    f2 = P[o_jinv + 2] * wrench[0] + P[o_jinv + 5] * wrench[1] + P[o_jinv + 8] * wrench[2]
+    Ji, Mw, Dw = p.rim_to_twist, p.mass_wheel, p.damping_wheel
+    k0, k1, c = p.bristle_stiffness, p.bristle_damping, p.coulomb
+    f0 = Ji[0, 0] * wrench[0] + Ji[1, 0] * wrench[1] + Ji[2, 0] * wrench[2]
+    f1 = Ji[0, 1] * wrench[0] + Ji[1, 1] * wrench[1] + Ji[2, 1] * wrench[2]
+    f2 = Ji[0, 2] * wrench[0] + Ji[1, 2] * wrench[1] + Ji[2, 2] * wrench[2]
     s0 = (S[0, S_RIM], S[1, S_RIM], S[2, S_RIM])
     z0 = (S[0, S_BRISTLE], S[1, S_BRISTLE], S[2, S_BRISTLE])
     # M_w s0 + h f, the momentum side that does not depend on the bristles
-    m0 = P[o_mw + 0] * s0[0] + P[o_mw + 1] * s0[1] + P[o_mw + 2] * s0[2] + h * f0
-    m1 = P[o_mw + 3] * s0[0] + P[o_mw + 4] * s0[1] + P[o_mw + 5] * s0[2] + h * f1
-    m2 = P[o_mw + 6] * s0[0] + P[o_mw + 7] * s0[1] + P[o_mw + 8] * s0[2] + h * f2
+    m0 = Mw[0, 0] * s0[0] + Mw[0, 1] * s0[1] + Mw[0, 2] * s0[2] + h * f0
+    m1 = Mw[1, 0] * s0[0] + Mw[1, 1] * s0[1] + Mw[1, 2] * s0[2] + h * f1
+    m2 = Mw[2, 0] * s0[0] + Mw[2, 1] * s0[1] + Mw[2, 2] * s0[2] + h * f2
     speed = (abs(s0[0]), abs(s0[1]), abs(s0[2]))
     s1 = s0
     z1 = z0
     for _ in range(2):  # predictor, corrector
-        c0, d0, i00, i10 = bristle_step(P[o_s0], P[o_s1], P[o_c], z0[0], speed[0], h)
-        c1, d1, i01, i11 = bristle_step(P[o_s0 + 1], P[o_s1 + 1], P[o_c + 1], z0[1], speed[1], h)
-        c2, d2, i02, i12 = bristle_step(P[o_s0 + 2], P[o_s1 + 2], P[o_c + 2], z0[2], speed[2], h)
-        s1 = _solve3(P[o_mw + 0] + h * P[o_dw + 0] + i10, P[o_mw + 1] + h * P[o_dw + 1],
-                     P[o_mw + 2] + h * P[o_dw + 2], P[o_mw + 4] + h * P[o_dw + 4] + i11,
-                     P[o_mw + 5] + h * P[o_dw + 5], P[o_mw + 8] + h * P[o_dw + 8] + i12,
+        c0, d0, i00, i10 = bristle_step(k0[0], k1[0], c[0], z0[0], speed[0], h)
+        c1, d1, i01, i11 = bristle_step(k0[1], k1[1], c[1], z0[1], speed[1], h)
+        c2, d2, i02, i12 = bristle_step(k0[2], k1[2], c[2], z0[2], speed[2], h)
+        s1 = _solve3(Mw[0, 0] + h * Dw[0, 0] + i10, Mw[0, 1] + h * Dw[0, 1], Mw[0, 2] + h * Dw[0, 2],
+                     Mw[1, 1] + h * Dw[1, 1] + i11, Mw[1, 2] + h * Dw[1, 2], Mw[2, 2] + h * Dw[2, 2] + i12,
                      m0 - i00, m1 - i01, m2 - i02)
         z1 = (c0 + d0 * s1[0], c1 + d1 * s1[1], c2 + d2 * s1[2])
         speed = (0.5 * (abs(s0[0]) + abs(s1[0])), 0.5 * (abs(s0[1]) + abs(s1[1])),
@@ -711,38 +644,37 @@ def _bristle_wheels3(P, S, wrench, h):
     for j in range(3):
         S[j, S_RIM] = s1[j]
         S[j, S_BRISTLE] = z1[j]
-    return (h * (P[o_jinv + 0] * s1[0] + P[o_jinv + 1] * s1[1] + P[o_jinv + 2] * s1[2]),
-            h * (P[o_jinv + 3] * s1[0] + P[o_jinv + 4] * s1[1] + P[o_jinv + 5] * s1[2]),
-            h * (P[o_jinv + 6] * s1[0] + P[o_jinv + 7] * s1[1] + P[o_jinv + 8] * s1[2]))
+    return (h * (Ji[0, 0] * s1[0] + Ji[0, 1] * s1[1] + Ji[0, 2] * s1[2]),
+            h * (Ji[1, 0] * s1[0] + Ji[1, 1] * s1[1] + Ji[1, 2] * s1[2]),
+            h * (Ji[2, 0] * s1[0] + Ji[2, 1] * s1[1] + Ji[2, 2] * s1[2]))
 
 
 @njit_inline
-def _bristle_body(P, S, n, wrench, h):
+def _bristle_body(p, S, n, wrench, h):
     """One bristle sub-step of any number of wheels in body coordinates; returns h nu1.
 
     (O1) implicit: (M_b + h D_b + J^T diag(I1) J) nu1 = M_b nu0 + h W - J^T I0, s1 = J nu1
     (the rim speeds of more than three wheels are no coordinates of the twist).
     """
-    ob = _o_body(n)
-    o_c, o_s0 = _o_coulomb(n), _o_sigma0(n)
+    Mb, Db, J = p.body_mass, p.body_damping, p.twist_to_rim
     # M_b nu0 + h W
-    m0 = h * wrench[0] + P[ob + 0] * S[0, S_VEL] + P[ob + 1] * S[1, S_VEL] + P[ob + 2] * S[2, S_VEL]
-    m1 = h * wrench[1] + P[ob + 3] * S[0, S_VEL] + P[ob + 4] * S[1, S_VEL] + P[ob + 5] * S[2, S_VEL]
-    m2 = h * wrench[2] + P[ob + 6] * S[0, S_VEL] + P[ob + 7] * S[1, S_VEL] + P[ob + 8] * S[2, S_VEL]
+    m0 = h * wrench[0] + Mb[0, 0] * S[0, S_VEL] + Mb[0, 1] * S[1, S_VEL] + Mb[0, 2] * S[2, S_VEL]
+    m1 = h * wrench[1] + Mb[1, 0] * S[0, S_VEL] + Mb[1, 1] * S[1, S_VEL] + Mb[1, 2] * S[2, S_VEL]
+    m2 = h * wrench[2] + Mb[2, 0] * S[0, S_VEL] + Mb[2, 1] * S[1, S_VEL] + Mb[2, 2] * S[2, S_VEL]
     for j in range(n):
         S[j, S_ACC] = abs(S[j, S_RIM])  # the speed the bristle rate is frozen at
     nu = (S[0, S_VEL], S[1, S_VEL], S[2, S_VEL])
     for _ in range(2):  # predictor, corrector
         # M_b + h D_b + J^T diag(I1) J (upper triangle), M_b nu0 + h W - J^T I0
-        a00, a01, a02 = P[ob] + h * P[ob + 9], P[ob + 1] + h * P[ob + 10], P[ob + 2] + h * P[ob + 11]
-        a11, a12, a22 = P[ob + 4] + h * P[ob + 13], P[ob + 5] + h * P[ob + 14], P[ob + 8] + h * P[ob + 17]
+        a00, a01, a02 = Mb[0, 0] + h * Db[0, 0], Mb[0, 1] + h * Db[0, 1], Mb[0, 2] + h * Db[0, 2]
+        a11, a12, a22 = Mb[1, 1] + h * Db[1, 1], Mb[1, 2] + h * Db[1, 2], Mb[2, 2] + h * Db[2, 2]
         b0, b1, b2 = m0, m1, m2
         for j in range(n):
-            cz, dz, i0, i1 = bristle_step(P[o_s0 + j], P[o_s0 + n + j], P[o_c + j], S[j, S_BRISTLE],
-                                          S[j, S_ACC], h)
+            cz, dz, i0, i1 = bristle_step(p.bristle_stiffness[j], p.bristle_damping[j], p.coulomb[j],
+                                          S[j, S_BRISTLE], S[j, S_ACC], h)
             S[j, S_FORCE] = cz
             S[j, S_WORK] = dz
-            jx, jy, jz = P[O_J + 3 * j], P[O_J + 3 * j + 1], P[O_J + 3 * j + 2]
+            jx, jy, jz = J[j, 0], J[j, 1], J[j, 2]
             a00 += i1 * jx * jx
             a01 += i1 * jx * jy
             a02 += i1 * jx * jz
@@ -754,10 +686,9 @@ def _bristle_body(P, S, n, wrench, h):
             b2 -= i0 * jz
         nu = _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2)
         for j in range(n):
-            s1 = P[O_J + 3 * j] * nu[0] + P[O_J + 3 * j + 1] * nu[1] + P[O_J + 3 * j + 2] * nu[2]
-            S[j, S_ACC] = 0.5 * (abs(S[j, S_RIM]) + abs(s1))
+            S[j, S_ACC] = 0.5 * (abs(S[j, S_RIM]) + abs(J[j, 0] * nu[0] + J[j, 1] * nu[1] + J[j, 2] * nu[2]))
     for j in range(n):
-        s1 = P[O_J + 3 * j] * nu[0] + P[O_J + 3 * j + 1] * nu[1] + P[O_J + 3 * j + 2] * nu[2]
+        s1 = J[j, 0] * nu[0] + J[j, 1] * nu[1] + J[j, 2] * nu[2]
         S[j, S_BRISTLE] = S[j, S_FORCE] + S[j, S_WORK] * s1
         S[j, S_RIM] = s1
     return h * nu[0], h * nu[1], h * nu[2]
@@ -769,8 +700,9 @@ def omni_set_velocity(P, S, vx, vy, wz):
     S[0, S_VEL] = vx
     S[1, S_VEL] = vy
     S[2, S_VEL] = wz
-    for j in range(_n(P)):
-        S[j, S_RIM] = P[O_J + 3 * j] * vx + P[O_J + 3 * j + 1] * vy + P[O_J + 3 * j + 2] * wz
+    p = P[0]
+    for j in range(p.n_wheels):
+        S[j, S_RIM] = p.twist_to_rim[j, 0] * vx + p.twist_to_rim[j, 1] * vy + p.twist_to_rim[j, 2] * wz
 
 
 
@@ -923,18 +855,18 @@ class OmniParams:
         return 0.5 * (self.mass * (nu[0] ** 2 + nu[1] ** 2) + self.inertia * nu[2] ** 2)
 
 
-def _modes_square(Mw: np.ndarray, Dw: np.ndarray, out: np.ndarray) -> None:
+def _modes_square(Mw: np.ndarray, Dw: np.ndarray, rim: np.ndarray, rate: np.ndarray) -> None:
     """Three wheels: per mode the generalised eigenvectors of the free wheels' block of (O2)."""
     n = 3
     for m in range(1, 1 << n):
         free = [j for j in range(n) if (m >> j) & 1]
         mu, V = scipy.linalg.eigh(Dw[np.ix_(free, free)], Mw[np.ix_(free, free)])
-        mu = np.maximum(mu, 0.0)  # D_w is PSD; clip rounding below 0
-        out[m, free, :len(free)] = V
-        out[m, n, :len(free)] = mu
+        rim[m][np.ix_(free, range(len(free)))] = V
+        rate[m, :len(free)] = np.maximum(mu, 0.0)  # D_w is PSD; clip rounding below 0
 
 
-def _modes_redundant(J: np.ndarray, Mb: np.ndarray, Db: np.ndarray, out: np.ndarray) -> None:
+def _modes_redundant(J: np.ndarray, Mb: np.ndarray, Db: np.ndarray, rim: np.ndarray, rate: np.ndarray,
+                     hold: np.ndarray) -> None:
     """More wheels than body axes: per mode the body motions the stuck wheels Z allow.
 
     N spans the null space of J_Z (3 - rank J_Z columns); U^T (N^T M_b N) U = 1,
@@ -951,14 +883,14 @@ def _modes_redundant(J: np.ndarray, Mb: np.ndarray, Db: np.ndarray, out: np.ndar
             mu, U = scipy.linalg.eigh(basis.T @ Db @ basis, basis.T @ Mb @ basis)
             V = J @ (basis @ U)
             V[stuck] = 0.0
-            out[m, :n, :k] = V
-            out[m, n, :k] = np.maximum(mu, 0.0)
+            rim[m, :, :k] = V
+            rate[m, :k] = np.maximum(mu, 0.0)
         if stuck:
-            out[m, n + 1 + np.array(stuck)] = np.linalg.pinv(J[stuck].T)
+            hold[m, stuck] = np.linalg.pinv(J[stuck].T)
 
 
 def omni_params(params: OmniParams) -> np.ndarray:
-    """Pack :class:`OmniParams` into the kernel's parameter array (``omni_params_size(n)``,).
+    """:class:`OmniParams` as the kernel's parameter record (:func:`omni_record` of n wheels, shape (1,)).
 
     Everything comes from the base's one geometry (J, J+, L of :class:`OmniGeometry`).
     Precomputes, for each of the 2^n modes (bitmask of free wheels), the modal
@@ -980,36 +912,33 @@ def omni_params(params: OmniParams) -> np.ndarray:
     Mw = 0.5 * (Mw + Mw.T)
     Dw = np.diag([w.damping for w in params.wheels]) + Jinv.T @ L.T @ dr @ L @ Jinv
     Dw = 0.5 * (Dw + Dw.T)
-    P = np.zeros(omni_params_size(n))
-    P[O_MASS] = params.mass
-    P[O_INERTIA] = params.inertia
-    P[O_NSUB] = params.substeps
-    P[O_CORIOLIS] = 1.0 if params.coriolis else 0.0
-    P[O_NWHEELS] = n
-    P[O_J:O_J + 3 * n] = J.ravel()
-    P[_o_jinv(n):_o_jinv(n) + 3 * n] = Jinv.ravel()
-    P[_o_mw(n):_o_mw(n) + n * n] = Mw.ravel()
-    P[_o_dw(n):_o_dw(n) + n * n] = Dw.ravel()
-    P[_o_coulomb(n):_o_coulomb(n) + n] = [w.coulomb for w in params.wheels]
-    P[_o_static(n):_o_static(n) + n] = [w.static for w in params.wheels]
-    # per mode: rows 0..n-1 V, row n mu, rows n+1..2n H (each 3 wide)
-    modes = P[_o_modes(n):_o_sigma0(n)].reshape(1 << n, 2 * n + 1, 3)
+    P = np.zeros(1, dtype=omni_record(n))
+    P["mass"] = params.mass
+    P["inertia"] = params.inertia
+    P["substeps"] = params.substeps
+    P["coriolis"] = params.coriolis
+    P["n_wheels"] = n
+    P["twist_to_rim"] = J
+    P["rim_to_twist"] = Jinv
+    P["mass_wheel"] = Mw
+    P["damping_wheel"] = Dw
+    P["coulomb"] = [w.coulomb for w in params.wheels]
+    P["static"] = [w.static for w in params.wheels]
     if n == 3:
-        _modes_square(Mw, Dw, modes)
+        _modes_square(Mw, Dw, P["mode_rim"][0], P["mode_rate"][0])
     else:
-        _modes_redundant(J, params.body_mass, params.body_damping, modes)
+        _modes_redundant(J, params.body_mass, params.body_damping, P["mode_rim"][0], P["mode_rate"][0],
+                         P["mode_hold"][0])
     if params.wheels[0].bristles is not None:
-        o = _o_sigma0(n)
         stiffness = np.array([w.bristles.stiffness for w in params.wheels])
-        P[o:o + n] = stiffness
-        P[o + n:o + 2 * n] = [w.bristles.damping for w in params.wheels]
+        P["bristle_stiffness"] = stiffness
+        P["bristle_damping"] = [w.bristles.damping for w in params.wheels]
         # the base's bristle modes on the body: J^T K J v = omega^2 M_b v (= K v = omega^2 M_w v, 3 wheels)
-        Kb = J.T @ np.diag(stiffness) @ J
-        P[o + 2 * n] = math.sqrt(float(
+        P["bristle_omega"] = math.sqrt(float(
             scipy.linalg.eigh(np.diag(stiffness), Mw, eigvals_only=True)[-1] if n == 3
-            else scipy.linalg.eigh(Kb, params.body_mass, eigvals_only=True)[-1]))
-    P[_o_body(n):_o_body(n) + 9] = params.body_mass.ravel()
-    P[_o_body(n) + 9:_o_body(n) + 18] = params.body_damping.ravel()
+            else scipy.linalg.eigh(J.T @ np.diag(stiffness) @ J, params.body_mass, eigvals_only=True)[-1]))
+    P["body_mass"] = params.body_mass
+    P["body_damping"] = params.body_damping
     return P
 
 
@@ -1223,7 +1152,7 @@ __all__ = [
     "WheelFriction",
     "fit_wheels",
     "omni_params",
-    "omni_params_size",
+    "omni_record",
     "omni_run",
     "omni_set_velocity",
     "omni_step",

@@ -53,9 +53,15 @@ DEFAULT_ANGLE_RESOLUTION = 2.0 * math.pi / 8192
 # periods of push and encoder noise drawn per block
 _BLOCK = 1000
 
-# world row layout: wall (normal X, Y; offset; stiffness; damping; active)
-W_NX, W_NY, W_OFFSET, W_STIFF, W_DAMP, W_ON = range(6)
-N_WALL = 6
+# the wall: one record (an array of shape (1,); the kernel reads wall[0])
+WALL = np.dtype([
+    ("normal_x", np.float64),   # unit normal, world X, pointing out of the wall (towards the free side)
+    ("normal_y", np.float64),   # unit normal, world Y
+    ("offset", np.float64),     # m: the half plane normal . (X, Y) < offset is solid
+    ("stiffness", np.float64),  # N/m, contact spring
+    ("damping", np.float64),    # N s/m, contact damper
+    ("active", np.bool_),       # a wall is there
+], align=True)
 
 
 @njit_kernel
@@ -67,7 +73,7 @@ def wheel_base_step(pP, pS, W2B, wheel_force, enabled, ignored, max_force, appli
     ignored (n,) 1 where the drive ignores its command; applied (n,) out: what
     the drives apply; push_row, target_row (3,): the operator's scripted push
     and target velocity this period; extra (3,): an added body push; wall
-    (N_WALL,); truth_push (3,) out: the total push on the body (person, extra
+    (1,) of :data:`WALL`; truth_push (3,) out: the total push on the body (person, extra
     and wall), N, N, N m; wrench (3,) scratch (the kernel allocates nothing).
     """
     n = wheel_force.shape[0]
@@ -81,19 +87,20 @@ def wheel_base_step(pP, pS, W2B, wheel_force, enabled, ignored, max_force, appli
     # wall: contact force along the world normal (pointing away from the wall) when inside
     contact_x = 0.0
     contact_y = 0.0
-    if wall[W_ON] != 0.0:
-        gap = wall[W_NX] * pS[0, S_WORLD] + wall[W_NY] * pS[1, S_WORLD] - wall[W_OFFSET]
+    w = wall[0]
+    if w.active:
+        gap = w.normal_x * pS[0, S_WORLD] + w.normal_y * pS[1, S_WORLD] - w.offset
         if gap < 0.0:
             yaw = pS[2, S_WORLD]
             c = math.cos(yaw)
             s = math.sin(yaw)
             v_world_x = c * pS[0, S_VEL] - s * pS[1, S_VEL]
             v_world_y = s * pS[0, S_VEL] + c * pS[1, S_VEL]
-            v_normal = wall[W_NX] * v_world_x + wall[W_NY] * v_world_y
-            f_normal = -wall[W_STIFF] * gap - wall[W_DAMP] * v_normal
+            v_normal = w.normal_x * v_world_x + w.normal_y * v_world_y
+            f_normal = -w.stiffness * gap - w.damping * v_normal
             if f_normal > 0.0:  # a wall pushes, never pulls
-                fx = f_normal * wall[W_NX]
-                fy = f_normal * wall[W_NY]
+                fx = f_normal * w.normal_x
+                fy = f_normal * w.normal_y
                 contact_x = c * fx + s * fy   # into the body frame: R(-yaw)
                 contact_y = -s * fx + c * fy
     for i in range(3):
@@ -169,7 +176,7 @@ class SimulatedWheelBase:
         self.operator = operator or Operator()
         self._op_params = self.operator.kernel_params()
         self._op_state = np.zeros((3, N_OPERATOR_STATE))
-        self._wall = np.zeros(N_WALL)
+        self._wall = np.zeros(1, dtype=WALL)
         self._extra = np.zeros(3)
         self._ignored = np.zeros(n)
         self._applied = np.zeros(n)
@@ -257,11 +264,11 @@ class SimulatedWheelBase:
         n = np.asarray(normal, dtype=float)
         if n.shape != (2,) or not np.all(np.isfinite(n)) or not abs(np.hypot(*n) - 1.0) < 1e-9:
             raise ParameterError(f"normal = {normal!r}: must be a unit vector (X, Y)")
-        self._wall[:] = (n[0], n[1], check_finite("offset", offset), check_positive("stiffness", stiffness),
-                         check_nonnegative("damping", damping), 1.0)
+        self._wall[0] = (n[0], n[1], check_finite("offset", offset), check_positive("stiffness", stiffness),
+                         check_nonnegative("damping", damping), True)
 
     def remove_wall(self) -> None:
-        self._wall[W_ON] = 0.0
+        self._wall["active"] = False
 
     def carry(self, load: LoadModel) -> None:
         """Put ``load`` on the base now (e.g. 464 kg on the 36 kg base: 500 kg in all).
@@ -297,4 +304,4 @@ class SimulatedWheelBase:
                        else np.zeros((_BLOCK, n)))
 
 
-__all__ = ["DEFAULT_ANGLE_RESOLUTION", "SimulatedWheelBase", "Truth", "wheel_base_step"]
+__all__ = ["DEFAULT_ANGLE_RESOLUTION", "WALL", "SimulatedWheelBase", "Truth", "wheel_base_step"]
