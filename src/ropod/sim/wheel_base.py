@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import njit_kernel
+from .._jit import JIT, njit_kernel
 from ..kinematics import OmniGeometry
 from ..params import ParameterError, check_finite, check_nonnegative, check_positive
 from ..plant.omni import (
@@ -123,6 +123,17 @@ def wheel_angles(rim_rows, pS, noise_row, resolution, out):
         out[j] = quantise(theta, resolution)
 
 
+def _entry_point(kernel, args):
+    """``kernel`` compiled for the types of ``args``, to be called with arguments of exactly
+    those types: without numba's per-call type dispatch, which costs about 0.4 us per record
+    argument (the plant's parameters, the wall) on every period. ``kernel`` itself without numba."""
+    if not JIT:
+        return kernel
+    import numba
+
+    return kernel.compile(tuple(numba.typeof(a) for a in args))
+
+
 @dataclass(frozen=True)
 class Truth:
     """What only the simulator knows, at the start of the current period.
@@ -185,6 +196,7 @@ class SimulatedWheelBase:
         self._enabled = False
         self._k = 0
         self._draw_block()
+        self._step = _entry_point(wheel_base_step, self._step_args(self._applied, 0))
 
     # --- the protocol ------------------------------------------------------
     def read(self) -> tuple[float, np.ndarray]:
@@ -203,11 +215,9 @@ class SimulatedWheelBase:
         if f is None or f.shape != (self.geometry.n_wheels,) or not math.isfinite(f.sum()):
             raise ParameterError(f"wheel_force = {wheel_force!r}: must be "
                                  f"{self.geometry.n_wheels} finite values (N)")
-        b = self._k % _BLOCK
-        wheel_base_step(self._plant.params, self._plant.state, self._w2b, f, self._enabled,
-                        self._ignored, self.max_wheel_force, self._applied, self._op_params,
-                        self._op_state, self._push_block[b], self._target_block[b],
-                        self.operator.tracking, self._extra, self._wall, self._push, self._wrench, self.dt)
+        if not (f.flags.c_contiguous and f.flags.writeable):  # the entry point's exact array type
+            f = np.array(f)
+        self._step(*self._step_args(f, self._k % _BLOCK))
         self._k += 1
         if self._k % _BLOCK == 0:
             self._draw_block()
@@ -296,6 +306,13 @@ class SimulatedWheelBase:
         omni_set_velocity(self._plant.params, s, float(v[0]), float(v[1]), float(v[2]))
 
     # --- internals ---------------------------------------------------------
+    def _step_args(self, wheel_force: np.ndarray, b: int) -> tuple:
+        """:func:`wheel_base_step`'s arguments for period ``b`` of the block."""
+        return (self._plant.params, self._plant.state, self._w2b, wheel_force, self._enabled,
+                self._ignored, self.max_wheel_force, self._applied, self._op_params,
+                self._op_state, self._push_block[b], self._target_block[b],
+                self.operator.tracking, self._extra, self._wall, self._push, self._wrench, self.dt)
+
     def _draw_block(self) -> None:
         t = (self._k + np.arange(_BLOCK)) * self.dt
         self._push_block, self._target_block = (np.ascontiguousarray(a) for a in self.operator.sample(t))
