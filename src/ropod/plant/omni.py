@@ -554,7 +554,17 @@ def omni_step(P, S, wrench, dt):
     (max(3, n), N_OMNI_STATE), see the module docstring. Allocation-free.
     """
     p = P[0]
-    n = p.n_wheels
+    # three wheels with n a constant of the inlined code (its loops unrolled, as when the
+    # plant had exactly three: 1.3x faster closed loop, measured), any other count at run time
+    if p.n_wheels == 3:
+        _step_wheels(p, S, 3, wrench, dt)
+    else:
+        _step_wheels(p, S, p.n_wheels, wrench, dt)
+
+
+@njit_inline
+def _step_wheels(p, S, n, wrench, dt):
+    """:func:`omni_step` of a base with n wheels."""
     if p.bristle_stiffness[0] > 0.0:
         _presliding_step(p, S, n, wrench, dt)
         return
