@@ -46,7 +46,9 @@ NOT_YET_CONVERTED = {
     # plants, their geometry and the parts of the simulator that drive them
     "plant/decoupled.py",
     "plant/omni.py",
+    "sim/wheel_base.py",
     "sim/operator.py",
+    "sim/base.py",
 }
 
 
