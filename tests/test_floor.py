@@ -1,0 +1,100 @@
+"""An inclined floor: gravity's wrench on the base, and a passive base on it as the textbook says.
+
+The references are the inclined plane's closed forms: below the breakaway slope
+asin(F_c / (m g)) a base with exact stick-slip stays exactly at rest; above it,
+m v' = m g sin(theta) - F_c - D v from rest gives v(t) = (F/D) (1 - exp(-D t / m)),
+F = m g sin(theta) - F_c.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from ropod.params import TABLE_I, ParameterError
+from ropod.plant.decoupled import DecoupledPlant
+from ropod.plant.floor import Floor
+from ropod.plant.imu import STANDARD_GRAVITY as G
+from ropod.plant.omni import OmniPlant
+
+DT = 1e-3
+REAL = TABLE_I.value
+
+
+def test_wrench_closed_forms():
+    floor = Floor(slope=math.radians(4.8), downhill=0.0)
+    f = floor.wrench(36.5, (0.0, 0.0, 0.0))
+    assert f == pytest.approx([36.5 * G * math.sin(math.radians(4.8)), 0.0, 0.0], abs=1e-12)
+    # turned 90 deg left, the descent is on the base's right: -y; a centre of mass 0.1 m ahead
+    # turns the base about its centre by c_x F_y
+    f = floor.wrench(36.5, (5.0, -3.0, math.pi / 2), com=(0.1, 0.0))
+    fy = -36.5 * G * math.sin(math.radians(4.8))
+    assert f == pytest.approx([0.0, fy, 0.1 * fy], abs=1e-12)
+
+
+def test_a_ramp_profile_is_linear_between_its_points_along_the_descent():
+    floor = Floor(downhill=math.pi / 2, profile=((2.0, 0.0), (2.5, 0.08)))
+    # s = Y for a descent along world +y; X does not matter
+    assert floor.slope_at(100.0, [0.0, 2.0, 2.25, 2.5, 9.0]) == pytest.approx([0.0, 0.0, 0.04, 0.08, 0.08])
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(slope=0.5), "slope"),
+    (dict(slope=float("nan")), "slope"),
+    (dict(profile=((1.0, 0.0), (1.0, 0.05))), "profile[1].s"),
+    (dict(profile=((0.0, 0.0), (1.0, 0.9))), "profile[1].slope"),
+    (dict(profile=(1.0, 2.0)), "profile"),
+])
+def test_bad_floors_are_named(kwargs, field):
+    with pytest.raises(ParameterError) as err:
+        Floor(**kwargs)
+    assert err.value.field == field
+
+
+def _slide(plant, floor, mass, n, pose_of):
+    speeds = np.empty((n, 3))
+    for k in range(n):
+        plant.step(floor.wrench(mass, pose_of(plant)))
+        speeds[k] = plant.velocity
+    return speeds
+
+
+@pytest.mark.parametrize("downhill, axis", [(0.0, 0), (math.pi / 2, 1)])
+def test_a_passive_decoupled_base_sticks_below_breakaway_and_slides_as_the_textbook_above(downhill, axis):
+    ax = REAL.x if axis == 0 else REAL.y
+    breakaway = math.asin(ax.coulomb / (ax.mass * G))  # 4.31 deg along x, 4.19 deg along y
+    below, above = breakaway - math.radians(0.3), math.radians(6.0)
+    plant = DecoupledPlant(REAL, dt=DT)
+    plant.reset()
+    heading_zero = lambda p: (0.0, 0.0, p.position[2])  # noqa: E731 - a constant slope: X, Y do not matter
+    v = _slide(plant, Floor(slope=below, downhill=downhill), ax.mass, 3000, heading_zero)
+    assert np.all(v == 0.0)  # exact stick-slip: not a micrometre of creep
+    plant.reset()
+    n = 2000
+    v = _slide(plant, Floor(slope=above, downhill=downhill), ax.mass, n, heading_zero)
+    t = DT * np.arange(1, n + 1)
+    force = ax.mass * G * math.sin(above) - ax.coulomb
+    expected = force / ax.damping * (1.0 - np.exp(-ax.damping * t / ax.mass))
+    # the plant's sliding step is the closed form itself: equal to rounding over 2000 steps
+    assert v[:, axis] == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    assert np.all(v[:, 1 - axis] == 0.0) and np.all(v[:, 2] == 0.0)
+
+
+def test_a_passive_omni_base_rolls_downhill_in_the_world_and_holds_on_a_gentle_slope():
+    plant = OmniPlant.from_decoupled(REAL, dt=DT)
+    mass = REAL.x.mass
+    yaw = math.radians(30)
+    plant.reset(world_pose=(0.0, 0.0, yaw))
+    world = lambda p: p.world_pose  # noqa: E731
+    # 2 deg: 12.5 N of gravity, half the wheels' breakaway along any direction: at rest exactly
+    v = _slide(plant, Floor(slope=math.radians(2.0), downhill=math.radians(-45)), mass, 2000, world)
+    assert np.all(v == 0.0)
+    plant.reset(world_pose=(0.0, 0.0, yaw))
+    downhill = math.radians(-45)
+    _slide(plant, Floor(slope=math.radians(8.0), downhill=downhill), mass, 2000, world)
+    moved = plant.world_pose
+    assert math.hypot(moved[0], moved[1]) > 0.1
+    # it goes down the descent. Not straight: sliding off the wheels' symmetry, the three wheels'
+    # friction torques do not cancel and turn the base (up to 50 deg over the 1.7 m), which bends
+    # the path; measured over 12 headings x descents the travel is 0-5.9 deg off the descent
+    assert abs(math.atan2(moved[1], moved[0]) - downhill) < math.radians(10)
