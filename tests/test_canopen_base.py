@@ -365,8 +365,12 @@ def test_run_over_the_bus_prints_the_traffic_per_sync():
     # 55 + 3 * 95 + 3 * 135 + 3 * 95 = 1030 bits = 103.0 %. A heartbeat is 55 bits (65 stuffed).
     assert out["bus_tpdo_frames_per_sync"] == pytest.approx(6.0, abs=1e-12)
     assert out["bus_other_frames_per_sync"] == 0.0
-    heartbeats = out["bus_frames_per_sync"] - 10.0  # per SYNC: 3 / 50 ms x the real time per SYNC
-    assert 0.0 <= heartbeats < 0.5, out["bus_frames_per_sync"]  # < 0.5: under 8 ms of real time per SYNC
+    # per SYNC: 3 heartbeats per 50 ms of *real* time, which the lockstep clock does not set (a
+    # loaded machine takes longer per SYNC, so their number is not bounded here); what is fixed is
+    # that they, and nothing else, come on top of the 10
+    heartbeats = out["bus_heartbeat_frames_per_sync"]
+    assert heartbeats >= 0.0
+    assert out["bus_frames_per_sync"] == pytest.approx(10.0 + heartbeats, abs=1e-12)
     assert out["bus_load_percent"] == pytest.approx(85.4 + heartbeats * 5.5, abs=1e-9)
     assert out["bus_load_worst_stuffing_percent"] == pytest.approx(103.0 + heartbeats * 6.5, abs=1e-9)
     assert out["bus_bitrate_bit_per_s"] == 1e6
@@ -592,9 +596,12 @@ def test_a_bus_flooded_to_80_percent_with_garbage_on_the_drives_ids_runs_until_t
     finally:
         rogue.shutdown()
         base.close()
-    # the load before the silence, counted on the bus by frame lengths: 80 % within 1 % (the
-    # heartbeats follow real time, not SYNCs: +-0.3 %; the last frames still in flight)
-    assert before["bus_load_percent"] == pytest.approx(80.0, abs=1.0)
+    # the load before the silence, counted on the bus by frame lengths: 80 % within 1 % (the last
+    # frames still in flight). The heartbeats follow real time, not SYNCs: the flood was sized for
+    # one per 50 ms of the 2 ms period; a loaded machine takes longer per SYNC and sends more per
+    # SYNC, which is their measured count's bits on top
+    extra = (before["bus_heartbeat_frames_per_sync"] * _bits(1) - heartbeat_bits) / (bitrate * dt)
+    assert before["bus_load_percent"] == pytest.approx(80.0 + 100.0 * extra, abs=1.0)
     assert before["bus_other_frames_per_sync"] > 5  # the flood: 739 bits of 79-bit frames on average
     # the controller ran on every sample while the drives answered (none late; "lost" there are
     # the answers to the SYNC just sent, on their way)

@@ -154,7 +154,7 @@ class SimulatedCanopenBase:
 
     def traffic_summary(self) -> dict:
         """The bus's traffic since :meth:`enable`, per SYNC (JSON-ready, units in the keys):
-        frames (all, the drives' and master's, any other node's), the load at ``config.bitrate``
+        frames (all, the drives' and master's, their heartbeats, any other node's), the load at ``config.bitrate``
         over one period without and with worst-case bit stuffing, EMCY frames, TPDO answers
         late (not in at the next read) and lost (never in; call :meth:`settle` first), and the
         frames the master rejected on the drives' COB-IDs."""
@@ -166,6 +166,7 @@ class SimulatedCanopenBase:
                 "bus_syncs": t.syncs, "bus_frames_per_sync": t.per_sync(t.drive_frames + t.other_frames),
                 "bus_drive_frames_per_sync": t.per_sync(t.drive_frames),
                 "bus_tpdo_frames_per_sync": t.per_sync(t.frames["tpdo"]),
+                "bus_heartbeat_frames_per_sync": t.per_sync(t.frames["heartbeat"]),
                 "bus_other_frames_per_sync": t.per_sync(t.other_frames),
                 "bus_load_percent": percent(t.load(self.config.bitrate, self.dt)),
                 "bus_load_worst_stuffing_percent": percent(t.load(self.config.bitrate, self.dt, stuffed=True)),
