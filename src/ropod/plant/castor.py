@@ -1,0 +1,381 @@
+"""A base on smart-wheel castor drives: N drives, each two hub wheels on a free, offset pivot.
+
+Each drive (a KELO-type "smart wheel") is a differential pair of wheels of
+radius ``R`` a distance ``s`` apart, on a pivot that turns freely about a
+vertical axis at the drive's position ``r_j`` on the base; the wheels' axle
+trails the pivot axis by the castor offset ``e``. Published constants of such a
+drive: wheel diameter 0.104 m, wheel distance 0.0775 m, castor offset 0.01 m.
+
+Geometry of drive j (body frame ``base_link``, REP-103), pivot angle ``beta``
+(rad, relative to the base; 0: rolling along +x):
+
+    u = (cos beta, sin beta)    rolling direction      n = (-sin beta, cos beta)
+    axle centre  c = r_j - e u  (trails the pivot)     wheels at c + s/2 n (left), c - s/2 n (right)
+
+The drive's world orientation is ``phi + beta``, so it turns at ``w + beta'``.
+The axle centre's velocity is ``v_c = v + w z x r_j - e (w + beta') n`` and
+the wheels' rolling speeds are ``u . v_c -+ s/2 (w + beta')`` (left, right).
+
+Forces at the floor, per drive: along ``u`` at each wheel the motor force
+minus the wheel's rolling friction (Coulomb + viscous per wheel); along ``n``
+at the axle centre the tyres' lateral force, a regularised no-slip: viscous in
+the lateral slip ``n . v_c`` with ``lateral_damping`` (N s/m), saturated at the
+tyres' grip ``mu m g / N``. Their torque about the pivot,
+
+    tau_j = s/2 (F_right - F_left) - e F_lat - tau_bearing(beta'),
+
+turns the drive (inertia ``J_p`` about its pivot) against the bearing's
+friction: opposite wheel forces swivel it, the lateral force on a trailing
+offset aligns it behind the motion (a shopping trolley's castor). With
+coordinates (X, Y, phi, beta_1..N) Lagrange's equations are
+
+    m (v' + w z x v) = sum F                          (body frame)
+    I w' = sum (p x F) - sum tau_j                    (p: where each force acts)
+    J_p (w' + beta_j'') = tau_j
+
+the drives' masses being part of the base's ``m``; wheels' spin inertia is
+lumped into ``m`` as well (neglected: 0.1 kg of hub rim per wheel).
+
+The bearing's friction acts between base and drive: it brakes the drive's
+swivel and drags the base round with it (``I w' = ... - sum tau_j`` carries it).
+A rolling wheel's Coulomb force does not resist a swivel (both wheels roll
+forward and keep their friction level; only the viscous part differs), so what
+stops a castor short of trailing is the bearing: a castor at ``a`` to the motion
+stops turning where ``e F_lat`` (at most ``e`` times its lateral share of the
+push) no longer exceeds ``tau_c``.
+
+Stepping: the force is held over the period (zero-order hold), the period is
+cut into ``substeps`` semi-implicit Euler steps (velocities from the forces,
+then positions from the new velocities). The regularisations make explicit
+steps stable; their rates by default: a drive's alignment
+``e^2 lateral_damping / J_p`` = 400 1/s, the base on its tyres sideways
+``N lateral_damping / m`` = 2.2e3 1/s, the rolling friction's ramp
+``8 F_c / (ramp m)`` = 740 1/s; ``h = dt / substeps`` = 0.1 ms keeps all inside
+explicit Euler's ``h lambda < 2`` with a factor of 9 (and a coasting base loses
+energy every step: tests/test_castor.py). Coulomb friction is regularised by a
+ramp of ``friction_ramp`` (m/s; rad/s for the bearing), so this plant creeps
+where the decoupled one sticks exactly: a held 1 N push moves the default
+base at 0.04 mm/s, and a castor held by its bearing creeps on towards trailing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._jit import njit_inline, njit_kernel
+from ..params import ParameterError, check_nonnegative, check_positive
+from .imu import STANDARD_GRAVITY
+
+WHEEL_RADIUS = 0.052     # m, half of the published 0.104 m wheel diameter
+WHEEL_DISTANCE = 0.0775  # m, between the two wheels of a drive
+CASTOR_OFFSET = 0.01     # m, pivot axis to wheel axle
+
+PARAMS = np.dtype([
+    ("mass", np.float64),              # base with its drives and load (kg)
+    ("radius", np.float64),            # R, wheel radius (m)
+    ("inertia", np.float64),           # about the base's centre, drives' own turning excluded (kg m^2)
+    ("pivot_inertia", np.float64),     # J_p, a drive about its pivot axis (kg m^2)
+    ("offset", np.float64),            # e, pivot axis to axle (m)
+    ("half_distance", np.float64),     # s/2 (m)
+    ("lateral_damping", np.float64),   # tyres' lateral slip damping per drive (N s/m)
+    ("grip", np.float64),              # mu m g / N: the lateral force at which a drive's tyres slip (N)
+    ("friction_ramp", np.float64),     # speed of the Coulomb ramp (m/s; rad/s for the bearings)
+    ("n_drives", np.int64),
+    ("substeps", np.int64),
+], align=True)
+
+DRIVE = np.dtype([
+    ("position", np.float64, (2,)),    # pivot axis on the base, body frame (m)
+    ("coulomb", np.float64, (2,)),     # rolling friction of the left, right wheel (N)
+    ("damping", np.float64, (2,)),     # viscous rolling friction of the left, right wheel (N s/m)
+    ("bearing_coulomb", np.float64),   # pivot bearing (N m)
+    ("bearing_damping", np.float64),   # pivot bearing (N m s/rad)
+    # state
+    ("angle", np.float64),             # beta, the pivot angle (rad, relative to the base)
+    ("rate", np.float64),              # beta' (rad/s)
+    ("wheel_angle", np.float64, (2,)), # left, right wheel's rotation (rad), forward positive
+    ("lateral_force", np.float64),     # F_lat of the last sub-step (N), for inspection
+], align=True)
+
+STATE = np.dtype([
+    ("pose", np.float64, (3,)),        # world X (m), Y (m), yaw (rad) (odom frame)
+    ("twist", np.float64, (3,)),       # body vx (m/s), vy (m/s), w (rad/s)
+], align=True)
+
+
+@njit_inline
+def _ramp(speed, level, ramp):
+    """Coulomb friction of ``level`` against ``speed``, a ramp of width ``ramp`` through zero."""
+    x = speed / ramp
+    if x > 1.0:
+        x = 1.0
+    elif x < -1.0:
+        x = -1.0
+    return -level * x
+
+
+@njit_inline
+def _drive_forces(p, d, vx, vy, w, f_left, f_right, out):
+    """Drive ``d``'s force on the base (out[0:2], body frame), its torque about the base's
+    centre (out[2]) and about its own pivot (out[3]), from the motors' forces (N)."""
+    cb, sb = math.cos(d.angle), math.sin(d.angle)
+    e, h = p.offset, p.half_distance
+    turn = w + d.rate
+    # the axle centre's velocity, v + w z x r - e (w + beta') n, in (u, n) components
+    px, py = d.position[0], d.position[1]
+    vpx, vpy = vx - w * py, vy + w * px
+    along = cb * vpx + sb * vpy
+    lateral = -sb * vpx + cb * vpy - e * turn
+    left = f_left + _ramp(along - h * turn, d.coulomb[0], p.friction_ramp) - d.damping[0] * (along - h * turn)
+    right = f_right + _ramp(along + h * turn, d.coulomb[1], p.friction_ramp) - d.damping[1] * (along + h * turn)
+    lat = -p.lateral_damping * lateral
+    if lat > p.grip:
+        lat = p.grip
+    elif lat < -p.grip:
+        lat = -p.grip
+    d.lateral_force = lat
+    fx = cb * (left + right) - sb * lat
+    fy = sb * (left + right) + cb * lat
+    # torque about the base's centre: the axle centre's forces plus the pair's couple
+    cx, cy = px - e * cb, py - e * sb
+    couple = h * (right - left)
+    bearing = _ramp(d.rate, d.bearing_coulomb, p.friction_ramp) - d.bearing_damping * d.rate
+    out[0] += fx
+    out[1] += fy
+    out[2] += cx * fy - cy * fx + couple
+    return couple - e * lat + bearing
+
+
+@njit_inline
+def _advance(p, S, D, scratch, h):
+    """Semi-implicit Euler over ``h``: accelerations from the sums in ``scratch``, then positions."""
+    s = S[0]
+    n = p.n_drives
+    pivots = 0.0
+    for j in range(n):
+        pivots += scratch[3 + j]
+    vx, vy, w = s.twist[0], s.twist[1], s.twist[2]
+    w_dot = (scratch[2] - pivots) / p.inertia
+    s.twist[0] = vx + h * (scratch[0] / p.mass + w * vy)
+    s.twist[1] = vy + h * (scratch[1] / p.mass - w * vx)
+    s.twist[2] = w + h * w_dot
+    vx, vy, w = s.twist[0], s.twist[1], s.twist[2]
+    c, sn = math.cos(s.pose[2]), math.sin(s.pose[2])
+    s.pose[0] += h * (c * vx - sn * vy)
+    s.pose[1] += h * (sn * vx + c * vy)
+    s.pose[2] += h * w
+    for j in range(n):
+        d = D[j]
+        d.rate += h * (scratch[3 + j] / p.pivot_inertia - w_dot)
+        d.angle += h * d.rate
+        cb, sb = math.cos(d.angle), math.sin(d.angle)
+        along = cb * (vx - w * d.position[1]) + sb * (vy + w * d.position[0])
+        turn = p.half_distance * (w + d.rate)
+        d.wheel_angle[0] += h * (along - turn) / p.radius
+        d.wheel_angle[1] += h * (along + turn) / p.radius
+
+
+@njit_kernel
+def castor_step(P, D, S, wheel_force, push, dt, scratch):
+    """One period: motor forces ``wheel_force`` (N, (n_drives, 2): left, right, forward positive) and
+    the body wrench ``push`` (N, N, N m, at the centre) held over ``dt`` s; ``scratch``: (3 + n_drives,)."""
+    p, s = P[0], S[0]
+    h = dt / p.substeps
+    for _ in range(p.substeps):
+        scratch[0], scratch[1], scratch[2] = push[0], push[1], push[2]
+        for j in range(p.n_drives):
+            scratch[3 + j] = _drive_forces(p, D[j], s.twist[0], s.twist[1], s.twist[2],
+                                           wheel_force[j, 0], wheel_force[j, 1], scratch)
+        _advance(p, S, D, scratch, h)
+
+
+@njit_kernel
+def castor_run(P, D, S, wheel_force, push, dt, n_steps, scratch, twist, angles):
+    """``n_steps`` periods under rows of ``wheel_force`` (n, n_drives, 2) and ``push`` (n, 3) (one row:
+    held throughout); records the body twist (n_steps + 1, 3) and pivot angles (n_steps + 1, n_drives)."""
+    s = S[0]
+    for i in range(3):
+        twist[0, i] = s.twist[i]
+    for j in range(P[0].n_drives):
+        angles[0, j] = D[j].angle
+    for k in range(n_steps):
+        castor_step(P, D, S, wheel_force[k if wheel_force.shape[0] > 1 else 0],
+                    push[k if push.shape[0] > 1 else 0], dt, scratch)
+        for i in range(3):
+            twist[k + 1, i] = s.twist[i]
+        for j in range(P[0].n_drives):
+            angles[k + 1, j] = D[j].angle
+
+
+def _square(side: float) -> tuple:
+    half = side / 2
+    return ((half, half), (-half, half), (-half, -half), (half, -half))
+
+
+@dataclass(frozen=True)
+class CastorDrive:
+    """One drive's friction: rolling friction per wheel (left, right: N, N s/m) and its pivot bearing
+    (N m, N m s/rad)."""
+
+    coulomb: tuple = (26.87 / 8, 26.87 / 8)
+    damping: tuple = (1.852 / 8, 1.852 / 8)
+    bearing_coulomb: float = 0.05
+    bearing_damping: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("coulomb", "damping"):
+            value = getattr(self, name)
+            if len(tuple(value)) != 2:
+                raise ParameterError(field=name, value=value, rule="must be two values (left, right wheel)")
+            for k, x in enumerate(value):
+                check_nonnegative(f"{name}[{k}]", x)
+        check_nonnegative("bearing_coulomb", self.bearing_coulomb)
+        check_nonnegative("bearing_damping", self.bearing_damping)
+
+    def scaled(self, factor: float) -> "CastorDrive":
+        """Both wheels' rolling friction times ``factor`` (an uneven drive)."""
+        return CastorDrive(tuple(factor * c for c in self.coulomb), tuple(factor * d for d in self.damping),
+                           self.bearing_coulomb, self.bearing_damping)
+
+
+@dataclass(frozen=True)
+class CastorBase:
+    """A rigid base on ``len(positions)`` smart-wheel drives.
+
+    positions: pivot axes on the base, body frame (m); default the corners of a
+    0.5 m x 0.5 m square. drives: one :class:`CastorDrive` per position (default
+    even: the Table I base's rolling friction shared by its 8 wheels).
+    mass (kg), inertia (kg m^2, about the centre): Table I's base by default.
+    pivot_inertia: a drive about its pivot, 0.005 kg m^2 (about 2.5 kg at a 4.5 cm
+    radius of gyration: an assumption, not a published figure).
+    lateral_damping: the tyres' lateral slip damping per drive (N s/m); grip: the
+    friction coefficient of the tyres sideways. friction_ramp: the Coulomb ramp's
+    width (m/s and rad/s). substeps per period.
+    """
+
+    positions: tuple = field(default_factory=lambda: _square(0.5))
+    drives: tuple = ()
+    mass: float = 36.5
+    inertia: float = 0.73
+    pivot_inertia: float = 0.005
+    radius: float = WHEEL_RADIUS
+    distance: float = WHEEL_DISTANCE
+    offset: float = CASTOR_OFFSET
+    lateral_damping: float = 20000.0
+    grip: float = 0.8
+    friction_ramp: float = 1e-3
+    substeps: int = 10
+
+    def __post_init__(self) -> None:
+        try:
+            positions = tuple((float(x), float(y)) for x, y in self.positions)
+        except (TypeError, ValueError):
+            raise ParameterError(field="positions", value=self.positions,
+                                 rule="must be pairs (x, y) in m, one per drive") from None
+        if not 1 <= len(positions) <= 8:
+            raise ParameterError(field="positions", value=self.positions, rule="must hold 1 to 8 drives")
+        drives = tuple(self.drives) or (CastorDrive(),) * len(positions)
+        if len(drives) != len(positions) or not all(isinstance(d, CastorDrive) for d in drives):
+            raise ParameterError(field="drives", value=self.drives,
+                                 rule=f"must be {len(positions)} CastorDrive, one per position")
+        object.__setattr__(self, "positions", positions)
+        object.__setattr__(self, "drives", drives)
+        for name in ("mass", "inertia", "pivot_inertia", "radius", "distance", "offset", "lateral_damping",
+                     "grip", "friction_ramp"):
+            check_positive(name, getattr(self, name))
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
+            raise ParameterError(field="substeps", value=self.substeps, rule="must be an integer >= 1")
+
+
+class CastorPlant:
+    """The simulated castor base. Input: motor forces per wheel (N, (n_drives, 2): left, right) and an
+    external body wrench (the push, gravity; N, N, N m), held over ``dt``. State: world ``pose``,
+    body ``twist``, pivot ``angles`` and ``rates``, ``wheel_angles``."""
+
+    def __init__(self, base: CastorBase = CastorBase(), dt: float = 1e-3):
+        self.base = base
+        self.dt = check_positive("dt", dt)
+        n = len(base.positions)
+        self.params = np.zeros(1, PARAMS).view(np.recarray)
+        p = self.params[0]
+        p.mass, p.radius, p.inertia, p.pivot_inertia = base.mass, base.radius, base.inertia, base.pivot_inertia
+        p.offset, p.half_distance = base.offset, base.distance / 2
+        p.lateral_damping, p.grip = base.lateral_damping, base.grip * base.mass * STANDARD_GRAVITY / n
+        p.friction_ramp, p.n_drives, p.substeps = base.friction_ramp, n, base.substeps
+        self.drives = np.zeros(n, DRIVE).view(np.recarray)
+        for j, (position, drive) in enumerate(zip(base.positions, base.drives)):
+            d = self.drives[j]
+            d.position, d.coulomb, d.damping = position, drive.coulomb, drive.damping
+            d.bearing_coulomb, d.bearing_damping = drive.bearing_coulomb, drive.bearing_damping
+        self.state = np.zeros(1, STATE).view(np.recarray)
+        self._scratch = np.zeros(3 + n)
+
+    @property
+    def n_drives(self) -> int:
+        return len(self.drives)
+
+    def reset(self, pose=(0.0, 0.0, 0.0), twist=(0.0, 0.0, 0.0), angles=None) -> None:
+        """World pose (m, m, rad), body twist (m/s, m/s, rad/s), pivot angles (rad; default 0), at rest."""
+        self.state[0].pose, self.state[0].twist = pose, twist
+        angles = np.zeros(self.n_drives) if angles is None else np.asarray(angles, float)
+        if angles.shape != (self.n_drives,) or not np.isfinite(angles).all():
+            raise ParameterError(field="angles", value=angles, rule=f"must be {self.n_drives} finite angles (rad)")
+        self.drives.angle, self.drives.rate, self.drives.wheel_angle = angles, 0.0, 0.0
+
+    def _forces(self, wheel_force, push):
+        f = np.asarray(wheel_force, float).reshape(-1, self.n_drives, 2)
+        w = np.asarray(push, float).reshape(-1, 3)
+        if not (np.isfinite(f).all() and np.isfinite(w).all()):
+            raise ParameterError(field="wheel_force, push", value="non-finite", rule="must be finite")
+        return np.ascontiguousarray(f), np.ascontiguousarray(w)
+
+    def step(self, wheel_force, push=(0.0, 0.0, 0.0)) -> None:
+        f, w = self._forces(wheel_force, push)
+        castor_step(self.params, self.drives, self.state, f[0], w[0], self.dt, self._scratch)
+
+    def run(self, wheel_force, push, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """``n_steps`` periods; rows of forces per period or one row held. Returns body twists
+        (n_steps + 1, 3) and pivot angles (n_steps + 1, n_drives), from the state before."""
+        f, w = self._forces(wheel_force, push)
+        twist, angles = np.empty((n_steps + 1, 3)), np.empty((n_steps + 1, self.n_drives))
+        castor_run(self.params, self.drives, self.state, f, w, self.dt, int(n_steps), self._scratch, twist, angles)
+        return twist, angles
+
+    @property
+    def pose(self) -> np.ndarray:
+        return self.state[0].pose.copy()
+
+    @property
+    def twist(self) -> np.ndarray:
+        return self.state[0].twist.copy()
+
+    @property
+    def angles(self) -> np.ndarray:
+        return np.array(self.drives.angle)
+
+    @property
+    def rates(self) -> np.ndarray:
+        return np.array(self.drives.rate)
+
+    @property
+    def wheel_angles(self) -> np.ndarray:
+        """(n_drives, 2): left, right (rad)."""
+        return np.array(self.drives.wheel_angle)
+
+    @property
+    def energy(self) -> float:
+        """Kinetic energy (J): the base's translation and turning, and each drive's turning."""
+        b, (vx, vy, w) = self.base, self.state[0].twist
+        turning = w + np.asarray(self.drives.rate)
+        return 0.5 * (b.mass * (vx * vx + vy * vy) + b.inertia * w * w + b.pivot_inertia * float(turning @ turning))
+
+    @property
+    def lateral_forces(self) -> np.ndarray:
+        return np.array(self.drives.lateral_force)
+
+
+__all__ = ["CASTOR_OFFSET", "WHEEL_DISTANCE", "WHEEL_RADIUS", "CastorBase", "CastorDrive", "CastorPlant",
+           "castor_run", "castor_step"]
