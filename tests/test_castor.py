@@ -3,8 +3,8 @@
 References: the straight roll of a body under constant force with Coulomb and
 viscous friction, v(t) = (F - F_c)/D (1 - exp(-D t/m)); the swivel of one drive
 on a held base, whose steady rate balances the wheels' couple against their
-rolling friction, the tyres' scrub on the offset circle and the bearing,
-  beta'* = (s (F - F_c) - tau_c) / (2 D (s/2)^2 + c e^2 + D_p);
+rolling friction, the tyres sliding on the offset circle and the bearing,
+  beta'* = (s (F - F_c) - e F_grip - tau_c) / (2 D (s/2)^2 + D_p);
 a trolley's castors trailing behind their pivots' velocity; and passivity (a
 coasting base never gains energy).
 """
@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from ropod.params import ParameterError
+from ropod.plant.imu import STANDARD_GRAVITY as G
 from ropod.plant.castor import CASTOR_OFFSET, WHEEL_DISTANCE, CastorBase, CastorDrive, CastorPlant
 
 DT = 1e-3
@@ -46,20 +47,24 @@ def test_equal_wheel_forces_or_a_push_along_aligned_castors_roll_straight(motors
 
 
 def test_opposite_wheel_forces_swivel_a_drive_at_the_rate_its_frictions_allow():
-    # a base too heavy to move (1e12 kg, 1e12 kg m^2): drive 0's wheels +-10 N, the others idle
-    base = CastorBase(mass=1e12, inertia=1e12)
+    # a base too heavy to move (1e12 kg, 1e12 kg m^2), its tyres' grip that of the 36.5 kg base
+    # (71.6 N per drive); drive 0's wheels -+20 N, the others idle. Swivelling in place, the axle
+    # runs round the pivot on the offset circle and its tyres slide sideways at their grip, so
+    #   J_p beta'' = s (F - F_c) - e F_grip - tau_c - (2 D (s/2)^2 + D_p) beta'
+    base = CastorBase(mass=1e12, inertia=1e12, grip=0.8 * 36.5 / 1e12)
     plant = CastorPlant(base)
     plant.reset()
     force = np.zeros((4, 2))
-    force[0] = (-10.0, 10.0)  # left back, right forward: a positive (counter-clockwise) swivel
-    plant.run(force, (0.0, 0.0, 0.0), 300)  # 300 ms: 100 time constants J_p / damping (2.5 ms)
+    force[0] = (-20.0, 20.0)  # left back, right forward: a positive (counter-clockwise) swivel
+    grip = 0.8 * 36.5 * G / 4
     s, e = WHEEL_DISTANCE, CASTOR_OFFSET
-    rate = (s * (10.0 - DRIVE.coulomb[0]) - DRIVE.bearing_coulomb) / (
-        2 * DRIVE.damping[0] * (s / 2) ** 2 + base.lateral_damping * e ** 2 + DRIVE.bearing_damping)
-    # the base's own motion under the scrub force (46 N on 1e12 kg: 1.4e-11 m/s after 0.3 s) changes
-    # the slip e beta' (2.3e-3 m/s) by 6e-9 of it
+    damping = 2 * DRIVE.damping[0] * (s / 2) ** 2 + DRIVE.bearing_damping
+    rate = (s * (20.0 - DRIVE.coulomb[0]) - e * grip - DRIVE.bearing_coulomb) / damping
+    # 8 s: 17 time constants J_p / damping (0.47 s), the approach is e^-17 = 4e-8 of the rate
+    plant.run(force, (0.0, 0.0, 0.0), 8000)
     assert plant.rates[0] == pytest.approx(rate, rel=1e-6)
-    assert np.abs(plant.rates[1:]).max() < 1e-9  # the idle castors follow the base's 1e-11 m/s
+    assert np.abs(plant.lateral_forces[0]) == pytest.approx(grip, rel=1e-12)
+    assert np.abs(plant.rates[1:]).max() < 1e-9  # the idle castors: the base does not move
     # opposite wheels roll opposite ways by the same angle: the pair turned, it did not travel
     left, right = plant.wheel_angles[0]
     assert left == pytest.approx(-right, rel=1e-9)
@@ -100,8 +105,9 @@ def test_a_coasting_base_never_gains_energy():
         for _ in range(400):
             plant.step(np.zeros((4, 2)))
             energy.append(plant.energy)
-        # every force is friction or a constraint's regularisation: dissipative, step by step
-        assert np.diff(energy).max() <= 1e-12 * energy[0]
+        # every force is friction, the tyres' damping or their spring (whose energy is counted):
+        # dissipative, step by step
+        assert np.diff(energy).max() <= 0.0
         assert energy[-1] < 0.5 * energy[0]
 
 
@@ -126,3 +132,30 @@ def test_bad_inputs_are_named():
         plant.reset(angles=(0.0, 0.0))
     with pytest.raises(ParameterError, match="must be finite"):
         plant.step(np.full((4, 2), np.nan))
+
+
+def test_the_wheels_roll_as_the_castor_jacobian_says_and_odometry_inverts_it():
+    from ropod.castor_kinematics import body_twist, castor_jacobian
+
+    base = CastorBase()
+    plant = CastorPlant(base)
+    plant.reset(angles=np.random.default_rng(2).uniform(-1, 1, 4))
+
+    def push(p):  # 150 N along world 0.3 rad and 2 N m: the base translates and turns
+        yaw = p.pose[2]
+        return (150 * math.cos(0.3 - yaw), 150 * math.sin(0.3 - yaw), 2.0)
+
+    for _ in range(1000):
+        plant.step(np.zeros((4, 2)), push(plant))
+    q0, nu0, b0 = plant.wheel_angles, plant.twist, plant.angles
+    plant.step(np.zeros((4, 2)), push(plant))
+    speeds = (plant.wheel_angles - q0).reshape(-1) * base.radius / DT
+    beta, nu = (b0 + plant.angles) / 2, (nu0 + plant.twist) / 2
+    # the rolling constraint holds up to the tyres' lateral slip d' (their deflection changing):
+    # it enters a wheel's speed through the pivot's turn, times h/e, and the along-speed once;
+    # the period's mid-point values stand for its mean to O(a dt^2) = 1e-6 m/s
+    bound = 2 * (1 + base.distance / 2 / base.offset) * np.abs(plant.drives.slip).max() + 1e-5
+    assert np.abs(speeds - castor_jacobian(base, beta) @ nu).max() < bound
+    assert body_twist(base, beta, speeds) == pytest.approx(nu, abs=bound)
+    with pytest.raises(ParameterError, match="wheel_speeds"):
+        body_twist(base, beta, speeds[:5])

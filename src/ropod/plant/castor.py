@@ -18,9 +18,11 @@ the wheels' rolling speeds are ``u . v_c -+ s/2 (w + beta')`` (left, right).
 
 Forces at the floor, per drive: along ``u`` at each wheel the motor force
 minus the wheel's rolling friction (Coulomb + viscous per wheel); along ``n``
-at the axle centre the tyres' lateral force, a regularised no-slip: viscous in
-the lateral slip ``n . v_c`` with ``lateral_damping`` (N s/m), saturated at the
-tyres' grip ``mu m g / N``. Their torque about the pivot,
+at the axle centre the tyres' lateral force, an elastic tyre that slides at its
+grip: ``F_lat = -(k d + c n . v_c)`` on the deflection ``d' = n . v_c``, ``d``
+held to ``|k d| <= mu m g / N`` (sliding beyond). A steady lateral force is a
+steady deflection, not a creep, so a drive can hold a sideways force without
+turning. Their torque about the pivot,
 
     tau_j = s/2 (F_right - F_left) - e F_lat - tau_bearing(beta'),
 
@@ -47,12 +49,12 @@ push) no longer exceeds ``tau_c``.
 Stepping: the force is held over the period (zero-order hold), the period is
 cut into ``substeps`` semi-implicit Euler steps (velocities from the forces,
 then positions from the new velocities). The regularisations make explicit
-steps stable; their rates by default: a drive's alignment
-``e^2 lateral_damping / J_p`` = 400 1/s, the base on its tyres sideways
-``N lateral_damping / m`` = 2.2e3 1/s, the rolling friction's ramp
-``8 F_c / (ramp m)`` = 740 1/s; ``h = dt / substeps`` = 0.1 ms keeps all inside
-explicit Euler's ``h lambda < 2`` with a factor of 9 (and a coasting base loses
-energy every step: tests/test_castor.py). Coulomb friction is regularised by a
+steps stable; their rates by default: a drive on its tyres about the pivot
+``sqrt(e^2 k / J_p)`` = 45 rad/s (damped by ``c e^2 / J_p`` = 40 1/s), the base
+sideways on its tyres ``sqrt(N k / m)`` = 105 rad/s, the rolling friction's
+ramp ``8 F_c / (ramp m)`` = 740 1/s; ``h = dt / substeps`` = 0.1 ms keeps all
+far inside explicit Euler's ``h lambda < 2`` (and a coasting base loses energy
+every step: tests/test_castor.py). Coulomb friction is regularised by a
 ramp of ``friction_ramp`` (m/s; rad/s for the bearing), so this plant creeps
 where the decoupled one sticks exactly: a held 1 N push moves the default
 base at 0.04 mm/s, and a castor held by its bearing creeps on towards trailing.
@@ -80,7 +82,8 @@ PARAMS = np.dtype([
     ("pivot_inertia", np.float64),     # J_p, a drive about its pivot axis (kg m^2)
     ("offset", np.float64),            # e, pivot axis to axle (m)
     ("half_distance", np.float64),     # s/2 (m)
-    ("lateral_damping", np.float64),   # tyres' lateral slip damping per drive (N s/m)
+    ("lateral_stiffness", np.float64), # tyres' lateral stiffness per drive (N/m)
+    ("lateral_damping", np.float64),   # tyres' lateral damping per drive (N s/m)
     ("grip", np.float64),              # mu m g / N: the lateral force at which a drive's tyres slip (N)
     ("friction_ramp", np.float64),     # speed of the Coulomb ramp (m/s; rad/s for the bearings)
     ("n_drives", np.int64),
@@ -97,6 +100,8 @@ DRIVE = np.dtype([
     ("angle", np.float64),             # beta, the pivot angle (rad, relative to the base)
     ("rate", np.float64),              # beta' (rad/s)
     ("wheel_angle", np.float64, (2,)), # left, right wheel's rotation (rad), forward positive
+    ("deflection", np.float64),        # the tyres' lateral deflection (m)
+    ("slip", np.float64),              # lateral velocity of the axle centre, n . v_c (m/s)
     ("lateral_force", np.float64),     # F_lat of the last sub-step (N), for inspection
 ], align=True)
 
@@ -131,7 +136,8 @@ def _drive_forces(p, d, vx, vy, w, f_left, f_right, out):
     lateral = -sb * vpx + cb * vpy - e * turn
     left = f_left + _ramp(along - h * turn, d.coulomb[0], p.friction_ramp) - d.damping[0] * (along - h * turn)
     right = f_right + _ramp(along + h * turn, d.coulomb[1], p.friction_ramp) - d.damping[1] * (along + h * turn)
-    lat = -p.lateral_damping * lateral
+    d.slip = lateral
+    lat = -p.lateral_stiffness * d.deflection - p.lateral_damping * lateral
     if lat > p.grip:
         lat = p.grip
     elif lat < -p.grip:
@@ -171,6 +177,9 @@ def _advance(p, S, D, scratch, h):
         d = D[j]
         d.rate += h * (scratch[3 + j] / p.pivot_inertia - w_dot)
         d.angle += h * d.rate
+        # the tyres deflect while their axle moves sideways, up to the deflection of their grip (sliding)
+        limit = p.grip / p.lateral_stiffness
+        d.deflection = min(max(d.deflection + h * d.slip, -limit), limit)
         cb, sb = math.cos(d.angle), math.sin(d.angle)
         along = cb * (vx - w * d.position[1]) + sb * (vy + w * d.position[0])
         turn = p.half_distance * (w + d.rate)
@@ -251,8 +260,9 @@ class CastorBase:
     mass (kg), inertia (kg m^2, about the centre): Table I's base by default.
     pivot_inertia: a drive about its pivot, 0.005 kg m^2 (about 2.5 kg at a 4.5 cm
     radius of gyration: an assumption, not a published figure).
-    lateral_damping: the tyres' lateral slip damping per drive (N s/m); grip: the
-    friction coefficient of the tyres sideways. friction_ramp: the Coulomb ramp's
+    lateral_stiffness (N/m), lateral_damping (N s/m): the tyres sideways, per
+    drive (a small rubber-tyred pair: 0.15 mm of deflection under 15 N); grip:
+    the tyres' friction coefficient sideways. friction_ramp: the Coulomb ramp's
     width (m/s and rad/s). substeps per period.
     """
 
@@ -264,7 +274,8 @@ class CastorBase:
     radius: float = WHEEL_RADIUS
     distance: float = WHEEL_DISTANCE
     offset: float = CASTOR_OFFSET
-    lateral_damping: float = 20000.0
+    lateral_stiffness: float = 1e5
+    lateral_damping: float = 2000.0
     grip: float = 0.8
     friction_ramp: float = 1e-3
     substeps: int = 10
@@ -283,7 +294,8 @@ class CastorBase:
                                  rule=f"must be {len(positions)} CastorDrive, one per position")
         object.__setattr__(self, "positions", positions)
         object.__setattr__(self, "drives", drives)
-        for name in ("mass", "inertia", "pivot_inertia", "radius", "distance", "offset", "lateral_damping",
+        for name in ("mass", "inertia", "pivot_inertia", "radius", "distance", "offset", "lateral_stiffness",
+                     "lateral_damping",
                      "grip", "friction_ramp"):
             check_positive(name, getattr(self, name))
         if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
@@ -303,7 +315,8 @@ class CastorPlant:
         p = self.params[0]
         p.mass, p.radius, p.inertia, p.pivot_inertia = base.mass, base.radius, base.inertia, base.pivot_inertia
         p.offset, p.half_distance = base.offset, base.distance / 2
-        p.lateral_damping, p.grip = base.lateral_damping, base.grip * base.mass * STANDARD_GRAVITY / n
+        p.lateral_stiffness, p.lateral_damping = base.lateral_stiffness, base.lateral_damping
+        p.grip = base.grip * base.mass * STANDARD_GRAVITY / n
         p.friction_ramp, p.n_drives, p.substeps = base.friction_ramp, n, base.substeps
         self.drives = np.zeros(n, DRIVE).view(np.recarray)
         for j, (position, drive) in enumerate(zip(base.positions, base.drives)):
@@ -324,6 +337,7 @@ class CastorPlant:
         if angles.shape != (self.n_drives,) or not np.isfinite(angles).all():
             raise ParameterError(field="angles", value=angles, rule=f"must be {self.n_drives} finite angles (rad)")
         self.drives.angle, self.drives.rate, self.drives.wheel_angle = angles, 0.0, 0.0
+        self.drives.deflection, self.drives.slip, self.drives.lateral_force = 0.0, 0.0, 0.0
 
     def _forces(self, wheel_force, push):
         f = np.asarray(wheel_force, float).reshape(-1, self.n_drives, 2)
@@ -367,10 +381,12 @@ class CastorPlant:
 
     @property
     def energy(self) -> float:
-        """Kinetic energy (J): the base's translation and turning, and each drive's turning."""
+        """Energy (J): the base's translation and turning, each drive's turning, the tyres' deflection."""
         b, (vx, vy, w) = self.base, self.state[0].twist
         turning = w + np.asarray(self.drives.rate)
-        return 0.5 * (b.mass * (vx * vx + vy * vy) + b.inertia * w * w + b.pivot_inertia * float(turning @ turning))
+        deflection = np.asarray(self.drives.deflection)
+        return 0.5 * (b.mass * (vx * vx + vy * vy) + b.inertia * w * w + b.pivot_inertia * float(turning @ turning)
+                      + b.lateral_stiffness * float(deflection @ deflection))
 
     @property
     def lateral_forces(self) -> np.ndarray:
