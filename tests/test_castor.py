@@ -159,3 +159,30 @@ def test_the_wheels_roll_as_the_castor_jacobian_says_and_odometry_inverts_it():
     assert body_twist(base, beta, speeds) == pytest.approx(nu, abs=bound)
     with pytest.raises(ParameterError, match="wheel_speeds"):
         body_twist(base, beta, speeds[:5])
+
+
+@pytest.mark.parametrize("wrench, axis", [((20.0, 0.0, 0.0), 0), ((0.0, 20.0, 0.0), 1), ((0.0, 0.0, 2.0), 2)])
+def test_the_drives_inertia_about_their_pivots_is_felt_where_they_must_swivel(wrench, axis):
+    # frictionless drives, castors along x, the wheel forces of least norm whose J^T f is the
+    # wrench. Along x the castors roll: a = F / m. Sideways or turning, each pivot moves along its
+    # n and the drive must swivel at n . v_p / e: its kinetic energy J_p (n . v_p / e)^2 / 2 adds
+    # J_p / e^2 per drive to the mass sideways and J_p r_x^2 / e^2 to the inertia in yaw
+    from ropod.castor_kinematics import castor_jacobian
+
+    free = CastorDrive((0.0, 0.0), (0.0, 0.0), 0.0, 0.0)
+    base = CastorBase(drives=(free,) * 4)
+    plant = CastorPlant(base)
+    plant.reset()
+    jac = castor_jacobian(base, plant.angles)
+    force = (jac @ np.linalg.solve(jac.T @ jac, np.array(wrench))).reshape(-1, 2)
+    twist, _ = plant.run(force, (0.0, 0.0, 0.0), 100)
+    reflected = base.pivot_inertia / base.offset ** 2
+    rx = np.array(base.positions)[:, 0]
+    inertia = [base.mass, base.mass + 4 * reflected, base.inertia + reflected * float(rx @ rx)][axis]
+    accel = (twist[100, axis] - twist[40, axis]) / (60 * DT)
+    # from 40 ms on: the tyres' spring (45 rad/s about the pivot, damped at 40 1/s) has settled to
+    # 1 %; by 100 ms the castors have turned 2.4 deg (sideways), which moves the felt mass by 0.1 %
+    tolerance = 1e-9 if axis == 0 else 0.02
+    assert accel == pytest.approx(wrench[axis] / inertia, rel=tolerance)
+    if axis:  # the drives' share: 5.5 times the base's mass sideways, 17 times its inertia in yaw
+        assert accel < 0.2 * wrench[axis] / (base.mass if axis == 1 else base.inertia)

@@ -25,15 +25,10 @@ Odometry: the twist from the wheel speeds is the least-squares
 ``nu = (J^T J)^-1 J^T q'`` (``J`` has full column rank unless all pivots
 coincide), exact when the wheels roll without slip.
 
-``J^T`` is the wrench map only quasi-statically. A drive makes a sideways force
-through its pivot: the force lasts only while the drive turns at
-``n . v_p / e``, which it must be accelerated to, so the drive's inertia about its
-pivot reflects as ``J_p / e^2`` of mass sideways: 50 kg per drive for 0.005 kg m^2
-on a 1 cm offset, more than the base itself. Measured on the castor plant with
-frictionless drives: the least-norm ``f = J (J^T J)^-1 W``, recomputed every
-period from the pivot angles, gave only 50-65 % of the commanded impulse over
-0.5 s, and turned the base at up to 0.8 rad/s under a pure force. A wrench
-allocation for this base must therefore steer the pivots (docs/theory.md).
+``J^T`` maps wheel forces to the body wrench, but the base does not answer it
+with its own mass alone: a drive that must swivel carries its inertia about
+the pivot into the motion, ``J_p / e^2`` of mass sideways per drive
+(docs/theory.md, "The castor base").
 """
 
 from __future__ import annotations
