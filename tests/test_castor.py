@@ -132,6 +132,12 @@ def test_bad_inputs_are_named():
         plant.reset(angles=(0.0, 0.0))
     with pytest.raises(ParameterError, match="must be finite"):
         plant.step(np.full((4, 2), np.nan))
+    from ropod.plant.castor import Cart
+
+    with pytest.raises(ParameterError, match="mass"):
+        Cart(mass=-1.0)
+    with pytest.raises(ParameterError, match="at least one wheel"):
+        Cart(fixed=(), casters=())
 
 
 def test_the_wheels_roll_as_the_castor_jacobian_says_and_odometry_inverts_it():
@@ -186,3 +192,47 @@ def test_the_drives_inertia_about_their_pivots_is_felt_where_they_must_swivel(wr
     assert accel == pytest.approx(wrench[axis] / inertia, rel=tolerance)
     if axis:  # the drives' share: 5.5 times the base's mass sideways, 17 times its inertia in yaw
         assert accel < 0.2 * wrench[axis] / (base.mass if axis == 1 else base.inertia)
+
+
+def _docked():
+    from ropod.plant.castor import Cart
+
+    cart = Cart()  # 100 kg, fixed wheels 0.4 m behind the base's centre, castors 0.4 m ahead
+    plant = CastorPlant(cart=cart)
+    plant.reset()
+    return cart, plant
+
+
+def test_a_docked_cart_rolls_along_its_fixed_wheels_as_one_body():
+    cart, plant = _docked()
+    n, push = 3000, 100.0
+    twist, _ = plant.run(np.zeros((4, 2)), (push, 0.0, 0.0), n)
+    m = CastorBase().mass + cart.mass
+    f_c = WHEELS * DRIVE.coulomb[0] + 4 * cart.rolling[0]
+    d = WHEELS * DRIVE.damping[0] + 4 * cart.rolling[1]
+    expected = (push - f_c) / d * (1 - np.exp(-d * DT * np.arange(n + 1) / m))
+    assert twist[:, 0] == pytest.approx(expected, abs=2 * _ramp_deficit(f_c, push))
+    assert np.all(twist[:, 1:] == 0.0)
+
+
+def test_pushed_sideways_away_from_its_fixed_axle_the_pair_turns_about_the_axle():
+    # 60 N along y at the castors' end (0.4, 0): the fixed wheels (axle centre at (-0.4, 0)) do not
+    # slide sideways, so the pair turns about the axle: the axle centre's sideways speed
+    # vy + w x_axle is the tyres' slip only, while the pushed end moves at vy + w 0.4
+    _, plant = _docked()
+    twist, _ = plant.run(np.zeros((4, 2)), (0.0, 60.0, 0.4 * 60.0), 2000)
+    vx, vy, w = twist[-1]
+    axle, end = vy - 0.4 * w, vy + 0.4 * w
+    assert end > 0.2
+    assert abs(axle) < 0.01 * end
+
+
+def test_a_sideways_push_at_the_fixed_axle_is_held_below_the_tyres_grip_and_slides_above():
+    cart, plant = _docked()
+    grip = 2 * cart.grip * cart.mass * G / 4  # the two fixed wheels' share of the cart's weight
+    plant.run(np.zeros((4, 2)), (0.0, 0.75 * grip, -0.4 * 0.75 * grip), 1000)
+    # held: the tyres' deflection only (grip / k = 2 mm at most), the free castors' share is small
+    assert np.hypot(*plant.pose[:2]) < 2e-3
+    _, plant = _docked()
+    plant.run(np.zeros((4, 2)), (0.0, 1.5 * grip, -0.4 * 1.5 * grip), 1000)
+    assert np.hypot(*plant.pose[:2]) > 0.1  # slid

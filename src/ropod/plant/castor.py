@@ -38,6 +38,13 @@ coordinates (X, Y, phi, beta_1..N) Lagrange's equations are
 the drives' masses being part of the base's ``m``; wheels' spin inertia is
 lumped into ``m`` as well (neglected: 0.1 kg of hub rim per wheel).
 
+A docked cart (:class:`Cart`) makes the base and the cart one rigid body (its
+mass, centre of mass and inertia combined) with more contacts: the cart's
+fixed wheels (no pivot: their tyres hold sideways until they slide) and its
+swivel castors (a pivot and an offset, no motor, one wheel). The equations
+are then those above about the pair's centre of mass ``c``:
+``m (v' + w' z x c + w z x v - w^2 c) = sum F``, ``I_c w' = M_O - c x F - sum tau_j``.
+
 The bearing's friction acts between base and drive: it brakes the drive's
 swivel and drags the base round with it (``I w' = ... - sum tau_j`` carries it).
 A rolling wheel's Coulomb force does not resist a swivel (both wheels roll
@@ -68,7 +75,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._jit import njit_inline, njit_kernel
-from ..params import ParameterError, check_nonnegative, check_positive
+from ..params import ParameterError, check_finite, check_nonnegative, check_positive
 from .imu import STANDARD_GRAVITY
 
 WHEEL_RADIUS = 0.052     # m, half of the published 0.104 m wheel diameter
@@ -76,22 +83,24 @@ WHEEL_DISTANCE = 0.0775  # m, between the two wheels of a drive
 CASTOR_OFFSET = 0.01     # m, pivot axis to wheel axle
 
 PARAMS = np.dtype([
-    ("mass", np.float64),              # base with its drives and load (kg)
-    ("radius", np.float64),            # R, wheel radius (m)
-    ("inertia", np.float64),           # about the base's centre, drives' own turning excluded (kg m^2)
-    ("pivot_inertia", np.float64),     # J_p, a drive about its pivot axis (kg m^2)
-    ("offset", np.float64),            # e, pivot axis to axle (m)
-    ("half_distance", np.float64),     # s/2 (m)
-    ("lateral_stiffness", np.float64), # tyres' lateral stiffness per drive (N/m)
-    ("lateral_damping", np.float64),   # tyres' lateral damping per drive (N s/m)
-    ("grip", np.float64),              # mu m g / N: the lateral force at which a drive's tyres slip (N)
+    ("mass", np.float64),              # the rigid body: base, drives, load, a docked cart (kg)
+    ("com", np.float64, (2,)),         # its centre of mass, body frame (m)
+    ("inertia", np.float64),           # about the centre of mass, drives' own turning excluded (kg m^2)
+    ("lateral_stiffness", np.float64), # tyres' lateral stiffness per contact (N/m)
+    ("lateral_damping", np.float64),   # tyres' lateral damping per contact (N s/m)
     ("friction_ramp", np.float64),     # speed of the Coulomb ramp (m/s; rad/s for the bearings)
-    ("n_drives", np.int64),
+    ("n_drives", np.int64),            # contacts with the floor: drives, a cart's fixed wheels and castors
     ("substeps", np.int64),
 ], align=True)
 
 DRIVE = np.dtype([
     ("position", np.float64, (2,)),    # pivot axis on the base, body frame (m)
+    ("fixed", np.int64),               # 1: no pivot (a cart's fixed wheel), beta stays as set
+    ("offset", np.float64),            # e, pivot axis to axle (m); 0 for a fixed wheel
+    ("half_distance", np.float64),     # s/2 (m); 0 for a single wheel
+    ("radius", np.float64),            # R, wheel radius (m)
+    ("pivot_inertia", np.float64),     # J_p, the drive about its pivot axis (kg m^2)
+    ("grip", np.float64),              # mu times the contact's normal load: where its tyres slide (N)
     ("coulomb", np.float64, (2,)),     # rolling friction of the left, right wheel (N)
     ("damping", np.float64, (2,)),     # viscous rolling friction of the left, right wheel (N s/m)
     ("bearing_coulomb", np.float64),   # pivot bearing (N m)
@@ -127,7 +136,7 @@ def _drive_forces(p, d, vx, vy, w, f_left, f_right, out):
     """Drive ``d``'s force on the base (out[0:2], body frame), its torque about the base's
     centre (out[2]) and about its own pivot (out[3]), from the motors' forces (N)."""
     cb, sb = math.cos(d.angle), math.sin(d.angle)
-    e, h = p.offset, p.half_distance
+    e, h = d.offset, d.half_distance
     turn = w + d.rate
     # the axle centre's velocity, v + w z x r - e (w + beta') n, in (u, n) components
     px, py = d.position[0], d.position[1]
@@ -138,20 +147,22 @@ def _drive_forces(p, d, vx, vy, w, f_left, f_right, out):
     right = f_right + _ramp(along + h * turn, d.coulomb[1], p.friction_ramp) - d.damping[1] * (along + h * turn)
     d.slip = lateral
     lat = -p.lateral_stiffness * d.deflection - p.lateral_damping * lateral
-    if lat > p.grip:
-        lat = p.grip
-    elif lat < -p.grip:
-        lat = -p.grip
+    if lat > d.grip:
+        lat = d.grip
+    elif lat < -d.grip:
+        lat = -d.grip
     d.lateral_force = lat
     fx = cb * (left + right) - sb * lat
     fy = sb * (left + right) + cb * lat
     # torque about the base's centre: the axle centre's forces plus the pair's couple
     cx, cy = px - e * cb, py - e * sb
     couple = h * (right - left)
-    bearing = _ramp(d.rate, d.bearing_coulomb, p.friction_ramp) - d.bearing_damping * d.rate
     out[0] += fx
     out[1] += fy
     out[2] += cx * fy - cy * fx + couple
+    if d.fixed:  # no pivot: its torque is the base's (already in out[2])
+        return 0.0
+    bearing = _ramp(d.rate, d.bearing_coulomb, p.friction_ramp) - d.bearing_damping * d.rate
     return couple - e * lat + bearing
 
 
@@ -164,9 +175,13 @@ def _advance(p, S, D, scratch, h):
     for j in range(n):
         pivots += scratch[3 + j]
     vx, vy, w = s.twist[0], s.twist[1], s.twist[2]
-    w_dot = (scratch[2] - pivots) / p.inertia
-    s.twist[0] = vx + h * (scratch[0] / p.mass + w * vy)
-    s.twist[1] = vy + h * (scratch[1] / p.mass - w * vx)
+    # Newton for the centre of mass c, Euler about it; the body frame's reference is the base's
+    # centre: a_c = v' + w' z x c + w z x v - w^2 c (body components)
+    cx, cy = p.com[0], p.com[1]
+    fx, fy = scratch[0], scratch[1]
+    w_dot = (scratch[2] - pivots - (cx * fy - cy * fx)) / p.inertia
+    s.twist[0] = vx + h * (fx / p.mass + w_dot * cy + w * vy + w * w * cx)
+    s.twist[1] = vy + h * (fy / p.mass - w_dot * cx - w * vx + w * w * cy)
     s.twist[2] = w + h * w_dot
     vx, vy, w = s.twist[0], s.twist[1], s.twist[2]
     c, sn = math.cos(s.pose[2]), math.sin(s.pose[2])
@@ -175,16 +190,17 @@ def _advance(p, S, D, scratch, h):
     s.pose[2] += h * w
     for j in range(n):
         d = D[j]
-        d.rate += h * (scratch[3 + j] / p.pivot_inertia - w_dot)
-        d.angle += h * d.rate
+        if not d.fixed:
+            d.rate += h * (scratch[3 + j] / d.pivot_inertia - w_dot)
+            d.angle += h * d.rate
         # the tyres deflect while their axle moves sideways, up to the deflection of their grip (sliding)
-        limit = p.grip / p.lateral_stiffness
+        limit = d.grip / p.lateral_stiffness
         d.deflection = min(max(d.deflection + h * d.slip, -limit), limit)
         cb, sb = math.cos(d.angle), math.sin(d.angle)
         along = cb * (vx - w * d.position[1]) + sb * (vy + w * d.position[0])
-        turn = p.half_distance * (w + d.rate)
-        d.wheel_angle[0] += h * (along - turn) / p.radius
-        d.wheel_angle[1] += h * (along + turn) / p.radius
+        turn = d.half_distance * (w + d.rate)
+        d.wheel_angle[0] += h * (along - turn) / d.radius
+        d.wheel_angle[1] += h * (along + turn) / d.radius
 
 
 @njit_kernel
@@ -302,48 +318,141 @@ class CastorBase:
             raise ParameterError(field="substeps", value=self.substeps, rule="must be an integer >= 1")
 
 
-class CastorPlant:
-    """The simulated castor base. Input: motor forces per wheel (N, (n_drives, 2): left, right) and an
-    external body wrench (the push, gravity; N, N, N m), held over ``dt``. State: world ``pose``,
-    body ``twist``, pivot ``angles`` and ``rates``, ``wheel_angles``."""
+@dataclass(frozen=True)
+class Cart:
+    """A cart docked on the base, in the base's body frame at the docking pose.
 
-    def __init__(self, base: CastorBase = CastorBase(), dt: float = 1e-3):
-        self.base = base
+    mass (kg), inertia about its own centre of mass (kg m^2), com: that centre (m).
+    fixed: its fixed wheels' contact points (m), rolling along ``heading`` (rad,
+    base frame); casters: its swivel castors' pivots (m), trailing by
+    ``caster_offset`` (m), ``caster_inertia`` about the pivot (kg m^2), a bearing of
+    ``bearing`` (N m, N m s/rad). rolling: each wheel's rolling friction (N, N s/m).
+    wheel_radius (m). grip: the tyres' friction coefficient sideways. The cart's
+    weight is shared equally by its wheels, the base's by its drives (a rigid pair
+    on four or more contacts is statically indeterminate; equal shares are the
+    assumption).
+    """
+
+    mass: float = 100.0
+    inertia: float = 10.0
+    com: tuple = (0.0, 0.0)
+    fixed: tuple = ((-0.4, 0.25), (-0.4, -0.25))
+    casters: tuple = ((0.4, 0.25), (0.4, -0.25))
+    heading: float = 0.0
+    wheel_radius: float = 0.0625
+    caster_offset: float = 0.04
+    caster_inertia: float = 2e-4
+    bearing: tuple = (0.02, 0.005)
+    rolling: tuple = (2.0, 0.5)
+    grip: float = 0.8
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "inertia", "wheel_radius", "caster_offset", "caster_inertia", "grip"):
+            check_positive(name, getattr(self, name))
+        check_finite("heading", self.heading)
+        for name in ("com", "bearing", "rolling"):
+            value = getattr(self, name)
+            if len(tuple(value)) != 2:
+                raise ParameterError(field=name, value=value, rule="must be two values")
+            for k, x in enumerate(value):
+                (check_finite if name == "com" else check_nonnegative)(f"{name}[{k}]", x)
+        for name in ("fixed", "casters"):
+            try:
+                points = tuple((float(x), float(y)) for x, y in getattr(self, name))
+            except (TypeError, ValueError):
+                raise ParameterError(field=name, value=getattr(self, name),
+                                     rule="must be pairs (x, y) in m") from None
+            object.__setattr__(self, name, points)
+        if not self.fixed and not self.casters:
+            raise ParameterError(field="fixed, casters", value=(), rule="a cart has at least one wheel")
+
+
+def _rigid_pair(base: CastorBase, cart: "Cart | None") -> tuple[float, np.ndarray, float]:
+    """Mass (kg), centre of mass (m, base frame) and inertia about it (kg m^2) of base and cart."""
+    if cart is None:
+        return base.mass, np.zeros(2), base.inertia
+    mass = base.mass + cart.mass
+    c_cart = np.asarray(cart.com, float)
+    com = cart.mass * c_cart / mass
+    inertia = (base.inertia + base.mass * float(com @ com) + cart.inertia
+               + cart.mass * float((c_cart - com) @ (c_cart - com)))
+    return mass, com, inertia
+
+
+class CastorPlant:
+    """The simulated castor base, with a docked :class:`Cart` if given.
+
+    Input: motor forces per wheel of the base's drives (N, (n_drives, 2): left,
+    right) and an external body wrench about the base's centre (the push, gravity;
+    N, N, N m), held over ``dt``. State: world ``pose`` of the base's centre,
+    body ``twist``, per contact (the drives, then the cart's fixed wheels and its
+    castors) pivot ``angles`` and ``rates``, ``wheel_angles``.
+    """
+
+    def __init__(self, base: CastorBase = CastorBase(), dt: float = 1e-3, cart: "Cart | None" = None):
+        self.base, self.cart = base, cart
         self.dt = check_positive("dt", dt)
-        n = len(base.positions)
+        self.n_powered = len(base.positions)
+        contacts = self.n_powered + (len(cart.fixed) + len(cart.casters) if cart else 0)
         self.params = np.zeros(1, PARAMS).view(np.recarray)
         p = self.params[0]
-        p.mass, p.radius, p.inertia, p.pivot_inertia = base.mass, base.radius, base.inertia, base.pivot_inertia
-        p.offset, p.half_distance = base.offset, base.distance / 2
+        p.mass, p.com, p.inertia = _rigid_pair(base, cart)
         p.lateral_stiffness, p.lateral_damping = base.lateral_stiffness, base.lateral_damping
-        p.grip = base.grip * base.mass * STANDARD_GRAVITY / n
-        p.friction_ramp, p.n_drives, p.substeps = base.friction_ramp, n, base.substeps
-        self.drives = np.zeros(n, DRIVE).view(np.recarray)
+        p.friction_ramp, p.n_drives, p.substeps = base.friction_ramp, contacts, base.substeps
+        self.drives = np.zeros(contacts, DRIVE).view(np.recarray)
+        share = base.grip * base.mass * STANDARD_GRAVITY / self.n_powered
         for j, (position, drive) in enumerate(zip(base.positions, base.drives)):
-            d = self.drives[j]
-            d.position, d.coulomb, d.damping = position, drive.coulomb, drive.damping
-            d.bearing_coulomb, d.bearing_damping = drive.bearing_coulomb, drive.bearing_damping
+            self._contact(j, position, base.offset, base.distance / 2, base.radius, base.pivot_inertia, share,
+                          drive.coulomb, drive.damping, (drive.bearing_coulomb, drive.bearing_damping))
+        if cart is not None:
+            wheels = len(cart.fixed) + len(cart.casters)
+            share = cart.grip * cart.mass * STANDARD_GRAVITY / wheels
+            rolling = ((cart.rolling[0] / 2,) * 2, (cart.rolling[1] / 2,) * 2)  # one wheel as a pair at 0
+            for k, position in enumerate(cart.fixed + cart.casters):
+                fixed = k < len(cart.fixed)
+                self._contact(self.n_powered + k, position, 0.0 if fixed else cart.caster_offset, 0.0,
+                              cart.wheel_radius, cart.caster_inertia, share, *rolling,
+                              (0.0, 0.0) if fixed else cart.bearing, fixed=fixed, angle=cart.heading)
+        self._initial_angles = np.array(self.drives.angle)
         self.state = np.zeros(1, STATE).view(np.recarray)
-        self._scratch = np.zeros(3 + n)
+        self._scratch = np.zeros(3 + contacts)
+        self._force = np.zeros((1, contacts, 2))
+
+    def _contact(self, j, position, offset, half, radius, inertia, grip, coulomb, damping, bearing,
+                 fixed=False, angle=0.0):
+        d = self.drives[j]
+        d.position, d.offset, d.half_distance, d.radius, d.pivot_inertia = position, offset, half, radius, inertia
+        d.grip, d.coulomb, d.damping = grip, coulomb, damping
+        d.bearing_coulomb, d.bearing_damping = bearing
+        d.fixed, d.angle = int(fixed), angle
 
     @property
     def n_drives(self) -> int:
+        """Contacts with the floor: the base's drives, then a docked cart's fixed wheels and castors."""
         return len(self.drives)
 
     def reset(self, pose=(0.0, 0.0, 0.0), twist=(0.0, 0.0, 0.0), angles=None) -> None:
-        """World pose (m, m, rad), body twist (m/s, m/s, rad/s), pivot angles (rad; default 0), at rest."""
+        """World pose (m, m, rad), body twist (m/s, m/s, rad/s), the drives' and the cart's castors'
+        pivot angles (rad; default 0 and the cart's heading), at rest; a fixed wheel keeps its heading."""
         self.state[0].pose, self.state[0].twist = pose, twist
-        angles = np.zeros(self.n_drives) if angles is None else np.asarray(angles, float)
-        if angles.shape != (self.n_drives,) or not np.isfinite(angles).all():
-            raise ParameterError(field="angles", value=angles, rule=f"must be {self.n_drives} finite angles (rad)")
-        self.drives.angle, self.drives.rate, self.drives.wheel_angle = angles, 0.0, 0.0
+        free = np.flatnonzero(self.drives.fixed == 0)
+        angles = self._initial_angles[free] if angles is None else np.asarray(angles, float)
+        if angles.shape != free.shape or not np.isfinite(angles).all():
+            raise ParameterError(field="angles", value=angles, rule=f"must be {len(free)} finite angles (rad)")
+        self.drives.angle[free] = angles
+        self.drives.rate, self.drives.wheel_angle = 0.0, 0.0
         self.drives.deflection, self.drives.slip, self.drives.lateral_force = 0.0, 0.0, 0.0
 
     def _forces(self, wheel_force, push):
-        f = np.asarray(wheel_force, float).reshape(-1, self.n_drives, 2)
+        f = np.asarray(wheel_force, float).reshape(-1, self.n_powered, 2)
         w = np.asarray(push, float).reshape(-1, 3)
         if not (np.isfinite(f).all() and np.isfinite(w).all()):
             raise ParameterError(field="wheel_force, push", value="non-finite", rule="must be finite")
+        if self.n_powered < self.n_drives:  # the cart's wheels are not driven
+            if self._force.shape[0] != f.shape[0]:
+                self._force = np.zeros((f.shape[0], self.n_drives, 2))
+            self._force[:, :self.n_powered] = f
+            f = self._force
         return np.ascontiguousarray(f), np.ascontiguousarray(w)
 
     def step(self, wheel_force, push=(0.0, 0.0, 0.0)) -> None:
@@ -352,7 +461,7 @@ class CastorPlant:
 
     def run(self, wheel_force, push, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
         """``n_steps`` periods; rows of forces per period or one row held. Returns body twists
-        (n_steps + 1, 3) and pivot angles (n_steps + 1, n_drives), from the state before."""
+        (n_steps + 1, 3) and every contact's pivot angle (n_steps + 1, n_drives), from the state before."""
         f, w = self._forces(wheel_force, push)
         twist, angles = np.empty((n_steps + 1, 3)), np.empty((n_steps + 1, self.n_drives))
         castor_run(self.params, self.drives, self.state, f, w, self.dt, int(n_steps), self._scratch, twist, angles)
@@ -381,17 +490,21 @@ class CastorPlant:
 
     @property
     def energy(self) -> float:
-        """Energy (J): the base's translation and turning, each drive's turning, the tyres' deflection."""
-        b, (vx, vy, w) = self.base, self.state[0].twist
-        turning = w + np.asarray(self.drives.rate)
+        """Energy (J): the body's translation (of its centre of mass) and turning, each pivot's
+        turning, the tyres' deflection."""
+        p, (vx, vy, w) = self.params[0], self.state[0].twist
+        ux, uy = vx - w * p.com[1], vy + w * p.com[0]
+        free = self.drives.fixed == 0
+        turning = w + np.asarray(self.drives.rate)[free]
+        pivots = float(np.asarray(self.drives.pivot_inertia)[free] @ turning ** 2)
         deflection = np.asarray(self.drives.deflection)
-        return 0.5 * (b.mass * (vx * vx + vy * vy) + b.inertia * w * w + b.pivot_inertia * float(turning @ turning)
-                      + b.lateral_stiffness * float(deflection @ deflection))
+        return 0.5 * (p.mass * (ux * ux + uy * uy) + p.inertia * w * w + pivots
+                      + p.lateral_stiffness * float(deflection @ deflection))
 
     @property
     def lateral_forces(self) -> np.ndarray:
         return np.array(self.drives.lateral_force)
 
 
-__all__ = ["CASTOR_OFFSET", "WHEEL_DISTANCE", "WHEEL_RADIUS", "CastorBase", "CastorDrive", "CastorPlant",
+__all__ = ["CASTOR_OFFSET", "WHEEL_DISTANCE", "WHEEL_RADIUS", "Cart", "CastorBase", "CastorDrive", "CastorPlant",
            "castor_run", "castor_step"]
