@@ -87,3 +87,30 @@ def test_through_the_drive_protocol_a_lost_sample_aborts_safely():
         identify_wheels_on(FaultyBase(sim, [Fault("drop", 500, 501)]))
     assert not sim.enabled
     assert np.all(sim.truth.applied_wheel_force == 0.0)
+
+
+def test_four_wheel_base_each_wheels_coulomb_and_damping_within_the_stated_bounds():
+    # Four omni wheels at 90 deg, uneven, no roller damping (which (I2) does not separate):
+    # no twist turns one wheel alone, so the joint fit of (I2) over translations and turns
+    # must recover each wheel. (I2) holds exactly at constant twist; encoder quantisation and
+    # the PD's settling remain, so the truth must lie in each 95 % interval (widened by 0.1 %
+    # of the value for the deterministic settling bias), and each value near the truth:
+    # budgets 1 % (Coulomb) and 5 % (damping, a slope over 0.4 m/s of rim speed).
+    import math
+
+    from ropod.kinematics import OmniGeometry
+    from ropod.params import TABLE_I
+    from ropod.plant.omni import OmniParams, WheelFriction
+
+    geometry = OmniGeometry(0.06, 0.25, tuple(math.radians(a) for a in (0.0, 90.0, 180.0, 270.0)))
+    wheels = tuple(WheelFriction(d, c) for d, c in ((6.0, 9.0), (8.0, 12.0), (5.0, 7.5), (7.0, 10.0)))
+    real = TABLE_I.value
+    ident = identify_wheels(OmniParams(real.x.mass, real.phi.mass, wheels, geometry))
+    true_c = np.array([w.coulomb for w in wheels])
+    true_d = np.array([w.damping for w in wheels])
+    np.testing.assert_allclose(ident.coulomb, true_c, rtol=1e-2)
+    np.testing.assert_allclose(ident.damping, true_d, rtol=5e-2)
+    for fit, c, d in zip(ident.fits, true_c, true_d):
+        assert fit.intercept.lower - 1e-3 * c <= c <= fit.intercept.upper + 1e-3 * c
+        assert fit.slope.lower - 1e-3 * d <= d <= fit.slope.upper + 1e-3 * d
+    assert ident.speeds.shape[0] == 4 and np.all(np.abs(ident.speeds) > 0.0)  # every wheel slid

@@ -294,6 +294,95 @@ def test_pure_yaw_torque_viscous_wheels_closed_form():
 
 
 # --------------------------------------------------------------------------
+# more wheels than body axes: four omni wheels at 90 degrees, eight at 45
+# --------------------------------------------------------------------------
+# Wheel j at angle j 90 deg, driving tangentially, R4 from the centre:
+# J = [(0, 1, R4), (-1, 0, R4), (0, -1, R4), (1, 0, R4)], rollers L = [(-1, 0, 0),
+# (0, -1, 0), (1, 0, 0), (0, 1, 0)]. Under a pure x motion wheels 1 and 3 roll
+# (s = -vx, +vx) and 0, 2 stand (s = 0); their rollers roll across instead.
+R4 = 0.25
+GEOMETRY4 = OmniGeometry(0.06, R4, tuple(math.radians(a) for a in (0.0, 90.0, 180.0, 270.0)))
+
+
+def test_four_wheels_pushed_along_x_closed_form_each_wheel_its_share():
+    # uneven drive wheels 1 and 3 (their friction makes a torque), stiff wheels 0 and 2 hold it
+    wheels = (WheelFriction(0.0, 0.0, 50.0, 0.3), WheelFriction(0.8, 8.0, None, 0.0),
+              WheelFriction(0.0, 0.0, 50.0, 0.5), WheelFriction(1.4, 12.0, None, 0.0))
+    plant = OmniPlant(OmniParams(MASS, INERTIA, wheels, GEOMETRY4), DT)
+    force, n = 60.0, 3000
+    pos, vel = run(plant, [force, 0.0, 0.0], n)
+    # M dvx/dt = F - (c1 + c3) - (d1 + d3 + dr0 + dr2) vx: each rolling wheel brings its own
+    # Coulomb level and drive damping, each standing wheel its roller damping (hand-derived above)
+    damping = 0.8 + 1.4 + 0.3 + 0.5
+    v_inf = (force - 8.0 - 12.0) / damping
+    lam = damping / MASS
+    t = np.arange(n + 1) * DT
+    v_ref = v_inf * -np.expm1(-lam * t)
+    x_ref = v_inf * (t + np.expm1(-lam * t) / lam)
+    # rounding only (null spaces and eigenvectors of a 3x3 problem; measured 2e-15)
+    assert np.max(np.abs(vel[1:, 0] - v_ref[1:]) / v_ref[1:]) < 1e-10
+    assert np.max(np.abs(pos[1:, 0] - x_ref[1:]) / x_ref[1:]) < 1e-10
+    # the torque d ((d1 - d3) vx + c1 - c3) <= 2.4 N m needs holding forces of at most 4.8 N
+    # on wheels 0 and 2, far below their 50 N: no y motion, no turn, to rounding
+    assert np.max(np.abs(vel[:, 1:])) < 1e-12
+    assert plant.diagnostics["no_mode"] == 0
+
+
+@pytest.mark.parametrize("margin,moves", [(-1e-3, False), (1e-3, True)])
+def test_four_even_wheels_break_away_at_twice_the_static_level(margin, moves):
+    # from rest the four stuck wheels share F_x least-norm, J+^T (F, 0, 0) = (0, -F/2, 0, F/2):
+    # wheels 1 and 3 let go when F/2 exceeds their static level
+    static, coulomb = 15.0, 10.0
+    wheel = WheelFriction(0.5, coulomb, static, 0.0)
+    plant = OmniPlant(OmniParams(MASS, INERTIA, (wheel,) * 4, GEOMETRY4), DT)
+    force = 2.0 * static * (1.0 + margin)
+    pos, vel = run(plant, [force, 0.0, 0.0], 200)
+    if not moves:
+        assert np.all(pos == 0.0) and np.all(vel == 0.0)  # stuck: exactly at rest
+        return
+    # broken away, wheels 1, 3 slide at 2 c: M dvx/dt = F - 2 c - 2 d vx (0, 2 still stuck)
+    lam = 2 * 0.5 / MASS
+    v_ref = (force - 2 * coulomb) / (2 * 0.5) * -np.expm1(-lam * 200 * DT)
+    assert vel[-1, 0] == pytest.approx(v_ref, rel=1e-10)  # rounding
+    assert np.max(np.abs(vel[:, 1:])) < 1e-12
+
+
+def test_four_wheels_off_axis_push_all_wheels_slide_per_axis_closed_form():
+    # a push at 30 deg: all four wheels slide, sigma = (+, -, -, +), and the friction
+    # wrench -c sum_j sigma_j J_j = -c (2, 2, 0) is at 45 deg, not along the push;
+    # D_b = J^T d J = diag(2 d, 2 d, 4 d R4^2): x and y obey their own first-order laws
+    c, d = 5.0, 0.7
+    plant = OmniPlant(OmniParams(MASS, INERTIA, (WheelFriction(d, c),) * 4, GEOMETRY4), DT)
+    push = 60.0 * np.array([math.cos(math.radians(30.0)), math.sin(math.radians(30.0)), 0.0])
+    n = 2000
+    pos, vel = run(plant, push, n)
+    lam = 2 * d / MASS
+    t = np.arange(n + 1) * DT
+    for i in (0, 1):
+        v_ref = (push[i] - 2 * c) / (2 * d) * -np.expm1(-lam * t)
+        assert np.max(np.abs(vel[1:, i] - v_ref[1:]) / v_ref[1:]) < 1e-10  # rounding
+    # no turn: rounding of the 30 m/s translation over 2000 periods (measured 1.4e-12 rad/s
+    # at 30 m/s, a rim speed of 4e-13 m/s), budget 1e-12 of the speed over R4
+    assert np.max(np.abs(vel[:, 2])) < 1e-12 * np.max(np.abs(vel[:, :2])) / R4
+
+
+def test_eight_wheels_pure_yaw_torque_viscous_closed_form():
+    # eight tangential wheels at 45 deg (the wheel count of four two-wheel drives):
+    # I dw/dt = Mz - 8 d R^2 w, every wheel's drive damping at lever R
+    geometry = OmniGeometry(0.06, R4, tuple(math.radians(45.0 * j) for j in range(8)))
+    d, torque, n = 0.4, 2.0, 3000
+    plant = OmniPlant(OmniParams(MASS, INERTIA, (WheelFriction(d, 0.0, None, 0.3),) * 8, geometry), DT)
+    pos, vel = run(plant, [0.0, 0.0, torque], n)
+    damping = 8 * d * R4 * R4
+    lam = damping / INERTIA
+    t = np.arange(n + 1) * DT
+    w_ref = torque / damping * -np.expm1(-lam * t)
+    assert np.max(np.abs(vel[1:, 2] - w_ref[1:]) / w_ref[1:]) < 1e-10  # rounding
+    assert np.max(np.abs(vel[:, :2])) < 1e-12
+    assert plant.rim_speed == pytest.approx(np.full(8, R4 * vel[-1, 2]), rel=1e-12)
+
+
+# --------------------------------------------------------------------------
 # state handling and validation
 # --------------------------------------------------------------------------
 
@@ -335,8 +424,11 @@ def test_omni_params_validation():
     with pytest.raises(ParameterError, match="wheels"):
         OmniParams(1.0, 1.0, w[:2])
     four = OmniGeometry(mounting_angle=(0.0, 1.5, 3.0, 4.5))
-    with pytest.raises(ParameterError, match="n_wheels"):
-        OmniParams(1.0, 1.0, w, four)
+    with pytest.raises(ParameterError, match="must be 4 WheelFriction"):
+        OmniParams(1.0, 1.0, w, four)  # one per wheel of the geometry
+    nine = OmniGeometry(mounting_angle=tuple(0.7 * j for j in range(9)))
+    with pytest.raises(ParameterError, match="n_wheels = 9"):
+        OmniParams(1.0, 1.0, (WheelFriction(),) * 9, nine)  # 2^n precomputed modes: at most 8
     with pytest.raises(ParameterError, match="substeps"):
         OmniParams(1.0, 1.0, w, substeps=0)
     with pytest.raises(ParameterError, match="substeps"):

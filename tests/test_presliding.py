@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from conftest import DT
 
+from ropod.kinematics import OmniGeometry
 from ropod.params import AXES, TABLE_I, AxisParams, ParameterError, RobotParams
 from ropod.plant.decoupled import (
     K_RIGID,
@@ -278,6 +279,42 @@ def test_omni_static_deflection_per_wheel():
     J = np.asarray(rigid.params_obj.geometry.twist_to_rim)
     np.testing.assert_allclose(plant.state[:, S_OMNI_BRISTLE], np.linalg.solve(J.T, wrench) / 1e5, rtol=1e-9)
     np.testing.assert_allclose(plant.velocity, 0.0, atol=1e-12)
+
+
+def test_four_wheel_static_deflection_and_steady_sliding_per_wheel():
+    """Four omni wheels at 90 deg with bristles of different stiffness. At rest under W the
+    bristle forces balance it, J^T K z = W (3 equations for 4 deflections: with more wheels
+    than axes the split along null(J^T) is the history's, L1's pre-sliding hysteresis, so
+    the balance is the closed form to check, not z itself), and the base is at rest. Then,
+    sliding at a constant twist held by a PI, the wrench is the rigid wheels'
+    W = D_b nu + J^T (c_j sign(J_j nu)), to 1 % as above."""
+    geometry = OmniGeometry(0.06, 0.25, tuple(math.radians(a) for a in (0.0, 90.0, 180.0, 270.0)))
+    stiffness = np.array([1e5, 2e5, 1.5e5, 0.8e5])
+    wheels = tuple(WheelFriction(2.0, 8.0 + j, None, 0.0, Bristles.with_damping_ratio(k, 1.0, 9.0))
+                   for j, k in enumerate(stiffness))
+    plant = OmniPlant(OmniParams(REAL.x.mass, REAL.phi.mass, wheels, geometry, coriolis=False), DT)
+    J = np.asarray(geometry.twist_to_rim)
+    wrench = np.array([3.0, -2.0, 0.4])
+    for _ in range(3000):
+        plant.step(wrench)
+    # equilibrium to rounding after 3 s of a critically damped ~50 Hz bristle mode
+    np.testing.assert_allclose(J.T @ (stiffness * plant.state[:4, S_OMNI_BRISTLE]), wrench, rtol=1e-9)
+    np.testing.assert_allclose(plant.velocity, 0.0, atol=1e-12)
+    nu = np.array([0.2, 0.3, 0.0])
+    plant.reset(velocity=nu)
+    base = plant.params_obj
+    expected = base.body_damping @ nu + J.T @ (np.array([w.coulomb for w in wheels]) * np.sign(J @ nu))
+    masses = np.array([base.mass, base.mass, base.inertia])
+    kp, ki = 200.0 * masses, 2000.0 * masses
+    integral = np.zeros(3)
+    forces = []
+    for _ in range(4000):
+        err = nu - plant.velocity
+        integral += err * DT
+        u = kp * err + ki * integral
+        plant.step(u)
+        forces.append(u)
+    np.testing.assert_allclose(np.mean(forces[-500:], axis=0), expected, atol=1e-2 * np.abs(expected).max())
 
 
 @pytest.mark.parametrize("direction", [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.2), (1.0, 0.4, 0.08)])

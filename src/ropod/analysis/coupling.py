@@ -96,18 +96,20 @@ CONTROLLERS = ("decoupled", "wheel")  # Table III per axis; per-wheel nominal id
 LOADS = ("push", "twist")  # translational push; pure torque
 
 
-def coupled_base(unevenness=(1.0, 1.0, 1.0), real: RobotParams = TABLE_I.value, *,
+def coupled_base(unevenness=None, real: RobotParams = TABLE_I.value, *,
                  dt: float = 1e-3, **kwargs) -> OmniPlant:
     """An omni-wheel base fitted to ``real``, made uneven, scaled to >= ``real`` on every axis.
 
     unevenness: factor per wheel on drive damping, Coulomb and static friction
-    (wheel 0 front left, 1 rear, 2 front right in the default layout).
+    (wheel 0 front left, 1 rear, 2 front right in the default layout); None: even.
     kwargs go to :meth:`OmniPlant.from_decoupled` (geometry, coriolis, ...).
     The common scale applied is kept as ``plant.scale`` (module docstring).
     """
-    factors = np.asarray(unevenness, dtype=float)
-    if factors.shape != (3,) or not np.all(np.isfinite(factors)) or np.any(factors <= 0.0):
-        raise ParameterError(f"unevenness = {unevenness!r}: must be three finite factors > 0")
+    geometry = kwargs.get("geometry")
+    n = 3 if geometry is None else geometry.n_wheels
+    factors = np.ones(n) if unevenness is None else np.asarray(unevenness, dtype=float)
+    if factors.shape != (n,) or not np.all(np.isfinite(factors)) or np.any(factors <= 0.0):
+        raise ParameterError(f"unevenness = {unevenness!r}: must be {n} finite factors > 0, one per wheel")
     trial = OmniPlant.from_decoupled(real, unevenness=tuple(factors), dt=dt, **kwargs)
     eq = trial.params_obj.equivalent_decoupled()
     ratios = [getattr(r, q) / getattr(e, q) for r, e in zip(real, eq) for q in ("damping", "coulomb")

@@ -30,9 +30,26 @@ measured). Per run the mean commanded force of wheel j over the window and
 the encoder's mean rim speed (position difference over the window) are one
 point; runs go both ways and are folded to positive speed.
 
+More wheels than body axes (a four-wheel base, four two-wheel drives). No twist
+moves one wheel alone (J has more rows than columns), so the runs are body
+twists along directions in which every wheel slides (translations at 15 deg +
+k 30 deg and both yaw senses, each kept if its slowest wheel rolls at least
+:data:`MIN_SHARE` of its fastest), under a body-space PD of the same bandwidth
+(``W = M_g (w_c^2 (x_ref - x) + 2 zeta w_c (nu_ref - nu_f))``, the commanded
+wheel forces its least-norm split). At constant twist (no Coriolis force: the
+runs translate or turn, never both) the body balance is
+
+    W = sum_j J_j^T (d_j s_j + c_j sign(s_j))                               (I2)
+
+linear in the 2n unknowns (d_j, c_j); the runs' mean wrenches and encoder rim
+speeds stacked give one least-squares fit of all wheels, with 95 % bounds from
+its covariance (t-distribution, 3 runs x axes - 2n degrees of freedom). The
+design must have full rank (else ``ParameterError`` names the geometry).
+
 Not identified: roller damping (it adds ``(J^-T L^T D_r L J^-1)_jj`` to the
-slope and is attributed to the drive), static friction above Coulomb (the
-procedure measures sliding only).
+slope and is attributed to the drive; with more wheels it enters (I2) through
+``L^T D_r L nu`` and biases the drive dampings it aligns with), static friction
+above Coulomb (the procedure measures sliding only).
 """
 
 from __future__ import annotations
@@ -44,7 +61,9 @@ import numpy as np
 
 from .._jit import njit_inline, njit_kernel
 from ..analysis.coupling import coupling_config
-from ..analysis.fit import LineFit, fit_line
+from scipy import stats
+
+from ..analysis.fit import Estimate, LineFit, fit_line
 from ..control.controller import ControllerConfig
 from ..control.wheel_nominal import WheelNominal
 from ..params import TABLE_III, ParameterError, RobotParams, check_positive
@@ -61,6 +80,8 @@ WINDOW = 1.0      # s averaged per point
 BANDWIDTH_HZ = 2.0  # w_c / 2 pi of the position loop
 ZETA = 1.0        # critically damped
 VELOCITY_CUTOFF_HZ = 20.0  # low-pass on the encoder rim speed, as the controller's
+MIN_SHARE = 0.2   # redundant wheels: a run's slowest wheel rolls >= this share of its fastest
+CONFIDENCE = 0.95
 
 
 @njit_inline
@@ -146,12 +167,60 @@ def wheel_run(wP, S, J, wheel, speed, gains, dt, n_ramp, n_settle, n_window, res
     out[1] = (window[2] - window[1]) / (n_window * dt)
 
 
+@njit_kernel
+def twist_run(wP, S, J, W2F, direction, speed, gains, dt, n_ramp, n_settle, n_window, resolution, scratch,
+              out):
+    """One constant-twist run along ``direction`` (3,) at ``speed`` x it (I2); out (6,) = mean
+    commanded wrench over the window (N, N, N m), encoder body travel over it (m, m, rad).
+
+    wP, S: omni plant parameters and state (moved in place); J (n, 3): twist -> rim speeds;
+    W2F (n, 3): least-norm wrench -> wheel forces. gains (3, 3): per body axis (m_g w_c^2,
+    2 zeta m_g w_c, velocity pole). scratch (6, max(3, n)): work rows (allocates nothing).
+    """
+    meas, prev, vel_f, ref, f, wrench = (scratch[0], scratch[1], scratch[2], scratch[3], scratch[4],
+                                         scratch[5])
+    n = J.shape[0]
+    out[:] = 0.0
+    for i in range(3):
+        meas[i] = quantise(S[i, S_POS], resolution[i])
+        prev[i] = meas[i]
+        ref[i] = meas[i]
+        vel_f[i] = 0.0
+    n_hold = n_settle + n_window
+    for k in range(2 * n_ramp + n_hold):
+        v = wheel_reference(k, speed, n_ramp, n_hold)
+        for i in range(3):
+            meas[i] = quantise(S[i, S_POS], resolution[i])
+            vel_f[i] = gains[i, 2] * vel_f[i] + (1.0 - gains[i, 2]) * (meas[i] - prev[i]) / dt
+            prev[i] = meas[i]
+            ref[i] += direction[i] * v * dt
+            wrench[i] = gains[i, 0] * (ref[i] - meas[i]) + gains[i, 1] * (direction[i] * v - vel_f[i])
+        for i in range(3):
+            if k == n_ramp + n_settle:
+                out[3 + i] = meas[i]
+            if k == n_ramp + n_hold:
+                out[3 + i] = meas[i] - out[3 + i]
+        for j in range(n):  # the drives' forces, least-norm, and the wrench they make (J^T f)
+            f[j] = W2F[j, 0] * wrench[0] + W2F[j, 1] * wrench[1] + W2F[j, 2] * wrench[2]
+        for i in range(3):
+            acc = 0.0
+            for j in range(n):
+                acc += J[j, i] * f[j]
+            wrench[i] = acc
+            if n_ramp + n_settle <= k < n_ramp + n_hold:
+                out[i] += acc / n_window
+        omni_step(wP, S, wrench, dt)
+
+
 @dataclass(frozen=True)
 class WheelIdentification:
     """Per-wheel line fits of (I1): ``fits[j]`` force (N) against rim speed (m/s).
 
-    speeds, forces: (3, n) folded points per wheel. ``coulomb``/``damping``
-    give each wheel's estimate; :meth:`nominal` the controller's model.
+    speeds, forces: (n_wheels, runs): three wheels, the folded (rim speed, force) points
+    of each wheel's own runs; more wheels, every wheel's mean rim speed (m/s, signed)
+    and commanded force (N, the least-norm split of the mean wrench) in each run of
+    the joint fit (I2). ``coulomb``/``damping`` give each wheel's estimate;
+    :meth:`nominal` the controller's model.
     """
 
     speeds: np.ndarray
@@ -211,12 +280,71 @@ def _identify(run, speeds) -> WheelIdentification:
     return WheelIdentification(pts_v, pts_f, tuple(fit_line(pts_v[j], pts_f[j]) for j in range(3)))
 
 
+def _directions(J: np.ndarray) -> np.ndarray:
+    """Unit-rim-speed twists (k, 3) in which every wheel slides: translations and both yaw senses."""
+    candidates = [(math.cos(a), math.sin(a), 0.0) for a in np.radians(15.0 + 30.0 * np.arange(12))]
+    candidates += [(0.0, 0.0, 1.0), (0.0, 0.0, -1.0)]
+    out = []
+    for twist in np.array(candidates):
+        rim = np.abs(J @ twist)
+        if rim.min() >= MIN_SHARE * rim.max():
+            out.append(twist / rim.max())  # the fastest wheel at the run's speed
+    return np.array(out)
+
+
+def _fit_joint(J: np.ndarray, wrenches: np.ndarray, rims: np.ndarray) -> tuple[LineFit, ...]:
+    """Least squares of (I2) over all runs: per wheel (damping, Coulomb) with 95 % bounds."""
+    n = J.shape[0]
+    rows = [np.hstack([J.T * s, J.T * np.sign(s)]) for s in rims]  # (3, 2n) per run
+    A = np.vstack(rows)
+    b = np.concatenate(wrenches)
+    dof = A.shape[0] - 2 * n
+    if np.linalg.matrix_rank(A) < 2 * n or dof < 1:
+        raise ParameterError(f"geometry: its runs ({len(rims)}) cannot separate the {n} wheels' "
+                             f"damping and Coulomb friction (design of rank {np.linalg.matrix_rank(A)} "
+                             f"< {2 * n})")
+    theta, *_ = np.linalg.lstsq(A, b, rcond=None)
+    residual_std = float(np.sqrt(np.sum((b - A @ theta) ** 2) / dof))
+    se = residual_std * np.sqrt(np.diag(np.linalg.inv(A.T @ A)))
+    t = stats.t.ppf(0.5 + CONFIDENCE / 2.0, dof)
+
+    def estimate(k):
+        return Estimate(float(theta[k]), float(theta[k] - t * se[k]), float(theta[k] + t * se[k]))
+    return tuple(LineFit(slope=estimate(j), intercept=estimate(n + j), residual_std=residual_std,
+                         n=A.shape[0], confidence=CONFIDENCE) for j in range(n))
+
+
+def _identify_joint(plant: OmniPlant, speeds, mass_guess: RobotParams, resolution, dt: float,
+                    timing) -> WheelIdentification:
+    """(I2) on a base with more wheels than body axes: constant-twist runs, one joint fit."""
+    g = plant.params_obj.geometry
+    J = np.ascontiguousarray(g.twist_to_rim)
+    W2F = np.ascontiguousarray(g.wrench_to_force)
+    w_c = 2.0 * math.pi * BANDWIDTH_HZ
+    masses = np.array([mass_guess.x.mass, mass_guess.y.mass, mass_guess.phi.mass])
+    gains = np.column_stack([masses * w_c**2, 2.0 * ZETA * masses * w_c,
+                             np.full(3, math.exp(-2.0 * math.pi * VELOCITY_CUTOFF_HZ * dt))])
+    scratch = np.zeros((6, max(3, g.n_wheels)))
+    out = np.zeros(6)
+    wrenches, rims = [], []
+    plant.reset()
+    for direction in _directions(J):
+        for v in speeds:
+            twist_run(plant.params, plant.state, J, W2F, direction, v, gains, dt, *timing, resolution,
+                      scratch, out)
+            wrenches.append(out[:3].copy())
+            rims.append(J @ out[3:6] / (timing[2] * dt))
+    wrenches, rims = np.array(wrenches), np.array(rims)
+    forces = wrenches @ W2F.T
+    return WheelIdentification(rims.T, forces.T, _fit_joint(J, wrenches, rims))
+
+
 def identify_wheels(base: OmniPlant | OmniParams, *, speeds=SPEEDS, mass_guess: RobotParams = TABLE_III,
                     encoders: Encoders | None = None, dt: float = 1e-3) -> WheelIdentification:
     """Run (I1)'s constant-speed procedure on each wheel of a simulated base (compiled, fast).
 
     base: the simulated base (its parameters are used from rest; a given plant
-    is not moved). mass_guess: masses for the wheel-space mass guess
+    is not moved). Three wheels: each wheel alone (I1); more: the joint fit (I2). mass_guess: masses for the wheel-space mass guess
     ``m_g = min diag(J^-T M J^-1)`` (Table III: below the real base).
     On a robot, the same procedure runs through the drive protocol:
     :func:`identify_wheels_on`.
@@ -229,9 +357,11 @@ def identify_wheels(base: OmniPlant | OmniParams, *, speeds=SPEEDS, mass_guess: 
     encoders = encoders or Encoders()
     plant = OmniPlant(params, dt)
     J = np.ascontiguousarray(params.geometry.twist_to_rim)
-    gains = _loop_gains(J, mass_guess, dt)
     n_ramp, n_settle, n_window = (int(round(t / dt)) for t in (RAMP_TIME, SETTLE, WINDOW))
     resolution = encoders.resolution_array()
+    if params.geometry.n_wheels > 3:
+        return _identify_joint(plant, speeds, mass_guess, resolution, dt, (n_ramp, n_settle, n_window))
+    gains = _loop_gains(J, mass_guess, dt)
     out = np.zeros(2)
     scratch = np.zeros((8, 3))
 
@@ -260,7 +390,8 @@ def identify_wheels_on(base, *, speeds=SPEEDS, mass_guess: RobotParams = TABLE_I
     """
     geometry = base.geometry
     if geometry.n_wheels != 3:
-        raise ParameterError(f"base.geometry.n_wheels = {geometry.n_wheels!r}: the procedure needs 3 wheels")
+        raise ParameterError(f"base.geometry.n_wheels = {geometry.n_wheels!r}: the procedure through the "
+                             "drive protocol moves one wheel at a time and needs 3 wheels")
     speeds = _check_speeds(speeds)
     dt = check_positive("base.dt", base.dt)
     J = np.ascontiguousarray(geometry.twist_to_rim)
@@ -330,4 +461,4 @@ def fixed_config(base: OmniPlant | OmniParams, configuration: str = "xyphi", saf
 
 
 __all__ = ["SPEEDS", "WheelIdentification", "fixed_config", "identified_nominal", "identify_wheels",
-           "identify_wheels_on", "wheel_period", "wheel_reference", "wheel_run", "wheel_step"]
+           "identify_wheels_on", "twist_run", "wheel_period", "wheel_reference", "wheel_run", "wheel_step"]

@@ -37,6 +37,23 @@ M_w is the wheel-space mass matrix (SPD, full: the wheels are coupled through
 the body), D_w the wheel-space damping. Friction is diagonal in these
 coordinates, which is what makes stick-slip tractable.
 
+More wheels (n > 3: four mecanum-like or omni wheels, four two-wheel drives, up
+to :data:`MAX_WHEELS`). J (n x 3) has full column rank but no inverse: the rim
+speeds are redundant (they stay in the range of J) and the kernel uses the
+pseudo-inverse ``J+ = (J^T J)^-1 J^T`` where three wheels use J^-1
+(``nu = J+ s``, ``f = J+^T W``, ``M_w = J+^T M_b J+``). A mode's free motions are
+then the body twists its stuck wheels Z allow (the null space of J_Z, of
+dimension 3 - rank J_Z, so a mode has at most three modal coordinates whatever
+n is), and the stuck wheels' holding forces are statically indeterminate once
+more than rank J_Z wheels stick: the plant takes the least-norm split of the
+constraint wrench (the forces of equally stiff contacts), and a stuck set holds
+if that split is within every wheel's static level. A split that overloads one
+wheel while another split would hold finds no consistent mode: the base then
+stays at rest for the sub-step, which such a split allows, and the
+``no_mode`` counter says so. Everything else (events, Coriolis split, closed
+forms, pre-sliding in body coordinates) is the same for any n; with three
+wheels every step is the very arithmetic of the three-wheel plant.
+
 Integration (exact between events). Per sub-step ``h = dt / substeps``:
 
 1. *Mode.* Wheels with ``s_j != 0`` slide with ``sigma_j = sign(s_j)``. For the
@@ -112,10 +129,10 @@ power-equivalent level ``sum_j c_j |J_j e|`` along each axis e), and the tests
 check the reduction exactly where it holds: viscous on all axes (without the
 Coriolis term, which eq. (1) lacks), Coulomb along x and yaw.
 
-State (rows i of ``S``, shape (3, N_OMNI_STATE)):
+State (rows i of ``S``, shape (max(3, n), N_OMNI_STATE)):
 ``S[i, S_POS]`` body-axis position x, y, phi (m, m, rad; integrals of the
 body twist, as eq. (1) and the controller assume), ``S[i, S_VEL]`` body twist
-(m/s, m/s, rad/s; derived, ``J^-1 s``), ``S[j, S_RIM]`` rim speed of wheel j
+(m/s, m/s, rad/s; derived, ``J+ s``), ``S[j, S_RIM]`` rim speed of wheel j
 (m/s; *authoritative*: set both through :func:`omni_set_velocity`),
 ``S[i, S_WORLD]`` world pose X, Y, yaw (m, m, rad; SE(2) exponential of each
 sub-step's body increment, exact for a constant twist), ``S[:, S_DIAG]``
@@ -131,14 +148,16 @@ Per sub-step the rim speeds solve ``(M_w + h D_w + diag(I1)) s1 = M_w s0 + h f -
 stiffest bristle mode (``K v = omega^2 M_w v``, ``K = diag(sigma0_j)``) below
 :data:`ropod.plant.presliding.NUMERICAL_DAMPING_RATIO`. At steady sliding the
 friction is ``c_j sign(s_j)`` again (a wheel at ``s_j = 0`` carries none), and
-at rest under a wrench W the deflections are ``z = K^-1 J^-T W``. All three
+at rest under a wrench W the deflections are ``z = K^-1 J^-T W``. More than three
+wheels solve the same balance for the twist, ``(M_b + h D_b + J^T diag(I1) J) nu1 =
+M_b nu0 + h W - J^T I0`` (O1), and at rest ``z = J (J^T K J)^-1 W``. All the
 wheels have bristles or none; with bristles ``static == coulomb``.
 ``S[j, S_BRISTLE]`` holds the deflection of wheel j (m).
 
 Not modelled: roller Coulomb friction (it would add three more set-valued
 contacts on a 3-DOF body, so stuck sets could be redundant), wheel inertia,
 a Stribeck decay (static acts at rest only, Coulomb as soon as a wheel slides),
-more than three wheels.
+more than :data:`MAX_WHEELS` wheels.
 """
 
 from __future__ import annotations
@@ -163,46 +182,52 @@ from ..params import (
 from .exponential import phi1, phi2
 from .presliding import MAX_SUBSTEPS, NUMERICAL_DAMPING_RATIO, Bristles, bristle_step, check_level
 
-N_WHEELS = 3
-# packed parameter layout (1-D)
-O_MASS, O_INERTIA, O_NSUB, O_CORIOLIS = 0, 1, 2, 3
-O_J = 4            # J (3x3, row-major): body twist -> rim speeds
-O_JINV = 13        # J^-1: rim speeds -> body twist
-O_MW = 22          # M_w = J^-T M_b J^-1 (kg)
-O_DW = 31          # D_w = diag(d) + J^-T L^T D_r L J^-1 (N s/m)
-O_COULOMB = 40     # c_j (N)
-O_STATIC = 43      # static_j (N)
-O_MODES = 46       # per mode m (bitmask of free wheels): V (3x3, rows = wheels), mu (3)
-MODE_SIZE = 12
-O_SIGMA0 = O_MODES + 8 * MODE_SIZE  # bristle stiffness per wheel (N/m); 0: rigid wheels
-O_SIGMA1 = O_SIGMA0 + 3             # bristle damping per wheel (N s/m)
-O_BRISTLE_OMEGA = O_SIGMA1 + 3      # highest bristle mode of the base (rad/s): sets the sub-steps
-N_OMNI_PARAMS = O_BRISTLE_OMEGA + 1
-# state layout (columns)
+
+def omni_record(n: int) -> np.dtype:
+    """The omni kernel's parameters for a base of n >= 3 wheels: one record (the shapes depend
+    on n, so numba compiles one kernel per wheel count), held as an array of shape (1,) that
+    the kernels read as ``P[0]``; filled by :func:`omni_params`. Units in the field comments."""
+    f8 = np.float64
+    return np.dtype([
+        ("mass", f8),                      # M, kg
+        ("inertia", f8),                   # I about the body origin (yaw), kg m^2
+        ("substeps", np.int64),            # sub-steps per control period
+        ("coriolis", np.bool_),            # the rotating-frame term M wz (vy, -vx) of (O1)
+        ("n_wheels", np.int64),            # n
+        ("twist_to_rim", f8, (n, 3)),      # J: body twist -> rim speeds (1, 1, m)
+        ("rim_to_twist", f8, (3, n)),      # J+ = (J^T J)^-1 J^T: rim speeds -> twist (J^-1, 3 wheels)
+        ("mass_wheel", f8, (n, n)),        # M_w = J+^T M_b J+, kg
+        ("damping_wheel", f8, (n, n)),     # D_w = diag(d) + J+^T L^T D_r L J+, N s/m
+        ("coulomb", f8, (n,)),             # c_j, N
+        ("static", f8, (n,)),              # static_j, N
+        ("mode_rim", f8, (1 << n, n, 3)),  # V of mode m (free bitmask): modal coordinate k -> rim speed of j
+        ("mode_rate", f8, (1 << n, 3)),    # mu of mode m, 1/s
+        ("mode_hold", f8, (1 << n, n, 3)),  # H of mode m: constraint wrench -> stuck wheels' holding, N
+        ("bristle_stiffness", f8, (n,)),   # sigma0_j, N/m; 0: rigid wheels
+        ("bristle_damping", f8, (n,)),     # sigma1_j, N s/m
+        ("bristle_omega", f8),             # highest bristle mode of the base, rad/s: sets the sub-steps
+        ("body_mass", f8, (3, 3)),         # M_b = diag(M, M, I)
+        ("body_damping", f8, (3, 3)),      # D_b = J^T diag(d) J + L^T diag(d_r) L
+    ], align=True)
+
+
+# state layout (columns; rows: body axes for POS, VEL, WORLD, DIAG, wheels for the others)
 S_POS, S_VEL, S_RIM, S_WORLD, S_DIAG = 0, 1, 2, 3, 4
 S_BRISTLE = 5  # bristle deflection of wheel j (m), with pre-sliding
-N_OMNI_STATE = 6
+S_FORCE, S_SIGN, S_ACC, S_WORK = 6, 7, 8, 9  # per-wheel scratch of a step (f_j, sigma_j, a_j, work)
+N_OMNI_STATE = 10
 D_EVENT_CAP, D_NO_MODE, D_EVENTS = 0, 1, 2  # rows of the S_DIAG column
 MAX_EVENTS = 12
 BISECTION_STEPS = 60
+MAX_WHEELS = 8  # 2^n modes are precomputed: 256 for eight wheels (four two-wheel drives)
 
 
 # --------------------------------------------------------------------------
-# kernel helpers (scalar arithmetic over the packed array, no allocation)
+# kernel helpers (scalar arithmetic over the parameter record p = P[0], no allocation)
 # --------------------------------------------------------------------------
 
 @njit_inline
-def _V(P, m, j, k):
-    return P[O_MODES + m * MODE_SIZE + 3 * j + k]
-
-
-@njit_inline
-def _mu(P, m, k):
-    return P[O_MODES + m * MODE_SIZE + 9 + k]
-
-
-@njit_inline
-def _modal_start(P, S, m, f, sig):
+def _modal_start(p, S, n, m):
     """Modal coordinates of mode m: q = V^T M_w s, g = V^T (f - sigma c) (free wheels)."""
     q0 = 0.0
     q1 = 0.0
@@ -210,19 +235,19 @@ def _modal_start(P, S, m, f, sig):
     g0 = 0.0
     g1 = 0.0
     g2 = 0.0
-    for j in range(N_WHEELS):
+    for j in range(n):
         if (m >> j) & 1 == 0:
             continue
         ms = 0.0
-        for l in range(N_WHEELS):
-            ms += P[O_MW + 3 * j + l] * S[l, S_RIM]
-        force = f[j] - sig[j] * P[O_COULOMB + j]
-        q0 += _V(P, m, j, 0) * ms
-        q1 += _V(P, m, j, 1) * ms
-        q2 += _V(P, m, j, 2) * ms
-        g0 += _V(P, m, j, 0) * force
-        g1 += _V(P, m, j, 1) * force
-        g2 += _V(P, m, j, 2) * force
+        for l in range(n):
+            ms += p.mass_wheel[j, l] * S[l, S_RIM]
+        force = S[j, S_FORCE] - S[j, S_SIGN] * p.coulomb[j]
+        q0 += p.mode_rim[m, j, 0] * ms
+        q1 += p.mode_rim[m, j, 1] * ms
+        q2 += p.mode_rim[m, j, 2] * ms
+        g0 += p.mode_rim[m, j, 0] * force
+        g1 += p.mode_rim[m, j, 1] * force
+        g2 += p.mode_rim[m, j, 2] * force
     return q0, q1, q2, g0, g1, g2
 
 
@@ -235,54 +260,79 @@ def _q_at(q, g, mu, t):
 
 
 @njit_inline
-def _rim_at(P, m, j, q0, q1, q2, g0, g1, g2, t):
+def _rim_at(p, n, m, j, q0, q1, q2, g0, g1, g2, t):
     """Rim speed of free wheel j at time t in mode m (closed form)."""
-    a, _ = _q_at(q0, g0, _mu(P, m, 0), t)
-    b, _ = _q_at(q1, g1, _mu(P, m, 1), t)
-    c, _ = _q_at(q2, g2, _mu(P, m, 2), t)
-    return _V(P, m, j, 0) * a + _V(P, m, j, 1) * b + _V(P, m, j, 2) * c
+    a, _ = _q_at(q0, g0, p.mode_rate[m, 0], t)
+    b, _ = _q_at(q1, g1, p.mode_rate[m, 1], t)
+    c, _ = _q_at(q2, g2, p.mode_rate[m, 2], t)
+    return p.mode_rim[m, j, 0] * a + p.mode_rim[m, j, 1] * b + p.mode_rim[m, j, 2] * c
 
 
 @njit_inline
-def _consistent(P, S, f, m, sig, static_tol):
-    """Whether mode m (free bitmask) with signs sig is consistent at the current state.
+def _residual(p, S, n, j):
+    """Row j of (O2) left over at the accelerations S_ACC: f_j - D_w[j] s - M_w[j] a (N)."""
+    lam = S[j, S_FORCE]
+    for l in range(n):
+        lam -= p.damping_wheel[j, l] * S[l, S_RIM]
+    acc = p.mass_wheel[j, 0] * S[0, S_ACC]
+    for l in range(1, n):
+        acc += p.mass_wheel[j, l] * S[l, S_ACC]
+    return lam - acc
 
-    Free wheels at rest must accelerate along sig; stuck wheels need a holding
-    force |lambda_j| <= static_j, lambda_j = f_j - D_w[j] s - M_w[j] a  (row j of O2).
+
+@njit_inline
+def _holds(p, S, n, m, static_tol):
+    """Whether every stuck wheel of mode m holds, |lambda_j| <= static_j, at the accelerations S_ACC.
+
+    Three wheels (J square): lambda_j is the residual of row j of (O2). More wheels: the
+    stuck wheels carry the constraint wrench J^T r (r the residuals less the sliding
+    friction) between them as equally stiff contacts would, the least-norm split H.
     """
-    q0, q1, q2, g0, g1, g2 = _modal_start(P, S, m, f, sig)
-    # free accelerations a_j = sum_k V[j,k] (g_k - mu_k q_k); stored in locals
-    a0 = 0.0
-    a1 = 0.0
-    a2 = 0.0
-    for j in range(N_WHEELS):
-        if (m >> j) & 1 == 0:
-            continue
-        aj = (_V(P, m, j, 0) * (g0 - _mu(P, m, 0) * q0)
-              + _V(P, m, j, 1) * (g1 - _mu(P, m, 1) * q1)
-              + _V(P, m, j, 2) * (g2 - _mu(P, m, 2) * q2))
-        if S[j, S_RIM] == 0.0 and not sig[j] * aj > 0.0:
-            return False
-        if j == 0:
-            a0 = aj
-        elif j == 1:
-            a1 = aj
-        else:
-            a2 = aj
-    for j in range(N_WHEELS):
+    if n == 3:
+        for j in range(n):
+            if (m >> j) & 1 == 0 and abs(_residual(p, S, n, j)) > p.static[j] * static_tol:
+                return False
+        return True
+    w0 = 0.0
+    w1 = 0.0
+    w2 = 0.0
+    for j in range(n):
+        r = _residual(p, S, n, j) - S[j, S_SIGN] * p.coulomb[j]
+        w0 += p.twist_to_rim[j, 0] * r
+        w1 += p.twist_to_rim[j, 1] * r
+        w2 += p.twist_to_rim[j, 2] * r
+    for j in range(n):
         if (m >> j) & 1 == 1:
             continue
-        lam = f[j]
-        for l in range(N_WHEELS):
-            lam -= P[O_DW + 3 * j + l] * S[l, S_RIM]
-        lam -= P[O_MW + 3 * j] * a0 + P[O_MW + 3 * j + 1] * a1 + P[O_MW + 3 * j + 2] * a2
-        if abs(lam) > P[O_STATIC + j] * static_tol:
+        lam = p.mode_hold[m, j, 0] * w0 + p.mode_hold[m, j, 1] * w1 + p.mode_hold[m, j, 2] * w2
+        if abs(lam) > p.static[j] * static_tol:
             return False
     return True
 
 
 @njit_inline
-def _sign_of(P, S, j, rest, breaking, back):
+def _consistent(p, S, n, m, static_tol):
+    """Whether mode m (free bitmask) with the signs S_SIGN is consistent at the current state.
+
+    Free wheels at rest must accelerate along their sign; stuck wheels must hold (:func:`_holds`).
+    """
+    q0, q1, q2, g0, g1, g2 = _modal_start(p, S, n, m)
+    # free accelerations a_j = sum_k V[j,k] (g_k - mu_k q_k), zero for the stuck wheels
+    for j in range(n):
+        if (m >> j) & 1 == 0:
+            S[j, S_ACC] = 0.0
+            continue
+        aj = (p.mode_rim[m, j, 0] * (g0 - p.mode_rate[m, 0] * q0)
+              + p.mode_rim[m, j, 1] * (g1 - p.mode_rate[m, 1] * q1)
+              + p.mode_rim[m, j, 2] * (g2 - p.mode_rate[m, 2] * q2))
+        if S[j, S_RIM] == 0.0 and not S[j, S_SIGN] * aj > 0.0:
+            return False
+        S[j, S_ACC] = aj
+    return _holds(p, S, n, m, static_tol)
+
+
+@njit_inline
+def _sign_of(S, j, rest, breaking, back):
     """sigma_j of a candidate: sign(s_j) when sliding, -1/+1 when breaking away, 0 when stuck."""
     if (rest >> j) & 1 == 0:
         return 1.0 if S[j, S_RIM] > 0.0 else -1.0
@@ -292,65 +342,76 @@ def _sign_of(P, S, j, rest, breaking, back):
 
 
 @njit_inline
-def _mode(P, S, f):
-    """Free-wheel bitmask m and signs (sigma_0, sigma_1, sigma_2) for the current state.
+def _popcount(bits):
+    count = 0
+    while bits:
+        count += bits & 1
+        bits >>= 1
+    return count
+
+
+@njit_inline
+def _mode(p, S, n):
+    """Free-wheel bitmask m of the current state, its signs sigma_j into S_SIGN.
 
     Enumerates stuck subsets of the wheels at rest, largest first, then the
     break-away directions of the others; m = -1 if no candidate is consistent.
     """
     rest = 0
-    for j in range(N_WHEELS):
+    for j in range(n):
         if S[j, S_RIM] == 0.0:
             rest |= 1 << j
-    for n_stuck in range(3, -1, -1):
-        for stuck in range(8):
-            if stuck & rest != stuck:
-                continue
-            if (stuck & 1) + ((stuck >> 1) & 1) + ((stuck >> 2) & 1) != n_stuck:
+    full = (1 << n) - 1
+    if rest == 0:  # every wheel slides: the only candidate
+        for j in range(n):
+            S[j, S_SIGN] = 1.0 if S[j, S_RIM] > 0.0 else -1.0
+        return full
+    for n_stuck in range(n, -1, -1):
+        for stuck in range(1 << n):
+            if stuck & rest != stuck or _popcount(stuck) != n_stuck:
                 continue
             breaking = rest & ~stuck
-            m = 7 & ~stuck
-            for back in range(8):
+            for back in range(1 << n):
                 if back & ~breaking:
                     continue
-                sig = (_sign_of(P, S, 0, rest, breaking, back), _sign_of(P, S, 1, rest, breaking, back),
-                       _sign_of(P, S, 2, rest, breaking, back))
-                if rest == 0 or _consistent(P, S, f, m, sig, 1.0):
-                    return m, sig[0], sig[1], sig[2]
-    return -1, 0.0, 0.0, 0.0
+                for j in range(n):
+                    S[j, S_SIGN] = _sign_of(S, j, rest, breaking, back)
+                if _consistent(p, S, n, full & ~stuck, 1.0):
+                    return full & ~stuck
+    return -1
 
 
 @njit_inline
-def _advance(P, S, m, q0, q1, q2, g0, g1, g2, t):
+def _advance(p, S, n, m, q0, q1, q2, g0, g1, g2, t):
     """Move the state by t in mode m: rim speeds and body positions (closed form).
 
-    Returns the body increment (dx, dy, dphi) = J^-1 int s dt.
+    Returns the body increment (dx, dy, dphi) = J+ int s dt.
     """
-    a, ia = _q_at(q0, g0, _mu(P, m, 0), t)
-    b, ib = _q_at(q1, g1, _mu(P, m, 1), t)
-    c, ic = _q_at(q2, g2, _mu(P, m, 2), t)
-    i0 = 0.0
-    i1 = 0.0
-    i2 = 0.0
-    for j in range(N_WHEELS):
+    a, ia = _q_at(q0, g0, p.mode_rate[m, 0], t)
+    b, ib = _q_at(q1, g1, p.mode_rate[m, 1], t)
+    c, ic = _q_at(q2, g2, p.mode_rate[m, 2], t)
+    for j in range(n):
         if (m >> j) & 1 == 0:
+            S[j, S_WORK] = 0.0
             continue  # stuck: s_j stays exactly 0
-        s = _V(P, m, j, 0) * a + _V(P, m, j, 1) * b + _V(P, m, j, 2) * c
-        integral = _V(P, m, j, 0) * ia + _V(P, m, j, 1) * ib + _V(P, m, j, 2) * ic
-        S[j, S_RIM] = s
-        if j == 0:
-            i0 = integral
-        elif j == 1:
-            i1 = integral
-        else:
-            i2 = integral
-    dx = P[O_JINV + 0] * i0 + P[O_JINV + 1] * i1 + P[O_JINV + 2] * i2
-    dy = P[O_JINV + 3] * i0 + P[O_JINV + 4] * i1 + P[O_JINV + 5] * i2
-    dphi = P[O_JINV + 6] * i0 + P[O_JINV + 7] * i1 + P[O_JINV + 8] * i2
+        S[j, S_RIM] = p.mode_rim[m, j, 0] * a + p.mode_rim[m, j, 1] * b + p.mode_rim[m, j, 2] * c
+        S[j, S_WORK] = p.mode_rim[m, j, 0] * ia + p.mode_rim[m, j, 1] * ib + p.mode_rim[m, j, 2] * ic
+    dx = _rim_to_body(p, S, n, 0, S_WORK)
+    dy = _rim_to_body(p, S, n, 1, S_WORK)
+    dphi = _rim_to_body(p, S, n, 2, S_WORK)
     S[0, S_POS] += dx
     S[1, S_POS] += dy
     S[2, S_POS] += dphi
     return dx, dy, dphi
+
+
+@njit_inline
+def _rim_to_body(p, S, n, i, column):
+    """Body component i of J+ applied to the per-wheel column ``column`` of S."""
+    acc = p.rim_to_twist[i, 0] * S[0, column]
+    for j in range(1, n):
+        acc += p.rim_to_twist[i, j] * S[j, column]
+    return acc
 
 
 @njit_inline
@@ -361,26 +422,49 @@ def _world_update(S, dx, dy, dphi):
 
 
 @njit_inline
-def _twist_from_rim(P, S):
-    # nu = J^-1 s  (O2)
+def _twist_from_rim(p, S, n):
+    # nu = J+ s  (O2)
     for i in range(3):
-        S[i, S_VEL] = (P[O_JINV + 3 * i] * S[0, S_RIM] + P[O_JINV + 3 * i + 1] * S[1, S_RIM]
-                       + P[O_JINV + 3 * i + 2] * S[2, S_RIM])
+        S[i, S_VEL] = _rim_to_body(p, S, n, i, S_RIM)
 
 
 @njit_inline
-def _coriolis(P, S, dphi, hold_rest=True):
+def _hold_projection(p, S, n, m, zero):
+    """s (in S_WORK) projected M_w-orthogonally onto the motions of mode m (wheels ``zero`` at rest).
+
+    Three wheels: s_F += M_FF^-1 M_FZ s_Z (M_FF^-1 = V V^T), then s_Z = 0. More wheels: the
+    twist's projection onto the null space of the resting wheels' rows, s = V V^T M_w s.
+    """
+    for j in range(n):  # y = M_w s, over the resting wheels' speeds only with three wheels
+        acc = 0.0
+        for l in range(n):
+            if n != 3 or (zero >> l) & 1:
+                acc += p.mass_wheel[j, l] * S[l, S_WORK]
+        S[j, S_ACC] = acc
+    w0 = 0.0
+    w1 = 0.0
+    w2 = 0.0
+    for j in range(n):
+        w0 += p.mode_rim[m, j, 0] * S[j, S_ACC]
+        w1 += p.mode_rim[m, j, 1] * S[j, S_ACC]
+        w2 += p.mode_rim[m, j, 2] * S[j, S_ACC]
+    for j in range(n):
+        step = p.mode_rim[m, j, 0] * w0 + p.mode_rim[m, j, 1] * w1 + p.mode_rim[m, j, 2] * w2
+        S[j, S_WORK] = S[j, S_WORK] + step if n == 3 else step
+
+
+@njit_inline
+def _coriolis(p, S, n, dphi, hold_rest=True):
     """Coriolis split: rotate the translational twist by -dphi, keep wheels at rest at rest.
 
     The rotation is the exact flow of dv/dt = wz (vy, -vx) (it keeps the kinetic
     energy). The wheels at rest (s_j == 0) are then held there by the
-    M_w-orthogonal projection s_F += M_FF^-1 M_FZ s_Z, s_Z = 0 (an inelastic
-    holding impulse, M_FF^-1 = V V^T of the mode of the moving wheels F): a
-    projection never raises the energy, so the split never creates any.
+    M_w-orthogonal projection (:func:`_hold_projection`, an inelastic holding
+    impulse): a projection never raises the energy, so the split never creates any.
     ``hold_rest`` False (wheels with bristles, never set-valued stuck): the rotation only.
     """
     zero = 0
-    for j in range(N_WHEELS):
+    for j in range(n):
         if hold_rest and S[j, S_RIM] == 0.0:
             zero |= 1 << j
     c = math.cos(dphi)
@@ -389,105 +473,114 @@ def _coriolis(P, S, dphi, hold_rest=True):
     vy = S[1, S_VEL]
     vx, vy = c * vx + s * vy, -s * vx + c * vy
     wz = S[2, S_VEL]
-    r0 = P[O_J + 0] * vx + P[O_J + 1] * vy + P[O_J + 2] * wz
-    r1 = P[O_J + 3] * vx + P[O_J + 4] * vy + P[O_J + 5] * wz
-    r2 = P[O_J + 6] * vx + P[O_J + 7] * vy + P[O_J + 8] * wz
-    m = 7 & ~zero
+    for j in range(n):
+        S[j, S_WORK] = p.twist_to_rim[j, 0] * vx + p.twist_to_rim[j, 1] * vy + p.twist_to_rim[j, 2] * wz
+    m = ((1 << n) - 1) & ~zero
     if zero != 0 and m != 0:
-        # y = M_FZ s_Z on the free rows; then s_F += V (V^T y)
-        rz0 = r0 if zero & 1 else 0.0
-        rz1 = r1 if zero & 2 else 0.0
-        rz2 = r2 if zero & 4 else 0.0
-        y0 = P[O_MW + 0] * rz0 + P[O_MW + 1] * rz1 + P[O_MW + 2] * rz2
-        y1 = P[O_MW + 3] * rz0 + P[O_MW + 4] * rz1 + P[O_MW + 5] * rz2
-        y2 = P[O_MW + 6] * rz0 + P[O_MW + 7] * rz1 + P[O_MW + 8] * rz2
-        w0 = _V(P, m, 0, 0) * y0 + _V(P, m, 1, 0) * y1 + _V(P, m, 2, 0) * y2
-        w1 = _V(P, m, 0, 1) * y0 + _V(P, m, 1, 1) * y1 + _V(P, m, 2, 1) * y2
-        w2 = _V(P, m, 0, 2) * y0 + _V(P, m, 1, 2) * y1 + _V(P, m, 2, 2) * y2
-        r0 += _V(P, m, 0, 0) * w0 + _V(P, m, 0, 1) * w1 + _V(P, m, 0, 2) * w2
-        r1 += _V(P, m, 1, 0) * w0 + _V(P, m, 1, 1) * w1 + _V(P, m, 1, 2) * w2
-        r2 += _V(P, m, 2, 0) * w0 + _V(P, m, 2, 1) * w1 + _V(P, m, 2, 2) * w2
-    if zero & 1:
-        r0 = 0.0
-    if zero & 2:
-        r1 = 0.0
-    if zero & 4:
-        r2 = 0.0
-    S[0, S_RIM] = r0
-    S[1, S_RIM] = r1
-    S[2, S_RIM] = r2
-    _twist_from_rim(P, S)
+        _hold_projection(p, S, n, m, zero)
+    for j in range(n):
+        S[j, S_RIM] = 0.0 if (zero >> j) & 1 else S[j, S_WORK]
+    _twist_from_rim(p, S, n)
+
+
+@njit_inline
+def _stop_event(p, S, n, m, q0, q1, q2, g0, g1, g2, t_left):
+    """(time, wheel) of the first sliding wheel to stop within t_left in mode m; wheel -1: none.
+
+    A sign change in (0, t] is located by bisection on the closed form.
+    """
+    t_event = t_left
+    wheel = -1
+    for j in range(n):
+        if (m >> j) & 1 == 0:
+            continue
+        sj = S[j, S_SIGN]
+        if sj * _rim_at(p, n, m, j, q0, q1, q2, g0, g1, g2, t_event) > 0.0:
+            continue
+        lo = 0.0
+        hi = t_event
+        for _ in range(BISECTION_STEPS):
+            mid = 0.5 * (lo + hi)
+            if sj * _rim_at(p, n, m, j, q0, q1, q2, g0, g1, g2, mid) > 0.0:
+                lo = mid
+            else:
+                hi = mid
+        t_event = hi
+        wheel = j
+    return t_event, wheel
+
+
+@njit_inline
+def _substep(p, S, n, h):
+    """One sub-step h of the rigid wheels (module docstring, steps 1-3); returns the body increment."""
+    t_left = h
+    n_events = 0
+    bx = 0.0
+    by = 0.0
+    bphi = 0.0
+    while t_left > 0.0:
+        m = _mode(p, S, n)
+        if m < 0:
+            S[D_NO_MODE, S_DIAG] += 1.0
+            break
+        if m == 0:
+            break  # all wheels stuck: the body is at rest for the rest of the sub-step
+        q0, q1, q2, g0, g1, g2 = _modal_start(p, S, n, m)
+        t_event = t_left
+        wheel = -1
+        if n_events < MAX_EVENTS:
+            t_event, wheel = _stop_event(p, S, n, m, q0, q1, q2, g0, g1, g2, t_left)
+        else:
+            S[D_EVENT_CAP, S_DIAG] += 1.0
+        dx, dy, dphi = _advance(p, S, n, m, q0, q1, q2, g0, g1, g2, t_event)
+        bx += dx
+        by += dy
+        bphi += dphi
+        if wheel >= 0:
+            S[wheel, S_RIM] = 0.0
+            S[D_EVENTS, S_DIAG] += 1.0
+            n_events += 1
+        t_left -= t_event
+        if wheel < 0:
+            t_left = 0.0
+    return bx, by, bphi
 
 
 @njit_inline
 def omni_step(P, S, wrench, dt):
     """Advance the base by ``dt`` s under the body wrench ``wrench[3]`` (N, N, N m) held constant.
 
-    P: packed parameters (:func:`omni_params`); S: state (3, N_OMNI_STATE), see the
-    module docstring. Allocation-free.
+    P: the parameter record (:func:`omni_params`, read as ``P[0]``); S: state
+    (max(3, n), N_OMNI_STATE), see the module docstring. Allocation-free.
     """
-    if P[O_SIGMA0] > 0.0:
-        _presliding_step(P, S, wrench, dt)
+    p = P[0]
+    # three wheels with n a constant of the inlined code (its loops unrolled, as when the
+    # plant had exactly three: 1.3x faster closed loop, measured), any other count at run time
+    if p.n_wheels == 3:
+        _step_wheels(p, S, 3, wrench, dt)
+    else:
+        _step_wheels(p, S, p.n_wheels, wrench, dt)
+
+
+@njit_inline
+def _step_wheels(p, S, n, wrench, dt):
+    """:func:`omni_step` of a base with n wheels."""
+    if p.bristle_stiffness[0] > 0.0:
+        _presliding_step(p, S, n, wrench, dt)
         return
-    nsub = int(P[O_NSUB])
+    nsub = p.substeps
     h = dt / nsub
-    # f = J^-T W (O2), the wheel-space applied force, constant over the period
-    f0 = P[O_JINV + 0] * wrench[0] + P[O_JINV + 3] * wrench[1] + P[O_JINV + 6] * wrench[2]
-    f1 = P[O_JINV + 1] * wrench[0] + P[O_JINV + 4] * wrench[1] + P[O_JINV + 7] * wrench[2]
-    f2 = P[O_JINV + 2] * wrench[0] + P[O_JINV + 5] * wrench[1] + P[O_JINV + 8] * wrench[2]
-    f = (f0, f1, f2)
+    # f = J+^T W (O2), the wheel-space applied force, constant over the period
+    for j in range(n):
+        S[j, S_FORCE] = (p.rim_to_twist[0, j] * wrench[0] + p.rim_to_twist[1, j] * wrench[1]
+                         + p.rim_to_twist[2, j] * wrench[2])
     for _ in range(nsub):
-        t_left = h
-        n_events = 0
-        bx = 0.0
-        by = 0.0
-        bphi = 0.0
-        while t_left > 0.0:
-            m, s0, s1, s2 = _mode(P, S, f)
-            if m < 0:
-                S[D_NO_MODE, S_DIAG] += 1.0
-                break
-            if m == 0:
-                break  # all wheels stuck: the body is at rest for the rest of the sub-step
-            sg = (s0, s1, s2)
-            q0, q1, q2, g0, g1, g2 = _modal_start(P, S, m, f, sg)
-            t_event = t_left
-            wheel = -1
-            if n_events < MAX_EVENTS:
-                for j in range(N_WHEELS):
-                    if (m >> j) & 1 == 0:
-                        continue
-                    sj = sg[j]
-                    if sj * _rim_at(P, m, j, q0, q1, q2, g0, g1, g2, t_event) > 0.0:
-                        continue
-                    # sign change in (0, t_event]: bisection on the closed form
-                    lo = 0.0
-                    hi = t_event
-                    for _ in range(BISECTION_STEPS):
-                        mid = 0.5 * (lo + hi)
-                        if sj * _rim_at(P, m, j, q0, q1, q2, g0, g1, g2, mid) > 0.0:
-                            lo = mid
-                        else:
-                            hi = mid
-                    t_event = hi
-                    wheel = j
-            else:
-                S[D_EVENT_CAP, S_DIAG] += 1.0
-            dx, dy, dphi = _advance(P, S, m, q0, q1, q2, g0, g1, g2, t_event)
-            bx += dx
-            by += dy
-            bphi += dphi
-            if wheel >= 0:
-                S[wheel, S_RIM] = 0.0
-                S[D_EVENTS, S_DIAG] += 1.0
-                n_events += 1
-            t_left -= t_event
-            if wheel < 0:
-                t_left = 0.0
+        bx, by, bphi = _substep(p, S, n, h)
         _world_update(S, bx, by, bphi)
-        _twist_from_rim(P, S)
-        if P[O_CORIOLIS] != 0.0 and bphi != 0.0:
-            _coriolis(P, S, bphi)
+        _twist_from_rim(p, S, n)
+        if p.coriolis and bphi != 0.0:
+            _coriolis(p, S, n, bphi)
+
 
 @njit_inline
 def _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2):
@@ -504,57 +597,111 @@ def _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2):
 
 
 @njit_inline
-def _presliding_step(P, S, wrench, dt):
+def _presliding_step(p, S, n, wrench, dt):
     """The base with LuGre bristles on every wheel (:mod:`ropod.plant.presliding`) over ``dt``.
 
     No stuck sets: each wheel's friction is its bristles' impulse ``I0_j + I1_j s1_j`` (L3),
-    and per sub-step h (O2) implicit in the rim speeds s1 is the 3x3 system
-    (M_w + h D_w + diag(I1)) s1 = M_w s0 + h f - I0; the body moves by J^-1 h s1.
+    implicit in the end speeds of each sub-step h (:func:`_bristle_wheels3`,
+    :func:`_bristle_body`); sub-steps keep the bristle modes' numerical damping bounded.
     """
-    nsub = max(int(P[O_NSUB]), min(MAX_SUBSTEPS, math.ceil(
-        P[O_BRISTLE_OMEGA] * dt / (2.0 * NUMERICAL_DAMPING_RATIO))))
+    nsub = max(p.substeps, min(MAX_SUBSTEPS, math.ceil(
+        p.bristle_omega * dt / (2.0 * NUMERICAL_DAMPING_RATIO))))
     h = dt / nsub
-    # f = J^-T W (O2)
-    f0 = P[O_JINV + 0] * wrench[0] + P[O_JINV + 3] * wrench[1] + P[O_JINV + 6] * wrench[2]
-    f1 = P[O_JINV + 1] * wrench[0] + P[O_JINV + 4] * wrench[1] + P[O_JINV + 7] * wrench[2]
-    f2 = P[O_JINV + 2] * wrench[0] + P[O_JINV + 5] * wrench[1] + P[O_JINV + 8] * wrench[2]
     for _ in range(nsub):
-        s0 = (S[0, S_RIM], S[1, S_RIM], S[2, S_RIM])
-        z0 = (S[0, S_BRISTLE], S[1, S_BRISTLE], S[2, S_BRISTLE])
-        # M_w s0 + h f, the momentum side that does not depend on the bristles
-        m0 = P[O_MW + 0] * s0[0] + P[O_MW + 1] * s0[1] + P[O_MW + 2] * s0[2] + h * f0
-        m1 = P[O_MW + 3] * s0[0] + P[O_MW + 4] * s0[1] + P[O_MW + 5] * s0[2] + h * f1
-        m2 = P[O_MW + 6] * s0[0] + P[O_MW + 7] * s0[1] + P[O_MW + 8] * s0[2] + h * f2
-        speed = (abs(s0[0]), abs(s0[1]), abs(s0[2]))
-        s1 = s0
-        z1 = z0
-        for _ in range(2):  # predictor, corrector
-            c0, d0, i00, i10 = bristle_step(P[O_SIGMA0], P[O_SIGMA1], P[O_COULOMB], z0[0], speed[0], h)
-            c1, d1, i01, i11 = bristle_step(P[O_SIGMA0 + 1], P[O_SIGMA1 + 1], P[O_COULOMB + 1], z0[1],
-                                            speed[1], h)
-            c2, d2, i02, i12 = bristle_step(P[O_SIGMA0 + 2], P[O_SIGMA1 + 2], P[O_COULOMB + 2], z0[2],
-                                            speed[2], h)
-            s1 = _solve3(P[O_MW + 0] + h * P[O_DW + 0] + i10, P[O_MW + 1] + h * P[O_DW + 1],
-                         P[O_MW + 2] + h * P[O_DW + 2], P[O_MW + 4] + h * P[O_DW + 4] + i11,
-                         P[O_MW + 5] + h * P[O_DW + 5], P[O_MW + 8] + h * P[O_DW + 8] + i12,
-                         m0 - i00, m1 - i01, m2 - i02)
-            z1 = (c0 + d0 * s1[0], c1 + d1 * s1[1], c2 + d2 * s1[2])
-            speed = (0.5 * (abs(s0[0]) + abs(s1[0])), 0.5 * (abs(s0[1]) + abs(s1[1])),
-                     0.5 * (abs(s0[2]) + abs(s1[2])))
-        for j in range(N_WHEELS):
-            S[j, S_RIM] = s1[j]
-            S[j, S_BRISTLE] = z1[j]
-        # body increment J^-1 (h s1)
-        dx = h * (P[O_JINV + 0] * s1[0] + P[O_JINV + 1] * s1[1] + P[O_JINV + 2] * s1[2])
-        dy = h * (P[O_JINV + 3] * s1[0] + P[O_JINV + 4] * s1[1] + P[O_JINV + 5] * s1[2])
-        dphi = h * (P[O_JINV + 6] * s1[0] + P[O_JINV + 7] * s1[1] + P[O_JINV + 8] * s1[2])
+        if n == 3:
+            dx, dy, dphi = _bristle_wheels3(p, S, wrench, h)
+        else:
+            dx, dy, dphi = _bristle_body(p, S, n, wrench, h)
         S[0, S_POS] += dx
         S[1, S_POS] += dy
         S[2, S_POS] += dphi
         _world_update(S, dx, dy, dphi)
-        _twist_from_rim(P, S)
-        if P[O_CORIOLIS] != 0.0 and dphi != 0.0:
-            _coriolis(P, S, dphi, False)
+        _twist_from_rim(p, S, n)
+        if p.coriolis and dphi != 0.0:
+            _coriolis(p, S, n, dphi, False)
+
+
+@njit_inline
+def _bristle_wheels3(p, S, wrench, h):
+    """One bristle sub-step of three wheels in wheel space; returns the body increment J^-1 h s1.
+
+    (O2) implicit: (M_w + h D_w + diag(I1)) s1 = M_w s0 + h f - I0, f = J^-T W.
+    """
+    Ji, Mw, Dw = p.rim_to_twist, p.mass_wheel, p.damping_wheel
+    k0, k1, c = p.bristle_stiffness, p.bristle_damping, p.coulomb
+    f0 = Ji[0, 0] * wrench[0] + Ji[1, 0] * wrench[1] + Ji[2, 0] * wrench[2]
+    f1 = Ji[0, 1] * wrench[0] + Ji[1, 1] * wrench[1] + Ji[2, 1] * wrench[2]
+    f2 = Ji[0, 2] * wrench[0] + Ji[1, 2] * wrench[1] + Ji[2, 2] * wrench[2]
+    s0 = (S[0, S_RIM], S[1, S_RIM], S[2, S_RIM])
+    z0 = (S[0, S_BRISTLE], S[1, S_BRISTLE], S[2, S_BRISTLE])
+    # M_w s0 + h f, the momentum side that does not depend on the bristles
+    m0 = Mw[0, 0] * s0[0] + Mw[0, 1] * s0[1] + Mw[0, 2] * s0[2] + h * f0
+    m1 = Mw[1, 0] * s0[0] + Mw[1, 1] * s0[1] + Mw[1, 2] * s0[2] + h * f1
+    m2 = Mw[2, 0] * s0[0] + Mw[2, 1] * s0[1] + Mw[2, 2] * s0[2] + h * f2
+    speed = (abs(s0[0]), abs(s0[1]), abs(s0[2]))
+    s1 = s0
+    z1 = z0
+    for _ in range(2):  # predictor, corrector
+        c0, d0, i00, i10 = bristle_step(k0[0], k1[0], c[0], z0[0], speed[0], h)
+        c1, d1, i01, i11 = bristle_step(k0[1], k1[1], c[1], z0[1], speed[1], h)
+        c2, d2, i02, i12 = bristle_step(k0[2], k1[2], c[2], z0[2], speed[2], h)
+        s1 = _solve3(Mw[0, 0] + h * Dw[0, 0] + i10, Mw[0, 1] + h * Dw[0, 1], Mw[0, 2] + h * Dw[0, 2],
+                     Mw[1, 1] + h * Dw[1, 1] + i11, Mw[1, 2] + h * Dw[1, 2], Mw[2, 2] + h * Dw[2, 2] + i12,
+                     m0 - i00, m1 - i01, m2 - i02)
+        z1 = (c0 + d0 * s1[0], c1 + d1 * s1[1], c2 + d2 * s1[2])
+        speed = (0.5 * (abs(s0[0]) + abs(s1[0])), 0.5 * (abs(s0[1]) + abs(s1[1])),
+                 0.5 * (abs(s0[2]) + abs(s1[2])))
+    for j in range(3):
+        S[j, S_RIM] = s1[j]
+        S[j, S_BRISTLE] = z1[j]
+    return (h * (Ji[0, 0] * s1[0] + Ji[0, 1] * s1[1] + Ji[0, 2] * s1[2]),
+            h * (Ji[1, 0] * s1[0] + Ji[1, 1] * s1[1] + Ji[1, 2] * s1[2]),
+            h * (Ji[2, 0] * s1[0] + Ji[2, 1] * s1[1] + Ji[2, 2] * s1[2]))
+
+
+@njit_inline
+def _bristle_body(p, S, n, wrench, h):
+    """One bristle sub-step of any number of wheels in body coordinates; returns h nu1.
+
+    (O1) implicit: (M_b + h D_b + J^T diag(I1) J) nu1 = M_b nu0 + h W - J^T I0, s1 = J nu1
+    (the rim speeds of more than three wheels are no coordinates of the twist).
+    """
+    Mb, Db, J = p.body_mass, p.body_damping, p.twist_to_rim
+    # M_b nu0 + h W
+    m0 = h * wrench[0] + Mb[0, 0] * S[0, S_VEL] + Mb[0, 1] * S[1, S_VEL] + Mb[0, 2] * S[2, S_VEL]
+    m1 = h * wrench[1] + Mb[1, 0] * S[0, S_VEL] + Mb[1, 1] * S[1, S_VEL] + Mb[1, 2] * S[2, S_VEL]
+    m2 = h * wrench[2] + Mb[2, 0] * S[0, S_VEL] + Mb[2, 1] * S[1, S_VEL] + Mb[2, 2] * S[2, S_VEL]
+    for j in range(n):
+        S[j, S_ACC] = abs(S[j, S_RIM])  # the speed the bristle rate is frozen at
+    nu = (S[0, S_VEL], S[1, S_VEL], S[2, S_VEL])
+    for _ in range(2):  # predictor, corrector
+        # M_b + h D_b + J^T diag(I1) J (upper triangle), M_b nu0 + h W - J^T I0
+        a00, a01, a02 = Mb[0, 0] + h * Db[0, 0], Mb[0, 1] + h * Db[0, 1], Mb[0, 2] + h * Db[0, 2]
+        a11, a12, a22 = Mb[1, 1] + h * Db[1, 1], Mb[1, 2] + h * Db[1, 2], Mb[2, 2] + h * Db[2, 2]
+        b0, b1, b2 = m0, m1, m2
+        for j in range(n):
+            cz, dz, i0, i1 = bristle_step(p.bristle_stiffness[j], p.bristle_damping[j], p.coulomb[j],
+                                          S[j, S_BRISTLE], S[j, S_ACC], h)
+            S[j, S_FORCE] = cz
+            S[j, S_WORK] = dz
+            jx, jy, jz = J[j, 0], J[j, 1], J[j, 2]
+            a00 += i1 * jx * jx
+            a01 += i1 * jx * jy
+            a02 += i1 * jx * jz
+            a11 += i1 * jy * jy
+            a12 += i1 * jy * jz
+            a22 += i1 * jz * jz
+            b0 -= i0 * jx
+            b1 -= i0 * jy
+            b2 -= i0 * jz
+        nu = _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2)
+        for j in range(n):
+            S[j, S_ACC] = 0.5 * (abs(S[j, S_RIM]) + abs(J[j, 0] * nu[0] + J[j, 1] * nu[1] + J[j, 2] * nu[2]))
+    for j in range(n):
+        s1 = J[j, 0] * nu[0] + J[j, 1] * nu[1] + J[j, 2] * nu[2]
+        S[j, S_BRISTLE] = S[j, S_FORCE] + S[j, S_WORK] * s1
+        S[j, S_RIM] = s1
+    return h * nu[0], h * nu[1], h * nu[2]
 
 
 @njit_kernel
@@ -563,8 +710,10 @@ def omni_set_velocity(P, S, vx, vy, wz):
     S[0, S_VEL] = vx
     S[1, S_VEL] = vy
     S[2, S_VEL] = wz
-    for j in range(N_WHEELS):
-        S[j, S_RIM] = P[O_J + 3 * j] * vx + P[O_J + 3 * j + 1] * vy + P[O_J + 3 * j + 2] * wz
+    p = P[0]
+    for j in range(p.n_wheels):
+        S[j, S_RIM] = p.twist_to_rim[j, 0] * vx + p.twist_to_rim[j, 1] * vy + p.twist_to_rim[j, 2] * wz
+
 
 
 # --------------------------------------------------------------------------
@@ -617,18 +766,13 @@ class WheelFriction:
                              self.roller_damping, self.bristles)
 
 
-def _roller_rows(geometry: OmniGeometry) -> np.ndarray:
-    # l_j = n_j . (v + wz x p_j), n_j = (-sin b, cos b):  L_j = (-sin b, cos b, d cos(b - a))
-    return np.asarray(geometry.twist_to_roller)
-
-
 @dataclass(frozen=True)
 class OmniParams:
-    """A rigid base on three omni wheels with friction per wheel (module docstring, O1).
+    """A rigid base on n omni wheels with friction per wheel (module docstring, O1).
 
     mass: M, kg, > 0; inertia: I about the body origin (yaw), kg m^2, > 0.
-    wheels: three :class:`WheelFriction`, in the order of ``geometry``'s wheels.
-    geometry: the wheel layout (exactly three wheels).
+    wheels: one :class:`WheelFriction` per wheel, in the order of ``geometry``'s wheels.
+    geometry: the wheel layout, 3 to :data:`MAX_WHEELS` wheels.
     coriolis: include the rotating-frame term ``M wz (vy, -vx)`` of (O1).
     substeps: sub-steps per control period, integer >= 1 (only break-away
         caused by the other wheels' motion and the Coriolis split depend on it).
@@ -646,17 +790,18 @@ class OmniParams:
         object.__setattr__(self, "inertia", check_positive("inertia", self.inertia))
         if not isinstance(self.geometry, OmniGeometry):
             raise ParameterError(f"geometry = {self.geometry!r}: must be an OmniGeometry")
-        if self.geometry.n_wheels != N_WHEELS:
+        n = self.geometry.n_wheels
+        if n > MAX_WHEELS:
             raise ParameterError(
-                f"geometry.n_wheels = {self.geometry.n_wheels!r}: the omni plant needs exactly "
-                f"{N_WHEELS} wheels (J square and invertible)")
+                f"geometry.n_wheels = {n!r}: the omni plant takes at most {MAX_WHEELS} wheels "
+                f"(it precomputes 2^n stick-slip modes)")
         wheels = tuple(self.wheels)
-        if len(wheels) != N_WHEELS or not all(isinstance(w, WheelFriction) for w in wheels):
+        if len(wheels) != n or not all(isinstance(w, WheelFriction) for w in wheels):
             raise ParameterError(
-                f"wheels = {self.wheels!r}: must be {N_WHEELS} WheelFriction, one per wheel")
+                f"wheels = {self.wheels!r}: must be {n} WheelFriction, one per wheel of the geometry")
         object.__setattr__(self, "wheels", wheels)
         if len({w.bristles is None for w in wheels}) > 1:
-            raise ParameterError("wheels: bristles on some wheels only; give all three or none")
+            raise ParameterError("wheels: bristles on some wheels only; give them to all or none")
         if not isinstance(self.coriolis, (bool, np.bool_)):
             raise ParameterError(f"coriolis = {self.coriolis!r}: must be True or False")
         n = self.substeps
@@ -675,7 +820,7 @@ class OmniParams:
     def body_damping(self) -> np.ndarray:
         """J^T diag(d) J + L^T diag(d_r) L (3x3, N s/m, N s, N m s/rad): viscous wrench = -this @ nu."""
         J = np.asarray(self.geometry.twist_to_rim)
-        L = _roller_rows(self.geometry)
+        L = np.asarray(self.geometry.twist_to_roller)
         d = np.array([w.damping for w in self.wheels])
         dr = np.array([w.roller_damping for w in self.wheels])
         return J.T @ np.diag(d) @ J + L.T @ np.diag(dr) @ L
@@ -701,10 +846,11 @@ class OmniParams:
     def stick_threshold(self) -> np.ndarray:
         """Largest |wrench| along x, y, yaw (N, N, N m) that the base holds at rest.
 
-        From rest, wheel forces are f = J^-T W; every wheel holds while
-        |f_j| <= static_j, so along axis e the threshold is min_j static_j / |(J^-T e)_j|.
+        From rest, wheel forces are f = J+^T W (J^-T for three wheels; more wheels share it
+        least-norm, as :func:`omni_step` does); every wheel holds while |f_j| <= static_j,
+        so along axis e the threshold is min_j static_j / |(J+^T e)_j|.
         """
-        Jinv_T = np.linalg.inv(np.asarray(self.geometry.twist_to_rim)).T
+        Jinv_T = np.asarray(self.geometry.rim_to_twist).T
         static = np.array([w.static for w in self.wheels])
         out = np.empty(3)
         for i in range(3):
@@ -719,51 +865,90 @@ class OmniParams:
         return 0.5 * (self.mass * (nu[0] ** 2 + nu[1] ** 2) + self.inertia * nu[2] ** 2)
 
 
-def omni_params(params: OmniParams) -> np.ndarray:
-    """Pack :class:`OmniParams` into the kernel's parameter array (N_OMNI_PARAMS,).
+def _modes_square(Mw: np.ndarray, Dw: np.ndarray, rim: np.ndarray, rate: np.ndarray) -> None:
+    """Three wheels: per mode the generalised eigenvectors of the free wheels' block of (O2)."""
+    n = 3
+    for m in range(1, 1 << n):
+        free = [j for j in range(n) if (m >> j) & 1]
+        mu, V = scipy.linalg.eigh(Dw[np.ix_(free, free)], Mw[np.ix_(free, free)])
+        rim[m][np.ix_(free, range(len(free)))] = V
+        rate[m, :len(free)] = np.maximum(mu, 0.0)  # D_w is PSD; clip rounding below 0
 
-    Precomputes, for each of the 8 modes (bitmask of free wheels), the
-    generalised eigenvectors V (``V^T M_FF V = 1``, ``V^T D_FF V = diag(mu)``)
-    of the free wheels' block of (O2), embedded in 3x3 with zero rows for the
-    stuck wheels and zero columns beyond the free count.
+
+def _modes_redundant(J: np.ndarray, Mb: np.ndarray, Db: np.ndarray, rim: np.ndarray, rate: np.ndarray,
+                     hold: np.ndarray) -> None:
+    """More wheels than body axes: per mode the body motions the stuck wheels Z allow.
+
+    N spans the null space of J_Z (3 - rank J_Z columns); U^T (N^T M_b N) U = 1,
+    U^T (N^T D_b N) U = diag(mu); the rim speeds of the modal coordinates are V = J N U
+    (rows of Z exactly 0), the same closed form as three wheels' wheel-space modes.
+    H = pinv(J_Z^T) on the rows of Z: the least-norm holding forces for a constraint wrench.
+    """
+    n = J.shape[0]
+    for m in range(1 << n):
+        stuck = [j for j in range(n) if not (m >> j) & 1]
+        basis = scipy.linalg.null_space(J[stuck]) if stuck else np.eye(3)
+        k = basis.shape[1]
+        if k:
+            mu, U = scipy.linalg.eigh(basis.T @ Db @ basis, basis.T @ Mb @ basis)
+            V = J @ (basis @ U)
+            V[stuck] = 0.0
+            rim[m, :, :k] = V
+            rate[m, :k] = np.maximum(mu, 0.0)
+        if stuck:
+            hold[m, stuck] = np.linalg.pinv(J[stuck].T)
+
+
+def omni_params(params: OmniParams) -> np.ndarray:
+    """:class:`OmniParams` as the kernel's parameter record (:func:`omni_record` of n wheels, shape (1,)).
+
+    Everything comes from the base's one geometry (J, J+, L of :class:`OmniGeometry`).
+    Precomputes, for each of the 2^n modes (bitmask of free wheels), the modal
+    rim speeds V (n x 3, zero rows for the stuck wheels, zero columns beyond the
+    mode's degrees of freedom) and rates mu: for three wheels the generalised
+    eigenvectors of the free wheels' block of (O2) (``V^T M_FF V = 1``,
+    ``V^T D_FF V = diag(mu)``), for more the body motions of :func:`_modes_redundant`.
     """
     if not isinstance(params, OmniParams):
         raise ParameterError(f"params = {params!r}: must be an OmniParams")
-    J = np.asarray(params.geometry.twist_to_rim)
-    Jinv = np.linalg.inv(J)
-    L = _roller_rows(params.geometry)
+    g = params.geometry
+    n = g.n_wheels
+    J = np.asarray(g.twist_to_rim)
+    Jinv = np.asarray(g.rim_to_twist)
+    L = np.asarray(g.twist_to_roller)
     dr = np.diag([w.roller_damping for w in params.wheels])
-    # (O2) M_w = J^-T M_b J^-1, D_w = diag(d) + J^-T L^T D_r L J^-1
+    # (O2) M_w = J+^T M_b J+, D_w = diag(d) + J+^T L^T D_r L J+
     Mw = Jinv.T @ params.body_mass @ Jinv
     Mw = 0.5 * (Mw + Mw.T)
     Dw = np.diag([w.damping for w in params.wheels]) + Jinv.T @ L.T @ dr @ L @ Jinv
     Dw = 0.5 * (Dw + Dw.T)
-    P = np.zeros(N_OMNI_PARAMS)
-    P[O_MASS] = params.mass
-    P[O_INERTIA] = params.inertia
-    P[O_NSUB] = params.substeps
-    P[O_CORIOLIS] = 1.0 if params.coriolis else 0.0
-    P[O_J:O_J + 9] = J.ravel()
-    P[O_JINV:O_JINV + 9] = Jinv.ravel()
-    P[O_MW:O_MW + 9] = Mw.ravel()
-    P[O_DW:O_DW + 9] = Dw.ravel()
-    P[O_COULOMB:O_COULOMB + 3] = [w.coulomb for w in params.wheels]
-    P[O_STATIC:O_STATIC + 3] = [w.static for w in params.wheels]
-    for m in range(1, 8):
-        free = [j for j in range(N_WHEELS) if (m >> j) & 1]
-        mu, V = scipy.linalg.eigh(Dw[np.ix_(free, free)], Mw[np.ix_(free, free)])
-        mu = np.maximum(mu, 0.0)  # D_w is PSD; clip rounding below 0
-        block = np.zeros((3, 3))
-        block[free, :len(free)] = V
-        base = O_MODES + m * MODE_SIZE
-        P[base:base + 9] = block.ravel()
-        P[base + 9:base + 9 + len(free)] = mu
+    P = np.zeros(1, dtype=omni_record(n))
+    P["mass"] = params.mass
+    P["inertia"] = params.inertia
+    P["substeps"] = params.substeps
+    P["coriolis"] = params.coriolis
+    P["n_wheels"] = n
+    P["twist_to_rim"] = J
+    P["rim_to_twist"] = Jinv
+    P["mass_wheel"] = Mw
+    P["damping_wheel"] = Dw
+    P["coulomb"] = [w.coulomb for w in params.wheels]
+    P["static"] = [w.static for w in params.wheels]
+    if n == 3:
+        _modes_square(Mw, Dw, P["mode_rim"][0], P["mode_rate"][0])
+    else:
+        _modes_redundant(J, params.body_mass, params.body_damping, P["mode_rim"][0], P["mode_rate"][0],
+                         P["mode_hold"][0])
     if params.wheels[0].bristles is not None:
         stiffness = np.array([w.bristles.stiffness for w in params.wheels])
-        P[O_SIGMA0:O_SIGMA0 + 3] = stiffness
-        P[O_SIGMA1:O_SIGMA1 + 3] = [w.bristles.damping for w in params.wheels]
-        # the base's bristle modes on the wheel-space mass: K v = omega^2 M_w v
-        P[O_BRISTLE_OMEGA] = math.sqrt(float(scipy.linalg.eigh(np.diag(stiffness), Mw, eigvals_only=True)[-1]))
+        P["bristle_stiffness"] = stiffness
+        P["bristle_damping"] = [w.bristles.damping for w in params.wheels]
+        # the base's bristle modes on the body: J^T K J v = omega^2 M_b v (= K v = omega^2 M_w v, 3 wheels)
+        P["bristle_omega"] = math.sqrt(float(
+            scipy.linalg.eigh(np.diag(stiffness), Mw, eigvals_only=True)[-1] if n == 3
+            else scipy.linalg.eigh(J.T @ np.diag(stiffness) @ J, params.body_mass, eigvals_only=True)[-1]))
+    P["body_mass"] = params.body_mass
+    P["body_damping"] = params.body_damping
     return P
 
 
@@ -812,10 +997,9 @@ def fit_wheels(real: RobotParams, geometry: OmniGeometry | None = None, *,
     check_positive("static_ratio", static_ratio)
     if static_ratio < 1.0:
         raise ParameterError(f"static_ratio = {static_ratio!r}: must be >= 1 (static >= coulomb)")
-    if geometry.n_wheels != N_WHEELS:
-        raise ParameterError(f"geometry.n_wheels = {geometry.n_wheels!r}: must be {N_WHEELS}")
+    n = geometry.n_wheels
     J = np.asarray(geometry.twist_to_rim)
-    L = _roller_rows(geometry)
+    L = np.asarray(geometry.twist_to_roller)
     target_d = np.array([a.damping for a in real])
     target_c = np.array([a.coulomb for a in real])
     for name, t in (("damping", target_d), ("coulomb", target_c)):
@@ -824,8 +1008,8 @@ def fit_wheels(real: RobotParams, geometry: OmniGeometry | None = None, *,
     iu = np.triu_indices(3)
     scale = np.sqrt(np.outer(target_d, target_d))[iu]
     # columns: each wheel's contribution to the 6 body-damping entries
-    cols_d = [np.outer(J[j], J[j])[iu] / scale for j in range(N_WHEELS)]
-    cols_r = [np.outer(L[j], L[j])[iu] / scale for j in range(N_WHEELS)] if roller else []
+    cols_d = [np.outer(J[j], J[j])[iu] / scale for j in range(n)]
+    cols_r = [np.outer(L[j], L[j])[iu] / scale for j in range(n)] if roller else []
     if equal_wheels:
         cols_d = [sum(cols_d)]
         cols_r = [sum(cols_r)] if roller else []
@@ -833,16 +1017,16 @@ def fit_wheels(real: RobotParams, geometry: OmniGeometry | None = None, *,
     b = np.diag(target_d)[iu] / scale
     x, _ = scipy.optimize.nnls(A, b)
     nd = len(cols_d)
-    d = np.broadcast_to(x[:nd], (N_WHEELS,)) if equal_wheels else x[:nd]
-    dr = (np.broadcast_to(x[nd:], (N_WHEELS,)) if equal_wheels else x[nd:]) if roller else np.zeros(3)
+    d = np.broadcast_to(x[:nd], (n,)) if equal_wheels else x[:nd]
+    dr = (np.broadcast_to(x[nd:], (n,)) if equal_wheels else x[nd:]) if roller else np.zeros(n)
     # Coulomb: power-equivalent levels sum_j c_j |J_j e_a| relative to F_c,a
     Ac = np.abs(J).T / target_c[:, None]
     if equal_wheels:
         Ac = Ac.sum(axis=1, keepdims=True)
     xc, _ = scipy.optimize.nnls(Ac, np.ones(3))
-    c = np.broadcast_to(xc, (N_WHEELS,)) if equal_wheels else xc
+    c = np.broadcast_to(xc, (n,)) if equal_wheels else xc
     wheels = tuple(WheelFriction(float(d[j]), float(c[j]), float(static_ratio * c[j]), float(dr[j]))
-                   for j in range(N_WHEELS))
+                   for j in range(n))
     base = OmniParams(real.x.mass, real.phi.mass, wheels, geometry)
     eq = base.equivalent_decoupled()
     return WheelFit(wheels=wheels, equivalent=eq,
@@ -867,18 +1051,19 @@ class OmniPlant:
         self.params_obj = params
         self.dt = check_positive("dt", dt)
         self.params = omni_params(params)
-        self.state = np.zeros((3, N_OMNI_STATE))
+        # rows: the body axes x, y, phi (POS, VEL, WORLD, DIAG) and the wheels (the others)
+        self.state = np.zeros((max(3, params.geometry.n_wheels), N_OMNI_STATE))
 
     @classmethod
     def from_decoupled(cls, real: RobotParams, geometry: OmniGeometry | None = None,
-                       unevenness=(1.0, 1.0, 1.0), *, static_ratio: float = 1.0,
+                       unevenness=None, *, static_ratio: float = 1.0,
                        equal_wheels: bool = True, roller: bool = True, coriolis: bool = True,
                        substeps: int = 1, dt: float = 1e-3) -> "OmniPlant":
         """A base whose wheels are fitted to ``real`` (:func:`fit_wheels`), then made uneven.
 
         real: per-axis parameters (Table I); x and y masses must be equal (one body).
         unevenness: factor per wheel on its drive damping, Coulomb and static
-            friction (e.g. (1.3, 1, 1): wheel 0 is 30 % stickier), each > 0.
+            friction (e.g. (1.3, 1, 1): wheel 0 is 30 % stickier), each > 0; None: even.
         The fit is kept as ``plant.fit``.
         """
         if not isinstance(real, RobotParams):
@@ -887,12 +1072,13 @@ class OmniPlant:
             raise ParameterError(
                 f"real.x.mass = {real.x.mass!r}, real.y.mass = {real.y.mass!r}: one rigid body "
                 "has one mass; they must be equal")
+        n = (geometry or OmniGeometry()).n_wheels
         try:
-            factors = tuple(unevenness)
+            factors = (1.0,) * n if unevenness is None else tuple(unevenness)
         except TypeError:
-            raise ParameterError(f"unevenness = {unevenness!r}: must be {N_WHEELS} factors") from None
-        if len(factors) != N_WHEELS:
-            raise ParameterError(f"unevenness = {unevenness!r}: must be {N_WHEELS} factors, one per wheel")
+            raise ParameterError(f"unevenness = {unevenness!r}: must be {n} factors") from None
+        if len(factors) != n:
+            raise ParameterError(f"unevenness = {unevenness!r}: must be {n} factors, one per wheel")
         factors = tuple(check_positive(f"unevenness[{j}]", u) for j, u in enumerate(factors))
         fit = fit_wheels(real, geometry, equal_wheels=equal_wheels, roller=roller,
                          static_ratio=static_ratio)
@@ -905,36 +1091,36 @@ class OmniPlant:
     def reset(self, position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), world_pose=None) -> None:
         """Body positions, body twist (rim speeds follow), world pose (default: = position)."""
         self.state[:] = 0.0
-        self.state[:, S_POS] = position
-        self.state[:, S_WORLD] = position if world_pose is None else world_pose
+        self.state[:3, S_POS] = position
+        self.state[:3, S_WORLD] = position if world_pose is None else world_pose
         v = np.asarray(velocity, dtype=float)
         omni_set_velocity(self.params, self.state, float(v[0]), float(v[1]), float(v[2]))
 
     @property
     def position(self) -> np.ndarray:
-        return self.state[:, S_POS].copy()
+        return self.state[:3, S_POS].copy()
 
     @property
     def velocity(self) -> np.ndarray:
-        return self.state[:, S_VEL].copy()
+        return self.state[:3, S_VEL].copy()
 
     @property
     def rim_speed(self) -> np.ndarray:
-        return self.state[:, S_RIM].copy()
+        return self.state[:self.params_obj.geometry.n_wheels, S_RIM].copy()
 
     @property
     def world_pose(self) -> np.ndarray:
-        return self.state[:, S_WORLD].copy()
+        return self.state[:3, S_WORLD].copy()
 
     @property
     def energy(self) -> float:
         """Kinetic energy 1/2 nu^T M_b nu (J)."""
-        return self.params_obj.kinetic_energy(self.state[:, S_VEL])
+        return self.params_obj.kinetic_energy(self.state[:3, S_VEL])
 
     @property
     def diagnostics(self) -> dict[str, int]:
         """Counters: event cap reached, no consistent mode, stop events."""
-        d = self.state[:, S_DIAG]
+        d = self.state[:3, S_DIAG]
         return {"event_cap": int(d[D_EVENT_CAP]), "no_mode": int(d[D_NO_MODE]),
                 "stop_events": int(d[D_EVENTS])}
 
@@ -963,7 +1149,7 @@ def omni_run(P, S, wrench, dt, n_steps, pos, vel):
 
 
 __all__ = [
-    "N_OMNI_PARAMS",
+    "MAX_WHEELS",
     "N_OMNI_STATE",
     "OmniParams",
     "OmniPlant",
@@ -976,6 +1162,7 @@ __all__ = [
     "WheelFriction",
     "fit_wheels",
     "omni_params",
+    "omni_record",
     "omni_run",
     "omni_set_velocity",
     "omni_step",

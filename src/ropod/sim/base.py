@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 
@@ -136,7 +137,17 @@ def loaded(real: RobotParams, friction: dict[str, FrictionCurve] | None = None,
     return RobotParams(**axes), curves
 
 
-BLOCK_NONE, BLOCK_POSITIVE, BLOCK_NEGATIVE, BLOCK_BOTH = 0, 1, -1, 2
+class Block(IntEnum):
+    """A wall on one body axis (:meth:`SimulatedBase.block`), the values the kernel reads."""
+
+    NONE = 0       # no wall
+    POSITIVE = 1   # the position cannot increase (wall ahead)
+    NEGATIVE = -1  # it cannot decrease
+    BOTH = 2       # it cannot change at all
+
+
+# the members under their module-level names (tests and scripts import these)
+BLOCK_NONE, BLOCK_POSITIVE, BLOCK_NEGATIVE, BLOCK_BOTH = Block.NONE, Block.POSITIVE, Block.NEGATIVE, Block.BOTH
 
 
 @njit
@@ -151,11 +162,11 @@ def apply_walls(ps, walls, wall_position):
     """A rigid, non-bouncing wall: an axis that reaches it stops dead on it."""
     for i in range(3):
         w = walls[i]
-        if w == BLOCK_NONE:
+        if w == Block.NONE:
             continue
         x = ps[i, S_POS]
-        if w == BLOCK_BOTH or (w == BLOCK_POSITIVE and x >= wall_position[i]) or (
-                w == BLOCK_NEGATIVE and x <= wall_position[i]):
+        if w == Block.BOTH or (w == Block.POSITIVE and x >= wall_position[i]) or (
+                w == Block.NEGATIVE and x <= wall_position[i]):
             ps[i, S_POS] = wall_position[i]
             ps[i, S_VEL] = 0.0
 
@@ -251,16 +262,15 @@ class SimulatedBase:
         """The wrench applied during the last period (after clipping), N, N, N m."""
         return self._force.copy()
 
-    def block(self, axis: str, direction: int = BLOCK_BOTH) -> None:
+    def block(self, axis: str, direction: int = Block.BOTH) -> None:
         """Put a wall on ``axis`` at its current position.
 
-        direction: ``BLOCK_BOTH`` (2) the position cannot change at all;
-        ``BLOCK_POSITIVE`` (+1) it cannot increase (wall ahead);
-        ``BLOCK_NEGATIVE`` (-1) it cannot decrease.
+        direction: a :class:`Block`: ``BOTH`` (2) the position cannot change at all;
+        ``POSITIVE`` (+1) it cannot increase (wall ahead); ``NEGATIVE`` (-1) it cannot decrease.
         """
         if axis not in AXES:
             raise ParameterError(f"axis = {axis!r}: must be one of {AXES}")
-        if direction not in (BLOCK_BOTH, BLOCK_POSITIVE, BLOCK_NEGATIVE):
+        if direction not in (Block.BOTH, Block.POSITIVE, Block.NEGATIVE):
             raise ParameterError(f"direction = {direction!r}: must be 2 (both), +1 or -1")
         i = AXES.index(axis)
         self._walls[i] = direction
@@ -268,7 +278,7 @@ class SimulatedBase:
         apply_walls(self._plant.state, self._walls, self._wall_position)
 
     def unblock(self, axis: str) -> None:
-        self._walls[AXES.index(axis)] = BLOCK_NONE
+        self._walls[AXES.index(axis)] = Block.NONE
 
     # --- internals ---------------------------------------------------------
     def _draw_noise_block(self) -> None:
@@ -276,5 +286,5 @@ class SimulatedBase:
             self._noise = self._rng.standard_normal((_NOISE_BLOCK, 3)) * self._noise_std
 
 
-__all__ = ["BLOCK_BOTH", "BLOCK_NEGATIVE", "BLOCK_NONE", "BLOCK_POSITIVE", "GRAVITY",
+__all__ = ["BLOCK_BOTH", "BLOCK_NEGATIVE", "BLOCK_NONE", "BLOCK_POSITIVE", "GRAVITY", "Block",
            "LoadModel", "MAX_BODY_FORCE", "SimulatedBase", "WHEEL_FORCE", "loaded"]

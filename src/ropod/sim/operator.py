@@ -22,9 +22,13 @@ import numpy as np
 from .._jit import njit_inline
 from ..params import AXES, ParameterError, check_nonnegative, check_positive
 
-O_KP, O_KI, O_FMAX = 0, 1, 2
-N_OPERATOR_PARAMS = 3
-O_INTEGRAL = 0
+# the person's tracking gains, one record per body axis x, y, phi (array of shape (3,))
+OPERATOR = np.dtype([
+    ("kp", np.float64),         # N s/m (N m s/rad for phi): on the velocity error
+    ("ki", np.float64),         # N/m (N m/rad): on its integral
+    ("max_force", np.float64),  # N (N m): the arm's saturation
+], align=True)
+O_INTEGRAL = 0  # column of the operator state (3, N_OPERATOR_STATE): the error integral, m (rad)
 N_OPERATOR_STATE = 1
 
 Signal = Callable[[np.ndarray], np.ndarray]
@@ -36,8 +40,9 @@ def operator_push(oP, oS, i, scripted, v_target, velocity, dt, tracking):
     if not tracking:
         return scripted
     err = v_target - velocity
-    f_max = oP[i, O_FMAX]
-    u = oP[i, O_KP] * err + oP[i, O_KI] * (oS[i, O_INTEGRAL] + err * dt)
+    gains = oP[i]
+    f_max = gains.max_force
+    u = gains.kp * err + gains.ki * (oS[i, O_INTEGRAL] + err * dt)
     if u > f_max:
         u = f_max
     elif u < -f_max:
@@ -142,7 +147,10 @@ class Operator:
         return self.target_velocity is not None
 
     def kernel_params(self) -> np.ndarray:
-        return np.array([self.kp, self.ki, self.max_force], dtype=float).T.copy()
+        """The gains as the kernel reads them: (3,) :data:`OPERATOR` records, one per axis."""
+        out = np.zeros(3, dtype=OPERATOR)
+        out["kp"], out["ki"], out["max_force"] = self.kp, self.ki, self.max_force
+        return out
 
     def kernel_inputs(self, timepts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`sample`, with an unused signal reduced to one constant row (the kernel broadcasts it)."""

@@ -30,11 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import njit_kernel
+from .._jit import JIT, njit_kernel
 from ..kinematics import OmniGeometry
 from ..params import ParameterError, check_finite, check_nonnegative, check_positive
 from ..plant.omni import (
-    N_WHEELS,
     S_POS,
     S_VEL,
     S_WORLD,
@@ -54,9 +53,15 @@ DEFAULT_ANGLE_RESOLUTION = 2.0 * math.pi / 8192
 # periods of push and encoder noise drawn per block
 _BLOCK = 1000
 
-# world row layout: wall (normal X, Y; offset; stiffness; damping; active)
-W_NX, W_NY, W_OFFSET, W_STIFF, W_DAMP, W_ON = range(6)
-N_WALL = 6
+# the wall: one record (an array of shape (1,); the kernel reads wall[0])
+WALL = np.dtype([
+    ("normal_x", np.float64),   # unit normal, world X, pointing out of the wall (towards the free side)
+    ("normal_y", np.float64),   # unit normal, world Y
+    ("offset", np.float64),     # m: the half plane normal . (X, Y) < offset is solid
+    ("stiffness", np.float64),  # N/m, contact spring
+    ("damping", np.float64),    # N s/m, contact damper
+    ("active", np.bool_),       # a wall is there
+], align=True)
 
 
 @njit_kernel
@@ -68,7 +73,7 @@ def wheel_base_step(pP, pS, W2B, wheel_force, enabled, ignored, max_force, appli
     ignored (n,) 1 where the drive ignores its command; applied (n,) out: what
     the drives apply; push_row, target_row (3,): the operator's scripted push
     and target velocity this period; extra (3,): an added body push; wall
-    (N_WALL,); truth_push (3,) out: the total push on the body (person, extra
+    (1,) of :data:`WALL`; truth_push (3,) out: the total push on the body (person, extra
     and wall), N, N, N m; wrench (3,) scratch (the kernel allocates nothing).
     """
     n = wheel_force.shape[0]
@@ -82,19 +87,20 @@ def wheel_base_step(pP, pS, W2B, wheel_force, enabled, ignored, max_force, appli
     # wall: contact force along the world normal (pointing away from the wall) when inside
     contact_x = 0.0
     contact_y = 0.0
-    if wall[W_ON] != 0.0:
-        gap = wall[W_NX] * pS[0, S_WORLD] + wall[W_NY] * pS[1, S_WORLD] - wall[W_OFFSET]
+    w = wall[0]
+    if w.active:
+        gap = w.normal_x * pS[0, S_WORLD] + w.normal_y * pS[1, S_WORLD] - w.offset
         if gap < 0.0:
             yaw = pS[2, S_WORLD]
             c = math.cos(yaw)
             s = math.sin(yaw)
             v_world_x = c * pS[0, S_VEL] - s * pS[1, S_VEL]
             v_world_y = s * pS[0, S_VEL] + c * pS[1, S_VEL]
-            v_normal = wall[W_NX] * v_world_x + wall[W_NY] * v_world_y
-            f_normal = -wall[W_STIFF] * gap - wall[W_DAMP] * v_normal
+            v_normal = w.normal_x * v_world_x + w.normal_y * v_world_y
+            f_normal = -w.stiffness * gap - w.damping * v_normal
             if f_normal > 0.0:  # a wall pushes, never pulls
-                fx = f_normal * wall[W_NX]
-                fy = f_normal * wall[W_NY]
+                fx = f_normal * w.normal_x
+                fy = f_normal * w.normal_y
                 contact_x = c * fx + s * fy   # into the body frame: R(-yaw)
                 contact_y = -s * fx + c * fy
     for i in range(3):
@@ -115,6 +121,17 @@ def wheel_angles(rim_rows, pS, noise_row, resolution, out):
         for i in range(3):
             theta += rim_rows[j, i] * pS[i, S_POS]
         out[j] = quantise(theta, resolution)
+
+
+def _entry_point(kernel, args):
+    """``kernel`` compiled for the types of ``args``, to be called with arguments of exactly
+    those types: without numba's per-call type dispatch, which costs about 0.4 us per record
+    argument (the plant's parameters, the wall) on every period. ``kernel`` itself without numba."""
+    if not JIT:
+        return kernel
+    import numba
+
+    return kernel.compile(tuple(numba.typeof(a) for a in args))
 
 
 @dataclass(frozen=True)
@@ -161,7 +178,7 @@ class SimulatedWheelBase:
         self._plant = plant
         self.geometry: OmniGeometry = plant.params_obj.geometry
         n = self.geometry.n_wheels
-        self._rim_rows = np.ascontiguousarray(self.geometry.twist_to_rim) / self.geometry.wheel_radius
+        self._rim_rows = np.ascontiguousarray(self.geometry.twist_to_wheel)
         self._w2b = np.ascontiguousarray(self.geometry.force_to_wrench, dtype=float)
         self.angle_resolution = check_nonnegative("angle_resolution", angle_resolution)
         self.noise_std = check_nonnegative("noise_std", noise_std)
@@ -170,7 +187,7 @@ class SimulatedWheelBase:
         self.operator = operator or Operator()
         self._op_params = self.operator.kernel_params()
         self._op_state = np.zeros((3, N_OPERATOR_STATE))
-        self._wall = np.zeros(N_WALL)
+        self._wall = np.zeros(1, dtype=WALL)
         self._extra = np.zeros(3)
         self._ignored = np.zeros(n)
         self._applied = np.zeros(n)
@@ -179,6 +196,7 @@ class SimulatedWheelBase:
         self._enabled = False
         self._k = 0
         self._draw_block()
+        self._step = _entry_point(wheel_base_step, self._step_args(self._applied, 0))
 
     # --- the protocol ------------------------------------------------------
     def read(self) -> tuple[float, np.ndarray]:
@@ -197,11 +215,9 @@ class SimulatedWheelBase:
         if f is None or f.shape != (self.geometry.n_wheels,) or not math.isfinite(f.sum()):
             raise ParameterError(f"wheel_force = {wheel_force!r}: must be "
                                  f"{self.geometry.n_wheels} finite values (N)")
-        b = self._k % _BLOCK
-        wheel_base_step(self._plant.params, self._plant.state, self._w2b, f, self._enabled,
-                        self._ignored, self.max_wheel_force, self._applied, self._op_params,
-                        self._op_state, self._push_block[b], self._target_block[b],
-                        self.operator.tracking, self._extra, self._wall, self._push, self._wrench, self.dt)
+        if not (f.flags.c_contiguous and f.flags.writeable):  # the entry point's exact array type
+            f = np.array(f)
+        self._step(*self._step_args(f, self._k % _BLOCK))
         self._k += 1
         if self._k % _BLOCK == 0:
             self._draw_block()
@@ -216,13 +232,13 @@ class SimulatedWheelBase:
     @property
     def truth(self) -> Truth:
         s = self._plant.state
-        return Truth(self._k * self.dt, s[:, S_POS].copy(), s[:, S_VEL].copy(), s[:, S_WORLD].copy(),
+        return Truth(self._k * self.dt, s[:3, S_POS].copy(), s[:3, S_VEL].copy(), s[:3, S_WORLD].copy(),
                      self._push.copy(), self._applied.copy())
 
     def truth_vector(self) -> list[float]:
         """push, velocity and world pose of :attr:`truth` as 9 floats (cheap, for a wire)."""
         s = self._plant.state
-        return [*self._push.tolist(), *s[:, S_VEL].tolist(), *s[:, S_WORLD].tolist()]
+        return [*self._push.tolist(), *s[:3, S_VEL].tolist(), *s[:3, S_WORLD].tolist()]
 
     @property
     def enabled(self) -> bool:
@@ -258,25 +274,25 @@ class SimulatedWheelBase:
         n = np.asarray(normal, dtype=float)
         if n.shape != (2,) or not np.all(np.isfinite(n)) or not abs(np.hypot(*n) - 1.0) < 1e-9:
             raise ParameterError(f"normal = {normal!r}: must be a unit vector (X, Y)")
-        self._wall[:] = (n[0], n[1], check_finite("offset", offset), check_positive("stiffness", stiffness),
-                         check_nonnegative("damping", damping), 1.0)
+        self._wall[0] = (n[0], n[1], check_finite("offset", offset), check_positive("stiffness", stiffness),
+                         check_nonnegative("damping", damping), True)
 
     def remove_wall(self) -> None:
-        self._wall[W_ON] = 0.0
+        self._wall["active"] = False
 
     def carry(self, load: LoadModel) -> None:
         """Put ``load`` on the base now (e.g. 464 kg on the 36 kg base: 500 kg in all).
 
-        Mass and yaw inertia grow as :class:`LoadModel` says; each wheel carries a
-        third of the added normal force, so its Coulomb (and static) friction grows
-        by ``rolling_resistance N / 3`` and its drive damping by
-        ``damping_per_newton N / 3``. Momentum is kept (the load, at rest, is
+        Mass and yaw inertia grow as :class:`LoadModel` says; each of the n wheels carries
+        an n-th of the added normal force N, so its Coulomb (and static) friction grows
+        by ``rolling_resistance N / n`` and its drive damping by
+        ``damping_per_newton N / n``. Momentum is kept (the load, at rest, is
         picked up inelastically), so the twist drops by the mass and inertia ratios.
         """
         if not isinstance(load, LoadModel):
             raise ParameterError(f"load = {load!r}: must be a LoadModel")
         old = self._plant.params_obj
-        share = load.mass * load.gravity / N_WHEELS
+        share = load.mass * load.gravity / self.geometry.n_wheels
         wheels = tuple(WheelFriction(w.damping + load.damping_per_newton * share,
                                      w.coulomb + load.rolling_resistance * share,
                                      w.static + load.static_ratio * load.rolling_resistance * share,
@@ -284,12 +300,19 @@ class SimulatedWheelBase:
         new = OmniParams(old.mass + load.mass, old.inertia + load.mass * load.radius_of_gyration ** 2,
                          wheels, old.geometry, old.coriolis, old.substeps)
         s = self._plant.state
-        v = s[:, S_VEL] * np.array([old.mass / new.mass, old.mass / new.mass, old.inertia / new.inertia])
+        v = s[:3, S_VEL] * np.array([old.mass / new.mass, old.mass / new.mass, old.inertia / new.inertia])
         self._plant.params_obj = new
         self._plant.params = omni_params(new)
         omni_set_velocity(self._plant.params, s, float(v[0]), float(v[1]), float(v[2]))
 
     # --- internals ---------------------------------------------------------
+    def _step_args(self, wheel_force: np.ndarray, b: int) -> tuple:
+        """:func:`wheel_base_step`'s arguments for period ``b`` of the block."""
+        return (self._plant.params, self._plant.state, self._w2b, wheel_force, self._enabled,
+                self._ignored, self.max_wheel_force, self._applied, self._op_params,
+                self._op_state, self._push_block[b], self._target_block[b],
+                self.operator.tracking, self._extra, self._wall, self._push, self._wrench, self.dt)
+
     def _draw_block(self) -> None:
         t = (self._k + np.arange(_BLOCK)) * self.dt
         self._push_block, self._target_block = (np.ascontiguousarray(a) for a in self.operator.sample(t))
@@ -298,4 +321,4 @@ class SimulatedWheelBase:
                        else np.zeros((_BLOCK, n)))
 
 
-__all__ = ["DEFAULT_ANGLE_RESOLUTION", "SimulatedWheelBase", "Truth", "wheel_base_step"]
+__all__ = ["DEFAULT_ANGLE_RESOLUTION", "WALL", "SimulatedWheelBase", "Truth", "wheel_base_step"]
