@@ -382,6 +382,19 @@ def test_eight_wheels_pure_yaw_torque_viscous_closed_form():
     assert plant.rim_speed == pytest.approx(np.full(8, R4 * vel[-1, 2]), rel=1e-12)
 
 
+def test_one_compiled_plant_serves_every_wheel_count():
+    # the wheel count is a field of the one OMNI record, not part of its type: bases of 3, 4
+    # and 8 wheels (and every plant this module ran before) share one compiled omni_run
+    if not hasattr(omni_run, "signatures"):
+        pytest.skip("without numba there is nothing compiled")
+    for geometry in (GEOMETRY, GEOMETRY4, OmniGeometry(0.06, R4, tuple(math.radians(45.0 * j) for j in range(8)))):
+        wheels = (WheelFriction(0.4, 2.0, None, 0.1),) * geometry.n_wheels
+        plant = OmniPlant(OmniParams(MASS, INERTIA, wheels, geometry), DT)
+        pos, vel = run(plant, [30.0, 0.0, 0.0], 5)
+        assert vel[-1, 0] > 0.0  # it moved: 30 N is above every base's Coulomb level along x
+    assert len(omni_run.signatures) == 1, omni_run.signatures
+
+
 # --------------------------------------------------------------------------
 # state handling and validation
 # --------------------------------------------------------------------------

@@ -183,32 +183,36 @@ from .exponential import phi1, phi2
 from .presliding import MAX_SUBSTEPS, NUMERICAL_DAMPING_RATIO, Bristles, bristle_step, check_level
 
 
-def omni_record(n: int) -> np.dtype:
-    """The omni kernel's parameters for a base of n >= 3 wheels: one record (the shapes depend
-    on n, so numba compiles one kernel per wheel count), held as an array of shape (1,) that
-    the kernels read as ``P[0]``; filled by :func:`omni_params`. Units in the field comments."""
-    f8 = np.float64
-    return np.dtype([
-        ("mass", f8),                      # M, kg
-        ("inertia", f8),                   # I about the body origin (yaw), kg m^2
-        ("substeps", np.int64),            # sub-steps per control period
-        ("coriolis", np.bool_),            # the rotating-frame term M wz (vy, -vx) of (O1)
-        ("n_wheels", np.int64),            # n
-        ("twist_to_rim", f8, (n, 3)),      # J: body twist -> rim speeds (1, 1, m)
-        ("rim_to_twist", f8, (3, n)),      # J+ = (J^T J)^-1 J^T: rim speeds -> twist (J^-1, 3 wheels)
-        ("mass_wheel", f8, (n, n)),        # M_w = J+^T M_b J+, kg
-        ("damping_wheel", f8, (n, n)),     # D_w = diag(d) + J+^T L^T D_r L J+, N s/m
-        ("coulomb", f8, (n,)),             # c_j, N
-        ("static", f8, (n,)),              # static_j, N
-        ("mode_rim", f8, (1 << n, n, 3)),  # V of mode m (free bitmask): modal coordinate k -> rim speed of j
-        ("mode_rate", f8, (1 << n, 3)),    # mu of mode m, 1/s
-        ("mode_hold", f8, (1 << n, n, 3)),  # H of mode m: constraint wrench -> stuck wheels' holding, N
-        ("bristle_stiffness", f8, (n,)),   # sigma0_j, N/m; 0: rigid wheels
-        ("bristle_damping", f8, (n,)),     # sigma1_j, N s/m
-        ("bristle_omega", f8),             # highest bristle mode of the base, rad/s: sets the sub-steps
-        ("body_mass", f8, (3, 3)),         # M_b = diag(M, M, I)
-        ("body_damping", f8, (3, 3)),      # D_b = J^T diag(d) J + L^T diag(d_r) L
-    ], align=True)
+MAX_WHEELS = 8  # 2^n modes are precomputed: 256 for eight wheels (four two-wheel drives)
+_W = MAX_WHEELS
+_MODES = 1 << MAX_WHEELS
+
+# The omni kernel's parameters: one record for every wheel count, sized for MAX_WHEELS
+# (the count n is a field; the rows and modes beyond it are zero and never read), held
+# as an array of shape (1,) that the kernels read as ``P[0]``. One record type for 3, 4
+# or 8 wheels: numba compiles each kernel that steps the base once. Filled by
+# :func:`omni_params`; units in the field comments.
+OMNI = np.dtype([
+    ("mass", np.float64),                        # M, kg
+    ("inertia", np.float64),                     # I about the body origin (yaw), kg m^2
+    ("substeps", np.int64),                      # sub-steps per control period
+    ("coriolis", np.bool_),                      # the rotating-frame term M wz (vy, -vx) of (O1)
+    ("n_wheels", np.int64),                      # n, 3 <= n <= MAX_WHEELS
+    ("twist_to_rim", np.float64, (_W, 3)),       # J: body twist -> rim speeds (1, 1, m)
+    ("rim_to_twist", np.float64, (3, _W)),       # J+ = (J^T J)^-1 J^T: rim speeds -> twist (J^-1, 3 wheels)
+    ("mass_wheel", np.float64, (_W, _W)),        # M_w = J+^T M_b J+, kg
+    ("damping_wheel", np.float64, (_W, _W)),     # D_w = diag(d) + J+^T L^T D_r L J+, N s/m
+    ("coulomb", np.float64, (_W,)),              # c_j, N
+    ("static", np.float64, (_W,)),               # static_j, N
+    ("mode_rim", np.float64, (_MODES, _W, 3)),   # V of mode m (free bitmask): modal coordinate k -> rim speed of j
+    ("mode_rate", np.float64, (_MODES, 3)),      # mu of mode m, 1/s
+    ("mode_hold", np.float64, (_MODES, _W, 3)),  # H of mode m: constraint wrench -> stuck wheels' holding, N
+    ("bristle_stiffness", np.float64, (_W,)),    # sigma0_j, N/m; 0: rigid wheels
+    ("bristle_damping", np.float64, (_W,)),      # sigma1_j, N s/m
+    ("bristle_omega", np.float64),               # highest bristle mode of the base, rad/s: sets the sub-steps
+    ("body_mass", np.float64, (3, 3)),           # M_b = diag(M, M, I)
+    ("body_damping", np.float64, (3, 3)),        # D_b = J^T diag(d) J + L^T diag(d_r) L
+], align=True)
 
 
 # state layout (columns; rows: body axes for POS, VEL, WORLD, DIAG, wheels for the others)
@@ -219,7 +223,6 @@ N_OMNI_STATE = 10
 D_EVENT_CAP, D_NO_MODE, D_EVENTS = 0, 1, 2  # rows of the S_DIAG column
 MAX_EVENTS = 12
 BISECTION_STEPS = 60
-MAX_WHEELS = 8  # 2^n modes are precomputed: 256 for eight wheels (four two-wheel drives)
 
 
 # --------------------------------------------------------------------------
@@ -554,17 +557,7 @@ def omni_step(P, S, wrench, dt):
     (max(3, n), N_OMNI_STATE), see the module docstring. Allocation-free.
     """
     p = P[0]
-    # three wheels with n a constant of the inlined code (its loops unrolled, as when the
-    # plant had exactly three: 1.3x faster closed loop, measured), any other count at run time
-    if p.n_wheels == 3:
-        _step_wheels(p, S, 3, wrench, dt)
-    else:
-        _step_wheels(p, S, p.n_wheels, wrench, dt)
-
-
-@njit_inline
-def _step_wheels(p, S, n, wrench, dt):
-    """:func:`omni_step` of a base with n wheels."""
+    n = p.n_wheels
     if p.bristle_stiffness[0] > 0.0:
         _presliding_step(p, S, n, wrench, dt)
         return
@@ -893,14 +886,14 @@ def _modes_redundant(J: np.ndarray, Mb: np.ndarray, Db: np.ndarray, rim: np.ndar
             mu, U = scipy.linalg.eigh(basis.T @ Db @ basis, basis.T @ Mb @ basis)
             V = J @ (basis @ U)
             V[stuck] = 0.0
-            rim[m, :, :k] = V
+            rim[m, :n, :k] = V
             rate[m, :k] = np.maximum(mu, 0.0)
         if stuck:
             hold[m, stuck] = np.linalg.pinv(J[stuck].T)
 
 
 def omni_params(params: OmniParams) -> np.ndarray:
-    """:class:`OmniParams` as the kernel's parameter record (:func:`omni_record` of n wheels, shape (1,)).
+    """:class:`OmniParams` as the kernel's parameter record (:data:`OMNI`, shape (1,), a recarray).
 
     Everything comes from the base's one geometry (J, J+, L of :class:`OmniGeometry`).
     Precomputes, for each of the 2^n modes (bitmask of free wheels), the modal
@@ -922,27 +915,27 @@ def omni_params(params: OmniParams) -> np.ndarray:
     Mw = 0.5 * (Mw + Mw.T)
     Dw = np.diag([w.damping for w in params.wheels]) + Jinv.T @ L.T @ dr @ L @ Jinv
     Dw = 0.5 * (Dw + Dw.T)
-    P = np.zeros(1, dtype=omni_record(n))
+    P = np.zeros(1, dtype=OMNI).view(np.recarray)  # attribute access without numba too
     P["mass"] = params.mass
     P["inertia"] = params.inertia
     P["substeps"] = params.substeps
     P["coriolis"] = params.coriolis
     P["n_wheels"] = n
-    P["twist_to_rim"] = J
-    P["rim_to_twist"] = Jinv
-    P["mass_wheel"] = Mw
-    P["damping_wheel"] = Dw
-    P["coulomb"] = [w.coulomb for w in params.wheels]
-    P["static"] = [w.static for w in params.wheels]
+    p = P[0]
+    p.twist_to_rim[:n] = J
+    p.rim_to_twist[:, :n] = Jinv
+    p.mass_wheel[:n, :n] = Mw
+    p.damping_wheel[:n, :n] = Dw
+    p.coulomb[:n] = [w.coulomb for w in params.wheels]
+    p.static[:n] = [w.static for w in params.wheels]
     if n == 3:
-        _modes_square(Mw, Dw, P["mode_rim"][0], P["mode_rate"][0])
+        _modes_square(Mw, Dw, p.mode_rim, p.mode_rate)
     else:
-        _modes_redundant(J, params.body_mass, params.body_damping, P["mode_rim"][0], P["mode_rate"][0],
-                         P["mode_hold"][0])
+        _modes_redundant(J, params.body_mass, params.body_damping, p.mode_rim, p.mode_rate, p.mode_hold)
     if params.wheels[0].bristles is not None:
         stiffness = np.array([w.bristles.stiffness for w in params.wheels])
-        P["bristle_stiffness"] = stiffness
-        P["bristle_damping"] = [w.bristles.damping for w in params.wheels]
+        p.bristle_stiffness[:n] = stiffness
+        p.bristle_damping[:n] = [w.bristles.damping for w in params.wheels]
         # the base's bristle modes on the body: J^T K J v = omega^2 M_b v (= K v = omega^2 M_w v, 3 wheels)
         P["bristle_omega"] = math.sqrt(float(
             scipy.linalg.eigh(np.diag(stiffness), Mw, eigvals_only=True)[-1] if n == 3
@@ -1151,6 +1144,7 @@ def omni_run(P, S, wrench, dt, n_steps, pos, vel):
 __all__ = [
     "MAX_WHEELS",
     "N_OMNI_STATE",
+    "OMNI",
     "OmniParams",
     "OmniPlant",
     "S_DIAG",
@@ -1162,7 +1156,6 @@ __all__ = [
     "WheelFriction",
     "fit_wheels",
     "omni_params",
-    "omni_record",
     "omni_run",
     "omni_set_velocity",
     "omni_step",
