@@ -43,12 +43,9 @@ NJIT_DECORATORS = {"njit", "njit_kernel", "njit_inline", "njit_parallel", "njit_
 # keeps it clean). Relative to src/ropod. (kinematics.py and plant/presliding.py, converted
 # by the same branch as the plants, have no table to list.)
 NOT_YET_CONVERTED = {
-    # plants, their geometry and the parts of the simulator that drive them
+    # the plants' states (the decoupled plant's and the omni plant's, which the closed loop shares)
     "plant/decoupled.py",
     "plant/omni.py",
-    "sim/wheel_base.py",
-    "sim/operator.py",
-    "sim/base.py",
 }
 
 

@@ -72,7 +72,7 @@ from ..plant.decoupled import (
 )
 from ..plant.omni import S_WORLD, OmniParams, OmniPlant, omni_step
 from ..plant.sensors import Encoders, quantise
-from .operator import N_OPERATOR_STATE, Operator, operator_push
+from .operator import Operator, operator_push
 from .response import Response
 
 # encoders and operator read S_POS, S_VEL of either plant's state
@@ -315,7 +315,7 @@ def simulate(real: RobotParams | None, operator: Operator, duration: float,
                               _per_step(np.zeros(3) if a_ref is None else a_ref, n, "a_ref"))
     m = (n + every - 1) // every
     recording = Recording(records(SAMPLE, m), np.zeros((m, len(controller.wheel_forces))))
-    hand = Hand(operator.kernel_params(), np.zeros((3, N_OPERATOR_STATE)), operator.tracking, push, target)
+    hand = Hand(operator.kernel_params(), np.zeros(3), operator.tracking, push, target)
     first = closed_loop(robot, Controller(controller.params, controller.kernel_state, controller.wheels), hand,
                         Sensor(encoders.resolution_array(), noise), reference, recording, dt, n, every,
                         np.zeros((6, 3)), GENERIC, GENERIC)
@@ -330,7 +330,7 @@ def _batch(cP, cS, cW, pP, hand, resolution, dt, n_steps, final_pos, final_vel, 
            p_structure):
     for b in prange(cP.shape[0]):
         pS = np.zeros((3, N_PLANT_STATE))
-        own = Hand(hand.params, np.zeros((3, N_OPERATOR_STATE)), hand.tracking, hand.push, hand.target)
+        own = Hand(hand.params, np.zeros(3), hand.tracking, hand.push, hand.target)
         # the decoupled plant, ideal encoders, x_ref = 0, no record (final states only)
         faults[b] = closed_loop(Robot(pP[b], None, pS), Controller(cP[b:b + 1], cS[b:b + 1], cW[b]), own,
                                 Sensor(resolution, None), None, None, dt, n_steps, n_steps,
@@ -413,7 +413,7 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
     faults = np.zeros(B, dtype=np.int64)
     # the batch's kernel is compiled for what its robots may need (the first call with a
     # new structure compiles, later ones load it from the cache)
-    hand = Hand(operator.kernel_params(), np.zeros((3, N_OPERATOR_STATE)), operator.tracking, push, target)
+    hand = Hand(operator.kernel_params(), np.zeros(3), operator.tracking, push, target)
     _batch_kernel(kernel_structure(cP), plant_structure(pP))(
         cP, records(STATE, B), cW, pP, hand, encoders.resolution_array(), dt, n, pos, vel, faults)
     return BatchResult(pos, vel, faults)

@@ -28,27 +28,29 @@ OPERATOR = np.dtype([
     ("ki", np.float64),         # N/m (N m/rad): on its integral
     ("max_force", np.float64),  # N (N m): the arm's saturation
 ], align=True)
-O_INTEGRAL = 0  # column of the operator state (3, N_OPERATOR_STATE): the error integral, m (rad)
-N_OPERATOR_STATE = 1
 
 Signal = Callable[[np.ndarray], np.ndarray]
 
 
 @njit_inline
 def operator_push(oP, oS, i, scripted, v_target, velocity, dt, tracking):
-    """Push on axis i this period (scripted + force-limited velocity tracking)."""
+    """Push on axis i this period (scripted + force-limited velocity tracking).
+
+    oP: the gains, (3,) :data:`OPERATOR` records; oS (3,): the person's state, per axis the
+    integral of the velocity error, m (rad for phi), zero at the start.
+    """
     if not tracking:
         return scripted
     err = v_target - velocity
     gains = oP[i]
     f_max = gains.max_force
-    u = gains.kp * err + gains.ki * (oS[i, O_INTEGRAL] + err * dt)
+    u = gains.kp * err + gains.ki * (oS[i] + err * dt)
     if u > f_max:
         u = f_max
     elif u < -f_max:
         u = -f_max
     else:
-        oS[i, O_INTEGRAL] += err * dt  # integrate only while not saturated (no wind-up)
+        oS[i] += err * dt  # integrate only while not saturated (no wind-up)
     return scripted + u
 
 
@@ -148,7 +150,7 @@ class Operator:
 
     def kernel_params(self) -> np.ndarray:
         """The gains as the kernel reads them: (3,) :data:`OPERATOR` records, one per axis."""
-        out = np.zeros(3, dtype=OPERATOR)
+        out = np.zeros(3, dtype=OPERATOR).view(np.recarray)  # attribute access without numba too
         out["kp"], out["ki"], out["max_force"] = self.kp, self.ki, self.max_force
         return out
 

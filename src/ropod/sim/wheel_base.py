@@ -46,7 +46,7 @@ from ..plant.omni import (
 )
 from ..plant.sensors import quantise
 from .base import WHEEL_FORCE, LoadModel
-from .operator import N_OPERATOR_STATE, Operator, operator_push
+from .operator import Operator, operator_push
 
 # 8192 counts per wheel revolution (2048 lines x 4), the encoder of DEFAULT_RESOLUTION
 DEFAULT_ANGLE_RESOLUTION = 2.0 * math.pi / 8192
@@ -186,8 +186,8 @@ class SimulatedWheelBase:
         self._rng = np.random.default_rng(seed)
         self.operator = operator or Operator()
         self._op_params = self.operator.kernel_params()
-        self._op_state = np.zeros((3, N_OPERATOR_STATE))
-        self._wall = np.zeros(1, dtype=WALL)
+        self._op_state = np.zeros(3)
+        self._wall = np.zeros(1, dtype=WALL).view(np.recarray)  # attribute access without numba too
         self._extra = np.zeros(3)
         self._ignored = np.zeros(n)
         self._applied = np.zeros(n)
