@@ -20,7 +20,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from .._jit import JIT, njit_inline
+from .._jit import JIT, njit, njit_inline
 from ..params import AXES, ParameterError
 
 class Status(IntEnum):
@@ -194,6 +194,15 @@ def rest_block(s, x, steps):
     return True, moved, s.rest_max - s.rest_min
 
 
+@njit
+def fail(s, code, end_phase):
+    """Stop the procedure with failure ``code`` (a :class:`Status`): its state enters
+    ``end_phase`` (the procedure's own ``Phase.END``, zero force); returns that force, 0.0."""
+    s.status = code
+    s.phase = end_phase
+    return 0.0
+
+
 @njit_inline
 def start_rest(s):
     """Begin waiting for rest: a new block, no previous mean, no readings waited."""
@@ -202,5 +211,5 @@ def start_rest(s):
     s.rest_prev = np.nan
 
 
-__all__ = ["REASONS", "REST_FIELDS", "IdentificationError", "Status", "axis_index", "compiled", "drive",
+__all__ = ["REASONS", "REST_FIELDS", "IdentificationError", "Status", "axis_index", "compiled", "drive", "fail",
            "record_array", "rest_block", "safe_stop", "start_rest"]

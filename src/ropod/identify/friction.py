@@ -62,6 +62,7 @@ from .common import (
     Status,
     axis_index,
     drive,
+    fail,
     record_array,
     rest_block,
     start_rest,
@@ -171,13 +172,6 @@ def tracking_state() -> np.ndarray:
 
 
 @njit
-def _tfail(s, code):
-    s.status = code
-    s.phase = Phase.END
-    return 0.0
-
-
-@njit
 def _accumulate(s, w, x, u, tau):
     """One sample of the run's window sums ``w`` (a WINDOW record)."""
     if w.n == 0:
@@ -203,13 +197,13 @@ def _track(p, s, x, j):
     x_ref, v_ref, a_ref = reference(r, t)
     err = s.x_start + x_ref - x
     if abs(err) > p.max_error:
-        return _tfail(s, Status.TRACKING)
+        return fail(s, Status.TRACKING, Phase.END)
     u = p.mass_ff * a_ref + p.kp * err + p.kd * (v_ref - s.v_filtered)
     if u > p.max_force or u < -p.max_force:
         u = p.max_force if u > 0.0 else -p.max_force
         s.saturated += 1
         if s.saturated > p.sat_steps:
-            return _tfail(s, Status.TRACKING)
+            return fail(s, Status.TRACKING, Phase.END)
     else:
         s.saturated = 0
     if t >= r.window_start and t < r.window_end:
@@ -237,7 +231,7 @@ def _rest(p, s, x):
         s.saturated = 0
         return 0.0
     if s.wait >= p.rest_timeout:
-        return _tfail(s, Status.NO_REST)
+        return fail(s, Status.NO_REST, Phase.END)
     return 0.0
 
 
@@ -261,7 +255,7 @@ def tracking_period(p, s, x):
     s.travel_min = min(s.travel_min, x)
     s.travel_max = max(s.travel_max, x)
     if k >= p.max_steps:
-        return _tfail(s, Status.TIMEOUT)
+        return fail(s, Status.TIMEOUT, Phase.END)
     # encoder velocity: backward difference through a first-order low-pass
     velocity = (x - s.x_prev) / dt
     s.v_filtered = p.pole_v * s.v_filtered + (1.0 - p.pole_v) * velocity

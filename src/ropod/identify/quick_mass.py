@@ -114,6 +114,7 @@ from .common import (
     Status,
     axis_index,
     drive,
+    fail,
     record_array,
     rest_block,
     start_rest,
@@ -267,13 +268,6 @@ def clip(value, limit):
 
 
 @njit
-def _fail(s, code):
-    s.status = code
-    s.phase = Phase.END
-    return 0.0
-
-
-@njit
 def _start_rest(s, sine_next):
     s.phase = Phase.REST
     s.sine_next = sine_next
@@ -414,7 +408,7 @@ def _ramp(p, s, x, j):
             # slow part: ramp_rate is a fraction of the scouted level per second
             level = preload + p.ramp_rate * s.scout * (t - n_pre * dt)
     if level > p.max_force:
-        return _fail(s, Status.FORCE_LIMIT)
+        return fail(s, Status.FORCE_LIMIT, Phase.END)
     s.force = direction * level
     return s.force
 
@@ -434,7 +428,7 @@ def _rest(p, s, x):
                 return 0.0
             return _next_pass(p, s, x)
     if s.wait >= p.rest_timeout:
-        return _fail(s, Status.NO_REST)
+        return fail(s, Status.NO_REST, Phase.END)
     return 0.0
 
 
@@ -446,7 +440,7 @@ def _next_pass(p, s, x):
     if s.sine_pass == 0 and s.amplitude == 0.0:
         amp = min(max(p.amplitude_ratio * fs, p.min_sine_force), f_avail - fs)
         if not (amp >= p.min_amplitude_ratio * fs and amp >= p.min_sine_force):
-            return _fail(s, Status.AMPLITUDE)
+            return fail(s, Status.AMPLITUDE, Phase.END)
         _start_sine(s, amp, min(p.feedforward_scale * fs, f_avail - amp), x)
         return 0.0
     # a certified pass ends it: later passes could only raise F_ff (more bias)
@@ -463,7 +457,7 @@ def _next_pass(p, s, x):
 def _finish(s):
     """The end: DONE with the best certified pass, or NOT_CERTIFIED if none was."""
     if s.best < 0:
-        return _fail(s, Status.NOT_CERTIFIED)
+        return fail(s, Status.NOT_CERTIFIED, Phase.END)
     s.status = Status.DONE
     s.phase = Phase.END
     return 0.0
@@ -508,7 +502,7 @@ def _sine(p, s, x, j):
     if m >= win_start and m < win_end:
         _accumulate(p, s, x, m, omega, win_start, win_end)
         if m + 1.0 >= win_end and not _finish_pass(p, s):
-            return _fail(s, Status.NO_MOTION)
+            return fail(s, Status.NO_MOTION, Phase.END)
     s.x2 = s.x1
     s.x1 = x
     if j >= n_total:
@@ -549,9 +543,9 @@ def quick_mass_period(p, s, x):
     s.travel_min = min(s.travel_min, x)
     s.travel_max = max(s.travel_max, x)
     if s.travel_max - s.travel_min > p.max_travel:
-        return _fail(s, Status.TRAVEL)
+        return fail(s, Status.TRAVEL, Phase.END)
     if k >= p.max_steps:
-        return _fail(s, Status.TIMEOUT)
+        return fail(s, Status.TIMEOUT, Phase.END)
     j = s.j
     s.j = j + 1
     if s.phase == Phase.CAL:
