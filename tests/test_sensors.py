@@ -7,7 +7,7 @@ import pytest
 from scipy.stats import norm
 
 from ropod.params import ParameterError, PerAxis
-from ropod.plant.sensors import DEFAULT_RESOLUTION, IDEAL, Encoders, quantise
+from ropod.plant.sensors import DEFAULT_RESOLUTION, IDEAL, Encoders, count_noise, quantise
 
 STD = (1e-4, 2e-4, 1e-3)  # m, m, rad: deliberately different per axis
 
@@ -80,6 +80,26 @@ def test_scalar_and_tuple_settings_normalise_per_axis():
     assert enc.resolution == PerAxis(1e-4, 1e-4, 1e-4)
     assert enc.noise_std == PerAxis(1e-5, 0.0, 2e-5)
     assert enc.resolution_array().dtype == float
+
+
+def test_count_noise_in_si_units():
+    # by hand: half a count of the default encoders is 0.5 x 4.6e-5 m = 2.3e-5 m on x and y and
+    # 0.5 x 2.3e-4 rad = 1.15e-4 rad on yaw (one product per axis: within one rounding, 1e-15 relative)
+    assert count_noise(0.5) == pytest.approx((2.3e-5, 2.3e-5, 1.15e-4), rel=1e-15)
+    # two counts of a 1 mm / 1 mm / 0.01 rad grid: 2 mm, 2 mm, 0.02 rad
+    assert count_noise(2, (1e-3, 1e-3, 1e-2)) == pytest.approx((2e-3, 2e-3, 2e-2), rel=1e-15)
+    assert count_noise(0.0) == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("counts, message", [
+    (-0.5, r"noise_counts = -0\.5: must be >= 0"),
+    (math.nan, r"noise_counts = nan: must be finite"),
+    (True, r"noise_counts = True: must be a real number"),
+    ("0.5", r"noise_counts = '0\.5': must be a real number"),
+])
+def test_count_noise_refuses_what_is_not_a_count(counts, message):
+    with pytest.raises(ParameterError, match=message):
+        count_noise(counts)
 
 
 def test_noise_reproducible_with_same_seed():

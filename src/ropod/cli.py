@@ -53,7 +53,7 @@ from .params import (
     ObserverParams,
     ParameterError,
 )
-from .plant.sensors import DEFAULT_RESOLUTION, Encoders
+from .plant.sensors import Encoders, count_noise
 from .sim import operator as op
 from .sim.closed_loop import simulate
 
@@ -411,7 +411,7 @@ def simulate_cmd(
             config = ControllerConfig(nominal=TABLE_III, desired=desired, law=law.value,
                                       observer=ObserverParams(observer_hz, observer_order),
                                       force_gain=force_gain)
-            encoders = Encoders(noise_std=tuple(noise_counts * np.array(DEFAULT_RESOLUTION)), seed=seed)
+            encoders = Encoders(noise_std=count_noise(noise_counts), seed=seed)
             real = TABLE_I.value
         operator = _operator(scenario, a, amplitude, start, length, frequency)
         r = simulate(real, operator, duration, config, encoders=encoders)
@@ -665,7 +665,7 @@ def identify_cmd(
     desired = setup.controller.desired if setup is not None else TABLE_IV
     try:
         load = LoadModel(mass=load_mass)
-        encoders = Encoders(noise_std=tuple(noise_counts * np.array(DEFAULT_RESOLUTION)), seed=seed)
+        encoders = Encoders(noise_std=count_noise(noise_counts), seed=seed)
         base = SimulatedBase(robot, friction, load, encoders)
         with _progress() as progress:
             task = progress.add_task(f"identifying ({load_mass:g} kg load)", total=None)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import njit_inline
-from ..params import ParameterError, PerAxis, per_axis
+from ..params import ParameterError, PerAxis, check_nonnegative, per_axis
 
 # Default resolution of the body-axis odometry: a 8192-count (2048-line x4)
 # encoder on a 0.06 m wheel gives 2 pi 0.06 / 8192 = 4.6e-5 m per count; the
@@ -25,6 +25,16 @@ def quantise(value, resolution):
     if resolution > 0.0:
         return resolution * np.floor(value / resolution + 0.5)
     return value
+
+
+def count_noise(noise_counts: float, resolution=DEFAULT_RESOLUTION) -> tuple[float, float, float]:
+    """Encoder noise given in counts, as a standard deviation per axis in SI (m, m, rad).
+
+    noise_counts: standard deviation in counts (>= 0), the same on every axis;
+    resolution: the count size per axis (m, m, rad), the default encoders' unless given.
+    """
+    counts = check_nonnegative("noise_counts", noise_counts)
+    return tuple(counts * np.array(tuple(per_axis("resolution", resolution))))
 
 
 @dataclass(frozen=True)

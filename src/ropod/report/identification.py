@@ -29,7 +29,7 @@ from ..identify.friction import (
 from ..identify.quick_mass import QuickMassResult, quick_mass
 from ..params import AXES, TABLE_I
 from ..plant.decoupled import FrictionCurve
-from ..plant.sensors import DEFAULT_RESOLUTION, Encoders
+from ..plant.sensors import Encoders, count_noise
 from ..sim.base import SimulatedBase
 from .plots import UNITS, force_speed_plot
 from .section import Between, Difference, Row, Section, Within
@@ -61,7 +61,7 @@ QUICK_DIFFERENCE = Difference(
 
 
 def encoders(seed: int = SEED) -> Encoders:
-    return Encoders(noise_std=tuple(NOISE_COUNTS * np.array(DEFAULT_RESOLUTION)), seed=seed)
+    return Encoders(noise_std=count_noise(NOISE_COUNTS), seed=seed)
 
 
 def table_i_base(seed: int = SEED) -> SimulatedBase:

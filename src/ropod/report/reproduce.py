@@ -5,22 +5,19 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
-
 from ..analysis.felt import measure_felt, runs_per_axis
 from ..control import ControllerConfig
 from ..params import AXES, TABLE_I
-from ..plant.sensors import DEFAULT_RESOLUTION, Encoders
 from .bode import bode_section, map_section
 from .coupling import coupling_section
 from .felt import felt_section
-from .identification import identification_runs, identification_section
+from .identification import encoders, identification_runs, identification_section
 from .safety import safety_section
 from .section import Section, write_report
 
-# The reproduction's sensors: TURTLE-like resolution and half a count of
-# seeded noise, so the fits see realistic encoder flicker.
-ENCODERS = Encoders(noise_std=tuple(0.5 * np.array(DEFAULT_RESOLUTION)), seed=2017)
+# The reproduction's sensors, the identification's: default resolution and half a
+# count of seeded noise, so the fits see realistic encoder flicker.
+ENCODERS = encoders()
 
 
 def planned_runs() -> int:
