@@ -38,6 +38,19 @@ def test_lifecycle():
     assert np.all(c.update(0.101, [0.0505, 0, 0]) == 0.0) and c.reason == "controller is not active"
 
 
+def test_the_update_kernel_is_found_at_the_first_update_not_at_configure(monkeypatch):
+    # a simulation configures controllers for their records and never updates them: configuring
+    # must not look up (on a cold cache: compile) the real-time update kernel
+    import ropod.control.controller as module
+    monkeypatch.setattr(module, "_ENTRY_POINTS", {})
+    c, twin = active(), active()
+    assert module._ENTRY_POINTS == {}
+    out = run_constant_velocity(c, [0.5, 0.0, 0.0], 100).copy()
+    assert len(module._ENTRY_POINTS) == 1
+    # the second controller finds the same kernel and gives the same floats
+    assert np.array_equal(run_constant_velocity(twin, [0.5, 0.0, 0.0], 100), out) and out[0] != 0.0
+
+
 def friction_direction(v, deadband=(0.01, 0.01, 0.05), p=4):
     """The nominal Coulomb friction's direction of a twist (control/assist.py): the gradient
     of the p-norm of u = v / deadband, u_i^(p-1) / |u|_p^(p-1) (the ramp u inside the deadbands)."""

@@ -59,7 +59,9 @@ class CompliantController:
         self.wheels = config.wheel_table()
         self.kernel_state = state_record()
         self.state = self.kernel_state[0]  # a view: the record the kernel writes
-        self._update = _compiled_update(self.params, self.kernel_state, self.wheels, self._io)
+        # found at the first update, not here: a simulation configures a controller for its records
+        # and never calls update, so a cold start would compile this kernel for nothing
+        self._update = self._first_update
         self.active = False
         self.fault = Fault.INACTIVE
 
@@ -153,6 +155,13 @@ class CompliantController:
             return self._out
         self.fault = self._update(self.params, self.kernel_state, self.wheels, t, position, self._io)
         return self._out
+
+    def _first_update(self, *args):
+        """The first update after configure: find the compiled kernel (about 1 ms from the cache,
+        a compile on a cold one), run it; later updates call it directly. A real-time loop makes
+        one update before its first period (:mod:`ropod.runtime.runner` does)."""
+        self._update = _compiled_update(self.params, self.kernel_state, self.wheels, self._io)
+        return self._update(*args)
 
     @property
     def output(self) -> np.ndarray:
