@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Callable
 
@@ -25,16 +28,40 @@ def planned_runs() -> int:
     return sum(runs_per_axis(a) for a in AXES) + identification_runs() + 4
 
 
+def _second_process() -> ProcessPoolExecutor | None:
+    """A process beside this one for the omni-wheel section, where the machine has a second core.
+
+    A fresh (spawned) interpreter, not a fork: the progress display runs a thread. It shares
+    the kernel cache, so what it compiles is compiled once; the section is computed the same
+    there as here (fixed seeds), only at the same time as the decoupled ones.
+    """
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) if cores > 1 else None
+
+
 def sections(progress: Callable[[], None] | None = None) -> list[Section]:
-    """Every reproduced table and figure, as report sections."""
+    """Every reproduced table and figure, as report sections.
+
+    The omni-wheel section (its own closed loop and per-wheel kernels: about half of a cold
+    start's compiling) runs in a second process while this one runs the decoupled sections.
+    """
     config = ControllerConfig().without_safety()  # Section VIII ran without the safety features
-    felts = {axis: measure_felt(TABLE_I.value, config, axis, encoders=ENCODERS, progress=progress)
-             for axis in AXES}
-    out = [identification_section(progress), felt_section(felts, config)]
-    for make in (bode_section, map_section, safety_section, coupling_section):
-        out.append(make())
-        if progress:
-            progress()
+    pool = _second_process()
+    try:
+        coupling = pool.submit(coupling_section) if pool is not None else None
+        felts = {axis: measure_felt(TABLE_I.value, config, axis, encoders=ENCODERS, progress=progress)
+                 for axis in AXES}
+        out = [identification_section(progress), felt_section(felts, config)]
+        for make in (bode_section, map_section, safety_section):
+            out.append(make())
+            if progress:
+                progress()
+        out.append(coupling.result() if coupling is not None else coupling_section())
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    if progress:
+        progress()
     return out
 
 
