@@ -264,10 +264,12 @@ def test_every_output_finite_for_any_finite_input():
 
 
 def test_overflowing_reference_gives_safe_state_not_inf():
-    # k D_d v_ref with v_ref = 1e308 overflows to inf; the output check catches it.
-    c = active()
+    # M_n a_ref with a_ref = 1e308 overflows to inf; the output check catches it. (Without the
+    # acceleration limits: with them the safety layer limits the reference first, and a velocity
+    # reference is always limited to max_speed: docs/safety.md, "A commanded reference".)
+    c = active(accel_limit=None, yaw_accel_limit=None)
     t, p = _warm(c)
-    out = c.update(t + DT, p + 0.0005, v_ref=[1e308, 0.0, 0.0])
+    out = c.update(t + DT, p + 0.0005, a_ref=[1e308, 0.0, 0.0])
     assert np.all(out == 0.0) and c.fault == Fault.OUTPUT_NONFINITE
 
 
@@ -292,6 +294,55 @@ def test_set_nominal_is_bumpless_while_active():
     expected = (new.x.damping - TABLE_IV.x.damping) * 0.5 + new.x.coulomb - TABLE_IV.x.coulomb  # eq. (4)
     assert abs(expected - before) > 2.0  # the switch really changed the law
     assert out == pytest.approx(expected, abs=0.01 * abs(expected - before))
+
+
+def test_set_config_changes_desired_dynamics_and_gains_bumplessly_while_active():
+    # The desired dynamics changed while moving at 0.5 m/s (x: D_d 1.5 -> 3, F_c,d 5 -> 8). At the
+    # switch, from the same state, eq. (5)'s wrench differs by k (dD_d v + dF_c,d) = (33/18)(0.75 + 3)
+    # = 6.875 N (same F_hat); in steady state eq. (4)'s by dD_d v + dF_c,d = 3.75 N. Bumpless rule
+    # (set_config): the switch's period applies the old law's force, the offset F_old - F_new decays
+    # by exp(-dt / bumpless_time) per period, so no period's change exceeds the new law's own (the
+    # motion's: < 1e-3 N, as for set_nominal) plus 6.875 N (1 - exp(-1 ms / 0.5 s)) = 13.7 mN; the
+    # step without the path would be the whole 6.875 N. (The desired dynamics have no state; a change
+    # with state, e.g. the observer's bandwidth, adds the new law's own transient, and so does the
+    # sustain rule judging the estimated push, still the old law's, against the new felt friction:
+    # 30 mN in the first period here. Off, so that the new law's own change is the motion's.)
+    import dataclasses
+
+    from ropod.params import AxisParams
+    c = active(sustain=None)
+    new = dataclasses.replace(c.config, desired=TABLE_IV.replace_axis("x", AxisParams(18.0, 3.0, 8.0)))
+    v = np.array([0.5, 0.0, 0.0])
+    for k in range(6000):
+        before = c.update(k * DT, v * k * DT)[0]
+    c.set_config(new)
+    assert c.config == new
+    outs = [before, c.update(6000 * DT, v * 6000 * DT)[0]]
+    offset = c.state["bump"][0]
+    k_ratio = TABLE_III.x.mass / TABLE_IV.x.mass
+    assert offset == pytest.approx(k_ratio * ((3.0 - 1.5) * 0.5 + (8.0 - 5.0)), rel=1e-3)  # eq. (5)
+    assert abs(outs[1] - before) < 1e-3  # the switch itself: the old law's force
+    outs += [c.update(k * DT, v * k * DT)[0] for k in range(6001, 6000 + 10 * 500)]
+    steps = np.abs(np.diff(outs))
+    assert steps.max() < 1e-3 + offset * (1.0 - math.exp(-DT / c.config.bumpless_time)), steps.max()
+    expected = (TABLE_III.x.damping - 3.0) * 0.5 + TABLE_III.x.coulomb - 8.0  # eq. (4), new desired
+    assert abs(expected - before) == pytest.approx(3.75, rel=1e-3)
+    assert outs[-1] == pytest.approx(expected, abs=0.01 * abs(expected - before))  # 10 time constants
+
+
+def test_set_config_refuses_what_cannot_change_live():
+    import dataclasses
+
+    from ropod.params import ObserverParams, ParameterError
+    c = active()
+    old = c.config
+    for change, field in ((dict(law="admittance"), "law"), (dict(compliant_axes=("x", "y")), "law"),
+                          (dict(dt=2e-3), "dt"), (dict(observer=ObserverParams(order=2)), "observer.order"),
+                          (dict(geometry=None), "geometry")):
+        with pytest.raises(ParameterError, match=field) as err:
+            c.set_config(dataclasses.replace(old, **change))
+        assert "configure" in str(err.value)
+        assert c.config is old  # unchanged
 
 
 def test_set_nominal_validates():

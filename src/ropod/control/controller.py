@@ -72,19 +72,36 @@ class CompliantController:
         self.fault = Fault.NONE
 
     def set_nominal(self, nominal: RobotParams) -> None:
-        """New nominal parameters (e.g. after identifying a load), bumpless while active.
+        """New nominal parameters (e.g. after identifying a load), bumpless while active (:meth:`set_config`)."""
+        self.set_config(dataclasses.replace(self.config, nominal=nominal))
 
-        The new configuration is validated first. While active, the next update
-        computes the force with the old and with the new parameters from the
-        same state, applies the old one, and lets the difference decay with
-        ``bumpless_time``: no jump in commanded force.
+    def set_config(self, config: ControllerConfig) -> None:
+        """A new configuration of the same kernel, bumpless while active.
+
+        What may change: the nominal and desired dynamics, the observer's bandwidth, the gains
+        (force feedback's K, the position loops, a hold's bandwidth), the safety layer (fades,
+        sustain rule, acceleration limits) and the rest of the parameter record; what may not
+        (:func:`live_change_refusal`: the per-axis law, the sample time, the observer's order,
+        the wheels) raises ParameterError with the reason.
+
+        Bumpless rule: while active, the next update computes the wrench with the old and with
+        the new parameters from the same state and applies the old one, so the switch itself
+        adds no step; the offset F_old - F_new then decays by exp(-dt / bumpless_time) per
+        period, which adds at most |F_old - F_new| (1 - exp(-dt / bumpless_time)) to any
+        period's change of the commanded wrench (0.2 % of the offset at 1 ms and 0.5 s).
         """
-        new = dataclasses.replace(self.config, nominal=nominal)
-        if not self.active:
-            self.config, self.params = new, new.kernel_params()
-            return
-        self._old_params = self.params
-        self.config, self.params = new, new.kernel_params()
+        if self.config is None:
+            raise RuntimeError("configure() the controller before set_config()")
+        if not isinstance(config, ControllerConfig):
+            raise ParameterError(f"config = {config!r}: must be a ControllerConfig")
+        refusal = live_change_refusal(self.config, config)
+        if refusal is not None:
+            fields, why = refusal
+            raise ParameterError(field=" / ".join(fields), value="(changed)",
+                                 rule=f"cannot change on a configured controller: {why}; configure() anew")
+        if self.active and self._old_params is None:  # two changes in one period: the applied one is the old
+            self._old_params = self.params
+        self.config, self.params = config, config.kernel_params()
 
     def trip(self, code: int) -> None:
         """Enter the safe state from outside (a runtime's verdict), latched like any fault.
@@ -188,6 +205,27 @@ class CompliantController:
 
 
 _CONTIGUOUS = (8,)  # strides of a C-contiguous float64 (3,) array
+
+
+def live_change_refusal(old: ControllerConfig, new: ControllerConfig) -> tuple[tuple[str, ...], str] | None:
+    """Why ``new`` cannot replace ``old`` on a configured controller (``set_config``), or None.
+
+    (the fields, as the config file names them; the reason). The state the kernel carries
+    from period to period means what these fields say, so they change only with ``configure``:
+    """
+    if not np.array_equal(old.kernel_params()["law"], new.kernel_params()["law"]):
+        return (("law", "compliant_axes", "hold_bandwidth_hz"),
+                "the law of an axis is the structure of its state (an admittance's reference model and "
+                "position loop, a hold's position, nothing for a law that is off)")
+    if new.dt != old.dt:
+        return ("dt",), "the sample time is every filter's discretisation and the runtime's period"
+    if new.observer.order != old.observer.order:
+        return ("observer.order",), "the observer's order is the number of its filter stages in the state"
+    for name in ("geometry", "wheel_limits", "rim_speed_margin", "wheel_nominal"):
+        if getattr(new, name) != getattr(old, name):
+            return ((name,), "the wheel records (the allocation's layout and limits, the per-wheel friction) "
+                    "carry the wheels' state")
+    return None
 
 
 _ENTRY_POINTS: dict = {}

@@ -96,6 +96,9 @@ STATE = np.dtype([
     ("pc_err", np.float64, _AXES),           # admittance's position loop: last error (m, m, rad)
     ("pc_u", np.float64, _AXES),             #   and last output (N, N, N m)
     ("bump", np.float64, _AXES),             # bumpless offset after a parameter change (N, N, N m)
+    ("ref_vel", np.float64, _AXES),          # the reference the laws follow, within the limits (m/s, ...)
+    ("ref_acc", np.float64, _AXES),          #   and its acceleration (m/s^2, m/s^2, rad/s^2)
+    ("vel_fric", np.float64, _AXES),         # velocity the nominal friction's sign is taken from (m/s, ...)
     *OBSERVER_FIELDS,                        # the observer's filter stages, per axis (ropod.observer)
     ("t_prev", np.float64),                  # time of the last sample (s)
     ("initialised", np.bool_),               # a first sample was taken

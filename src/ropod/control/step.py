@@ -114,8 +114,8 @@ def wheel_friction(p, s, W, i):
     f = 0.0
     for j in range(W.shape[0]):
         w = W[j]
-        translation = w.twist_to_rim[0] * s.vel_law[0] + w.twist_to_rim[1] * s.vel_law[1]
-        sgn = friction_sign(translation + w.twist_to_rim[2] * s.vel_law[2], w.deadband)
+        translation = w.twist_to_rim[0] * s.vel_fric[0] + w.twist_to_rim[1] * s.vel_fric[1]
+        sgn = friction_sign(translation + w.twist_to_rim[2] * s.vel_fric[2], w.deadband)
         if p.wheel_release:
             # (W2) a wheel that moves less than the translation would move it (held by
             # stiction while the base pivots) is compensated along its translational rim speed
@@ -128,7 +128,8 @@ def wheel_friction(p, s, W, i):
 
 @njit_inline
 def nominal_friction(p, s, W, i, wheel_model):
-    """Nominal Coulomb friction on axis i (N or N m) at the law's velocity ``s.vel_law``.
+    """Nominal Coulomb friction on axis i (N or N m) at the velocity ``s.vel_fric``
+    (the law's velocity, or at rest the reference's direction: :func:`friction_velocity`).
 
     Per axis (eq. 1): F_c,n sgn(v_i), or with ``twist_friction`` F_c,n s_i(nu), s the
     direction of the whole twist (control/assist.py). Per wheel (W1, ``wheel_model``):
@@ -137,13 +138,13 @@ def nominal_friction(p, s, W, i, wheel_model):
     if wheel_model:
         return wheel_friction(p, s, W, i)
     if not p.twist_friction:
-        return p.coulomb_nominal[i] * friction_sign(s.vel_law[i], p.deadband[i])
+        return p.coulomb_nominal[i] * friction_sign(s.vel_fric[i], p.deadband[i])
     # the Coulomb friction of the whole twist, direction kept (control/assist.py): the
     # gradient of the p-norm of the speeds in deadband units, the plain ramp inside it
     norm_p = 0.0
     for l in range(3):
-        norm_p += (s.vel_law[l] / max(p.deadband[l], MIN_DEADBAND)) ** FRICTION_NORM
-    u = s.vel_law[i] / max(p.deadband[i], MIN_DEADBAND)
+        norm_p += (s.vel_fric[l] / max(p.deadband[l], MIN_DEADBAND)) ** FRICTION_NORM
+    u = s.vel_fric[i] / max(p.deadband[i], MIN_DEADBAND)
     if norm_p <= 1.0:
         return p.coulomb_nominal[i] * u
     return p.coulomb_nominal[i] * u ** (FRICTION_NORM - 1) / norm_p ** (1.0 - 1.0 / FRICTION_NORM)
@@ -161,11 +162,12 @@ def damping_cross(p, i, v0, v1, v2):
 
 
 @njit_inline
-def sustain(p, s, v_ref):
+def sustain(p, s, v_ref, a_ref):
     """The sustain rule's factor in [0, 1] from the estimated push ``s.f_hat`` (control/assist.py).
 
-    Over the compliant axes, with e' = v - v_ref the motion the push must ask for: the
-    power of the estimated push the felt friction sees, (F_hat - M_d a) . e', against the
+    Over the compliant axes, with e' = v - v_ref the motion the push must ask for (the
+    reference's own motion is not the aid's): the
+    power of the estimated push the felt friction sees, (F_hat - M_d e'') . e', against the
     power the felt Coulomb friction takes, sum F_c,d |e'|; 1 when e' is below
     SUSTAIN_MOTION of the friction deadband on every axis (nothing to sustain; a
     rounding-level e' has no direction) or without the rule.
@@ -180,7 +182,7 @@ def sustain(p, s, v_ref):
             v = s.vel_law[i] - v_ref[i]
             # (2): the push the felt friction sees, F_hat - M_d e'' (a base slowing down as
             # the felt one does is not sustained; one that does not slow down is)
-            push_power += (s.f_hat[i] - p.mass_desired[i] * s.acc_used[i]) * v
+            push_power += (s.f_hat[i] - p.mass_desired[i] * (s.acc_used[i] - a_ref[i])) * v
             felt_power += p.coulomb_desired[i] * abs(v)
             moving = moving or abs(v) > SUSTAIN_MOTION * p.deadband[i]
     if not (moving and felt_power > 0.0):
@@ -354,6 +356,68 @@ def limit_acceleration(p, s, structure):
 
 
 @njit_inline
+def limit_reference(p, s, v_ref, a_ref, dt):
+    """The reference the laws follow, ``s.ref_vel`` and ``s.ref_acc``: the caller's within the limits.
+
+    (docs/safety.md, "A commanded reference".) Its planar speed at most the speed fade's
+    lower end and its yaw rate at most the yaw-rate fade's (a commanded motion never asks
+    for a speed where the aid would fade), each component first within ``max_speed``; its
+    change per period within ``accel_limit`` dt (planar norm, direction kept) and
+    ``yaw_accel_limit`` dt. A reference within the limits passes unchanged with its own
+    acceleration (limited alike); a limited one takes the rate of its limited change. Zero in,
+    zero out, exactly.
+    """
+    target = (min(max(v_ref[0], -p.max_speed[0]), p.max_speed[0]),
+              min(max(v_ref[1], -p.max_speed[1]), p.max_speed[1]))
+    tx, ty = saturate_norm(target[0], target[1], p.speed_fade_lo)
+    dx, dy = saturate_norm(tx - s.ref_vel[0], ty - s.ref_vel[1], p.accel_limit * dt)
+    ax, ay = saturate_norm(a_ref[0], a_ref[1], p.accel_limit)
+    if not (tx == v_ref[0] and ty == v_ref[1] and dx == tx - s.ref_vel[0] and dy == ty - s.ref_vel[1]):
+        ax, ay = dx / dt, dy / dt
+    tr = min(max(v_ref[2], -p.yaw_rate_fade_lo), p.yaw_rate_fade_lo)
+    tr = min(max(tr, -p.max_speed[2]), p.max_speed[2])
+    dr = min(max(tr - s.ref_vel[2], -p.yaw_accel_limit * dt), p.yaw_accel_limit * dt)
+    ar = min(max(a_ref[2], -p.yaw_accel_limit), p.yaw_accel_limit)
+    if not (tr == v_ref[2] and dr == tr - s.ref_vel[2]):
+        ar = dr / dt
+    s.ref_vel[0] += dx
+    s.ref_vel[1] += dy
+    s.ref_vel[2] += dr
+    s.ref_acc[0], s.ref_acc[1], s.ref_acc[2] = ax, ay, ar
+
+
+@njit_inline
+def friction_velocity(p, s):
+    """The velocity the nominal Coulomb friction's sign is taken from, ``s.vel_fric``.
+
+    The law's velocity; with a reference, a base at rest (within the friction deadband on every
+    axis) is taken as starting along the reference: its friction is that of the reference's
+    velocity, blended out as the base leaves the deadband. At rest the observer otherwise
+    reads the static friction holding the base against the law's force as a push, and the law
+    yields to it (eq. 5 settles at F = D_d v_ref + F_c,d there, below the breakaway force:
+    docs/safety.md, "A commanded reference"). Without a reference: the law's velocity exactly.
+    """
+    if s.ref_vel[0] == 0.0 and s.ref_vel[1] == 0.0 and s.ref_vel[2] == 0.0:
+        for i in range(3):
+            s.vel_fric[i] = s.vel_law[i]
+        return
+    moving = 0.0  # how far the base is out of the deadband: 0 at rest, 1 once moving
+    for i in range(3):
+        moving = max(moving, abs(s.vel_law[i]) / max(p.deadband[i], MIN_DEADBAND))
+    rest = 1.0 - min(moving, 1.0)
+    for i in range(3):
+        s.vel_fric[i] = s.vel_law[i] + rest * s.ref_vel[i]
+
+
+@njit_inline
+def follows_reference(p, s, i):
+    """Whether axis i's law renders a non-zero reference with no aid (alpha = 0): impedance (5) and
+    admittance (6) take x_ref; on the unaided base they follow it with the nominal dynamics."""
+    return ((p.law[i] == Law.IMPEDANCE or p.law[i] == Law.ADMITTANCE)
+            and not (s.ref_vel[i] == 0.0 and s.ref_acc[i] == 0.0))
+
+
+@njit_inline
 def aid_factors(p, s, structure):
     """IX-A: the fades' aid factors (translation, yaw) from the planar speed and the yaw rate.
 
@@ -390,9 +454,10 @@ def apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, po
         damping_d = faded(p.damping_nominal[i], p.damping_desired[i], alpha)
         force, gain = law_wrench(p, s, i, structure, wheel_model, alpha, mass_d, damping_d, f_hat,
                                  friction_n, position[i], v_ref[i], a_ref[i], dt)
-        if alpha == 0.0 and p.law[i] != Law.HOLD:
-            # no aid at all: zero wrench whatever the law (a hold is no aid: it stays), and a position
-            # loop's reference re-anchored on the measured state (it holds nothing, resumes without a jump)
+        if alpha == 0.0 and p.law[i] != Law.HOLD and not follows_reference(p, s, i):
+            # no aid at all: zero wrench whatever the law (a hold is no aid: it stays; nor is a
+            # reference's rendering on the unaided base), and a position loop's reference
+            # re-anchored on the measured state (it holds nothing, resumes without a jump)
             force, gain = 0.0, 0.0
             s.pos_d[i] = position[i]
             s.vel_dev[i] = s.vel_law[i] - v_ref[i]
@@ -458,14 +523,17 @@ def controller_step(p, s, W, t, position, v_ref, a_ref, out, structure):
     if code != Fault.NONE or dt == 0.0:
         return code
     measure(p, s, position, dt)
+    limit_reference(p, s, v_ref, a_ref, dt)
+    friction_velocity(p, s)
     wheel_model = has(structure, Structure.WHEEL_MODEL, p.wheel_model)
     order = p.observer_order if structure < 0 else (structure >> Structure.ORDER) & ORDER_MASK
     observe(p, s, W, wheel_model, order)
     limit_acceleration(p, s, structure)
     alpha_t, alpha_r = aid_factors(p, s, structure)
     faded_t = alpha_t  # the fades' factor of x and y, recorded (s.alpha); the sustain rule's is not
-    alpha_t *= sustain(p, s, v_ref)
-    apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, position, v_ref, a_ref, out, dt)
+    alpha_t *= sustain(p, s, s.ref_vel, s.ref_acc)
+    apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, position, s.ref_vel, s.ref_acc,
+               out, dt)
     if has(structure, Structure.ALLOC, True) and p.allocate:
         allocate(s, W, out)
     return commit(s, W, out)
