@@ -38,7 +38,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
-from ropod.control.faults import FAULT_BASE, FAULT_REASONS  # noqa: E402
+from ropod.control.faults import FAULT_BASE, FAULT_REASONS, Fault  # noqa: E402
 from ropod.runtime.scenarios import world  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -338,16 +338,22 @@ def test_stale_cmd_vel_means_zero_reference(active):
     assert time.monotonic() - sent >= 0.5 - 0.1
 
 
-def test_only_the_nominal_model_changes_while_configured(active):
+def test_a_parameter_changes_live_unless_the_kernel_is_built_with_it(active):
     ros = active
-    # nominal.* through the bumpless path; the measured mass of the simulated base, 36.5 kg,
-    # to 36.0 and back
+    # nominal.*, desired.* and the gains go through the controller's bumpless path (set_config);
+    # the measured mass of the simulated base, 36.5 kg, to 36.0 and back
     assert ros.set_double("nominal.x.mass", 36.0).successful
     assert ros.get("nominal.x.mass").double_value == 36.0
     assert ros.set_double("nominal.x.mass", EQUIVALENT.x.mass).successful
-    result = ros.set_double("observer.bandwidth_hz", 2.0)
-    assert not result.successful and "observer.bandwidth_hz" in result.reason and "unconfigured" in result.reason
-    assert ros.get("observer.bandwidth_hz").double_value == OBSERVER_HZ
+    assert ros.set_double("observer.bandwidth_hz", 2.0).successful
+    assert ros.set_double("observer.bandwidth_hz", OBSERVER_HZ).successful
+    # the sample time is every filter's discretisation and the runtime's period: refused, with why
+    result = ros.set_double("dt", 2e-3)
+    assert not result.successful and "dt" in result.reason and "sample time" in result.reason, result.reason
+    # the runtime was built with its drive timeout at configure
+    result = ros.set_double("runtime.drive_timeout", 0.4)
+    assert not result.successful and "runtime.drive_timeout" in result.reason, result.reason
+    assert ros.get("runtime.drive_timeout").double_value == 0.5
 
 
 def test_safe_mode_commands_zero_and_says_so(active):
@@ -365,6 +371,10 @@ def test_safe_mode_commands_zero_and_says_so(active):
     ros.wait(lambda: mode("safe"), 10.0, "diagnostics in the safe mode")
     warn = [s for m in ros.got["diag"] for s in m.status if any(kv.value == "safe" for kv in s.values)][-1]
     assert warn.level == DiagnosticStatus.WARN and "safe mode" in warn.message, warn.message
+    # the controller's own safe state, with the operator's reason (not "controller is not active")
+    values = {kv.key: kv.value for kv in warn.values}
+    assert values["fault"] == str(Fault.SAFE_REQUESTED), values
+    assert values["reason"] == "safe state requested by the operator" and values["reason"] in warn.message, values
     n = len(command)
     ros.wait(lambda: len(command) > n + 5, 10.0, "wrench commands in the safe mode")
     assert all(m.wrench.force.x == 0.0 and m.wrench.force.y == 0.0 and m.wrench.torque.z == 0.0
@@ -372,6 +382,41 @@ def test_safe_mode_commands_zero_and_says_so(active):
     reply = ros.call(Trigger, "/ropod/set_mode/compliant", Trigger.Request())
     assert reply.success, reply.message
     ros.push(0.0, 0.0, 0.0)
+
+
+def test_cmd_vel_drives_the_base_and_a_stale_one_brings_it_to_rest(active):
+    # the law that follows a reference (eq. 5 with x_ref; the fixture's law is off): a new
+    # configuration, then 0.2 m/s along x commanded; tests/test_reference.py derives the tolerance
+    # (the felt friction's deadband, 10 mm/s, 50 mrad/s, while the model mismatch is below F_c,d:
+    # here the nominal model is the simulated base's equivalent one) and judges it in-process
+    ros = active
+    assert ros.transition(Transition.TRANSITION_DEACTIVATE)
+    assert ros.transition(Transition.TRANSITION_CLEANUP)
+    law = ParameterMsg(name="law", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="impedance"))
+    assert ros.call(SetParameters, "/ropod/set_parameters", SetParameters.Request(parameters=[law])).results[0].successful
+    assert ros.set_double("accel_limit", 0.5).successful  # the reference's ramp (docs/safety.md)
+    assert ros.transition(Transition.TRANSITION_CONFIGURE)
+    assert ros.transition(Transition.TRANSITION_ACTIVATE)
+    twist = Twist()
+    twist.linear.x = 0.2
+    odom = ros.got["true_odom"]
+    odom.clear()
+    ros.wait(lambda: (ros.cmd_pub.publish(twist), len(odom) > 2)[1], 20.0, "true odometry while commanded")
+    t0 = _t(odom[0])
+    # the reference ramps at 0.5 m/s^2 (0.4 s) and the observer's Q (1 Hz) settles within a second more
+    ros.wait(lambda: (ros.cmd_pub.publish(twist), _t(odom[-1]) > t0 + 3.0)[1], 30.0, "3 s of cmd_vel")
+    last = np.array([[m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z]
+                     for m in odom if _t(m) > _t(odom[-1]) - 1.0])
+    err = np.abs(last - (0.2, 0.0, 0.0)).max(axis=0)
+    assert last.shape[0] > 10 and np.all(err < (0.01, 0.01, 0.05)), err
+    # no more cmd_vel (the stamps are the wall clock's, so is the last publication's time): stale
+    # after 0.5 s, the reference ramps to zero in 0.4 s and the base follows it to within the deadband,
+    # which the felt friction brakes at >= 0.28 m/s^2 in 0.04 s: at rest 1 s after; judged from 2 s
+    t_stop = time.time()
+    ros.wait(lambda: _t(odom[-1]) > t_stop + 3.0, 30.0, "3 s without cmd_vel")
+    rest = np.array([[m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z]
+                     for m in odom if _t(m) > t_stop + 2.0])
+    assert rest.shape[0] > 10 and np.abs(rest).max() < 1e-3, np.abs(rest).max(axis=0)
 
 
 def test_configure_refuses_a_design_that_fails_a_criterion():

@@ -34,6 +34,8 @@ class Fault(IntEnum):
     # raised by the runtime (ropod.runtime.runner) through CompliantController.trip
     DEADLINE = 10, "no control period finished on time for longer than the drive timeout"
     BASE = 11, "the base did not answer (read failed or timed out)"
+    # entered on request (the ROS 2 node's ~/set_mode/safe), latched like the others
+    SAFE_REQUESTED = 12, "safe state requested by the operator"
 
 
 # code -> reason, for readers of plain int codes (logs, run records); keys are the members
@@ -43,8 +45,8 @@ FAULT_REASONS = {fault: fault.reason for fault in Fault}
 # (they compare plain int codes); new code uses Fault.<NAME>.
 (FAULT_NONE, FAULT_TIME_NONFINITE, FAULT_TIME_NOT_INCREASING, FAULT_STALE, FAULT_POSITION_NONFINITE,
  FAULT_ENCODER_JUMP, FAULT_REFERENCE_NONFINITE, FAULT_OUTPUT_NONFINITE, FAULT_INACTIVE, FAULT_INPUT_SHAPE,
- FAULT_DEADLINE, FAULT_BASE) = Fault
+ FAULT_DEADLINE, FAULT_BASE, FAULT_SAFE_REQUESTED) = Fault
 
 __all__ = ["FAULT_BASE", "FAULT_DEADLINE", "FAULT_ENCODER_JUMP", "FAULT_INACTIVE", "FAULT_INPUT_SHAPE", "FAULT_NONE",
            "FAULT_OUTPUT_NONFINITE", "FAULT_POSITION_NONFINITE", "FAULT_REASONS", "FAULT_REFERENCE_NONFINITE",
-           "FAULT_STALE", "FAULT_TIME_NONFINITE", "FAULT_TIME_NOT_INCREASING", "Fault"]
+           "FAULT_SAFE_REQUESTED", "FAULT_STALE", "FAULT_TIME_NONFINITE", "FAULT_TIME_NOT_INCREASING", "Fault"]

@@ -15,18 +15,19 @@ inherited), and talks to the node through
   ``cmd_vel`` reference and the monotonic time it arrived, so that the loop
   itself zeroes a reference older than ``cmd_vel_timeout`` (a node that
   hangs cannot leave the base driving on its last command);
-* a **command pipe** (mode, nominal parameters, the simulated world's push and
+* a **command pipe** (mode, a new configuration, the simulated world's push and
   faults, stop), polled without waiting at the same moments; the loop's
   replies (started, stopped with its result, identification) go back on it.
 
 Modes (``set_mode``): ``compliant`` (the configured law with the reference as
 its ``x_ref``, as the thesis's controllers take one), ``reference-only`` (the
 same law with the desired dynamics equal to the nominal ones: no assistance of
-a push, the reference still the law's) and ``safe`` (the controller deactivated: zero
-wheel forces every period, the drives enabled). A change between the first
-two re-activates the controller (its observer restarts from the next sample,
-one period of zero force); none leaves a latched fault (only a new
-``activate`` transition does).
+a push, the reference still the law's) and ``safe`` (the controller's safe state,
+``Fault.SAFE_REQUESTED``: zero wheel forces every period, the drives enabled; a
+fault latched before keeps its own reason). A change to one of the first two
+re-activates the controller (its observer restarts from the next sample, one
+period of zero force); none leaves a fault latched by the controller or the
+runtime (only a new ``activate`` transition does).
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ import numpy as np
 
 from ..config import Setup
 from ..control import CompliantController
-from ..control.faults import FAULT_NONE, FAULT_REASONS
+from ..control.faults import FAULT_NONE, FAULT_REASONS, Fault
 from ..kinematics import integrate_pose
 from ..params import ParameterError
 from ..runtime.child import wait_started
@@ -135,7 +136,7 @@ class _Loop:
         row["true_pose"] = rec.truth_world_pose[i]
         row["true_velocity"] = rec.truth_velocity[i]
         row["true_push"] = rec.truth_push[i]
-        row["fault"] = self.controller.fault if self.mode != "safe" else FAULT_NONE
+        row["fault"] = self.controller.fault
         row["mode"] = MODES.index(self.mode)
         row["reference_stale"] = stale
         row["periods"] = k
@@ -150,14 +151,15 @@ class _Loop:
         ctl = self.controller
         if kind == "stop":
             return True
-        if kind == "nominal":  # validated by the node; bumpless (set_nominal)
-            ctl.set_nominal(args[0])
-            self.config = dataclasses.replace(self.config, nominal=args[0])
+        if kind == "config":  # validated by the node; bumpless (set_config), the runner's max_dt kept
+            self.config = dataclasses.replace(args[0], max_dt=self.config.max_dt)
+            ctl.set_config(_mode_config(self.config, self.mode))
         elif kind == "mode":
             mode = args[0]
             if mode == "safe":
-                ctl.deactivate()
-            elif ctl.fault == FAULT_NONE or self.mode == "safe":
+                if ctl.fault == FAULT_NONE:  # a latched fault keeps its own reason
+                    ctl.trip(Fault.SAFE_REQUESTED)
+            elif ctl.fault in (FAULT_NONE, Fault.SAFE_REQUESTED):
                 if mode != self.mode:
                     ctl.configure(_mode_config(self.config, mode))
                     ctl.activate()
@@ -187,8 +189,8 @@ class _Loop:
                                  history=HISTORY)
         final = self.base.truth if hasattr(self.base, "truth") and self.base.truth is not None else None
         # the controller's fault as the run ended (the summary's first fault may be an earlier
-        # one of the kept record, e.g. the safe mode's inactive controller)
-        end_fault = FAULT_NONE if self.mode == "safe" else int(self.controller.fault)
+        # one of the kept record, e.g. a safe mode requested and left)
+        end_fault = int(self.controller.fault)
         self.conn.send(("stopped", {**result.summary(), "end_fault": end_fault,
                                     "end_fault_reason": FAULT_REASONS[end_fault], "enabled_after": getattr(
             getattr(self.base, "inner", self.base), "enabled", None),

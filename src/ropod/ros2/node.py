@@ -15,9 +15,12 @@ Transitions (``rclpy.lifecycle``) are the controller's:
 * **cleanup**: the runtime process ends; **shutdown** (and SIGINT or SIGTERM at
   any point, :func:`main`): the safe state first, then the rest.
 
-Parameters change while unconfigured; once configured only the nominal
-parameters (``nominal.*``) do, through the controller's bumpless path
-(``set_nominal``); a change that breaks a rule is refused with the reason.
+Parameters change while unconfigured; once configured (inactive or active) a change
+goes through the controller's bumpless path (``CompliantController.set_config``):
+the dynamics, gains and safety layer; what the running kernel, the runtime process
+or the base were built with (the per-axis law, the sample time, the observer's
+order, the wheels, ``runtime.*``, ``ros.*``, ``encoders.*``, ``max_dt``) is
+refused with the reason, as is a change that breaks a rule.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
+from ..control.controller import live_change_refusal
 from ..params import AXES, ParameterError
 from . import topics
 from .bridge import BASES, RuntimeProcess
@@ -48,6 +52,9 @@ from .services import IDENTIFY_TIMEOUT, create_services
 
 NODE_NAME = "ropod"
 CRITERIA_LAWS = ("impedance", "admittance", "force-feedback")  # the laws ropod check judges
+# what the runtime process and its base were built with at configure (the runner's max_dt is its
+# drive timeout's): a change takes a cleanup and a configure
+BUILT_WITH = ("runtime", "ros", "encoders", "max_dt")
 
 
 def check_design(setup) -> None:
@@ -123,18 +130,30 @@ class CompliantBaseNode(LifecycleNode):
         try:
             setup, settings = validate({**self.values(), **changes}, self._decls)
             if self.phase != "unconfigured":
-                fixed = sorted(n for n in changes if not n.startswith("nominal."))
-                if fixed:
-                    raise ParameterError(field=fixed[0], value=changes[fixed[0]],
-                                         rule="changes only while the node is unconfigured (clean it up "
-                                              "first); once configured only nominal.* change (bumpless)")
+                self._check_live(changes, setup)
                 check_design(setup)
         except ParameterError as err:
             return SetParametersResult(successful=False, reason=str(err))
         if self.phase != "unconfigured":
-            self.runtime.send("nominal", setup.controller.nominal)
+            self.runtime.send("config", setup.controller)  # bumpless (CompliantController.set_config)
             self.setup = setup
         return SetParametersResult(successful=True)
+
+    def _check_live(self, changes: dict, setup) -> None:
+        """ParameterError naming the first changed parameter that cannot change while configured, and why."""
+        def first(fields):
+            return next((n for n in sorted(changes) if any(n == f or n.startswith(f + ".") for f in fields)), None)
+        built = first(BUILT_WITH)
+        if built is not None:
+            raise ParameterError(field=built, value=changes[built], rule="the runtime process and its base "
+                                 "are built with it at configure: clean the node up and configure it again")
+        refusal = live_change_refusal(self.setup.controller, setup.controller)
+        if refusal is not None:
+            fields, why = refusal
+            name = first(fields) or fields[0]
+            raise ParameterError(field=name, value=changes.get(name, "(changed)"),
+                                 rule=f"cannot change while configured: {why}; clean the node up and "
+                                      "configure it again")
 
     # --- transitions ------------------------------------------------------
     def _fail(self, what: str, err: Exception) -> TransitionCallbackReturn:

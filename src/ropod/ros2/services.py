@@ -6,7 +6,8 @@ service                            type                does
 ``~/set_mode/compliant``           std_srvs/Trigger    the configured law, cmd_vel its reference
 ``~/set_mode/reference_only``      std_srvs/Trigger    no assistance (desired = nominal dynamics),
                                                        cmd_vel still the law's reference
-``~/set_mode/safe``                std_srvs/Trigger    zero wheel forces, drives enabled
+``~/set_mode/safe``                std_srvs/Trigger    the controller's safe state (requested by the
+                                                       operator): zero wheel forces, drives enabled
 ``~/identify``                     std_srvs/SetBool    quick mass procedure (Section VII) on every
                                                        axis; ``data: true`` also applies the fit
                                                        (the nominal.* parameters)

@@ -35,7 +35,7 @@ from nav_msgs.msg import Odometry
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from ..control.faults import FAULT_NONE, FAULT_REASONS
+from ..control.faults import FAULT_NONE, FAULT_REASONS, Fault
 from .bridge import MODES
 
 STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -101,7 +101,8 @@ class WheelJoints:
 def diagnostics(stamp, node_state: str, row, dropped: int, final: dict | None,
                 note: str = "") -> DiagnosticArray:
     """One DiagnosticStatus ``ropod: compliant base``: ERROR when the controller is in its safe state
-    after a fault, WARN when it is not running or in the safe mode, OK otherwise.
+    after a fault, WARN when it is not running or in the safe mode (the safe state the operator
+    requested, ``Fault.SAFE_REQUESTED``, with its reason), OK otherwise.
 
     row: the newest state row (None before the first); final: the summary of a run that
     ended (the base lost, or the node deactivated); note: what the node adds (e.g. a
@@ -125,13 +126,15 @@ def diagnostics(stamp, node_state: str, row, dropped: int, final: dict | None,
             values[key] = str(final[key])
     values["fault"] = str(fault)
     values["reason"] = FAULT_REASONS.get(fault, str(fault))
-    if fault != FAULT_NONE:
+    if fault != FAULT_NONE and fault != Fault.SAFE_REQUESTED:
         status.level = DiagnosticStatus.ERROR
         status.message = f"safe state: {FAULT_REASONS.get(fault, fault)}"
     elif node_state != "active" or (row is not None and MODES[int(row["mode"])] == "safe"):
         status.level = DiagnosticStatus.WARN
         status.message = f"not assisting ({node_state}" + (", safe mode" if row is not None and
                                                             MODES[int(row["mode"])] == "safe" else "") + ")"
+        if fault == Fault.SAFE_REQUESTED:
+            status.message += f": {FAULT_REASONS[fault]}"
     else:
         status.level = DiagnosticStatus.OK
         status.message = "assisting"
