@@ -88,6 +88,19 @@ def flat(c: dict[str, dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     return {f"{case}.{name}": arr for case, signals in c.items() for name, arr in signals.items()}
 
 
+ENVIRONMENT = "_environment"  # the key of the pin's build: what makes its floats exactly reproducible
+
+
+def environment() -> str:
+    """The compiler and libraries the floats come from: numba, llvmlite, numpy, the machine."""
+    import platform
+
+    import llvmlite
+    import numba
+    return (f"numba {numba.__version__}, llvmlite {llvmlite.__version__}, numpy {np.__version__}, "
+            f"{platform.machine()}")
+
+
 if __name__ == "__main__":
-    np.savez_compressed(PATH, **flat(cases()))
+    np.savez_compressed(PATH, **flat(cases()), **{ENVIRONMENT: np.array(environment())})
     print(f"wrote {PATH}", file=sys.stderr)
