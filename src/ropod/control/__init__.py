@@ -4,5 +4,6 @@ from .config import ControllerConfig
 from .controller import CompliantController
 from .faults import FAULT_REASONS, Fault
 from .records import LAWS, Law
+from .standstill import StandstillAid
 
-__all__ = ["FAULT_REASONS", "LAWS", "CompliantController", "ControllerConfig", "Fault", "Law"]
+__all__ = ["FAULT_REASONS", "LAWS", "CompliantController", "ControllerConfig", "Fault", "Law", "StandstillAid"]

@@ -36,6 +36,7 @@ from .assist import faded
 from .force_feedback import check_force_feedback_design
 from .impedance import check_impedance_design
 from .records import LAWS, WHEEL, Law, params_record, records
+from .standstill import StandstillAid
 from .wheel_nominal import WheelNominal
 
 def inner_loop_poles(mass_nominal: float, mass_desired: float, observer: ObserverParams,
@@ -118,6 +119,13 @@ class ControllerConfig:
         (:class:`~ropod.control.wheel_nominal.WheelNominal`, eq. W1), used by
         observer and law in place of ``nominal``'s per-axis damping and
         Coulomb friction (its masses stay); None: per axis, the thesis's eq. (1).
+    standstill: the standstill aid (:class:`~ropod.control.standstill.StandstillAid`:
+        a push on a standing base read from the drive train's pre-sliding deflection,
+        with the bristle stiffness and breakaway identified by the slow force ramp) on
+        the compliant axes; None (the default): none. Off by default because it needs
+        those identified parameters of the base it runs on, and the base's own
+        pre-sliding: on the rigid base of the thesis's model no encoder reading
+        changes before the base slides (docs/theory.md, "The standstill aid").
     """
 
     nominal: RobotParams = TABLE_III
@@ -145,6 +153,7 @@ class ControllerConfig:
     rim_speed_margin: float = 0.1
     bumpless_time: float = 0.5
     wheel_nominal: WheelNominal | None = None
+    standstill: StandstillAid | None = None
 
     def __post_init__(self) -> None:
         check_positive("dt", self.dt)
@@ -198,6 +207,10 @@ class ControllerConfig:
             # one base: its wheels carry both the per-wheel friction and the allocated forces
             raise ParameterError(f"wheel_nominal.geometry = {self.wheel_nominal.geometry!r}: must be the "
                                  f"controller's geometry = {self.geometry!r} (one base), or geometry None")
+        if self.standstill is not None:
+            if not isinstance(self.standstill, StandstillAid):
+                raise ParameterError(f"standstill = {self.standstill!r}: must be a StandstillAid or None")
+            self.standstill.check_for(tuple(self.desired.axis(a).coulomb for a in AXES))
         if not isinstance(self.wheel_limits, WheelLimits):
             raise ParameterError(f"wheel_limits = {self.wheel_limits!r}: must be WheelLimits")
         if self.law == "force-feedback":
@@ -287,7 +300,27 @@ class ControllerConfig:
             p["wheel_model"] = True
             p["wheel_release"] = w.release
             p["damping_cross"] = w.body_damping
+        if self.standstill is not None:
+            self._standstill_params(p)
         return P
+
+    def _standstill_params(self, p) -> None:
+        """The standstill aid's fields of the parameter record (control/standstill.py, S1-S3)."""
+        aid = self.standstill
+        for i, axis in enumerate(AXES):
+            p["standstill_axis"][i] = int(axis in self.compliant_axes and self.law != "off")
+            p["standstill_stiffness"][i], p["standstill_breakaway"][i] = tuple(aid.stiffness)[i], tuple(aid.breakaway)[i]
+            p["standstill_share"][i] = aid.share(self.desired.axis(axis).coulomb, i)
+            p["standstill_engage"][i] = aid.engage(i, self.dt)
+            p["standstill_slide"][i] = aid.slide(i)
+            p["standstill_stop_band"][i] = aid.stop_band(i)
+            p["standstill_rate"][i] = aid.rate * tuple(aid.breakaway)[i] * self.dt
+        p["standstill"] = bool(np.any(p["standstill_axis"]))
+        p["standstill_filter_pole"] = aid.filter_pole(self.dt)
+        p["standstill_forget"] = math.exp(-self.dt / aid.forget_time)
+        p["standstill_handover"] = self.dt / aid.handover_time
+        p["standstill_stop_periods"] = max(1, round(aid.stop_time / self.dt))
+        p["standstill_settle_periods"] = max(1, round(aid.settle_time / self.dt))
 
     @property
     def wheel_geometry(self) -> OmniGeometry | None:

@@ -77,6 +77,21 @@ PARAMS = np.dtype([
     ("sustain_lo", np.float64),              # sustain rule's ramp (control/assist.py, 1); 0, 0: off
     ("sustain_hi", np.float64),
     ("allocate", np.bool_),                  # wrench -> wheel forces within the wheel limits (wheel records)
+    # --- standstill aid (control/standstill.py, S1-S3) ---
+    ("standstill", np.bool_),                # the aid acts on some axis
+    ("standstill_axis", np.int64, _AXES),    # 1: the aid acts on this axis (a compliant one), 0: not
+    ("standstill_stiffness", np.float64, _AXES),  # identified sigma0 (N/m, N/m, N m/rad)
+    ("standstill_breakaway", np.float64, _AXES),  # identified F_b (N, N, N m)
+    ("standstill_share", np.float64, _AXES),      # c of (S2): the share of the bristle force aided (1)
+    ("standstill_engage", np.float64, _AXES),     # deflection that engages the aid (m, m, rad)
+    ("standstill_slide", np.float64, _AXES),      # deflection beyond which the base slides (m, m, rad)
+    ("standstill_stop_band", np.float64, _AXES),  # a base staying within it has stopped (m, m, rad)
+    ("standstill_rate", np.float64, _AXES),       # the aid's largest change per period (N, N, N m)
+    ("standstill_filter_pole", np.float64),  # pole of the position low-pass (1)
+    ("standstill_forget", np.float64),       # pole of the anchor's forgetting at rest (1)
+    ("standstill_handover", np.float64),     # the laws' factor's largest change per period (1)
+    ("standstill_stop_periods", np.int64),   # periods within the stop band: stopped
+    ("standstill_settle_periods", np.int64), # periods within the engage deflection: at rest
 ], align=True)
 
 STATE = np.dtype([
@@ -102,6 +117,18 @@ STATE = np.dtype([
     ("fault", np.int64),                     # Fault; latched until activate()
     ("alloc_scale", np.float64),             # allocation's common scale of the last period (1)
     ("alloc_limit", np.int64),               # allocation's Limit of the last period
+    # --- standstill aid (control/standstill.py) ---
+    ("standstill_phase", np.int64, _AXES),       # Phase of the axis
+    ("standstill_position", np.float64, _AXES),  # x_f: the low-passed encoder position (m, m, rad)
+    ("standstill_anchor", np.float64, _AXES),    # x_0: the rest position (m, m, rad)
+    ("standstill_ref", np.float64, _AXES),       # where the stop / settle window started (m, m, rad)
+    ("standstill_count", np.int64, _AXES),       # periods x_f stayed within the window's band
+    ("standstill_force", np.float64, _AXES),     # F_aid (N, N, N m)
+    ("standstill_peak", np.float64, _AXES),      # F_aid when the base began to slide (N, N, N m)
+    ("standstill_hold", np.float64, _AXES),      # how far the laws are held off: 0 acting, 1 off (1)
+    ("standstill_friction", np.float64, _AXES),  # (S1) F_br: the observer's static friction (N, N, N m)
+    ("standstill_static", np.float64, _AXES),    # its weight against the nominal friction (1)
+    ("standstill_started", np.bool_),            # x_f and the anchor were initialised
 ], align=True)
 
 WHEEL = np.dtype([

@@ -7,8 +7,9 @@ plain scalar arithmetic that numba compiles; it serves one robot in real time
 of the thesis is a function of its own, in the order the period runs them:
 the inputs checked (:func:`check_sample`), the encoder velocity
 (:func:`measure`), the disturbance observer (:func:`observe`, Section V), the
-safety layer's acceleration limit and aid factors (:func:`limit_acceleration`,
-:func:`aid_factors`, Section IX), the compliant laws (:func:`apply_laws`,
+safety layer's acceleration limit (:func:`limit_acceleration`, Section IX-B),
+the standstill aid (:func:`standstill`, control/standstill.py), the aid
+factors (:func:`aid_factors`, Section IX-A), the compliant laws (:func:`apply_laws`,
 eqs. 5 and 6, Figs. 6-8), the allocation (:func:`allocate`) and the output
 check (:func:`commit`).
 
@@ -32,6 +33,7 @@ from .faults import Fault
 from .force_feedback import force_feedback_force
 from .impedance import impedance_force
 from .records import Law
+from .standstill import Phase
 
 # a zero friction deadband is a plain sign: the direction's scale then (m/s, rad/s)
 MIN_DEADBAND = 1e-9
@@ -62,6 +64,7 @@ class Structure(IntEnum):
     ACC_T = 12        # planar acceleration limit
     ACC_R = 13        # yaw acceleration limit
     ALLOC = 14        # allocation to the wheels
+    STANDSTILL = 15   # the standstill aid (control/standstill.py)
 
 
 ORDER_MASK = 7  # the three bits of Structure.ORDER
@@ -86,7 +89,8 @@ def kernel_structure(P: np.ndarray) -> int:
                       (Structure.FADE_R, np.isfinite(P["yaw_rate_fade_lo"])),
                       (Structure.ACC_T, np.isfinite(P["accel_limit"])),
                       (Structure.ACC_R, np.isfinite(P["yaw_accel_limit"])),
-                      (Structure.ALLOC, P["allocate"])):
+                      (Structure.ALLOC, P["allocate"]),
+                      (Structure.STANDSTILL, P["standstill"])):
         s |= int(bool(np.any(used))) << bit
     return s
 
@@ -321,12 +325,20 @@ def measure(p, s, position, dt):
 
 
 @njit_inline
-def observe(p, s, W, wheel_model, order):
-    """Section V, per axis: F_hat = M_n acc + rest (the acceleration is saturated later)."""
+def observe(p, s, W, wheel_model, order, standstill_aid):
+    """Section V, per axis: F_hat = M_n acc + rest (the acceleration is saturated later).
+
+    With the standstill aid, at rest and until the speed leaves the friction deadband the
+    base's friction is its bristle force (S1), weighted against the nominal Coulomb friction
+    (S4, control/standstill.py).
+    """
     for i in range(3):
+        friction = nominal_friction(p, s, W, i, wheel_model)
+        if standstill_aid:
+            friction += s.standstill_static[i] * (s.standstill_friction[i] - friction)
         acc, rest = observer_axis_step(
             s, i, p.observer_pole, p.derivative_gain, order, p.velocity_pole,
-            p.damping_nominal[i], nominal_friction(p, s, W, i, wheel_model), s.vel_law[i], 1.0, s.f_cmd[i])
+            p.damping_nominal[i], friction, s.vel_law[i], 1.0, s.f_cmd[i])
         s.acc[i] = acc
         s.rest[i] = rest
     if wheel_model:  # (W1): the coupled damping acts on every axis' Q-filtered velocity
@@ -351,6 +363,97 @@ def limit_acceleration(p, s, structure):
         acc_used = acc_x if i == 0 else (acc_y if i == 1 else acc_phi)
         s.acc_used[i] = acc_used
         s.f_hat[i] = p.mass_nominal[i] * acc_used + s.rest[i]
+
+
+@njit_inline
+def standstill_window(p, s, i, x_f, band, periods):
+    """Whether x_f stayed within ``band`` of the window's reference for ``periods`` periods
+    (the reference restarts where x_f left the band)."""
+    if abs(x_f - s.standstill_ref[i]) > band:
+        s.standstill_ref[i] = x_f
+        s.standstill_count[i] = 0
+    else:
+        s.standstill_count[i] += 1
+    return s.standstill_count[i] >= periods
+
+
+@njit_inline
+def standstill_phase(p, s, i, x_f):
+    """The standstill aid's Phase of axis i after this period's filtered position x_f."""
+    phase = s.standstill_phase[i]
+    deflection = x_f - s.standstill_anchor[i]
+    if phase == Phase.MOVING:
+        s.standstill_anchor[i] = x_f
+        # stopped: within the stop band for stop_time, with no estimated push that asks for motion
+        if (standstill_window(p, s, i, x_f, p.standstill_stop_band[i], p.standstill_stop_periods)
+                and abs(s.f_hat[i]) < p.coulomb_desired[i]):
+            phase = Phase.SETTLING
+            s.standstill_ref[i] = x_f
+            s.standstill_count[i] = 0
+    elif abs(deflection) > p.standstill_slide[i]:
+        phase = Phase.MOVING  # beyond the pre-sliding range: the base slides
+        s.standstill_peak[i] = s.standstill_force[i]
+    elif phase == Phase.SETTLING:
+        if standstill_window(p, s, i, x_f, p.standstill_engage[i], p.standstill_settle_periods):
+            phase = Phase.REST
+            s.standstill_anchor[i] = x_f
+    else:
+        # at rest: a constant deflection is forgotten (a push already there when the base stopped)
+        s.standstill_anchor[i] = x_f + p.standstill_forget * (s.standstill_anchor[i] - x_f)
+    s.standstill_phase[i] = phase
+    return phase
+
+
+@njit_inline
+def bristle_force(p, s, i, deflection):
+    """(S1) F_br = F_b (1 - exp(-sigma0 |x_f - x_0| / F_b)) sgn(x_f - x_0): the quasi-static
+    pre-sliding curve (P1 of ropod.identify.presliding) read backwards, N (N m)."""
+    breakaway = p.standstill_breakaway[i]
+    return math.copysign(breakaway * -math.expm1(-p.standstill_stiffness[i] * abs(deflection) / breakaway),
+                         deflection)
+
+
+@njit_inline
+def standstill(p, s, position):
+    """The standstill aid (control/standstill.py, S1-S2) on each axis that has it.
+
+    Writes the aid ``s.standstill_force`` (added to the laws' wrench), how far the laws are
+    held off ``s.standstill_hold`` and the bristle force estimate ``s.standstill_friction``.
+    """
+    if not s.standstill_started:
+        for i in range(3):
+            s.standstill_position[i] = position[i]
+            s.standstill_anchor[i] = position[i]
+            s.standstill_ref[i] = position[i]
+        s.standstill_started = True
+    a = p.standstill_filter_pole
+    for i in range(3):
+        if p.standstill_axis[i] == 0:
+            continue
+        x_f = a * s.standstill_position[i] + (1.0 - a) * position[i]
+        s.standstill_position[i] = x_f
+        phase = standstill_phase(p, s, i, x_f)
+        target, hold = 0.0, 1.0
+        if phase == Phase.MOVING:
+            # (S4) the handover: until the speed first leaves the friction deadband the base's
+            # friction is still the static level the bristles reached (the observer's), and the
+            # aid gives way to the laws' friction compensation as it ramps up, F_aid = peak (1 - |sgn(v)|)
+            hold = 0.0
+            static = 1.0 - abs(friction_sign(s.vel_law[i], p.deadband[i]))
+            if static == 0.0:
+                s.standstill_static[i] = 0.0
+            target = s.standstill_peak[i] * static * s.standstill_static[i]
+        else:
+            s.standstill_static[i] = 1.0
+            s.standstill_friction[i] = 0.0
+            if phase == Phase.REST:
+                s.standstill_friction[i] = bristle_force(p, s, i, x_f - s.standstill_anchor[i])
+                if abs(x_f - s.standstill_anchor[i]) > p.standstill_engage[i]:
+                    target = p.standstill_share[i] * s.standstill_friction[i]  # (S2) F_aid -> c F_br
+        step = p.standstill_rate[i]
+        s.standstill_force[i] += min(max(target - s.standstill_force[i], -step), step)
+        change = p.standstill_handover
+        s.standstill_hold[i] += min(max(hold - s.standstill_hold[i], -change), change)
 
 
 @njit_inline
@@ -381,7 +484,8 @@ def apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, po
     (recorded), alpha_r: the yaw axis' (the yaw-rate fade). Writes the wrench to ``out``.
     """
     for i in range(3):
-        alpha = alpha_t if i < 2 else alpha_r
+        # the standstill aid holds the laws off at rest (its factor 1 - hold; 1 without it)
+        alpha = (alpha_t if i < 2 else alpha_r) * (1.0 - s.standstill_hold[i])
         friction_n = nominal_friction(p, s, W, i, wheel_model)
         f_hat = s.f_hat[i]
         # what the unsaturated acceleration would add to F_hat (for the F_hat gain below)
@@ -402,7 +506,7 @@ def apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, po
         s.alpha[i] = faded_t if i < 2 else alpha_r
         s.f_unlimited[i] = force + gain * hidden
         # bumpless change of parameters: the offset to the old law's output decays
-        out[i] = force + s.bump[i]
+        out[i] = force + s.bump[i] + s.standstill_force[i]
         s.bump[i] *= p.bump_decay
     s.t_prev = t
 
@@ -460,8 +564,11 @@ def controller_step(p, s, W, t, position, v_ref, a_ref, out, structure):
     measure(p, s, position, dt)
     wheel_model = has(structure, Structure.WHEEL_MODEL, p.wheel_model)
     order = p.observer_order if structure < 0 else (structure >> Structure.ORDER) & ORDER_MASK
-    observe(p, s, W, wheel_model, order)
+    standstill_aid = has(structure, Structure.STANDSTILL, p.standstill)
+    observe(p, s, W, wheel_model, order, standstill_aid)
     limit_acceleration(p, s, structure)
+    if standstill_aid:
+        standstill(p, s, position)
     alpha_t, alpha_r = aid_factors(p, s, structure)
     faded_t = alpha_t  # the fades' factor of x and y, recorded (s.alpha); the sustain rule's is not
     alpha_t *= sustain(p, s, v_ref)
