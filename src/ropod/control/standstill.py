@@ -13,21 +13,31 @@ Per axis, with ``x_f`` the encoder position through a first-order low-pass
 (``filter_time``: it averages encoder noise) and ``x_0`` the rest position
 (the anchor):
 
-    F_br  = sat(sigma0 (x_f - x_0), F_b)               bristle force estimate     (S1)
-    F_aid -> c F_br   when |x_f - x_0| > x_engage, else -> 0,
-             at most ``rate`` F_b per second                                      (S2)
-    c     = 1 - r F_c,d / F_b                                                     (S3)
+    F_br(d) = F_b (1 - exp(-sigma0 d / F_b)) sgn(x_f - x_0)                       (S1)
+    F_aid  -> c F_br(max(|x_f - x_0| - x_engage, 0)), at most ``rate`` F_b per second  (S2)
+    c       = 1 - r F_c,d / F_b                                                   (S3)
 
-In a quasi-static pre-sliding the bristles carry the push and the aid,
-``sigma0 (x - x_0) = F_push + F_aid``, so with (S2) settled
-``F_aid = c (F_push + F_aid)``, i.e. ``F_aid = c / (1 - c) F_push``: the
-bristle force reaches ``F_b`` (the base slides) at ``F_push = (1 - c) F_b
-= r F_c,d``, the *felt breakaway*, ``felt_ratio`` ``r`` times the felt
-Coulomb friction. The loop gain is ``c`` (< 1): with an identified ``sigma0``
-off by a factor ``e`` it is ``c e``, stable while ``e < 1 / c`` (1.3 on
-Table I's x axis with the default ratio; the identification is within a few
-per cent). The saturation at ``F_b`` keeps the linear spring (S1) from
-reading the logarithmic growth of the deflection near breakaway as more push.
+(S1) is the quasi-static pre-sliding curve of a slow push from rest,
+``x = -(F_b / sigma0) ln(1 - F / F_b)`` (P1 of ``ropod.identify.presliding``),
+read backwards: a linear spring ``sigma0 x`` would read the curve's
+logarithmic growth near breakaway as more push, a positive feedback that
+starts the base at a fraction of a newton. In a quasi-static pre-sliding the
+bristles carry the push and the aid, ``F_br(|x - x_0|) = F_push + F_aid``,
+so with (S2) settled (and ``x_engage`` small) ``F_aid = c (F_push +
+F_aid)``: the bristle force reaches ``F_b`` (the base slides) at ``F_push =
+(1 - c) F_b = r F_c,d``, the *felt breakaway*, ``felt_ratio`` ``r`` times the
+felt Coulomb friction, plus ``c sigma0 x_engage`` (the deflection the aid
+does not trust). The loop gain is ``c`` (< 1): with an identified ``sigma0``
+off by a factor ``e`` it is about ``c e``, stable while ``e < 1 / c`` (1.23
+on Table I's x axis with the default ratio; the identification is within a
+few per cent). The aid alone is at most ``c F_b < F_b``: it cannot start a
+base whose static friction is the identified breakaway.
+
+(S2) reads the deflection less ``x_engage``, the least deflection the reading
+allows: with a plain ``c F_br(|x_f - x_0|)`` a quantised reading has fixed
+points with no push (``n`` counts read while the aid alone deflects ``c n``
+counts, for ``n <= 1 / (2 (1 - c))``), an aid that would stay after a push
+is released.
 
 Engagement: ``x_engage = max(q / 2, 4 sigma_f)`` with ``q`` the encoder count
 and ``sigma_f`` the encoder noise through the low-pass (white noise of
@@ -103,7 +113,7 @@ class StandstillAid:
     breakaway: PerAxis | tuple | float
     resolution: PerAxis | tuple | float
     noise_std: PerAxis | tuple | float = 0.0
-    felt_ratio: float = 1.3
+    felt_ratio: float = 1.0
     rate: float = 2.0
     filter_time: float = 0.05
     stop_time: float = 0.1

@@ -405,12 +405,12 @@ def standstill_phase(p, s, i, x_f):
 
 
 @njit_inline
-def bristle_force(p, s, i, deflection):
-    """(S1) F_br = F_b (1 - exp(-sigma0 |x_f - x_0| / F_b)) sgn(x_f - x_0): the quasi-static
-    pre-sliding curve (P1 of ropod.identify.presliding) read backwards, N (N m)."""
+def bristle_force(p, s, i, size, direction):
+    """(S1) F_br = F_b (1 - exp(-sigma0 d / F_b)) sgn(x_f - x_0) of a deflection of size d >= 0
+    along ``direction``: the quasi-static pre-sliding curve (P1 of ropod.identify.presliding)
+    read backwards, N (N m)."""
     breakaway = p.standstill_breakaway[i]
-    return math.copysign(breakaway * -math.expm1(-p.standstill_stiffness[i] * abs(deflection) / breakaway),
-                         deflection)
+    return math.copysign(breakaway * -math.expm1(-p.standstill_stiffness[i] * size / breakaway), direction)
 
 
 @njit_inline
@@ -447,9 +447,11 @@ def standstill(p, s, position):
             s.standstill_static[i] = 1.0
             s.standstill_friction[i] = 0.0
             if phase == Phase.REST:
-                s.standstill_friction[i] = bristle_force(p, s, i, x_f - s.standstill_anchor[i])
-                if abs(x_f - s.standstill_anchor[i]) > p.standstill_engage[i]:
-                    target = p.standstill_share[i] * s.standstill_friction[i]  # (S2) F_aid -> c F_br
+                deflection = x_f - s.standstill_anchor[i]
+                s.standstill_friction[i] = bristle_force(p, s, i, abs(deflection), deflection)
+                # (S2) F_aid -> c F_br on the deflection less x_engage (the least the reading allows)
+                target = p.standstill_share[i] * bristle_force(
+                    p, s, i, max(abs(deflection) - p.standstill_engage[i], 0.0), deflection)
         step = p.standstill_rate[i]
         s.standstill_force[i] += min(max(target - s.standstill_force[i], -step), step)
         change = p.standstill_handover
