@@ -27,6 +27,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, Vali
 from .control.admittance import PositionController
 from .control.allocation import WheelLimits
 from .control import LAWS, ControllerConfig
+from .control.standstill import StandstillAid
 from .control.wheel_nominal import WheelNominal
 from .kinematics import OmniGeometry
 from .params import AXES, TABLE_III, TABLE_IV, AxisParams, ObserverParams, ParameterError, RobotParams
@@ -164,6 +165,29 @@ class WheelModel(ConfigSection):
                                                                  "base's motion")
 
 
+class Standstill(ConfigSection):
+    """The standstill aid (docs/theory.md, "The standstill aid"): a push on a standing base read
+    from the drive train's pre-sliding deflection, with the identified bristle stiffness and breakaway."""
+
+    stiffness: Positive3 = Field(description="identified bristle stiffness sigma0, N/m, N/m, N m/rad")
+    breakaway: Positive3 = Field(description="identified breakaway force, N, N, N m")
+    resolution: Positive3 = Field(description="encoder count per axis, m, m, rad",
+                                  default_factory=lambda: tuple(Encoders().resolution))
+    noise_std: NonNegative3 = Field((0.0, 0.0, 0.0), description="encoder position noise, m, m, rad")
+    felt_ratio: _real(gt=0.0) = Field(_default(StandstillAid, "felt_ratio"),
+                                      description="felt breakaway over the felt Coulomb friction")
+    rate: _real(gt=0.0) = Field(_default(StandstillAid, "rate"),
+                                description="largest change of the aid per second, fraction of the breakaway, 1/s")
+    filter_time: _real(gt=0.0) = Field(_default(StandstillAid, "filter_time"), description="position low-pass, s")
+    stop_time: _real(gt=0.0) = Field(_default(StandstillAid, "stop_time"), description="still this long: stopped, s")
+    settle_time: _real(gt=0.0) = Field(_default(StandstillAid, "settle_time"),
+                                       description="settled this long: at rest, s")
+    handover_time: _real(gt=0.0) = Field(_default(StandstillAid, "handover_time"),
+                                         description="the laws come in or go out over this time, s")
+    forget_time: _real(gt=0.0) = Field(_default(StandstillAid, "forget_time"),
+                                       description="a constant deflection at rest is forgotten over it, s")
+
+
 class EncoderModel(ConfigSection):
     """Encoder model of the simulated base: round((x + noise) / resolution) * resolution."""
 
@@ -234,6 +258,7 @@ class ConfigFile(ConfigSection):
     geometry: Geometry | None = None
     wheel_limits: Wheels | None = None
     wheel_nominal: WheelModel | None = None
+    standstill: Standstill | None = None
     encoders: EncoderModel = EncoderModel()
     runtime: Runtime = Runtime()
 
@@ -305,6 +330,8 @@ def parse_setup(data: dict) -> Setup:
     if file.wheel_nominal is not None:
         kwargs["wheel_nominal"] = WheelNominal(**file.wheel_nominal.model_dump(),
                                                geometry=kwargs.get("geometry", OmniGeometry()))
+    if file.standstill is not None:
+        kwargs["standstill"] = StandstillAid(**file.standstill.model_dump())
     if file.position_controller is not None:
         default = ControllerConfig(nominal=kwargs["nominal"], desired=kwargs["desired"],
                                    law="off").position_controller

@@ -1,0 +1,150 @@
+"""The standstill aid (ropod.control.standstill): a push from rest on a base with pre-sliding.
+
+The plant is the decoupled base of eq. (1) with Table I's parameters and LuGre bristles
+(ropod.plant.presliding) at the default stiffness 1e5 N/m, damping ratio 0.1 (light) and
+1 (critical), or rigid (exact stick-slip); encoders 4.6e-5 m per count. The controller's
+identified parameters are the plant's own, sigma0 off by 3 % (the identification's test
+tolerance, tests/test_identify_presliding.py) in the direction that raises the aid's loop gain.
+The true push and motion are the simulator's; the controller sees encoders only.
+
+Targets are the push-from-rest requirements (docs/theory.md, "The standstill aid"): each
+test is a cheap version (a few runs of <= 60 s, about 10 ms each once compiled); the
+long one (100 seeds x 60 s of encoder noise) is marked slow.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from ropod.control import ControllerConfig, StandstillAid
+from ropod.params import AXES, ParameterError, TABLE_I, TABLE_IV
+from ropod.plant.decoupled import FrictionCurve
+from ropod.plant.presliding import Bristles
+from ropod.plant.sensors import DEFAULT_RESOLUTION, Encoders
+from ropod.sim.closed_loop import simulate
+from ropod.sim.operator import Operator
+
+REAL = TABLE_I.value
+STIFFNESS = 1e5
+# yaw bristles with the same breakaway in counts as x (as benchmarks/breakaway.py)
+YAW_SCALE = (REAL.phi.coulomb / DEFAULT_RESOLUTION[2]) / (REAL.x.coulomb / DEFAULT_RESOLUTION[0])
+NOISE = tuple(0.5 * q for q in DEFAULT_RESOLUTION)  # half a count, the `ropod simulate` default
+REST = 1.0  # s at rest before any push: the aid takes its rest position (stop + settle 0.4 s)
+X = np.array([1.0, 0.0, 0.0])
+
+
+def bristles(ratio):
+    return {a: FrictionCurve(bristles=Bristles.with_damping_ratio(
+        STIFFNESS * (YAW_SCALE if a == "phi" else 1.0), ratio, REAL.axis(a).mass)) for a in AXES}
+
+
+PLANTS = {"rigid": None, "zeta 0.1": bristles(0.1), "zeta 1": bristles(1.0)}
+
+
+def config(stiffness_error=1.03, noise=NOISE):
+    k = STIFFNESS * stiffness_error
+    aid = StandstillAid(stiffness=(k, k, k * YAW_SCALE), breakaway=tuple(REAL.axis(a).coulomb for a in AXES),
+                        resolution=DEFAULT_RESOLUTION, noise_std=noise)
+    return ControllerConfig(standstill=aid)
+
+
+def push_x(profile):
+    return Operator(push=lambda t: profile(t)[:, None] * X[None, :])
+
+
+def force_rms(res, start):
+    late = res.timepts >= start
+    return float(np.sqrt(np.mean(np.sum(res.force[late, :2] ** 2, axis=1))))
+
+
+def test_default_is_off_and_bad_settings_name_their_field():
+    assert ControllerConfig().standstill is None and not ControllerConfig().kernel_params()["standstill"][0]
+    with pytest.raises(ParameterError, match="standstill.stiffness.y"):
+        StandstillAid(stiffness=(1e5, -1.0, 1e3), breakaway=26.0, resolution=4.6e-5)
+    with pytest.raises(ParameterError, match="standstill.rate"):
+        StandstillAid(stiffness=1e5, breakaway=26.0, resolution=4.6e-5, rate=0.0)
+    # a felt breakaway of 0.5 % of F_b needs a share c = 0.995: above the loop-gain bound
+    tiny = StandstillAid(stiffness=1e5, breakaway=(26.87, 26.17, 4.686), resolution=DEFAULT_RESOLUTION,
+                         felt_ratio=0.005 * 26.87 / TABLE_IV.x.coulomb)
+    with pytest.raises(ParameterError, match="felt_ratio"):
+        ControllerConfig(standstill=tiny)
+
+
+def test_design_figures():
+    """(S3) c = 1 - r F_c,d / F_b and x_engage = max(q/2, 4 sigma_f), by hand."""
+    aid = config().standstill
+    assert aid.share(5.0, 0) == pytest.approx(1.0 - 5.0 / 26.870, rel=1e-12)
+    a = math.exp(-1e-3 / 0.05)
+    sigma_f = NOISE[0] * math.sqrt((1 - a) / (1 + a))  # 0.05 count: white noise through the low-pass
+    assert aid.engage(0, 1e-3) == pytest.approx(max(0.5 * DEFAULT_RESOLUTION[0], 4 * sigma_f), rel=1e-12)
+    assert aid.engage(0, 1e-3) == 0.5 * DEFAULT_RESOLUTION[0]  # half a count dominates here
+
+
+@pytest.mark.parametrize("plant", ["zeta 0.1", "zeta 1"])
+def test_felt_breakaway_and_a_smooth_aid(plant):
+    """A 5 N/s ramp from rest along x: the base moves 5 mm at <= 10 N (today 22-28 N), but not
+    below the felt Coulomb friction (5 N, Table IV); while the push grows towards breakaway
+    (until the base has slid beyond the pre-sliding range, 3 F_b / sigma0) no period's
+    commanded force changes by more than 5 N."""
+    res = simulate(REAL, push_x(lambda t: 5.0 * np.maximum(t - REST, 0.0)), REST + 6.0, config(),
+                   friction=PLANTS[plant], encoders=Encoders())
+    moved = np.nonzero(res.position[:, 0] > 5e-3)[0]
+    assert len(moved)
+    start = res.push[moved[0], 0]
+    assert TABLE_IV.x.coulomb < start <= 10.0, start
+    sliding = np.nonzero(res.position[:, 0] > 3 * REAL.x.coulomb / STIFFNESS)[0][0]
+    assert np.abs(np.diff(res.force[:sliding, 0])).max() <= 5.0
+
+
+@pytest.mark.parametrize("plant", list(PLANTS))
+def test_quiet_at_rest_with_noise(plant):
+    """60 s without a push, half a count of encoder noise (three seeds): travel < 2 mm (no
+    creep, no false start) and commanded force <= 1 N RMS (today 8.4 N RMS on every plant)."""
+    for seed in range(3):
+        res = simulate(REAL, Operator(), 60.0, config(), friction=PLANTS[plant],
+                       encoders=Encoders(noise_std=NOISE, seed=seed))
+        assert np.linalg.norm(res.position[:, :2], axis=1).max() < 2e-3
+        assert force_rms(res, 0.0) <= 1.0
+
+
+@pytest.mark.parametrize("plant", list(PLANTS))
+def test_half_the_felt_coulomb_held_does_not_move_it(plant):
+    """2.5 N (half of Table IV's 5 N) held 10 s along x: the base moves < 2 mm (today 37 mm on
+    lightly damped bristles): only the pre-sliding deflection, 2.5 N F_b / F_t / sigma0."""
+    res = simulate(REAL, push_x(lambda t: np.where(t > REST, 2.5, 0.0)), REST + 10.0, config(),
+                   friction=PLANTS[plant])
+    assert np.abs(res.position[:, 0]).max() < 2e-3
+
+
+@pytest.mark.parametrize("plant", list(PLANTS))
+def test_a_tap_leaves_no_limit_cycle(plant):
+    """40 N for 0.2 s along x from rest: commanded force <= 1 N RMS from 1 s after the tap to
+    60 s (today 16-21 N RMS on lightly damped bristles)."""
+    res = simulate(REAL, push_x(lambda t: np.where((t > REST) & (t < REST + 0.2), 40.0, 0.0)), 60.0,
+                   config(), friction=PLANTS[plant])
+    assert res.position[-1, 0] > 5e-3  # the tap did move the base
+    assert force_rms(res, REST + 1.2) <= 1.0
+
+
+@pytest.mark.parametrize("plant", ["zeta 0.1", "zeta 1"])
+def test_a_push_released_mid_way_leaves_the_base_at_rest(plant):
+    """A push ramped at 5 N/s to 4 N (below the felt breakaway) and released: from 1 s after the
+    release the base is at rest (|v| < 1 mm/s, the benchmark's "starts to move") and has not
+    moved beyond its pre-sliding range."""
+    res = simulate(REAL, push_x(lambda t: np.where((t > REST) & (t < REST + 0.8), 5.0 * (t - REST), 0.0)),
+                   REST + 4.0, config(), friction=PLANTS[plant])
+    after = res.timepts >= REST + 1.8
+    assert np.abs(res.velocity[after, 0]).max() < 1e-3
+    assert np.abs(res.position[:, 0]).max() < 3 * REAL.x.coulomb / STIFFNESS
+
+
+@pytest.mark.slow
+def test_no_false_start_over_100_seeds():
+    """100 seeds x 60 s of half a count of encoder noise on the lightly damped bristles: no
+    motion > 5 mm (the requirement), commanded force <= 1 N RMS."""
+    for seed in range(100):
+        res = simulate(REAL, Operator(), 60.0, config(), friction=PLANTS["zeta 0.1"],
+                       encoders=Encoders(noise_std=NOISE, seed=seed))
+        assert np.linalg.norm(res.position[:, :2], axis=1).max() < 5e-3
+        assert force_rms(res, 0.0) <= 1.0
