@@ -1,4 +1,4 @@
-"""Benchmark: the push from rest, today's controller on a base with pre-sliding friction.
+"""Benchmark: the push from rest, on a base with pre-sliding friction, without and with the standstill aid.
 
 One command, ``python benchmarks/breakaway.py`` (``--json PATH`` to write the
 numbers). The simulated base is the decoupled plant of eq. (1) with Table I's
@@ -8,10 +8,16 @@ with LuGre bristles per axis (``ropod.plant.presliding``): stiffness
 (light) or 1 (critical); yaw stiffness chosen for the same breakaway in
 encoder counts as x. The controller is today's, ``ControllerConfig()``
 (Table III nominal, Table IV desired, safety features on), fed by the default
-encoders (4.6e-5 m, 2.3e-4 rad per count, no noise). Figures, each printed
-beside its target from the push-from-rest requirements, verdict computed:
+encoders (4.6e-5 m, 2.3e-4 rad per count, no noise); and the same with the
+standstill aid (``ControllerConfig(standstill=StandstillAid(...))``,
+``ropod.control.standstill``) whose bristle stiffness and breakaway are
+identified on the base by the slow force ramp (``measure_presliding``,
+x, y and yaw; once per stiffness on its lightly damped plant; the rigid base
+has no pre-sliding to identify and runs the aid identified at the default
+1e5 N/m). Every push starts after 1 s at rest. Figures, each printed beside
+its target from the push-from-rest requirements, verdict computed:
 
-(1) felt breakaway: the push, ramped from rest at 5 N/s (x, y and four
+(1) felt breakaway: the push, ramped from rest at 5 N/s (x, y and sixteen
     directions in the plane) or 0.5 N m/s (yaw), at which the base starts to
     move: the first period its true speed along the push exceeds
     ``START_SPEED`` (1 mm/s, or 1e-3 rad/s). Target <= 10 N, <= 1.5 N m.
@@ -22,6 +28,14 @@ beside its target from the push-from-rest requirements, verdict computed:
 (4) quiet at rest: no push for 60 s: travel and commanded force RMS, with
     ideal encoders and with half a count of Gaussian encoder noise (worst of
     five seeds). Targets < 2 mm and <= 1 N.
+(5) released: a push ramped at 5 N/s to 4 N (below the felt breakaway) and
+    let go: the largest speed from 1 s after (target < 1 mm/s, at rest); and
+    the largest change of the commanded force in one period while a push grows
+    towards breakaway (the x ramp of (1) until the base has slid 3 F_b / sigma0,
+    beyond the pre-sliding range): target <= 5 N.
+(6) once moving: the Section VIII felt mass, damping and Coulomb friction of x
+    (``measure_felt``, safety features off) with the aid over without it,
+    rigid and default-bristle base: target within 1 %.
 
 The benchmark reports; it does not gate: the exit code is 0 unless it crashes.
 """
@@ -39,11 +53,14 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ropod.control import ControllerConfig
+from ropod.analysis.felt import measure_felt
+from ropod.control import ControllerConfig, StandstillAid
+from ropod.identify.presliding import RampConfig, measure_presliding
 from ropod.params import AXES, TABLE_I, TABLE_IV
 from ropod.plant.decoupled import FrictionCurve
 from ropod.plant.presliding import DAMPING_RATIO_RANGE, STIFFNESS_RANGE, Bristles
 from ropod.plant.sensors import DEFAULT_RESOLUTION, Encoders
+from ropod.sim.base import SimulatedBase
 from ropod.sim.closed_loop import simulate
 from ropod.sim.operator import Operator
 
@@ -58,23 +75,47 @@ TARGET_RMS = 1.0                # N
 TARGET_CREEP = 2e-3             # m
 NOISE = tuple(0.5 * q for q in DEFAULT_RESOLUTION)  # (4): half a count of encoder noise, per axis
 NOISE_SEEDS = 5
-DIRECTIONS_DEG = (0.0, 30.0, 60.0, 90.0, 135.0, 225.0)
+DIRECTIONS_DEG = tuple(22.5 * k for k in range(16))
+REST = 1.0                      # s at rest before every push (the aid takes its rest position)
+RELEASE = 4.0                   # N: the push released mid-way (5)
+TARGET_STEP = 5.0               # N per period (5)
+TARGET_RELEASED_SPEED = 1e-3    # m/s (5)
+TARGET_FELT = 0.01              # (6) relative
 # yaw bristles: the same breakaway in counts as x (Coulomb over count, yaw against x)
 YAW_SCALE = (REAL.phi.coulomb / DEFAULT_RESOLUTION[2]) / (REAL.x.coulomb / DEFAULT_RESOLUTION[0])
 
 
-def plants() -> list[tuple[str, dict | None]]:
-    """(label, friction curves) of the plants measured: rigid, then sigma0 x damping ratio."""
-    out = [("rigid", None)]
-    for stiffness in (STIFFNESS_RANGE[0], 1e5, STIFFNESS_RANGE[1]):
+STIFFNESSES = (STIFFNESS_RANGE[0], 1e5, STIFFNESS_RANGE[1])
+
+
+def bristle_curves(stiffness: float, ratio: float) -> dict:
+    curves = {}
+    for name in AXES:
+        k = stiffness * (YAW_SCALE if name == "phi" else 1.0)
+        curves[name] = FrictionCurve(bristles=Bristles.with_damping_ratio(k, ratio, REAL.axis(name).mass))
+    return curves
+
+
+def plants() -> list[tuple[str, float, dict | None]]:
+    """(label, sigma0 of x, friction curves) of the plants measured: rigid, then sigma0 x damping ratio."""
+    out = [("rigid", 1e5, None)]
+    for stiffness in STIFFNESSES:
         for ratio in DAMPING_RATIO_RANGE:
-            curves = {}
-            for name in AXES:
-                ax = REAL.axis(name)
-                k = stiffness * (YAW_SCALE if name == "phi" else 1.0)
-                curves[name] = FrictionCurve(bristles=Bristles.with_damping_ratio(k, ratio, ax.mass))
-            out.append((f"{stiffness:.0e} N/m, zeta {ratio:g}", curves))
+            out.append((f"{stiffness:.0e} N/m, zeta {ratio:g}", stiffness, bristle_curves(stiffness, ratio)))
     return out
+
+
+def identified_aid(stiffness: float) -> StandstillAid:
+    """The standstill aid with sigma0 and F_b identified by the slow ramp on the lightly damped base."""
+    curves = bristle_curves(stiffness, DAMPING_RATIO_RANGE[0])
+    fits = []
+    for i, name in enumerate(AXES):
+        base = SimulatedBase(REAL, curves, encoders=Encoders())
+        ramp = RampConfig(rate=0.4 if name == "phi" else 2.0, max_force=3 * REAL.axis(name).coulomb,
+                          travel=50 * DEFAULT_RESOLUTION[i])
+        fits.append(measure_presliding(base, name, DEFAULT_RESOLUTION[i], ramp))
+    return StandstillAid(stiffness=tuple(f.stiffness for f in fits), breakaway=tuple(f.breakaway for f in fits),
+                         resolution=DEFAULT_RESOLUTION)
 
 
 def push_along(direction: np.ndarray, profile) -> Operator:
@@ -83,34 +124,49 @@ def push_along(direction: np.ndarray, profile) -> Operator:
     return Operator(push=f)
 
 
-def breakaway(friction, direction: np.ndarray, axis_rate: float, start_speed: float) -> tuple[float, float]:
+def breakaway(config, friction, direction: np.ndarray, axis_rate: float, start_speed: float,
+              slide: float = math.inf) -> tuple[float, float, float]:
     """The push magnitude at which the speed along ``direction`` first exceeds ``start_speed``,
-    and at which the travel along it first exceeds START_TRAVEL (NaN: not within the ramp)."""
-    duration = 40.0 / axis_rate * (0.5 if direction[2] else 1.0) + 1.0
-    res = simulate(REAL, push_along(direction, lambda t: axis_rate * t), duration, CONFIG, friction=friction)
+    and at which the travel along it first exceeds START_TRAVEL (NaN: not within the ramp); and
+    the largest change of the commanded force in one period before the travel exceeds ``slide``."""
+    duration = REST + 40.0 / axis_rate * (0.5 if direction[2] else 1.0) + 1.0
+    res = simulate(REAL, push_along(direction, lambda t: axis_rate * np.maximum(t - REST, 0.0)), duration, config,
+                   friction=friction)
     out = []
-    for signal, threshold in ((res.velocity @ direction, start_speed), (res.position @ direction, START_TRAVEL)):
+    along = res.position @ direction
+    for signal, threshold in ((res.velocity @ direction, start_speed), (along, START_TRAVEL)):
         moving = np.nonzero(signal > threshold)[0]
         out.append(float(np.linalg.norm(res.push[moving[0]])) if len(moving) else math.nan)
-    return out[0], out[1]
+    slid = np.nonzero(along > slide)[0]
+    end = slid[0] if len(slid) else len(along)
+    out.append(float(np.abs(np.diff(res.force[:end] @ direction)).max()) if end > 1 else 0.0)
+    return out[0], out[1], out[2]
 
 
-def after_tap(friction) -> float:
-    res = simulate(REAL, push_along(np.array([1.0, 0, 0]), lambda t: np.where(t < TAP[1], TAP[0], 0.0)), 60.0,
-                   CONFIG, friction=friction)
-    late = res.timepts >= TAP[1] + 1.0
+def after_tap(config, friction) -> float:
+    tap = lambda t: np.where((t > REST) & (t < REST + TAP[1]), TAP[0], 0.0)  # noqa: E731
+    res = simulate(REAL, push_along(np.array([1.0, 0, 0]), tap), 60.0, config, friction=friction)
+    late = res.timepts >= REST + TAP[1] + 1.0
     return float(np.sqrt(np.mean(np.sum(res.force[late, :2] ** 2, axis=1))))
 
 
-def creep(friction) -> float:
+def creep(config, friction) -> float:
     half = 0.5 * TABLE_IV.x.coulomb
-    res = simulate(REAL, push_along(np.array([1.0, 0, 0]), lambda t: np.full_like(t, half)), 10.0, CONFIG,
-                   friction=friction)
+    res = simulate(REAL, push_along(np.array([1.0, 0, 0]), lambda t: np.where(t > REST, half, 0.0)), REST + 10.0,
+                   config, friction=friction)
     return float(np.abs(res.position[:, 0]).max())
 
 
-def quiet(friction, encoders: Encoders | None = None) -> tuple[float, float]:
-    res = simulate(REAL, Operator(), 60.0, CONFIG, friction=friction, encoders=encoders)
+def released(config, friction) -> float:
+    """(5): the largest speed along x from 1 s after a push ramped to RELEASE N is let go."""
+    let_go = REST + RELEASE / RAMP_RATE[0]
+    ramp = lambda t: np.where((t > REST) & (t < let_go), RAMP_RATE[0] * (t - REST), 0.0)  # noqa: E731
+    res = simulate(REAL, push_along(np.array([1.0, 0, 0]), ramp), let_go + 3.0, config, friction=friction)
+    return float(np.abs(res.velocity[res.timepts >= let_go + 1.0, 0]).max())
+
+
+def quiet(config, friction, encoders: Encoders | None = None) -> tuple[float, float]:
+    res = simulate(REAL, Operator(), 60.0, config, friction=friction, encoders=encoders)
     travel = float(np.linalg.norm(res.position[:, :2], axis=1).max())
     return travel, float(np.sqrt(np.mean(np.sum(res.force[:, :2] ** 2, axis=1))))
 
@@ -120,30 +176,48 @@ def verdict(value: float, target: float, below: bool = True) -> str:
     return "[green]meets[/green]" if ok and math.isfinite(value) else "[red]misses[/red]"
 
 
-def main(json_path: Optional[Path] = typer.Option(None, "--json", help="write all numbers to this file")) -> None:
-    console = Console(width=150)
-    t0 = time.perf_counter()
-    rows = []
-    for label, friction in plants():
-        row = {"plant": label}
-        for i, name in enumerate(AXES):
-            row[f"breakaway_{name}"], row[f"travel_5mm_{name}"] = breakaway(friction, np.eye(3)[i], RAMP_RATE[i],
-                                                                            START_SPEED[i])
-        row["breakaway_directions_N"] = {
-            f"{deg:g}": breakaway(friction, np.array([math.cos(math.radians(deg)), math.sin(math.radians(deg)), 0.0]),
-                                  RAMP_RATE[0], START_SPEED[0])[0] for deg in DIRECTIONS_DEG}
-        row["tap_force_rms_N"] = after_tap(friction)
-        row["creep_m"] = creep(friction)
-        row["rest_travel_m"], row["rest_force_rms_N"] = quiet(friction)
-        noisy = np.array([quiet(friction, Encoders(noise_std=NOISE, seed=seed)) for seed in range(NOISE_SEEDS)])
-        row["noisy_rest_travel_m"], row["noisy_rest_force_rms_N"] = (float(v) for v in noisy.max(axis=0))
-        rows.append(row)
-    table = Table(title="Push from rest, today's controller (Table I base, default encoders)")
+def measure_row(label: str, config: ControllerConfig, stiffness: float, friction) -> dict:
+    row = {"plant": label}
+    slide = 3.0 * REAL.x.coulomb / stiffness  # (5): beyond the pre-sliding range of x
+    for i, name in enumerate(AXES):
+        row[f"breakaway_{name}"], row[f"travel_5mm_{name}"], step = breakaway(
+            config, friction, np.eye(3)[i], RAMP_RATE[i], START_SPEED[i], slide if i == 0 else math.inf)
+        if i == 0:
+            row["max_step_N"] = step
+    directions = {f"{deg:g}": breakaway(config, friction, np.array(
+        [math.cos(math.radians(deg)), math.sin(math.radians(deg)), 0.0]), RAMP_RATE[0], START_SPEED[0])[:2]
+        for deg in DIRECTIONS_DEG}
+    row["breakaway_directions_N"] = {k: v[0] for k, v in directions.items()}
+    row["travel_5mm_directions_N"] = {k: v[1] for k, v in directions.items()}
+    row["tap_force_rms_N"] = after_tap(config, friction)
+    row["creep_m"] = creep(config, friction)
+    row["released_speed_m_s"] = released(config, friction)
+    row["rest_travel_m"], row["rest_force_rms_N"] = quiet(config, friction)
+    noisy = np.array([quiet(config, friction, Encoders(noise_std=NOISE, seed=seed)) for seed in range(NOISE_SEEDS)])
+    row["noisy_rest_travel_m"], row["noisy_rest_force_rms_N"] = (float(v) for v in noisy.max(axis=0))
+    return row
+
+
+def felt_ratios(aid: StandstillAid) -> dict:
+    """(6) felt x (mass, damping, Coulomb) with the aid over without it, Section VIII protocol."""
+    out = {}
+    for label, friction in (("rigid", None), ("1e+05 N/m, zeta 0.1", bristle_curves(1e5, DAMPING_RATIO_RANGE[0]))):
+        felt = [measure_felt(REAL, ControllerConfig(standstill=s).without_safety(), "x", friction=friction)
+                for s in (None, aid)]
+        out[label] = {name: getattr(felt[1], name).value / getattr(felt[0], name).value
+                      for name in ("mass", "damping", "coulomb")}
+    return out
+
+
+def table_of(title: str, rows: list[dict]) -> Table:
+    table = Table(title=title)
     for col in ("bristles", "start x (N)", "y (N)", "yaw (N m)", "worst dir. (N)", "5 mm x / y (N)",
-                "tap RMS (N)", "creep (mm)", "rest mm / N", "noisy rest mm / N"):
+                "5 mm worst dir. (N)", "step (N)", "tap RMS (N)", "creep (mm)", "released (mm/s)",
+                "noisy rest mm / N"):
         table.add_column(col)
     for r in rows:
         worst = max(r["breakaway_directions_N"].values())
+        worst5 = max(r["travel_5mm_directions_N"].values())
         table.add_row(
             r["plant"],
             f"{r['breakaway_x']:.2f} {verdict(r['breakaway_x'], TARGET_BREAKAWAY[0], False)}",
@@ -151,29 +225,51 @@ def main(json_path: Optional[Path] = typer.Option(None, "--json", help="write al
             f"{r['breakaway_phi']:.3f} {verdict(r['breakaway_phi'], TARGET_BREAKAWAY[2], False)}",
             f"{worst:.2f} {verdict(worst, TARGET_BREAKAWAY[0], False)}",
             f"{r['travel_5mm_x']:.1f} / {r['travel_5mm_y']:.1f}",
+            f"{worst5:.2f} {verdict(worst5, TARGET_BREAKAWAY[0], False)}",
+            f"{r['max_step_N']:.2f} {verdict(r['max_step_N'], TARGET_STEP, False)}",
             f"{r['tap_force_rms_N']:.2f} {verdict(r['tap_force_rms_N'], TARGET_RMS, False)}",
             f"{1e3 * r['creep_m']:.2f} {verdict(r['creep_m'], TARGET_CREEP)}",
-            f"{1e3 * r['rest_travel_m']:.3f} / {r['rest_force_rms_N']:.3f} "
-            f"{verdict(max(r['rest_travel_m'] / TARGET_CREEP, r['rest_force_rms_N'] / TARGET_RMS), 1.0)}",
+            f"{1e3 * r['released_speed_m_s']:.3f} {verdict(r['released_speed_m_s'], TARGET_RELEASED_SPEED)}",
             f"{1e3 * r['noisy_rest_travel_m']:.3f} / {r['noisy_rest_force_rms_N']:.3f} "
             f"{verdict(max(r['noisy_rest_travel_m'] / TARGET_CREEP, r['noisy_rest_force_rms_N'] / TARGET_RMS), 1.0)}",
         )
-    console.print(table)
+    return table
+
+
+def main(json_path: Optional[Path] = typer.Option(None, "--json", help="write all numbers to this file")) -> None:
+    console = Console(width=190)
+    t0 = time.perf_counter()
+    aids = {k: identified_aid(k) for k in STIFFNESSES}
+    console.print("identified (sigma0 x, y, yaw; F_b x, y, yaw): " + "; ".join(
+        f"{k:.0e}: {tuple(round(v, 1) for v in a.stiffness)}, {tuple(round(v, 3) for v in a.breakaway)}"
+        for k, a in aids.items()))
+    results = {"today": [], "aid": []}
+    for label, stiffness, friction in plants():
+        results["today"].append(measure_row(label, CONFIG, stiffness, friction))
+        results["aid"].append(measure_row(label, ControllerConfig(standstill=aids[stiffness]), stiffness, friction))
+    console.print(table_of("Push from rest, today's controller (Table I base, default encoders)", results["today"]))
+    console.print(table_of("Push from rest, with the standstill aid (sigma0, F_b identified on the base)",
+                           results["aid"]))
     console.print("start: speed along the push first above 1 mm/s; 5 mm: push when the travel along it "
-                  "first exceeds 5 mm; tap RMS: commanded force 1-60 s after a 40 N, 0.2 s tap; creep: "
-                  "travel in 10 s under half the felt Coulomb force; rest: 60 s with no push; noisy rest: the "
-                  f"same with half a count of encoder noise, worst of {NOISE_SEEDS} seeds.")
+                  "first exceeds 5 mm (16 directions in the plane for 'dir.'); step: largest change of the x "
+                  "force in one period while the x ramp grows, until the base slid 3 F_b / sigma0; tap RMS: "
+                  "commanded force 1-60 s after a 40 N, 0.2 s tap; creep: travel in 10 s under half the felt "
+                  f"Coulomb force; released: largest speed from 1 s after a push ramped to {RELEASE:g} N is let go; "
+                  f"noisy rest: 60 s with no push and half a count of encoder noise, worst of {NOISE_SEEDS} seeds.")
     console.print(f"targets: breakaway <= {TARGET_BREAKAWAY[0]:g} N (x, y, every direction), <= "
-                  f"{TARGET_BREAKAWAY[2]:g} N m (yaw); tap RMS <= {TARGET_RMS:g} N; creep and rest travel "
-                  f"< {1e3 * TARGET_CREEP:g} mm; rest RMS <= {TARGET_RMS:g} N. 'starts to move': speed along "
-                  f"the push > {START_SPEED[0]:g} m/s (rad/s). Ramps {RAMP_RATE[0]:g} N/s, yaw "
-                  f"{RAMP_RATE[2]:g} N m/s.")
-    console.print("directions (deg): " + "; ".join(
-        f"{r['plant']}: " + ", ".join(f"{k} {v:.1f}" for k, v in r["breakaway_directions_N"].items())
-        for r in rows))
+                  f"{TARGET_BREAKAWAY[2]:g} N m (yaw); step <= {TARGET_STEP:g} N; tap RMS <= {TARGET_RMS:g} N; "
+                  f"creep and rest travel < {1e3 * TARGET_CREEP:g} mm; released < {1e3 * TARGET_RELEASED_SPEED:g} "
+                  f"mm/s; rest RMS <= {TARGET_RMS:g} N. Ramps {RAMP_RATE[0]:g} N/s, yaw {RAMP_RATE[2]:g} N m/s.")
+    felt = felt_ratios(aids[1e5])
+    for label, ratios in felt.items():
+        console.print(f"felt x with the aid / without ({label}): " + ", ".join(
+            f"{k} {v:.5f} {verdict(abs(v - 1.0), TARGET_FELT, False)}" for k, v in ratios.items()))
     console.print(f"wall time {time.perf_counter() - t0:.1f} s")
     if json_path is not None:
-        json_path.write_text(json.dumps(rows, indent=2))
+        json_path.write_text(json.dumps({"identified": {f"{k:g}": {"stiffness": tuple(a.stiffness),
+                                                                   "breakaway": tuple(a.breakaway)}
+                                                        for k, a in aids.items()},
+                                         **results, "felt_ratio_x": felt}, indent=2))
         console.print(f"wrote {json_path}")
 
 
