@@ -151,6 +151,7 @@ class StandstillAid:
         return self._axis('breakaway', axis) / self._axis('stiffness', axis) + 2.0 * self._axis('resolution', axis)
 
     def filter_pole(self, dt: float) -> float:
+        """a = exp(-dt / filter_time): the position low-pass's pole per period."""
         return math.exp(-check_positive("dt", dt) / self.filter_time)
 
     def check_for(self, coulomb_desired) -> None:
@@ -159,12 +160,8 @@ class StandstillAid:
             if not self.share(f, i) < 0.95:
                 raise ParameterError(
                     f"standstill.felt_ratio = {self.felt_ratio!r}: the aid's share c = 1 - r F_c,d / F_b = "
-                    f"{self.share(f, i):.4g} on axis {i} must be < 0.95 (its loop gain; a 5 % error of "
+                    f"{self.share(f, i):.4g} on axis {('x', 'y', 'phi')[i]} must be < 0.95 (its loop gain; a 5 % error of "
                     "the identified stiffness would make it unstable)")
-
-    def hidden(self, axis: int) -> bool:
-        """Whether the push is invisible before sliding: sigma0 q / 2 > F_b (no reading changes)."""
-        return 0.5 * self._axis('stiffness', axis) * self._axis('resolution', axis) > self._axis('breakaway', axis)
 
 
 __all__ = ["NOISE_SIGMAS", "Phase", "SLIDE_DEFLECTIONS", "StandstillAid"]
