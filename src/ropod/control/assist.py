@@ -41,11 +41,23 @@ F_c,n,i s_i with s the gradient of the 4-norm of u = v / deadband,
 s_i = u_i^3 / |u|_4^3 (the ramp u inside), instead of sgn(v_i) per axis. Along
 one axis the two agree; off-axis the per-axis sum is the largest convex friction
 the axes' levels allow and over-compensates whenever the rim speeds mix.
+
+The wheel ceiling (:func:`wheel_ceiling_levels`, ``control/step.py``
+``wheel_ceiling``): the twist friction never claims more power than wheels at
+the least levels that carry every axis' nominal level would dissipate,
+sum_j c_j |J_j v| with c the least-norm levels >= 0 with sum_j c_j |J_ji| >=
+F_c,n,i. Along each axis the ceiling is at or above the axis' level (nothing
+changes there); in a pivot about wheels whose rims are at rest, those wheels
+dissipate nothing and the ceiling takes out what the twist claimed for them
+(docs/safety.md).
 """
 
 from __future__ import annotations
 
 import math
+
+import numpy as np
+from scipy.optimize import minimize
 
 from .._jit import njit_inline
 
@@ -83,3 +95,25 @@ def sustain_factor(ratio, lower, upper):
     if ratio <= lower:
         return 0.0
     return 0.5 * (1.0 - math.cos(math.pi * (ratio - lower) / (upper - lower)))
+
+
+def wheel_ceiling_levels(twist_to_rim, coulomb) -> np.ndarray:
+    """The wheel ceiling's levels c (N per wheel): the least-norm c >= 0 whose friction along
+    every axis, sum_j c_j |J_ji|, is at least the nominal level ``coulomb`` (N, N, N m).
+
+    twist_to_rim: (n_wheels, 3) rows J_j. The levels are raised by the last rounding so that
+    every axis' constraint holds with a margin of 1e-12 (the ceiling then never acts on a motion
+    along an axis, whatever the kernel's rounding of the rim speeds).
+    """
+    A = np.abs(np.asarray(twist_to_rim, dtype=float)).T
+    F = np.asarray(coulomb, dtype=float)
+    used = A.sum(axis=1) > 0.0
+    start = np.full(A.shape[1], F.max() / max(A.sum(axis=0).min(), 1e-12))
+    result = minimize(lambda c: c @ c, start, jac=lambda c: 2.0 * c, method="SLSQP",
+                      bounds=[(0.0, None)] * A.shape[1],
+                      constraints=[{"type": "ineq", "fun": lambda c: A[used] @ c - F[used], "jac": lambda c: A[used]}],
+                      options={"ftol": 1e-14, "maxiter": 200})
+    c = np.maximum(result.x, 0.0)
+    carried = A[used] @ c
+    shortfall = np.max(F[used] / np.where(carried > 0.0, carried, np.inf), initial=1.0)
+    return c * (max(1.0, shortfall) * (1.0 + 1e-12))

@@ -32,7 +32,7 @@ from ..params import (
 )
 from .admittance import PositionController
 from .allocation import WheelLimits
-from .assist import faded
+from .assist import faded, wheel_ceiling_levels
 from .force_feedback import check_force_feedback_design
 from .impedance import check_impedance_design
 from .records import LAWS, WHEEL, Law, params_record, records
@@ -135,7 +135,7 @@ class ControllerConfig:
     position_controller: tuple[PositionController, ...] | PositionController | None = None
     speed_fade: tuple[float, float] | None = (0.75, 1.25)
     yaw_rate_fade: tuple[float, float] | None = (0.3, 0.8)
-    sustain: tuple[float, float] | None = (0.5, 0.9)
+    sustain: tuple[float, float] | None = (0.6, 1.0)
     twist_friction: bool = True
     hold_bandwidth_hz: float | None = 3.5
     accel_limit: float | None = 0.5
@@ -313,6 +313,8 @@ class ControllerConfig:
         if self.wheel_nominal is not None:
             W["coulomb_nominal"] = self.wheel_nominal.coulomb
             W["deadband"] = self.wheel_nominal.deadband
+        elif self.twist_friction:  # the twist friction's wheel ceiling (control/assist.py)
+            W["coulomb_nominal"] = wheel_ceiling_levels(g.twist_to_rim, [a.coulomb for a in self.nominal])
         return W
 
     def without_safety(self) -> "ControllerConfig":

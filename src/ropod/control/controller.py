@@ -82,6 +82,7 @@ class CompliantController:
         new = dataclasses.replace(self.config, nominal=nominal)
         if not self.active:
             self.config, self.params = new, new.kernel_params()
+            self.wheels["coulomb_nominal"] = new.wheel_table()["coulomb_nominal"]
             return
         self._old_params = self.params
         self.config, self.params = new, new.kernel_params()
@@ -143,6 +144,8 @@ class CompliantController:
             state, wheels = self.kernel_state.copy(), self.wheels.copy()
             self._update(self._old_params, state, wheels, t, position, self._io)
             old = self._out.copy()
+            # the new nominal's wheel ceiling (control/assist.py) from this period on
+            self.wheels["coulomb_nominal"] = wheels["coulomb_nominal"] = self.config.wheel_table()["coulomb_nominal"]
             self.fault = self._update(self.params, self.kernel_state, self.wheels, t, position, self._io)
             self._old_params = None
             if self.fault == Fault.NONE:

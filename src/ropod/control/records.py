@@ -111,7 +111,7 @@ WHEEL = np.dtype([
     ("max_force", np.float64),               # N along the drive
     ("max_power", np.float64),               # W (inf: none)
     ("rim_speed_margin", np.float64),        # m/s added to the estimated rim speed (quantisation)
-    ("coulomb_nominal", np.float64),         # (W1) c_n,j along the drive (N)
+    ("coulomb_nominal", np.float64),         # (W1) c_n,j along the drive (N); else the twist friction's ceiling
     ("deadband", np.float64),                # (W1) rim speed of the friction sign's ramp (m/s)
     # per period, written by the kernel
     ("rim_speed", np.float64),               # |rim speed| judged for the coming period (m/s)

@@ -138,8 +138,14 @@ def nominal_friction(p, s, W, i, wheel_model):
         return wheel_friction(p, s, W, i)
     if not p.twist_friction:
         return p.coulomb_nominal[i] * friction_sign(s.vel_law[i], p.deadband[i])
-    # the Coulomb friction of the whole twist, direction kept (control/assist.py): the
-    # gradient of the p-norm of the speeds in deadband units, the plain ramp inside it
+    return twist_friction(p, s, i) * wheel_ceiling(p, s, W)
+
+
+@njit_inline
+def twist_friction(p, s, i):
+    """F_c,n,i s_i(nu): the Coulomb friction of the whole twist on axis i, direction kept
+    (control/assist.py): the gradient of the p-norm of the speeds in deadband units, the
+    plain ramp inside it."""
     norm_p = 0.0
     for l in range(3):
         norm_p += (s.vel_law[l] / max(p.deadband[l], MIN_DEADBAND)) ** FRICTION_NORM
@@ -147,6 +153,27 @@ def nominal_friction(p, s, W, i, wheel_model):
     if norm_p <= 1.0:
         return p.coulomb_nominal[i] * u
     return p.coulomb_nominal[i] * u ** (FRICTION_NORM - 1) / norm_p ** (1.0 - 1.0 / FRICTION_NORM)
+
+
+@njit_inline
+def wheel_ceiling(p, s, W):
+    """The wheel ceiling's factor in (0, 1] on the twist friction (control/assist.py).
+
+    The twist friction's power sum_i F_c,n,i s_i v_i is held at or below sum_j c_j |J_j v|,
+    c_j the least-norm wheel levels that carry every axis' nominal level (``W.coulomb_nominal``,
+    :func:`~ropod.control.assist.wheel_ceiling_levels`); 1 without wheels.
+    """
+    if W.shape[0] == 0:
+        return 1.0
+    ceiling = 0.0
+    for j in range(W.shape[0]):
+        w = W[j]
+        ceiling += w.coulomb_nominal * abs(w.twist_to_rim[0] * s.vel_law[0] + w.twist_to_rim[1] * s.vel_law[1]
+                                           + w.twist_to_rim[2] * s.vel_law[2])
+    power = 0.0
+    for i in range(3):
+        power += twist_friction(p, s, i) * s.vel_law[i]
+    return ceiling / power if power > ceiling else 1.0
 
 
 @njit_inline
