@@ -7,6 +7,11 @@ x, y only), the default configuration (safety layer on). After the release
 (t = 2.2 s) the base must be at rest (planar speed < 1 cm/s, yaw rate < 0.02
 rad/s) within 3 s and stay there for the next second, and its yaw rate never
 exceeds 1 rad/s. The runs use the generic compiled kernel (a few ms each).
+
+The whole criterion (100 bases x 3 laws x 2 configurations, about 40 s) is
+``-m slow``; the default suite runs the 12 bases of those 100 that kept pivoting
+about their stuck wheels before the wheel ceiling and the sustain rule's ramp of
+(0.6, 1.0) (docs/safety.md), the hardest of the set, and 2 that stopped already.
 """
 
 import math
@@ -15,30 +20,33 @@ import numpy as np
 import pytest
 
 from ropod.analysis import coupling as cp
+from ropod.control.assist import wheel_ceiling_levels
 from ropod.sim.closed_loop import simulate
 
 LAWS = ("impedance", "admittance", "force-feedback")
 N_BASES, SPREAD, SEED = 100, 0.3, 14
+# of the 100: the bases that kept pivoting after the release before the wheel ceiling
+# (0, 6, 9, 13, 21, 23, 24, 42, 43, 52, 77, 95) and two that always stopped (1, 2)
+HARD_BASES = (0, 1, 2, 6, 9, 13, 21, 23, 24, 42, 43, 52, 77, 95)
 RELEASE = 0.2 + 2.0  # translational_push: starts at 0.2 s, lasts 2 s
 WITHIN, STAY = 3.0, 1.0  # s to come to rest after the release; s it must stay at rest
 REST_SPEED, REST_YAW_RATE = 0.01, 0.02  # m/s, rad/s (the issue's "at rest")
 PEAK_YAW_RATE = 1.0  # rad/s
 
 
-@pytest.fixture(scope="module")
-def let_go():
-    """(law, configuration) -> arrays over the bases: stopped (bool), peak |yaw rate| (rad/s)."""
+def let_go_runs(which):
+    """(law, configuration) -> arrays over the bases ``which``: stopped (bool), peak |yaw rate| (rad/s)."""
     rng = np.random.default_rng(SEED)
     factors = rng.uniform(1.0 - SPREAD, 1.0 + SPREAD, size=(N_BASES, 3))
     directions = rng.uniform(-math.pi, math.pi, size=N_BASES)
-    bases = [cp.coupled_base(u) for u in factors]
+    bases = [cp.coupled_base(factors[b]) for b in which]
     out = {}
     for law in LAWS:
         for configuration in cp.CONFIGURATIONS:
             config = cp.coupling_config(configuration, law=law)
             stopped, peak = [], []
-            for base, direction in zip(bases, directions):
-                r = simulate(None, cp.translational_push(float(direction)), RELEASE + WITHIN + STAY, config,
+            for base, b in zip(bases, which):
+                r = simulate(None, cp.translational_push(float(directions[b])), RELEASE + WITHIN + STAY, config,
                              plant=base, record_every=10)
                 after = r.timepts >= RELEASE + WITHIN
                 v = r.velocity
@@ -49,32 +57,70 @@ def let_go():
     return out
 
 
-@pytest.mark.parametrize("configuration", cp.CONFIGURATIONS)
-@pytest.mark.parametrize("law", LAWS)
-def test_yaw_rate_never_exceeds_one_radian_per_second(let_go, law, configuration):
-    # Issue acceptance (before: 2.4-3.5 rad/s on such bases). The yaw-rate fade ends at
-    # 0.8 rad/s on every axis; measured peak 0.62 rad/s (x, y, yaw), 0.11-0.17 rad/s with the
-    # heading held (x, y), over the 600 runs.
-    _, peak = let_go[(law, configuration)]
+@pytest.fixture(scope="module")
+def hard_bases():
+    return let_go_runs(HARD_BASES)
+
+
+@pytest.fixture(scope="module")
+def all_bases():
+    return let_go_runs(range(N_BASES))
+
+
+CASES = [(law, configuration) for law in LAWS for configuration in cp.CONFIGURATIONS]
+
+
+@pytest.mark.parametrize("law, configuration", CASES)
+def test_hard_bases_stop_within_three_seconds_and_turn_below_one_radian_per_second(hard_bases, law,
+                                                                                  configuration):
+    # Issue acceptance on the representative subset (module docstring). Before the wheel ceiling
+    # these 12 bases kept pivoting at 0.1-0.2 m/s, 0.3-0.4 rad/s with yaw compliant.
+    stopped, peak = hard_bases[(law, configuration)]
+    assert stopped.all(), f"{np.count_nonzero(stopped)} of {len(HARD_BASES)} at rest"
     assert peak.max() <= PEAK_YAW_RATE
 
 
-NOT_MET = pytest.mark.xfail(strict=True, reason=(
-    "not met yet: measured at rest in 69 (x, y, yaw) and 97 (x, y; the other 3 stop later) of 100 "
-    "for impedance, 78 (x, y, yaw) for admittance; the others keep pivoting about stuck wheels at "
-    "0.1-0.2 m/s, 0.3-0.4 rad/s, where the per-axis nominal friction exceeds the base's and biases "
-    "the estimated push (docs/safety.md)"))
-
-
-@pytest.mark.parametrize("law, configuration", [
-    pytest.param("impedance", "xyphi", marks=NOT_MET), pytest.param("impedance", "xy", marks=NOT_MET),
-    pytest.param("admittance", "xyphi", marks=NOT_MET), ("admittance", "xy"),
-    ("force-feedback", "xyphi"), ("force-feedback", "xy")])
-def test_at_rest_within_three_seconds_of_the_release(let_go, law, configuration):
-    # Issue acceptance. Met (100 of 100): admittance x, y (heading held; 82 before the hold) and
-    # force feedback in both configurations.
-    stopped, _ = let_go[(law, configuration)]
+@pytest.mark.slow
+@pytest.mark.parametrize("law, configuration", CASES)
+def test_all_hundred_bases_stop_within_three_seconds_and_turn_below_one_radian_per_second(all_bases, law,
+                                                                                         configuration):
+    # Issue acceptance, the whole criterion. Measured: 100 of 100 at rest for every law and
+    # configuration (before the wheel ceiling: impedance 69 / 97, admittance 78 / 100 for
+    # x, y, yaw / x, y); peak yaw rate 0.54-0.56 rad/s with yaw compliant, 0.11-0.17 held.
+    stopped, peak = all_bases[(law, configuration)]
     assert stopped.all(), f"{np.count_nonzero(stopped)} of {N_BASES} at rest"
+    assert peak.max() <= PEAK_YAW_RATE
+
+
+def test_wheel_ceiling_levels_are_the_least_norm_levels_that_carry_each_axis():
+    # On the default base (rows J_j = (-0.866, 0.5, 0.2), (0, -1, 0.2), (0.866, 0.5, 0.2)) the
+    # x axis is carried by the front wheels only: c_0 = c_2 = F_x / (2 cos 30 deg) = F_x / sqrt(3);
+    # y then needs the rear wheel's c_1 = F_y - (c_0 + c_2) sin 30 deg = F_y - F_x / sqrt(3);
+    # yaw is then carried with room to spare, R (c_0 + c_1 + c_2) = 8.18 > 4.61 N m. Least norm:
+    # moving mass from c_1 to c_0 + c_2 keeps y but costs 2 c_0 - c_1 > 0 per unit. 1e-9:
+    # the solver's tolerance (ftol 1e-14 on the squared norm) and the 1e-12 margin.
+    config = cp.coupling_config("xyphi")
+    f_x, f_y, f_phi = (a.coulomb for a in config.nominal)
+    J = np.asarray(config.geometry.twist_to_rim)
+    c = wheel_ceiling_levels(J, (f_x, f_y, f_phi))
+    expected = (f_x / math.sqrt(3.0), f_y - f_x / math.sqrt(3.0), f_x / math.sqrt(3.0))
+    np.testing.assert_allclose(c, expected, rtol=1e-9)
+    carried = np.abs(J).T @ c
+    assert np.all(carried >= (f_x, f_y, f_phi))  # never acts on a motion along an axis
+    np.testing.assert_allclose(config.wheel_table()["coulomb_nominal"], expected, rtol=1e-9)
+
+
+def test_set_nominal_moves_the_wheel_ceiling_with_the_nominal():
+    # The ceiling is derived from the nominal: a new nominal (set_nominal) brings its own.
+    import dataclasses
+    from ropod.control.controller import CompliantController
+    from ropod.params import RobotParams
+    config = cp.coupling_config("xyphi")
+    heavier = RobotParams(*(dataclasses.replace(a, coulomb=1.1 * a.coulomb) for a in config.nominal))
+    controller = CompliantController(config)
+    controller.set_nominal(heavier)
+    np.testing.assert_allclose(controller.wheels["coulomb_nominal"],
+                               1.1 * config.wheel_table()["coulomb_nominal"], rtol=1e-9)
 
 
 # felt walk x on the even base with the safety layer on, measured on the tree before the
