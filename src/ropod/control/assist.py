@@ -33,7 +33,8 @@ w = (F_hat - M_d a) . e' / sum F_c,d |e'| (compliant axes, e' = v - v_ref) is >=
 whenever the base behaves as the felt one (pushed, held, eased off or coasting),
 and below 1 when it keeps moving that the push and its own slowing down do not
 explain. The aid of x and y fades out along a half cosine as w falls through the
-rule's (upper, lower).
+rule's (upper, lower), (1.0, 0.6) by default: full aid where the felt base's
+identity w >= 1 holds.
 
 Friction along the twist (``ControllerConfig.twist_friction``, in
 ``control/step.py`` ``nominal_friction``): the nominal Coulomb friction
