@@ -104,6 +104,8 @@ class CompliantController:
         if self.active and self._old_params is None:  # two changes in one period: the applied one is the old
             self._old_params = self.params
         self.config, self.params = config, config.kernel_params()
+        if not self.active:  # while active, the switch period carries the new levels (update)
+            self.wheels["coulomb_nominal"] = config.wheel_table()["coulomb_nominal"]
 
     def trip(self, code: int) -> None:
         """Enter the safe state from outside (a runtime's verdict), latched like any fault.
@@ -162,6 +164,8 @@ class CompliantController:
             state, wheels = self.kernel_state.copy(), self.wheels.copy()
             self._update(self._old_params, state, wheels, t, position, self._io)
             old = self._out.copy()
+            # the new nominal's wheel ceiling (control/assist.py) from this period on
+            self.wheels["coulomb_nominal"] = wheels["coulomb_nominal"] = self.config.wheel_table()["coulomb_nominal"]
             self.fault = self._update(self.params, self.kernel_state, self.wheels, t, position, self._io)
             self._old_params = None
             if self.fault == Fault.NONE:
