@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from ropod.params import ParameterError
-from ropod.plant.imu import STANDARD_GRAVITY as G
+from ropod.params import STANDARD_GRAVITY as G
 from ropod.plant.castor import CASTOR_OFFSET, WHEEL_DISTANCE, CastorBase, CastorDrive, CastorPlant
 
 DT = 1e-3
@@ -141,7 +141,7 @@ def test_bad_inputs_are_named():
 
 
 def test_the_wheels_roll_as_the_castor_jacobian_says_and_odometry_inverts_it():
-    from ropod.castor_kinematics import body_twist, castor_jacobian
+    from ropod.kinematics import castor_body_twist, castor_jacobian
 
     base = CastorBase()
     plant = CastorPlant(base)
@@ -161,10 +161,11 @@ def test_the_wheels_roll_as_the_castor_jacobian_says_and_odometry_inverts_it():
     # it enters a wheel's speed through the pivot's turn, times h/e, and the along-speed once;
     # the period's mid-point values stand for its mean to O(a dt^2) = 1e-6 m/s
     bound = 2 * (1 + base.distance / 2 / base.offset) * np.abs(plant.drives.slip).max() + 1e-5
-    assert np.abs(speeds - castor_jacobian(base, beta) @ nu).max() < bound
-    assert body_twist(base, beta, speeds) == pytest.approx(nu, abs=bound)
+    jac = castor_jacobian(base.positions, beta, base.distance, base.offset)
+    assert np.abs(speeds - jac @ nu).max() < bound
+    assert castor_body_twist(base.positions, beta, base.distance, base.offset, speeds) == pytest.approx(nu, abs=bound)
     with pytest.raises(ParameterError, match="wheel_speeds"):
-        body_twist(base, beta, speeds[:5])
+        castor_body_twist(base.positions, beta, base.distance, base.offset, speeds[:5])
 
 
 @pytest.mark.parametrize("wrench, axis", [((20.0, 0.0, 0.0), 0), ((0.0, 20.0, 0.0), 1), ((0.0, 0.0, 2.0), 2)])
@@ -173,13 +174,13 @@ def test_the_drives_inertia_about_their_pivots_is_felt_where_they_must_swivel(wr
     # wrench. Along x the castors roll: a = F / m. Sideways or turning, each pivot moves along its
     # n and the drive must swivel at n . v_p / e: its kinetic energy J_p (n . v_p / e)^2 / 2 adds
     # J_p / e^2 per drive to the mass sideways and J_p r_x^2 / e^2 to the inertia in yaw
-    from ropod.castor_kinematics import castor_jacobian
+    from ropod.kinematics import castor_jacobian
 
     free = CastorDrive((0.0, 0.0), (0.0, 0.0), 0.0, 0.0)
     base = CastorBase(drives=(free,) * 4)
     plant = CastorPlant(base)
     plant.reset()
-    jac = castor_jacobian(base, plant.angles)
+    jac = castor_jacobian(base.positions, plant.angles, base.distance, base.offset)
     force = (jac @ np.linalg.solve(jac.T @ jac, np.array(wrench))).reshape(-1, 2)
     twist, _ = plant.run(force, (0.0, 0.0, 0.0), 100)
     reflected = base.pivot_inertia / base.offset ** 2

@@ -11,10 +11,9 @@ import math
 import numpy as np
 import pytest
 
-from ropod.params import TABLE_I, ParameterError
+from ropod.params import STANDARD_GRAVITY as G, TABLE_I, ParameterError
 from ropod.plant.decoupled import DecoupledPlant
 from ropod.plant.floor import Floor
-from ropod.plant.imu import STANDARD_GRAVITY as G
 from ropod.plant.omni import OmniPlant
 
 DT = 1e-3

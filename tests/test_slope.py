@@ -14,8 +14,8 @@ from scipy.optimize import brentq
 from scipy.special import gammainc
 
 from ropod.control.slope import DEFAULT_TIME_CONSTANT, SlopeEstimator, level_calibration
-from ropod.params import ParameterError
-from ropod.plant.imu import ICM_42688_P, STANDARD_GRAVITY, Imu, ImuSpec, floor_gravity, specific_force
+from ropod.params import STANDARD_GRAVITY, ParameterError
+from ropod.plant.imu import ICM_42688_P, Imu, ImuSpec, floor_gravity, specific_force
 from ropod.plant.sensors import DEFAULT_RESOLUTION
 
 DT = 1e-3

@@ -18,6 +18,8 @@ import numpy as np
 AXES = ("x", "y", "phi")
 
 
+STANDARD_GRAVITY = 9.80665  # m/s^2 (CGPM 1901): gravity on a floor, for every plant and estimator
+
 # "name = value: rule", the form every message of a ParameterError takes
 _MESSAGE = re.compile(r"^(?P<field>[^\s=:]+) = (?P<value>.+?): (?P<rule>.+)$", re.S)
 
@@ -289,6 +291,7 @@ __all__ = [
     "PerAxis",
     "RobotParams",
     "SAMPLE_TIME",
+    "STANDARD_GRAVITY",
     "TABLE_I",
     "TABLE_III",
     "TABLE_IV",

@@ -1,7 +1,7 @@
 """The floor's slope from the IMU and the encoders: gravity told apart from the base's own motion.
 
 On an inclined floor the wheels feel gravity's in-plane part as a push. The
-accelerometer reads the specific force ``f = a_b - g_b`` (:mod:`ropod.plant.imu`),
+accelerometer reads the specific force ``f = a_b - g_b`` (as :mod:`ropod.plant.imu` models it),
 the encoders give the base's own acceleration ``a_b``; their difference is
 gravity in the body frame, and no push enters it (a push accelerates the base,
 which both sensors see alike):
@@ -40,8 +40,7 @@ import math
 import numpy as np
 
 from .._jit import njit_inline, njit_kernel
-from ..params import ParameterError, check_positive
-from ..plant.imu import STANDARD_GRAVITY
+from ..params import STANDARD_GRAVITY, ParameterError, check_positive
 from .records import records
 
 DEFAULT_TIME_CONSTANT = 0.05  # s, tau of each of Q_s's three stages (a ramp is read in 0.26 s, above)

@@ -75,8 +75,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._jit import njit_inline, njit_kernel
-from ..params import ParameterError, check_finite, check_nonnegative, check_positive
-from .imu import STANDARD_GRAVITY
+from ..params import STANDARD_GRAVITY, ParameterError, check_finite, check_nonnegative, check_positive
 
 WHEEL_RADIUS = 0.052     # m, half of the published 0.104 m wheel diameter
 WHEEL_DISTANCE = 0.0775  # m, between the two wheels of a drive

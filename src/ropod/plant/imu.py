@@ -53,9 +53,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import ParameterError, check_nonnegative, check_positive
+from ..params import STANDARD_GRAVITY, ParameterError, check_nonnegative, check_positive
 
-STANDARD_GRAVITY = 9.80665  # m/s^2 (CGPM 1901)
 _MILLI_G = 1e-3 * STANDARD_GRAVITY
 _DPS = math.pi / 180.0
 
