@@ -103,7 +103,13 @@ def test_without_a_wheel_model_the_kernel_is_unchanged():
     P = config.kernel_params()
     assert P.dtype == PARAMS and P.shape == (1,)
     assert not P["wheel_model"][0] and not P["wheel_release"][0] and np.all(P["damping_cross"] == 0.0)
-    assert np.all(config.wheel_table()["coulomb_nominal"] == 0.0)
+    # the per-axis model's wheel table holds only the wheel ceiling's levels (control/assist.py):
+    # the front wheels carry x, c_0 = c_2 = F_x / sqrt(3), the rear one the rest of y,
+    # c_1 = F_y - F_x / sqrt(3) (derived in tests/test_letgo.py); to 1e-9: the code solves for
+    # them numerically (rounding 1e-12 relative)
+    fx, fy = config.nominal.x.coulomb, config.nominal.y.coulomb
+    levels = [fx / math.sqrt(3), fy - fx / math.sqrt(3), fx / math.sqrt(3)]
+    assert config.wheel_table()["coulomb_nominal"] == pytest.approx(levels, rel=1e-9)
     # the whole-aid mass ratio of eq. (5), M_n / M_d: Table III over Table IV (33/18, 0.669/0.3);
     # 1e-15: the kernel forms it as M_n / (M_n + 1 (M_d - M_n)), one rounding from the quotient
     assert np.allclose(P["mass_ratio"][0], [33.0 / 18.0, 33.0 / 18.0, 0.669 / 0.3], rtol=1e-15, atol=0)

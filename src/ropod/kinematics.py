@@ -178,12 +178,9 @@ class OmniGeometry:
 
     @cached_property
     def rim_to_twist(self) -> np.ndarray:
-        """J+ = (J^T J)^-1 J^T (3, n): rim speeds -> body twist (least squares for > 3 wheels).
-
-        Three wheels: J^-1, inverted directly (the normal equations square J's condition number).
-        """
+        """(J^T J)^-1 J^T (3, n): rim speeds -> body twist (least squares for > 3 wheels)."""
         J = self._jacobian()
-        return _read_only(np.linalg.inv(J) if self.n_wheels == 3 else np.linalg.solve(J.T @ J, J.T))
+        return _read_only(np.linalg.solve(J.T @ J, J.T))
 
     # --- convenience wrappers (numpy, any leading batch axes) -------------
     def rim_speeds(self, twist) -> np.ndarray:
