@@ -253,7 +253,13 @@ def test_omni_steady_sliding_is_the_wheel_curve(twist):
     J = np.asarray(base.geometry.twist_to_rim)
     c = np.array([w.coulomb for w in base.wheels])
     expected = base.body_damping @ nu + J.T @ (c * np.sign(J @ nu))
+    np.testing.assert_allclose(_held_twist_wrench(plant, nu), expected, atol=1e-2 * np.abs(expected).max())
+
+
+def _held_twist_wrench(plant, nu):
+    """The wrench (mean of the last 0.5 s of 4 s) a PI needs to hold the base at the constant twist nu."""
     plant.reset(velocity=nu)
+    base = plant.params_obj
     masses = np.array([base.mass, base.mass, base.inertia])
     kp, ki = 200.0 * masses, 2000.0 * masses
     integral = np.zeros(3)
@@ -264,9 +270,7 @@ def test_omni_steady_sliding_is_the_wheel_curve(twist):
         u = kp * err + ki * integral
         plant.step(u)
         forces.append(u)
-    measured = np.mean(forces[-500:], axis=0)
-    scale = np.abs(expected).max()
-    np.testing.assert_allclose(measured, expected, atol=1e-2 * scale)
+    return np.mean(forces[-500:], axis=0)
 
 
 def test_omni_static_deflection_per_wheel():
@@ -301,20 +305,8 @@ def test_four_wheel_static_deflection_and_steady_sliding_per_wheel():
     np.testing.assert_allclose(J.T @ (stiffness * plant.state[:4, S_OMNI_BRISTLE]), wrench, rtol=1e-9)
     np.testing.assert_allclose(plant.velocity, 0.0, atol=1e-12)
     nu = np.array([0.2, 0.3, 0.0])
-    plant.reset(velocity=nu)
-    base = plant.params_obj
-    expected = base.body_damping @ nu + J.T @ (np.array([w.coulomb for w in wheels]) * np.sign(J @ nu))
-    masses = np.array([base.mass, base.mass, base.inertia])
-    kp, ki = 200.0 * masses, 2000.0 * masses
-    integral = np.zeros(3)
-    forces = []
-    for _ in range(4000):
-        err = nu - plant.velocity
-        integral += err * DT
-        u = kp * err + ki * integral
-        plant.step(u)
-        forces.append(u)
-    np.testing.assert_allclose(np.mean(forces[-500:], axis=0), expected, atol=1e-2 * np.abs(expected).max())
+    expected = plant.params_obj.body_damping @ nu + J.T @ (np.array([w.coulomb for w in wheels]) * np.sign(J @ nu))
+    np.testing.assert_allclose(_held_twist_wrench(plant, nu), expected, atol=1e-2 * np.abs(expected).max())
 
 
 @pytest.mark.parametrize("direction", [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.2), (1.0, 0.4, 0.08)])
