@@ -132,8 +132,9 @@ def _ramp(speed, level, ramp):
 
 @njit_inline
 def _drive_forces(p, d, vx, vy, w, f_left, f_right, out):
-    """Drive ``d``'s force on the base (out[0:2], body frame), its torque about the base's
-    centre (out[2]) and about its own pivot (out[3]), from the motors' forces (N)."""
+    """Drive ``d``'s force on the base (added to out[0:2], body frame) and its torque about the
+    base's centre (added to out[2]), from the motors' forces (N); returns its torque about its
+    own pivot (N m; 0 for a fixed wheel, whose torque is the base's)."""
     cb, sb = math.cos(d.angle), math.sin(d.angle)
     e, h = d.offset, d.half_distance
     turn = w + d.rate
