@@ -135,9 +135,11 @@ def ros():
     # estimate against the push without the law's feedback), the nominal model equal to the
     # simulated base's (eq. 1 on the equivalent axes), no acceleration limit (IX-B would cap
     # the observer's acceleration below the push's 0.8 m/s^2); a loaded test machine gets the
-    # plain scheduler and a 0.5 s watchdog, not SCHED_FIFO on a shared core
+    # plain scheduler and a 2 s watchdog, not SCHED_FIFO on a shared core (a 2-core CI machine
+    # running the suite has stalled the node's control process past a 0.5 s watchdog, which then
+    # latched its drive-timeout fault ahead of the safe mode under test)
     args = ["-p", "law:=off", "-p", "accel_limit:=off", "-p", "twist_friction:=false",
-            "-p", "runtime.realtime:=false", "-p", "runtime.drive_timeout:=0.5",
+            "-p", "runtime.realtime:=false", "-p", "runtime.drive_timeout:=2.0",
             "-p", "ros.diagnostics_rate_hz:=10.0"]
     for axis in ("x", "y", "phi"):
         a = EQUIVALENT.axis(axis)
@@ -353,7 +355,7 @@ def test_a_parameter_changes_live_unless_the_kernel_is_built_with_it(active):
     # the runtime was built with its drive timeout at configure
     result = ros.set_double("runtime.drive_timeout", 0.4)
     assert not result.successful and "runtime.drive_timeout" in result.reason, result.reason
-    assert ros.get("runtime.drive_timeout").double_value == 0.5
+    assert ros.get("runtime.drive_timeout").double_value == 2.0
 
 
 def test_safe_mode_commands_zero_and_says_so(active):

@@ -68,6 +68,21 @@ try:  # pragma: no cover - exercised by whichever environment runs the tests
         """A small allocation-free kernel, inlined into its numba callers (still callable from Python)."""
         return _numba.njit(inline="always", **_NO_NRT, **_OPTIONS)(func)
 
+    def njit_step(func):
+        """A large allocation-free kernel called from several compiled loops (a controller or a
+        plant step): compiled once per process and signature, then linked into every caller.
+
+        Not ``inline="always"``: numba inlines at its IR level, so every caller re-typed and
+        re-compiled the whole step (the controller's closed loop took 95 s of CPU to compile,
+        the real-time update 73 s more, the omni closed loop 165 s; measured with numba 0.68,
+        30 s each as one shared step). Not cached: a step loaded from the disk cache is object
+        code, which LLVM cannot inline into a caller compiled later, and a batch with the step
+        behind a call ran 2x slower per axis-step; compiled in the process, its LLVM IR is
+        linked into the caller and inlined there (the same speed as IR inlining, measured).
+        Callers that are cached carry their linked copy, so a warm cache compiles nothing.
+        """
+        return _numba.njit(**_NO_NRT, nogil=True, error_model="numpy")(func)
+
     def njit_closure(func):
         """A jitted closure, not cached: numba's cache key would not include the values it
         closes over. Those are compile-time constants of the code it calls (``has``)."""
@@ -80,7 +95,7 @@ except ImportError:  # pragma: no cover
     def njit(func):
         return func
 
-    njit_parallel = njit_kernel = njit_inline = njit_closure = njit
+    njit_parallel = njit_kernel = njit_inline = njit_closure = njit_step = njit
     prange = range
 
 # A kernel's *structure* is an int of bits, each a discrete choice of its

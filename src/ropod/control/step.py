@@ -24,7 +24,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from .._jit import GENERIC, has, njit_inline, njit_kernel
+from .._jit import GENERIC, has, njit_inline, njit_kernel, njit_step
 from ..observer import friction_sign, observer_axis_step, saturate_norm
 from .admittance import lead_lag_step, reference_model_step
 from .allocation import allocate_wrench
@@ -642,7 +642,7 @@ def commit(s, W, out):
     return Fault.NONE
 
 
-@njit_inline
+@njit_step
 def controller_step(p, s, W, t, position, v_ref, a_ref, out, structure):
     """One control period for one robot; returns a Fault (0 = ok).
 
@@ -683,7 +683,9 @@ def controller_update(P, S, W, t, position, io):
     Fewer arguments: numba's dispatcher costs about 1.2 us a call from Python
     plus about 0.08 us per array argument, most of the real-time update's cost.
     """
-    return controller_step(P[0], S[0], W, t, position, io[0], io[1], io[2], GENERIC)
+    # np.int64: GENERIC as a run-time int, not the literal a global constant is typed as, so
+    # this and simulate() share controller_step's one generic specialisation
+    return controller_step(P[0], S[0], W, t, position, io[0], io[1], io[2], np.int64(GENERIC))
 
 
 __all__ = ["MIN_DEADBAND", "SUSTAIN_MOTION", "FRICTION_NORM", "Structure", "controller_step",

@@ -169,7 +169,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .._jit import njit_inline, njit_kernel
+from .._jit import njit_step, njit_inline, njit_kernel
 from ..kinematics import OmniGeometry, se2_step
 from ..params import (
     AxisParams,
@@ -549,7 +549,7 @@ def _substep(p, S, n, h):
     return bx, by, bphi
 
 
-@njit_inline
+@njit_step
 def omni_step(P, S, wrench, dt):
     """Advance the base by ``dt`` s under the body wrench ``wrench[3]`` (N, N, N m) held constant.
 
