@@ -393,10 +393,16 @@ def test_run_needs_one_base(args, words):
 @pytest.mark.slow
 def test_run_felt_over_the_bus_within_2_percent_of_in_process():
     # the acceptance run: the whole felt walk (35 s), `--base canopen-sim` against `--base sim`
-    # (real time, in-process); 2 %: see test_felt_mass_over_the_bus_is_the_in_process_one
+    # (real time, in-process); 2 %: see test_felt_mass_over_the_bus_is_the_in_process_one.
+    # (In-process: on a loaded 2-core machine a period can come later than the
+    # default 20 ms watchdog, which ends the run unfitted; 0.5 s lets the reference run finish,
+    # the lockstep bus run has no wall-clock deadline)
     over_bus = json.loads(_run_cli("--base", "canopen-sim", "--scenario", "felt", "--duration", "35").stdout)
-    in_process = json.loads(_run_cli("--base", "sim", "--scenario", "felt", "--duration", "35").stdout)
-    assert over_bus["first_fault"] == 0 and over_bus["tpdo_lost"] == 0
+    in_process = json.loads(_run_cli("--base", "sim", "--scenario", "felt", "--duration", "35",
+                                     "--drive-timeout", "0.5").stdout)
+    for name, run in (("over the bus", over_bus), ("in process", in_process)):
+        assert run["first_fault"] == 0 and "felt_mass_x_kg" in run, (name, run)
+    assert over_bus["tpdo_lost"] == 0
     assert over_bus["felt_mass_x_kg"] == pytest.approx(in_process["felt_mass_x_kg"], rel=0.02)
 
 

@@ -353,8 +353,16 @@ def _batch_kernel(c_structure: int, p_structure: int):
     """
     key = (c_structure, p_structure)
     if key not in _BATCH_KERNELS:
-        def run(cP, cS, cW, pP, hand, resolution, dt, n_steps, pos, vel, faults):
-            _batch(cP, cS, cW, pP, hand, resolution, dt, n_steps, pos, vel, faults, c_structure, p_structure)
+        if c_structure == GENERIC:
+            # a run-time int, not a literal: the controller step's generic specialisation, the
+            # one every single run and the real-time update use (compiled once per process)
+            def run(cP, cS, cW, pP, hand, resolution, dt, n_steps, pos, vel, faults):
+                _batch(cP, cS, cW, pP, hand, resolution, dt, n_steps, pos, vel, faults, np.int64(GENERIC),
+                       p_structure)
+        else:
+            def run(cP, cS, cW, pP, hand, resolution, dt, n_steps, pos, vel, faults):
+                _batch(cP, cS, cW, pP, hand, resolution, dt, n_steps, pos, vel, faults, c_structure,
+                       p_structure)
         _BATCH_KERNELS[key] = njit_closure(run)
     return _BATCH_KERNELS[key]
 
