@@ -66,7 +66,7 @@ def test_batch_matches_single(real):
 
 # Kernel structures a batch compiles for (controller.kernel_structure: laws, observer
 # order, per-wheel model, fades, limits, allocation; plant_structure: Stribeck, sub-steps,
-# bristles). Each distinct one is a cold compile of about 30 s, so each bit is covered both
+# bristles). Each distinct one is a cold compile of about 60 s, so each bit is covered both
 # compiled and pruned by as few structures as possible (bits as kernel_structure gives them):
 #   impedance:            compiled in "default", "without safety"; pruned in "admittance and ..."
 #   admittance, force feedback, off (yaw not compliant), per-wheel nominal, order 2:
