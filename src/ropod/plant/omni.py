@@ -1124,7 +1124,14 @@ class OmniPlant:
             raise ParameterError(f"wrench = {wrench!r}: must be three finite values") from None
         if w.shape != (3,) or not np.all(np.isfinite(w)):
             raise ParameterError(f"wrench = {wrench!r}: must be three finite values")
-        omni_step(self.params, self.state, w, self.dt)
+        omni_step_cached(self.params, self.state, w, self.dt)
+
+
+@njit_kernel
+def omni_step_cached(P, S, wrench, dt):
+    """:func:`omni_step` for a caller in Python: cached on disk with the step linked in
+    (``omni_step`` itself is compiled per process, ``ropod._jit.njit_step``)."""
+    omni_step(P, S, wrench, dt)
 
 
 @njit_kernel
