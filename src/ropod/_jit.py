@@ -38,6 +38,7 @@ try:  # pragma: no cover - exercised by whichever environment runs the tests
     # a Python exception; every kernel checks its results for finiteness itself,
     # and not having to raise removes a per-call cost numba pays otherwise.
     _OPTIONS = dict(cache=True, nogil=True, error_model="numpy")
+    _UNCACHED = dict(_OPTIONS, cache=False)
 
     def njit(func):
         return _numba.njit(**_OPTIONS)(func)
@@ -81,12 +82,12 @@ try:  # pragma: no cover - exercised by whichever environment runs the tests
         linked into the caller and inlined there (the same speed as IR inlining, measured).
         Callers that are cached carry their linked copy, so a warm cache compiles nothing.
         """
-        return _numba.njit(**_NO_NRT, nogil=True, error_model="numpy")(func)
+        return _numba.njit(**_NO_NRT, **_UNCACHED)(func)
 
     def njit_closure(func):
         """A jitted closure, not cached: numba's cache key would not include the values it
         closes over. Those are compile-time constants of the code it calls (``has``)."""
-        return _numba.njit(nogil=True, error_model="numpy")(func)
+        return _numba.njit(**_UNCACHED)(func)
 
     prange = _numba.prange
 except ImportError:  # pragma: no cover

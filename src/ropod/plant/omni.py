@@ -169,7 +169,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .._jit import njit_step, njit_inline, njit_kernel
+from .._jit import njit_inline, njit_kernel, njit_step
 from ..kinematics import OmniGeometry, se2_step
 from ..params import (
     AxisParams,
