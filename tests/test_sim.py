@@ -58,35 +58,34 @@ def test_coasts_to_rest_after_the_push(real, scenario, axis):
 def test_batch_matches_single(real):
     reals = [real, real.replace_axis("x", real.x.scaled(3.0))]
     operator = op.free_push(op.step("x", 60.0, 0.1, 1.0))
-    # (the benchmark's configuration: the same batch kernel as the "without safety" case below)
-    batch = simulate_batch(reals, operator, 3.0, ControllerConfig().without_safety())
+    # (the default config: the batch kernel of the "default" structure below and of test_pinned's batch)
+    batch = simulate_batch(reals, operator, 3.0, ControllerConfig())
     assert np.all(batch.fault == 0)
     assert batch.position[1, 0] < batch.position[0, 0]  # the heavier base moved less
 
 
 # Kernel structures a batch compiles for (controller.kernel_structure: laws, observer
 # order, per-wheel model, fades, limits, allocation; plant_structure: Stribeck, sub-steps,
-# bristles). Each distinct one is a cold compile of about 60 s, so each bit is covered both
-# compiled and pruned by as few structures as possible (bits as kernel_structure gives them):
-#   impedance:            compiled in "default", "without safety"; pruned in "admittance and ..."
-#   admittance, force feedback, off (yaw not compliant), per-wheel nominal, order 2:
-#                         compiled in "admittance and ..."; pruned in "default", "without safety"
-#   translation fade:     compiled in "default"; pruned in the other two
-#   yaw-rate fade, acceleration limits, wheel allocation:
-#                         compiled in "default", "admittance and ..."; pruned in "without safety"
-#   Stribeck (static > Coulomb), bristles, sub-steps:
+# bristles). Each distinct one is a cold compile of about 45-55 s, so the two specialised
+# structures are complements: every bit is compiled in one and pruned in the other (bits as
+# kernel_structure gives them):
+#   impedance, translation fade, yaw-rate fade, acceleration limits (planar, yaw), wheel
+#   allocation, Stribeck (static > Coulomb), bristles, sub-steps:
 #                         compiled in "default" (x bristled, y and yaw rigid through the same
-#                         compiled code); pruned in the others
+#                         compiled code); pruned in "admittance and ..."
+#   admittance, force feedback, off (yaw not compliant), per-wheel nominal, order 2:
+#                         compiled in "admittance and ..."; pruned in "default"
 #   mixed observer orders: GENERIC, every choice read at run time
-# "default" is also the structure of test_presliding's bristle batch, "without safety" that
-# of test_batch_matches_single above and of the benchmark: neither compiles anew here.
+# "default" is also the structure of test_presliding's bristle batch, of test_pinned's batch
+# and of test_batch_matches_single above: none of them compiles anew here. (The benchmark's
+# structure, the default without safety features, is the impedance law of "default" with
+# the pruning of "admittance and ...".)
 STRUCTURES = {
     "default (fades, limits, wheels), Stribeck and bristles on x": (
         ControllerConfig(), {"x": FrictionCurve(static=35.0, stribeck_velocity=0.02, bristles=Bristles())}),
-    "without safety (the benchmark's)": (ControllerConfig().without_safety(), None),
-    "admittance and force feedback, order 2, x and y, per-wheel nominal": (
+    "admittance and force feedback, order 2, x and y, per-wheel nominal, no safety features": (
         [ControllerConfig(law=law, observer=ObserverParams(order=2), compliant_axes=("x", "y"),
-                          accel_limit=None, wheel_nominal=WheelNominal(coulomb=10.0, damping=1.0))
+                          wheel_nominal=WheelNominal(coulomb=10.0, damping=1.0)).without_safety()
          for law in ("admittance", "force-feedback")], None),
     "mixed orders (generic kernel)": (
         [ControllerConfig(), ControllerConfig(law="force-feedback", observer=ObserverParams(order=2))], None),
