@@ -227,6 +227,9 @@ class ConfigFile(ConfigSection):
                                                                      "m/s, m/s, rad/s")
     max_speed: Positive3 | None = Field(None, description="encoder steps implying more are glitches, "
                                                           "m/s, m/s, rad/s")
+    encoder_play: NonNegative3 | None = Field(None, description="width of the play the encoder position passes "
+                                                                "through (a count flickering at rest moves "
+                                                                "nothing), m, m, rad (default 0: none)")
     max_dt: _real(gt=0.0) | None = Field(None, description="longest accepted time between samples, s")
     speed_fade: Fade = Field(_DEFAULT.speed_fade, description="planar speeds between which the aid fades out, m/s "
                                                        "(Section IX-A); off: none")
@@ -301,10 +304,8 @@ def parameter_error(err: ValidationError) -> ParameterError:
 
 
 _CONTROLLER_FIELDS = ("law", "dt", "force_gain", "velocity_cutoff_hz", "friction_deadband", "max_speed",
-                      "max_dt", "speed_fade", "yaw_rate_fade", "sustain", "twist_friction", "hold_bandwidth_hz",
-                      "accel_limit",
-                      "yaw_accel_limit",
-                      "rim_speed_margin", "bumpless_time")
+                      "encoder_play", "max_dt", "speed_fade", "yaw_rate_fade", "sustain", "twist_friction",
+                      "hold_bandwidth_hz", "accel_limit", "yaw_accel_limit", "rim_speed_margin", "bumpless_time")
 
 
 def parse_setup(data: dict) -> Setup:

@@ -85,6 +85,13 @@ class ControllerConfig:
     friction_deadband: speed (m/s, m/s, rad/s) below which sign(v) is a ramp.
     max_speed: encoder steps implying more than this speed (m/s, m/s, rad/s)
         are glitches and trip the safe state.
+    encoder_play: width (m, m, rad) of the play (backlash) the encoder position passes
+        through before the laws and the observer see it: the position moves only once the
+        reading left it by more than half the width, so a count that flickers at an edge
+        at rest moves nothing, and a moving base's reading passes unchanged, half the width
+        behind. 0 (the default): none. 4 counts (``4 * DEFAULT_RESOLUTION``) quiet the
+        impedance and force-feedback laws at rest under half a count of encoder noise, but
+        not yet the admittance law's let-go on every uneven base (docs/safety.md, "Quiet at rest").
     max_dt: longest accepted time between samples (s); longer is stale.
     real: the real base, if known, to check eqs. (20)/(34) exactly; otherwise
         the conservative rule real >= nominal is applied.
@@ -137,6 +144,7 @@ class ControllerConfig:
     velocity_cutoff_hz: float = 20.0
     friction_deadband: PerAxis | tuple | float = (0.01, 0.01, 0.05)
     max_speed: PerAxis | tuple | float = (5.0, 5.0, 15.0)
+    encoder_play: PerAxis | tuple | float = 0.0
     max_dt: float | None = None
     real: RobotParams | None = None
     force_gain: float = 1.0
@@ -166,6 +174,7 @@ class ControllerConfig:
             raise ParameterError(f"velocity_cutoff_hz = {self.velocity_cutoff_hz!r}: must be > 0 (inf: off)")
         object.__setattr__(self, "friction_deadband", per_axis("friction_deadband", self.friction_deadband))
         object.__setattr__(self, "max_speed", per_axis("max_speed", self.max_speed, check_positive))
+        object.__setattr__(self, "encoder_play", per_axis("encoder_play", self.encoder_play))
         max_dt = 5.0 * self.dt if self.max_dt is None else self.max_dt
         check_positive("max_dt", max_dt)
         if max_dt < self.dt:
@@ -278,6 +287,7 @@ class ControllerConfig:
             p["pc_b0"][i], p["pc_b1"][i], p["pc_a1"][i] = self.position_controller[i].tustin(self.dt)
         p["deadband"] = tuple(self.friction_deadband)
         p["max_speed"] = tuple(self.max_speed)
+        p["encoder_play"] = tuple(0.5 * w for w in self.encoder_play)
         p["hold_stiffness"] = tuple(self.hold_stiffness)
         p["hold_damping"] = tuple(self.hold_damping)
         p["observer_pole"] = filter_pole(self.observer, self.dt)

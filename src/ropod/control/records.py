@@ -48,6 +48,7 @@ PARAMS = np.dtype([
     ("mass_ratio", np.float64, _AXES),       # M_n / M_d of eq. (5) with the whole aid (alpha = 1)
     ("deadband", np.float64, _AXES),         # friction sign's ramp (m/s, m/s, rad/s)
     ("max_speed", np.float64, _AXES),        # an encoder step implying more is a jump (m/s, m/s, rad/s)
+    ("encoder_play", np.float64, _AXES),     # half the play's width the encoder position passes (m, m, rad)
     ("damping_cross", np.float64, (3, 3)),   # (W1) nominal body damping matrix (N s/m ...); 0 per axis
     ("pc_b0", np.float64, _AXES),            # admittance's lead-lag (Tustin): u = b0 e + b1 e' + a1 u'
     ("pc_b1", np.float64, _AXES),            #   (N/m, N/m, N m/rad)
@@ -96,7 +97,8 @@ PARAMS = np.dtype([
 
 STATE = np.dtype([
     # --- per axis x, y, phi ---
-    ("pos_prev", np.float64, _AXES),         # last encoder position (m, m, rad)
+    ("pos_prev", np.float64, _AXES),         # last encoder position through the play (m, m, rad)
+    ("position", np.float64, _AXES),         # this period's, the laws' position (m, m, rad)
     ("vel", np.float64, _AXES),              # backward-difference encoder velocity (m/s, m/s, rad/s)
     ("vel_law", np.float64, _AXES),          # the same through L: the law's and the observer's velocity
     ("acc", np.float64, _AXES),              # observer's filtered acceleration (m/s^2, m/s^2, rad/s^2)

@@ -320,6 +320,7 @@ def check_sample(p, s, W, t, position, v_ref, a_ref, out):
     if not s.initialised:
         for i in range(3):
             s.pos_prev[i] = position[i]
+            s.position[i] = position[i]
             s.pos_d[i] = position[i]  # admittance's x_d and a hold's x_hold start where the robot is
             s.f_cmd[i] = 0.0
             out[i] = 0.0
@@ -346,10 +347,17 @@ def check_sample(p, s, W, t, position, v_ref, a_ref, out):
 
 @njit_inline
 def measure(p, s, position, dt):
-    """Encoder velocity: the backward difference v and through the low-pass L, per axis."""
+    """The encoder position through the play, its backward difference v and v through L, per axis.
+
+    The play (a backlash of width 2 ``p.encoder_play``) moves the position the laws see only
+    once the encoder reading left it by more than half the width: a count flickering at an
+    edge changes nothing, and a moving base's reading passes unchanged, half the width behind.
+    """
     inv_dt = 1.0 / dt
     for i in range(3):
-        velocity = (position[i] - s.pos_prev[i]) * inv_dt
+        x = min(max(s.pos_prev[i], position[i] - p.encoder_play[i]), position[i] + p.encoder_play[i])
+        s.position[i] = x
+        velocity = (x - s.pos_prev[i]) * inv_dt
         s.vel_law[i] = p.velocity_pole * s.vel_law[i] + (1.0 - p.velocity_pole) * velocity
         s.vel[i] = velocity
 
@@ -669,7 +677,7 @@ def controller_step(p, s, W, t, position, v_ref, a_ref, out, structure):
     alpha_t, alpha_r = aid_factors(p, s, structure)
     faded_t = alpha_t  # the fades' factor of x and y, recorded (s.alpha); the sustain rule's is not
     alpha_t *= sustain(p, s, s.ref_vel, s.ref_acc)
-    apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, position, s.ref_vel, s.ref_acc,
+    apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, s.position, s.ref_vel, s.ref_acc,
                out, dt)
     if has(structure, Structure.ALLOC, True) and p.allocate:
         allocate(s, W, out)
