@@ -323,6 +323,7 @@ def test_run_sim_json_and_mcap(tmp_path):
     assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow  # end-to-end: identification and a 6 s run through the command
 def test_run_wheel_model_on_uneven_wheels():
     # Issue 6 through the runtime: a 0.5 m/s walk along x on wheels 30 % uneven, all three
     # axes compliant, the per-wheel nominal identified on the base. Measured: it ends

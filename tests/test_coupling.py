@@ -217,6 +217,7 @@ def swept_fixed():
                     loads=cp.LOADS, nominal_for=identified_nominal)
 
 
+@pytest.mark.slow  # the 100-base sweep of the fixed controller
 def test_fixed_sweep_all_stable_at_rest_and_straight(swept_fixed):
     # Issue acceptance: >= 100 seeded bases, wheels +-30 %, pushes in all directions plus
     # twists; all three axes compliant. Measured (seed 0): 100/100 ok for pushes and twists,
@@ -237,6 +238,7 @@ def test_fixed_sweep_all_stable_at_rest_and_straight(swept_fixed):
     assert np.all(np.isfinite(swept_fixed.identified)) and np.all(swept_fixed.identified > 0.0)
 
 
+@pytest.mark.slow  # the 100-base sweep of the fixed controller
 def test_decoupled_failures_on_the_same_sweep(swept_fixed, swept):
     # For comparison, same bases and loads, all three axes compliant. Measured (seed 0):
     #   push,  safety off: 86 unstable, 13 not at rest, 1 rotation  (as `swept`)

@@ -96,6 +96,7 @@ def plants():
 TIGHTNESS = {"x": 0.05, "y": 0.05, "phi": 0.08}
 
 
+@pytest.mark.slow  # a sweep of plants per axis
 @pytest.mark.parametrize("axis", AXES)
 def test_quick_estimate_never_exceeds_the_mass(plants, axis):
     # Issue acceptance: estimate <= true mass on every plant, within 15 % below.
@@ -259,6 +260,7 @@ print(json.dumps([q.mass, q.static_friction, q.travel, *q.breakaway, *f.forces, 
 """
 
 
+@pytest.mark.slow  # end-to-end: two interpreters, one of them pure Python
 def test_python_path_equals_compiled_path():
     # The kernels on records are one source: with NUMBA_DISABLE_JIT=1 they run as plain
     # Python on the same record arrays and must give the compiled numbers (measured equal
@@ -276,6 +278,7 @@ def test_python_path_equals_compiled_path():
 # friction, damping and inertia (Appendix A-C)
 # --------------------------------------------------------------------------
 
+@pytest.mark.slow  # 100 repetitions per axis
 @pytest.mark.parametrize("axis", AXES)
 def test_fits_contain_the_truth_in_90_of_100_repetitions(axis):
     # Issue acceptance: the line fit's own 95 % t-bounds contain the simulated

@@ -158,6 +158,7 @@ def test_short_loss_is_counted_and_ridden_through(fault, counter, n):
     assert_commands_safe(res)
 
 
+@pytest.mark.slow  # end-to-end: two 40 s felt walks through the runtime
 def test_lost_periods_keep_the_felt_dynamics():
     # The felt walk (two speeds, ramps at 0.1-0.3 m/s^2) through the runtime with the
     # default (safety on) configuration on the even-wheel base, clean and with lost
@@ -412,6 +413,7 @@ def test_runner_rejects_bad_configuration():
         Fault("melt", 0)
 
 
+@pytest.mark.slow  # end-to-end: identification and two felt walks through the runtime
 def test_encoder_noise_couples_the_decoupled_controller_not_the_wheel_model():
     # Half a count of encoder noise on the even omni base, all three axes compliant,
     # the felt walk along x through the runtime. The decoupled controller answers the

@@ -92,7 +92,9 @@ STRUCTURES = {
 }
 
 
-@pytest.mark.parametrize("name", sorted(STRUCTURES))
+# the second specialised structure is a cold compile of its own (about 55 s CPU): -m slow
+@pytest.mark.parametrize("name", [pytest.param(name, marks=pytest.mark.slow) if name.startswith("admittance")
+                                  else name for name in sorted(STRUCTURES)])
 def test_batch_equals_single_bit_for_bit(real, name):
     # A batch's kernel is compiled for its structure (the code of the laws, fades,
     # limits and friction it has, nothing else); simulate() runs the generic one,
@@ -126,6 +128,7 @@ print(json.dumps({"v": r.velocity[:, 0].tolist(), "f": r.force[:, 0].tolist()}))
 """
 
 
+@pytest.mark.slow  # end-to-end: two interpreters, one of them pure Python
 def test_python_path_equals_compiled_path():
     # The kernels are one source: run with NUMBA_DISABLE_JIT=1 they must give
     # the compiled numbers. LLVM may contract a*b+c into FMA, so allow a few
