@@ -189,6 +189,28 @@ def test_reproduce_exit_code_follows_the_rows(monkeypatch, tmp_path):
         assert head in res.output
 
 
+def test_a_figure_drawn_where_its_section_was_made_is_the_file_the_report_writes(tmp_path):
+    # reproduce draws each section's figures while the others compute (Section.render); the
+    # report then writes those PNGs, and draws what was not drawn yet, the same way
+    from matplotlib.figure import Figure
+
+    from ropod.report.section import FIGURE_DPI, write_report
+
+    def section(title):
+        fig = Figure(figsize=(3, 2))
+        fig.add_subplot().plot([0.0, 1.0, 2.0], [0.0, 1.0, 4.0])
+        return Section(title, [Row("T", "a", "1", "1", Within(1.0, 1.0, 0.1))], {f"{title}.png": fig})
+
+    drawn, later = section("drawn").render(), section("later")
+    assert set(drawn.png) == {"drawn.png"} and not later.png
+    write_report([drawn, later], tmp_path)
+    assert (tmp_path / "drawn.png").read_bytes() == drawn.png["drawn.png"]
+    direct = tmp_path / "direct.png"
+    later.figures["later.png"].savefig(direct, dpi=FIGURE_DPI)
+    assert (tmp_path / "later.png").read_bytes() == direct.read_bytes()
+    assert (tmp_path / "later.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_heading_hold_stiffness_stops_the_x_y_only_rotation():
     # docs/theory.md, "x, y compliant only": a heading hold of K = tau / 0.0125 rad (critically
     # damped, D = 2 sqrt(K I)) on the yaw axis, here applied by the operator model's velocity-

@@ -105,7 +105,7 @@ def _closed_pipe() -> int:
 # s, what compiling a command's kernels from a cold cache took on this project's 2-core
 # machine: the command's cold wall time less its warm one (numba 0.68; reproduce 151 - 62 s,
 # simulate 60 - 5 s, measure-compliance 69 - 7 s, identify 20 - 8 s, run --sim 103 s for 1 s)
-COMPILE_S = {"simulate": 55, "measure-compliance": 60, "identify": 12, "run": 100, "reproduce": 90}
+COMPILE_S = {"simulate": 55, "measure-compliance": 60, "identify": 12, "run": 100, "reproduce": 100}
 
 
 def _compile_notice(command: str):

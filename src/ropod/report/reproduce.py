@@ -39,24 +39,30 @@ def _second_process() -> ProcessPoolExecutor | None:
     return ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) if cores > 1 else None
 
 
+def _rendered_coupling_section() -> Section:
+    return coupling_section().render()
+
+
 def sections(progress: Callable[[], None] | None = None) -> list[Section]:
-    """Every reproduced table and figure, as report sections.
+    """Every reproduced table and figure, as report sections, their figures drawn.
 
     The omni-wheel section (its own closed loop and per-wheel kernels: about half of a cold
-    start's compiling) runs in a second process while this one runs the decoupled sections.
+    start's compiling, and the longest section warm) runs in a second process while this
+    one runs the decoupled sections and draws their figures (a third of a warm run's time
+    when drawn after all sections).
     """
     config = ControllerConfig().without_safety()  # Section VIII ran without the safety features
     pool = _second_process()
     try:
-        coupling = pool.submit(coupling_section) if pool is not None else None
+        coupling = pool.submit(_rendered_coupling_section) if pool is not None else None
         felts = {axis: measure_felt(TABLE_I.value, config, axis, encoders=ENCODERS, progress=progress)
                  for axis in AXES}
-        out = [identification_section(progress), felt_section(felts, config)]
+        out = [identification_section(progress).render(), felt_section(felts, config).render()]
         for make in (bode_section, map_section, safety_section):
-            out.append(make())
+            out.append(make().render())
             if progress:
                 progress()
-        out.append(coupling.result() if coupling is not None else coupling_section())
+        out.append(coupling.result() if coupling is not None else _rendered_coupling_section())
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)

@@ -17,6 +17,7 @@ Later reproductions add sections; the writer does not change.
 
 from __future__ import annotations
 
+import io
 import json
 import numbers
 from dataclasses import dataclass, field
@@ -204,6 +205,9 @@ class Row:
                 {"reason": self.difference.reason, "theory_section": self.difference.theory_section}}
 
 
+FIGURE_DPI = 120  # the report's figures, pixels per inch
+
+
 @dataclass(frozen=True)
 class Section:
     title: str
@@ -212,6 +216,17 @@ class Section:
     notes: list[str] = field(default_factory=list)
     data: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # file name -> named arrays (.npz)
     captions: dict[str, str] = field(default_factory=dict)  # figure file -> what its curves show
+    png: dict[str, bytes] = field(default_factory=dict)  # figure file -> the figure drawn (render())
+
+    def render(self) -> "Section":
+        """Draw every figure not drawn yet to its PNG (``png``), where the section was made:
+        ``ropod reproduce`` draws each section's figures while the others compute."""
+        for name, fig in self.figures.items():
+            if name not in self.png:
+                buffer = io.BytesIO()
+                fig.savefig(buffer, format="png", dpi=FIGURE_DPI)
+                self.png[name] = buffer.getvalue()
+        return self
 
 
 def counts(sections: list[Section]) -> dict[Verdict, int]:
@@ -266,8 +281,9 @@ def write_report(sections: list[Section], out_dir: Path, title: str = "ropod rep
     lines = [f"# {title}", "", f"{headline(sections)}.", ""]
     for s in sections:
         lines += [f"## {s.title}", ""] + _md_table(s.rows) + [""]
-        for name, fig in s.figures.items():
-            fig.savefig(out_dir / name, dpi=120)
+        s.render()
+        for name in s.figures:
+            (out_dir / name).write_bytes(s.png[name])
             lines += [f"![{name}]({name})", ""]
             if name in s.captions:
                 lines += [f"*{s.captions[name]}*", ""]
