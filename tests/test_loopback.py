@@ -20,12 +20,12 @@ import numpy as np
 import pytest
 
 from ropod.control import CompliantController, ControllerConfig
-from ropod.control.faults import FAULT_BASE, FAULT_DEADLINE, FAULT_NONE
+from ropod.control.faults import FAULT_BASE, FAULT_DEADLINE, FAULT_NONE, FAULT_STALE
 from ropod.interface import WheelBase
 from ropod.params import ParameterError
 from ropod.runtime import loopback
 from ropod.runtime.loopback import DROP_REASONS, LoopbackBase, newer
-from ropod.runtime.runner import F_MISSED, F_READ_FAILED, F_SKIPPED, Runner, RunnerConfig
+from ropod.runtime.runner import F_MISSED, F_READ_FAILED, F_REPEATED, F_SKIPPED, Runner, RunnerConfig
 from ropod.runtime.scenarios import factory
 
 DRIVE_TIMEOUT = RunnerConfig().drive_timeout
@@ -148,20 +148,29 @@ def test_dead_or_silent_server_is_a_fast_base_fault_and_the_log_stays_readable(h
         if how == "SIGSTOP":
             os.kill(base._proc.pid, signal.SIGKILL)
     q = res.record
-    if res.first_fault == FAULT_DEADLINE:
-        # A loaded machine can keep the loop itself away for longer than the drive timeout
-        # around the kill (the periods waiting on a dead peer's reply finish late): that rule
-        # first, judged from the record; the run must still end once no read has succeeded
-        # for more than the drive timeout, as for FAULT_BASE.
+    if res.first_fault in (FAULT_DEADLINE, FAULT_STALE):
+        # A loaded machine can keep the loop itself away (FAULT_DEADLINE: the periods waiting
+        # on a dead peer's reply finish late) or stall the drive process before the signal
+        # lands (FAULT_STALE: its replies repeat their sample, or a late one arrives more than
+        # the drive timeout after the last fresh one) for longer than the drive timeout
+        # around the kill: that rule first, judged from the record; the run must still end
+        # once no read has succeeded for more than the drive timeout, as for FAULT_BASE.
         k_trip = int(np.argmax(q.fault != FAULT_NONE))
         ran = np.flatnonzero((q.flags & F_SKIPPED) == 0)
-        on_time = ran[((q.flags[ran] & F_MISSED) == 0) & (ran < k_trip)]
-        assert q.wake[k_trip] - q.done[on_time[-1]] > DRIVE_TIMEOUT
+        before = ran[ran < k_trip]
+        if res.first_fault == FAULT_DEADLINE:
+            on_time = before[(q.flags[before] & F_MISSED) == 0]
+            assert q.wake[k_trip] - q.done[on_time[-1]] > DRIVE_TIMEOUT
+        else:
+            fresh = before[(q.flags[before] & (F_READ_FAILED | F_REPEATED)) == 0]
+            # on the runner's clock (it tripped) or on the drives' (the controller saw the gap)
+            assert (q.wake[k_trip] - q.wake[fresh[-1]] > DRIVE_TIMEOUT
+                    or q.t_hw[k_trip] - q.t_hw[fresh[-1]] > DRIVE_TIMEOUT), (res.reason, res.summary())
         good = ran[(q.flags[ran] & F_READ_FAILED) == 0]
         last_good, k_end = good[-1], res.periods - 1
         assert q.flags[k_end] & F_READ_FAILED and q.wake[k_end] - q.wake[last_good] > DRIVE_TIMEOUT
         assert np.all(q.wheel_force[k_trip:res.periods] == 0.0)
-        expected_code = FAULT_DEADLINE
+        expected_code = res.first_fault
     else:
         last_good = assert_tripped_by_the_drive_timeout(res)
         expected_code = FAULT_BASE
