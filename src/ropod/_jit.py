@@ -105,7 +105,13 @@ except ImportError:  # pragma: no cover
 # (``njit_closure``), where numba types it as a literal: a compile-time constant,
 # so the batch's kernel is compiled without the code its configuration never
 # runs. GENERIC: every choice is read from the parameters at run time (one
-# kernel for all configurations).
+# kernel for all configurations). A Python int on purpose: a kernel that leaves
+# its ``structure=GENERIC`` default out (plant_step's callers) gets it typed
+# prefer-literal, so ``structure < 0`` folds and only the run-time branches are
+# compiled; ``np.int64(-1)`` would avoid the hand conversions at the two call
+# sites that need a run-time int, but was measured to cost 87 s more of the cold
+# test command (613 s against 526 s on a clean clone, one run each) by compiling
+# both branches (numba types an omitted argument with resolve_value_type_prefer_literal).
 GENERIC = -1
 
 
