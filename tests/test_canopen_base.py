@@ -325,6 +325,7 @@ def _lockstep_run(base, duration):
                   clock=VirtualClock()).run(duration)
 
 
+@pytest.mark.slow  # end-to-end: 6 s of the felt walk over the bus and in-process
 def test_felt_mass_over_the_bus_is_the_in_process_one():
     # what `ropod run --base canopen-sim --scenario felt` runs, through the library and short:
     # the felt walk's first 6 s (the hold at 0.1 m/s, then 2 s of the 0.1 m/s^2 ramp that the

@@ -107,11 +107,12 @@ except ImportError:  # pragma: no cover
 # runs. GENERIC: every choice is read from the parameters at run time (one
 # kernel for all configurations). A Python int on purpose: a kernel that leaves
 # its ``structure=GENERIC`` default out (plant_step's callers) gets it typed
-# prefer-literal, so ``structure < 0`` folds and only the run-time branches are
-# compiled; ``np.int64(-1)`` would avoid the hand conversions at the two call
-# sites that need a run-time int, but was measured to cost 87 s more of the cold
-# test command (613 s against 526 s on a clean clone, one run each) by compiling
-# both branches (numba types an omitted argument with resolve_value_type_prefer_literal).
+# prefer-literal (numba's resolve_value_type_prefer_literal for an omitted
+# argument), so ``structure < 0`` folds and only the run-time branches are
+# compiled. ``np.int64(-1)``, never a literal, would spare the two call sites that
+# need a run-time int their conversion, but compiles both branches there (tried:
+# the cold test command took 613 s, against 590 s for this on the same day; within
+# the machine's run-to-run spread, so no gain was shown either way).
 GENERIC = -1
 
 
