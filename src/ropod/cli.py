@@ -103,7 +103,7 @@ def _closed_pipe() -> int:
 # --- the first compile, announced: one line, not 15-90 s of silence ---------------------------
 
 # s, what compiling a command's kernels from a cold cache took on this project's 2-core
-# machine: the command's cold wall time less its warm one (numba 0.68; reproduce 151 - 62 s,
+# machine: the command's cold wall time less its warm one (numba 0.68; reproduce 134 - 34 s,
 # simulate 60 - 5 s, measure-compliance 69 - 7 s, identify 20 - 8 s, run --sim 103 s for 1 s)
 COMPILE_S = {"simulate": 55, "measure-compliance": 60, "identify": 12, "run": 100, "reproduce": 100}
 

@@ -97,8 +97,7 @@ PARAMS = np.dtype([
 
 STATE = np.dtype([
     # --- per axis x, y, phi ---
-    ("pos_prev", np.float64, _AXES),         # last encoder position through the play (m, m, rad)
-    ("position", np.float64, _AXES),         # this period's, the laws' position (m, m, rad)
+    ("position", np.float64, _AXES),         # encoder position through the play, the laws' (m, m, rad)
     ("vel", np.float64, _AXES),              # backward-difference encoder velocity (m/s, m/s, rad/s)
     ("vel_law", np.float64, _AXES),          # the same through L: the law's and the observer's velocity
     ("acc", np.float64, _AXES),              # observer's filtered acceleration (m/s^2, m/s^2, rad/s^2)

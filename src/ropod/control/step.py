@@ -319,7 +319,6 @@ def check_sample(p, s, W, t, position, v_ref, a_ref, out):
         return enter_safe_state(s, W, out, Fault.REFERENCE_NONFINITE), 0.0
     if not s.initialised:
         for i in range(3):
-            s.pos_prev[i] = position[i]
             s.position[i] = position[i]
             s.pos_d[i] = position[i]  # admittance's x_d and a hold's x_hold start where the robot is
             s.f_cmd[i] = 0.0
@@ -340,7 +339,7 @@ def check_sample(p, s, W, t, position, v_ref, a_ref, out):
     if dt > p.max_dt:
         return enter_safe_state(s, W, out, Fault.STALE), dt
     for i in range(3):
-        if abs(position[i] - s.pos_prev[i]) > p.max_speed[i] * dt:
+        if abs(position[i] - s.position[i]) > p.max_speed[i] * dt:
             return enter_safe_state(s, W, out, Fault.ENCODER_JUMP), dt
     return Fault.NONE, dt
 
@@ -355,9 +354,9 @@ def measure(p, s, position, dt):
     """
     inv_dt = 1.0 / dt
     for i in range(3):
-        x = min(max(s.pos_prev[i], position[i] - p.encoder_play[i]), position[i] + p.encoder_play[i])
+        x = min(max(s.position[i], position[i] - p.encoder_play[i]), position[i] + p.encoder_play[i])
+        velocity = (x - s.position[i]) * inv_dt
         s.position[i] = x
-        velocity = (x - s.pos_prev[i]) * inv_dt
         s.vel_law[i] = p.velocity_pole * s.vel_law[i] + (1.0 - p.velocity_pole) * velocity
         s.vel[i] = velocity
 
@@ -605,7 +604,6 @@ def apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, po
             s.vel_dev[i] = s.vel_law[i] - v_ref[i]
             s.pc_err[i] = 0.0
             s.pc_u[i] = 0.0
-        s.pos_prev[i] = position[i]
         s.alpha[i] = faded_t if i < 2 else alpha_r
         s.f_unlimited[i] = force + gain * hidden
         # bumpless change of parameters: the offset to the old law's output decays
