@@ -405,8 +405,11 @@ def test_cmd_vel_drives_the_base_and_a_stale_one_brings_it_to_rest(active):
     odom.clear()
     ros.wait(lambda: (ros.cmd_pub.publish(twist), len(odom) > 2)[1], 20.0, "true odometry while commanded")
     t0 = _t(odom[0])
-    # the reference ramps at 0.5 m/s^2 (0.4 s) and the observer's Q (1 Hz) settles within a second more
-    ros.wait(lambda: (ros.cmd_pub.publish(twist), _t(odom[-1]) > t0 + 3.0)[1], 30.0, "3 s of cmd_vel")
+    # the reference ramps at 0.5 m/s^2 (0.4 s) and the observer's Q (1 Hz) settles within a second more;
+    # judged over the last of 4 s, not 3: the stamps are the wall clock's, and on a loaded machine the
+    # real-time base loses periods, so the simulated time behind 3 s of stamps can fall short of the
+    # settling (a peak of 10.7 mm/s was seen once at 3 s)
+    ros.wait(lambda: (ros.cmd_pub.publish(twist), _t(odom[-1]) > t0 + 4.0)[1], 30.0, "4 s of cmd_vel")
     last = np.array([[m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z]
                      for m in odom if _t(m) > _t(odom[-1]) - 1.0])
     err = np.abs(last - (0.2, 0.0, 0.0)).max(axis=0)

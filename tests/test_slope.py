@@ -134,9 +134,8 @@ def test_imu_bias_walk_and_turn_on_offset():
     accel, _ = Imu(spec, seed=5).sample(np.zeros((n, 3)), np.zeros((n, 3)), DT)
     assert np.std(np.diff(accel, axis=0), axis=0) == pytest.approx(walk * math.sqrt(DT), rel=0.01)
     # turn-on offset: one draw per run; 2000 seeded runs x 3 axes estimate its std to 1.3 %; 6 %
-    firsts = np.array([Imu(ICM_42688_P, seed)._channel(np.random.default_rng(seed), np.zeros((1, 3)), DT, 0.0,
-                                                       ICM_42688_P.accel_bias_std, 0.0, 4 * G, 1e-9)[0]
-                       for seed in range(2000)])
+    # (the first sample's bias: the offset plus one step of the walk, 1e-4 sqrt(dt) = 3e-6 m/s^2)
+    firsts = np.array([Imu(ICM_42688_P, seed).errors(1, DT)[0][0] for seed in range(2000)])
     assert np.std(firsts) == pytest.approx(20e-3 * G, rel=0.06)
 
 

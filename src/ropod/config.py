@@ -27,6 +27,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, Vali
 from .control.admittance import PositionController
 from .control.allocation import WheelLimits
 from .control import LAWS, ControllerConfig
+from .control.gravity import SlopeCompensation
 from .control.standstill import StandstillAid
 from .control.wheel_nominal import WheelNominal
 from .kinematics import OmniGeometry
@@ -73,6 +74,7 @@ Coulomb = Annotated[_real(ge=0.0, le=FORCE_MAX) | None,
                     Field(description="Coulomb friction level, N (x, y) or N m (phi)")]
 NonNegative3 = Annotated[tuple[_real(ge=0.0), _real(ge=0.0), _real(ge=0.0)], BeforeValidator(_one_or_many)]
 Positive3 = Annotated[tuple[_real(gt=0.0), _real(gt=0.0), _real(gt=0.0)], BeforeValidator(_one_or_many)]
+Finite3 = Annotated[tuple[_real(), _real(), _real()], BeforeValidator(_one_or_many)]
 Fade = Annotated[tuple[_real(ge=0.0), _real(gt=0.0)] | None, BeforeValidator(_off)]
 Limit = Annotated[_real(gt=0.0) | None, BeforeValidator(_off)]
 
@@ -188,6 +190,23 @@ class Standstill(ConfigSection):
                                        description="a constant deflection at rest is forgotten over it, s")
 
 
+class Slope(ConfigSection):
+    """Gravity compensation on a slope (docs/theory.md, "Gravity on a slope"): the IMU's slope
+    estimate times the nominal mass, held against by the motors. The offsets come from the level
+    calibration at rest on a level floor."""
+
+    tau: _real(gt=0.0) = Field(_default(SlopeCompensation, "tau"),
+                               description="time constant of each stage of the estimate's low-pass, s")
+    accel_offset: Finite3 = Field((0.0, 0.0, 0.0), description="accelerometer offset, body x, y, z, m/s^2")
+    gyro_offset: Finite3 = Field((0.0, 0.0, 0.0), description="gyro zero-rate offset, body x, y, z, rad/s")
+    accel_range: _real(gt=0.0) = Field(_default(SlopeCompensation, "accel_range"),
+                                       description="accelerometer full scale, m/s^2 (a reading at it is saturated)")
+    gyro_range: _real(gt=0.0) = Field(_default(SlopeCompensation, "gyro_range"),
+                                      description="gyro full scale, rad/s")
+    frozen_periods: Annotated[int, Strict(), Field(ge=2)] = Field(
+        _default(SlopeCompensation, "frozen_periods"), description="identical IMU samples in a row that mean frozen")
+
+
 class EncoderModel(ConfigSection):
     """Encoder model of the simulated base: round((x + noise) / resolution) * resolution."""
 
@@ -262,6 +281,7 @@ class ConfigFile(ConfigSection):
     wheel_limits: Wheels | None = None
     wheel_nominal: WheelModel | None = None
     standstill: Standstill | None = None
+    slope: Slope | None = None
     encoders: EncoderModel = EncoderModel()
     runtime: Runtime = Runtime()
 
@@ -333,6 +353,8 @@ def parse_setup(data: dict) -> Setup:
                                                geometry=kwargs.get("geometry", OmniGeometry()))
     if file.standstill is not None:
         kwargs["standstill"] = StandstillAid(**file.standstill.model_dump())
+    if file.slope is not None:
+        kwargs["slope"] = SlopeCompensation(**file.slope.model_dump())
     if file.position_controller is not None:
         default = ControllerConfig(nominal=kwargs["nominal"], desired=kwargs["desired"],
                                    law="off").position_controller

@@ -34,6 +34,7 @@ from .admittance import PositionController
 from .allocation import WheelLimits
 from .assist import faded, wheel_ceiling_levels
 from .force_feedback import check_force_feedback_design
+from .gravity import SlopeCompensation
 from .impedance import check_impedance_design
 from .records import LAWS, WHEEL, Law, params_record, records
 from .standstill import StandstillAid
@@ -133,6 +134,11 @@ class ControllerConfig:
         those identified parameters of the base it runs on, and the base's own
         pre-sliding: on the rigid base of the thesis's model no encoder reading
         changes before the base slides (docs/theory.md, "The standstill aid").
+    slope: gravity compensation on a slope (:class:`~ropod.control.gravity.SlopeCompensation`:
+        the IMU's slope estimate times the nominal mass, a known input of the observer and
+        held against by the motors); every update then takes an IMU reading. None (the
+        default): a base without an IMU, gravity on a ramp is felt as a push (the thesis's
+        controller; docs/theory.md, "Gravity on a slope").
     """
 
     nominal: RobotParams = TABLE_III
@@ -162,6 +168,7 @@ class ControllerConfig:
     bumpless_time: float = 0.5
     wheel_nominal: WheelNominal | None = None
     standstill: StandstillAid | None = None
+    slope: SlopeCompensation | None = None
 
     def __post_init__(self) -> None:
         check_positive("dt", self.dt)
@@ -220,6 +227,8 @@ class ControllerConfig:
             if not isinstance(self.standstill, StandstillAid):
                 raise ParameterError(f"standstill = {self.standstill!r}: must be a StandstillAid or None")
             self.standstill.check_for(tuple(self.desired.axis(a).coulomb for a in AXES))
+        if self.slope is not None and not isinstance(self.slope, SlopeCompensation):
+            raise ParameterError(f"slope = {self.slope!r}: must be a SlopeCompensation or None")
         if not isinstance(self.wheel_limits, WheelLimits):
             raise ParameterError(f"wheel_limits = {self.wheel_limits!r}: must be WheelLimits")
         if self.law == "force-feedback":

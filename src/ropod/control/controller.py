@@ -23,6 +23,7 @@ from .._jit import JIT
 from ..params import ParameterError, RobotParams, check_update_input
 from .config import ControllerConfig
 from .faults import FAULT_REASONS, Fault
+from .gravity import IMU_SAMPLE, gravity_update
 from .records import state_record
 from .step import controller_update, enter_safe_state
 
@@ -59,6 +60,10 @@ class CompliantController:
         self.wheels = config.wheel_table()
         self.kernel_state = state_record()
         self.state = self.kernel_state[0]  # a view: the record the kernel writes
+        # slope compensation (control/gravity.py): the estimator's records and the IMU check
+        self._slope = None if config.slope is None else config.slope.records()
+        self._imu = np.zeros(IMU_SAMPLE)
+        self._gravity = self._first_gravity_update
         # found at the first update, not here: a simulation configures a controller for its records
         # and never calls update, so a cold start would compile this kernel for nothing
         self._update = self._first_update
@@ -124,6 +129,9 @@ class CompliantController:
 
     def reset(self) -> None:
         self.kernel_state[:] = 0
+        if self._slope is not None:  # the estimate restarts from the next reading
+            self._slope[1][:] = 0
+            self._slope[2][0].repeats = 0
         for name in ("rim_speed", "rim_prev", "force"):
             self.wheels[name] = 0.0
         self._io[:] = 0.0
@@ -134,10 +142,12 @@ class CompliantController:
         """Whether the wrench is allocated to ``wheels`` (``config.geometry`` given)."""
         return bool(self.params[0]["allocate"])
 
-    def update(self, t: float, position, v_ref=None, a_ref=None) -> np.ndarray:
+    def update(self, t: float, position, v_ref=None, a_ref=None, imu=None) -> np.ndarray:
         """One period: the body wrench (3,) to apply until the next call.
 
-        The returned array is the controller's own output buffer, overwritten
+        imu: with slope compensation (``config.slope``), the IMU's reading of this period,
+        accelerometer x, y, z (m/s^2) and gyro z (rad/s), ``base_link`` axes; without it,
+        unused. The returned array is the controller's own output buffer, overwritten
         by the next update (a real-time update allocates nothing): copy it to
         keep it. A bool, string or complex time or position raises ParameterError.
         """
@@ -157,9 +167,20 @@ class CompliantController:
                 self._io[0] = 0.0 if v_ref is None else v_ref
                 self._io[1] = 0.0 if a_ref is None else a_ref
                 self._refs_set = v_ref is not None or a_ref is not None
+            if self._slope is not None and imu is not None:
+                reading = np.asarray(imu, dtype=np.float64)
+                if reading.shape != (IMU_SAMPLE,):
+                    raise ValueError("imu must be four numbers")
+                self._imu[:] = reading
         except (TypeError, ValueError):
             self.fault = int(enter_safe_state(self.state, self.wheels, self._out, Fault.INPUT_SHAPE.value))
             return self._out
+        if self._slope is not None and self.fault == Fault.NONE:  # (a latched fault stays: the kernel's)
+            code = Fault.IMU_MISSING if imu is None else self._gravity(
+                *self._slope, self.params, self.kernel_state, t, position, self._imu, self.config.dt)
+            if code != Fault.NONE:
+                self.fault = int(enter_safe_state(self.state, self.wheels, self._out, int(code)))
+                return self._out
         if self._old_params is not None:  # bumpless switch (set_nominal)
             state, wheels = self.kernel_state.copy(), self.wheels.copy()
             self._update(self._old_params, state, wheels, t, position, self._io)
@@ -184,6 +205,11 @@ class CompliantController:
         self._update = _compiled_update(self.params, self.kernel_state, self.wheels, self._io)
         return self._update(*args)
 
+    def _first_gravity_update(self, *args):
+        """As :meth:`_first_update`, for the slope estimate's kernel (control/gravity.py)."""
+        self._gravity = _entry_point(gravity_update, *args)
+        return self._gravity(*args)
+
     @property
     def output(self) -> np.ndarray:
         """The wrench of the last update (N, N, N m; zero in the safe state): the live buffer."""
@@ -204,6 +230,16 @@ class CompliantController:
     @property
     def velocity(self) -> np.ndarray:
         return self.state["vel"].copy()
+
+    @property
+    def slope_estimate(self) -> float:
+        """The floor's slope as estimated in the last update (rad); NaN without slope compensation."""
+        return float("nan") if self._slope is None else float(self._slope[1].view(np.ndarray)["slope"][0])
+
+    @property
+    def gravity_hat(self) -> np.ndarray:
+        """Gravity's body wrench as estimated in the last update (N, N, N m): what the motors hold."""
+        return self.state["gravity"].copy()
 
     @property
     def wheel_forces(self) -> np.ndarray:
@@ -234,6 +270,8 @@ def live_change_refusal(old: ControllerConfig, new: ControllerConfig) -> tuple[t
         return ("dt",), "the sample time is every filter's discretisation and the runtime's period"
     if new.observer.order != old.observer.order:
         return ("observer.order",), "the observer's order is the number of its filter stages in the state"
+    if new.slope != old.slope:
+        return ("slope",), "the slope estimate's filters and IMU check are state of the configured controller"
     for name in ("geometry", "wheel_limits", "rim_speed_margin", "wheel_nominal"):
         if getattr(new, name) != getattr(old, name):
             return ((name,), "the wheel records (the allocation's layout and limits, the per-wheel friction) "
@@ -245,7 +283,12 @@ _ENTRY_POINTS: dict = {}
 
 
 def _compiled_update(params, state, wheels, io):
-    """controller_update's compiled specialisation for these records, called without numba's dispatcher.
+    """controller_update's entry point for these records (:func:`_entry_point`)."""
+    return _entry_point(controller_update, params, state, wheels, 0.0, np.zeros(3), io)
+
+
+def _entry_point(kernel, *args):
+    """A kernel's compiled specialisation for these arguments, called without numba's dispatcher.
 
     The dispatcher types every argument on every call; for a structured dtype that is a
     Python-level lookup of ~0.5 us per record array (a plain float array has a C fast
@@ -256,10 +299,10 @@ def _compiled_update(params, state, wheels, io):
     Python function.
     """
     if not JIT:
-        return controller_update
-    key = (params.dtype, state.dtype, wheels.dtype)
+        return kernel
+    from numba import typeof
+    signature = tuple(typeof(a) for a in args)
+    key = (kernel, signature)
     if key not in _ENTRY_POINTS:
-        from numba import typeof
-        signature = tuple(typeof(a) for a in (params, state, wheels, 0.0, np.zeros(3), io))
-        _ENTRY_POINTS[key] = controller_update.compile(signature)
+        _ENTRY_POINTS[key] = kernel.compile(signature)
     return _ENTRY_POINTS[key]

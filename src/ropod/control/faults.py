@@ -36,6 +36,11 @@ class Fault(IntEnum):
     BASE = 11, "the base did not answer (read failed or timed out)"
     # entered on request (the ROS 2 node's ~/set_mode/safe), latched like the others
     SAFE_REQUESTED = 12, "safe state requested by the operator"
+    # the IMU of slope compensation (control/gravity.py)
+    IMU_NONFINITE = 13, "IMU reading is NaN or infinite"
+    IMU_SATURATED = 14, "IMU reading at the part's full scale (saturated)"
+    IMU_FROZEN = 15, "IMU reading repeated unchanged (frozen part or bus)"
+    IMU_MISSING = 16, "slope compensation is configured but the update had no IMU reading"
 
 
 # code -> reason, for readers of plain int codes (logs, run records); keys are the members
@@ -45,7 +50,7 @@ FAULT_REASONS = {fault: fault.reason for fault in Fault}
 # (they compare plain int codes); new code uses Fault.<NAME>.
 (FAULT_NONE, FAULT_TIME_NONFINITE, FAULT_TIME_NOT_INCREASING, FAULT_STALE, FAULT_POSITION_NONFINITE,
  FAULT_ENCODER_JUMP, FAULT_REFERENCE_NONFINITE, FAULT_OUTPUT_NONFINITE, FAULT_INACTIVE, FAULT_INPUT_SHAPE,
- FAULT_DEADLINE, FAULT_BASE, FAULT_SAFE_REQUESTED) = Fault
+ FAULT_DEADLINE, FAULT_BASE, FAULT_SAFE_REQUESTED) = tuple(Fault)[:13]
 
 __all__ = ["FAULT_BASE", "FAULT_DEADLINE", "FAULT_ENCODER_JUMP", "FAULT_INACTIVE", "FAULT_INPUT_SHAPE", "FAULT_NONE",
            "FAULT_OUTPUT_NONFINITE", "FAULT_POSITION_NONFINITE", "FAULT_REASONS", "FAULT_REFERENCE_NONFINITE",

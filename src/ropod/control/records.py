@@ -115,6 +115,7 @@ STATE = np.dtype([
     ("ref_vel", np.float64, _AXES),          # the reference the laws follow, within the limits (m/s, ...)
     ("ref_acc", np.float64, _AXES),          #   and its acceleration (m/s^2, m/s^2, rad/s^2)
     ("vel_fric", np.float64, _AXES),         # velocity the nominal friction's sign is taken from (m/s, ...)
+    ("gravity", np.float64, _AXES),          # gravity's body wrench as estimated on a slope, a known input (N, N, N m)
     *OBSERVER_FIELDS,                        # the observer's filter stages, per axis (ropod.observer)
     ("t_prev", np.float64),                  # time of the last sample (s)
     ("initialised", np.bool_),               # a first sample was taken

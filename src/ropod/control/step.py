@@ -365,6 +365,9 @@ def measure(p, s, position, dt):
 def observe(p, s, W, wheel_model, order, standstill_aid):
     """Section V, per axis: F_hat = M_n acc + rest (the acceleration is saturated later).
 
+    The known forces F_in are the motors' last wrench and, on a slope, the estimated gravity
+    (``s.gravity``, zero on the level): the estimate is the person's push alone.
+
     With the standstill aid, at rest and until the speed leaves the friction deadband the
     base's friction is its bristle force (S1), weighted against the nominal Coulomb friction
     (S4, control/standstill.py).
@@ -375,7 +378,7 @@ def observe(p, s, W, wheel_model, order, standstill_aid):
             friction += s.standstill_static[i] * (s.standstill_friction[i] - friction)
         acc, rest = observer_axis_step(
             s, i, p.observer_pole, p.derivative_gain, order, p.velocity_pole,
-            p.damping_nominal[i], friction, s.vel_law[i], 1.0, s.f_cmd[i])
+            p.damping_nominal[i], friction, s.vel_law[i], 1.0, s.f_cmd[i] + s.gravity[i])
         s.acc[i] = acc
         s.rest[i] = rest
     if wheel_model:  # (W1): the coupled damping acts on every axis' Q-filtered velocity
@@ -607,7 +610,8 @@ def apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, po
         s.alpha[i] = faded_t if i < 2 else alpha_r
         s.f_unlimited[i] = force + gain * hidden
         # bumpless change of parameters: the offset to the old law's output decays
-        out[i] = force + s.bump[i] + s.standstill_force[i]
+        # gravity on a slope (control/gravity.py) is held against whatever the aid: it is no push
+        out[i] = force + s.bump[i] + s.standstill_force[i] - s.gravity[i]
         s.bump[i] *= p.bump_decay
     s.t_prev = t
 

@@ -157,7 +157,6 @@ class Imu:
 
     def sample(self, specific_force, rate, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Accelerometer (n, 3) m/s^2 and gyro (n, 3) rad/s readings of true (n, 3) signals at period ``dt`` (s)."""
-        dt = check_positive("dt", dt)
         f = np.asarray(specific_force, float)
         w = np.asarray(rate, float)
         if f.ndim != 2 or f.shape[1] != 3 or w.shape != f.shape:
@@ -165,20 +164,34 @@ class Imu:
                                  rule="must both have shape (n, 3)")
         if not (np.isfinite(f).all() and np.isfinite(w).all()):
             raise ParameterError(field="specific_force, rate", value="non-finite samples", rule="must be finite")
+        errors = self.errors(len(f), dt)
+        return self.word(f, w, errors)
+
+    def errors(self, n: int, dt: float) -> tuple[np.ndarray, ...]:
+        """The part's errors over ``n`` samples at period ``dt`` (s), drawn ahead of the signals
+        they corrupt (a closed loop reads sample by sample): accelerometer bias and noise, gyro
+        bias and noise, each (n, 3) (m/s^2, rad/s). The same draws as :meth:`sample`'s."""
+        dt = check_positive("dt", dt)
         rng = np.random.default_rng(self.seed)
         s = self.spec
-        lsb_a, lsb_w = s.lsb()
-        accel = self._channel(rng, f, dt, s.accel_noise_density, s.accel_bias_std, s.accel_bias_walk,
-                              s.accel_range, lsb_a)
-        gyro = self._channel(rng, w, dt, s.gyro_noise_density, s.gyro_bias_std, s.gyro_bias_walk,
-                             s.gyro_range, lsb_w)
-        return accel, gyro
+        accel = self._draw(rng, n, dt, s.accel_noise_density, s.accel_bias_std, s.accel_bias_walk)
+        gyro = self._draw(rng, n, dt, s.gyro_noise_density, s.gyro_bias_std, s.gyro_bias_walk)
+        return (*accel, *gyro)
+
+    def word(self, specific_force, rate, errors) -> tuple[np.ndarray, np.ndarray]:
+        """The part's output words for true signals (n, 3) or (3,) and their :meth:`errors` rows."""
+        lsb_a, lsb_w = self.spec.lsb()
+        return (self._quantise(specific_force, errors[0], errors[1], self.spec.accel_range, lsb_a),
+                self._quantise(rate, errors[2], errors[3], self.spec.gyro_range, lsb_w))
 
     @staticmethod
-    def _channel(rng, truth, dt, density, bias_std, walk, full_scale, lsb) -> np.ndarray:
-        n = len(truth)
+    def _draw(rng, n, dt, density, bias_std, walk) -> tuple[np.ndarray, np.ndarray]:
         bias = bias_std * rng.standard_normal(3) + np.cumsum(
             walk * math.sqrt(dt) * rng.standard_normal((n, 3)), axis=0)
-        reading = truth + bias + density / math.sqrt(dt) * rng.standard_normal((n, 3))
+        return bias, density / math.sqrt(dt) * rng.standard_normal((n, 3))
+
+    @staticmethod
+    def _quantise(truth, bias, noise, full_scale, lsb) -> np.ndarray:
+        reading = truth + bias + noise
         # the output word: counts of one lsb, clipped to the full scale (saturation)
         return np.clip(lsb * np.round(reading / lsb), -full_scale, full_scale)

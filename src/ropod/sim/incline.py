@@ -1,0 +1,139 @@
+"""A base on an inclined floor, its IMU and its controller, period by period.
+
+The decoupled plant of eq. (1) (:class:`ropod.plant.decoupled.DecoupledPlant`),
+its axes the body axes and its yaw the heading on the floor, feels gravity's
+in-plane part ``M g_b`` (:class:`ropod.plant.floor.Floor`, the true mass) besides the
+motors and the person. Its encoders are those of :class:`ropod.plant.sensors.Encoders`;
+its IMU (:class:`ropod.plant.imu.Imu`) reads the specific force ``a_b - g_b`` of the
+base's centre and its yaw rate. The controller (:class:`ropod.control.CompliantController`)
+takes both each period, as a real base hands them over, and never sees the floor.
+
+The loop runs in Python around the compiled controller update and plant step (a
+few tens of microseconds a period): a minute of simulated time takes seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control import CompliantController, ControllerConfig
+from ..control.faults import Fault
+from ..params import STANDARD_GRAVITY, ParameterError, RobotParams, check_finite, check_positive
+from ..plant.decoupled import DecoupledPlant, FrictionCurve
+from ..plant.floor import Floor
+from ..plant.imu import Imu
+from ..plant.sensors import Encoders
+from .operator import Operator, operator_push
+from .response import Response
+
+
+@dataclass(frozen=True)
+class InclineResponse:
+    """A run on a floor: the closed loop's :class:`Response` (with ``world_pose``) and the slope.
+
+    slope (N,): the floor's true slope under the base (rad); slope_estimate (N,): the
+    controller's estimate (rad; NaN without slope compensation); gravity (N, 3): gravity's
+    true body wrench on the base (N, N, N m); gravity_hat (N, 3): the controller's estimate
+    of it, held against by the motors (zero without compensation).
+    """
+
+    response: Response
+    slope: np.ndarray
+    slope_estimate: np.ndarray
+    gravity: np.ndarray
+    gravity_hat: np.ndarray
+
+
+def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, floor: Floor,
+                      config: ControllerConfig | None = None, *, heading: float = 0.0,
+                      friction: dict[str, FrictionCurve] | None = None, encoders: Encoders | None = None,
+                      imu: Imu | None = None) -> InclineResponse:
+    """Simulate the base on ``floor`` for ``duration`` s from rest at the world origin.
+
+    real: the true base (its masses are what gravity acts on); heading: initial yaw on the
+    floor (rad, REP-103 world frame); imu: the part (the ICM-42688-P, seed 0, by default);
+    the controller reads it only if ``config.slope`` is set. Other arguments as for
+    :func:`ropod.sim.closed_loop.simulate`.
+    """
+    config = config or ControllerConfig()
+    if not isinstance(floor, Floor):
+        raise ParameterError(f"floor = {floor!r}: must be a Floor")
+    check_positive("duration", duration)
+    heading = check_finite("heading", heading)
+    encoders = encoders or Encoders()
+    imu = imu or Imu()
+    dt = config.dt
+    n = int(round(duration / dt))
+    plant = DecoupledPlant(real, friction, dt)
+    controller = CompliantController(config)
+    controller.activate()
+    timepts = np.arange(n) * dt
+    scripted, target = operator.sample(timepts)
+    hand, hand_state, tracking = operator.kernel_params(), np.zeros(3), operator.tracking
+    noise = encoders.noise(n)
+    resolution = encoders.resolution_array()
+    grid = resolution > 0.0
+    step = np.where(grid, resolution, 1.0)
+    # the IMU's four channels the controller takes (accelerometer x, y, z; gyro z), errors drawn ahead
+    bias_a, noise_a, bias_g, noise_g = imu.errors(n, dt)
+    error = np.column_stack([bias_a + noise_a, (bias_g + noise_g)[:, 2]])
+    lsb_a, lsb_g = imu.spec.lsb()
+    lsb = np.array([lsb_a, lsb_a, lsb_a, lsb_g])
+    full_scale = np.array([imu.spec.accel_range] * 3 + [imu.spec.gyro_range])
+    mass = (real.x.mass, real.y.mass)
+    rec = {name: np.zeros((n, 3)) for name in ("position", "velocity", "push", "f_ext_hat", "force", "force_unlimited",
+                                              "aid_factor", "world_pose", "gravity", "gravity_hat")}
+    slope, slope_hat, fault = np.zeros(n), np.full(n, np.nan), np.zeros(n, dtype=np.int64)
+    state = controller.kernel_state.view(np.ndarray)  # plain views of the record the kernel writes
+    watched = {name: state[field][0] for name, field in (("f_ext_hat", "f_hat"), ("force_unlimited", "f_unlimited"),
+                                                         ("aid_factor", "alpha"), ("gravity_hat", "gravity"))}
+    pose = np.array([0.0, 0.0, heading])
+    v = np.zeros(3)
+    accel = np.zeros(3)  # the base's body acceleration over the last period (m/s^2, m/s^2, rad/s^2)
+    truth = np.zeros(4)
+    push = np.empty(3)
+    first = Fault.NONE
+    for k in range(n):
+        theta = float(floor.slope_at(pose[0], pose[1])) if floor.profile else floor.slope
+        psi = floor.downhill - pose[2]
+        g_x = STANDARD_GRAVITY * math.sin(theta) * math.cos(psi)
+        g_y = STANDARD_GRAVITY * math.sin(theta) * math.sin(psi)
+        measured = np.where(grid, step * np.floor((plant.state[:, 0] + noise[k]) / step + 0.5),
+                            plant.state[:, 0] + noise[k])  # (ropod.plant.sensors.quantise)
+        # the specific force a_b - g_b of the centre (ropod.plant.imu) and the yaw rate
+        truth[0] = accel[0] - v[2] * v[1] - g_x
+        truth[1] = accel[1] + v[2] * v[0] - g_y
+        truth[2] = STANDARD_GRAVITY * math.cos(theta)
+        truth[3] = v[2]
+        reading = np.clip(lsb * np.round((truth + error[k]) / lsb), -full_scale, full_scale)
+        out = controller.update(timepts[k], measured, imu=reading)
+        for i in range(3):
+            push[i] = operator_push(hand, hand_state, i, scripted[k, i], target[k, i], v[i], dt, tracking)
+        gravity = (mass[0] * g_x, mass[1] * g_y, 0.0)
+        rec["force"][k] = out
+        plant.step(out + push + gravity)
+        v_new = plant.state[:, 1].copy()
+        accel = (v_new - v) / dt
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        mean = 0.5 * (v + v_new)
+        pose += dt * np.array([c * mean[0] - s * mean[1], s * mean[0] + c * mean[1], mean[2]])
+        v = v_new
+        rec["position"][k] = plant.state[:, 0]
+        rec["velocity"][k], rec["push"][k], rec["world_pose"][k], rec["gravity"][k] = v, push, pose, gravity
+        for name, view in watched.items():
+            rec[name][k] = view
+        slope[k] = theta
+        slope_hat[k] = controller.slope_estimate
+        fault[k] = controller.fault
+        if first == Fault.NONE and controller.fault != Fault.NONE:
+            first = controller.fault
+    response = Response(timepts, rec["position"], rec["velocity"], rec["push"], rec["f_ext_hat"], rec["force"],
+                        rec["force_unlimited"], rec["aid_factor"], np.zeros((n, 0)), fault, int(first),
+                        rec["world_pose"])
+    return InclineResponse(response, slope, slope_hat, rec["gravity"], rec["gravity_hat"])
+
+
+__all__ = ["InclineResponse", "simulate_on_floor"]

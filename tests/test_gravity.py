@@ -1,0 +1,207 @@
+"""Gravity compensation on a slope: the person feels the level, the base holds, the IMU is judged.
+
+References are independent of the code under test: the floor's gravity from its geometry
+(``M g sin(theta)`` along the descent), the felt dynamics of the same walk on the level
+floor, and eq. (28)'s expectation with the residual a wrong nominal mass leaves,
+``(M_r - M_n) g sin(theta)``, as a known extra push.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from ropod.control import CompliantController, ControllerConfig
+from ropod.control.faults import Fault
+from ropod.control.gravity import SlopeCompensation
+from ropod.params import STANDARD_GRAVITY, TABLE_I, TABLE_III, ParameterError
+from ropod.plant.floor import Floor
+from ropod.plant.imu import Imu
+from ropod.sim.base import LoadModel, loaded
+from ropod.sim.incline import simulate_on_floor
+from ropod.sim.operator import Operator, piecewise
+
+G = STANDARD_GRAVITY
+DT = 1e-3
+REAL = TABLE_I.value
+RAMP = math.radians(4.8)  # 1:12, the steepest most building codes allow
+STEEP = math.radians(6.0)
+IMU = Imu(seed=3)  # the ICM-42688-P with its seeded turn-on offsets, noise and bias walk
+
+
+def _calibrated(imu: Imu = IMU) -> SlopeCompensation:
+    """The level-floor calibration: one second of the part's readings at rest on the level."""
+    accel, gyro = imu.sample(np.tile([0.0, 0.0, G], (1000, 1)), np.zeros((1000, 3)), DT)
+    return SlopeCompensation.calibrated(accel, gyro)
+
+
+def _drift(run) -> float:
+    pose = run.response.world_pose
+    return float(np.hypot(*(pose[-1, :2] - pose[0, :2])))
+
+
+def test_without_compensation_gravity_is_a_push_and_the_base_runs_downhill():
+    # the thesis's conclusion: the observer takes gravity for the person. On 6 deg the Table I
+    # base feels M g sin = 37.4 N, above its 26.9 N friction: it slides even unaided, and the
+    # controller, reading 37 N of push, helps it
+    run = simulate_on_floor(REAL, Operator(), 3.0, Floor(STEEP, downhill=0.0), ControllerConfig(), imu=IMU)
+    x = run.response.world_pose[:, 0]
+    # unaided it would slide (37.4 - 26.87) / 36.5 = 0.29 m/s^2: 1.3 m in 3 s; aided, further
+    assert x[-1] > 1.3 and abs(run.response.world_pose[-1, 1]) < 1e-3, run.response.world_pose[-1]
+
+
+@pytest.mark.parametrize("downhill, heading", [(0.0, 0.0), (math.radians(135), 0.0),
+                                               (math.radians(-60), math.radians(30)), (math.pi, -2.0)])
+def test_the_base_holds_at_rest_on_6_deg_in_any_direction(downhill, heading):
+    # gravity on 6 deg (37.4 N) is more than the base's friction (26.9 N): without compensation it
+    # slides (above). Compensated with the Table III nominal mass, 33 kg of the real 36.5, what is
+    # left is (36.5 - 33) g sin(6 deg) = 3.6 N, well inside the friction: the exact stick-slip plant
+    # does not move at all but for the first period, before the first estimate is applied
+    # (0.29 m/s^2 for 1 ms: 0.15 um); 1 mm leaves the margin of the estimate's noise
+    config = ControllerConfig(slope=_calibrated())
+    run = simulate_on_floor(REAL, Operator(), 10.0, Floor(STEEP, downhill=downhill), config, heading=heading,
+                            imu=IMU)
+    assert run.response.first_fault == Fault.NONE, run.response.reason
+    assert _drift(run) < 1e-3, _drift(run)
+    # what the motors hold: the nominal mass times gravity's in-plane part, within the estimate's
+    # error (0.1 deg of slope: 33 g sin(0.1 deg) = 0.56 N)
+    psi = downhill - heading
+    expected = TABLE_III.x.mass * G * math.sin(STEEP) * np.array([math.cos(psi), math.sin(psi)])
+    assert np.allclose(run.gravity_hat[-1, :2], expected, atol=0.56), (run.gravity_hat[-1], expected)
+    assert abs(run.slope_estimate[-1] - STEEP) < math.radians(0.1)
+
+
+def test_a_load_is_held_with_its_identified_mass():
+    # 100 kg on the base (the load model of ropod.sim.base: friction and damping grow with the
+    # normal force): gravity 140 N on 6 deg, the loaded friction 36.7 N per axis. The nominal
+    # model is the quick ID's (the loaded masses); the residual is the estimate's error alone
+    # (136.5 g sin(0.1 deg) = 2.3 N at most): held, the motors' wrench -G_hat within the wheels'
+    # limits (the descent at 45 deg: 99 N on x and y). (With 250 kg the 294 N exceed what the
+    # three wheels' 103 N give along that direction: the base slides; that case needs the brake.)
+    real, friction = loaded(REAL, load=LoadModel(100.0))
+    config = ControllerConfig(nominal=real, slope=_calibrated())
+    run = simulate_on_floor(real, Operator(), 10.0, Floor(STEEP, downhill=math.radians(45)), config,
+                            friction=friction, imu=IMU)
+    assert run.response.first_fault == Fault.NONE and _drift(run) < 1e-3, _drift(run)
+    assert np.allclose(run.response.force[-1, :2], -run.gravity[-1, :2], atol=real.x.mass * G * math.radians(0.1))
+
+
+def _walk() -> tuple[Operator, list]:
+    """A hand walking the base along x: 0.1 m/s, up to 0.7 m/s at 0.3 m/s^2, held, back down."""
+    times = [0.0, 1.0, 3.0, 5.0, 7.0, 9.0]
+    return Operator(target_velocity=piecewise("x", times, [0.0, 0.1, 0.1, 0.7, 0.7, 0.1])), times
+
+
+def _felt(run, times, extra_push: float) -> np.ndarray:
+    """Least squares of push + extra = M a + D v + F_c sign(v) over the settled samples (Section VIII)."""
+    t = run.response.timepts
+    v = run.response.velocity[:, 0]
+    push = run.response.push[:, 0] + extra_push
+    a = np.gradient(v, t)
+    breaks = np.array(times)
+    since = t - breaks[np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, None)]
+    use = (since >= 1.0) & (t >= breaks[1])
+    return np.linalg.lstsq(np.column_stack([a[use], v[use], np.sign(v[use])]), push[use], rcond=None)[0]
+
+
+def test_pushed_up_and_down_a_ramp_the_base_feels_as_on_the_level():
+    # the same walk on the level and down and up a 4.8 deg ramp (descent along +x, and the base
+    # turned round); the thesis's controller without the safety features, so that the felt
+    # dynamics are eq. (28)'s. On the ramp, the Table III nominal mass leaves
+    # (M_r - M_n) g sin(theta) = 2.87 N of gravity unheld, which the person feels as a push
+    # downhill: the fit counts it with the hand's. Mass and damping then agree with the level's
+    # within 1 % (the estimate's noise is white and filtered; its 0.1 deg bias is a constant force,
+    # which only the Coulomb term takes, within 33 g sin(0.1 deg) = 0.56 N)
+    hand, times = _walk()
+    config = ControllerConfig(slope=_calibrated()).without_safety()
+    level = _felt(simulate_on_floor(REAL, hand, 9.0, Floor(), config, imu=IMU), times, 0.0)
+    # eq. (28): M_e = M_d + M_r - M_n = 21.5 kg, D_e = 1.5 + 0.472 = 1.97 N s/m; the discrete
+    # observer and the fit's skipped settling leave about 1 % on the mass
+    assert level[0] == pytest.approx(18.0 + REAL.x.mass - TABLE_III.x.mass, rel=0.02)
+    assert level[1] == pytest.approx(1.5 + REAL.x.damping - TABLE_III.x.damping, rel=0.02)
+    residual = (REAL.x.mass - TABLE_III.x.mass) * G * math.sin(RAMP)
+    for heading, along in ((0.0, 1.0), (math.pi, -1.0)):  # pushed downhill, pushed uphill
+        run = simulate_on_floor(REAL, hand, 9.0, Floor(RAMP, downhill=0.0), config, heading=heading, imu=IMU)
+        felt = _felt(run, times, along * residual)
+        assert felt[:2] == pytest.approx(level[:2], rel=0.01), (heading, felt, level)
+        assert felt[2] == pytest.approx(level[2], abs=0.56), (heading, felt, level)
+
+
+def test_a_wrong_nominal_mass_is_felt_as_a_steady_push_of_its_error():
+    # +-20 % on the nominal mass: the motors hold 0.8 or 1.2 of the gravity; the rest, 0.2 M_r g
+    # sin(theta) = 6.0 N along the descent, is felt as a push of that size, no more: the walk
+    # on the ramp equals the level walk of the same controller with that push added
+    hand, times = _walk()
+    for scale in (0.8, 1.2):
+        x = TABLE_III.x.__class__(scale * REAL.x.mass, TABLE_III.x.damping, TABLE_III.x.coulomb)
+        config = ControllerConfig(nominal=TABLE_III.__class__(x=x, y=TABLE_III.y, phi=TABLE_III.phi),
+                                  slope=_calibrated()).without_safety()
+        level = _felt(simulate_on_floor(REAL, hand, 9.0, Floor(), config, imu=IMU), times, 0.0)
+        run = simulate_on_floor(REAL, hand, 9.0, Floor(RAMP), config, imu=IMU)
+        error = (1.0 - scale) * REAL.x.mass * G * math.sin(RAMP)
+        felt = _felt(run, times, error)
+        assert felt[:2] == pytest.approx(level[:2], rel=0.01), (scale, felt, level)
+        assert felt[2] == pytest.approx(level[2], abs=0.56), (scale, felt, level)
+        # no runaway: the hand walks the base no faster than its 0.7 m/s (within its tracking)
+        assert run.response.velocity[:, 0].max() < 0.75
+
+
+def _controller(**settings) -> CompliantController:
+    controller = CompliantController(ControllerConfig(slope=SlopeCompensation(**settings)))
+    controller.activate()
+    return controller
+
+
+def _imu_reading(k: int) -> np.ndarray:
+    # a live part at rest on the level: a few counts of noise on every channel
+    rng = np.random.default_rng(k)
+    return np.array([0.0, 0.0, G, 0.0]) + 0.02 * rng.standard_normal(4)
+
+
+@pytest.mark.parametrize("bad, fault", [
+    (np.array([np.nan, 0.0, G, 0.0]), Fault.IMU_NONFINITE),
+    (np.array([0.0, 4.0 * G, G, 0.0]), Fault.IMU_SATURATED),      # at the +-4 g full scale
+    (np.array([0.0, 0.0, G, math.radians(250.0)]), Fault.IMU_SATURATED),
+    (None, Fault.IMU_MISSING),
+])
+def test_a_bad_or_missing_imu_reading_enters_the_safe_state_with_its_reason(bad, fault):
+    controller = _controller()
+    for k in range(50):
+        out = controller.update(k * DT, np.zeros(3), imu=_imu_reading(k))
+    assert controller.fault == Fault.NONE
+    out = controller.update(50 * DT, np.zeros(3), imu=bad)
+    assert controller.fault == fault and controller.reason == fault.reason and not out.any()
+    # latched: a good reading does not leave it
+    controller.update(51 * DT, np.zeros(3), imu=_imu_reading(51))
+    assert controller.fault == fault
+
+
+def test_a_frozen_imu_enters_the_safe_state_after_its_periods():
+    controller = _controller(frozen_periods=20)
+    frozen = _imu_reading(0)
+    for k in range(19):  # 19 identical samples: not yet
+        controller.update(k * DT, np.zeros(3), imu=frozen)
+    assert controller.fault == Fault.NONE
+    controller.update(19 * DT, np.zeros(3), imu=frozen)
+    assert controller.fault == Fault.IMU_FROZEN
+    # a live part never trips it: 2000 periods of noise
+    live = _controller()
+    for k in range(2000):
+        live.update(k * DT, np.zeros(3), imu=_imu_reading(k))
+    assert live.fault == Fault.NONE
+
+
+def test_bad_settings_and_a_live_change_are_refused():
+    with pytest.raises(ParameterError, match="accel_offset"):
+        SlopeCompensation(accel_offset=(0.0, 0.0))
+    with pytest.raises(ParameterError, match="frozen_periods"):
+        SlopeCompensation(frozen_periods=1)
+    with pytest.raises(ParameterError, match="tau"):
+        SlopeCompensation(tau=0.0)
+    with pytest.raises(ParameterError, match="slope"):
+        ControllerConfig(slope="on")
+    controller = _controller()
+    with pytest.raises(ParameterError, match="slope"):
+        controller.set_config(ControllerConfig())
+    controller.update(0.0, np.zeros(3), imu=np.zeros(3))  # three numbers, not four
+    assert controller.fault == Fault.INPUT_SHAPE
