@@ -2,6 +2,7 @@
 
 import csv
 import json
+import math
 import re
 import subprocess
 import sys
@@ -265,6 +266,27 @@ def test_measure_compliance_json():
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
     assert out["axis"] == "y" and all(out[k]["passed"] for k in ("mass", "damping", "coulomb"))
+
+
+def test_simulate_on_a_slope(tmp_path):
+    # at rest on a 4.8 deg ramp (29.95 N of gravity on the Table I base, above its 26.9 N friction):
+    # compensated, the motors hold the nominal 33 kg's share (27.07 N within the estimate's 0.1 deg,
+    # 0.56 N) and the base stays; uncompensated it runs downhill until the speed fade ends the aid
+    png = tmp_path / "slope.png"
+    res = runner.invoke(app, ["simulate", "--slope", "4.8", "--scenario", "none", "--duration", "2", "--json",
+                              "--plot", str(png)])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    # (the first period, before the first estimate is applied: (29.95 - 26.87) / 36.5 m/s^2 for 1 ms, 0.04 um)
+    assert out["travel_m"] < 1e-6 and out["fault"] == "ok" and not out["braked_at_end"]
+    assert out["gravity_N"][0] == pytest.approx(36.5 * 9.80665 * math.sin(math.radians(4.8)), abs=1e-3)
+    assert out["gravity_held_N"][0] == pytest.approx(33.0 * 9.80665 * math.sin(math.radians(4.8)), abs=0.56)
+    assert png.stat().st_size > 10_000
+    res = runner.invoke(app, ["simulate", "--slope", "4.8", "--no-compensate", "--scenario", "none",
+                              "--duration", "2", "--json"])
+    assert res.exit_code == 0 and json.loads(res.stdout)["travel_m"] > 0.5, res.output
+    res = runner.invoke(app, ["simulate", "--slope", "25"])
+    assert res.exit_code == 2 and "--slope = 25.0: must be within +-20 deg" in res.output
 
 
 def test_simulate_each_controller():

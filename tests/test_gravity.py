@@ -18,7 +18,7 @@ from ropod.params import STANDARD_GRAVITY, TABLE_I, TABLE_III, ParameterError
 from ropod.plant.floor import Floor
 from ropod.plant.imu import Imu
 from ropod.sim.base import LoadModel, loaded
-from ropod.sim.incline import simulate_on_floor
+from ropod.sim.incline import FAULTS, level_calibrated, simulate_on_floor
 from ropod.sim.operator import Operator, piecewise
 
 G = STANDARD_GRAVITY
@@ -29,10 +29,9 @@ STEEP = math.radians(6.0)
 IMU = Imu(seed=3)  # the ICM-42688-P with its seeded turn-on offsets, noise and bias walk
 
 
-def _calibrated(imu: Imu = IMU) -> SlopeCompensation:
+def _calibrated() -> SlopeCompensation:
     """The level-floor calibration: one second of the part's readings at rest on the level."""
-    accel, gyro = imu.sample(np.tile([0.0, 0.0, G], (1000, 1)), np.zeros((1000, 3)), DT)
-    return SlopeCompensation.calibrated(accel, gyro)
+    return level_calibrated(IMU, DT)
 
 
 def _drift(run) -> float:
@@ -76,14 +75,53 @@ def test_a_load_is_held_with_its_identified_mass():
     # normal force): gravity 140 N on 6 deg, the loaded friction 36.7 N per axis. The nominal
     # model is the quick ID's (the loaded masses); the residual is the estimate's error alone
     # (136.5 g sin(0.1 deg) = 2.3 N at most): held, the motors' wrench -G_hat within the wheels'
-    # limits (the descent at 45 deg: 99 N on x and y). (With 250 kg the 294 N exceed what the
-    # three wheels' 103 N give along that direction: the base slides; that case needs the brake.)
+    # limits (the descent at 45 deg: 99 N on x and y)
     real, friction = loaded(REAL, load=LoadModel(100.0))
     config = ControllerConfig(nominal=real, slope=_calibrated())
     run = simulate_on_floor(real, Operator(), 10.0, Floor(STEEP, downhill=math.radians(45)), config,
                             friction=friction, imu=IMU)
     assert run.response.first_fault == Fault.NONE and _drift(run) < 1e-3, _drift(run)
     assert np.allclose(run.response.force[-1, :2], -run.gravity[-1, :2], atol=real.x.mass * G * math.radians(0.1))
+
+
+def test_where_the_wheels_cannot_hold_the_base_brakes():
+    # 250 kg on 6 deg: 294 N of gravity, more than the three wheels' 103 N give along a 45 deg
+    # descent (the allocation scales the wrench to about 160 N); the unheld 130 N exceed the
+    # nominal friction for hold_time (50 ms): the safe state, braked. Until the brake holds
+    # (50 ms more) the base accelerates at most at (294 - 160 - 51) / 286.5 = 0.29 m/s^2 for
+    # 0.1 s: 1.5 mm; the braked tyres (0.6 of the normal force, 1680 N) then hold it
+    real, friction = loaded(REAL, load=LoadModel(250.0))
+    config = ControllerConfig(nominal=real, slope=_calibrated())
+    run = simulate_on_floor(real, Operator(), 3.0, Floor(STEEP, downhill=math.radians(45)), config,
+                            friction=friction, imu=IMU)
+    assert run.response.first_fault == Fault.SLOPE_TOO_STEEP and run.braked[-1]
+    assert _drift(run) < 0.02 and run.rolled < 2e-3, (_drift(run), run.rolled)
+    # asked for after the 50 periods of hold_time, holding 50 ms later: from about period 100 on
+    braked_from = np.argmax(run.braked)
+    assert 95 <= braked_from <= 105, braked_from
+
+
+@pytest.mark.parametrize("kind", FAULTS)
+def test_every_fault_on_a_slope_ends_braked(kind):
+    # the safe state on a slope is braked, not free wheels: at rest on 6 deg, each fault from 0.5 s
+    # on. The motors drop to zero at once; until the brake holds (engage_time 50 ms, plus up to
+    # 20 periods for a frozen IMU to be noticed) the base slides at (37.4 - 26.9) / 36.5 =
+    # 0.29 m/s^2: under 0.7 mm (the requirement: under 5 cm)
+    config = ControllerConfig(slope=_calibrated())
+    run = simulate_on_floor(REAL, Operator(), 1.5, Floor(STEEP, downhill=0.5), config, imu=IMU, fault=(kind, 0.5))
+    assert run.response.first_fault != Fault.NONE and run.braked[-1], run.response.reason
+    assert 0.0 < run.rolled < 7e-4, run.rolled
+    expected = {"imu_nan": Fault.IMU_NONFINITE, "imu_frozen": Fault.IMU_FROZEN, "imu_saturated": Fault.IMU_SATURATED,
+                "imu_lost": Fault.IMU_MISSING, "encoder_nan": Fault.POSITION_NONFINITE, "stale": Fault.STALE}
+    assert run.response.first_fault == expected[kind]
+
+
+def test_a_fault_on_the_level_leaves_the_wheels_free():
+    # below brake_slope (1 deg) the thesis's safe state holds: zero force on free wheels, so a
+    # person can push the base away
+    config = ControllerConfig(slope=_calibrated())
+    run = simulate_on_floor(REAL, Operator(), 1.0, Floor(math.radians(0.5)), config, imu=IMU, fault=("imu_nan", 0.5))
+    assert run.response.first_fault == Fault.IMU_NONFINITE and not run.braked.any()
 
 
 def _walk() -> tuple[Operator, list]:

@@ -387,6 +387,16 @@ def simulate_cmd(
                                             help="TOML or YAML config: its controller, its encoders and its real "
                                                  "base (else Table I) replace the options above, which may then "
                                                  "not be given."),
+    slope: float = typer.Option(0.0, callback=FINITE,
+                                help="Floor slope [deg], up to 20 (building codes allow ramps of 4.8). Not 0: the "
+                                     "base carries an IMU (TDK ICM-42688-P, calibrated on the level) and the "
+                                     "controller compensates gravity (config: its slope section)."),
+    downhill: float = typer.Option(0.0, callback=FINITE,
+                                   help="Direction of the slope's descent [deg], from the world x axis; the base "
+                                        "starts facing x."),
+    compensate: bool = typer.Option(True, "--compensate/--no-compensate",
+                                    help="With --slope: compensate gravity (off: the thesis's controller, which "
+                                         "reads gravity as a push)."),
     plot: Path | None = typer.Option(None, callback=output_file(".png"), help="Write a PNG of the time series here."),
     csv_path: Path | None = typer.Option(None, "--csv", callback=output_file(), help="Write the time series as CSV here."),
     mcap_path: Path | None = typer.Option(None, "--mcap", callback=output_file(), help="Write the run as MCAP (ROS 2 schemas; needs ropod[log])."),
@@ -415,10 +425,16 @@ def simulate_cmd(
             encoders = Encoders(noise_std=count_noise(noise_counts), seed=seed)
             real = TABLE_I.value
         operator = _operator(scenario, a, amplitude, start, length, frequency)
-        r = simulate(real, operator, duration, config, encoders=encoders)
+        if slope:
+            on_floor = _on_slope(real, operator, duration, config, encoders, slope, downhill, compensate)
+            r = on_floor.response
+        else:
+            r = simulate(real, operator, duration, config, encoders=encoders)
     except ParameterError as err:
         _fail(err)
     summary = response_summary(r, a)
+    if slope:
+        summary.update(_slope_summary(on_floor, compensate))
     if csv_path:
         cols = r.signals()
         with open(csv_path, "w", newline="") as fh:
@@ -434,10 +450,42 @@ def simulate_cmd(
             _fail(err)
         summary["mcap"] = str(mcap_path)
     if plot:
-        from .report.timeseries import response_figure
-        response_figure(r, a, title=f"{scenario.value} on {a}").savefig(plot, dpi=120)
+        from .report.timeseries import incline_figure, response_figure
+        title = f"{scenario.value} on {a}"
+        figure = (incline_figure(on_floor, f"{title}, {slope:g} deg slope{'' if compensate else ', uncompensated'}")
+                  if slope else response_figure(r, a, title=title))
+        figure.savefig(plot, dpi=120)
         summary["plot"] = str(plot)
     _print_summary(summary, f"simulate: {scenario.value} on {a}", as_json)
+
+
+def _on_slope(real, operator, duration, config, encoders, slope, downhill, compensate):
+    """The run on an inclined floor (ropod.sim.incline), the IMU calibrated on the level first."""
+    from .plant.floor import MAX_SLOPE, Floor
+    from .plant.imu import Imu
+    from .sim.incline import level_calibrated, simulate_on_floor
+
+    if abs(slope) > math.degrees(MAX_SLOPE):
+        raise ParameterError(field="--slope", value=slope, rule=f"must be within +-{math.degrees(MAX_SLOPE):g} deg")
+    floor = Floor(math.radians(slope), math.radians(downhill))
+    imu = Imu()
+    if not compensate:
+        config = dataclasses.replace(config, slope=None)
+    elif config.slope is None:
+        config = dataclasses.replace(config, slope=level_calibrated(imu, config.dt))
+    return simulate_on_floor(real, operator, duration, floor, config, encoders=encoders, imu=imu)
+
+
+def _slope_summary(run, compensate: bool) -> dict:
+    """What the slope did: its true and estimated value, gravity (body x, y) and what was held, the brake."""
+    out = {"slope_deg": round(math.degrees(float(run.slope[-1])), 4),
+           "gravity_compensation": compensate,
+           "gravity_N": [round(float(v), 3) for v in run.gravity[-1, :2]],
+           "braked_at_end": bool(run.braked[-1])}
+    if compensate:
+        out["slope_estimate_deg"] = round(math.degrees(float(run.slope_estimate[-1])), 4)
+        out["gravity_held_N"] = [round(float(v), 3) for v in run.gravity_hat[-1, :2]]
+    return out
 
 
 def _digits(*values: float) -> int | None:

@@ -205,6 +205,10 @@ class Slope(ConfigSection):
                                       description="gyro full scale, rad/s")
     frozen_periods: Annotated[int, Strict(), Field(ge=2)] = Field(
         _default(SlopeCompensation, "frozen_periods"), description="identical IMU samples in a row that mean frozen")
+    brake_slope: _real(gt=0.0) = Field(_default(SlopeCompensation, "brake_slope"),
+                                       description="steeper than this, the safe state is braked, rad")
+    hold_time: _real(gt=0.0) = Field(_default(SlopeCompensation, "hold_time"),
+                                     description="gravity the wheels cannot hold this long: braked, s")
 
 
 class EncoderModel(ConfigSection):

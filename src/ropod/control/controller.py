@@ -23,7 +23,7 @@ from .._jit import JIT
 from ..params import ParameterError, RobotParams, check_update_input
 from .config import ControllerConfig
 from .faults import FAULT_REASONS, Fault
-from .gravity import IMU_SAMPLE, gravity_update
+from .gravity import IMU_SAMPLE, gravity_update, unheld_gravity
 from .records import state_record
 from .step import controller_update, enter_safe_state
 
@@ -64,6 +64,11 @@ class CompliantController:
         self._slope = None if config.slope is None else config.slope.records()
         self._imu = np.zeros(IMU_SAMPLE)
         self._gravity = self._first_gravity_update
+        fields = self.kernel_state.view(np.ndarray)  # plain views of the fields the hold check reads
+        self._alloc_scale, self._gravity_hat = fields["alloc_scale"], fields["gravity"][0]
+        if config.slope is not None:
+            self._hold_periods = max(1, round(config.slope.hold_time / config.dt))
+        self._unheld = 0
         # found at the first update, not here: a simulation configures a controller for its records
         # and never calls update, so a cold start would compile this kernel for nothing
         self._update = self._first_update
@@ -194,9 +199,24 @@ class CompliantController:
                 self.state["f_cmd"] = old
                 self.wheels[:] = wheels
                 self._out[:] = old
-            return self._out
-        self.fault = self._update(self.params, self.kernel_state, self.wheels, t, position, self._io)
+        else:
+            self.fault = self._update(self.params, self.kernel_state, self.wheels, t, position, self._io)
+        if self._slope is not None:
+            self._judge_hold()
         return self._out
+
+    def _judge_hold(self) -> None:
+        """On a slope: the safe state (SLOPE_TOO_STEEP, braked) once the wheels' limits have left more
+        gravity unheld than the nominal friction holds for ``slope.hold_time``."""
+        if self.fault != Fault.NONE or not self.allocates:
+            self._unheld = 0
+            return
+        nominal = self.config.nominal  # the friction that holds the rest
+        short = unheld_gravity(float(self._alloc_scale[0]), self._gravity_hat) > min(nominal.x.coulomb,
+                                                                                     nominal.y.coulomb)
+        self._unheld = self._unheld + 1 if short else 0
+        if self._unheld >= self._hold_periods:
+            self.trip(Fault.SLOPE_TOO_STEEP)
 
     def _first_update(self, *args):
         """The first update after configure: find the compiled kernel (about 1 ms from the cache,
@@ -230,6 +250,19 @@ class CompliantController:
     @property
     def velocity(self) -> np.ndarray:
         return self.state["vel"].copy()
+
+    @property
+    def brake(self) -> bool:
+        """Whether the base's brake should hold now (with slope compensation; False without): the
+        controller is not in control (safe state or inactive) on a slope steeper than
+        ``slope.brake_slope`` as last estimated from a trusted reading, or the wheels could not
+        hold gravity (SLOPE_TOO_STEEP). On a slope the safe state is braked, not free wheels."""
+        if self._slope is None:
+            return False
+        if self.fault == Fault.SLOPE_TOO_STEEP:
+            return True
+        # (a NaN estimate is no evidence of a level floor: braked)
+        return self.fault != Fault.NONE and not self.slope_estimate <= self.config.slope.brake_slope
 
     @property
     def slope_estimate(self) -> float:

@@ -41,6 +41,7 @@ class Fault(IntEnum):
     IMU_SATURATED = 14, "IMU reading at the part's full scale (saturated)"
     IMU_FROZEN = 15, "IMU reading repeated unchanged (frozen part or bus)"
     IMU_MISSING = 16, "slope compensation is configured but the update had no IMU reading"
+    SLOPE_TOO_STEEP = 17, "gravity on the slope is more than the wheels can hold"
 
 
 # code -> reason, for readers of plain int codes (logs, run records); keys are the members

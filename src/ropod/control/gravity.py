@@ -64,6 +64,10 @@ class SlopeCompensation:
     frozen_periods: identical samples in a row that mean a frozen IMU (20: 20 ms at 1 kHz;
         the part's noise is 18 output counts rms, so a live part repeats a reading on all four
         channels with a probability of about 1e-6 per period, twenty in a row never).
+    brake_slope: steeper than this (rad; 1 deg), the safe state is braked, not free wheels: the
+        controller's ``brake`` output asks for the brake whenever it is not in control.
+    hold_time: gravity the wheels' limits leave unheld, more than the nominal friction holds,
+        for this long (s) trips the safe state (``SLOPE_TOO_STEEP``): braked.
     """
 
     tau: float = DEFAULT_TIME_CONSTANT
@@ -72,9 +76,11 @@ class SlopeCompensation:
     accel_range: float = 4.0 * STANDARD_GRAVITY
     gyro_range: float = math.radians(250.0)
     frozen_periods: int = 20
+    brake_slope: float = math.radians(1.0)
+    hold_time: float = 0.05
 
     def __post_init__(self) -> None:
-        for name in ("tau", "accel_range", "gyro_range"):
+        for name in ("tau", "accel_range", "gyro_range", "brake_slope", "hold_time"):
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
         for name in ("accel_offset", "gyro_offset"):
             vector = np.asarray(getattr(self, name), dtype=float) if _numbers(getattr(self, name)) else None
@@ -142,10 +148,18 @@ def gravity_update(SP, SS, C, P, S, t, position, imu, dt):
     if code != Fault.NONE:
         return code
     s = S[0]
+    # a sample the controller will refuse (its check_sample names why) is not stepped: the
+    # estimate stays the last trusted one, which the brake decision reads
+    for i in range(3):
+        if not math.isfinite(position[i]):
+            return Fault.NONE
     if s.initialised:
         dt = t - s.t_prev
-        if not dt > 0.0:
-            return Fault.NONE  # the controller's own check names it (time not increasing)
+        if not (dt > 0.0 and dt <= P[0].max_dt):
+            return Fault.NONE
+        for i in range(3):
+            if abs(position[i] - s.position[i]) > P[0].max_speed[i] * dt + P[0].encoder_play[i]:
+                return Fault.NONE
     slope_step(SP[0], SS[0], position, imu[:3], imu[3], dt)
     for i in range(2):
         s.gravity[i] = P[0].mass_nominal[i] * SS[0].gravity[i]
@@ -153,4 +167,11 @@ def gravity_update(SP, SS, C, P, S, t, position, imu, dt):
     return Fault.NONE
 
 
-__all__ = ["IMU_CHECK", "IMU_SAMPLE", "SlopeCompensation", "gravity_update", "imu_fault"]
+def unheld_gravity(alloc_scale: float, gravity) -> float:
+    """Gravity's planar force (N) the wheels' limits left unheld: the allocation scales the whole
+    wrench ``F_law - G_hat`` by ``alloc_scale`` <= 1, so ``(1 - alloc_scale) |G_hat|`` of it is not applied."""
+    return (1.0 - alloc_scale) * math.hypot(gravity[0], gravity[1])
+
+
+__all__ = ["IMU_CHECK", "IMU_SAMPLE", "SlopeCompensation", "gravity_update", "imu_fault",
+           "unheld_gravity"]

@@ -21,7 +21,9 @@ import numpy as np
 
 from ..control import CompliantController, ControllerConfig
 from ..control.faults import Fault
+from ..control.gravity import SlopeCompensation
 from ..params import STANDARD_GRAVITY, ParameterError, RobotParams, check_finite, check_positive
+from ..plant.brake import Brake
 from ..plant.decoupled import DecoupledPlant, FrictionCurve
 from ..plant.floor import Floor
 from ..plant.imu import Imu
@@ -45,22 +47,42 @@ class InclineResponse:
     slope_estimate: np.ndarray
     gravity: np.ndarray
     gravity_hat: np.ndarray
+    braked: np.ndarray
+
+    @property
+    def rolled(self) -> float:
+        """Distance (m) the base travelled from its first fault to the end of the run (0 without one):
+        what it rolled before the brake held, if it did."""
+        faulted = np.flatnonzero(self.response.fault != 0)
+        if not faulted.size:
+            return 0.0
+        pose = self.response.world_pose
+        return float(np.sum(np.hypot(*np.diff(pose[faulted[0]:, :2], axis=0).T)))
 
 
 def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, floor: Floor,
                       config: ControllerConfig | None = None, *, heading: float = 0.0,
                       friction: dict[str, FrictionCurve] | None = None, encoders: Encoders | None = None,
-                      imu: Imu | None = None) -> InclineResponse:
+                      imu: Imu | None = None, brake: Brake | None = None,
+                      fault: tuple[str, float] | None = None) -> InclineResponse:
     """Simulate the base on ``floor`` for ``duration`` s from rest at the world origin.
 
     real: the true base (its masses are what gravity acts on); heading: initial yaw on the
     floor (rad, REP-103 world frame); imu: the part (the ICM-42688-P, seed 0, by default);
-    the controller reads it only if ``config.slope`` is set. Other arguments as for
-    :func:`ropod.sim.closed_loop.simulate`.
+    the controller reads it only if ``config.slope`` is set; brake: the wheels' brake
+    (:class:`ropod.plant.brake.Brake` by default), applied while the controller's ``brake``
+    output asks for it; fault: ``(kind, time s)``, one of :data:`FAULTS` from that time on.
+    Other arguments as for :func:`ropod.sim.closed_loop.simulate`.
     """
     config = config or ControllerConfig()
     if not isinstance(floor, Floor):
         raise ParameterError(f"floor = {floor!r}: must be a Floor")
+    brake = brake or Brake()
+    kind, fault_time = fault if fault is not None else (None, math.inf)
+    if kind is not None and kind not in FAULTS:
+        raise ParameterError(field="fault", value=kind, rule=f"must be one of {FAULTS}")
+    if kind is not None:
+        check_finite("fault time", fault_time)
     check_positive("duration", duration)
     heading = check_finite("heading", heading)
     encoders = encoders or Encoders()
@@ -68,6 +90,7 @@ def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, fl
     dt = config.dt
     n = int(round(duration / dt))
     plant = DecoupledPlant(real, friction, dt)
+    free_wheels = plant.params
     controller = CompliantController(config)
     controller.activate()
     timepts = np.arange(n) * dt
@@ -96,6 +119,10 @@ def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, fl
     truth = np.zeros(4)
     push = np.empty(3)
     first = Fault.NONE
+    braked = np.zeros(n, dtype=bool)
+    asked_since = math.inf  # when the brake was asked for (s)
+    out = np.zeros(3)
+    frozen = None
     for k in range(n):
         theta = float(floor.slope_at(pose[0], pose[1])) if floor.profile else floor.slope
         psi = floor.downhill - pose[2]
@@ -109,7 +136,18 @@ def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, fl
         truth[2] = STANDARD_GRAVITY * math.cos(theta)
         truth[3] = v[2]
         reading = np.clip(lsb * np.round((truth + error[k]) / lsb), -full_scale, full_scale)
-        out = controller.update(timepts[k], measured, imu=reading)
+        if timepts[k] < fault_time:
+            out = controller.update(timepts[k], measured, imu=reading)
+        else:
+            out = _faulty_update(controller, kind, timepts[k] - fault_time, timepts[k], measured, reading,
+                                 full_scale, out, frozen)
+            frozen = reading if frozen is None else frozen
+        # the brake: holding engage_time after it was asked for, released at once
+        asked_since = (min(asked_since, timepts[k]) if controller.brake else math.inf)
+        braked[k] = timepts[k] - asked_since >= brake.engage_time
+        if braked[k] != (plant.params is not free_wheels):
+            plant.params = (DecoupledPlant(brake.braked(real, theta), None, dt).params if braked[k]
+                            else free_wheels)
         for i in range(3):
             push[i] = operator_push(hand, hand_state, i, scripted[k, i], target[k, i], v[i], dt, tracking)
         gravity = (mass[0] * g_x, mass[1] * g_y, 0.0)
@@ -133,7 +171,46 @@ def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, fl
     response = Response(timepts, rec["position"], rec["velocity"], rec["push"], rec["f_ext_hat"], rec["force"],
                         rec["force_unlimited"], rec["aid_factor"], np.zeros((n, 0)), fault, int(first),
                         rec["world_pose"])
-    return InclineResponse(response, slope, slope_hat, rec["gravity"], rec["gravity_hat"])
+    return InclineResponse(response, slope, slope_hat, rec["gravity"], rec["gravity_hat"], braked)
 
 
-__all__ = ["InclineResponse", "simulate_on_floor"]
+def level_calibrated(imu: Imu, dt: float = 1e-3, seconds: float = 1.0, **settings) -> SlopeCompensation:
+    """The level-floor calibration of the simulated part: its readings for ``seconds`` at rest on a
+    level floor (the procedure docs/theory.md gives; the same seed's turn-on offsets as the run)."""
+    n = int(round(check_positive("seconds", seconds) / check_positive("dt", dt)))
+    accel, gyro = imu.sample(np.tile([0.0, 0.0, STANDARD_GRAVITY], (n, 1)), np.zeros((n, 3)), dt)
+    return SlopeCompensation.calibrated(accel, gyro, **settings)
+
+
+# what can go wrong on the floor, from the fault's time on
+FAULTS = ("imu_nan", "imu_frozen", "imu_saturated", "imu_lost", "encoder_nan", "stale")
+
+
+def _faulty_update(controller, kind, since, t, measured, reading, full_scale, last_out, frozen):
+    """The controller's update with ``kind`` injected ``since`` s ago: the wrench the drives apply.
+
+    stale: no sample reaches the controller for twice its ``max_dt``; the drives hold the last
+    wrench for ``max_dt`` (their timeout) and then apply none; the next sample is stale.
+    """
+    if kind == "stale":
+        max_dt = controller.config.max_dt
+        if since < 2.0 * max_dt:
+            return last_out if since < max_dt else np.zeros(3)
+        return controller.update(t, measured, imu=reading)
+    if kind == "encoder_nan":
+        measured = measured.copy()
+        measured[0] = math.nan
+        return controller.update(t, measured, imu=reading)
+    if kind == "imu_lost":
+        return controller.update(t, measured)
+    bad = reading.copy()
+    if kind == "imu_nan":
+        bad[0] = math.nan
+    elif kind == "imu_saturated":
+        bad[1] = full_scale[1]
+    elif kind == "imu_frozen":
+        bad = reading if frozen is None else frozen
+    return controller.update(t, measured, imu=bad)
+
+
+__all__ = ["FAULTS", "InclineResponse", "level_calibrated", "simulate_on_floor"]
