@@ -56,9 +56,10 @@ def test_the_base_holds_at_rest_on_6_deg_in_any_direction(downhill, heading):
     # slides (above). Compensated with the Table III nominal mass, 33 kg of the real 36.5, what is
     # left is (36.5 - 33) g sin(6 deg) = 3.6 N, well inside the friction: the exact stick-slip plant
     # does not move at all but for the first period, before the first estimate is applied
-    # (0.29 m/s^2 for 1 ms: 0.15 um); 1 mm leaves the margin of the estimate's noise
+    # (0.29 m/s^2 for 1 ms: 0.15 um); 1 mm leaves the margin of the estimate's noise. 4 s are 27
+    # time constants of the estimate's filter: a drift would have shown
     config = ControllerConfig(slope=_calibrated())
-    run = simulate_on_floor(REAL, Operator(), 10.0, Floor(STEEP, downhill=downhill), config, heading=heading,
+    run = simulate_on_floor(REAL, Operator(), 4.0, Floor(STEEP, downhill=downhill), config, heading=heading,
                             imu=IMU)
     assert run.response.first_fault == Fault.NONE, run.response.reason
     assert _drift(run) < 1e-3, _drift(run)
@@ -78,7 +79,7 @@ def test_a_load_is_held_with_its_identified_mass():
     # limits (the descent at 45 deg: 99 N on x and y)
     real, friction = loaded(REAL, load=LoadModel(100.0))
     config = ControllerConfig(nominal=real, slope=_calibrated())
-    run = simulate_on_floor(real, Operator(), 10.0, Floor(STEEP, downhill=math.radians(45)), config,
+    run = simulate_on_floor(real, Operator(), 4.0, Floor(STEEP, downhill=math.radians(45)), config,
                             friction=friction, imu=IMU)
     assert run.response.first_fault == Fault.NONE and _drift(run) < 1e-3, _drift(run)
     assert np.allclose(run.response.force[-1, :2], -run.gravity[-1, :2], atol=real.x.mass * G * math.radians(0.1))
@@ -167,19 +168,20 @@ def test_pushed_up_and_down_a_ramp_the_base_feels_as_on_the_level():
 
 def test_a_wrong_nominal_mass_is_felt_as_a_steady_push_of_its_error():
     # +-20 % on the nominal mass: the motors hold 0.8 or 1.2 of the gravity; the rest, 0.2 M_r g
-    # sin(theta) = 6.0 N along the descent, is felt as a push of that size, no more: the walk
-    # on the ramp equals the level walk of the same controller with that push added
+    # sin(theta) = 6.0 N along the descent, is felt as a push of that size, no more: counted as
+    # one, the walk on the ramp gives eq. (28)'s felt dynamics of that controller, as on the level
+    # (within 2 %, the level walk's own agreement with eq. 28 in the test above)
     hand, times = _walk()
     for scale in (0.8, 1.2):
         x = TABLE_III.x.__class__(scale * REAL.x.mass, TABLE_III.x.damping, TABLE_III.x.coulomb)
         config = ControllerConfig(nominal=TABLE_III.__class__(x=x, y=TABLE_III.y, phi=TABLE_III.phi),
                                   slope=_calibrated()).without_safety()
-        level = _felt(simulate_on_floor(REAL, hand, 9.0, Floor(), config, imu=IMU), times, 0.0)
         run = simulate_on_floor(REAL, hand, 9.0, Floor(RAMP), config, imu=IMU)
         error = (1.0 - scale) * REAL.x.mass * G * math.sin(RAMP)
         felt = _felt(run, times, error)
-        assert felt[:2] == pytest.approx(level[:2], rel=0.01), (scale, felt, level)
-        assert felt[2] == pytest.approx(level[2], abs=0.56), (scale, felt, level)
+        expected = (18.0 + (1.0 - scale) * REAL.x.mass, 1.5 + REAL.x.damping - TABLE_III.x.damping)
+        assert felt[:2] == pytest.approx(expected, rel=0.02), (scale, felt, expected)
+        assert felt[2] == pytest.approx(5.0 + REAL.x.coulomb - TABLE_III.x.coulomb, abs=0.56), (scale, felt)
         # no runaway: the hand walks the base no faster than its 0.7 m/s (within its tracking)
         assert run.response.velocity[:, 0].max() < 0.75
 

@@ -24,7 +24,7 @@ from ..control.faults import Fault
 from ..control.gravity import SlopeCompensation
 from ..params import STANDARD_GRAVITY, ParameterError, RobotParams, check_finite, check_positive
 from ..plant.brake import Brake
-from ..plant.decoupled import DecoupledPlant, FrictionCurve
+from ..plant.decoupled import DecoupledPlant, FrictionCurve, plant_step
 from ..plant.floor import Floor
 from ..plant.imu import Imu
 from ..plant.sensors import Encoders
@@ -148,11 +148,14 @@ def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, fl
         if braked[k] != (plant.params is not free_wheels):
             plant.params = (DecoupledPlant(brake.braked(real, theta), None, dt).params if braked[k]
                             else free_wheels)
-        for i in range(3):
-            push[i] = operator_push(hand, hand_state, i, scripted[k, i], target[k, i], v[i], dt, tracking)
+        if tracking:
+            for i in range(3):
+                push[i] = operator_push(hand, hand_state, i, scripted[k, i], target[k, i], v[i], dt, tracking)
+        else:
+            push[:] = scripted[k]
         gravity = (mass[0] * g_x, mass[1] * g_y, 0.0)
         rec["force"][k] = out
-        plant.step(out + push + gravity)
+        plant_step(plant.params, plant.state, out + push + gravity, dt)  # (all three finite: no check)
         v_new = plant.state[:, 1].copy()
         accel = (v_new - v) / dt
         c, s = math.cos(pose[2]), math.sin(pose[2])
