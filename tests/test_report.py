@@ -145,6 +145,8 @@ LINES = {
     # six runs; six runs, +-3 rad/s, the release, the 1 rad/s bound
     "coupling_three_axes.png": [6, 10],
     "coupling_sweep.png": [5, 5],
+    # the slope and its estimate; the planar speed; gravity, held, the push and its estimate
+    "slope_ramp_crossing.png": [2, 1, 4],
 }
 
 

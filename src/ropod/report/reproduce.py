@@ -17,6 +17,7 @@ from .felt import felt_section
 from .identification import encoders, identification_runs, identification_section
 from .safety import safety_section
 from .section import Section, write_report
+from .slopes import slopes_section
 
 # The reproduction's sensors, the identification's: default resolution and half a
 # count of seeded noise, so the fits see realistic encoder flicker.
@@ -25,7 +26,7 @@ ENCODERS = encoders()
 
 def planned_runs() -> int:
     """Number of closed-loop simulations :func:`reproduce` will run (for progress bars)."""
-    return sum(runs_per_axis(a) for a in AXES) + identification_runs() + 4
+    return sum(runs_per_axis(a) for a in AXES) + identification_runs() + 5
 
 
 def _second_process() -> ProcessPoolExecutor | None:
@@ -58,7 +59,7 @@ def sections(progress: Callable[[], None] | None = None) -> list[Section]:
         felts = {axis: measure_felt(TABLE_I.value, config, axis, encoders=ENCODERS, progress=progress)
                  for axis in AXES}
         out = [identification_section(progress).render(), felt_section(felts, config).render()]
-        for make in (bode_section, map_section, safety_section):
+        for make in (bode_section, map_section, safety_section, slopes_section):
             out.append(make().render())
             if progress:
                 progress()

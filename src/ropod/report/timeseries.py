@@ -44,14 +44,14 @@ def incline_figure(run, title: str = "") -> Figure:
     if compensated:
         ax_s.plot(t, np.degrees(run.slope_estimate), color="tab:green", linestyle="--", label="estimate (IMU + encoders)")
     ax_s.set_ylabel("slope [deg]")
-    ax_s.legend(fontsize=8)
+    ax_s.legend(fontsize=8, loc="best")
     ax_s.set_title(title or "on a slope")
     ax_v.plot(t, np.hypot(r.velocity[:, 0], r.velocity[:, 1]), color="tab:blue", label="planar speed")
     if run.braked.any():
         ax_v.fill_between(t, 0, 1, where=run.braked, transform=ax_v.get_xaxis_transform(), color="tab:red",
                           alpha=0.15, label="braked")
     ax_v.set_ylabel("speed [m/s]")
-    ax_v.legend(fontsize=8)
+    ax_v.legend(fontsize=8, loc="best")
     # the descent's direction in the body frame (the true gravity's), per sample
     g = np.hypot(run.gravity[:, 0], run.gravity[:, 1])
     ux = np.divide(run.gravity[:, 0], g, out=np.ones_like(g), where=g > 0)
@@ -67,7 +67,7 @@ def incline_figure(run, title: str = "") -> Figure:
     ax_f.plot(t, along(r.f_ext_hat), color="tab:orange", alpha=0.8, label="estimated push")
     ax_f.set_ylabel("force along the descent [N]")
     ax_f.set_xlabel("time [s]")
-    ax_f.legend(fontsize=8)
+    ax_f.legend(fontsize=8, loc="lower right", framealpha=0.8)
     for ax in (ax_s, ax_v, ax_f):
         ax.grid(True, alpha=0.3)
     return fig
