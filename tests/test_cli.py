@@ -299,6 +299,7 @@ def test_simulate_each_controller():
         assert out["peak_speed_m_per_s"] > 0.1 and out["final_speed_m_per_s"] == 0.0, (law, out)
 
 
+@pytest.mark.slow  # the quick mass procedure end to end (12 s); its figures are tests/test_identify.py's
 def test_identify_json_gives_nominal_below_the_true_mass():
     # Section VII-A guarantee (the estimate never exceeds the true mass) through the CLI,
     # and within the 15 % below it; 100 kg load on the simulated TURTLE

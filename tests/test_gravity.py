@@ -245,3 +245,56 @@ def test_bad_settings_and_a_live_change_are_refused():
         controller.set_config(ControllerConfig())
     controller.update(0.0, np.zeros(3), imu=np.zeros(3))  # three numbers, not four
     assert controller.fault == Fault.INPUT_SHAPE
+
+
+# --- through the runtime: the omni-wheel base with its IMU and brake behind the drive protocol ---
+
+def _runtime(floor, imu_fails_at=None, duration=2.0, config=None):
+    """The Runner on a simulated omni base (Table I fitted, even wheels) standing on ``floor``."""
+    from ropod.analysis.coupling import coupled_base
+    from ropod.plant.brake import Brake
+    from ropod.runtime.runner import Runner, VirtualClock
+    from ropod.sim.wheel_base import SimulatedWheelBase
+
+    base = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), floor=floor, imu=IMU, brake=Brake())
+    if imu_fails_at is not None:  # the IMU stops answering from this period on
+        reads = {"n": 0}
+        live = base.read_imu
+
+        def failing():
+            reads["n"] += 1
+            if reads["n"] > imu_fails_at:
+                raise OSError("IMU bus timeout")
+            return live()
+        base.read_imu = failing
+    controller = CompliantController(config or ControllerConfig(slope=_calibrated()))
+    start = base.truth.world_pose
+    result = Runner(base, controller, clock=VirtualClock()).run(duration)
+    return base, controller, result, float(np.hypot(*(base.truth.world_pose[:2] - start[:2])))
+
+
+def test_the_runtime_holds_the_omni_base_on_6_deg_and_brakes_it_at_the_end():
+    # the omni base (wheel friction fitted to Table I) on 6 deg feels 37.4 N of gravity, more than its
+    # friction: unheld, it rolls (the passive omni base of tests/test_floor.py). The runner feeds the
+    # base's IMU to the controller every period; the motors hold the nominal share, the rest (3.6 N)
+    # the friction: at rest. When the run ends the drives go off and the brake holds first
+    base, controller, result, drift = _runtime(Floor(STEEP, downhill=math.radians(30)))
+    assert result.first_fault == Fault.NONE and drift < 1e-3, (result.reason, drift)
+    assert base.brake_requested and not base.braked  # asked for before the drives were switched off
+
+
+def test_the_imu_lost_in_the_runtime_ends_braked_within_millimetres():
+    # the IMU stops answering after 1 s: the controller's safe state, the brake asked for at once and
+    # holding 50 ms later; meanwhile the base slides at most (37.4 - 26.9) / 36.5 m/s^2: 0.4 mm
+    base, controller, result, drift = _runtime(Floor(STEEP), imu_fails_at=1000)
+    assert result.first_fault == Fault.IMU_MISSING and base.braked and controller.brake
+    assert drift < 1e-3, drift
+
+
+def test_a_base_without_an_imu_refuses_slope_compensation_by_name():
+    from ropod.analysis.coupling import coupled_base
+    from ropod.runtime.runner import Runner
+    from ropod.sim.wheel_base import SimulatedWheelBase
+
+    with pytest.raises(ParameterError, match="slope.*read_imu"):
+        Runner(SimulatedWheelBase(coupled_base()), CompliantController(ControllerConfig(slope=_calibrated())))

@@ -356,6 +356,7 @@ def test_omni_bad_bristles_are_named():
         WheelFriction(1.0, 0.0, bristles=Bristles())
 
 
+@pytest.mark.slow  # a batch kernel of its own structure (11 s cold); batch = single is tests/test_sim.py's too
 def test_batch_runs_bristles_as_the_single_run():
     """The batch kernel, compiled for a structure with bristles, gives the generic single run's
     floats (the same plant code; only which branches are compiled differs)."""

@@ -126,6 +126,16 @@ class WheelBase(Protocol):
         """Switch the drives off: zero force, the wheels turn freely."""
         ...
 
+    # Optional, for a base on slopes (the runtime uses them where they exist):
+    #
+    # def read_imu(self) -> np.ndarray:
+    #     """The IMU's sample of the current period, (4,): accelerometer x, y, z (m/s^2) and gyro z
+    #     (rad/s), ``base_link`` axes, mounted at the base's centre. Raises ``TimeoutError`` or
+    #     ``OSError`` if the IMU does not answer (the controller then enters its safe state)."""
+    #
+    # def set_brake(self, on: bool) -> None:
+    #     """Engage (True) or release (False) the wheels' brake: on a slope the safe state is braked."""
+
 
 class CurrentDrive:
     """A :class:`WheelBase` whose drives take motor currents, seen as one that takes forces.

@@ -14,11 +14,13 @@ an assumption, stated as one.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 from ..kinematics import DEFAULT_CENTRE_DISTANCE
 from ..params import STANDARD_GRAVITY, AxisParams, RobotParams, check_nonnegative, check_positive
+from .omni import OmniParams
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,15 @@ class Brake:
         return RobotParams(x=AxisParams(real.x.mass, real.x.damping, slide),
                            y=AxisParams(real.y.mass, real.y.damping, slide),
                            phi=AxisParams(real.phi.mass, real.phi.damping, slide * self.lever))
+
+    def braked_omni(self, params: OmniParams, slope: float = 0.0) -> OmniParams:
+        """The omni base with its wheels braked: each wheel's drive direction holds up to its tyre's
+        grip, ``mu m g cos(theta) / n`` (its rollers still roll across it; three or more drive
+        directions lock the body). The rest of the base is unchanged."""
+        share = self.grip * params.mass * STANDARD_GRAVITY * math.cos(slope) / params.geometry.n_wheels
+        wheels = tuple(dataclasses.replace(w, coulomb=max(w.coulomb, share), static=max(w.static, share))
+                       for w in params.wheels)
+        return dataclasses.replace(params, wheels=wheels)
 
 
 __all__ = ["Brake"]

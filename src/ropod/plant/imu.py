@@ -185,9 +185,11 @@ class Imu:
                 self._quantise(rate, errors[2], errors[3], self.spec.gyro_range, lsb_w))
 
     @staticmethod
-    def _draw(rng, n, dt, density, bias_std, walk) -> tuple[np.ndarray, np.ndarray]:
-        bias = bias_std * rng.standard_normal(3) + np.cumsum(
-            walk * math.sqrt(dt) * rng.standard_normal((n, 3)), axis=0)
+    def _draw(rng, n, dt, density, bias_std, walk, start=None) -> tuple[np.ndarray, np.ndarray]:
+        """Bias (the turn-on offset, or ``start``: the last bias of a block before, plus the walk)
+        and white noise, (n, 3) each."""
+        first = bias_std * rng.standard_normal(3) if start is None else start
+        bias = first + np.cumsum(walk * math.sqrt(dt) * rng.standard_normal((n, 3)), axis=0)
         return bias, density / math.sqrt(dt) * rng.standard_normal((n, 3))
 
     @staticmethod
@@ -195,3 +197,40 @@ class Imu:
         reading = truth + bias + noise
         # the output word: counts of one lsb, clipped to the full scale (saturation)
         return np.clip(lsb * np.round(reading / lsb), -full_scale, full_scale)
+
+
+class ImuStream:
+    """The part's readings period by period over a run of open length (a simulated base's IMU).
+
+    The errors are drawn in blocks of ``block`` periods from the part's seed; the bias walks on
+    across blocks. :meth:`read` turns one period's true specific force (3,) and body rate (3,)
+    into the part's words: the channels a controller takes, accelerometer x, y, z (m/s^2) and
+    gyro z (rad/s).
+    """
+
+    def __init__(self, imu: Imu, dt: float, block: int = 1000):
+        self.imu, self.dt, self.block = imu, check_positive("dt", dt), int(block)
+        self._rng = np.random.default_rng(imu.seed)
+        self._bias = None
+        self._k = 0
+        self._draw()
+
+    def _draw(self) -> None:
+        s = self.imu.spec
+        last = (None, None) if self._bias is None else self._bias
+        accel = Imu._draw(self._rng, self.block, self.dt, s.accel_noise_density, s.accel_bias_std,
+                          s.accel_bias_walk, last[0])
+        gyro = Imu._draw(self._rng, self.block, self.dt, s.gyro_noise_density, s.gyro_bias_std,
+                         s.gyro_bias_walk, last[1])
+        self._bias = (accel[0][-1], gyro[0][-1])
+        self._errors = (*accel, *gyro)
+
+    def read(self, specific_force, rate) -> np.ndarray:
+        """This period's reading (4,): accelerometer x, y, z (m/s^2), gyro z (rad/s)."""
+        i = self._k % self.block
+        accel, gyro = self.imu.word(np.asarray(specific_force, float), np.asarray(rate, float),
+                                    tuple(e[i] for e in self._errors))
+        self._k += 1
+        if self._k % self.block == 0:
+            self._draw()
+        return np.array([accel[0], accel[1], accel[2], gyro[2]])

@@ -10,9 +10,12 @@ in-process :class:`ropod.sim.wheel_base.SimulatedWheelBase`, or the loopback
 2. ``base.read()``; wheel angles -> body positions ``x = (J^T J)^-1 J^T r theta``
    (the body-axis integrals the controller expects, see
    :func:`ropod.kinematics.body_increment`);
-3. ``controller.update(t_hw, x)`` with the *hardware's* timestamp;
+3. ``controller.update(t_hw, x)`` with the *hardware's* timestamp (and, with slope
+   compensation, the base's ``read_imu()`` of the period);
 4. ``base.write(wheel forces)``: the allocated forces (wheel limits) or, if
-   the controller has no geometry, ``J (J^T J)^-1 F``;
+   the controller has no geometry, ``J (J^T J)^-1 F``; a base with a brake
+   (``set_brake``) is told the controller's ``brake`` output whenever it changes,
+   and braked before its drives go off at the end on a slope;
 5. deadline check: the write must be done by ``t_k + deadline dt``.
 
 A lost period is not a fault; a lost base is. One rule, the **drive timeout**
@@ -63,7 +66,7 @@ import numpy as np
 
 from ..control.controller import CompliantController
 from ..control.faults import FAULT_BASE, FAULT_DEADLINE, FAULT_NONE, FAULT_REASONS, FAULT_STALE
-from ..params import ParameterError, check_positive
+from ..params import STANDARD_GRAVITY, ParameterError, check_positive
 from . import realtime
 from .record import (
     F_MISSED,
@@ -255,11 +258,19 @@ class Runner:
         max_dt = self.config.drive_timeout + 0.5 * self.dt
         if controller.config.max_dt != max_dt:
             controller.configure(dataclasses.replace(controller.config, max_dt=max_dt))
+        # optional parts of the base (ropod.interface.WheelBase): an IMU, a brake
+        self._has_imu = callable(getattr(base, "read_imu", None))
+        self._has_brake = callable(getattr(base, "set_brake", None))
+        if controller.config.slope is not None and not self._has_imu:
+            raise ParameterError(field="slope", value="(configured)",
+                                 rule="slope compensation needs an IMU reading every period: this base has no "
+                                      "read_imu(); without an IMU, configure no slope section")
         # compile (or load) the controller's kernel now, not in the first period
         warm = CompliantController(controller.config)
         warm.activate()
-        warm.update(0.0, np.zeros(3))
-        warm.update(self.dt, np.zeros(3))
+        level = np.array([0.0, 0.0, STANDARD_GRAVITY, 0.0])  # an IMU at rest on the level
+        warm.update(0.0, np.zeros(3), imu=level)
+        warm.update(self.dt, np.zeros(3), imu=level)
 
     def run(self, duration: float, on_period: Callable | None = None, log_path=None,
             log_metadata: dict | None = None, *, reference: np.ndarray | None = None,
@@ -301,6 +312,7 @@ class Runner:
         command = np.zeros(self._n_wheels)
         position = np.zeros(3)
         final_failures = 0  # the closing zero write / disable (no period's flags hold them)
+        braked = True  # what the base's brake was last told (unknown at the start: released in period 0)
         last_t_hw = math.nan
         base_error = ""
         log = None if log_path is None else LogProcess(log_path, rec, metadata=log_metadata)
@@ -368,7 +380,13 @@ class Runner:
                     flags |= F_REPEATED
                 if read_ok and not (flags & F_REPEATED):
                     np.dot(self._angle_to_body, angle, out=position)
-                    out = ctl.update(t_hw, position, reference)
+                    imu = None
+                    if self._has_imu:
+                        try:
+                            imu = base.read_imu()
+                        except (TimeoutError, OSError):
+                            imu = None  # the controller names it: no IMU reading
+                    out = ctl.update(t_hw, position, reference, imu=imu)
                     last_t_hw = t_hw
                     last_fresh = wake
                     if ctl.allocates:
@@ -385,6 +403,9 @@ class Runner:
                 t_update = clock.now()
                 if ctl.fault != FAULT_NONE:
                     command[:] = 0.0
+                if self._has_brake and ctl.brake != braked:  # on a slope the safe state is braked
+                    braked = ctl.brake
+                    base.set_brake(braked)
                 try:
                     base.write(command)
                 except (TimeoutError, OSError) as e:  # the link to the drives is down
@@ -421,7 +442,12 @@ class Runner:
         finally:
             realtime.leave(rt)
             command[:] = 0.0
-            for final in (lambda: base.write(command), base.disable):
+            # the drives go off: on a slope the brake holds the base first
+            slope = ctl.config.slope
+            finals = [lambda: base.write(command), base.disable]
+            if self._has_brake and slope is not None and not ctl.slope_estimate <= slope.brake_slope:
+                finals.insert(0, lambda: base.set_brake(True))
+            for final in finals:
                 try:
                     final()
                 except (TimeoutError, OSError):

@@ -32,7 +32,7 @@ import numpy as np
 
 from .._jit import JIT, njit_kernel
 from ..kinematics import OmniGeometry
-from ..params import ParameterError, check_finite, check_nonnegative, check_positive
+from ..params import STANDARD_GRAVITY, ParameterError, check_finite, check_nonnegative, check_positive
 from ..plant.omni import (
     S_POS,
     S_VEL,
@@ -44,6 +44,9 @@ from ..plant.omni import (
     omni_set_velocity,
     omni_step,
 )
+from ..plant.brake import Brake
+from ..plant.floor import Floor
+from ..plant.imu import Imu, ImuStream
 from ..plant.sensors import quantise
 from .base import WHEEL_FORCE, LoadModel
 from .operator import Operator, operator_push
@@ -66,15 +69,16 @@ WALL = np.dtype([
 
 @njit_kernel
 def wheel_base_step(pP, pS, W2B, wheel_force, enabled, ignored, max_force, applied, oP, oS,
-                    push_row, target_row, tracking, extra, wall, truth_push, wrench, dt):
-    """One hardware period: drives, person, wall -> plant moved by ``dt``.
+                    push_row, target_row, tracking, extra, wall, truth_push, wrench, gravity, dt):
+    """One hardware period: drives, person, wall, gravity -> plant moved by ``dt``.
 
     W2B (3, n): wheel forces -> body wrench (J^T); wheel_force (n,) commanded N;
     ignored (n,) 1 where the drive ignores its command; applied (n,) out: what
     the drives apply; push_row, target_row (3,): the operator's scripted push
     and target velocity this period; extra (3,): an added body push; wall
     (1,) of :data:`WALL`; truth_push (3,) out: the total push on the body (person, extra
-    and wall), N, N, N m; wrench (3,) scratch (the kernel allocates nothing).
+    and wall), N, N, N m; wrench (3,) scratch (the kernel allocates nothing); gravity (3,):
+    gravity's body wrench on a slope (N, N, N m; no push: not in truth_push).
     """
     n = wheel_force.shape[0]
     for j in range(n):
@@ -109,7 +113,7 @@ def wheel_base_step(pP, pS, W2B, wheel_force, enabled, ignored, max_force, appli
             motor += W2B[i, j] * applied[j]
         hand = operator_push(oP, oS, i, push_row[i], target_row[i], pS[i, S_VEL], dt, tracking)
         truth_push[i] = hand + extra[i] + (contact_x if i == 0 else (contact_y if i == 1 else 0.0))
-        wrench[i] = motor + truth_push[i]
+        wrench[i] = motor + truth_push[i] + gravity[i]
     omni_step(pP, pS, wrench, dt)
 
 
@@ -167,7 +171,8 @@ class SimulatedWheelBase:
 
     def __init__(self, plant: OmniPlant | OmniParams, operator: Operator | None = None,
                  *, dt: float = 1e-3, angle_resolution: float = DEFAULT_ANGLE_RESOLUTION,
-                 noise_std: float = 0.0, seed: int = 0, max_wheel_force: float = WHEEL_FORCE):
+                 noise_std: float = 0.0, seed: int = 0, max_wheel_force: float = WHEEL_FORCE,
+                 floor: Floor | None = None, imu: Imu | None = None, brake: Brake | None = None):
         self.dt = check_positive("dt", dt)
         if isinstance(plant, OmniParams):
             plant = OmniPlant(plant, self.dt)
@@ -195,6 +200,20 @@ class SimulatedWheelBase:
         self._wrench = np.zeros(3)
         self._enabled = False
         self._k = 0
+        # on a slope: the floor, the base's IMU and its brake (optional parts of the protocol)
+        if floor is not None and not isinstance(floor, Floor):
+            raise ParameterError(f"floor = {floor!r}: must be a Floor or None")
+        self._floor = floor
+        self._gravity = np.zeros(3)
+        self._velocity_before = np.zeros(3)  # the body twist a period ago (the IMU's acceleration)
+        if imu is not None:
+            self._imu = ImuStream(imu, self.dt)
+            self.read_imu = self._read_imu
+        self._brake = brake
+        if brake is not None:
+            self._brake_asked, self._free_wheels = math.inf, plant.params_obj
+            self.set_brake = self._set_brake
+        self.braked = False
         self._draw_block()
         self._step = _entry_point(wheel_base_step, self._step_args(self._applied, 0))
 
@@ -217,6 +236,12 @@ class SimulatedWheelBase:
                                  f"{self.geometry.n_wheels} finite values (N)")
         if not (f.flags.c_contiguous and f.flags.writeable):  # the entry point's exact array type
             f = np.array(f)
+        state = self._plant.state
+        self._velocity_before[:] = state[:3, S_VEL]
+        if self._floor is not None:
+            self._gravity[:] = self._floor.wrench(self._plant.params_obj.mass, state[:3, S_WORLD])
+        if self._brake is not None:
+            self._apply_brake()
         self._step(*self._step_args(f, self._k % _BLOCK))
         self._k += 1
         if self._k % _BLOCK == 0:
@@ -303,7 +328,41 @@ class SimulatedWheelBase:
         v = s[:3, S_VEL] * np.array([old.mass / new.mass, old.mass / new.mass, old.inertia / new.inertia])
         self._plant.params_obj = new
         self._plant.params = omni_params(new)
+        if self._brake is not None:  # the brake acts on the loaded base from now on
+            self._free_wheels, self.braked = new, False
+            self._apply_brake()
         omni_set_velocity(self._plant.params, s, float(v[0]), float(v[1]), float(v[2]))
+
+    def _read_imu(self) -> np.ndarray:
+        """The IMU of the protocol (ropod.interface.WheelBase): this period's reading (4,),
+        accelerometer x, y, z (m/s^2), gyro z (rad/s), of the specific force a_b - g_b at the centre."""
+        s = self._plant.state
+        v = s[:3, S_VEL]
+        a = (v - self._velocity_before) / self.dt  # over the last period
+        g_b = (np.zeros(3) if self._floor is None else self._floor.gravity(s[:3, S_WORLD]))
+        g_z = -STANDARD_GRAVITY if self._floor is None else g_b[2]
+        specific = (a[0] - v[2] * v[1] - g_b[0], a[1] + v[2] * v[0] - g_b[1], -g_z)
+        return self._imu.read(specific, (0.0, 0.0, v[2]))
+
+    @property
+    def brake_requested(self) -> bool:
+        """The brake was asked for and not released since (it holds ``engage_time`` after the ask)."""
+        return self._brake is not None and self._brake_asked < math.inf
+
+    def _set_brake(self, on: bool) -> None:
+        """The brake of the protocol: asked for now, holding ``engage_time`` later; released at once."""
+        self._brake_asked = min(self._brake_asked, self._k * self.dt) if on else math.inf
+        self._apply_brake()
+
+    def _apply_brake(self) -> None:
+        holding = self._k * self.dt - self._brake_asked >= self._brake.engage_time - 1e-12
+        if holding != self.braked:
+            s = self._plant.state
+            slope = 0.0 if self._floor is None else float(self._floor.slope_at(s[0, S_WORLD], s[1, S_WORLD]))
+            params = self._brake.braked_omni(self._free_wheels, slope) if holding else self._free_wheels
+            self._plant.params_obj = params
+            self._plant.params = omni_params(params)
+            self.braked = holding
 
     # --- internals ---------------------------------------------------------
     def _step_args(self, wheel_force: np.ndarray, b: int) -> tuple:
@@ -311,7 +370,8 @@ class SimulatedWheelBase:
         return (self._plant.params, self._plant.state, self._w2b, wheel_force, self._enabled,
                 self._ignored, self.max_wheel_force, self._applied, self._op_params,
                 self._op_state, self._push_block[b], self._target_block[b],
-                self.operator.tracking, self._extra, self._wall, self._push, self._wrench, self.dt)
+                self.operator.tracking, self._extra, self._wall, self._push, self._wrench, self._gravity,
+                self.dt)
 
     def _draw_block(self) -> None:
         t = (self._k + np.arange(_BLOCK)) * self.dt
