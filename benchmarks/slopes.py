@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ropod.analysis.felt import fit_felt_run
 from ropod.control import ControllerConfig
 from ropod.params import STANDARD_GRAVITY, TABLE_I, TABLE_III
 from ropod.plant.floor import Floor
@@ -101,14 +102,9 @@ def faults() -> list[dict]:
 
 
 def _felt(run, extra: float) -> np.ndarray:
-    t = run.response.timepts
-    v = run.response.velocity[:, 0]
-    push = run.response.push[:, 0] + extra
-    a = np.gradient(v, t)
-    breaks = np.array(WALK_TIMES)
-    since = t - breaks[np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, None)]
-    use = (since >= 1.0) & (t >= breaks[1])
-    return np.linalg.lstsq(np.column_stack([a[use], v[use], np.sign(v[use])]), push[use], rcond=None)[0]
+    r = run.response
+    fit = fit_felt_run(r.timepts, r.velocity, r.push + [extra, 0.0, 0.0], "x", breaks=WALK_TIMES)
+    return np.array([fit.mass, fit.damping, fit.coulomb])
 
 
 def felt() -> list[dict]:

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+from ropod.analysis.felt import fit_felt_run
 from ropod.control import CompliantController, ControllerConfig
 from ropod.control.faults import Fault
 from ropod.control.gravity import SlopeCompensation
@@ -132,15 +133,10 @@ def _walk() -> tuple[Operator, list]:
 
 
 def _felt(run, times, extra_push: float) -> np.ndarray:
-    """Least squares of push + extra = M a + D v + F_c sign(v) over the settled samples (Section VIII)."""
-    t = run.response.timepts
-    v = run.response.velocity[:, 0]
-    push = run.response.push[:, 0] + extra_push
-    a = np.gradient(v, t)
-    breaks = np.array(times)
-    since = t - breaks[np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, None)]
-    use = (since >= 1.0) & (t >= breaks[1])
-    return np.linalg.lstsq(np.column_stack([a[use], v[use], np.sign(v[use])]), push[use], rcond=None)[0]
+    """Section VIII's least squares (M, D, F_c) of push + extra over the walk's settled samples."""
+    r = run.response
+    fit = fit_felt_run(r.timepts, r.velocity, r.push + [extra_push, 0.0, 0.0], "x", breaks=times)
+    return np.array([fit.mass, fit.damping, fit.coulomb])
 
 
 def test_pushed_up_and_down_a_ramp_the_base_feels_as_on_the_level():

@@ -234,7 +234,7 @@ def felt_walk(axis: str, duration: float, **hand) -> Operator:
     return Operator(target_velocity=piecewise(axis, times, speeds), label=f"felt walk {axis}", **hand)
 
 
-def fit_felt_run(timepts, velocity, push, axis: str, skip: float = ACCEL_SKIP) -> AxisParams:
+def fit_felt_run(timepts, velocity, push, axis: str, skip: float = ACCEL_SKIP, breaks=None) -> AxisParams:
     """Felt mass, damping and Coulomb friction from one run of :func:`felt_walk`.
 
     Least squares of ``push = M a + D v + F_c sign(v)`` over the samples more
@@ -242,13 +242,15 @@ def fit_felt_run(timepts, velocity, push, axis: str, skip: float = ACCEL_SKIP) -
     the hand settle), with ``a`` the central difference of the true velocity.
     timepts (N,) s; velocity, push (N, 3) true body twist and true push.
     Works on any run of the profile: in-process, runtime or loopback.
+    breaks: the breakpoints (s) of another walk of holds and ramps, from rest
+    (the first is its start, the second where the first speed is reached).
     """
     t = np.asarray(timepts, dtype=float)
     i = AXES.index(axis)
     v = np.asarray(velocity, dtype=float)[:, i]
     f = np.asarray(push, dtype=float)[:, i]
     a = np.gradient(v, t)
-    breaks, _ = felt_walk_profile(axis, float(t[-1]))
+    breaks = felt_walk_profile(axis, float(t[-1]))[0] if breaks is None else np.asarray(breaks, dtype=float)
     since = t - breaks[np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, None)]
     use = (since >= skip) & (t >= breaks[1]) & np.isfinite(v) & np.isfinite(f) & np.isfinite(a)
     A = np.column_stack([a[use], v[use], np.sign(v[use])])
