@@ -239,6 +239,10 @@ def test_bad_settings_and_a_live_change_are_refused():
     controller = _controller()
     with pytest.raises(ParameterError, match="slope"):
         controller.set_config(ControllerConfig())
+    # the compiled closed loop has no floor and no IMU: refused, not silently uncompensated
+    from ropod.sim.closed_loop import simulate
+    with pytest.raises(ParameterError, match="config.slope.*simulate_on_floor"):
+        simulate(REAL, Operator(), 1.0, ControllerConfig(slope=SlopeCompensation()))
     controller.update(0.0, np.zeros(3), imu=np.zeros(3))  # three numbers, not four
     assert controller.fault == Fault.INPUT_SHAPE
 

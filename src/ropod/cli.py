@@ -425,7 +425,8 @@ def simulate_cmd(
             encoders = Encoders(noise_std=count_noise(noise_counts), seed=seed)
             real = TABLE_I.value
         operator = _operator(scenario, a, amplitude, start, length, frequency)
-        if slope:
+        on_slope = bool(slope) or config.slope is not None  # (a config's slope section needs the IMU)
+        if on_slope:
             on_floor = _on_slope(real, operator, duration, config, encoders, slope, downhill, compensate)
             r = on_floor.response
         else:
@@ -433,7 +434,7 @@ def simulate_cmd(
     except ParameterError as err:
         _fail(err)
     summary = response_summary(r, a)
-    if slope:
+    if on_slope:
         summary.update(_slope_summary(on_floor, compensate))
     if csv_path:
         cols = r.signals()
@@ -453,7 +454,7 @@ def simulate_cmd(
         from .report.timeseries import incline_figure, response_figure
         title = f"{scenario.value} on {a}"
         figure = (incline_figure(on_floor, f"{title}, {slope:g} deg slope{'' if compensate else ', uncompensated'}")
-                  if slope else response_figure(r, a, title=title))
+                  if on_slope else response_figure(r, a, title=title))
         figure.savefig(plot, dpi=120)
         summary["plot"] = str(plot)
     _print_summary(summary, f"simulate: {scenario.value} on {a}", as_json)
@@ -471,8 +472,11 @@ def _on_slope(real, operator, duration, config, encoders, slope, downhill, compe
     imu = Imu()
     if not compensate:
         config = dataclasses.replace(config, slope=None)
-    elif config.slope is None:
-        config = dataclasses.replace(config, slope=level_calibrated(imu, config.dt))
+    else:  # the simulated part calibrated on the level; a config's offsets are its real part's
+        calibrated = level_calibrated(imu, config.dt)
+        settings = config.slope or calibrated
+        config = dataclasses.replace(config, slope=dataclasses.replace(
+            settings, accel_offset=calibrated.accel_offset, gyro_offset=calibrated.gyro_offset))
     return simulate_on_floor(real, operator, duration, floor, config, encoders=encoders, imu=imu)
 
 

@@ -273,6 +273,14 @@ def _plant_arrays(real, plant, friction, dt: float, initial_velocity):
     return None, omni.params, omni.state
 
 
+def _refuse_slope(config: ControllerConfig) -> None:
+    """The compiled closed loop has a level floor and no IMU: slope compensation there would do nothing."""
+    if config.slope is not None:
+        raise ParameterError(field="config.slope", value="(configured)",
+                             rule="slope compensation needs a floor and an IMU: the compiled closed loop has "
+                                  "neither; run it with ropod.sim.incline.simulate_on_floor")
+
+
 def simulate(real: RobotParams | None, operator: Operator, duration: float,
              config: ControllerConfig | None = None, *,
              friction: dict[str, FrictionCurve] | None = None,
@@ -292,6 +300,7 @@ def simulate(real: RobotParams | None, operator: Operator, duration: float,
     v_ref, a_ref: optional reference trajectory for the controller, (N, 3) or (3,).
     """
     config = config or ControllerConfig()
+    _refuse_slope(config)
     encoders = encoders or Encoders()
     check_positive("duration", duration)
     dt = config.dt
@@ -399,6 +408,8 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
     if any(c.dt != dt or c.geometry != configs[0].geometry or c.wheel_limits != configs[0].wheel_limits
            for c in configs):
         raise ParameterError("configs: all must share one dt, geometry and wheel_limits")
+    for c in configs:
+        _refuse_slope(c)
     cP = np.concatenate([c.kernel_params() for c in configs]).view(np.recarray)
     tables = [c.wheel_table() for c in configs]
     if len({t.shape for t in tables}) != 1:
