@@ -115,6 +115,7 @@ def test_quick_estimate_never_exceeds_the_mass(plants, axis):
     assert all(0.0 < r.travel < 0.5 and 5.0 < r.duration < 30.0 for r in results)
 
 
+@pytest.mark.slow  # the batch kernel's own compile (12-13 s); its users (100 repetitions, reproduce) are slow too
 def test_batch_runs_the_same_procedure_as_the_protocol(plants):
     # The property test runs the kernels in a compiled batch; the same robots
     # behind SimulatedBase through the protocol give the same numbers bit for bit.
@@ -299,6 +300,7 @@ def test_fits_contain_the_truth_in_90_of_100_repetitions(axis):
     assert hits_d >= 90 and hits_c >= 90, (hits_d, hits_c)
 
 
+@pytest.mark.slow  # the batch kernel's own compile (12-13 s); its users (100 repetitions, reproduce) are slow too
 def test_tracking_batch_equals_the_protocol_run():
     config = fr.DEFAULT_TRACKING["y"]
     speeds = [0.2, 0.5, 0.8]

@@ -92,11 +92,11 @@ STRUCTURES = {
 }
 
 
-# the second specialised structure and the generic batch (mixed orders) are cold compiles of their
-# own (about 55 s and 13-78 s CPU; the pinned batch is the default structure's): -m slow
-@pytest.mark.parametrize("name", [pytest.param(name, marks=pytest.mark.slow)
-                                  if name.startswith(("admittance", "mixed")) else name
-                                  for name in sorted(STRUCTURES)])
+# each structure is a cold compile of its own (17 s with Stribeck and bristles, about 55 s for the
+# second controller structure, 13-78 s generic; the pinned batch and test_batch_matches_single are
+# the default structure's): -m slow
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(STRUCTURES))
 def test_batch_equals_single_bit_for_bit(real, name):
     # A batch's kernel is compiled for its structure (the code of the laws, fades,
     # limits and friction it has, nothing else); simulate() runs the generic one,
