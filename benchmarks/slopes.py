@@ -46,7 +46,8 @@ from ropod.params import STANDARD_GRAVITY, TABLE_I, TABLE_III
 from ropod.plant.floor import Floor
 from ropod.plant.imu import Imu
 from ropod.sim.base import LoadModel, loaded
-from ropod.sim.incline import FAULTS, level_calibrated, simulate_on_floor
+from ropod.report.slopes import crossing_floor
+from ropod.sim.incline import FAULTS, largest_force_step, level_calibrated, ramp_crossing, simulate_on_floor
 from ropod.sim.operator import Operator, piecewise
 
 G = STANDARD_GRAVITY
@@ -127,24 +128,16 @@ def felt() -> list[dict]:
 
 def transition() -> dict:
     # level until 1.5 m along the descent, 4.8 deg from 1.51 m: a kink, the worst transition
-    floor = Floor(profile=((0.0, 0.0), (1.5, 0.0), (1.51, RAMP), (100.0, RAMP)))
     hand = Operator(target_velocity=piecewise("x", [0.0, 1.0], [0.0, 0.5]))
     config = _config()
-    run = simulate_on_floor(TABLE_I.value, hand, 8.0, floor, config, imu=IMU)
+    run = simulate_on_floor(TABLE_I.value, hand, 8.0, crossing_floor(), config, imu=IMU)
     level = simulate_on_floor(TABLE_I.value, hand, 8.0, Floor(), config, imu=IMU)
-    t = run.response.timepts
-    entered = t[np.argmax(run.slope >= RAMP)]
-    error = np.abs(run.slope_estimate - run.slope)
-    within = t[(t >= entered) & (error <= math.radians(0.5))]
-    reached = float(within[0] - entered) if within.size else math.inf
-    after = t >= entered + 0.5
-    around = np.abs(t - entered) <= 1.0
-    step = np.abs(np.diff(run.response.force[:, :2], axis=0)).max(axis=1)
-    step_level = np.abs(np.diff(level.response.force[:, :2], axis=0)).max(axis=1)
-    out = {"entered_s": float(entered), "estimate_within_half_deg_after_s": reached,
-           "worst_error_after_0_5_s_deg": math.degrees(float(error[after].max())),
-           "largest_force_step_N": float(step[around[1:]].max()),
-           "largest_force_step_level_N": float(step_level[around[1:]].max())}
+    crossing = ramp_crossing(run, RAMP)
+    out = {"entered_s": crossing.entered, "estimate_within_half_deg_after_s": crossing.settled,
+           "worst_error_after_0_5_s_deg": math.degrees(crossing.worst_error),
+           "largest_force_step_N": crossing.largest_step,
+           "largest_force_step_level_N": largest_force_step(level.response, crossing.entered)}
+    reached = crossing.settled
     out["met"] = (reached <= 0.5 and out["worst_error_after_0_5_s_deg"] <= 0.5
                   and out["largest_force_step_N"] <= 20.0)
     return out

@@ -41,7 +41,7 @@ def test_lifecycle():
 def test_the_update_kernel_is_found_at_the_first_update_not_at_configure(monkeypatch):
     # a simulation configures controllers for their records and never updates them: configuring
     # must not look up (on a cold cache: compile) the real-time update kernel
-    import ropod.control.controller as module
+    import ropod._jit as module  # the process's cache of compiled entry points
     monkeypatch.setattr(module, "_ENTRY_POINTS", {})
     c, twin = active(), active()
     assert module._ENTRY_POINTS == {}

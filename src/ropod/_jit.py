@@ -122,5 +122,28 @@ def has(structure, bit, runtime):
     return runtime if structure < 0 else (structure >> bit) & 1 == 1
 
 
-__all__ = ["GENERIC", "JIT", "has", "njit", "njit_closure", "njit_inline", "njit_kernel", "njit_parallel",
-           "prange"]
+_ENTRY_POINTS: dict = {}
+
+
+def entry_point(kernel, *args):
+    """``kernel``'s compiled specialisation for the types of ``args``, to be called with arguments of
+    exactly those types, without numba's dispatcher.
+
+    The dispatcher types every argument on every call: a structured array by a fingerprint
+    lookup (about 0.3-0.5 us per record array), a recarray by Python-level ``typeof`` (5 us),
+    where a plain float array has a C fast path. Per-period callers from Python (the real-time
+    update, the simulated base's step, the identification kernels) call the entry point of the
+    one specialisation their arguments have. Looked up once per process and signature (finding
+    it costs about 0.7 ms). Without numba, or for a plain Python function: ``kernel`` itself.
+    """
+    if not JIT or not hasattr(kernel, "compile"):
+        return kernel
+    from numba import typeof
+    key = (kernel, tuple(typeof(a) for a in args))
+    if key not in _ENTRY_POINTS:
+        _ENTRY_POINTS[key] = kernel.compile(key[1])
+    return _ENTRY_POINTS[key]
+
+
+__all__ = ["GENERIC", "JIT", "entry_point", "has", "njit", "njit_closure", "njit_inline", "njit_kernel",
+           "njit_parallel", "prange"]

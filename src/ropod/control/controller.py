@@ -19,7 +19,7 @@ import dataclasses
 
 import numpy as np
 
-from .._jit import JIT
+from .._jit import entry_point
 from ..params import ParameterError, RobotParams, check_update_input
 from .config import ControllerConfig
 from .faults import FAULT_REASONS, Fault
@@ -227,7 +227,7 @@ class CompliantController:
 
     def _first_gravity_update(self, *args):
         """As :meth:`_first_update`, for the slope estimate's kernel (control/gravity.py)."""
-        self._gravity = _entry_point(gravity_update, *args)
+        self._gravity = entry_point(gravity_update, *args)
         return self._gravity(*args)
 
     @property
@@ -312,30 +312,7 @@ def live_change_refusal(old: ControllerConfig, new: ControllerConfig) -> tuple[t
     return None
 
 
-_ENTRY_POINTS: dict = {}
-
-
 def _compiled_update(params, state, wheels, io):
-    """controller_update's entry point for these records (:func:`_entry_point`)."""
-    return _entry_point(controller_update, params, state, wheels, 0.0, np.zeros(3), io)
-
-
-def _entry_point(kernel, *args):
-    """A kernel's compiled specialisation for these arguments, called without numba's dispatcher.
-
-    The dispatcher types every argument on every call; for a structured dtype that is a
-    Python-level lookup of ~0.5 us per record array (a plain float array has a C fast
-    path), so the real-time update calls the compiled entry point of the one
-    specialisation its arguments have (their types never change for a configured
-    controller; ``update`` hands it a C-contiguous float64 position). Looked up once per
-    process (finding it costs ~0.7 ms, more than a short simulation). Without numba: the
-    Python function.
-    """
-    if not JIT:
-        return kernel
-    from numba import typeof
-    signature = tuple(typeof(a) for a in args)
-    key = (kernel, signature)
-    if key not in _ENTRY_POINTS:
-        _ENTRY_POINTS[key] = kernel.compile(signature)
-    return _ENTRY_POINTS[key]
+    """controller_update's entry point for these records (:func:`ropod._jit.entry_point`): the
+    real-time update hands it exactly these types (a C-contiguous float64 position)."""
+    return entry_point(controller_update, params, state, wheels, 0.0, np.zeros(3), io)

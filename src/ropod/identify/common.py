@@ -20,7 +20,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from .._jit import JIT, njit, njit_inline
+from .._jit import entry_point, njit, njit_inline
 from ..params import AXES, ParameterError
 
 class Status(IntEnum):
@@ -91,22 +91,6 @@ def safe_stop(base, disable: bool) -> None:
             base.disable()
 
 
-def compiled(step, P: np.ndarray, S: np.ndarray):
-    """``step`` as called from Python with (P, S, float): its compiled entry for these types.
-
-    A call through numba's dispatcher first types its arguments: a structured array by a
-    fingerprint lookup (0.3 us per argument), a recarray (:func:`record_array`) by
-    Python-level ``typeof`` (5 us), against 0.2 us for a whole quick mass period
-    (benchmarks/README.md). The entry compiled (or loaded from the cache) for exactly the
-    types of ``P`` and ``S`` skips that; ``drive`` passes only these very arrays and
-    Python floats to it. Without numba, ``step`` itself.
-    """
-    if not JIT or not hasattr(step, "compile"):
-        return step
-    from numba import float64, typeof
-    return step.compile((typeof(P), typeof(S), float64))
-
-
 def drive(base, axis: str, step, P: np.ndarray, S: np.ndarray, max_periods: int,
           progress=None, progress_every: int = 1000) -> tuple[int, np.ndarray]:
     """Run kernel ``step`` on ``axis`` of ``base`` until it stops; returns (periods, positions).
@@ -118,7 +102,9 @@ def drive(base, axis: str, step, P: np.ndarray, S: np.ndarray, max_periods: int,
     is zero force; on a failure (or an exception) the base is disabled.
     """
     i = axis_index(axis)
-    call = compiled(step, P, S)
+    # the kernel's compiled entry for P, S and a float: a quick mass period is 0.2 us, the
+    # dispatcher's typing of a recarray 5 us (benchmarks/README.md)
+    call = entry_point(step, P, S, 0.0)
     status = S["status"]  # a view: the kernel's writes show
     # plain ints: a numpy integer compared with an IntEnum member costs 10 us
     running, done = int(Status.RUNNING), int(Status.DONE)
@@ -211,5 +197,5 @@ def start_rest(s):
     s.rest_prev = np.nan
 
 
-__all__ = ["REASONS", "REST_FIELDS", "IdentificationError", "Status", "axis_index", "compiled", "drive", "fail",
+__all__ = ["REASONS", "REST_FIELDS", "IdentificationError", "Status", "axis_index", "drive", "fail",
            "record_array", "rest_block", "safe_stop", "start_rest"]

@@ -18,7 +18,7 @@ from ..control import ControllerConfig
 from ..params import TABLE_I
 from ..plant.floor import Floor
 from ..plant.imu import Imu
-from ..sim.incline import level_calibrated, simulate_on_floor
+from ..sim.incline import level_calibrated, ramp_crossing, simulate_on_floor
 from ..sim.operator import Operator, piecewise
 from .section import Bound, Row, Section
 from .timeseries import incline_figure
@@ -35,14 +35,8 @@ def crossing_floor() -> Floor:
 
 
 def _crossing_rows(run) -> list[Row]:
-    t = run.response.timepts
-    entered = t[np.argmax(run.slope >= RAMP)]
-    error = np.degrees(np.abs(run.slope_estimate - run.slope))
-    within = t[(t >= entered) & (error <= 0.5)]
-    reached = float(within[0] - entered) if within.size else math.inf
-    worst = float(error[t >= entered + 0.5].max())
-    near = np.abs(t[1:] - entered) <= 1.0
-    step = float(np.abs(np.diff(run.response.force[:, :2], axis=0)).max(axis=1)[near].max())
+    crossing = ramp_crossing(run, RAMP)
+    reached, worst, step = crossing.settled, math.degrees(crossing.worst_error), crossing.largest_step
     return [
         Row("beyond", "walk over a level -> 4.8 deg kink: the slope estimate within 0.5 deg after [s]", "-",
             f"{reached:.3f} s", Bound(reached, "<=", 0.5, "s")),

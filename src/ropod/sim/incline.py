@@ -24,7 +24,7 @@ from ..control.faults import Fault
 from ..control.gravity import SlopeCompensation
 from ..params import STANDARD_GRAVITY, ParameterError, RobotParams, check_finite, check_positive
 from ..plant.brake import Brake
-from ..plant.decoupled import DecoupledPlant, FrictionCurve, plant_step
+from ..plant.decoupled import DecoupledPlant, FrictionCurve, plant_params, plant_step
 from ..plant.floor import Floor
 from ..plant.imu import Imu
 from ..plant.sensors import Encoders
@@ -146,8 +146,7 @@ def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, fl
         asked_since = (min(asked_since, timepts[k]) if controller.brake else math.inf)
         braked[k] = timepts[k] - asked_since >= brake.engage_time
         if braked[k] != (plant.params is not free_wheels):
-            plant.params = (DecoupledPlant(brake.braked(real, theta), None, dt).params if braked[k]
-                            else free_wheels)
+            plant.params = plant_params(brake.braked(real, theta), None, dt) if braked[k] else free_wheels
         if tracking:
             for i in range(3):
                 push[i] = operator_push(hand, hand_state, i, scripted[k, i], target[k, i], v[i], dt, tracking)
@@ -175,6 +174,41 @@ def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, fl
                         rec["force_unlimited"], rec["aid_factor"], np.zeros((n, 0)), fault, int(first),
                         rec["world_pose"])
     return InclineResponse(response, slope, slope_hat, rec["gravity"], rec["gravity_hat"], braked)
+
+
+@dataclass(frozen=True)
+class RampCrossing:
+    """A run over a ramp's start, as the slopes requirements judge it.
+
+    entered: time (s) of the first sample on the ramp's full slope; settled: time (s) from
+    then until the estimate is within ``tolerance`` of the floor (inf: never); worst_error:
+    the estimate's largest error (rad) from ``settle`` s after entering on; largest_step: the
+    largest change (N) of the commanded planar force in one period within ``window`` s of
+    entering.
+    """
+
+    entered: float
+    settled: float
+    worst_error: float
+    largest_step: float
+
+
+def largest_force_step(response: Response, at: float, window: float = 1.0) -> float:
+    """The largest change (N) of the commanded x or y force in one period within ``window`` s of ``at`` (s)."""
+    near = np.abs(response.timepts[1:] - at) <= window
+    return float(np.abs(np.diff(response.force[:, :2], axis=0)).max(axis=1)[near].max())
+
+
+def ramp_crossing(run: InclineResponse, ramp: float, tolerance: float = math.radians(0.5), settle: float = 0.5,
+                  window: float = 1.0) -> RampCrossing:
+    """How a run crossed onto a ramp of slope ``ramp`` (rad); tolerance (rad), settle and window (s)."""
+    t = run.response.timepts
+    entered = float(t[np.argmax(run.slope >= ramp)])
+    error = np.abs(run.slope_estimate - run.slope)
+    within = t[(t >= entered) & (error <= tolerance)]
+    settled = float(within[0] - entered) if within.size else math.inf
+    return RampCrossing(entered, settled, float(error[t >= entered + settle].max()),
+                        largest_force_step(run.response, entered, window))
 
 
 def level_calibrated(imu: Imu, dt: float = 1e-3, seconds: float = 1.0, **settings) -> SlopeCompensation:
@@ -216,4 +250,5 @@ def _faulty_update(controller, kind, since, t, measured, reading, full_scale, la
     return controller.update(t, measured, imu=bad)
 
 
-__all__ = ["FAULTS", "InclineResponse", "level_calibrated", "simulate_on_floor"]
+__all__ = ["FAULTS", "InclineResponse", "RampCrossing", "largest_force_step", "level_calibrated", "ramp_crossing",
+           "simulate_on_floor"]

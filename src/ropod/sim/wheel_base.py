@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import JIT, njit_kernel
+from .._jit import entry_point, njit_kernel
 from ..kinematics import OmniGeometry
 from ..params import STANDARD_GRAVITY, ParameterError, check_finite, check_nonnegative, check_positive
 from ..plant.omni import (
@@ -127,17 +127,6 @@ def wheel_angles(rim_rows, pS, noise_row, resolution, out):
         out[j] = quantise(theta, resolution)
 
 
-def _entry_point(kernel, args):
-    """``kernel`` compiled for the types of ``args``, to be called with arguments of exactly
-    those types: without numba's per-call type dispatch, which costs about 0.4 us per record
-    argument (the plant's parameters, the wall) on every period. ``kernel`` itself without numba."""
-    if not JIT:
-        return kernel
-    import numba
-
-    return kernel.compile(tuple(numba.typeof(a) for a in args))
-
-
 @dataclass(frozen=True)
 class Truth:
     """What only the simulator knows, at the start of the current period.
@@ -215,7 +204,8 @@ class SimulatedWheelBase:
             self.set_brake = self._set_brake
         self.braked = False
         self._draw_block()
-        self._step = _entry_point(wheel_base_step, self._step_args(self._applied, 0))
+        # per period from Python: the compiled entry, without the dispatcher's typing of the records
+        self._step = entry_point(wheel_base_step, *self._step_args(self._applied, 0))
 
     # --- the protocol ------------------------------------------------------
     def read(self) -> tuple[float, np.ndarray]:
