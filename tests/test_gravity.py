@@ -249,11 +249,13 @@ def test_bad_settings_and_a_live_change_are_refused():
 
 # --- through the runtime: the omni-wheel base with its IMU and brake behind the drive protocol ---
 
-def _runtime(floor, imu_fails_at=None, duration=2.0, config=None):
-    """The Runner on a simulated omni base (Table I fitted, even wheels) standing on ``floor``."""
+def _runtime(floor, imu_fails_at=None, duration=2.0, config=None, faults=()):
+    """The Runner on a simulated omni base (Table I fitted, even wheels) standing on ``floor``;
+    ``faults``: :class:`ropod.sim.faults.Fault` injections on its wheel samples."""
     from ropod.analysis.coupling import coupled_base
     from ropod.plant.brake import Brake
     from ropod.runtime.runner import Runner, VirtualClock
+    from ropod.sim.faults import FaultyBase
     from ropod.sim.wheel_base import SimulatedWheelBase
 
     base = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), floor=floor, imu=IMU, brake=Brake())
@@ -269,7 +271,7 @@ def _runtime(floor, imu_fails_at=None, duration=2.0, config=None):
         base.read_imu = failing
     controller = CompliantController(config or ControllerConfig(slope=_calibrated()))
     start = base.truth.world_pose
-    result = Runner(base, controller, clock=VirtualClock()).run(duration)
+    result = Runner(FaultyBase(base, faults) if faults else base, controller, clock=VirtualClock()).run(duration)
     return base, controller, result, float(np.hypot(*(base.truth.world_pose[:2] - start[:2])))
 
 
@@ -289,6 +291,30 @@ def test_the_imu_lost_in_the_runtime_ends_braked_within_millimetres():
     base, controller, result, drift = _runtime(Floor(STEEP), imu_fails_at=1000)
     assert result.first_fault == Fault.IMU_MISSING and base.braked and controller.brake
     assert drift < 1e-3, drift
+
+
+@pytest.mark.parametrize("kind, code", [("nan", Fault.POSITION_NONFINITE), ("duplicate", Fault.STALE),
+                                         ("drop", Fault.BASE)], ids=["encoder_nan", "stale", "drives_lost"])
+def test_every_runtime_fault_on_a_slope_ends_braked(kind, code):
+    # at rest on 6 deg through the runtime, a wheel sample goes bad for good after 1 s: NaN, the same
+    # sample again (stale), none at all (the drives lost: the run ends at the trip). The brake is
+    # asked for at the trip, on its own line; the world goes on for 0.3 s after the run. Until the
+    # trip (at once for NaN; a stale or lost sample after the drive timeout, 20 ms, with the last
+    # command held) the base stays put; from the trip the motors give nothing until the brake holds
+    # 50 ms later, so the base slides at (37.4 - 26.9) / 36.5 = 0.29 m/s^2 for 50 ms plus a period or
+    # two of the brake's engagement: under 0.7 mm (measured 0.52 mm in each case; the requirement:
+    # under 5 cm before the brake holds)
+    from ropod.sim.faults import Fault as Injected
+
+    wheel = 1 if kind == "nan" else 0
+    base, controller, result, _ = _runtime(Floor(STEEP, downhill=math.radians(30)),
+                                           faults=[Injected(kind, 1000, None, wheel=wheel)])
+    for _ in range(300):  # the drives off, the world going on
+        base.write(np.zeros(3))
+    at_fault = result.record.truth_world_pose[999]  # the base's pose at the last good sample
+    rolled = float(np.hypot(*(base.truth.world_pose[:2] - at_fault[:2])))
+    assert result.first_fault == code and controller.brake, result.reason
+    assert base.braked and rolled < 7e-4, rolled
 
 
 def test_a_base_without_an_imu_refuses_slope_compensation_by_name():

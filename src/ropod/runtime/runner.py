@@ -405,7 +405,13 @@ class Runner:
                     command[:] = 0.0
                 if self._has_brake and ctl.brake != braked:  # on a slope the safe state is braked
                     braked = ctl.brake
-                    base.set_brake(braked)
+                    try:
+                        base.set_brake(braked)
+                    except (TimeoutError, OSError) as e:  # the brake's line is down: the base is lost
+                        base_error = base_error or str(e)
+                        if ctl.fault == FAULT_NONE:
+                            ctl.trip(FAULT_BASE)
+                        command[:] = 0.0
                 try:
                     base.write(command)
                 except (TimeoutError, OSError) as e:  # the link to the drives is down

@@ -24,7 +24,9 @@ kind               what the reader gets
 
 Writes pass through unchanged (motor faults, loads and walls are the
 simulated base's own controls, :mod:`ropod.sim.wheel_base`); the last one is
-kept for ``"lost"``.
+kept for ``"lost"``. The inner base's optional parts, an IMU (``read_imu``) and
+a brake (``set_brake``), pass through as they are: the faults act on the wheel
+samples, so a drive lost on a slope still has its own IMU and brake line.
 """
 
 from __future__ import annotations
@@ -89,6 +91,9 @@ class FaultyBase:
             if f.wheel not in range(self.geometry.n_wheels):
                 raise ParameterError(f"wheel = {f.wheel!r}: must be 0..{self.geometry.n_wheels - 1}")
         self.clock = clock
+        for part in ("read_imu", "set_brake"):  # the optional parts of the protocol, where the base has them
+            if callable(getattr(inner, part, None)):
+                setattr(self, part, getattr(inner, part))
         # the faults of each read index (bounded ones), and those without an end
         self._at: dict[int, list[Fault]] = {}
         self._open = [f for f in self.faults if f.stop is None]
