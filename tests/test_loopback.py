@@ -8,6 +8,7 @@ they hold with another process keeping a core busy. The session protocol
 itself is fuzzed in-process through the server's datagram handler.
 """
 
+import functools
 import math
 import os
 import signal
@@ -19,14 +20,20 @@ import time
 import numpy as np
 import pytest
 
+from ropod.analysis.coupling import coupled_base
 from ropod.control import CompliantController, ControllerConfig
 from ropod.control.faults import FAULT_BASE, FAULT_DEADLINE, FAULT_NONE, FAULT_STALE
 from ropod.interface import WheelBase
-from ropod.params import ParameterError
+from ropod.params import STANDARD_GRAVITY, ParameterError
+from ropod.plant.brake import Brake
+from ropod.plant.floor import Floor
+from ropod.plant.imu import Imu
 from ropod.runtime import loopback
 from ropod.runtime.loopback import DROP_REASONS, LoopbackBase, newer
 from ropod.runtime.runner import F_MISSED, F_READ_FAILED, F_REPEATED, F_SKIPPED, Runner, RunnerConfig
 from ropod.runtime.scenarios import factory
+from ropod.sim.incline import level_calibrated
+from ropod.sim.wheel_base import SimulatedWheelBase
 
 DRIVE_TIMEOUT = RunnerConfig().drive_timeout
 # The tests of the transport and the session run with a drive timeout of 0.2 s: on a shared
@@ -80,6 +87,12 @@ def test_server_watchdog_zeroes_forces_when_commands_stop():
     # static/Coulomb friction on 36.5 kg for 20 ms is 0.018 m/s; without the
     # watchdog it would reach 0.9 m/s in 1 s. It must come back to rest.
     with LoopbackBase(factory("idle", 5.0), timeout=0.1) as base:  # patient reads: no runner here
+        # the runner finds the protocol's optional parts by callable(getattr(base, name, None)):
+        # a server base with neither IMU nor brake gives a loopback base with neither, and the
+        # runner refuses slope compensation on it, naming read_imu
+        assert getattr(base, "read_imu", None) is None and getattr(base, "set_brake", None) is None
+        with pytest.raises(ParameterError, match="slope.*read_imu"):
+            Runner(base, CompliantController(ControllerConfig(slope=level_calibrated(IMU))))
         base.enable()
         base.write(base.geometry.wheel_forces([60.0, 0.0, 0.0]))
         speeds = []
@@ -238,6 +251,137 @@ def test_fuzzed_datagrams_from_another_process_never_reach_the_wheels():
     assert counters["applied"] <= res.periods + 1
 
 
+# --- on a slope: the server's base with an IMU and a brake (the optional parts of the protocol) ---
+
+STEEP = math.radians(6.0)
+IMU = Imu(seed=3)  # the ICM-42688-P with its seeded turn-on offsets, noise and bias walk
+
+
+def slope_world(downhill: float = 0.0, imu: bool = True) -> SimulatedWheelBase:
+    """The omni base (Table I fitted, even wheels) at rest on 6 deg descending along world azimuth
+    ``downhill`` (rad), with a brake and (``imu``) the IMU: tests/test_gravity.py's runtime world,
+    built in the loopback server (a module-level function: picklable)."""
+    return SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), floor=Floor(STEEP, downhill=downhill),
+                              imu=IMU if imu else None, brake=Brake())
+
+
+def truth_at(base, t_end: float, force=None):
+    """Read until a sample of the server's clock at ``t_end`` s or later (writing ``force`` before
+    each read, if given); its truth. Times are the server's: whatever this process's schedule."""
+    while True:
+        if force is not None:
+            base.write(force)
+        t, _ = base.read()
+        if t >= t_end:
+            return base.truth
+        time.sleep(0.002)
+
+
+def test_the_loopback_imu_reads_gravity_on_6_deg_at_rest():
+    # Before enable the server's clock stands at tick 0, the base at rest at the world origin: the
+    # IMU reads the specific force -g_b, g sin(6 deg) = 1.025 m/s^2 in the floor plane (along -x:
+    # the descent is along world x) and g cos(6 deg) = 9.753 m/s^2 along z, plus the part's errors.
+    # It is the very reading the same world gives in-process (the server's base makes its first
+    # reading at its first sample), and a second read in the same tick gets the same reading.
+    spec = IMU.spec
+    dt = 1e-3
+    with LoopbackBase(slope_world, timeout=0.1) as base:  # patient reads: no runner here
+        with pytest.raises(TimeoutError):
+            base.read_imu()  # no sample yet
+        base.read()
+        first = base.read_imu()
+        first[:] = np.nan  # a new array each time: the caller may keep or change it
+        base.read()
+        reading = base.read_imu()
+    local = slope_world()
+    local.read()
+    np.testing.assert_array_equal(reading, local.read_imu())
+    assert reading.dtype == np.float64 and reading.shape == (4,)
+    g_plane, g_normal = STANDARD_GRAVITY * math.sin(STEEP), STANDARD_GRAVITY * math.cos(STEEP)
+    # raw: within the part's turn-on offset (accel_bias_std, the data sheet's +-20 mg zero-g
+    # offset, taken as one standard deviation per axis) and its white noise (accel_noise_density,
+    # 70 ug/sqrt(Hz): 2.2 mg per 1 ms sample); 3 sigma per axis, 3.5 sigma for the length of the
+    # planar error (Rayleigh: the same 0.2 % odds)
+    sigma = math.hypot(spec.accel_bias_std, spec.accel_noise_density / math.sqrt(dt))
+    assert abs(math.hypot(reading[0], reading[1]) - g_plane) < 3.5 * sigma
+    assert abs(reading[2] - g_normal) < 3.0 * sigma
+    assert abs(reading[3]) < 3.0 * math.hypot(spec.gyro_bias_std, spec.gyro_noise_density / math.sqrt(dt))
+    # with the level calibration's offsets (the same seed's part, a second at rest on the level)
+    # taken off, only the white noise is left: 4 sigma of it per axis (the calibration's own
+    # error, noise / sqrt(1000), and the bias walk over a second, 1e-4 m/s^2, are far below)
+    calibration = level_calibrated(IMU, dt)
+    accel = reading[:3] - np.array(calibration.accel_offset)
+    noise = spec.accel_noise_density / math.sqrt(dt)
+    assert abs(math.hypot(accel[0], accel[1]) - g_plane) < 4.0 * math.sqrt(2.0) * noise
+    assert accel[0] < 0.0 and abs(accel[2] - g_normal) < 4.0 * noise
+    assert abs(reading[3] - calibration.gyro_offset[2]) < 4.0 * spec.gyro_noise_density / math.sqrt(dt)
+
+
+def test_the_brake_asked_over_the_loopback_holds_the_base_on_6_deg():
+    # On 6 deg the omni base feels M g sin = 37.4 N along the descent, more than its 26.9 N of
+    # friction: with the drives enabled and zero force it rolls at (37.4 - 26.9) / 36.5 = 0.29
+    # m/s^2, 5.8 mm in 0.2 s. Then set_brake(True): the server's base holds engage_time (50 ms)
+    # after the request's tick, each wheel up to its tyre's grip (71 N); within 0.1 s more it is
+    # at rest (exact stick: zero twist), and 0.1 s of zero force later it has not moved at all.
+    # The server's base has a brake and no IMU: the loopback base has set_brake and no read_imu.
+    zero = np.zeros(3)
+    with LoopbackBase(functools.partial(slope_world, imu=False), timeout=0.1) as base:  # no runner here
+        assert getattr(base, "read_imu", None) is None and callable(base.set_brake)
+        base.enable()
+        start = truth_at(base, 0.0, zero)
+        rolled = truth_at(base, 0.2, zero)
+        with pytest.raises(ParameterError, match="bool"):
+            base.set_brake(1)  # on or off, nothing else
+        base.set_brake(True)  # returns once the server has it (acknowledged)
+        held = truth_at(base, rolled.t + Brake().engage_time + 0.1, zero)
+        later = truth_at(base, held.t + 0.1, zero)
+        counters = base.server_counters()
+        base.disable()
+    assert np.hypot(*(rolled.world_pose[:2] - start.world_pose[:2])) > 3e-3  # unbraked: it rolls
+    assert np.all(held.velocity == 0.0)
+    np.testing.assert_array_equal(later.world_pose, held.world_pose)
+    assert all(counters[r] == 0 for r in DROP_REASONS), counters
+
+
+def test_the_runtime_holds_the_base_on_6_deg_over_the_loopback_and_brakes_it_at_the_end():
+    # tests/test_gravity.py's runtime on 6 deg (descent at 30 deg) with the drive process behind
+    # UDP on the real clock: the runner feeds the IMU reading of each sample to the controller,
+    # the motors hold the nominal share of gravity, the friction the rest. It is told the brake
+    # is released in period 0 (its state is unknown at the start), never again while in control,
+    # and asked for before the drives go off at the end. A lost period (the loop or the server
+    # held up on a loaded machine) is not a fault at the transport tests' drive timeout (0.2 s);
+    # the server's watchdog zeroes the forces after 20 ms, the base then rolls at 0.29 m/s^2:
+    # 1.5 mm in 0.1 s, so 1 cm of drift (the in-process run's: < 1 mm) holds through a stall.
+    duration = 1.5
+    told = []
+    with LoopbackBase(functools.partial(slope_world, math.radians(30.0))) as base:
+        set_brake, disable = base.set_brake, base.disable
+
+        def telling_brake(on):
+            told.append(f"brake {bool(on)}")
+            set_brake(on)
+
+        def telling_disable():
+            told.append("disable")
+            disable()
+        base.set_brake, base.disable = telling_brake, telling_disable
+        res = Runner(base, CompliantController(ControllerConfig(slope=level_calibrated(IMU))),
+                     TRANSPORT).run(duration)
+        # the drives are off now, the server's world goes on: braked, the base stays (free wheels
+        # would roll (37.4 - 26.9) / 36.5 * 0.3^2 / 2 = 13 mm in 0.3 s; until the brake holds, 50 ms
+        # after the ask, it slides 0.4 mm at most)
+        base.timeout = 0.1  # patient reads: the runner is done
+        end = truth_at(base, 0.0)
+        after = truth_at(base, end.t + 0.3)
+    q = res.record
+    fresh = np.flatnonzero(np.isfinite(q.truth_world_pose[:, 0]))
+    drift = float(np.hypot(*q.truth_world_pose[fresh[-1], :2]))  # from the origin, where it stood
+    assert res.first_fault == FAULT_NONE and drift < 0.01, (res.reason, drift, res.summary())
+    assert told == ["brake False", "brake True", "disable"]
+    assert res.write_failures == 0  # the closing zero write, brake request and disable went through
+    assert np.hypot(*(after.world_pose[:2] - end.world_pose[:2])) < 1e-3
+
+
 class FakeBase:
     """What the server's handler needs of a base, recording what the drives were told."""
 
@@ -263,6 +407,23 @@ class FakeBase:
         self.enabled = False
 
 
+class FakeSlopeBase(FakeBase):
+    """A FakeBase with the optional parts: an IMU whose every reading differs (its last channel
+    counts the readings), and a brake that records what it was told."""
+
+    def __init__(self, n):
+        super().__init__(n)
+        self.imu_reads = 0
+        self.brake = []
+
+    def read_imu(self):
+        self.imu_reads += 1
+        return np.array([0.5, -0.25, 9.75, float(self.imu_reads)])
+
+    def set_brake(self, on):
+        self.brake.append(on)
+
+
 class FakeSocket:
     def __init__(self):
         self.sent = []
@@ -271,8 +432,8 @@ class FakeSocket:
         self.sent.append((bytes(data), addr))
 
 
-def make_server(session=0x1234_5678_9ABC_DEF0, peer=("127.0.0.1", 40000)):
-    base = FakeBase(3)
+def make_server(session=0x1234_5678_9ABC_DEF0, peer=("127.0.0.1", 40000), kind=FakeBase):
+    base = kind(3)
 
     class Geometry:
         n_wheels = 3
@@ -328,8 +489,9 @@ def test_fuzzed_datagrams_at_the_handler_never_apply_a_command_nor_raise():
                 int(rng.integers(1, 2048 - len(data))))
         elif choice == 3:  # anything at all
             data = rng.bytes(int(rng.integers(0, 2049)))
-        else:             # other kinds (not Q: the peer's own quit ends the server's loop)
-            data = head.pack(bytes([b"REDCXS"[int(rng.integers(0, 6))]]), session, seq)
+        else:             # other kinds (not Q: the peer's own quit ends the server's loop; B is
+            # unknown to a server whose base has no brake)
+            data = head.pack(bytes([b"REDCXSB"[int(rng.integers(0, 7))]]), session, seq)
         buf = bytearray(2048)
         buf[:len(data)] = data
         n = len(data)
@@ -361,6 +523,54 @@ def test_fuzzed_datagrams_at_the_handler_never_apply_a_command_nor_raise():
             np.testing.assert_array_equal(server.held, expected_held)
     assert server.dropped == expected_drops
     assert applied > 1000 and all(v > 100 for v in expected_drops.values()), expected_drops
+
+
+def test_brake_requests_and_imu_samples_follow_the_session_rules_at_the_handler():
+    # A server whose base has an IMU and a brake: S carries 4 more doubles, the IMU read once per
+    # sample (two reads in one tick: one reading, sent twice; the next tick: a new one); B is a
+    # command of its own, applied and acknowledged once, under the same rules as the others:
+    # another sender, session or size, or a sequence number not newer than the last B's, is
+    # dropped and counted, never applied nor acknowledged. A server without a brake knows no B.
+    server, base = make_server(kind=FakeSlopeBase)
+    head = struct.Struct("<cxxxQI")
+    brake = struct.Struct("<cxxxQIB")
+    sample = struct.Struct("<cxxxQIqd3d4d9d")
+    sock = FakeSocket()
+
+    def handle(data, addr=server.peer, to=server):
+        buf = bytearray(2048)
+        buf[:len(data)] = data
+        return to.handle(buf, len(data), sock, addr)
+
+    session = server.session
+    handle(head.pack(b"R", session, 1))
+    handle(head.pack(b"R", session, 2))  # the clock has not started: tick 0 again
+    server.t0 = time.perf_counter() - 5.5 * server.dt  # the clock in mid-tick 5
+    handle(head.pack(b"R", session, 3))
+    assert base.imu_reads == 2
+    assert [len(data) for data, _ in sock.sent] == [sample.size] * 3
+    replies = [sample.unpack(data) for data, _ in sock.sent]
+    assert [r[3] for r in replies] == [0, 0, 5]  # the ticks
+    assert [r[8:12] for r in replies] == [(0.5, -0.25, 9.75, 1.0)] * 2 + [(0.5, -0.25, 9.75, 2.0)]
+
+    sock.sent.clear()
+    handle(brake.pack(b"B", session, 10, 1))
+    handle(brake.pack(b"B", session, 10, 0))                                  # a replay
+    handle(brake.pack(b"B", session, 9, 0))                                   # out of order
+    handle(brake.pack(b"B", session ^ 1, 11, 0))                              # another session
+    handle(brake.pack(b"B", session, 11, 0), addr=("127.0.0.1", 40001))       # another sender
+    handle(brake.pack(b"B", session, 11, 0)[:-1])                             # truncated
+    handle(brake.pack(b"B", session, 11, 0) + b"\0")                          # oversized
+    handle(brake.pack(b"B", session, 12, 7))  # any flag but 0 engages: the safe side on a slope
+    handle(brake.pack(b"B", session, 13, 0))
+    assert base.brake == [True, True, False]
+    assert sock.sent == [(head.pack(b"B", session, seq), server.peer) for seq in (10, 12, 13)]
+    assert server.dropped == dict(address=1, session=1, size=2, kind=0, sequence=2, non_finite=0)
+    assert server.applied == 0  # the wheel-force count: a brake request is not a force command
+
+    plain, _ = make_server()
+    handle(brake.pack(b"B", plain.session, 1, 1), to=plain)
+    assert plain.dropped["kind"] == 1
 
 
 def test_factory_must_build_a_simulated_wheel_base():

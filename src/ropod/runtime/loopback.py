@@ -24,7 +24,7 @@ and that id; every datagram carries the id and a 32-bit sequence number.
 Whatever else arrives is dropped and counted by reason, never applied, and
 never raises (:data:`DROP_REASONS`): another address, another id, a size that
 is not exactly the kind's (truncated, oversized), an unknown kind, a command
-not newer than the last applied one. "Newer" is serial-number arithmetic
+(``W`` or ``B``) not newer than the last applied one of its kind. "Newer" is serial-number arithmetic
 (RFC 1982): ``0 < (seq - last) mod 2^32 < 2^31``, so the sequence wraps
 after 2^32 datagrams (50 days at 1 kHz) without locking anyone out, and a
 forged ``0xFFFFFFFF`` is only ever one command ahead. A command from the
@@ -38,9 +38,15 @@ Datagrams (little-endian; header ``<cxxxQI``: kind, session id, sequence;
 kind    client -> server             server -> client
 ======  ===========================  =========================================
 ``R``   header                       ``S``: header (same seq) + ``<qd`` tick,
-                                     t (s) + n d wheel angles (rad) + 9 d true
-                                     push, twist, world pose (simulation only)
+                                     t (s) + n d wheel angles (rad) + (with an
+                                     IMU only) 4 d IMU reading of the tick:
+                                     accelerometer x, y, z (m/s^2), gyro z
+                                     (rad/s) + 9 d true push, twist, world
+                                     pose (simulation only)
 ``W``   header + n d forces (N)      none (fire and forget)
+``B``   header + ``<B`` brake: 0     header (ack); only with a brake (to a
+        releases, any other value    server without one ``B`` is an unknown
+        engages (the safe side)      kind)
 ``E``   header: enable               header (ack)
 ``D``   header: disable              header (ack)
 ``C``   header: counters             header + ``<8q``: commands applied,
@@ -48,6 +54,19 @@ kind    client -> server             server -> client
                                      drops of :data:`DROP_REASONS`
 ``Q``   header: quit                 header (ack)
 ======  ===========================  =========================================
+
+**Optional parts.** The server tells the client at start-up whether its base
+has an IMU (``read_imu``) and a brake (``set_brake``); :class:`LoopbackBase`
+has them exactly then, so the runner's ``callable(getattr(base, "read_imu",
+None))`` finds what the server's base has. The IMU needs no datagram of its
+own: the server computes the reading once per sample, at the tick the sample
+is of (a second read in the same tick gets the same reading, as it gets the
+same angles), and sends it in ``S``, which is then 32 bytes longer (the size
+checks are the same: a datagram of the other length is dropped and counted).
+A brake request is applied on the server's clock (``set_brake`` of
+:class:`ropod.sim.wheel_base.SimulatedWheelBase`: holding ``engage_time``
+after the tick it arrives in) and acknowledged, so that ``set_brake`` returns
+once the drives have it.
 
 A read waits ``timeout`` s (default half a period) for the reply with its own
 sequence number; replies to older reads, and anything not a valid reply of
@@ -87,9 +106,11 @@ _HEAD = struct.Struct("<cxxxQI")
 _MAX_DATAGRAM = 2048  # larger than any valid datagram: what is received at this size is oversized
 DROP_REASONS = ("address", "session", "size", "kind", "sequence", "non_finite")
 """Why the server dropped a datagram: another sender, another session id, a size not the
-kind's, an unknown kind, a command not newer than the last (out of order, replayed), or a
-command with a non-finite force (then the drives apply zero)."""
+kind's, an unknown kind, a command (``W``, ``B``) not newer than the last of its kind (out of
+order, replayed), or a command with a non-finite force (then the drives apply zero)."""
 _COUNTERS = struct.Struct(f"<{2 + len(DROP_REASONS)}q")
+_BRAKE = struct.Struct("<B")  # the body of B: 0 releases, any other value engages
+_IMU_CHANNELS = 4  # accelerometer x, y, z (m/s^2), gyro z (rad/s)
 _SEQ_HALF = 1 << 31
 
 
@@ -98,8 +119,8 @@ def newer(seq: int, last: int) -> bool:
     return 0 < ((seq - last) & 0xFFFFFFFF) < _SEQ_HALF
 
 
-def _sample_struct(n: int) -> struct.Struct:
-    return struct.Struct(f"<cxxxQIqd{n}d9d")
+def _sample_struct(n: int, imu: bool) -> struct.Struct:
+    return struct.Struct(f"<cxxxQIqd{n}d{_IMU_CHANNELS if imu else 0}d9d")
 
 
 def _command_struct(n: int) -> struct.Struct:
@@ -107,7 +128,11 @@ def _command_struct(n: int) -> struct.Struct:
 
 
 class _Server:
-    """The server's state: the simulated base, its clock, the held command, the session."""
+    """The server's state: the simulated base, its clock, the held command, the session.
+
+    The base's optional parts (``read_imu``, ``set_brake``) decide the size of ``S`` and
+    whether ``B`` is a known kind.
+    """
 
     def __init__(self, base: SimulatedWheelBase, watchdog: float, drop: float, seed: int,
                  session: int, peer):
@@ -115,9 +140,15 @@ class _Server:
         self.n = base.geometry.n_wheels
         self.dt = base.dt
         self.watchdog_ticks = int(math.ceil(watchdog / self.dt))
-        self.sample = _sample_struct(self.n)
+        self.has_imu = callable(getattr(base, "read_imu", None))
+        self.has_brake = callable(getattr(base, "set_brake", None))
+        self.sample = _sample_struct(self.n, self.has_imu)
         self.command = _command_struct(self.n)
         self.sizes = {ord(k): _HEAD.size for k in "REDCQ"} | {ord("W"): self.command.size}
+        if self.has_brake:
+            self.sizes[ord("B")] = _HEAD.size + _BRAKE.size
+        self.imu_tick, self.imu = None, ()  # the IMU reading of tick imu_tick (no IMU: none)
+        self.brake_seq = None  # no brake request yet
         self.held = np.zeros(self.n)
         self.zero = np.zeros(self.n)
         self.held_tick = -(10 ** 12)
@@ -167,8 +198,10 @@ class _Server:
                 self.withheld += 1
                 return True
             t, angle = self.base.read()
-            sock.sendto(self.sample.pack(b"S", session, seq, tick, t, *angle, *self.base.truth_vector()),
-                        addr)
+            if self.has_imu and self.imu_tick != tick:  # once per sample: each reading draws noise
+                self.imu_tick, self.imu = tick, self.base.read_imu().tolist()
+            sock.sendto(self.sample.pack(b"S", session, seq, tick, t, *angle, *self.imu,
+                                         *self.base.truth_vector()), addr)
         elif kind == b"W":
             if self.held_seq is not None and not newer(seq, self.held_seq):
                 self.dropped["sequence"] += 1
@@ -181,6 +214,13 @@ class _Server:
             else:  # a corrupt command is not applied: the drives go to zero
                 self.held[:] = 0.0
                 self.dropped["non_finite"] += 1
+        elif kind == b"B":
+            if self.brake_seq is not None and not newer(seq, self.brake_seq):
+                self.dropped["sequence"] += 1
+                return True
+            self.brake_seq = seq
+            self.base.set_brake(data[_HEAD.size] != 0)  # asked at this tick, on the base's clock
+            sock.sendto(_HEAD.pack(kind, session, seq), addr)
         else:
             if kind == b"E":
                 if self.t0 is None:
@@ -213,7 +253,8 @@ def serve(factory, conn, watchdog: float, drop: float, seed: int, session: int, 
     sock.setblocking(False)
     buf = bytearray(_MAX_DATAGRAM)
     rt = realtime_mod.enter(realtime_cpu, priority)
-    conn.send(("ready", sock.getsockname()[1], base.dt, base.geometry, rt.describe()))
+    conn.send(("ready", sock.getsockname()[1], base.dt, base.geometry, server.has_imu, server.has_brake,
+               rt.describe()))
     parent = multiprocessing.parent_process()
     running = True
     while running:
@@ -248,6 +289,9 @@ class LoopbackBase:
     sample; ``dropped`` counts what this side discarded (not a valid reply of
     this session, or a reply to an older read). Use as a context manager (or
     call close()).
+
+    ``read_imu`` and ``set_brake`` (the optional parts of the protocol) are
+    attributes exactly when the server's base has an IMU and a brake.
     """
 
     def __init__(self, factory, *, timeout: float | None = None, watchdog: float | None = None,
@@ -277,10 +321,16 @@ class LoopbackBase:
             self._proc.join(1.0)
             self._sock.close()
             raise ParameterError(f"loopback server: {msg[1]}")
-        _, port, self.dt, self.geometry, self.server_realtime = msg
+        _, port, self.dt, self.geometry, has_imu, has_brake, self.server_realtime = msg
         self.timeout = 0.5 * self.dt if timeout is None else check_positive("timeout", timeout)
         n = self.geometry.n_wheels
-        self._sample = _sample_struct(n)
+        self._sample = _sample_struct(n, has_imu)
+        self._n_imu = _IMU_CHANNELS if has_imu else 0
+        self._imu: tuple[float, ...] | None = None  # the IMU reading of the last sample
+        if has_imu:
+            self.read_imu = self._read_imu
+        if has_brake:
+            self.set_brake = self._set_brake
         self._command = _command_struct(n)
         self._addr = (HOST, port)
         self._sock.connect(self._addr)  # from now on the kernel delivers only the server's datagrams
@@ -306,12 +356,13 @@ class LoopbackBase:
         self._seq = (self._seq + 1) & 0xFFFFFFFF
         return self._seq
 
-    def _exchange(self, kind: bytes, timeout: float, size: int, reply_kind: bytes) -> bool:
-        """Send ``kind`` with a new sequence number; wait up to ``timeout`` s for the reply of
-        this session and sequence: ``size`` bytes (in ``self._buf``) opening with
+    def _exchange(self, kind: bytes, timeout: float, size: int, reply_kind: bytes,
+                  body: bytes = b"") -> bool:
+        """Send ``kind`` (header, then ``body``) with a new sequence number; wait up to ``timeout`` s
+        for the reply of this session and sequence: ``size`` bytes (in ``self._buf``) opening with
         ``reply_kind``. Other datagrams are dropped and counted. Returns whether it came."""
         seq = self._next()
-        self._sock.send(_HEAD.pack(kind, self.session, seq))
+        self._sock.send(_HEAD.pack(kind, self.session, seq) + body)
         deadline = time.perf_counter() + timeout
         # select() waits with microsecond resolution (socket timeouts round up to 1 ms)
         while (left := deadline - time.perf_counter()) > 0:
@@ -326,11 +377,11 @@ class LoopbackBase:
             self.dropped += 1
         return False
 
-    def _request(self, kind: bytes, retries: int = 5, size: int = _HEAD.size) -> None:
+    def _request(self, kind: bytes, retries: int = 5, size: int = _HEAD.size, body: bytes = b"") -> None:
         for _ in range(retries):
             if not self._proc.is_alive():
                 raise ConnectionError(f"loopback server is gone (exit code {self._proc.exitcode})")
-            if self._exchange(kind, 0.2, size, kind):
+            if self._exchange(kind, 0.2, size, kind, body):
                 return
         raise TimeoutError(f"loopback server did not acknowledge {kind!r}")
 
@@ -341,7 +392,9 @@ class LoopbackBase:
         fields = self._sample.unpack_from(self._buf)
         n_w = self._angle.shape[0]
         angle = np.array(fields[5:5 + n_w])
-        rest = fields[5 + n_w:]
+        if self._n_imu:
+            self._imu = fields[5 + n_w:5 + n_w + self._n_imu]
+        rest = fields[5 + n_w + self._n_imu:]
         self.truth = Truth(fields[4], np.full(3, np.nan), np.array(rest[3:6]), np.array(rest[6:9]),
                            np.array(rest[0:3]), np.full(n_w, np.nan))
         return fields[4], angle
@@ -355,9 +408,26 @@ class LoopbackBase:
     def disable(self) -> None:
         self._request(b"D")
 
+    def _read_imu(self) -> np.ndarray:
+        """The IMU of the protocol (only where the server's base has one): the reading (4,) that
+        came with the last sample, accelerometer x, y, z (m/s^2) and gyro z (rad/s), a new array.
+        After a failed read it is still the last good sample's; ``TimeoutError`` before any."""
+        if self._imu is None:
+            raise TimeoutError("loopback IMU: no sample has been read yet")
+        return np.array(self._imu)
+
+    def _set_brake(self, on: bool) -> None:
+        """The brake of the protocol (only where the server's base has one): engage (True) or
+        release (False). Returns once the server has it (acknowledged, retried like
+        :meth:`enable`: 5 tries of 0.2 s, then ``TimeoutError``); it holds ``engage_time`` after
+        the server's tick of the request, on the server's clock."""
+        if not isinstance(on, (bool, np.bool_)):
+            raise ParameterError(f"on = {on!r}: must be a bool (True engages the brake)")
+        self._request(b"B", body=_BRAKE.pack(1 if on else 0))
+
     def server_counters(self) -> dict[str, int]:
-        """What the server applied and dropped: ``applied`` (commands), ``withheld`` (replies
-        not sent, ``drop``) and one count per :data:`DROP_REASONS` entry."""
+        """What the server applied and dropped: ``applied`` (force commands, ``W``), ``withheld``
+        (replies not sent, ``drop``) and one count per :data:`DROP_REASONS` entry."""
         self._request(b"C", size=_HEAD.size + _COUNTERS.size)
         values = _COUNTERS.unpack_from(self._buf, _HEAD.size)
         return dict(zip(("applied", "withheld", *DROP_REASONS), values))
