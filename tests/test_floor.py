@@ -97,3 +97,46 @@ def test_a_passive_omni_base_rolls_downhill_in_the_world_and_holds_on_a_gentle_s
     # friction torques do not cancel and turn the base (up to 50 deg over the 1.7 m), which bends
     # the path; measured over 12 headings x descents the travel is 0-5.9 deg off the descent
     assert abs(math.atan2(moved[1], moved[0]) - downhill) < math.radians(10)
+
+
+def test_a_passive_castor_base_creeps_below_breakaway_and_rolls_as_the_textbook_above():
+    # The castor plant takes gravity as it takes a push (its external body wrench). Its castors
+    # aligned with the descent (heading 0, descent along world x), the base rolls straight on its
+    # eight wheels: F_c = 8 x 3.36 = 26.9 N, D = 8 x 0.23 N s/m, breakaway at asin(F_c / (m g)) =
+    # 4.31 deg. Its Coulomb friction is regularised by a ramp (friction_ramp, 1 mm/s), so below
+    # breakaway it does not stick exactly: it creeps at the speed where the ramp's F_c v / ramp plus
+    # D v balance the held force, v = F / (F_c / ramp + D), less than a millimetre per second.
+    from ropod.plant.castor import CastorBase, CastorDrive, CastorPlant
+
+    base, drive = CastorBase(), CastorDrive()
+    f_c, d, m = 8 * drive.coulomb[0], 8 * drive.damping[0], base.mass
+    breakaway = math.asin(f_c / (m * G))
+    plant = CastorPlant(base, dt=DT)
+    zero = np.zeros((4, 2))
+
+    def roll(slope, n):
+        plant.reset()
+        floor = Floor(slope=slope)
+        speeds = np.empty((n, 3))
+        for k in range(n):
+            plant.step(zero, floor.wrench(m, plant.pose))
+            speeds[k] = plant.twist
+        assert np.all(speeds[:, 1:] == 0.0) and np.all(plant.angles == 0.0)  # straight, castors aligned
+        return speeds[:, 0]
+
+    below = breakaway - math.radians(0.3)
+    held = m * G * math.sin(below)
+    creep = held / (f_c / base.friction_ramp + d)  # 0.93 mm/s
+    v = roll(below, 2000)
+    # the ramp's time constant m / (F_c / ramp) is 1.4 ms: settled long before 2 s, to rounding
+    assert v[-1] == pytest.approx(creep, rel=1e-6) and np.all(v <= creep * (1 + 1e-6))
+    n = 2000
+    above = math.radians(6.0)
+    v = roll(above, n)
+    t = DT * np.arange(1, n + 1)
+    force = m * G * math.sin(above) - f_c
+    expected = force / d * (1.0 - np.exp(-d * t / m))
+    # as a push along aligned castors (tests/test_castor.py): the semi-implicit Euler error is 1e-5
+    # of the change, the regularised start leaves a deficit of F_c ramp / (2 F) (1.3 mm/s here):
+    # twice it bounds both
+    assert v == pytest.approx(expected, abs=2 * f_c * base.friction_ramp / (2 * force))

@@ -324,3 +324,73 @@ def test_a_base_without_an_imu_refuses_slope_compensation_by_name():
 
     with pytest.raises(ParameterError, match="slope.*read_imu"):
         Runner(SimulatedWheelBase(coupled_base()), CompliantController(ControllerConfig(slope=_calibrated())))
+
+
+def test_the_runner_says_at_configure_what_it_does_about_a_slope():
+    # a base without an IMU still runs, with the compensation off, and says so; with an IMU and no
+    # brake it says the safe state on a slope is free wheels
+    from ropod.analysis.coupling import coupled_base
+    from ropod.plant.brake import Brake
+    from ropod.runtime.runner import Runner, VirtualClock
+    from ropod.sim.wheel_base import SimulatedWheelBase
+
+    plain = Runner(SimulatedWheelBase(coupled_base()), CompliantController(ControllerConfig()), clock=VirtualClock())
+    assert plain.slope.startswith("off (this base has no IMU") and "free wheels" in plain.slope
+    assert plain.run(0.01).summary()["slope_compensation"] == plain.slope
+    no_brake = Runner(SimulatedWheelBase(coupled_base(), imu=IMU), CompliantController(ControllerConfig(slope=_calibrated())))
+    assert no_brake.slope.startswith("on") and "no brake" in no_brake.slope
+    full = Runner(SimulatedWheelBase(coupled_base(), imu=IMU, brake=Brake()),
+                  CompliantController(ControllerConfig(slope=_calibrated())))
+    assert full.slope.endswith("the safe state is braked")
+
+
+# --- identification: only on the level --------------------------------------------------
+
+def _sloped_base(slope, counts=0.5):
+    """The Table I base (decoupled, ``counts`` of encoder noise) with the IMU, on ``slope`` (rad)."""
+    from ropod.plant.sensors import DEFAULT_RESOLUTION, Encoders
+    from ropod.sim.base import SimulatedBase
+
+    noise = tuple(counts * np.array(DEFAULT_RESOLUTION))
+    return SimulatedBase(REAL, encoders=Encoders(noise_std=noise, seed=5), floor=Floor(slope, downhill=0.7), imu=IMU)
+
+
+@pytest.mark.parametrize("procedure", ["quick_mass", "friction", "wheels"])
+def test_identification_refuses_off_the_level_naming_the_slope(procedure):
+    # on 3 deg gravity pushes the 36.5 kg base with 18.7 N (70 % of its 26.9 N x Coulomb friction): the
+    # procedures would fit it as friction. The level check reads the IMU at rest first and refuses
+    # before anything moves, with the slope it measured (the estimate's accuracy after the level
+    # calibration is 0.5 deg, so the printed figure is within 0.5 deg of the 3.00 deg floor)
+    from ropod.identify.common import IdentificationError, Status
+    from ropod.identify.friction import measure_friction
+    from ropod.identify.quick_mass import quick_mass
+    from ropod.identify.wheels import identify_wheels_on
+
+    if procedure == "wheels":
+        from ropod.analysis.coupling import coupled_base
+        from ropod.sim.wheel_base import SimulatedWheelBase
+        base = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), floor=Floor(math.radians(3.0)), imu=IMU)
+        run = lambda: identify_wheels_on(base, level=_calibrated())  # noqa: E731
+    else:
+        base = _sloped_base(math.radians(3.0), counts=0.0)  # ideal counts: a move shows as a count
+        run = {"quick_mass": lambda: quick_mass(base, "x", level=_calibrated()),
+               "friction": lambda: measure_friction(base, "x", level=_calibrated())}[procedure]
+    before = base.read()[1]
+    with pytest.raises(IdentificationError, match=r"not level: the IMU measures a slope of (2\.[5-9]|3\.[0-4])\d deg") as err:
+        run()
+    assert err.value.code == Status.NOT_LEVEL and not base.enabled
+    assert np.array_equal(base.read()[1], before)  # 18.7 N < the 25.7 N it sticks at: nothing moved
+
+
+def test_below_the_level_tolerance_quick_mass_is_unchanged_within_its_bound():
+    # 0.3 deg (inside the 0.5 deg tolerance) adds a constant 1.85 N along the descent; the quick
+    # procedure's Hann-windowed DFT at the excitation frequency does not see a constant force, so its
+    # estimate stays the level's and below the true mass (its guarantee) within its own 15 % band
+    from ropod.identify.quick_mass import quick_mass
+
+    level = quick_mass(_sloped_base(0.0), "x", level=_calibrated())
+    tilted = quick_mass(_sloped_base(math.radians(0.3)), "x", level=_calibrated())
+    assert level.ok and tilted.ok, (level.reason, tilted.reason)
+    true_mass = REAL.x.mass
+    assert 0.85 * true_mass <= tilted.mass <= true_mass
+    assert abs(tilted.mass - level.mass) <= 0.02 * true_mass, (tilted.mass, level.mass)

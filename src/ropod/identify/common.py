@@ -16,6 +16,7 @@ failure the base is also disabled.
 
 from __future__ import annotations
 
+import math
 from enum import IntEnum
 
 import numpy as np
@@ -39,6 +40,7 @@ class Status(IntEnum):
     TRAVEL = 7           # travel limit exceeded (the robot ran away)
     TIMEOUT = 8          # the procedure took longer than its own upper bound
     TRACKING = 9         # tracking controller lost the reference (blocked or force limit)
+    NOT_LEVEL = 10       # the base's IMU measured the floor off level: refused before moving
 
     @property
     def failed(self) -> bool:
@@ -59,7 +61,15 @@ REASONS = {
     Status.TIMEOUT: "the procedure exceeded its time limit",
     Status.TRACKING: "the tracking controller lost the reference (force limit reached or "
                      "no motion: blocked?)",
+    Status.NOT_LEVEL: "the floor is not level: gravity would enter the fit as a push",
 }
+
+# Off the level, gravity's in-plane part m g sin(theta) acts on the base like a constant push
+# that the procedures would fit as friction (and a steep floor rolls the base away). Level means
+# within the slope estimate's accuracy after the IMU's level calibration: 0.5 deg (docs/theory.md,
+# "Gravity on a slope"); m g sin(0.5 deg) is 3.1 N on the 36 kg base, 12 % of its x Coulomb friction.
+LEVEL_SLOPE = math.radians(0.5)
+LEVEL_PERIODS = 200  # periods at rest the check averages: 0.2 s at 1 kHz, 0.2 mg of the part's noise
 
 
 class IdentificationError(RuntimeError):
@@ -91,17 +101,54 @@ def safe_stop(base, disable: bool) -> None:
             base.disable()
 
 
+def check_level(base, axis: str, level=None, tolerance: float = LEVEL_SLOPE) -> float | None:
+    """Refuse to identify off the level: the floor's slope (rad) as the base's IMU measures it at rest.
+
+    A base without an IMU (no ``read_imu``, :class:`ropod.interface.Base`) cannot be checked:
+    None. Otherwise the base, disabled, is read for :data:`LEVEL_PERIODS` periods with zero
+    force written (the periods pace a simulated base), and the mean accelerometer reading,
+    less ``level``'s offsets (a :class:`ropod.control.gravity.SlopeCompensation` from the
+    level calibration; None: none, so an uncalibrated part's offset, +-20 mg for the
+    ICM-42688-P, reads as up to 1.2 deg), gives the slope ``atan2(|f_xy|, f_z)``. (A base that
+    rolls while the check reads has an in-plane reading of its friction over its mass: still
+    off the level.) Raises :class:`IdentificationError` (code ``NOT_LEVEL``) naming the
+    measured slope when it exceeds ``tolerance`` (rad).
+    """
+    read_imu = getattr(base, "read_imu", None)
+    if not callable(read_imu):
+        return None
+    offset = np.zeros(3) if level is None else np.asarray(level.accel_offset, float)
+    zero = np.zeros(base.geometry.n_wheels if hasattr(base, "geometry") else 3)
+    total = np.zeros(3)
+    for _ in range(LEVEL_PERIODS):
+        base.read()
+        total += np.asarray(read_imu(), float)[:3]
+        base.write(zero)
+    f = total / LEVEL_PERIODS - offset
+    slope = math.atan2(math.hypot(f[0], f[1]), f[2])
+    if not slope <= tolerance:
+        hint = "" if level is not None else "; with an uncalibrated IMU, calibrate it on the level first"
+        raise IdentificationError(axis, f"the floor is not level: the IMU measures a slope of "
+                                        f"{math.degrees(slope):.2f} deg (identification needs <= "
+                                        f"{math.degrees(tolerance):.2f} deg; gravity would enter the fit as a "
+                                        f"push){hint}", Status.NOT_LEVEL)
+    return slope
+
+
 def drive(base, axis: str, step, P: np.ndarray, S: np.ndarray, max_periods: int,
-          progress=None, progress_every: int = 1000) -> tuple[int, np.ndarray]:
+          progress=None, progress_every: int = 1000, level=None) -> tuple[int, np.ndarray]:
     """Run kernel ``step`` on ``axis`` of ``base`` until it stops; returns (periods, positions).
 
     ``P`` and ``S``: the kernel's parameter and state records (one-element structured
     arrays); ``positions`` are the encoder readings of the axis, one per period. The
     kernel is given only the encoder position; the base sees only the force.
     Stops after ``max_periods`` in any case. Whatever happens, the last write
-    is zero force; on a failure (or an exception) the base is disabled.
+    is zero force; on a failure (or an exception) the base is disabled. First, on a base
+    with an IMU, :func:`check_level` (``level``: its calibration): off the level it raises
+    before anything moves.
     """
     i = axis_index(axis)
+    check_level(base, axis, level)
     # the kernel's compiled entry for P, S and a float: a quick mass period is 0.2 us, the
     # dispatcher's typing of a recarray 5 us (benchmarks/README.md)
     call = entry_point(step, P, S, 0.0)
@@ -197,5 +244,5 @@ def start_rest(s):
     s.rest_prev = np.nan
 
 
-__all__ = ["REASONS", "REST_FIELDS", "IdentificationError", "Status", "axis_index", "drive", "fail",
-           "record_array", "rest_block", "safe_stop", "start_rest"]
+__all__ = ["LEVEL_PERIODS", "LEVEL_SLOPE", "REASONS", "REST_FIELDS", "IdentificationError", "Status", "axis_index",
+           "check_level", "drive", "fail", "record_array", "rest_block", "safe_stop", "start_rest"]

@@ -496,10 +496,10 @@ class InertiaFit:
         return self.fit.slope
 
 
-def _run_tracked(base, axis, runs, config, progress):
+def _run_tracked(base, axis, runs, config, progress, level):
     P = kernel_params(runs, config, base.dt)
     S = tracking_state()
-    periods, _ = drive(base, axis, tracking_step, P, S, int(P["max_steps"][0]) + 1, progress)
+    periods, _ = drive(base, axis, tracking_step, P, S, int(P["max_steps"][0]) + 1, progress, level=level)
     return P, S, periods
 
 
@@ -522,11 +522,11 @@ def inertia_from_windows(axis: str, stats: list[WindowStats], damping: float, co
     return InertiaFit(axis, ok, reason, accels, forces, fit, ratio, travel, duration)
 
 
-def _measure(base, axis, values, name, noun, runs_of, result_of, config, progress, raise_on_failure):
+def _measure(base, axis, values, name, noun, runs_of, result_of, config, progress, raise_on_failure, level):
     """Run the tracked experiments ``runs_of(values, config)`` and build the fit with ``result_of``."""
     if len(np.unique(values)) < 3:
         raise ParameterError(f"{name} = {values!r}: needs >= 3 distinct {noun} for the bounds")
-    P, S, periods = _run_tracked(base, axis, runs_of(values, config), config, progress)
+    P, S, periods = _run_tracked(base, axis, runs_of(values, config), config, progress, level)
     status = Status(int(S["status"][0]))
     ok = status == Status.DONE
     reason = "ok" if ok else _failure_reason(S, config)
@@ -538,26 +538,31 @@ def _measure(base, axis, values, name, noun, runs_of, result_of, config, progres
 
 
 def measure_friction(base, axis: str, speeds=None, config: TrackingConfig | None = None, *,
-                     progress=None, raise_on_failure: bool = False) -> FrictionFit:
-    """Constant-speed runs on ``axis`` of ``base``: damping and Coulomb friction with 95 % bounds."""
+                     progress=None, raise_on_failure: bool = False, level=None) -> FrictionFit:
+    """Constant-speed runs on ``axis`` of ``base``: damping and Coulomb friction with 95 % bounds.
+
+    On a base with an IMU the floor is checked level first (``level``: the IMU's level
+    calibration, :func:`ropod.identify.common.check_level`): off it, IdentificationError.
+    """
     axis_index(axis)
     config = config or DEFAULT_TRACKING[axis]
     speeds = SPEEDS[axis] if speeds is None else np.asarray(speeds, dtype=float)
     return _measure(base, axis, speeds, "speeds", "speeds", speed_runs,
                     lambda stats, *rest: friction_from_windows(axis, stats, *rest),
-                    config, progress, raise_on_failure)
+                    config, progress, raise_on_failure, level)
 
 
 def measure_inertia(base, axis: str, damping: float, coulomb: float, accels=None,
                     config: TrackingConfig | None = None, *, progress=None,
-                    raise_on_failure: bool = False) -> InertiaFit:
-    """Constant-acceleration runs: mass/inertia with the given damping and Coulomb removed."""
+                    raise_on_failure: bool = False, level=None) -> InertiaFit:
+    """Constant-acceleration runs: mass/inertia with the given damping and Coulomb removed
+    (the level check and ``level`` as for :func:`measure_friction`)."""
     axis_index(axis)
     config = config or DEFAULT_TRACKING[axis]
     accels = ACCELS[axis] if accels is None else np.asarray(accels, dtype=float)
     return _measure(base, axis, accels, "accels", "accelerations", accel_runs,
                     lambda stats, *rest: inertia_from_windows(axis, stats, damping, coulomb, *rest),
-                    config, progress, raise_on_failure)
+                    config, progress, raise_on_failure, level)
 
 
 __all__ = [

@@ -188,12 +188,13 @@ def fit_presliding(force, displacement, resolution: float, axis: str = "x") -> P
 
 
 def measure_presliding(base, axis: str, resolution: float, config: RampConfig | None = None,
-                       direction: int = 1) -> PreslidingFit:
+                       direction: int = 1, level=None) -> PreslidingFit:
     """Run the slow ramp on ``axis`` of ``base`` (the protocol) and fit (P1).
 
     resolution: the axis's encoder count, m (rad), the quantisation the fit
     must resolve; direction: +1 or -1, the sense of the push.
-    Raises IdentificationError (base stopped and disabled) on failure.
+    Raises IdentificationError (base stopped and disabled) on failure, and off the level on a
+    base with an IMU (``level``: its level calibration, :func:`ropod.identify.common.check_level`).
     """
     config = config or RampConfig()
     axis_index(axis)  # a named error for an unknown axis
@@ -207,7 +208,7 @@ def measure_presliding(base, axis: str, resolution: float, config: RampConfig | 
     S = record_array(STATE)
     S["status"], S["direction"] = Status.RUNNING, float(direction)
     max_periods = int(rest + config.max_force / config.rate / dt + P["settle_steps"][0] + 10)
-    n, positions = drive(base, axis, _ramp_step, P, S, max_periods)
+    n, positions = drive(base, axis, _ramp_step, P, S, max_periods, level=level)
     status = Status(int(S["status"][0]))
     if status != Status.DONE:
         raise IdentificationError(axis, REASONS.get(status, "the ramp did not finish"), status)

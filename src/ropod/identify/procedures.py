@@ -118,13 +118,15 @@ def proportional_desired(nominal: RobotParams, reference_nominal: RobotParams = 
 
 def identify_nominal(base, axes=AXES, *, configs: dict[str, QuickMassConfig] | None = None,
                      unloaded_lower: RobotParams = TABLE_I.lower,
-                     desired: RobotParams = TABLE_IV, progress=None) -> NominalIdentification:
+                     desired: RobotParams = TABLE_IV, progress=None, level=None) -> NominalIdentification:
     """Quick mass procedure on each of ``axes`` of ``base``, then nominal parameters for control.
 
     unloaded_lower: the unloaded robot's lower 95 % bounds (Table I); their
         damping and Coulomb friction are used on every axis, their mass on axes
         not identified.
     desired: felt dynamics the returned config is validated against.
+    level: the IMU's level calibration, for the level check of a base with an IMU
+    (:func:`ropod.identify.common.check_level`).
     Raises :class:`IdentificationError` (after stopping the base: zero force,
     disabled) if a procedure cannot succeed, and :class:`ParameterError` if the
     result does not make a valid controller configuration.
@@ -138,7 +140,7 @@ def identify_nominal(base, axes=AXES, *, configs: dict[str, QuickMassConfig] | N
     for a in AXES:
         lower = unloaded_lower.axis(a)
         if a in axes:
-            result = quick_mass(base, a, configs.get(a), progress=progress)
+            result = quick_mass(base, a, configs.get(a), progress=progress, level=level)
             if not result.ok:
                 raise IdentificationError(a, result.reason, result.code)
             quick[a] = result

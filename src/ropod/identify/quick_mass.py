@@ -810,18 +810,20 @@ def _failure_reason(status: Status, config: QuickMassConfig, s, passes: tuple[Si
 
 
 def quick_mass(base, axis: str, config: QuickMassConfig | None = None, *, progress=None,
-               raise_on_failure: bool = False) -> QuickMassResult:
+               raise_on_failure: bool = False, level=None) -> QuickMassResult:
     """Run the quick mass procedure on ``axis`` of ``base`` (any :class:`ropod.interface.Base`).
 
     Returns a :class:`QuickMassResult`; a procedure that cannot succeed stops
     with zero force, disables the base and returns ``ok=False`` with the reason
-    (or raises :class:`IdentificationError` with ``raise_on_failure``).
+    (or raises :class:`IdentificationError` with ``raise_on_failure``). On a base with an
+    IMU it first checks the floor is level and raises :class:`IdentificationError` if not
+    (``level``: the IMU's level calibration, :func:`ropod.identify.common.check_level`).
     """
     axis_index(axis)
     config = config or DEFAULT_CONFIG[axis]
     P = config.kernel_params(base.dt)
     S = quick_mass_state()
-    periods, _ = drive(base, axis, quick_mass_step, P, S, int(P["max_steps"][0]) + 1, progress)
+    periods, _ = drive(base, axis, quick_mass_step, P, S, int(P["max_steps"][0]) + 1, progress, level=level)
     result = result_from_state(axis, config, S, periods, base.dt)
     if raise_on_failure and not result.ok:
         raise IdentificationError(axis, result.reason, result.code)

@@ -69,7 +69,7 @@ from ..control.wheel_nominal import WheelNominal
 from ..params import TABLE_III, ParameterError, RobotParams, check_positive
 from ..plant.omni import S_POS, OmniParams, OmniPlant, omni_step
 from ..plant.sensors import Encoders, quantise
-from .common import IdentificationError
+from .common import IdentificationError, check_level
 
 # rim speeds (m/s) of the runs: the walking range of Figs. 19-21 scaled to one
 # wheel (0.1..0.5 m/s of rim speed is 0.07..0.33 m/s of body speed plus a turn)
@@ -375,7 +375,7 @@ def identify_wheels(base: OmniPlant | OmniParams, *, speeds=SPEEDS, mass_guess: 
 
 
 def identify_wheels_on(base, *, speeds=SPEEDS, mass_guess: RobotParams = TABLE_III,
-                       pace=None) -> WheelIdentification:
+                       pace=None, level=None) -> WheelIdentification:
     """(I1)'s procedure through the drive protocol (:class:`ropod.interface.WheelBase`).
 
     The same position loop and schedule as :func:`identify_wheels`, fed with the
@@ -386,7 +386,8 @@ def identify_wheels_on(base, *, speeds=SPEEDS, mass_guess: RobotParams = TABLE_I
     ``write`` advances time. The base is enabled for the procedure and left
     disabled, with a zero write, whatever happens. A repeated sample (same
     timestamp) or a failed read aborts with ``IdentificationError``: the
-    procedure's speeds would be wrong.
+    procedure's speeds would be wrong. On a base with an IMU the floor is checked level first
+    (``level``: the IMU's level calibration, :func:`ropod.identify.common.check_level`).
     """
     geometry = base.geometry
     if geometry.n_wheels != 3:
@@ -431,6 +432,7 @@ def identify_wheels_on(base, *, speeds=SPEEDS, mass_guess: RobotParams = TABLE_I
         sample()  # the state the next run starts from
         return window[0] / n_window, (window[2] - window[1]) / (n_window * dt)
 
+    check_level(base, "wheels", level)
     base.enable()
     try:
         return _identify(run, speeds)

@@ -14,10 +14,12 @@ the base's centre, body frame) is
 
 Every plant takes it as it takes a push: an external body wrench added to the
 motors' over each period (``plant.step(motor + push + floor.wrench(...))``).
-So it holds for the decoupled axes, the per-wheel omni base and any plant
-added later, and a passive base sticks while the wrench stays inside its
-static friction and slides as the textbook's ``m a = m g sin(theta) - D v - F_c``
-once it breaks away (tests/test_floor.py).
+So it holds for the decoupled axes, the per-wheel omni base, the castor base
+(:class:`ropod.plant.castor.CastorPlant`) and any plant added later: a passive
+base sticks while the wrench stays inside its static friction (the castor
+plant, whose Coulomb friction is regularised, creeps there below 1 mm/s) and
+slides as the textbook's ``m a = m g sin(theta) - D v - F_c`` once it breaks
+away (tests/test_floor.py).
 
 Neglected: the normal force on the wheels is ``m g cos(theta)``, so the
 friction a plant identified on the level falls by ``1 - cos(theta)`` on a slope,

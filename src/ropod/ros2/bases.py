@@ -56,6 +56,8 @@ class BodyAxes:
         self.inner, self.dt = inner, inner.dt
         self._angle_to_body = g.rim_to_twist * g.wheel_radius
         self._wrench_to_force = g.wrench_to_force
+        if callable(getattr(inner, "read_imu", None)):  # the level check of the procedures reads it
+            self.read_imu = inner.read_imu
 
     def read(self):
         t, angle = self.inner.read()

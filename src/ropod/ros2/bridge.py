@@ -207,7 +207,7 @@ class _Loop:
             return
         try:
             result = identify_nominal(BodyAxes(self.base), unloaded_lower=real if real is not None
-                                      else TABLE_I.lower, desired=self.config.desired)
+                                      else TABLE_I.lower, desired=self.config.desired, level=self.config.slope)
         except (IdentificationError, ParameterError) as err:
             self.conn.send(("identified", None, str(err)))
             return

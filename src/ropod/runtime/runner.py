@@ -174,7 +174,8 @@ class RunResult:
     wake-up to the write done (us); realtime: what :mod:`ropod.runtime.realtime`
     achieved; record: the per-period data; base_error: the message of the
     base's first failed read or write ("" if none; a base names its own
-    faults there, e.g. which drive stopped and why).
+    faults there, e.g. which drive stopped and why); slope: what the run does about a slope
+    (:attr:`Runner.slope`, said at configure).
     """
 
     dt: float
@@ -193,6 +194,7 @@ class RunResult:
     realtime: str
     record: RunRecord = field(repr=False)
     base_error: str = ""
+    slope: str = ""
 
     @property
     def reason(self) -> str:
@@ -211,7 +213,7 @@ class RunResult:
                 "base_error": self.base_error or None,
                 "fault_time_s": None if math.isnan(self.fault_time) else self.fault_time,
                 **q("period_jitter", self.period_jitter_us), **q("lateness", self.lateness_us),
-                **q("compute", self.compute_us), "realtime": self.realtime}
+                **q("compute", self.compute_us), "realtime": self.realtime, "slope_compensation": self.slope}
 
 
 def _quantiles_us(x: np.ndarray) -> tuple[float, float, float]:
@@ -265,12 +267,23 @@ class Runner:
             raise ParameterError(field="slope", value="(configured)",
                                  rule="slope compensation needs an IMU reading every period: this base has no "
                                       "read_imu(); without an IMU, configure no slope section")
+        self.slope = self._slope_note()
         # compile (or load) the controller's kernel now, not in the first period
         warm = CompliantController(controller.config)
         warm.activate()
         level = np.array([0.0, 0.0, STANDARD_GRAVITY, 0.0])  # an IMU at rest on the level
         warm.update(0.0, np.zeros(3), imu=level)
         warm.update(self.dt, np.zeros(3), imu=level)
+
+    def _slope_note(self) -> str:
+        """What this base and config do about a slope, in a sentence (said at configure)."""
+        if self.controller.config.slope is None:
+            part = "" if self._has_imu else " (this base has no IMU, read_imu())"
+            return (f"off{part}: on a slope gravity is taken for a push, and the safe state is free wheels")
+        if not self._has_brake:
+            return ("on: gravity from the IMU is fed forward; this base has no brake (set_brake()), so on a slope "
+                    "its safe state is free wheels")
+        return "on: gravity from the IMU is fed forward; on a slope the safe state is braked"
 
     def run(self, duration: float, on_period: Callable | None = None, log_path=None,
             log_metadata: dict | None = None, *, reference: np.ndarray | None = None,
@@ -484,7 +497,7 @@ class Runner:
                          fault_time,
                          _quantiles_us(np.abs(periods - dt)),
                          _quantiles_us(wake[ran] - rec.timepts[:n][ran]),
-                         _quantiles_us(rec.done[:n][ran] - wake[ran]), rt.describe(), rec, base_error)
+                         _quantiles_us(rec.done[:n][ran] - wake[ran]), rt.describe(), rec, base_error, self.slope)
 
 
 __all__ = ["F_MISSED", "F_READ_FAILED", "F_REPEATED", "F_SKIPPED", "F_WRITE_FAILED", "MonotonicClock",

@@ -16,6 +16,13 @@ Two things a real base does that the bare plant does not:
 * **a wall** (:meth:`SimulatedBase.block`): the position of an axis cannot
   pass a fixed value (one direction) or cannot change at all (both), for the
   failure modes of the procedures.
+
+Optionally it stands on a :class:`ropod.plant.floor.Floor` (gravity's wrench on
+the loaded x mass added to the motors' each period, its pose the plant's x, y,
+yaw positions: the decoupled axes do not turn the body frame, so this holds
+while the base does not turn far) and carries an IMU (:class:`ropod.plant.imu.Imu`,
+``read_imu()`` of the protocol: the specific force of the last period and the
+yaw rate, as :class:`ropod.sim.wheel_base.SimulatedWheelBase` reads it).
 """
 
 from __future__ import annotations
@@ -41,6 +48,8 @@ from ..params import (
     per_axis,
 )
 from ..plant.decoupled import S_POS, S_VEL, DecoupledPlant, FrictionCurve, plant_step
+from ..plant.floor import Floor
+from ..plant.imu import Imu, ImuStream, floor_gravity
 from ..plant.sensors import Encoders, quantise
 
 # Section VII-B: "Each omni-directional wheel is capable of delivering a maximum
@@ -172,8 +181,9 @@ def apply_walls(ps, walls, wall_position):
 
 
 @njit
-def base_write(pp, ps, force, max_force, enabled, walls, wall_position, applied, dt):
-    """One period: clip to the actuator limits (zero if disabled), step, walls.
+def base_write(pp, ps, force, max_force, enabled, walls, wall_position, applied, external, total, dt):
+    """One period: clip to the actuator limits (zero if disabled), add the ``external`` wrench
+    (gravity on a slope), step, walls. ``applied``: the motors' wrench; ``total``: scratch.
 
     Returns False (and applies nothing) if ``force`` is not finite.
     """
@@ -187,7 +197,8 @@ def base_write(pp, ps, force, max_force, enabled, walls, wall_position, applied,
         elif f < -max_force[i]:
             f = -max_force[i]
         applied[i] = f
-    plant_step(pp, ps, applied, dt)
+        total[i] = f + external[i]
+    plant_step(pp, ps, total, dt)
     apply_walls(ps, walls, wall_position)
     return True
 
@@ -203,7 +214,8 @@ class SimulatedBase:
     velocities, the period counter, the noise generator, walls.
 
     real, friction: the unloaded base (Table I, static = Coulomb by default);
-    load: what it carries (:class:`LoadModel`); dt: period in s.
+    load: what it carries (:class:`LoadModel`); dt: period in s; floor: the floor it stands
+    on (None: level); imu: its IMU (None: none, and no ``read_imu``).
     The true parameters stay inside: nothing in the protocol returns them
     (tests that need them compute them with :func:`loaded`).
     """
@@ -211,9 +223,19 @@ class SimulatedBase:
     def __init__(self, real: RobotParams = TABLE_I.value,
                  friction: dict[str, FrictionCurve] | None = None,
                  load: LoadModel | None = None, encoders: Encoders | None = None,
-                 dt: float = SAMPLE_TIME, max_force=MAX_BODY_FORCE, substeps: int | None = None):
+                 dt: float = SAMPLE_TIME, max_force=MAX_BODY_FORCE, substeps: int | None = None,
+                 floor: Floor | None = None, imu: Imu | None = None):
         self.dt = check_positive("dt", dt)
         params, curves = loaded(real, friction, load)
+        if floor is not None and not isinstance(floor, Floor):
+            raise ParameterError(f"floor = {floor!r}: must be a Floor or None")
+        if imu is not None and not isinstance(imu, Imu):
+            raise ParameterError(f"imu = {imu!r}: must be an Imu or None")
+        self._floor, self._mass = floor, params.x.mass
+        self._gravity, self._total, self._velocity_before = np.zeros(3), np.zeros(3), np.zeros(3)
+        if imu is not None:
+            self._imu = ImuStream(imu, self.dt)
+            self.read_imu = self._read_imu
         self._plant = DecoupledPlant(params, curves, self.dt, substeps)
         encoders = encoders or Encoders()
         self._resolution = encoders.resolution_array()
@@ -237,9 +259,13 @@ class SimulatedBase:
     def write(self, force) -> None:
         f = force if isinstance(force, np.ndarray) and force.dtype == np.float64 else np.asarray(
             force, dtype=np.float64)
-        if f.shape != (3,) or not base_write(self._plant.params, self._plant.state, f,
-                                             self._max_force, self._enabled, self._walls,
-                                             self._wall_position, self._force, self.dt):
+        state = self._plant.state
+        self._velocity_before[:] = state[:, S_VEL]
+        if self._floor is not None:
+            self._gravity[:] = self._floor.wrench(self._mass, state[:, S_POS])
+        if f.shape != (3,) or not base_write(self._plant.params, state, f, self._max_force, self._enabled,
+                                             self._walls, self._wall_position, self._force, self._gravity,
+                                             self._total, self.dt):
             raise ParameterError(f"force = {force!r}: must be three finite values")
         self._k += 1
         if self._k % _NOISE_BLOCK == 0:
@@ -281,6 +307,16 @@ class SimulatedBase:
         self._walls[AXES.index(axis)] = Block.NONE
 
     # --- internals ---------------------------------------------------------
+    def _read_imu(self) -> np.ndarray:
+        """The IMU of the protocol: this period's reading (4,), accelerometer x, y, z (m/s^2) and
+        gyro z (rad/s), of the specific force ``a_b - g_b`` over the last period (ropod.plant.imu)."""
+        s = self._plant.state
+        v = s[:, S_VEL]
+        a = (v - self._velocity_before) / self.dt
+        g_b = floor_gravity(0.0, 0.0, 0.0) if self._floor is None else self._floor.gravity(s[:, S_POS])
+        specific = (a[0] - v[2] * v[1] - g_b[0], a[1] + v[2] * v[0] - g_b[1], -g_b[2])
+        return self._imu.read(specific, (0.0, 0.0, v[2]))
+
     def _draw_noise_block(self) -> None:
         if self._rng is not None:
             self._noise = self._rng.standard_normal((_NOISE_BLOCK, 3)) * self._noise_std

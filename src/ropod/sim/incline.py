@@ -26,7 +26,7 @@ from ..params import STANDARD_GRAVITY, ParameterError, RobotParams, check_finite
 from ..plant.brake import Brake
 from ..plant.decoupled import DecoupledPlant, FrictionCurve, plant_params, plant_step
 from ..plant.floor import Floor
-from ..plant.imu import Imu
+from ..plant.imu import Imu, ImuStream
 from ..plant.sensors import Encoders
 from .operator import Operator, operator_push
 from .response import Response
@@ -100,11 +100,9 @@ def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, fl
     resolution = encoders.resolution_array()
     grid = resolution > 0.0
     step = np.where(grid, resolution, 1.0)
-    # the IMU's four channels the controller takes (accelerometer x, y, z; gyro z), errors drawn ahead
-    bias_a, noise_a, bias_g, noise_g = imu.errors(n, dt)
-    error = np.column_stack([bias_a + noise_a, (bias_g + noise_g)[:, 2]])
-    lsb_a, lsb_g = imu.spec.lsb()
-    lsb = np.array([lsb_a, lsb_a, lsb_a, lsb_g])
+    # the IMU's four channels the controller takes (accelerometer x, y, z; gyro z), period by period
+    # as a simulated base reads them: the same draws as level_calibrated's second of calibration
+    stream = ImuStream(imu, dt)
     full_scale = np.array([imu.spec.accel_range] * 3 + [imu.spec.gyro_range])
     mass = (real.x.mass, real.y.mass)
     rec = {name: np.zeros((n, 3)) for name in ("position", "velocity", "push", "f_ext_hat", "force", "force_unlimited",
@@ -116,7 +114,8 @@ def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, fl
     pose = np.array([0.0, 0.0, heading])
     v = np.zeros(3)
     accel = np.zeros(3)  # the base's body acceleration over the last period (m/s^2, m/s^2, rad/s^2)
-    truth = np.zeros(4)
+    specific = np.zeros(3)
+    rate = np.zeros(3)
     push = np.empty(3)
     first = Fault.NONE
     braked = np.zeros(n, dtype=bool)
@@ -131,11 +130,11 @@ def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, fl
         measured = np.where(grid, step * np.floor((plant.state[:, 0] + noise[k]) / step + 0.5),
                             plant.state[:, 0] + noise[k])  # (ropod.plant.sensors.quantise)
         # the specific force a_b - g_b of the centre (ropod.plant.imu) and the yaw rate
-        truth[0] = accel[0] - v[2] * v[1] - g_x
-        truth[1] = accel[1] + v[2] * v[0] - g_y
-        truth[2] = STANDARD_GRAVITY * math.cos(theta)
-        truth[3] = v[2]
-        reading = np.clip(lsb * np.round((truth + error[k]) / lsb), -full_scale, full_scale)
+        specific[0] = accel[0] - v[2] * v[1] - g_x
+        specific[1] = accel[1] + v[2] * v[0] - g_y
+        specific[2] = STANDARD_GRAVITY * math.cos(theta)
+        rate[2] = v[2]
+        reading = stream.read(specific, rate)
         if timepts[k] < fault_time:
             out = controller.update(timepts[k], measured, imu=reading)
         else:
