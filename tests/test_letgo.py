@@ -160,3 +160,24 @@ def test_felt_dynamics_on_the_even_base_are_kept(law):
     r = simulate(None, felt_walk("x", 40.0), 40.0, cp.coupling_config("xyphi", law=law), plant=cp.coupled_base())
     felt = fit_felt_run(r.timepts, r.velocity, r.push, "x")
     np.testing.assert_allclose((felt.mass, felt.damping, felt.coulomb), FELT_BEFORE[law], rtol=0.02)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "known, admittance law: its reference model's Coulomb friction is the observer's ramp over the "
+    "1 cm/s deadband (a viscous 500 N s/m inside it), so a phantom push below the felt friction, "
+    "which a weak wheel rolling alone leaves (wheel 1 at 0.715, credited with the nominal 15.2 N), "
+    "creeps the reference at F_hat / (D_d + F_c,d / deadband): 0.9 cm/s, 0.026 rad/s; docs/safety.md"))
+def test_a_held_out_base_whose_weak_wheel_rolls_alone_comes_to_rest_under_the_admittance_law():
+    # Seed 16's base 42 of the let-go set, outside the tested seed 14: admittance, yaw compliant,
+    # the default config without the encoder play. The let-go criterion: at rest (planar speed
+    # < 1 cm/s, yaw rate < 0.02 rad/s) from 3 s after the release on. Measured: it creeps at
+    # (0.0090, -0.0052) m/s, -0.026 rad/s to the end, wheel 1 rolling alone. Strict: when the
+    # creep is fixed this passes and must leave the xfail.
+    rng = np.random.default_rng(16)
+    factors = rng.uniform(1.0 - SPREAD, 1.0 + SPREAD, size=(N_BASES, 3))
+    directions = rng.uniform(-math.pi, math.pi, size=N_BASES)
+    r = simulate(None, cp.translational_push(float(directions[42])), RELEASE + WITHIN + STAY,
+                 cp.coupling_config("xyphi", law="admittance"), plant=cp.coupled_base(factors[42]), record_every=10)
+    after = r.timepts >= RELEASE + WITHIN
+    v = r.velocity[after]
+    assert np.all(np.hypot(v[:, 0], v[:, 1]) < REST_SPEED) and np.all(np.abs(v[:, 2]) < REST_YAW_RATE)
