@@ -78,3 +78,25 @@ def test_the_play_loads_from_a_config_and_is_validated_where_it_enters():
         parse_setup({"encoder_play": -1e-4})
     with pytest.raises(ParameterError, match="encoder_play"):
         ControllerConfig(encoder_play=(1e-4, float("nan"), 0.0))
+
+
+def test_the_encoder_jump_test_allows_the_half_play_the_position_lags():
+    # The laws' position trails a moving reading by half the play (2 counts on x, 0.092 mm), so
+    # a reading at the largest speed (5 m/s on x: 5 mm per period) is up to 5 mm + 2 counts from
+    # the last position the laws used: a move of that is no jump, one count more is. (Before the
+    # bound carried the half play, a base at 4.91 m/s or more through the play read as a jump.)
+    from ropod.control.faults import Fault
+    config = ControllerConfig(encoder_play=PLAY)
+    step = config.max_speed.x * config.dt
+    for extra, fault in ((0.0, Fault.NONE), (Q[0], Fault.ENCODER_JUMP)):
+        c = CompliantController(config)
+        c.activate()
+        x = np.zeros(3)
+        c.update(0.0, x)
+        x[0] = step  # the first move takes up the play: the laws' position is the reading - half
+        c.update(config.dt, x)
+        # the next reading is step + half from the laws' position, the bound (a hair below it:
+        # the rounding of dt), or one count more
+        x[0] += step + extra - 1e-9 * step
+        c.update(2 * config.dt, x)
+        assert c.fault == fault, (extra, c.fault, c.reason)

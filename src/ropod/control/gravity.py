@@ -39,6 +39,7 @@ from ..params import STANDARD_GRAVITY, ParameterError, check_positive
 from .faults import Fault
 from .records import records
 from .slope import DEFAULT_TIME_CONSTANT, SLOPE_PARAMS, SLOPE_STATE, level_calibration, slope_step
+from .step import step_fault
 
 # an IMU sample the controller takes: accelerometer x, y, z (m/s^2), gyro z (rad/s)
 IMU_SAMPLE = 4
@@ -154,12 +155,9 @@ def gravity_update(SP, SS, C, P, S, t, position, imu, dt):
         if not math.isfinite(position[i]):
             return Fault.NONE
     if s.initialised:
-        dt = t - s.t_prev
-        if not (dt > 0.0 and dt <= P[0].max_dt):
+        refused, dt = step_fault(P[0], s, t, position)
+        if refused != Fault.NONE:
             return Fault.NONE
-        for i in range(3):
-            if abs(position[i] - s.position[i]) > P[0].max_speed[i] * dt + P[0].encoder_play[i]:
-                return Fault.NONE
     slope_step(SP[0], SS[0], position, imu[:3], imu[3], dt)
     for i in range(2):
         s.gravity[i] = P[0].mass_nominal[i] * SS[0].gravity[i]

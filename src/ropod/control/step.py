@@ -333,14 +333,30 @@ def check_sample(p, s, W, t, position, v_ref, a_ref, out):
     # and the admittance reference model use it; the filters (L, Q, c_acc, the position
     # loop) hold their one-period discretisation for the step (a documented hold:
     # docs/runtime.md measures the felt dynamics with lost periods against a clean run)
+    code, dt = step_fault(p, s, t, position)
+    if code != Fault.NONE:
+        return enter_safe_state(s, W, out, code), dt
+    return Fault.NONE, dt
+
+
+@njit_inline
+def step_fault(p, s, t, position):
+    """What is wrong with the time step and the move of a finite sample after the first:
+    (Fault, dt s); NONE if nothing. Shared with the slope estimate (control/gravity.py),
+    which steps on exactly the samples the controller takes.
+
+    An encoder jump is a reading farther from the last position the laws used than the
+    largest speed allows over dt; that position is the reading through the play
+    (:func:`measure`), up to half the play's width behind it, so the bound carries that half.
+    """
     dt = t - s.t_prev
     if not dt > 0.0:
-        return enter_safe_state(s, W, out, Fault.TIME_NOT_INCREASING), dt
+        return Fault.TIME_NOT_INCREASING, dt
     if dt > p.max_dt:
-        return enter_safe_state(s, W, out, Fault.STALE), dt
+        return Fault.STALE, dt
     for i in range(3):
-        if abs(position[i] - s.position[i]) > p.max_speed[i] * dt:
-            return enter_safe_state(s, W, out, Fault.ENCODER_JUMP), dt
+        if abs(position[i] - s.position[i]) > p.max_speed[i] * dt + p.encoder_play[i]:
+            return Fault.ENCODER_JUMP, dt
     return Fault.NONE, dt
 
 
@@ -698,5 +714,5 @@ def controller_update(P, S, W, t, position, io):
     return controller_step(P[0], S[0], W, t, position, io[0], io[1], io[2], np.int64(GENERIC))
 
 
-__all__ = ["MIN_DEADBAND", "SUSTAIN_MOTION", "FRICTION_NORM", "Structure", "controller_step",
+__all__ = ["MIN_DEADBAND", "SUSTAIN_MOTION", "FRICTION_NORM", "Structure", "controller_step", "step_fault",
            "controller_update", "enter_safe_state", "kernel_structure"]
