@@ -5,6 +5,9 @@ outputs as named float arrays. ``python tests/pinned_cases.py`` wrote
 tests/data/pinned.npz on the project's CI image from the flat-array kernels;
 tests/test_pinned.py recomputes every case and requires the very same floats
 (bit for bit), so a restructuring of a kernel that changes one rounding shows.
+A deliberate change of behaviour re-pins and names the cases that moved: the two
+admittance cases, when the reference model's Coulomb friction became exact while the
+base moves (docs/safety.md); every other array stayed bit for bit.
 """
 
 from __future__ import annotations

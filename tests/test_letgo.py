@@ -162,22 +162,75 @@ def test_felt_dynamics_on_the_even_base_are_kept(law):
     np.testing.assert_allclose((felt.mass, felt.damping, felt.coulomb), FELT_BEFORE[law], rtol=0.02)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known, admittance law: its reference model's Coulomb friction is the observer's ramp over the "
-    "1 cm/s deadband (a viscous 500 N s/m inside it), so a phantom push below the felt friction, "
-    "which a weak wheel rolling alone leaves (wheel 1 at 0.715, credited with the nominal 15.2 N), "
-    "creeps the reference at F_hat / (D_d + F_c,d / deadband): 0.9 cm/s, 0.026 rad/s; docs/safety.md"))
-def test_a_held_out_base_whose_weak_wheel_rolls_alone_comes_to_rest_under_the_admittance_law():
-    # Seed 16's base 42 of the let-go set, outside the tested seed 14: admittance, yaw compliant,
-    # the default config without the encoder play. The let-go criterion: at rest (planar speed
-    # < 1 cm/s, yaw rate < 0.02 rad/s) from 3 s after the release on. Measured: it creeps at
-    # (0.0090, -0.0052) m/s, -0.026 rad/s to the end, wheel 1 rolling alone. Strict: when the
-    # creep is fixed this passes and must leave the xfail.
+# --- the admittance reference model's friction (control/admittance.py) ---------------------
+
+def test_held_out_bases_come_to_rest_under_the_admittance_law():
+    # The same let-go on three other seeds' 100 bases (outside the seed the safety layer was tuned
+    # on): every admittance run, both configurations, at rest within 3 s of the release. With the
+    # reference model's Coulomb friction a ramp in motion too, seed 16's base 42 (wheel 1 at 0.715
+    # of even, rolling alone, the ceiling crediting it with its nominal 15.2 N) crept at (0.0090,
+    # -0.0052) m/s, -0.026 rad/s to the end: its phantom push, below the felt friction, moved the
+    # reference at F_hat / (D_d + F_c,d / deadband) (docs/safety.md). (The impedance law coasts
+    # base 42 to rest 3.8 s after the release, over the 3 s: docs/safety.md.)
+    for seed in (15, 16, 17):
+        rng = np.random.default_rng(seed)
+        factors = rng.uniform(1.0 - SPREAD, 1.0 + SPREAD, size=(N_BASES, 3))
+        directions = rng.uniform(-math.pi, math.pi, size=N_BASES)
+        bases = [cp.coupled_base(f) for f in factors]
+        for configuration in cp.CONFIGURATIONS:
+            config = cp.coupling_config(configuration, law="admittance")
+            moving = []
+            for b, base in enumerate(bases):
+                r = simulate(None, cp.translational_push(float(directions[b])), RELEASE + WITHIN + STAY, config,
+                             plant=base, record_every=10)
+                v = r.velocity[r.timepts >= RELEASE + WITHIN]
+                if not (np.all(np.hypot(v[:, 0], v[:, 1]) < REST_SPEED) and np.all(np.abs(v[:, 2]) < REST_YAW_RATE)):
+                    moving.append(b)
+            assert not moving, (seed, configuration, moving)
+
+
+def test_after_the_let_go_the_admittance_law_leaves_no_force_on_the_standing_base():
+    # At standstill the law commands u - F_hat and the observer, blind to static friction, reads
+    # F_hat = -F_motor: u = 0 with any F_hat is an equilibrium. The reference model's ramp at
+    # standstill bleeds it; with the friction exact there too, seed 16's base 42 stood with the
+    # motors pushing 5 N into its static friction for good. Measured: at rest from 4.85 s, the
+    # force at most 2.8 mN from 5 s after the release and 1.0 mN from 8 s (the bleed goes with the
+    # observer's 1 Hz Q); 0.05 N from 8 s bounds it with margin, a hundredth of the 5 N.
     rng = np.random.default_rng(16)
     factors = rng.uniform(1.0 - SPREAD, 1.0 + SPREAD, size=(N_BASES, 3))
     directions = rng.uniform(-math.pi, math.pi, size=N_BASES)
-    r = simulate(None, cp.translational_push(float(directions[42])), RELEASE + WITHIN + STAY,
-                 cp.coupling_config("xyphi", law="admittance"), plant=cp.coupled_base(factors[42]), record_every=10)
-    after = r.timepts >= RELEASE + WITHIN
-    v = r.velocity[after]
-    assert np.all(np.hypot(v[:, 0], v[:, 1]) < REST_SPEED) and np.all(np.abs(v[:, 2]) < REST_YAW_RATE)
+    r = simulate(None, cp.translational_push(float(directions[42])), 10.0, cp.coupling_config("xyphi", law="admittance"),
+                 plant=cp.coupled_base(factors[42]), record_every=10)
+    late = r.timepts >= 8.0
+    assert np.all(r.velocity[late] == 0.0)
+    assert np.abs(r.force[late]).max() < 0.05, np.abs(r.force[late]).max(axis=0)
+
+
+def test_the_reference_model_sticks_slides_and_stops_as_coulomb_friction_while_the_base_moves():
+    # (6) for one axis, M_d 18 kg, D_d 1.5 N s/m, F_c,d 5 N, 1 ms, x_ref' = 0. Moving: below F_c,d
+    # it stays at rest exactly; above it, it slides as the semi-implicit Euler recursion of
+    # M v' = F - D v - F_c from rest, v_n = (F - F_c)/D (1 - (1 - T D/M)^n); released, it stops at
+    # exactly zero within one period of where the friction brings it to rest (no reversal, no
+    # creep). At standstill (not moving) the ramp: 3 N moves it at 3 N / (D + F_c / deadband).
+    from ropod.control.admittance import reference_model_step
+
+    m, d, fc, dt, band = 18.0, 1.5, 5.0, 1e-3, 0.01
+
+    def run(force, n, moving, v=0.0):
+        x = 0.0
+        for _ in range(n):
+            sgn = max(-1.0, min(1.0, v / band))
+            x, v = reference_model_step(x, v, force, 0.0, m, d, fc, sgn, moving, dt)
+        return x, v
+
+    assert run(4.99, 1000, True) == (0.0, 0.0)
+    n = 500
+    _, v = run(20.0, n, True)
+    assert v == pytest.approx((20.0 - fc) / d * (1.0 - (1.0 - dt * d / m) ** n), rel=1e-12)
+    x, v = run(0.0, 3000, True, v=0.1)  # 0.1 m/s released: friction stops it in 0.1 m/s M / F_c = 0.36 s
+    assert v == 0.0
+    # the distance of M v' = -F_c - D v from 0.1 m/s to rest, (M/D) (v0 - (F_c/D) ln(1 + D v0/F_c))
+    # = 17.65 mm, within one period's travel at the start speed (0.1 mm: the recursion's lag)
+    assert x == pytest.approx(m / d * (0.1 - fc / d * math.log1p(d * 0.1 / fc)), abs=0.1 * dt)
+    _, v = run(3.0, 3000, False)
+    assert v == pytest.approx(3.0 / (d + fc / band), rel=1e-6)  # the ramp's creep (0.6 cm/s)

@@ -7,7 +7,9 @@ reference the robot would follow untouched:
 
 integrated once per period (semi-implicit Euler: d' first, then x_d with the
 new d'), so its discrete transfer function is
-G_d(z) = T^2 z^2 / (M_d (z - 1)(z - 1 + T D_d / M_d)).
+G_d(z) = T^2 z^2 / (M_d (z - 1)(z - 1 + T D_d / M_d)). Its Coulomb friction is exact
+(stick-slip) while the base moves and the observer's ramp over the friction deadband at
+standstill (:func:`reference_model_step` says why).
 
 Inner position controller: the thesis's lead-lag ("pole and zero at 0.01 Hz
 and 20 Hz respectively and a gain of 300"). The reading that reproduces its
@@ -61,9 +63,31 @@ class PositionController:
 
 
 @njit_inline
-def reference_model_step(x_d, v_dev, f_hat, v_ref, mass_d, damping_d, coulomb_d, sgn_dev, dt):
-    """One period of (6); returns the new (x_d, d')."""
-    # (6) M_d (x_d'' - x_ref'') + D_d (x_d' - x_ref') + F_c,d sgn = F_hat
+def reference_model_step(x_d, v_dev, f_hat, v_ref, mass_d, damping_d, coulomb_d, sgn_dev, moving, dt):
+    """One period of (6); returns the new (x_d, d').
+
+    While the base moves (``moving``), the felt Coulomb friction is exact: the reference sticks
+    while ``|F_hat| <= F_c,d``, breaks away in the push's direction, and a motion the friction
+    stops within the period ends at zero, without a reversal. At standstill it is ``sgn_dev``, the
+    observer's ramp over the friction deadband. Why both (docs/safety.md, "The admittance
+    reference model's friction"): with the ramp alone a push estimate below ``F_c,d`` moves the
+    reference at ``F_hat deadband / F_c,d`` (inside 1 cm/s the ramp is a viscous 500 N s/m), and
+    an uneven base's phantom push (a weak wheel rolling alone) crept it on for good; with the
+    exact friction alone, at standstill ``u = 0`` with any ``|F_hat| <= F_c,d`` is an equilibrium
+    of the law and the observer (which cannot see static friction), and the motors kept pushing
+    the estimate they stopped with. The ramp's creep of a reference over a standing base is what
+    bleeds that estimate. Without friction both are the linear (6).
+    """
+    # (6) M_d (x_d'' - x_ref'') + D_d (x_d' - x_ref') + F_c,d sgn(d') = F_hat
+    if moving and coulomb_d > 0.0:
+        inside = abs(f_hat) <= coulomb_d
+        if v_dev == 0.0 and inside:
+            return x_d + dt * v_ref, 0.0  # sticks
+        s = (1.0 if v_dev > 0.0 else -1.0) if v_dev != 0.0 else (1.0 if f_hat > 0.0 else -1.0)
+        v_new = v_dev + dt * (f_hat - damping_d * v_dev - coulomb_d * s) / mass_d
+        if v_new * s < 0.0 and inside:
+            v_new = 0.0  # the friction stopped it within the period: it sticks
+        return x_d + dt * (v_ref + v_new), v_new
     v_dev = v_dev + dt * (f_hat - damping_d * v_dev - coulomb_d * sgn_dev) / mass_d
     return x_d + dt * (v_ref + v_dev), v_dev
 

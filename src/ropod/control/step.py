@@ -254,7 +254,8 @@ def admittance_wrench(p, s, i, alpha, mass_d, damping_d, f_hat, friction_n, posi
     x_d, v_dev = reference_model_step(
         s.pos_d[i], s.vel_dev[i], f_hat + mass_d * (s.acc[i] - s.acc_used[i]), v_ref, mass_d, damping_d,
         faded(p.coulomb_nominal[i], p.coulomb_desired[i], alpha),
-        friction_sign(s.vel_dev[i], p.deadband[i]), dt)
+        friction_sign(s.vel_dev[i], p.deadband[i]),
+        abs(s.vel_law[i]) > SUSTAIN_MOTION * p.deadband[i], dt)  # the base moves on this axis
     err = x_d - position
     u = lead_lag_step(err, s.pc_err[i], s.pc_u[i], p.pc_b0[i], p.pc_b1[i], p.pc_a1[i])
     s.pos_d[i] = x_d
