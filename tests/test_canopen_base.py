@@ -410,10 +410,10 @@ def test_run_felt_over_the_bus_within_2_percent_of_in_process():
 # --- faults to the safe state ----------------------------------------------------------------
 
 def _run_with_fault(inject, code, node_id, at=200, duration=2.0, config=CONFIG, runtime_faults=(FAULT_BASE,),
-                    on_rig=None):
+                    on_rig=None, operator=WALK):
     """A walk over the bus; ``inject(drives)`` at period ``at`` (``on_rig(rig)`` first, if given);
     returns (result, base fault, time of the injection)."""
-    plant = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), WALK, angle_resolution=0.0)
+    plant = SimulatedWheelBase(coupled_base((1.0, 1.0, 1.0)), operator, angle_resolution=0.0)
     r = Rig(plant=plant, config=config)
     try:
         if on_rig is not None:
@@ -460,6 +460,17 @@ def test_statusword_fault_bit_is_a_named_fault_and_quick_stops_the_others():
     res, fault, t0 = _run_with_fault(lambda d: setattr(d.drives[1], "fault", True),
                                      DriveFault.STATUSWORD_FAULT, 2)
     _assert_within_timeout(res, t0, 2)  # seen in the next answer, judged at the next write
+
+
+def test_a_drive_fault_while_the_base_stands_untouched_is_seen_at_the_next_write():
+    # Untouched at rest (the person walks only after the run), the controller commands exactly
+    # zero. The faulted drive is disabled at once either way; the runner must learn of it at the
+    # next write too, not only once the controller pushes (it did not, before: a zero write to a
+    # faulted base returned silently, so the fault stayed unreported while the base stood)
+    res, fault, t0 = _run_with_fault(lambda d: setattr(d.drives[1], "fault", True), DriveFault.STATUSWORD_FAULT, 2,
+                                     operator=walk("y", 0.3, start=10.0))
+    assert np.all(res.record.wheel_force[:round(t0 / DT)] == 0.0)  # zero commanded throughout
+    _assert_within_timeout(res, t0, 2)
 
 
 def test_emcy_is_a_named_fault():

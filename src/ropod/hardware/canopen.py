@@ -228,6 +228,7 @@ class Cia402WheelBase:
         self._emcy: list[tuple[int, int]] = []                # (node id, error code) not yet judged
         self._refusing = np.zeros(n, dtype=np.int64)         # SYNCs in a row the torque was not applied
         self._judged = np.zeros(n, dtype=np.int64)           # the sample the refusal count last saw
+        self._fault_raised = False                           # the latched fault was raised by a write
         self._angle = np.zeros(n)
         self._per_mille = np.zeros(n, dtype=np.int64)
         self.syncs = 0
@@ -376,7 +377,11 @@ class Cia402WheelBase:
             self._judge()
         if self.fault[0] != DriveFault.NONE:
             self._safe_state()
-            if np.any(f != 0.0):
+            # the first write after the latch raises whatever it asks (a base commanded zero at
+            # rest must learn of its fault as soon as one that pushes); later zero writes keep the
+            # safe state without raising again
+            if not self._fault_raised or np.any(f != 0.0):
+                self._fault_raised = True
                 raise DriveFaultError(*self.fault)
             return
         for j, u in enumerate(self.units):
@@ -390,6 +395,7 @@ class Cia402WheelBase:
         with self._cond:
             self._emcy.clear()
         self.fault = (DriveFault.NONE, 0, "")
+        self._fault_raised = False
         self._refusing[:] = 0
         zero = np.zeros(len(self.nodes), dtype=np.int64)
         deadline = time.monotonic() + self.config.enable_timeout
