@@ -10,8 +10,8 @@ decoupled base of Table I:
 
 * rest: no push, 10 s; RMS of the commanded body force x, y (N) and torque
   (N m) over the last 8 s, with ideal counts and with half a count of
-  position noise (the ``ropod simulate`` default), the latter also through a
-  4-count encoder play (``ControllerConfig.encoder_play``, off by default);
+  position noise (the ``ropod simulate`` default), the latter also without the
+  default config's 4-count encoder play (``ControllerConfig.encoder_play=0``);
 * walk: a hand walks the base at 0.8 m/s along x (``sim.operator.walk``);
   RMS of the commanded x force's content above 20 Hz (FFT of the 6 s hold,
   bins above 20 Hz) (N);
@@ -52,14 +52,11 @@ HIGH_HZ = 20.0
 TARGET_REST = (1.0, 1.0, 0.1)  # N, N, N m
 TARGET_HIGH = {"admittance": 10.0, "impedance": 3.0}  # N RMS above 20 Hz
 TARGET_PM = 45.0  # deg
-PLAY_COUNTS = 4.0  # the encoder play measured beside the default (none): docs/safety.md
-
-
-def rest_rms(law: str, noise_counts: float, play_counts: float = 0.0) -> np.ndarray:
-    """RMS (x, y, phi) of the commanded wrench of the untouched base (N, N, N m), with an
-    encoder play of ``play_counts`` counts (``ControllerConfig.encoder_play``)."""
+def rest_rms(law: str, noise_counts: float, play: bool = True) -> np.ndarray:
+    """RMS (x, y, phi) of the commanded wrench of the untouched base (N, N, N m); ``play``: the
+    default config's encoder play, else none (``ControllerConfig.encoder_play=0``)."""
     enc = Encoders(noise_std=tuple(noise_counts * np.array(DEFAULT_RESOLUTION)), seed=1)
-    config = ControllerConfig(law=law, encoder_play=tuple(play_counts * np.array(DEFAULT_RESOLUTION)))
+    config = ControllerConfig(law=law) if play else ControllerConfig(law=law, encoder_play=0.0)
     r = simulate(TABLE_I.value, op.Operator(), REST_DURATION, config, encoders=enc)
     f = r.force[r.timepts >= REST_SKIP]
     return np.sqrt(np.mean(f ** 2, axis=0))
@@ -150,7 +147,7 @@ def measure() -> dict:
     for law in LAWS:
         row = {"rest_rms_ideal": rest_rms(law, 0.0).tolist(),
                "rest_rms_noise": rest_rms(law, 0.5).tolist(),
-               "rest_rms_noise_play": rest_rms(law, 0.5, PLAY_COUNTS).tolist(),
+               "rest_rms_noise_no_play": rest_rms(law, 0.5, play=False).tolist(),
                "walk_high_rms_N": walk_high_rms(law),
                "felt_x": felt_x(law)}
         if law == "admittance":
@@ -168,7 +165,7 @@ def print_table(results: dict) -> None:
     for law, row in results.items():
         print(f"== {law}")
         for key, label in (("rest_rms_ideal", "rest, ideal counts"), ("rest_rms_noise", "rest, 0.5 count noise"),
-                           ("rest_rms_noise_play", f"rest, 0.5 count noise, {PLAY_COUNTS:g}-count encoder play")):
+                           ("rest_rms_noise_no_play", "rest, 0.5 count noise, without the encoder play")):
             vals = row[key]
             print(f"  {label}: RMS force x {verdict(vals[0], TARGET_REST[0])} N, "
                   f"y {verdict(vals[1], TARGET_REST[1])} N, yaw {verdict(vals[2], TARGET_REST[2])} N m")

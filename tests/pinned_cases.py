@@ -7,7 +7,9 @@ tests/test_pinned.py recomputes every case and requires the very same floats
 (bit for bit), so a restructuring of a kernel that changes one rounding shows.
 A deliberate change of behaviour re-pins and names the cases that moved: the two
 admittance cases, when the reference model's Coulomb friction became exact while the
-base moves (docs/safety.md); every other array stayed bit for bit.
+base moves (docs/safety.md); every other array stayed bit for bit. When the encoder play
+became the default, the cases kept their config without it (``_without_play``: every
+array bit for bit) and two cases of the default config joined them.
 """
 
 from __future__ import annotations
@@ -49,23 +51,33 @@ def _response(r) -> dict[str, np.ndarray]:
     return out
 
 
+def _without_play(**kwargs) -> ControllerConfig:
+    """The config the trajectories were first pinned with: before the encoder play was the default."""
+    return ControllerConfig(encoder_play=0.0, **kwargs)
+
+
 def cases() -> dict[str, dict[str, np.ndarray]]:
     noisy = Encoders(noise_std=2e-5, seed=3)
     omni = world("felt", 4.0).params
     stribeck = {a: FrictionCurve(static=1.3 * getattr(TABLE_I, a).coulomb, stribeck_velocity=0.02) for a in "xy"}
     presliding = {"x": FrictionCurve(bristles=Bristles.with_damping_ratio(1e5, 0.5, 36.0))}
     out = {
-        "impedance_decoupled": _response(simulate(TABLE_I, OFF_AXIS, 4.0, encoders=noisy, friction=stribeck)),
-        "admittance_decoupled": _response(simulate(TABLE_I, OFF_AXIS, 4.0, ControllerConfig(law="admittance"),
+        "impedance_decoupled": _response(simulate(TABLE_I, OFF_AXIS, 4.0, _without_play(), encoders=noisy,
+                                                  friction=stribeck)),
+        "admittance_decoupled": _response(simulate(TABLE_I, OFF_AXIS, 4.0, _without_play(law="admittance"),
                                                    encoders=noisy)),
         "force_feedback_decoupled": _response(simulate(TABLE_I, OFF_AXIS, 4.0,
-                                                       ControllerConfig(law="force-feedback"), encoders=noisy)),
-        "impedance_presliding": _response(simulate(TABLE_I, OFF_AXIS, 3.0, friction=presliding)),
-        "impedance_omni": _response(simulate(None, OFF_AXIS, 4.0, encoders=noisy, plant=omni)),
-        "admittance_omni": _response(simulate(None, OFF_AXIS, 3.0, ControllerConfig(law="admittance"),
+                                                       _without_play(law="force-feedback"), encoders=noisy)),
+        "impedance_presliding": _response(simulate(TABLE_I, OFF_AXIS, 3.0, _without_play(), friction=presliding)),
+        "impedance_omni": _response(simulate(None, OFF_AXIS, 4.0, _without_play(), encoders=noisy, plant=omni)),
+        "admittance_omni": _response(simulate(None, OFF_AXIS, 3.0, _without_play(law="admittance"),
                                               plant=omni)),
+        # the default config, its encoder play included
+        "impedance_decoupled_default": _response(simulate(TABLE_I, OFF_AXIS, 4.0, encoders=noisy)),
+        "admittance_decoupled_default": _response(simulate(TABLE_I, OFF_AXIS, 4.0, ControllerConfig(law="admittance"),
+                                                           encoders=noisy)),
     }
-    batch = simulate_batch([TABLE_I] * 3, OFF_AXIS, 3.0)
+    batch = simulate_batch([TABLE_I] * 3, OFF_AXIS, 3.0, _without_play())
     out["batch"] = {"position": np.asarray(batch.position, dtype=float),
                     "velocity": np.asarray(batch.velocity, dtype=float)}
     qm = quick_mass(SimulatedBase(encoders=Encoders(noise_std=2e-5, seed=5)), "y")

@@ -135,7 +135,7 @@ def test_hold_steady_error_under_a_constant_torque_is_tau_over_k():
     # A PD holds a constant disturbance tau at the error tau / K (closed form); after 2.9 s the
     # slowest closed-loop pole (-15 /s, below) has decayed by e^-44: 1e-9 relative is rounding
     torque = 2.0
-    config = ControllerConfig(compliant_axes=("x", "y"))
+    config = ControllerConfig(compliant_axes=("x", "y"), encoder_play=0.0)  # the linear hold (no play)
     c, error = held_yaw(config, torque, 3000)
     np.testing.assert_allclose(error[-1], torque / 323.5355, rtol=1e-6)
     # the observer is fed the hold's torque as commanded: it estimates the disturbance itself
@@ -151,7 +151,7 @@ def test_hold_response_is_the_closed_form_of_the_pd_loop():
     # and steps the encoder velocity backwards (omega dt ~ 2 %; measured 1.3 %).
     import control
     torque, n = 2.0, 1500
-    config = ControllerConfig(compliant_axes=("x", "y"))
+    config = ControllerConfig(compliant_axes=("x", "y"), encoder_play=0.0)  # the linear hold (no play)
     _, error = held_yaw(config, torque, n)
     s = control.tf("s")
     stiffness, damping = 0.669 * (7 * math.pi) ** 2, 2 * 0.669 * 7 * math.pi
@@ -172,7 +172,7 @@ def test_hold_stays_through_the_speed_fade_and_its_torque_is_within_the_wheel_li
     # holds: the same steady error tau / K as standing still (1e-6: the compliant axes' zero aid
     # does not enter the yaw row)
     torque = 2.0
-    config = ControllerConfig(compliant_axes=("x", "y"))
+    config = ControllerConfig(compliant_axes=("x", "y"), encoder_play=0.0)  # the linear hold (no play)
     c, error = held_yaw(config, torque, 3000, pushed=(1.2, -0.9))
     assert c.aid_factor[0] == 0.0  # the compliant axes have no aid left
     np.testing.assert_allclose(error[-1], torque / 323.5355, rtol=1e-6)
@@ -188,7 +188,7 @@ def test_hold_stays_through_the_speed_fade_and_its_torque_is_within_the_wheel_li
 
 
 def test_hold_reference_is_the_heading_at_activation_and_a_fault_releases_it():
-    config = ControllerConfig(compliant_axes=("x", "y"))
+    config = ControllerConfig(compliant_axes=("x", "y"), encoder_play=0.0)  # the linear hold (no play)
     c = CompliantController(config)
     c.activate()
     c.update(0.0, np.array([0.0, 0.0, 1.0]))

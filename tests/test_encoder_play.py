@@ -29,7 +29,7 @@ def test_a_count_flickering_at_an_edge_commands_nothing_with_the_play():
     rng = np.random.default_rng(4)
     positions = rng.integers(-1, 2, size=(2000, 3)) * Q
     for law in ("impedance", "admittance", "force-feedback"):
-        without = updates(ControllerConfig(law=law), positions)
+        without = updates(ControllerConfig(law=law, encoder_play=0.0), positions)
         played = updates(ControllerConfig(law=law, encoder_play=PLAY), positions)
         assert np.abs(without).max() > 0.1, law  # the flicker does reach the motors without it
         assert np.all(played == 0.0), law

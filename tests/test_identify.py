@@ -16,6 +16,7 @@ import math
 import os
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -407,20 +408,24 @@ def test_controller_with_identified_parameters_coasts_to_rest(identified_500, ax
 
 
 PHI_LIMIT_CYCLE = pytest.mark.xfail(
-    strict=True, reason="known, controller side: Table IV's 0.3 kg m^2 on a 31 kg m^2 nominal "
-    "(k = M_n/M_d = 104) sustains a bounded stick-slip limit cycle on phi (measured +-0.01 rad/s, "
-    "56.6 N m peaks, ideal encoders); 1 kg m^2 (k = 31) comes to rest. ControllerConfig accepts "
-    "the design (eqs. 20/34 and the inner-loop pole hold).")
+    strict=True, reason="known, controller side, without the encoder play: Table IV's 0.3 kg m^2 on a "
+    "31 kg m^2 nominal (k = M_n/M_d = 104) sustains a bounded stick-slip limit cycle on phi (measured "
+    "+-0.01 rad/s, 56.6 N m peaks, ideal encoders); 1 kg m^2 (k = 31) comes to rest, and so does the "
+    "default play's (4 counts, 0.92 mrad wide: the cycle's motion is inside it). ControllerConfig "
+    "accepts the design (eqs. 20/34 and the inner-loop pole hold).")
 
 
-@pytest.mark.parametrize("axis", ["x", "y", pytest.param("phi", marks=PHI_LIMIT_CYCLE)])
-def test_table_iv_desired_on_the_loaded_robot_coasts_to_rest_without_noise(identified_500, axis):
+@pytest.mark.parametrize("axis, play", [("x", None), ("y", None), ("phi", None),
+                                        pytest.param("phi", 0.0, marks=PHI_LIMIT_CYCLE)])
+def test_table_iv_desired_on_the_loaded_robot_coasts_to_rest_without_noise(identified_500, axis, play):
     # ControllerConfig(nominal=identified) with Table IV's desired dynamics
     # (k = 29 on x, y): stable (ideal encoders: the loop itself, without noise
-    # amplification): exactly at rest over the last 2 s.
+    # amplification): exactly at rest over the last 2 s. play: the default encoder play (None)
+    # or none (0).
     real, curves = loaded(REAL, FRICTION, LOAD_500)
+    config = identified_500.config if play is None else replace(identified_500.config, encoder_play=play)
     r = simulate(real, op.free_push(op.step(axis, PUSHES[axis], 0.5, 1.5)), 20.0,
-                 identified_500.config, friction=curves, encoders=Encoders(resolution=0.0))
+                 config, friction=curves, encoders=Encoders(resolution=0.0))
     assert identified_500.config.desired == TABLE_IV
     assert np.abs(r.velocity[:, AXES.index(axis)]).max() > 0.05
     assert np.all(r.velocity[-2000:] == 0.0) and r.first_fault == 0

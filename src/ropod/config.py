@@ -252,7 +252,8 @@ class ConfigFile(ConfigSection):
                                                           "m/s, m/s, rad/s")
     encoder_play: NonNegative3 | None = Field(None, description="width of the play the encoder position passes "
                                                                 "through (a count flickering at rest moves "
-                                                                "nothing), m, m, rad (default 0: none)")
+                                                                "nothing), m, m, rad (default: 4 counts of the default "
+                                                                "encoders, 1.84e-4, 1.84e-4, 9.2e-4; 0: none)")
     max_dt: _real(gt=0.0) | None = Field(None, description="longest accepted time between samples, s")
     speed_fade: Fade = Field(_DEFAULT.speed_fade, description="planar speeds between which the aid fades out, m/s "
                                                        "(Section IX-A); off: none")

@@ -60,7 +60,7 @@ def measure_frequency_response(strategy: str, real: RobotParams, config: Control
     """Measure x / F_dist of ``axis`` under ``strategy`` at each frequency.
 
     Friction is removed from the plant and from the controller's nominal and
-    desired parameters, so the loop is linear. ``settle`` (s) defaults to five
+    desired parameters, and the encoder play from the controller, so the loop is linear. ``settle`` (s) defaults to five
     of the slowest time constant of the felt dynamics, M_e / D_e (eq. 19); the
     cosine push starts the velocity near its steady state, so what remains of
     the transient is small and decays within it.
@@ -68,9 +68,9 @@ def measure_frequency_response(strategy: str, real: RobotParams, config: Control
     if strategy not in ("impedance", "admittance", "force-feedback"):
         raise ParameterError(f"strategy = {strategy!r}: must be impedance, admittance or force-feedback")
     real = frictionless(real)
-    # linear loop: no friction, no speed fade, acceleration or wheel limits
+    # linear loop: no friction, no encoder play, no speed fade, acceleration or wheel limits
     config = replace(config.without_safety(), law=strategy, nominal=frictionless(config.nominal),
-                     desired=frictionless(config.desired), real=None)
+                     desired=frictionless(config.desired), real=None, encoder_play=0.0)
     i = AXES.index(axis)
     if settle is None:
         r, n, d = real.axis(axis), config.nominal.axis(axis), config.desired.axis(axis)

@@ -40,6 +40,12 @@ from .records import LAWS, WHEEL, Law, params_record, records
 from .standstill import StandstillAid
 from .wheel_nominal import WheelNominal
 
+# The default encoder play: 4 counts of the default encoders (8192 counts per wheel turn,
+# ropod.plant.sensors.DEFAULT_RESOLUTION: 4.6e-5 m, 4.6e-5 m, 2.3e-4 rad per count), m, m, rad.
+# A reading flickering by up to +-2 counts at rest moves nothing (docs/safety.md).
+DEFAULT_ENCODER_PLAY = (4 * 4.6e-5, 4 * 4.6e-5, 4 * 2.3e-4)
+
+
 def inner_loop_poles(mass_nominal: float, mass_desired: float, observer: ObserverParams,
                      dt: float) -> np.ndarray:
     """Poles of the discrete loop F -> F_hat -> F closed by (5) through F_in.
@@ -90,9 +96,10 @@ class ControllerConfig:
         through before the laws and the observer see it: the position moves only once the
         reading left it by more than half the width, so a count that flickers at an edge
         at rest moves nothing, and a moving base's reading passes unchanged, half the width
-        behind. 0 (the default): none. 4 counts (``4 * DEFAULT_RESOLUTION``) quiet the
-        impedance and force-feedback laws at rest under half a count of encoder noise, but
-        not yet the admittance law's let-go on every uneven base (docs/safety.md, "Quiet at rest").
+        behind. Default: 4 counts of the default encoders (:data:`DEFAULT_ENCODER_PLAY`),
+        which quiet every law at rest under half a count of encoder noise (docs/safety.md,
+        "The encoder play"); 0: none (the thesis's controller, and the one the linear
+        analyses of ``ropod.analysis`` describe exactly).
     max_dt: longest accepted time between samples (s); longer is stale.
     real: the real base, if known, to check eqs. (20)/(34) exactly; otherwise
         the conservative rule real >= nominal is applied.
@@ -150,7 +157,7 @@ class ControllerConfig:
     velocity_cutoff_hz: float = 20.0
     friction_deadband: PerAxis | tuple | float = (0.01, 0.01, 0.05)
     max_speed: PerAxis | tuple | float = (5.0, 5.0, 15.0)
-    encoder_play: PerAxis | tuple | float = 0.0
+    encoder_play: PerAxis | tuple | float = DEFAULT_ENCODER_PLAY
     max_dt: float | None = None
     real: RobotParams | None = None
     force_gain: float = 1.0
