@@ -49,7 +49,7 @@ def test_a_moving_reading_passes_unchanged_half_the_width_behind():
     later = t >= 2.0
     for law in ("impedance", "force-feedback"):
         # no fade or sustain rule: the laws act throughout
-        without = updates(ControllerConfig(law=law).without_safety(), positions)
+        without = updates(ControllerConfig(law=law, encoder_play=0.0).without_safety(), positions)
         played = updates(ControllerConfig(law=law, encoder_play=PLAY).without_safety(), positions)
         assert np.abs(without[later]).max() > 1.0, law
         np.testing.assert_allclose(played[later], without[later], rtol=0.0, atol=1e-6, err_msg=law)
@@ -69,6 +69,16 @@ def test_the_play_quiets_the_simulated_base_at_rest_under_half_a_count_of_noise(
         rms[name] = np.sqrt(np.mean(r.force[r.timepts >= 2.0] ** 2, axis=0))
     assert np.all(rms["with"] <= (1.0, 1.0, 0.1)), rms
     assert np.all(rms["with"] <= rms["without"]), rms
+
+
+def test_the_default_play_is_four_counts_of_the_default_encoders():
+    # the default config's play: 4 counts (+-2 about the held position), in the units of the
+    # default encoders (8192 counts per wheel turn); a play that did not match the encoders
+    # would quiet nothing (narrower than the flicker) or hide real motion (wider)
+    from ropod.control.config import DEFAULT_ENCODER_PLAY
+    np.testing.assert_allclose(DEFAULT_ENCODER_PLAY, PLAY, rtol=1e-12)
+    np.testing.assert_allclose(tuple(ControllerConfig().encoder_play), PLAY, rtol=1e-12)
+    assert tuple(parse_setup({}).controller.encoder_play) == tuple(ControllerConfig().encoder_play)
 
 
 def test_the_play_loads_from_a_config_and_is_validated_where_it_enters():
