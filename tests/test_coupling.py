@@ -240,10 +240,11 @@ def test_fixed_sweep_all_stable_at_rest_and_straight(swept_fixed):
 
 @pytest.mark.slow  # the 100-base sweep of the fixed controller
 def test_decoupled_failures_on_the_same_sweep(swept_fixed, swept):
-    # For comparison, same bases and loads, all three axes compliant. Measured (seed 0):
+    # For comparison, same bases and loads, all three axes compliant. Measured (seed 0, the
+    # default 4-count encoder play; without it 22 ok / 24 / 54 with safety, 1 ok / 79 / 20 twist):
     #   push,  safety off: 86 unstable, 13 not at rest, 1 rotation  (as `swept`)
-    #   push,  safety on:   0 unstable, 24 not at rest, 54 rotation, 22 ok
-    #   twist, safety off: 79 unstable, 20 not at rest, 1 ok
+    #   push,  safety on:   0 unstable, 0 not at rest, 79 rotation, 21 ok
+    #   twist, safety off: 80 unstable, 10 not at rest, 10 ok
     #   twist, safety on:   100 ok (the yaw-rate fade; before it 99 did not come to rest)
     # Bounds a few cases wide, as test_sweep_counts.
     np.testing.assert_array_equal(swept_fixed.unevenness, swept.unevenness)
@@ -251,7 +252,7 @@ def test_decoupled_failures_on_the_same_sweep(swept_fixed, swept):
     for safety in (False, True):
         assert swept_fixed.failures("xyphi", safety) == swept.failures("xyphi", safety)
     assert swept_fixed.failures("xyphi", False, load="twist")["unstable"] >= 65
-    assert swept_fixed.failed("xyphi", False, load="twist") >= 95
+    assert swept_fixed.failed("xyphi", False, load="twist") >= 85
     assert swept_fixed.failed("xyphi", True, load="twist") <= 2
 
 
