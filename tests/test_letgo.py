@@ -171,7 +171,7 @@ def test_held_out_bases_come_to_rest_under_the_admittance_law():
     # of even, rolling alone, the ceiling crediting it with its nominal 15.2 N) crept at (0.0090,
     # -0.0052) m/s, -0.026 rad/s to the end: its phantom push, below the felt friction, moved the
     # reference at F_hat / (D_d + F_c,d / deadband) (docs/safety.md). (The impedance law coasts
-    # base 42 to rest 3.8 s after the release, over the 3 s: docs/safety.md.)
+    # base 42 to rest 3.24 s after the release, over the 3 s: docs/safety.md.)
     for seed in (15, 16, 17):
         rng = np.random.default_rng(seed)
         factors = rng.uniform(1.0 - SPREAD, 1.0 + SPREAD, size=(N_BASES, 3))
