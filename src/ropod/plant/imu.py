@@ -129,19 +129,23 @@ def floor_gravity(slope, downhill, heading) -> np.ndarray:
 
 
 def specific_force(velocity, acceleration, gravity) -> np.ndarray:
-    """What an ideal accelerometer at the centre reads (m/s^2), shape (n, 3).
+    """What an ideal accelerometer at the centre reads (m/s^2), shape (..., 3).
 
-    velocity: body twist samples (n, 3) (m/s, m/s, rad/s); acceleration: its
-    time derivative (n, 3) (m/s^2, m/s^2, rad/s^2); gravity: body-frame
-    gravity (n, 3) or (3,), from :func:`floor_gravity`. The body frame turns
-    with the base, so the IMU's acceleration has the transport terms
+    velocity: body twist samples (..., 3) (m/s, m/s, rad/s), one (3,) or many (n, 3);
+    acceleration: its time derivative, the same shape (m/s^2, m/s^2, rad/s^2);
+    gravity: body-frame gravity (..., 3) or (3,), from :func:`floor_gravity`. The body
+    frame turns with the base, so the IMU's acceleration has the transport terms
     ``(v'x - w vy, v'y + w vx)``.
     """
     v = np.asarray(velocity, float)
     a = np.asarray(acceleration, float)
-    w = v[:, 2]
-    inertial = np.stack([a[:, 0] - w * v[:, 1], a[:, 1] + w * v[:, 0], np.zeros(len(v))], axis=-1)
-    return inertial - np.asarray(gravity, float)
+    g = np.asarray(gravity, float)
+    w = v[..., 2]
+    out = np.empty(np.broadcast_shapes(v.shape, g.shape))
+    out[..., 0] = a[..., 0] - w * v[..., 1] - g[..., 0]
+    out[..., 1] = a[..., 1] + w * v[..., 0] - g[..., 1]
+    out[..., 2] = -g[..., 2]
+    return out
 
 
 @dataclass(frozen=True)

@@ -96,6 +96,7 @@ import time
 
 import numpy as np
 
+from ..control.gravity import IMU_SAMPLE  # the reading S carries: accelerometer x, y, z (m/s^2), gyro z (rad/s)
 from ..params import ParameterError, check_positive
 from ..sim.wheel_base import SimulatedWheelBase, Truth
 from . import realtime as realtime_mod
@@ -110,7 +111,6 @@ kind's, an unknown kind, a command (``W``, ``B``) not newer than the last of its
 order, replayed), or a command with a non-finite force (then the drives apply zero)."""
 _COUNTERS = struct.Struct(f"<{2 + len(DROP_REASONS)}q")
 _BRAKE = struct.Struct("<B")  # the body of B: 0 releases, any other value engages
-_IMU_CHANNELS = 4  # accelerometer x, y, z (m/s^2), gyro z (rad/s)
 _SEQ_HALF = 1 << 31
 
 
@@ -120,7 +120,7 @@ def newer(seq: int, last: int) -> bool:
 
 
 def _sample_struct(n: int, imu: bool) -> struct.Struct:
-    return struct.Struct(f"<cxxxQIqd{n}d{_IMU_CHANNELS if imu else 0}d9d")
+    return struct.Struct(f"<cxxxQIqd{n}d{IMU_SAMPLE if imu else 0}d9d")
 
 
 def _command_struct(n: int) -> struct.Struct:
@@ -325,7 +325,7 @@ class LoopbackBase:
         self.timeout = 0.5 * self.dt if timeout is None else check_positive("timeout", timeout)
         n = self.geometry.n_wheels
         self._sample = _sample_struct(n, has_imu)
-        self._n_imu = _IMU_CHANNELS if has_imu else 0
+        self._n_imu = IMU_SAMPLE if has_imu else 0
         self._imu: tuple[float, ...] | None = None  # the IMU reading of the last sample
         if has_imu:
             self.read_imu = self._read_imu

@@ -49,7 +49,7 @@ from ..params import (
 )
 from ..plant.decoupled import S_POS, S_VEL, DecoupledPlant, FrictionCurve, plant_step
 from ..plant.floor import Floor
-from ..plant.imu import Imu, ImuStream, floor_gravity
+from ..plant.imu import Imu, ImuStream, floor_gravity, specific_force
 from ..plant.sensors import Encoders, quantise
 
 # Section VII-B: "Each omni-directional wheel is capable of delivering a maximum
@@ -314,8 +314,7 @@ class SimulatedBase:
         v = s[:, S_VEL]
         a = (v - self._velocity_before) / self.dt
         g_b = floor_gravity(0.0, 0.0, 0.0) if self._floor is None else self._floor.gravity(s[:, S_POS])
-        specific = (a[0] - v[2] * v[1] - g_b[0], a[1] + v[2] * v[0] - g_b[1], -g_b[2])
-        return self._imu.read(specific, (0.0, 0.0, v[2]))
+        return self._imu.read(specific_force(v, a, g_b), (0.0, 0.0, v[2]))
 
     def _draw_noise_block(self) -> None:
         if self._rng is not None:

@@ -32,7 +32,7 @@ import numpy as np
 
 from .._jit import entry_point, njit_kernel
 from ..kinematics import OmniGeometry
-from ..params import STANDARD_GRAVITY, ParameterError, check_finite, check_nonnegative, check_positive
+from ..params import ParameterError, check_finite, check_nonnegative, check_positive
 from ..plant.omni import (
     S_POS,
     S_VEL,
@@ -46,7 +46,7 @@ from ..plant.omni import (
 )
 from ..plant.brake import Brake
 from ..plant.floor import Floor
-from ..plant.imu import Imu, ImuStream
+from ..plant.imu import Imu, ImuStream, floor_gravity, specific_force
 from ..plant.sensors import quantise
 from .base import WHEEL_FORCE, LoadModel
 from .operator import Operator, operator_push
@@ -329,10 +329,8 @@ class SimulatedWheelBase:
         s = self._plant.state
         v = s[:3, S_VEL]
         a = (v - self._velocity_before) / self.dt  # over the last period
-        g_b = (np.zeros(3) if self._floor is None else self._floor.gravity(s[:3, S_WORLD]))
-        g_z = -STANDARD_GRAVITY if self._floor is None else g_b[2]
-        specific = (a[0] - v[2] * v[1] - g_b[0], a[1] + v[2] * v[0] - g_b[1], -g_z)
-        return self._imu.read(specific, (0.0, 0.0, v[2]))
+        g_b = floor_gravity(0.0, 0.0, 0.0) if self._floor is None else self._floor.gravity(s[:3, S_WORLD])
+        return self._imu.read(specific_force(v, a, g_b), (0.0, 0.0, v[2]))
 
     @property
     def brake_requested(self) -> bool:
