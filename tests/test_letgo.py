@@ -34,14 +34,20 @@ REST_SPEED, REST_YAW_RATE = 0.01, 0.02  # m/s, rad/s (the issue's "at rest")
 PEAK_YAW_RATE = 1.0  # rad/s
 
 
-def let_go_runs(which):
-    """(law, configuration) -> arrays over the bases ``which``: stopped (bool), peak |yaw rate| (rad/s)."""
-    rng = np.random.default_rng(SEED)
+def drawn(seed=SEED):
+    """The let-go set of ``seed``: wheel factors (N_BASES, 3) and push directions (N_BASES,) (rad)."""
+    rng = np.random.default_rng(seed)
     factors = rng.uniform(1.0 - SPREAD, 1.0 + SPREAD, size=(N_BASES, 3))
-    directions = rng.uniform(-math.pi, math.pi, size=N_BASES)
+    return factors, rng.uniform(-math.pi, math.pi, size=N_BASES)
+
+
+def let_go_runs(which, seed=SEED, laws=LAWS):
+    """(law, configuration) -> arrays over the bases ``which`` of the set of ``seed``: stopped
+    (bool), peak |yaw rate| (rad/s)."""
+    factors, directions = drawn(seed)
     bases = [cp.coupled_base(factors[b]) for b in which]
     out = {}
-    for law in LAWS:
+    for law in laws:
         for configuration in cp.CONFIGURATIONS:
             config = cp.coupling_config(configuration, law=law)
             stopped, peak = [], []
@@ -173,20 +179,8 @@ def test_held_out_bases_come_to_rest_under_the_admittance_law():
     # reference at F_hat / (D_d + F_c,d / deadband) (docs/safety.md). (The impedance law coasts
     # base 42 to rest 3.24 s after the release, over the 3 s: docs/safety.md.)
     for seed in (15, 16, 17):
-        rng = np.random.default_rng(seed)
-        factors = rng.uniform(1.0 - SPREAD, 1.0 + SPREAD, size=(N_BASES, 3))
-        directions = rng.uniform(-math.pi, math.pi, size=N_BASES)
-        bases = [cp.coupled_base(f) for f in factors]
-        for configuration in cp.CONFIGURATIONS:
-            config = cp.coupling_config(configuration, law="admittance")
-            moving = []
-            for b, base in enumerate(bases):
-                r = simulate(None, cp.translational_push(float(directions[b])), RELEASE + WITHIN + STAY, config,
-                             plant=base, record_every=10)
-                v = r.velocity[r.timepts >= RELEASE + WITHIN]
-                if not (np.all(np.hypot(v[:, 0], v[:, 1]) < REST_SPEED) and np.all(np.abs(v[:, 2]) < REST_YAW_RATE)):
-                    moving.append(b)
-            assert not moving, (seed, configuration, moving)
+        for (law, configuration), (stopped, _) in let_go_runs(range(N_BASES), seed, ("admittance",)).items():
+            assert stopped.all(), (seed, configuration, np.flatnonzero(~stopped))
 
 
 def test_after_the_let_go_the_admittance_law_leaves_no_force_on_the_standing_base():
@@ -196,9 +190,7 @@ def test_after_the_let_go_the_admittance_law_leaves_no_force_on_the_standing_bas
     # motors pushing 5 N into its static friction for good. Measured: at rest from 4.85 s, the
     # force at most 2.8 mN from 5 s after the release and 1.0 mN from 8 s (the bleed goes with the
     # observer's 1 Hz Q); 0.05 N from 8 s bounds it with margin, a hundredth of the 5 N.
-    rng = np.random.default_rng(16)
-    factors = rng.uniform(1.0 - SPREAD, 1.0 + SPREAD, size=(N_BASES, 3))
-    directions = rng.uniform(-math.pi, math.pi, size=N_BASES)
+    factors, directions = drawn(16)
     r = simulate(None, cp.translational_push(float(directions[42])), 10.0, cp.coupling_config("xyphi", law="admittance"),
                  plant=cp.coupled_base(factors[42]), record_every=10)
     late = r.timepts >= 8.0
