@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from ropod.control import CompliantController, ControllerConfig
+from ropod.control.wheel_nominal import WheelNominal
 from ropod.params import AXES, TABLE_III, TABLE_IV
 from ropod.runtime.runner import Runner, RunnerConfig, VirtualClock
 from ropod.runtime.scenarios import world
@@ -85,6 +86,24 @@ def test_along_y_with_the_heading_held_the_base_follows():
     assert abs(moment) > TABLE_IV.phi.coulomb
     v = follow((0.0, 0.2, 0.0), compliant_axes=("x", "y"))
     err = np.abs(v[-WINDOW:] - (0.0, 0.2, 0.0)).max(axis=0)
+    assert np.all(err < DEADBAND), (err, DEADBAND)
+
+
+# the per-wheel nominal model (W1) of the simulated base: its wheels' own levels, so dF = 0 on
+# every axis and wheel, the yaw moment of the saturated wheels included
+WHEELS = WheelNominal(coulomb=[w.coulomb for w in SIM.wheels], damping=[w.damping for w in SIM.wheels],
+                      roller_damping=[w.roller_damping for w in SIM.wheels], geometry=SIM.geometry)
+
+
+@pytest.mark.parametrize("reference", [(0.0, 0.2, 0.0), (0.2 * 0.6, 0.2 * 0.8, 0.0)], ids=["y", "diagonal"])
+def test_with_the_per_wheel_model_the_base_follows_y_with_yaw_compliant(reference):
+    # what the per-axis model cannot (the test above): the per-wheel model knows the wheels' yaw
+    # moment, so the observer does not read it as a push and the base follows y without turning.
+    # From rest, through the sustain rule's alpha = 0 (the base behind the reference): the unaided
+    # law's desired friction is (W1) at the error twist, which restores it (measured: yaw within
+    # 0.6 mrad/s of the 50 mrad/s deadband, y within 0.6 mm/s)
+    v = follow(reference, nominal=EQUIVALENT, wheel_nominal=WHEELS)
+    err = np.abs(v[-WINDOW:] - reference).max(axis=0)
     assert np.all(err < DEADBAND), (err, DEADBAND)
 
 

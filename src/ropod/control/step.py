@@ -114,12 +114,19 @@ def nonfinite_sum(v):
 
 @njit_inline
 def wheel_friction(p, s, W, i):
-    """(W1) nominal Coulomb friction on axis i: sum_j J_ji c_n,j sgn(J_j nu), any number of wheels."""
+    """(W1) nominal Coulomb friction on axis i at the friction's velocity ``s.vel_fric``."""
+    return wheel_coulomb(p, W, i, s.vel_fric[0], s.vel_fric[1], s.vel_fric[2])
+
+
+@njit_inline
+def wheel_coulomb(p, W, i, v0, v1, v2):
+    """(W1) Coulomb friction on axis i at the twist (v0, v1, v2): sum_j J_ji c_n,j sgn(J_j nu),
+    any number of wheels."""
     f = 0.0
     for j in range(W.shape[0]):
         w = W[j]
-        translation = w.twist_to_rim[0] * s.vel_fric[0] + w.twist_to_rim[1] * s.vel_fric[1]
-        sgn = friction_sign(translation + w.twist_to_rim[2] * s.vel_fric[2], w.deadband)
+        translation = w.twist_to_rim[0] * v0 + w.twist_to_rim[1] * v1
+        sgn = friction_sign(translation + w.twist_to_rim[2] * v2, w.deadband)
         if p.wheel_release:
             # (W2) a wheel that moves less than the translation would move it (held by
             # stiction while the base pivots) is compensated along its translational rim speed
@@ -223,7 +230,7 @@ def sustain(p, s, v_ref, a_ref):
 
 
 @njit_inline
-def impedance_wrench(p, s, i, wheel_model, alpha, mass_d, damping_d, f_hat, friction_n, v_ref, a_ref):
+def impedance_wrench(p, s, W, i, wheel_model, alpha, mass_d, damping_d, f_hat, friction_n, v_ref, a_ref):
     """(5) on axis i with the faded desired dynamics: (force N or torque N m, d force / d F_hat)."""
     v_law = s.vel_law[i]
     # with the whole aid the mass ratio is a parameter (this division headed the law's chain)
@@ -231,11 +238,21 @@ def impedance_wrench(p, s, i, wheel_model, alpha, mass_d, damping_d, f_hat, fric
     sgn_e = friction_sign(v_law - v_ref, p.deadband[i])
     if wheel_model:
         # (5) with the nominal friction and damping of (W1); the fade moves the desired
-        # friction towards the nominal one as a force (alpha = 0, x_ref = 0: zero force)
+        # friction and cross damping towards the nominal ones on the error e' = nu - nu_ref,
+        # a twist: (W1) at e' (with x_ref = 0 that is the friction at the law's velocity, and at
+        # alpha = 0 the force is zero; with a reference the unaided base follows it on its
+        # nominal dynamics, as per axis)
+        friction_e = friction_n
+        cross_ref = 0.0
+        if not (s.ref_vel[0] == 0.0 and s.ref_vel[1] == 0.0 and s.ref_vel[2] == 0.0):
+            friction_e = wheel_coulomb(p, W, i, s.vel_law[0] - s.ref_vel[0], s.vel_law[1] - s.ref_vel[1],
+                                       s.vel_law[2] - s.ref_vel[2])
+            cross_ref = damping_cross(p, i, s.ref_vel[0], s.ref_vel[1], s.ref_vel[2])
         force = impedance_force(
             p.mass_nominal[i], p.damping_nominal[i], friction_n, k, damping_d,
-            faded(friction_n, p.coulomb_desired[i] * sgn_e, alpha), f_hat, v_law, 1.0, 1.0, v_ref, a_ref)
-        force += (1.0 - k * (1.0 - alpha)) * damping_cross(p, i, s.vel_law[0], s.vel_law[1], s.vel_law[2])
+            faded(friction_e, p.coulomb_desired[i] * sgn_e, alpha), f_hat, v_law, 1.0, 1.0, v_ref, a_ref)
+        force += ((1.0 - k * (1.0 - alpha)) * damping_cross(p, i, s.vel_law[0], s.vel_law[1], s.vel_law[2])
+                  + k * (1.0 - alpha) * cross_ref)
     else:
         force = impedance_force(
             p.mass_nominal[i], p.damping_nominal[i], friction_n, k, damping_d,
@@ -267,7 +284,7 @@ def admittance_wrench(p, s, i, alpha, mass_d, damping_d, f_hat, friction_n, posi
 
 
 @njit_inline
-def law_wrench(p, s, i, structure, wheel_model, alpha, mass_d, damping_d, f_hat, friction_n,
+def law_wrench(p, s, W, i, structure, wheel_model, alpha, mass_d, damping_d, f_hat, friction_n,
                position, v_ref, a_ref, dt):
     """The compliant law of axis i: (force N or torque N m, d force / d F_hat).
 
@@ -282,7 +299,7 @@ def law_wrench(p, s, i, structure, wheel_model, alpha, mass_d, damping_d, f_hat,
     law = p.law[i]
     # (each law's test first asks the structure, a constant in a batch, whether it is used)
     if has(structure, Structure.LAWS + Law.IMPEDANCE, True) and law == Law.IMPEDANCE:
-        return impedance_wrench(p, s, i, wheel_model, alpha, mass_d, damping_d, f_hat, friction_n,
+        return impedance_wrench(p, s, W, i, wheel_model, alpha, mass_d, damping_d, f_hat, friction_n,
                                 v_ref, a_ref)
     if has(structure, Structure.LAWS + Law.ADMITTANCE, True) and law == Law.ADMITTANCE:
         return admittance_wrench(p, s, i, alpha, mass_d, damping_d, f_hat, friction_n, position, v_ref, dt)
@@ -613,7 +630,7 @@ def apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, po
         hidden = p.mass_nominal[i] * (s.acc[i] - s.acc_used[i])
         mass_d = faded(p.mass_nominal[i], p.mass_desired[i], alpha)
         damping_d = faded(p.damping_nominal[i], p.damping_desired[i], alpha)
-        force, gain = law_wrench(p, s, i, structure, wheel_model, alpha, mass_d, damping_d, f_hat,
+        force, gain = law_wrench(p, s, W, i, structure, wheel_model, alpha, mass_d, damping_d, f_hat,
                                  friction_n, position[i], v_ref[i], a_ref[i], dt)
         if alpha == 0.0 and p.law[i] != Law.HOLD and not follows_reference(p, s, i):
             # no aid at all: zero wrench whatever the law (a hold is no aid: it stays; nor is a
