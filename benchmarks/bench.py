@@ -6,20 +6,20 @@ next to a baseline measured in the same run, and printed with its target,
 pass/fail and the speed-up (baseline time / ropod time):
 
 (a) one ``CompliantController.update(t, position)`` call (three axes), p50 and
-    p99 in us; target p99 <= 5 us. Baseline: one controller period of the
+    p99 in us; target p99 <= 2 us. Baseline: one controller period of the
     python-control model, ``updfcn`` + ``outfcn`` of its discrete ``nlsys``.
 (b) wall time of 60 s of closed loop at 1 kHz for one robot,
     ``simulate(TABLE_I.value, walk("x", 0.8), 60.0)``, first call (JIT
-    compile or cache load) excluded; target <= 0.1 s. Baseline:
+    compile or cache load) excluded; target <= 0.02 s. Baseline:
     ``control.input_output_response`` on the interconnected ``nlsys`` closed
     loop, timed over a shorter horizon and scaled linearly to 60 s.
 (d) a stability map of 10^6 designs (real mass 36-500 kg x nominal/real 0.5-1.5
     x observer bandwidth 0.1-10 Hz, impedance), ``ropod.analysis.maps``; target
-    <= 10 s ("seconds, not minutes"). Baseline: the poles of the python-control
+    <= 1 s. Baseline: the poles of the python-control
     closed loop (``analysis.loops.closed_loop(...).poles()``) per point, timed
     on a few points and scaled to 10^6.
 (c) ``simulate_batch`` of 10^4 robots with random real masses, cost per
-    axis-step in ns = wall / (robots * 3 * steps); target <= 20 ns. Baseline:
+    axis-step in ns = wall / (robots * 3 * steps); target <= 6 ns. Baseline:
     the same loop vectorised with numpy over the batch (one Python iteration
     per period, every operation on (robots, 3) arrays) -- what one writes for
     a sweep; running 10^4 ``nlsys`` loops instead would cost 10^4 times (b).
@@ -67,10 +67,10 @@ HORIZON = 60.0                 # (b) simulated time (s)
 BATCH_MASS_RANGE = (36.0, 500.0)  # (c) real mass on x and y (kg), uniform
 SEED = 0
 
-TARGET_UPDATE_P99_US = 5.0     # (a)
-TARGET_SIMULATE_S = 0.1        # (b)
-TARGET_BATCH_NS = 20.0         # (c)
-TARGET_MAP_S = 10.0            # (d) 10^6 points
+TARGET_UPDATE_P99_US = 2.0     # (a) the second speed step's (the first's: 5 us)
+TARGET_SIMULATE_S = 0.02       # (b) (the first's: 0.1 s)
+TARGET_BATCH_NS = 6.0          # (c) N = 10^4, 2 threads (the first's: 20 ns)
+TARGET_MAP_S = 1.0             # (d) 10^6 points (the first's: 10 s)
 MAP_GRID = 100                 # (d) points per dimension: 100^3 = 10^6
 AGREEMENT_TOLERANCE = 0.05     # baseline vs ropod: max |dv| / peak |v|, "a few percent"
 # The baseline writes the thesis's loop (observer + eq. 5), so ropod runs the same

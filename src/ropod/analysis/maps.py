@@ -144,9 +144,13 @@ def stability_map(strategy: str, mass_real, ratio, bandwidth_hz, *, damping_per_
     the thesis assumes friction grows with load); the nominal mass and damping
     are ``ratio`` times the real ones; the desired ones are fixed.
     """
-    M, R, B = np.meshgrid(np.asarray(mass_real, float), np.asarray(ratio, float),
-                          np.asarray(bandwidth_hz, float), indexing="ij")
+    axes = [np.asarray(a, float) for a in (mass_real, ratio, bandwidth_hz)]
+    # an open grid: each block's polynomial has only the dimensions it depends on (the
+    # observer's only the bandwidth's), and the products broadcast to the full grid; the
+    # same floats as a full meshgrid, in 0.18 s instead of 0.4-0.9 s for 10^6 impedance points
+    M, R, B = np.meshgrid(*axes, indexing="ij", sparse=True)
     D = damping_per_kg * M
     poly = characteristic(strategy, M, D, R * M, R * D, mass_desired, damping_desired, B, **blocks)
-    return StabilityMap(strategy, np.asarray(mass_real, float), np.asarray(ratio, float),
-                        np.asarray(bandwidth_hz, float), hurwitz(poly))
+    grid = tuple(a.size for a in axes)
+    stable = np.broadcast_to(hurwitz(np.broadcast_to(poly, grid + poly.shape[-1:])), grid).copy()
+    return StabilityMap(strategy, *axes, stable)
