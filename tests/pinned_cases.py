@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ropod.control.controller import ControllerConfig
+from ropod.control.wheel_nominal import WheelNominal
 from ropod.identify.friction import measure_friction
 from ropod.identify.quick_mass import quick_mass
 from ropod.identify.wheels import identify_wheels
@@ -72,6 +73,11 @@ def cases() -> dict[str, dict[str, np.ndarray]]:
         "impedance_omni": _response(simulate(None, OFF_AXIS, 4.0, _without_play(), encoders=noisy, plant=omni)),
         "admittance_omni": _response(simulate(None, OFF_AXIS, 3.0, _without_play(law="admittance"),
                                               plant=omni)),
+        # the per-wheel nominal model (W1), its wheels 10 % below the base's (pinned from the tree
+        # before it followed a reference: without one it must not change)
+        "impedance_omni_wheel_model": _response(simulate(None, OFF_AXIS, 3.0, _without_play(wheel_nominal=WheelNominal(
+            coulomb=[0.9 * w.coulomb for w in omni.wheels], damping=[w.damping for w in omni.wheels],
+            geometry=omni.geometry)), plant=omni)),
         # the default config, its encoder play included
         "impedance_decoupled_default": _response(simulate(TABLE_I, OFF_AXIS, 4.0, encoders=noisy)),
         "admittance_decoupled_default": _response(simulate(TABLE_I, OFF_AXIS, 4.0, ControllerConfig(law="admittance"),

@@ -100,11 +100,35 @@ def test_with_the_per_wheel_model_the_base_follows_y_with_yaw_compliant(referenc
     # what the per-axis model cannot (the test above): the per-wheel model knows the wheels' yaw
     # moment, so the observer does not read it as a push and the base follows y without turning.
     # From rest, through the sustain rule's alpha = 0 (the base behind the reference): the unaided
-    # law's desired friction is (W1) at the error twist, which restores it (measured: yaw within
-    # 0.6 mrad/s of the 50 mrad/s deadband, y within 0.6 mm/s)
+    # law's desired friction is (W1) at the error twist, which restores it (measured, largest |e'|
+    # over the last second along y: 1.05 mm/s, 0.40 mm/s, 0.56 mrad/s; deadband 10, 10, 50)
     v = follow(reference, nominal=EQUIVALENT, wheel_nominal=WHEELS)
     err = np.abs(v[-WINDOW:] - reference).max(axis=0)
     assert np.all(err < DEADBAND), (err, DEADBAND)
+
+
+@pytest.mark.parametrize("reference", [(0.0, 0.3, 0.0), (0.4, -0.2, 0.0)], ids=["y", "xy"])
+def test_the_unaided_per_wheel_law_renders_the_nominal_model_on_the_error_twist(reference):
+    # With no aid (alpha = 0: the speed fade, the base at 1.3 m/s > 1.25) eq. (5) has the desired
+    # dynamics equal to the nominal ones, k = 1: F = M_n a_ref + Phi_n(v) - Phi_n(v - v_ref), with
+    # (W1)'s Phi_n (Coulomb and damping, the cross damping included) on x and y. Uneven wheels and
+    # roller damping make Phi_n couple the axes, so a reference along y alone asks x for force.
+    # Reference: WheelNominal.friction_wrench, the python model, not the kernel. The base is moved
+    # exactly (positions fed in, no play) at a constant twist for 3 s: the velocity filter and the
+    # reference's ramp (0.5 m/s^2) have settled, a_ref = 0; what is left is the rounding of the
+    # backward difference (about 1e-12 m/s) through the damping, far below the 1e-6 N asked.
+    wheels = WheelNominal(coulomb=(10.0, 15.0, 20.0), damping=(1.0, 2.0, 3.0), roller_damping=(0.5, 0.0, 1.0))
+    controller = CompliantController(ControllerConfig(wheel_nominal=wheels, encoder_play=0.0))
+    controller.activate()
+    v, ref = np.array([1.3, 0.0, 0.0]), np.array(reference)
+    for k in range(3001):
+        wrench = controller.update(k * DT, v * (k * DT), ref)
+    expected = wheels.friction_wrench(v) - wheels.friction_wrench(v - ref)
+    # the coupling is there to see: along y alone x gets the cross damping's D_xy v_ref,y = 0.19 N
+    # (x's own reference is zero: an unaided x that ignored the other axes' reference gave 0)
+    assert abs(expected[0]) > 0.1
+    assert controller.fault == 0
+    assert wrench[:2] == pytest.approx(expected[:2], abs=1e-6)
 
 
 def test_a_stale_reference_brings_the_base_to_rest():

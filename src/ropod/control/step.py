@@ -242,12 +242,13 @@ def impedance_wrench(p, s, W, i, wheel_model, alpha, mass_d, damping_d, f_hat, f
         # a twist: (W1) at e' (with x_ref = 0 that is the friction at the law's velocity, and at
         # alpha = 0 the force is zero; with a reference the unaided base follows it on its
         # nominal dynamics, as per axis)
+        # (the reference of the axes whose laws take one: a held heading's twist is its own)
+        r0, r1, r2 = reference_velocity(p, s, 0), reference_velocity(p, s, 1), reference_velocity(p, s, 2)
         friction_e = friction_n
         cross_ref = 0.0
-        if not (s.ref_vel[0] == 0.0 and s.ref_vel[1] == 0.0 and s.ref_vel[2] == 0.0):
-            friction_e = wheel_coulomb(p, W, i, s.vel_law[0] - s.ref_vel[0], s.vel_law[1] - s.ref_vel[1],
-                                       s.vel_law[2] - s.ref_vel[2])
-            cross_ref = damping_cross(p, i, s.ref_vel[0], s.ref_vel[1], s.ref_vel[2])
+        if not (r0 == 0.0 and r1 == 0.0 and r2 == 0.0):
+            friction_e = wheel_coulomb(p, W, i, s.vel_law[0] - r0, s.vel_law[1] - r1, s.vel_law[2] - r2)
+            cross_ref = damping_cross(p, i, r0, r1, r2)
         force = impedance_force(
             p.mass_nominal[i], p.damping_nominal[i], friction_n, k, damping_d,
             faded(friction_e, p.coulomb_desired[i] * sgn_e, alpha), f_hat, v_law, 1.0, 1.0, v_ref, a_ref)
@@ -494,11 +495,31 @@ def friction_velocity(p, s):
 
 
 @njit_inline
-def follows_reference(p, s, i):
-    """Whether axis i's law renders a non-zero reference with no aid (alpha = 0): impedance (5) and
-    admittance (6) take x_ref; on the unaided base they follow it with the nominal dynamics."""
-    return ((p.law[i] == Law.IMPEDANCE or p.law[i] == Law.ADMITTANCE)
-            and not (s.ref_vel[i] == 0.0 and s.ref_acc[i] == 0.0))
+def takes_reference(p, i):
+    """Whether axis i's law has a reference term: impedance (5) and admittance (6) take x_ref;
+    force feedback, rejection, a hold and an axis that is off do not."""
+    return p.law[i] == Law.IMPEDANCE or p.law[i] == Law.ADMITTANCE
+
+
+@njit_inline
+def reference_velocity(p, s, i):
+    """The reference velocity axis i's law follows: ``s.ref_vel[i]``, 0 where it takes none."""
+    return s.ref_vel[i] if takes_reference(p, i) else 0.0
+
+
+@njit_inline
+def follows_reference(p, s, i, wheel_model):
+    """Whether axis i's law renders a non-zero reference with no aid (alpha = 0): on the unaided
+    base impedance (5) and admittance (6) follow it with the nominal dynamics. Per wheel (W1) the
+    nominal friction couples the axes, so a reference on any axis that takes one is followed on
+    every such axis (a reference along y alone asks x for the wheels' share)."""
+    if not takes_reference(p, i):
+        return False
+    for l in range(3):
+        if (l == i or wheel_model) and takes_reference(p, l) and not (s.ref_vel[l] == 0.0
+                                                                     and s.ref_acc[l] == 0.0):
+            return True
+    return False
 
 
 @njit_inline
@@ -632,7 +653,7 @@ def apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, po
         damping_d = faded(p.damping_nominal[i], p.damping_desired[i], alpha)
         force, gain = law_wrench(p, s, W, i, structure, wheel_model, alpha, mass_d, damping_d, f_hat,
                                  friction_n, position[i], v_ref[i], a_ref[i], dt)
-        if alpha == 0.0 and p.law[i] != Law.HOLD and not follows_reference(p, s, i):
+        if alpha == 0.0 and p.law[i] != Law.HOLD and not follows_reference(p, s, i, wheel_model):
             # no aid at all: zero wrench whatever the law (a hold is no aid: it stays; nor is a
             # reference's rendering on the unaided base), and a position loop's reference
             # re-anchored on the measured state (it holds nothing, resumes without a jump)
