@@ -387,5 +387,5 @@ def test_first_compile_is_announced_in_one_line_after_validation(monkeypatch):
     res = runner.invoke(app, ["simulate", "--duration", "0.01", "--json"])
     assert res.exit_code == 0, res.output
     notice, = res.stderr.strip().splitlines()  # once, however many kernels compile
-    assert notice == f"compiling the 1 kHz kernels, once, up to about {cli.COMPILE_S['simulate']} s"
+    assert notice == f"compiling the 1 kHz kernels, once, about {cli.COMPILE_S['simulate']} s"
     assert json.loads(res.stdout)["duration_s"] == pytest.approx(0.01)

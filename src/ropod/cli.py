@@ -102,10 +102,9 @@ def _closed_pipe() -> int:
 
 # --- the first compile, announced: one line, not 15-90 s of silence ---------------------------
 
-# s, what compiling a command's kernels from a cold cache took on the slowest 2-core host
-# measured: the command's cold wall time less its warm one (numba 0.68; reproduce 134 - 34 s,
-# simulate 60 - 5 s, measure-compliance 69 - 7 s, identify 20 - 8 s, run --sim 103 s for 1 s);
-# a fast host takes about a third (reproduce 37.8 - 8.6 s), hence "up to"
+# s, what compiling a command's kernels from a cold cache took on this project's 2-core
+# machine: the command's cold wall time less its warm one (numba 0.68; reproduce 134 - 34 s,
+# simulate 60 - 5 s, measure-compliance 69 - 7 s, identify 20 - 8 s, run --sim 103 s for 1 s)
 COMPILE_S = {"simulate": 55, "measure-compliance": 60, "identify": 12, "run": 100, "reproduce": 100}
 
 
@@ -125,7 +124,7 @@ def _compile_notice(command: str):
                 return
             if self.start is None:
                 self.start = time.perf_counter()
-                print(f"compiling the 1 kHz kernels, once, up to about {COMPILE_S.get(command, 30)} s",
+                print(f"compiling the 1 kHz kernels, once, about {COMPILE_S.get(command, 30)} s",
                       file=sys.stderr, flush=True)
             self.count += 1
             if status_console.is_terminal:
