@@ -3,7 +3,7 @@
 For N points at once, the characteristic polynomial of x/F_dist (continuous
 time, friction off) is assembled from the same blocks as
 :mod:`ropod.analysis.loops` (as batched coefficient arrays) and tested with
-the Routh-Hurwitz criterion, all in numpy, so 10^6 points take seconds.
+the Routh-Hurwitz criterion, all in numpy, so 10^6 points take a fraction of a second.
 The free integrator (a factor s, no stiffness by design) is divided out.
 
 With G_r = 1/p_r, G_n = 1/p_n, G_d = 1/p_d, Q L = q_n/q_d, L = v_n/v_d,
@@ -152,5 +152,4 @@ def stability_map(strategy: str, mass_real, ratio, bandwidth_hz, *, damping_per_
     D = damping_per_kg * M
     poly = characteristic(strategy, M, D, R * M, R * D, mass_desired, damping_desired, B, **blocks)
     grid = tuple(a.size for a in axes)
-    stable = np.broadcast_to(hurwitz(np.broadcast_to(poly, grid + poly.shape[-1:])), grid).copy()
-    return StabilityMap(strategy, *axes, stable)
+    return StabilityMap(strategy, *axes, hurwitz(np.broadcast_to(poly, grid + poly.shape[-1:])))
