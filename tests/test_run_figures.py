@@ -20,10 +20,11 @@ def _record(n):
 
 def test_felt_of_run_fits_the_hardware_samples_only():
     # A felt walk along x of a body with known felt dynamics: push = M a + D v + F_c sign(v),
-    # a the central difference of v (what the fit differentiates), M 21.5 kg, D 1.97 N s/m,
-    # F_c 5.56 N. Every 7th period repeats the previous sample (its push made 1 kN wrong) and
-    # every 13th read failed (NaN time): only the others are samples. The least squares is
-    # then exact: 1e-9 relative.
+    # a the profile's acceleration (each hold's or ramp's: what the fit takes, the slope of v
+    # over the settled samples), M 21.5 kg, D 1.97 N s/m, F_c 5.56 N. Every
+    # 7th period repeats the previous sample (its push made 1 kN wrong) and every 13th read
+    # failed (NaN time): only the others are samples. The least squares is then exact: 1e-9
+    # relative.
     times, speeds = felt_walk_profile("x", 36.0)
     n = 36_000
     rec = _record(n)
@@ -39,8 +40,8 @@ def test_felt_of_run_fits_the_hardware_samples_only():
     rec.t_hw[failed] = np.nan
     v = np.interp(t[hw], times, speeds)
     sample = fresh
-    a = np.zeros(n)
-    a[sample] = np.gradient(v[sample], t[sample])
+    segment = np.clip(np.searchsorted(times, t[hw], side="right") - 1, 0, len(times) - 2)
+    a = np.diff(speeds)[segment] / np.diff(times)[segment]
     push = 21.5 * a + 1.97 * v + 5.56 * np.sign(v)
     push[~fresh & ~failed] += 1000.0
     rec.truth_velocity[:, 0] = v

@@ -237,9 +237,16 @@ def felt_walk(axis: str, duration: float, **hand) -> Operator:
 def fit_felt_run(timepts, velocity, push, axis: str, skip: float = ACCEL_SKIP, breaks=None) -> AxisParams:
     """Felt mass, damping and Coulomb friction from one run of :func:`felt_walk`.
 
-    Least squares of ``push = M a + D v + F_c sign(v)`` over the samples more
-    than ``skip`` s after each breakpoint of the profile (the observer's Q and
-    the hand settle), with ``a`` the central difference of the true velocity.
+    Least squares of ``push = M a + D v + F_c sign(v)`` over the samples more than ``skip``
+    s after each breakpoint of the profile (the observer's Q and the hand settle), with ``a``
+    each hold's or ramp's acceleration: the least-squares slope of the true velocity over
+    the segment's samples. The walk holds its speed or ramps it at a constant rate, so that
+    slope is the segment's acceleration, and a per-sample difference of the velocity adds
+    only noise. Noise on a regressor biases least squares towards zero: where the hand and
+    the base ring (the admittance law's position loop, +-1 N within a hold) the per-sample
+    central difference took the fitted mass of the felt walk from 21.8 to 6.9 kg and its
+    damping from 2.2 to 5.1 N s/m; the impedance law's walk fits within 0.3 % (mass,
+    Coulomb) and 0.6 % (damping) of the per-sample figures.
     timepts (N,) s; velocity, push (N, 3) true body twist and true push.
     Works on any run of the profile: in-process, runtime or loopback.
     breaks: the breakpoints (s) of another walk of holds and ramps, from rest
@@ -249,11 +256,20 @@ def fit_felt_run(timepts, velocity, push, axis: str, skip: float = ACCEL_SKIP, b
     i = AXES.index(axis)
     v = np.asarray(velocity, dtype=float)[:, i]
     f = np.asarray(push, dtype=float)[:, i]
-    a = np.gradient(v, t)
     breaks = felt_walk_profile(axis, float(t[-1]))[0] if breaks is None else np.asarray(breaks, dtype=float)
-    since = t - breaks[np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, None)]
-    use = (since >= skip) & (t >= breaks[1]) & np.isfinite(v) & np.isfinite(f) & np.isfinite(a)
-    A = np.column_stack([a[use], v[use], np.sign(v[use])])
+    segment = np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, None)
+    since = t - breaks[segment]
+    use = (since >= skip) & (t >= breaks[1]) & np.isfinite(t) & np.isfinite(v) & np.isfinite(f)
+    k, tu, vu = segment[use], since[use], v[use]
+
+    def per_segment(x):
+        return np.bincount(k, weights=x, minlength=len(breaks))
+    n = np.maximum(per_segment(np.ones_like(tu)), 1.0)
+    t_mean, v_mean = per_segment(tu) / n, per_segment(vu) / n
+    dt, dv = tu - t_mean[k], vu - v_mean[k]
+    t_var = per_segment(dt * dt)
+    slope = per_segment(dt * dv) / np.where(t_var > 0.0, t_var, 1.0)
+    A = np.column_stack([slope[k], vu, np.sign(vu)])
     (mass, damping, coulomb), *_ = np.linalg.lstsq(A, f[use], rcond=None)
     return AxisParams(float(mass), float(damping), float(coulomb))
 
