@@ -339,11 +339,11 @@ def test_felt_mass_over_the_bus_is_the_in_process_one():
     assert res.first_fault == FAULT_NONE, res.reason
     assert res.repeated_samples == 0 and traffic["tpdo_lost"] == 0 and traffic["tpdo_late"] == 0
     # The bus's only change to the loop is the torque quantum (1/6 N per wheel; the encoder
-    # counts pass the simulator's readings on exactly). 2 % is the acceptance bound; the
-    # identification's own scatter is of that size: the same 6 s fit in-process with half a
-    # count of encoder noise gave 18.72, 18.39, 18.28, 18.81 kg for seeds 0-3 (std 1.3 %).
-    # Measured: +0.40 % here (19.845 kg against 19.766 kg), and 21.5541 against 21.5543 kg
-    # (-0.0008 %) for the whole 35 s walk of the command (the slow test below).
+    # counts pass the simulator's readings on exactly). 2 % is the acceptance bound, well above
+    # the fit's own scatter: the same 6 s fit in-process with half a count of encoder noise
+    # gave 21.12, 21.22, 21.16, 21.06 kg for seeds 0-3 (std 0.3 %). Measured: -0.18 % here
+    # (21.283 kg against 21.322 kg), and 21.629 against 21.622 kg (+0.03 %) for the whole 35 s
+    # walk of the command (the slow test below).
     assert _felt_mass(res) == pytest.approx(ref, rel=0.02)
 
 

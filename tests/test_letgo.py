@@ -130,7 +130,10 @@ def test_set_nominal_moves_the_wheel_ceiling_with_the_nominal():
 
 
 # felt walk x on the even base with the safety layer on, measured on the tree before the
-# safety layer (its fades for every law, yaw-rate fade, sustain rule, twist friction)
+# safety layer (its fades for every law, yaw-rate fade, sustain rule, twist friction), fitted
+# then per sample; the fit on each segment's speed slope reads the same run within 0.3 % (mass,
+# Coulomb) and 0.9 % (damping): the difference of the two fits, not of the runs (today's tree
+# fitted per sample: the same to 1e-5)
 FELT_BEFORE = {"impedance": (21.5686, 2.2165, 5.5614), "force-feedback": (20.0031, 1.4103, 13.7126)}
 
 
@@ -139,7 +142,7 @@ def test_felt_walk_along_y_on_the_even_base_is_the_closed_form():
     # Table III's 25.74 N; body damping 2.087 against 0.748 N s/m). A straight walk feels (4), the
     # desired plus what the law does not cancel: D = 1.5 + 2.087 - 0.748 = 2.839 N s/m,
     # F_c = 5 + 31.03 - 25.74 = 10.29 N, and the same mass as along x (the same masses).
-    # 2 %: the issue's tolerance (measured 0.0 %, +0.3 %, -0.03 %). (Without the friction along the
+    # 2 %: the issue's tolerance (measured +0.25 %, -1.6 %, +0.22 %). (Without the friction along the
     # twist the base turns up to 0.6 rad/s in this walk and slides 0.1 m/s sideways: the fit then
     # gave 9.42 N s/m and 7.36 N, which are not a y walk's figures; docs/safety.md.)
     from ropod.analysis.felt import felt_walk, fit_felt_run
@@ -160,8 +163,9 @@ def test_felt_dynamics_on_the_even_base_are_kept(law):
     # Issue acceptance: the rules that stop a released base must not change what a
     # person feels while walking it: the felt walk (two speeds, ramps of 0.1-0.3 m/s^2 up
     # and down, so easing off is in it) on the even base, fitted by fit_felt_run. 2 %:
-    # the issue's tolerance (measured: the same to 1e-5). (Admittance is left out: on the
-    # omni base its fit is ill-conditioned before and after: 0.08 N s/m on x before, 4.7 after.)
+    # the issue's tolerance (measured, mass / damping / Coulomb: +0.20 / -0.85 / +0.14 % and
+    # +0.26 / -0.81 / +0.03 %, the two fits' difference). (Admittance is left out: its figure
+    # before was fitted per sample, which could not fit this law: 0.08 N s/m on x.)
     from ropod.analysis.felt import felt_walk, fit_felt_run
     r = simulate(None, felt_walk("x", 40.0), 40.0, cp.coupling_config("xyphi", law=law), plant=cp.coupled_base())
     felt = fit_felt_run(r.timepts, r.velocity, r.push, "x")
