@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ropod.analysis.felt import felt_walk_profile
+from ropod.analysis.felt import MIN_SEGMENT, felt_walk_profile, fit_felt_run
 from ropod.params import TABLE_I, TABLE_III, TABLE_IV, AxisParams
 from ropod.runtime.figures import felt_of_run, period_counts, truth_summary
 from ropod.runtime.record import F_MISSED, F_READ_FAILED, F_REPEATED, RunRecord
@@ -16,6 +16,26 @@ def _record(n):
     rec.n = n
     rec.timepts[:] = np.arange(n) * DT
     return rec
+
+
+def test_the_felt_fit_skips_failed_reads_and_a_short_last_segment():
+    # The same known felt dynamics sampled at 1 kHz, handed to the fit unfiltered: every 13th
+    # time NaN (a failed read), the last one too, so the profile's breakpoints must come from
+    # the last finite time; the run cut 0.2 s into the settled part of a ramp, a segment too
+    # short (< MIN_SEGMENT) for its slope to mean anything, which is left out. Exact: 1e-9.
+    times, speeds = felt_walk_profile("x", 20.0)
+    cut = times[np.searchsorted(times, 15.0)] + 1.0 + 0.2  # 0.2 s past a segment's skip
+    assert 0.2 < MIN_SEGMENT
+    t = np.arange(0.0, cut, 1e-3)
+    segment = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    v = np.interp(t, times, speeds)
+    a = np.diff(speeds)[segment] / np.diff(times)[segment]
+    push = 21.5 * a + 1.97 * v + 5.56 * np.sign(v)
+    t[13::13] = np.nan
+    t[-1] = np.nan
+    zeros = np.zeros_like(v)
+    felt = fit_felt_run(t, np.column_stack([v, zeros, zeros]), np.column_stack([push, zeros, zeros]), "x")
+    assert (felt.mass, felt.damping, felt.coulomb) == pytest.approx((21.5, 1.97, 5.56), rel=1e-9)
 
 
 def test_felt_of_run_fits_the_hardware_samples_only():

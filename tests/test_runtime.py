@@ -165,7 +165,7 @@ def test_lost_periods_keep_the_felt_dynamics():
     # periods: 1 % of the periods lost at random (seeded) plus a burst of 5 every 2 s.
     # The clean run matches eq. (28) with the base's own x parameters to the core
     # issue's 5 % (the fit's own residual is the observer-lag term of docs/theory.md,
-    # +0.2 % here); the lossy one must feel the same to 1 % (the acceptance), every
+    # +0.55 % here); the lossy one must feel the same to 1 % (the acceptance), every
     # loss counted and none a fault.
     duration = 40.0
     n = int(duration / DT)
@@ -418,10 +418,10 @@ def test_encoder_noise_couples_the_decoupled_controller_not_the_wheel_model():
     # Half a count of encoder noise on the even omni base, all three axes compliant,
     # the felt walk along x through the runtime. The decoupled controller answers the
     # noise on y and phi (up to 19 N, below static friction at rest) and, while x moves,
-    # that breaks the rear wheel (held at zero force by symmetry) free: measured felt
-    # mass 19.29 kg (-10 % from eq. (28)'s 21.5) and a 0.43 rad/s yaw. The per-wheel
-    # nominal of issue 6, identified through the drive protocol, models the wheels the
-    # noise moves: 21.51 kg, yaw below 0.01 rad/s. Bounds: the core issue's 5 %, and
+    # that broke the rear wheel (held at zero force by symmetry) free: measured felt
+    # mass 19.29 kg (-10 % from eq. (28)'s 21.5) and a 0.43 rad/s yaw, before the safety
+    # layer and fitted per sample. The per-wheel nominal, identified through the drive
+    # protocol, models the wheels the noise moves: 21.62 kg, yaw below 0.01 rad/s. Bounds: the core issue's 5 %, and
     # 0.05 rad/s (5x the wheel model's, 1/8 of the decoupled one's).
     import dataclasses
 
@@ -439,7 +439,7 @@ def test_encoder_noise_couples_the_decoupled_controller_not_the_wheel_model():
     assert fits["wheel"].mass == pytest.approx(21.5, rel=0.05)
     assert yaw["wheel"] < 0.05
     # the decoupled controller's problem was real (19.29 kg, 0.43 rad/s); the safety layer's
-    # friction along the twist and sustain rule (docs/safety.md) remove it: measured 21.51 kg
+    # friction along the twist and sustain rule (docs/safety.md) remove it: measured 21.61 kg
     assert fits["decoupled"].mass == pytest.approx(21.5, rel=0.05)
 
 

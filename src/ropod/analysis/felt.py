@@ -39,6 +39,7 @@ SETTLE = 2.0   # s at each speed before the window (> 10 time constants of the 1
 WINDOW = 2.0   # s averaged per constant-speed point
 ACCEL_TIME = 3.0  # s of each constant-acceleration phase
 ACCEL_SKIP = 1.0  # s skipped at the start of it (Q and the hand settle)
+MIN_SEGMENT = 0.5  # s: the least settled span of a hold or ramp that fit_felt_run takes a slope of
 
 
 def expected_felt(real: AxisParams, nominal: AxisParams, desired: AxisParams) -> AxisParams:
@@ -240,14 +241,20 @@ def fit_felt_run(timepts, velocity, push, axis: str, skip: float = ACCEL_SKIP, b
     Least squares of ``push = M a + D v + F_c sign(v)`` over the samples more than ``skip``
     s after each breakpoint of the profile (the observer's Q and the hand settle), with ``a``
     each hold's or ramp's acceleration: the least-squares slope of the true velocity over
-    the segment's samples. The walk holds its speed or ramps it at a constant rate, so that
-    slope is the segment's acceleration, and a per-sample difference of the velocity adds
-    only noise. Noise on a regressor biases least squares towards zero: where the hand and
-    the base ring (the admittance law's position loop, +-1 N within a hold) the per-sample
-    central difference took the fitted mass of the felt walk from 21.8 to 6.9 kg and its
-    damping from 2.2 to 5.1 N s/m; the impedance law's walk fits within 0.3 % (mass,
-    Coulomb) and 0.6 % (damping) of the per-sample figures.
-    timepts (N,) s; velocity, push (N, 3) true body twist and true push.
+    the segment's samples (a segment with less than MIN_SEGMENT s of them is left out: its
+    slope would be noise). The walk holds its speed or ramps it at a constant rate, so once
+    settled that slope is the segment's acceleration; the per-sample central difference
+    carries whatever the speed does within the segment besides. Where the hand and the base
+    ring (the admittance law's position loop: the push's standard deviation within a hold
+    0.2-1.1 N, the impedance law's 0.0-0.3 N) that ring in the acceleration regressor biased
+    the per-sample fit (its own coefficient towards zero, the others with it): 6.9 kg and
+    5.1 N s/m for an admittance walk whose slopes give 21.8 kg and 2.2 N s/m. The slope
+    assumes the segment settled within ``skip``: a hand that is still closing in on its
+    speed after it leaves a tail that reads as damping (a synthetic PI hand of kp = ki = 60
+    on a mass and damper: -12 %). For the impedance law's walks the two fits differ by +0.3 % in mass, -0.6 to
+    -0.9 % in damping and +0.1 % in Coulomb friction.
+    timepts (N,) s; velocity, push (N, 3) true body twist and true push; samples with a
+    non-finite time are left out.
     Works on any run of the profile: in-process, runtime or loopback.
     breaks: the breakpoints (s) of another walk of holds and ramps, from rest
     (the first is its start, the second where the first speed is reached).
@@ -256,21 +263,27 @@ def fit_felt_run(timepts, velocity, push, axis: str, skip: float = ACCEL_SKIP, b
     i = AXES.index(axis)
     v = np.asarray(velocity, dtype=float)[:, i]
     f = np.asarray(push, dtype=float)[:, i]
-    breaks = felt_walk_profile(axis, float(t[-1]))[0] if breaks is None else np.asarray(breaks, dtype=float)
+    if breaks is None:
+        breaks = felt_walk_profile(axis, float(np.nanmax(t)))[0]  # (a last read that failed has no time)
+    breaks = np.asarray(breaks, dtype=float)
     segment = np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, None)
     since = t - breaks[segment]
     use = (since >= skip) & (t >= breaks[1]) & np.isfinite(t) & np.isfinite(v) & np.isfinite(f)
     k, tu, vu = segment[use], since[use], v[use]
+    span = np.zeros(len(breaks))
+    np.maximum.at(span, k, tu - skip)
+    keep = span[k] >= MIN_SEGMENT
+    k, tu, vu, fu = k[keep], tu[keep], vu[keep], f[use][keep]
 
     def per_segment(x):
         return np.bincount(k, weights=x, minlength=len(breaks))
     n = np.maximum(per_segment(np.ones_like(tu)), 1.0)
     t_mean, v_mean = per_segment(tu) / n, per_segment(vu) / n
     dt, dv = tu - t_mean[k], vu - v_mean[k]
-    t_var = per_segment(dt * dt)
-    slope = per_segment(dt * dv) / np.where(t_var > 0.0, t_var, 1.0)
+    var = per_segment(dt * dt)  # > 0 on every kept segment (it spans MIN_SEGMENT s)
+    slope = np.divide(per_segment(dt * dv), var, out=np.zeros_like(var), where=var > 0.0)
     A = np.column_stack([slope[k], vu, np.sign(vu)])
-    (mass, damping, coulomb), *_ = np.linalg.lstsq(A, f[use], rcond=None)
+    (mass, damping, coulomb), *_ = np.linalg.lstsq(A, fu, rcond=None)
     return AxisParams(float(mass), float(damping), float(coulomb))
 
 
