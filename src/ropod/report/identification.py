@@ -109,11 +109,17 @@ def friction_figure(fits: dict[str, FrictionFit]) -> Figure:
     for n, axis in enumerate(AXES):
         f = fits[axis]
         lo, mid, hi = TABLE_I.lower.axis(axis), TABLE_I.value.axis(axis), TABLE_I.upper.axis(axis)
+        # the fit lies on Table I's line where they agree: say how close
+        # (0 to the fastest measured speed; a line's largest gap is at an end)
+        ends = np.array([0.0, float(np.max(f.speeds))])
+        gap = np.max(np.abs((f.coulomb.value - mid.coulomb) + (f.damping.value - mid.damping) * ends))
+        unit = "N m" if axis == "phi" else "N"
         force_speed_plot(fig.add_subplot(1, 3, n + 1), axis, f.speeds, f.forces, f.damping.value,
                          f.coulomb.value, points="mean force at constant speed",
                          fit=f"fit: D = {f.damping.value:.4g}, F_c = {f.coulomb.value:.4g}",
                          ylabel="force", title=f"Fig. {FIG[axis]}: {axis}", fontsize=7,
-                         lines=(("Table I", mid, ":", "k"), ("Table I bounds", lo, "--", "tab:green"),
+                         lines=((f"Table I (the fit within {gap:.2g} {unit} of it)", mid, ":", "k"),
+                                ("Table I bounds", lo, "--", "tab:green"),
                                 (None, hi, "--", "tab:green")))
     return fig
 
