@@ -62,6 +62,8 @@ def cases() -> dict[str, dict[str, np.ndarray]]:
     omni = world("felt", 4.0).params
     stribeck = {a: FrictionCurve(static=1.3 * getattr(TABLE_I, a).coulomb, stribeck_velocity=0.02) for a in "xy"}
     presliding = {"x": FrictionCurve(bristles=Bristles.with_damping_ratio(1e5, 0.5, 36.0))}
+    weak_wheels = WheelNominal(coulomb=[0.9 * w.coulomb for w in omni.wheels],
+                               damping=[w.damping for w in omni.wheels], geometry=omni.geometry)
     out = {
         "impedance_decoupled": _response(simulate(TABLE_I, OFF_AXIS, 4.0, _without_play(), encoders=noisy,
                                                   friction=stribeck)),
@@ -75,9 +77,8 @@ def cases() -> dict[str, dict[str, np.ndarray]]:
                                               plant=omni)),
         # the per-wheel nominal model (W1), its wheels 10 % below the base's (pinned from the tree
         # before it followed a reference: without one it must not change)
-        "impedance_omni_wheel_model": _response(simulate(None, OFF_AXIS, 3.0, _without_play(wheel_nominal=WheelNominal(
-            coulomb=[0.9 * w.coulomb for w in omni.wheels], damping=[w.damping for w in omni.wheels],
-            geometry=omni.geometry)), plant=omni)),
+        "impedance_omni_wheel_model": _response(simulate(None, OFF_AXIS, 3.0,
+                                                         _without_play(wheel_nominal=weak_wheels), plant=omni)),
         # the default config, its encoder play included
         "impedance_decoupled_default": _response(simulate(TABLE_I, OFF_AXIS, 4.0, encoders=noisy)),
         "admittance_decoupled_default": _response(simulate(TABLE_I, OFF_AXIS, 4.0, ControllerConfig(law="admittance"),

@@ -251,8 +251,8 @@ def fit_felt_run(timepts, velocity, push, axis: str, skip: float = ACCEL_SKIP, b
     5.1 N s/m for an admittance walk whose slopes give 21.8 kg and 2.2 N s/m. The slope
     assumes the segment settled within ``skip``: a hand that is still closing in on its
     speed after it leaves a tail that reads as damping (a synthetic PI hand of kp = ki = 60
-    on a mass and damper: -12 %). For the impedance law's walks the two fits differ by +0.3 % in mass, -0.6 to
-    -0.9 % in damping and +0.1 % in Coulomb friction.
+    on a mass and damper: -12 %). For the impedance law's walks the two fits differ by
+    +0.3 % in mass, -0.6 to -0.9 % in damping and +0.1 % in Coulomb friction.
     timepts (N,) s; velocity, push (N, 3) true body twist and true push; samples with a
     non-finite time are left out.
     Works on any run of the profile: in-process, runtime or loopback.

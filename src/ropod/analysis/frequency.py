@@ -60,8 +60,8 @@ def measure_frequency_response(strategy: str, real: RobotParams, config: Control
     """Measure x / F_dist of ``axis`` under ``strategy`` at each frequency.
 
     Friction is removed from the plant and from the controller's nominal and
-    desired parameters, and the encoder play from the controller, so the loop is linear. ``settle`` (s) defaults to five
-    of the slowest time constant of the felt dynamics, M_e / D_e (eq. 19); the
+    desired parameters, and the encoder play from the controller, so the loop is
+    linear. ``settle`` (s) defaults to five of the slowest time constant of the felt dynamics, M_e / D_e (eq. 19); the
     cosine push starts the velocity near its steady state, so what remains of
     the transient is small and decays within it.
     """

@@ -516,8 +516,8 @@ def follows_reference(p, s, i, wheel_model):
     if not takes_reference(p, i):
         return False
     for l in range(3):
-        if (l == i or wheel_model) and takes_reference(p, l) and not (s.ref_vel[l] == 0.0
-                                                                     and s.ref_acc[l] == 0.0):
+        referenced = not (s.ref_vel[l] == 0.0 and s.ref_acc[l] == 0.0)
+        if (l == i or wheel_model) and takes_reference(p, l) and referenced:
             return True
     return False
 
