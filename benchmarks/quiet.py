@@ -21,7 +21,9 @@ decoupled base of Table I:
   low-pass, the reference model and the lead-lag, each a python-control
   block at 1 kHz, the loop broken at the lead-lag's output (:func:`position_loop_margin`);
 * felt mass, damping and Coulomb friction of x by the Section VIII protocol
-  (``ropod.analysis.felt.measure_felt``, safety features off as in Section VIII).
+  (``ropod.analysis.felt.measure_felt``, safety features off as in Section VIII);
+  it and the crossovers against the figures before one safety layer served
+  every law (within 2 % and 10 %).
 
 A figure is compared with its target (``<=`` / ``>=``) and printed beside it;
 the exit code is 0 unless the script crashes.
@@ -52,6 +54,13 @@ HIGH_HZ = 20.0
 TARGET_REST = (1.0, 1.0, 0.1)  # N, N, N m
 TARGET_HIGH = {"admittance": 10.0, "impedance": 3.0}  # N RMS above 20 Hz
 TARGET_PM = 45.0  # deg
+TARGET_CROSSOVER, TARGET_FELT = 0.10, 0.02  # fractions of the figures before
+# Before: the tree before one safety layer served every law (git c05eedd^), measured there
+# with this script's position_loop_margin and with measure_felt as it is now (the Hann-weighted
+# window, patched into that tree; benchmarks/README.md gives the commands)
+BEFORE_CROSSOVER_HZ = {"x": 16.17109, "y": 16.17111, "phi": 16.34027}  # admittance position loop
+BEFORE_FELT_X = {"impedance": (21.6083, 1.9725, 5.5645), "admittance": (21.9501, 1.9727, 5.5631),
+                 "force-feedback": (20.0580, 1.1622, 13.7173)}  # kg, N s/m, N
 def rest_rms(law: str, noise_counts: float, play: bool = True) -> np.ndarray:
     """RMS (x, y, phi) of the commanded wrench of the untouched base (N, N, N m); ``play``: the
     default config's encoder play, else none (``ControllerConfig.encoder_play=0``)."""
@@ -162,6 +171,11 @@ def print_table(results: dict) -> None:
     def verdict(value, target, above=False):
         ok = value >= target if above else value <= target
         return f"{value:.4g} ({'>=' if above else '<='} {target:g}: {'PASS' if ok else 'MISS'})"
+
+    def against(value, before, tolerance):
+        change = value / before - 1.0
+        ok = abs(change) <= tolerance
+        return f"{value:.5g} (before {before:.5g}: {change:+.2%}, within {tolerance:.0%}: {'PASS' if ok else 'MISS'})"
     for law, row in results.items():
         print(f"== {law}")
         for key, label in (("rest_rms_ideal", "rest, ideal counts"), ("rest_rms_noise", "rest, 0.5 count noise"),
@@ -177,9 +191,9 @@ def print_table(results: dict) -> None:
             for axis in ("x", "y", "phi"):
                 print(f"  position loop {axis}: phase margin "
                       f"{verdict(row[f'phase_margin_deg_{axis}'], TARGET_PM, above=True)} deg, "
-                      f"crossover {row[f'crossover_hz_{axis}']:.4g} Hz")
-        m, d, c = row["felt_x"]
-        print(f"  felt x (Section VIII): mass {m:.4g} kg, damping {d:.4g} N s/m, Coulomb {c:.4g} N")
+                      f"crossover {against(row[f'crossover_hz_{axis}'], BEFORE_CROSSOVER_HZ[axis], TARGET_CROSSOVER)} Hz")
+        felt = [against(now, before, TARGET_FELT) for now, before in zip(row["felt_x"], BEFORE_FELT_X[law])]
+        print(f"  felt x (Section VIII): mass {felt[0]} kg, damping {felt[1]} N s/m, Coulomb {felt[2]} N")
 
 
 def main(argv=None) -> int:

@@ -4,13 +4,18 @@ import math
 
 import pytest
 
+import numpy as np
+
+import ropod.analysis.felt as felt_module
 from ropod.analysis.felt import (
+    FELT_MASS_TOLERANCE,
     FeltDynamics,
     check_felt,
     expected_bounds,
     expected_felt,
     felt_walk_least_duration,
     measure_felt,
+    window_mean,
 )
 from ropod.analysis.fit import Estimate, LineFit, fit_line
 from ropod.control import ControllerConfig
@@ -66,13 +71,64 @@ def test_felt_damping_and_friction_inside_table_i_bounds(felts, axis):
 def test_felt_damping_and_friction_equal_eq28(felts, axis):
     # At constant speed Q's steady state is exact (unit DC gain), so with the
     # real robot = Table I's central values the fit recovers eq. (28) itself;
-    # what remains is encoder flicker averaged over 2 s windows: the fit's own
+    # what remains is encoder flicker averaged over 8 s Hann windows: the fit's own
     # 95 % interval must contain the eq. (28) value, and be narrow (< 1 %).
     e = expected_felt(TABLE_I.value.axis(axis), TABLE_III.axis(axis), TABLE_IV.axis(axis))
     f = felts[axis]
     for est, value in ((f.damping, e.damping), (f.coulomb, e.coulomb)):
         assert est.lower - 1e-3 * abs(value) <= value <= est.upper + 1e-3 * abs(value)
         assert est.half_width < 0.01 * abs(value)
+
+
+@pytest.fixture(scope="module")
+def admittance_felt():
+    """x and y of the admittance law by the protocol, and again with every window 0.1 and 0.2 s
+    later (a different phase of the ring)."""
+    config = ControllerConfig(law="admittance").without_safety()
+    out = {}
+    for shift in (0.0, 0.1, 0.2):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(felt_module, "SETTLE", felt_module.SETTLE + shift)
+            out[shift] = {a: measure_felt(TABLE_I.value, config, a) for a in ("x", "y")}
+    return out
+
+
+@pytest.mark.parametrize("axis", ("x", "y"))
+def test_admittance_felt_does_not_depend_on_the_phase_of_the_hands_ring(admittance_felt, axis):
+    # The hand and the admittance base ring at 1.5 Hz by +-26 N through each hold
+    # (docs/safety.md); a plain 2 s mean read the felt damping as 3.14, 0.22 and -0.76 N s/m
+    # for windows 0, 0.1 and 0.2 s later. Under the Hann window of 8 s the ring leaves
+    # 26 N / (pi 12 (12^2 - 1)) = 5 mN per hold, 0.5 % of the damping over 0.1-1.2 m/s at
+    # most: the three readings agree within 1 %, and with eq. (28) for damping and Coulomb
+    # friction (at constant speed Q's steady state is exact, as for impedance). The mass
+    # differs from eq. (28) by the law's lag terms: within the 5 % of the Section VIII check.
+    e = expected_felt(TABLE_I.value.axis(axis), TABLE_III.axis(axis), TABLE_IV.axis(axis))
+    for shift, felts in admittance_felt.items():
+        f = felts[axis]
+        assert f.damping.value == pytest.approx(e.damping, rel=0.01), shift
+        assert f.coulomb.value == pytest.approx(e.coulomb, rel=0.01), shift
+        assert abs(f.mass.value - e.mass) <= FELT_MASS_TOLERANCE * e.mass, shift
+        base = admittance_felt[0.0][axis]
+        assert f.mass.value == pytest.approx(base.mass.value, rel=0.01), shift
+
+
+def test_window_mean_rejects_a_ring_and_keeps_a_level():
+    # independent reference: a 26 N ring at 1.47 Hz (not a whole number of cycles in the
+    # window, where both means would be exact) on a 10 N level, 1 kHz over 8 s, at several
+    # phases. The Hann window's transform bounds what is left: 26 / (pi fT ((fT)^2 - 1)),
+    # 5.1 mN at fT = 11.76; a plain mean leaves up to 26 / (pi fT) = 0.70 N and at one of
+    # these phases leaves more than 10 times the bound. A ramp's level is its value at the
+    # window's middle, as with the plain mean.
+    t = np.arange(8000) * 1e-3
+    ft = 1.47 * 8.0
+    bound = 26.0 / (math.pi * ft * (ft ** 2 - 1.0))
+    plain = []
+    for phase in np.linspace(0.0, math.pi, 7):
+        x = 10.0 + 26.0 * np.sin(2 * math.pi * 1.47 * t + phase)
+        assert abs(window_mean(x) - 10.0) <= bound
+        plain.append(abs(np.mean(x) - 10.0))
+    assert max(plain) > 10 * bound
+    assert window_mean(3.0 + 2.0 * t) == pytest.approx(3.0 + 2.0 * t.mean(), rel=1e-12)
 
 
 def test_line_fit_bounds_match_textbook():

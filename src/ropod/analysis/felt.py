@@ -36,7 +36,7 @@ ACCELS = {"x": np.array([0.25, 0.5, 0.75, 1.0]), "y": np.array([0.25, 0.5, 0.75,
 CRUISE = {"x": 0.2, "y": 0.2, "phi": 0.5}
 RAMP = {"x": 1.0, "y": 1.0, "phi": 3.0}  # acceleration to each constant speed (Fig. 18 uses 1.8 m/s^2)
 SETTLE = 2.0   # s at each speed before the window (> 10 time constants of the 1 Hz Q)
-WINDOW = 2.0   # s averaged per constant-speed point
+WINDOW = 8.0   # s averaged per constant-speed point (Hann-weighted, :func:`window_mean`)
 ACCEL_TIME = 3.0  # s of each constant-acceleration phase
 ACCEL_SKIP = 1.0  # s skipped at the start of it (Q and the hand settle)
 MIN_SEGMENT = 0.5  # s: the least settled span of a hold or ramp that fit_felt_run takes a slope of
@@ -128,9 +128,23 @@ def check_felt(felt: FeltDynamics, real: IdentifiedRobot, nominal: AxisParams,
     return checks
 
 
+def window_mean(samples: np.ndarray) -> float:
+    """The level of ``samples`` under a Hann window: sum w x / sum w.
+
+    A plain mean over T s leaves a fraction of about 1 / (pi f T) of a ring at f Hz,
+    depending on the phase the window catches: the hand and the admittance base ring
+    at 1.5 Hz by +-26 N through a hold, so a 2 s mean moved the fitted felt damping
+    from 3.1 to -0.8 N s/m as the window slid by 0.2 s. Under a Hann window the
+    leakage falls as 1 / (pi f T ((f T)^2 - 1)): 5 mN of that ring over WINDOW = 8 s.
+    A settled (constant or linear) signal has the plain mean's level.
+    """
+    weights = np.hanning(samples.size + 2)[1:-1]  # no zero weights at the ends
+    return float(np.sum(weights * samples) / np.sum(weights))
+
+
 def _hold_push(real: RobotParams | None, config: ControllerConfig, axis: str, speed: float,
                encoders: Encoders | None, friction, operator_kwargs, plant=None) -> float:
-    """Mean push over the window while the hand holds ``speed`` (after SETTLE)."""
+    """Level of the push over the window while the hand holds ``speed`` (after SETTLE)."""
     t_acc = abs(speed) / RAMP[axis]
     t_hold = t_acc + SETTLE
     duration = t_hold + WINDOW
@@ -138,12 +152,12 @@ def _hold_push(real: RobotParams | None, config: ControllerConfig, axis: str, sp
     r = simulate(real, op, duration, config, encoders=encoders, friction=friction, plant=plant)
     i = AXES.index(axis)
     window = r.timepts >= t_hold
-    return float(np.mean(r.push[window, i]))
+    return window_mean(r.push[window, i])
 
 
 def _accel_push(real, config, axis, accel, damping, coulomb, encoders, friction,
                 operator_kwargs, plant=None) -> float:
-    """Mean of push - D_e v - F_c,e over the settled part of a constant-acceleration phase."""
+    """Level of push - D_e v - F_c,e over the settled part of a constant-acceleration phase."""
     v0 = CRUISE[axis]
     t0 = SETTLE
     t1 = t0 + ACCEL_TIME
@@ -154,7 +168,7 @@ def _accel_push(real, config, axis, accel, damping, coulomb, encoders, friction,
     window = r.timepts >= t0 + ACCEL_SKIP
     v = r.velocity[window, i]
     residual = r.push[window, i] - damping * v - coulomb * np.sign(v)
-    return float(np.mean(residual))
+    return window_mean(residual)
 
 
 def measure_felt(real: RobotParams | None, config: ControllerConfig | None = None, axis: str = "x", *,
