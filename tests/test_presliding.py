@@ -18,7 +18,6 @@ from ropod.kinematics import OmniGeometry
 from ropod.params import AXES, TABLE_I, AxisParams, ParameterError, RobotParams
 from ropod.plant.decoupled import (
     K_RIGID,
-    P_SIGMA0,
     DecoupledPlant,
     FrictionCurve,
     plant_params,
@@ -75,7 +74,7 @@ def test_steady_sliding_is_the_existing_curve(axis, static_ratio):
     plant = DecoupledPlant(REAL, bristled(1e5, 0.5, static_ratio, vs), DT)
     fs = ax.coulomb * (static_ratio or 1.0)
     kp, ki = 200.0 * ax.mass, 2000.0 * ax.mass  # 200 rad/s tracking: settles in well under 0.5 s
-    sigma0 = plant.params[i, P_SIGMA0]
+    sigma0 = plant.params[i].bristle_stiffness
     for speed in (0.005, 0.01, 0.02, 0.05, 0.2, 0.8, -0.03, -0.5):
         level = ax.coulomb + (fs - ax.coulomb) * math.exp(-(speed / vs) ** 2)
         # start on the steady deflection (L1 at constant speed): at 5 mm/s the bristles
@@ -193,10 +192,10 @@ def test_stable_at_1khz_over_the_range(stiffness, ratio):
 def test_off_is_rigid_and_structure_says_so():
     """Without bristles the packed columns are zero and the batch structure prunes the path."""
     rigid = plant_params(REAL)
-    assert not rigid[:, P_SIGMA0].any()
+    assert not rigid.bristle_stiffness.any()
     assert plant_structure(rigid) >> K_RIGID & 1 == 1
     soft = plant_params(REAL, {"y": FrictionCurve(bristles=Bristles(1e5, 100.0))})
-    assert soft[:, P_SIGMA0].tolist() == [0.0, 1e5, 0.0]
+    assert soft.bristle_stiffness.tolist() == [0.0, 1e5, 0.0]
     assert plant_structure(soft) >> K_RIGID & 1 == 0
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from ropod.control import ControllerConfig
 from ropod.control.wheel_nominal import WheelNominal
-from ropod.params import AXES, AxisParams, ObserverParams
+from ropod.params import AXES, AxisParams, ObserverParams, ParameterError
 from ropod.plant.decoupled import FrictionCurve, plant_params
 from ropod.plant.presliding import Bristles
 from ropod.plant.sensors import DEFAULT_RESOLUTION, Encoders
@@ -117,6 +117,18 @@ def test_batch_equals_single_bit_for_bit(real, name):
         np.testing.assert_array_equal(batch.position[b], single.position[-1])
         np.testing.assert_array_equal(batch.velocity[b], single.velocity[-1])
 
+
+
+def test_batch_refuses_an_array_that_is_not_plant_records(real):
+    # the packed plants are named records (ropod.plant.decoupled.PLANT): a flat float array
+    # (the (B, 3, 15) layout before the records) is refused at the door, naming reals
+    packed = np.stack([plant_params(real), plant_params(real)])
+    flat = np.zeros((2, 3, 15))
+    operator = op.walk("x", 0.5)
+    with pytest.raises(ParameterError, match="reals: an array must be"):
+        simulate_batch(flat, operator, 0.1)
+    with pytest.raises(ParameterError, match=r"\(B, 3\) PLANT records"):
+        simulate_batch(packed[0], operator, 0.1)
 
 SCRIPT = """
 import json, numpy as np

@@ -73,7 +73,7 @@ def _run_blocks(block, params, states, max_steps, reals, axis, frictions, encode
     encoders = encoders or [Encoders()] * n
     if not (len(frictions) == len(encoders) == n):
         raise ParameterError("reals, frictions, encoders: must have the same length")
-    pp = np.ascontiguousarray(np.stack([plant_params(r, f, dt) for r, f in zip(reals, frictions)]))
+    pp = np.stack([plant_params(r, f, dt) for r, f in zip(reals, frictions)]).view(np.recarray)
     ps = np.zeros((n, 3, N_PLANT_STATE))
     resolution = np.array([e.resolution_array()[i] for e in encoders])
     stds = [np.array(tuple(e.noise_std), dtype=float) for e in encoders]

@@ -41,13 +41,24 @@ from ..params import (
 from .exponential import phi1, phi2
 from .presliding import Bristles, bristle_step, check_level, substeps_for
 
-# parameter row layout (per axis)
-P_MASS, P_DAMP, P_COULOMB, P_STATIC, P_VS, P_NSUB = 0, 1, 2, 3, 4, 5
-P_EXP, P_PHI1, P_PHI2 = 6, 7, 8  # exp(-lam h), phi1(lam h), phi2(lam h) for the sub-step h
-P_INV_MASS, P_LAM, P_H = 9, 10, 11  # 1/M, D/M, the sub-step h the constants above are for
-P_DT = 12  # the period they were made for (h = P_DT / P_NSUB)
-P_SIGMA0, P_SIGMA1 = 13, 14  # bristle stiffness (N/m) and damping (N s/m); 0, 0: rigid (no pre-sliding)
-N_PLANT_PARAMS = 15
+# the parameters of one axis (a plant is three: x, y, phi), in the axis' units (m or rad)
+PLANT = np.dtype([
+    ("mass", np.float64),               # M (kg, kg m^2)
+    ("damping", np.float64),            # D (N s/m, N m s/rad)
+    ("coulomb", np.float64),            # F_c, the sliding level (N, N m)
+    ("static", np.float64),             # F_s >= F_c, the breakaway level (N, N m)
+    ("stribeck_velocity", np.float64),  # v_s (m/s, rad/s)
+    ("substeps", np.int64),             # n, sub-steps per period
+    ("step_exp", np.float64),           # exp(-lam h) for the sub-step h (1)
+    ("step_phi1", np.float64),          # phi1(lam h) (1)
+    ("step_phi2", np.float64),          # phi2(lam h) (1)
+    ("inv_mass", np.float64),           # 1/M (1/kg, 1/(kg m^2))
+    ("rate", np.float64),               # lam = D/M (1/s)
+    ("substep", np.float64),            # h (s): the sub-step the constants above are for
+    ("period", np.float64),             # dt (s) they were made for, h = dt / n
+    ("bristle_stiffness", np.float64),  # sigma0 (N/m, N m/rad); 0: rigid (no pre-sliding)
+    ("bristle_damping", np.float64),    # sigma1 (N s/m, N m s/rad)
+], align=True)
 # state row layout
 S_POS, S_VEL = 0, 1
 S_BRISTLE = 2  # bristle deflection z (m or rad) of an axis with pre-sliding (ropod.plant.presliding)
@@ -80,20 +91,20 @@ def plant_axis_step(P, S, i, force, dt, structure=GENERIC):
 
     structure: :func:`plant_structure` of P (a compile-time constant), or GENERIC.
     """
-    if not has(structure, K_RIGID, P[i, P_SIGMA0] == 0.0):
+    if not has(structure, K_RIGID, P[i].bristle_stiffness == 0.0):
         presliding_axis_step(P, S, i, force, dt)
         return
     coulomb_only = has(structure, K_COULOMB, False)
-    inv_m = P[i, P_INV_MASS]  # products, not divisions, on the per-step path
-    lam = P[i, P_LAM]
-    fc = P[i, P_COULOMB]
-    fs = P[i, P_STATIC]
-    vs = P[i, P_VS]
-    nsub = 1 if has(structure, K_ONE_SUBSTEP, False) else int(P[i, P_NSUB])
-    # (dt compared with P_DT, not with P_H * nsub: that int-to-float round trip and product
+    inv_m = P[i].inv_mass  # products, not divisions, on the per-step path
+    lam = P[i].rate
+    fc = P[i].coulomb
+    fs = P[i].static
+    vs = P[i].stribeck_velocity
+    nsub = 1 if has(structure, K_ONE_SUBSTEP, False) else P[i].substeps
+    # (dt compared with the period, not with the sub-step * nsub: that int-to-float round trip and product
     # headed the dependency chain of every axis-step)
-    h = P[i, P_H] if dt == P[i, P_DT] else dt / nsub
-    exact_h = h == P[i, P_H]
+    h = P[i].substep if dt == P[i].period else dt / nsub
+    exact_h = h == P[i].substep
     x = S[i, S_POS]
     v = S[i, S_VEL]
     for _ in range(nsub):
@@ -125,7 +136,7 @@ def plant_axis_step(P, S, i, force, dt, structure=GENERIC):
                     t_left -= t_stop
                     continue
             if t_left == h and exact_h:
-                x, v = _slide(x, v, accel, lam, h, P[i, P_EXP], P[i, P_PHI1], P[i, P_PHI2])
+                x, v = _slide(x, v, accel, lam, h, P[i].step_exp, P[i].step_phi1, P[i].step_phi2)
             else:
                 z = lam * t_left
                 x, v = _slide(x, v, accel, lam, t_left, math.exp(-z), phi1(z), phi2(z))
@@ -142,9 +153,9 @@ def presliding_axis_step(P, S, i, force, dt):
     (1) M (v1 - v0) = h F - D h v1 - (I0 + I1 v1), solved for v1; x1 = x0 + h v1.
     The rate of (L1) is frozen at |v0|, then at (|v0| + |v1|)/2.
     """
-    mass = P[i, P_MASS]
-    damping = P[i, P_DAMP]
-    nsub = int(P[i, P_NSUB])
+    mass = P[i].mass
+    damping = P[i].damping
+    nsub = P[i].substeps
     h = dt / nsub
     x = S[i, S_POS]
     v = S[i, S_VEL]
@@ -154,8 +165,8 @@ def presliding_axis_step(P, S, i, force, dt):
         v1 = v
         z1 = z
         for _ in range(2):  # predictor, corrector
-            level = friction_level(P[i, P_COULOMB], P[i, P_STATIC], P[i, P_VS], speed)
-            cz, dz, impulse0, impulse1 = bristle_step(P[i, P_SIGMA0], P[i, P_SIGMA1], level, z, speed, h)
+            level = friction_level(P[i].coulomb, P[i].static, P[i].stribeck_velocity, speed)
+            cz, dz, impulse0, impulse1 = bristle_step(P[i].bristle_stiffness, P[i].bristle_damping, level, z, speed, h)
             v1 = (mass * v + h * force - impulse0) / (mass + h * damping + impulse1)
             z1 = cz + dz * v1
             speed = 0.5 * (abs(v) + abs(v1))
@@ -175,11 +186,11 @@ def plant_step(P, S, force, dt, structure=GENERIC):
 
 
 def plant_structure(P: np.ndarray) -> int:
-    """What every plant of a packed (..., 3, N_PLANT_PARAMS) array has in common, as one int."""
+    """What every plant of an array of :data:`PLANT` records (..., 3) has in common, as one int."""
     P = np.asarray(P)
-    return (int(bool(np.all(P[..., P_STATIC] == P[..., P_COULOMB]))) << K_COULOMB
-            | int(bool(np.all(P[..., P_NSUB] == 1.0))) << K_ONE_SUBSTEP
-            | int(bool(np.all(P[..., P_SIGMA0] == 0.0))) << K_RIGID)
+    return (int(bool(np.all(P["static"] == P["coulomb"]))) << K_COULOMB
+            | int(bool(np.all(P["substeps"] == 1))) << K_ONE_SUBSTEP
+            | int(bool(np.all(P["bristle_stiffness"] == 0.0))) << K_RIGID)
 
 
 @dataclass(frozen=True)
@@ -210,8 +221,8 @@ class FrictionCurve:
 
 
 def plant_params(real: RobotParams, friction: dict[str, FrictionCurve] | None = None,
-                 dt: float = 1e-3, substeps: int | None = None) -> np.ndarray:
-    """Pack the three axes into the kernel's parameter array (3, N_PLANT_PARAMS)."""
+                 dt: float = 1e-3, substeps: int | None = None) -> np.recarray:
+    """The three axes as the kernel's parameters: (3,) :data:`PLANT` records (x, y, phi)."""
     check_positive("dt", dt)
     friction = friction or {}
     # an unknown key (e.g. "theta" for "phi") was silently ignored, leaving that
@@ -219,7 +230,7 @@ def plant_params(real: RobotParams, friction: dict[str, FrictionCurve] | None = 
     for name in friction:
         if name not in AXES:
             raise ParameterError(f"friction[{name!r}]: axis must be one of {AXES}")
-    pp = np.zeros((3, N_PLANT_PARAMS))
+    pp = np.zeros(3, PLANT).view(np.recarray)  # attribute access without numba too
     for i, name in enumerate(AXES):
         ax: AxisParams = real.axis(name)
         curve = friction.get(name, FrictionCurve())
@@ -263,7 +274,7 @@ class DecoupledPlant:
         """Positions, velocities and bristle deflections (m, m, rad; 0 on rigid axes)."""
         self.state[:, S_POS] = position
         self.state[:, S_VEL] = velocity
-        self.state[:, S_BRISTLE] = np.where(self.params[:, P_SIGMA0] > 0.0, deflection, 0.0)
+        self.state[:, S_BRISTLE] = np.where(self.params.bristle_stiffness > 0.0, deflection, 0.0)
 
     @property
     def position(self) -> np.ndarray:

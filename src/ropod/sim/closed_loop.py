@@ -62,6 +62,7 @@ from ..params import ParameterError, RobotParams, check_positive
 from ..plant import omni as _omni
 from ..plant.decoupled import (
     N_PLANT_STATE,
+    PLANT,
     S_POS,
     S_VEL,
     DecoupledPlant,
@@ -390,8 +391,8 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
                    *, encoders: Encoders | None = None) -> BatchResult:
     """Simulate B robots (same operator and horizon) over the one kernel, in parallel.
 
-    reals: B plant parameter sets, or a packed (B, 3, N_PLANT_PARAMS) array
-    (see :func:`ropod.plant.decoupled.plant_params`). configs: one config for
+    reals: B plant parameter sets, or a (B, 3) array of
+    :data:`ropod.plant.decoupled.PLANT` records (see :func:`ropod.plant.decoupled.plant_params`). configs: one config for
     all, or B configs sharing dt and wheel geometry. Encoder noise is not
     applied in batches (use :func:`simulate` for noisy single runs).
 
@@ -416,9 +417,12 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
         raise ParameterError("configs: all must have the same number of wheels (geometry or wheel_nominal)")
     cW = np.stack(tables).view(np.recarray)  # one table per robot: its last fields are the robot's outputs
     if isinstance(reals, np.ndarray):
-        pP = np.ascontiguousarray(reals, dtype=float)
+        if reals.dtype != PLANT or reals.ndim != 2 or reals.shape[1] != 3:
+            raise ParameterError(f"reals: an array must be (B, 3) PLANT records (plant_params of each "
+                                 f"robot, stacked), not {reals.dtype} {reals.shape}")
+        pP = np.ascontiguousarray(reals).view(np.recarray)
     else:
-        pP = np.stack([plant_params(r, dt=dt) for r in reals])
+        pP = np.stack([plant_params(r, dt=dt) for r in reals]).view(np.recarray)
     if cP.shape[0] == 1 and pP.shape[0] > 1:
         cP, cW = np.repeat(cP, pP.shape[0]).view(np.recarray), np.repeat(cW, pP.shape[0], axis=0).view(np.recarray)
     if cP.shape[0] != pP.shape[0]:
