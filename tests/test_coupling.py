@@ -50,7 +50,7 @@ def test_simulate_accepts_omni_params_and_leaves_a_given_plant_alone():
     a = simulate(None, op, 1.0, plant=base)
     b = simulate(None, op, 1.0, plant=base.params_obj)
     np.testing.assert_array_equal(a.position, b.position)  # same kernel, same inputs: bit-identical
-    assert np.all(base.state == 0.0)
+    assert base.state.tobytes() == bytes(base.state.nbytes)  # not moved: every field still zero
     cols = a.signals()
     assert {"world_X_m", "world_Y_m", "world_yaw_rad"} <= set(cols)
 

@@ -33,7 +33,7 @@ def test_identification_leaves_the_given_plant_alone_and_is_reproducible():
     base = cp.coupled_base((1.2, 0.8, 1.0))
     a, b = identify_wheels(base), identify_wheels(base.params_obj)
     np.testing.assert_array_equal(a.forces, b.forces)  # same kernel, same inputs: bit-identical
-    assert np.all(base.state == 0.0)
+    assert base.state.tobytes() == bytes(base.state.nbytes)  # not moved: every field still zero
     assert identified_nominal(base) == a.nominal()
     config = fixed_config(base, safety=False, identification=a)
     assert config.wheel_nominal == a.nominal() and config.geometry is None

@@ -42,11 +42,7 @@ NJIT_DECORATORS = {"njit", "njit_kernel", "njit_inline", "njit_parallel", "njit_
 # lead removes a module from this list when that branch is merged (the test below then
 # keeps it clean). Relative to src/ropod. (kinematics.py and plant/presliding.py, converted
 # by the same branch as the plants, have no table to list.)
-NOT_YET_CONVERTED = {
-    # the plants' states (the decoupled plant's and the omni plant's, which the closed loop shares)
-    "plant/decoupled.py",
-    "plant/omni.py",
-}
+NOT_YET_CONVERTED: set[str] = set()
 
 
 def _integral_literal(node: ast.AST) -> bool:

@@ -21,7 +21,7 @@ from ropod.kinematics import OmniGeometry
 from ropod.params import TABLE_I, AxisParams, ParameterError, RobotParams
 from ropod.plant.decoupled import DecoupledPlant
 from ropod.plant.omni import (
-    N_OMNI_STATE,
+    OMNI_STATE,
     OmniParams,
     OmniPlant,
     WheelFriction,
@@ -227,7 +227,7 @@ def test_stick_at_rest_below_static_for_60_s(name, base):
     omni = OmniPlant(base, DT)
     pos, vel = run(omni, wrench, len(wrench))
     assert np.all(pos == 0.0) and np.all(vel == 0.0)
-    assert np.all(omni.state[:, 2] == 0.0)  # rim speeds exactly 0: no creep
+    assert np.all(omni.state.rim == 0.0)  # rim speeds exactly 0: no creep
 
 
 def test_breakaway_just_above_threshold_along_x():
@@ -404,7 +404,7 @@ def test_reset_sets_consistent_rim_speeds():
     omni.reset(position=(1.0, 2.0, 0.5), velocity=(0.3, -0.2, 0.4))
     assert omni.rim_speed == pytest.approx(GEOMETRY.rim_speeds([0.3, -0.2, 0.4]), abs=1e-16)
     assert omni.world_pose.tolist() == [1.0, 2.0, 0.5]
-    assert omni.state.shape == (3, N_OMNI_STATE)
+    assert omni.state.shape == (1,) and omni.state.dtype == OMNI_STATE  # one record
     assert omni.energy == pytest.approx(0.5 * (MASS * 0.13 + INERTIA * 0.16))
 
 

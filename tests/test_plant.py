@@ -385,7 +385,7 @@ def test_reset_restores_state():
     assert np.array_equal(plant.position, [1.0, 2.0, 3.0])
     assert np.array_equal(plant.velocity, [0.1, 0.2, 0.3])
     plant.reset()
-    assert not plant.state.any()
+    assert plant.state.tobytes() == bytes(plant.state.nbytes)  # every field zero
 
 
 # --------------------------------------------------------------------------
@@ -400,7 +400,7 @@ def test_step_rejects_bad_force(force):
     plant = DecoupledPlant(REAL)
     with pytest.raises(ParameterError, match="force"):
         plant.step(force)
-    assert not plant.state.any()  # and nothing was integrated
+    assert plant.state.tobytes() == bytes(plant.state.nbytes)  # and nothing was integrated
 
 
 def test_static_below_coulomb_raises_naming_the_parameter():

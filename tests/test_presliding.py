@@ -17,13 +17,12 @@ from conftest import DT
 from ropod.kinematics import OmniGeometry
 from ropod.params import AXES, TABLE_I, AxisParams, ParameterError, RobotParams
 from ropod.plant.decoupled import (
-    K_RIGID,
+    PlantStructure,
     DecoupledPlant,
     FrictionCurve,
     plant_params,
     plant_structure,
 )
-from ropod.plant.omni import S_BRISTLE as S_OMNI_BRISTLE
 from ropod.plant.omni import OmniParams, OmniPlant, WheelFriction
 from ropod.plant.presliding import (
     DAMPING_RATIO_RANGE,
@@ -193,10 +192,10 @@ def test_off_is_rigid_and_structure_says_so():
     """Without bristles the packed columns are zero and the batch structure prunes the path."""
     rigid = plant_params(REAL)
     assert not rigid.bristle_stiffness.any()
-    assert plant_structure(rigid) >> K_RIGID & 1 == 1
+    assert plant_structure(rigid) >> PlantStructure.RIGID & 1 == 1
     soft = plant_params(REAL, {"y": FrictionCurve(bristles=Bristles(1e5, 100.0))})
     assert soft.bristle_stiffness.tolist() == [0.0, 1e5, 0.0]
-    assert plant_structure(soft) >> K_RIGID & 1 == 0
+    assert plant_structure(soft) >> PlantStructure.RIGID & 1 == 0
 
 
 def test_bad_bristles_are_named():
@@ -280,7 +279,7 @@ def test_omni_static_deflection_per_wheel():
     for _ in range(3000):
         plant.step(wrench)
     J = np.asarray(rigid.params_obj.geometry.twist_to_rim)
-    np.testing.assert_allclose(plant.state[:, S_OMNI_BRISTLE], np.linalg.solve(J.T, wrench) / 1e5, rtol=1e-9)
+    np.testing.assert_allclose(plant.state.bristle[0, :3], np.linalg.solve(J.T, wrench) / 1e5, rtol=1e-9)
     np.testing.assert_allclose(plant.velocity, 0.0, atol=1e-12)
 
 
@@ -301,7 +300,7 @@ def test_four_wheel_static_deflection_and_steady_sliding_per_wheel():
     for _ in range(3000):
         plant.step(wrench)
     # equilibrium to rounding after 3 s of a critically damped ~50 Hz bristle mode
-    np.testing.assert_allclose(J.T @ (stiffness * plant.state[:4, S_OMNI_BRISTLE]), wrench, rtol=1e-9)
+    np.testing.assert_allclose(J.T @ (stiffness * plant.state.bristle[0, :4]), wrench, rtol=1e-9)
     np.testing.assert_allclose(plant.velocity, 0.0, atol=1e-12)
     nu = np.array([0.2, 0.3, 0.0])
     expected = plant.params_obj.body_damping @ nu + J.T @ (np.array([w.coulomb for w in wheels]) * np.sign(J @ nu))

@@ -18,8 +18,7 @@ import numpy as np
 from .._jit import njit_parallel, prange
 from ..params import ParameterError, RobotParams
 from ..plant.decoupled import (
-    N_PLANT_STATE,
-    S_POS,
+    PLANT_STATE,
     FrictionCurve,
     plant_axis_step,
     plant_params,
@@ -55,7 +54,7 @@ def _quick_mass_block(QP, QS, pp, ps, axis, noise, resolution, max_force, dt, pe
         for j in range(n_steps):
             if s.status != Status.RUNNING or k0 + j >= p.max_steps + 1:
                 break
-            x = quantise(ps[b, axis, S_POS] + noise[b, j], resolution[b])
+            x = quantise(ps[b].position[axis] + noise[b, j], resolution[b])
             f = clip(quick_mass_period(p, s, x), max_force)
             plant_axis_step(pp[b], ps[b], axis, f, dt)
             periods[b] += 1
@@ -74,7 +73,7 @@ def _run_blocks(block, params, states, max_steps, reals, axis, frictions, encode
     if not (len(frictions) == len(encoders) == n):
         raise ParameterError("reals, frictions, encoders: must have the same length")
     pp = np.stack([plant_params(r, f, dt) for r, f in zip(reals, frictions)]).view(np.recarray)
-    ps = np.zeros((n, 3, N_PLANT_STATE))
+    ps = np.zeros(n, PLANT_STATE).view(np.recarray)  # each robot's plant state record
     resolution = np.array([e.resolution_array()[i] for e in encoders])
     stds = [np.array(tuple(e.noise_std), dtype=float) for e in encoders]
     rngs = [np.random.default_rng(e.seed) if s.any() else None for e, s in zip(encoders, stds)]
@@ -120,7 +119,7 @@ def _tracking_block(TP, TS, pp, ps, axis, noise, resolution, max_force, dt, peri
         for j in range(n_steps):
             if s.status != Status.RUNNING or k0 + j >= p.max_steps + 1:
                 break
-            x = quantise(ps[b, axis, S_POS] + noise[b, j], resolution[b])
+            x = quantise(ps[b].position[axis] + noise[b, j], resolution[b])
             f = clip(tracking_period(p, s, x), max_force)
             plant_axis_step(pp[b], ps[b], axis, f, dt)
             periods[b] += 1

@@ -67,7 +67,7 @@ from ..analysis.fit import Estimate, LineFit, fit_line
 from ..control.controller import ControllerConfig
 from ..control.wheel_nominal import WheelNominal
 from ..params import TABLE_III, ParameterError, RobotParams, check_positive
-from ..plant.omni import S_POS, OmniParams, OmniPlant, omni_step
+from ..plant.omni import OmniParams, OmniPlant, omni_step
 from ..plant.sensors import Encoders, quantise
 from .common import IdentificationError, check_level
 
@@ -148,13 +148,13 @@ def wheel_run(wP, S, J, wheel, speed, gains, dt, n_ramp, n_settle, n_window, res
     rim_f[:] = 0.0
     window[:] = 0.0
     for i in range(3):
-        meas[i] = quantise(S[i, S_POS], resolution[i])
+        meas[i] = quantise(S[0].position[i], resolution[i])
     for j in range(3):
         rim_prev[j] = J[j, 0] * meas[0] + J[j, 1] * meas[1] + J[j, 2] * meas[2]
         p_ref[j] = rim_prev[j]
     for k in range(2 * n_ramp + n_settle + n_window):
         for i in range(3):
-            meas[i] = quantise(S[i, S_POS], resolution[i])
+            meas[i] = quantise(S[0].position[i], resolution[i])
         for j in range(3):
             rim[j] = J[j, 0] * meas[0] + J[j, 1] * meas[1] + J[j, 2] * meas[2]
         wheel_period(k, speed, n_ramp, n_settle, n_window, rim, rim_prev, rim_f, p_ref, wheel, gains, dt, f,
@@ -182,7 +182,7 @@ def twist_run(wP, S, J, W2F, direction, speed, gains, dt, n_ramp, n_settle, n_wi
     n = J.shape[0]
     out[:] = 0.0
     for i in range(3):
-        meas[i] = quantise(S[i, S_POS], resolution[i])
+        meas[i] = quantise(S[0].position[i], resolution[i])
         prev[i] = meas[i]
         ref[i] = meas[i]
         vel_f[i] = 0.0
@@ -190,7 +190,7 @@ def twist_run(wP, S, J, W2F, direction, speed, gains, dt, n_ramp, n_settle, n_wi
     for k in range(2 * n_ramp + n_hold):
         v = wheel_reference(k, speed, n_ramp, n_hold)
         for i in range(3):
-            meas[i] = quantise(S[i, S_POS], resolution[i])
+            meas[i] = quantise(S[0].position[i], resolution[i])
             vel_f[i] = gains[i, 2] * vel_f[i] + (1.0 - gains[i, 2]) * (meas[i] - prev[i]) / dt
             prev[i] = meas[i]
             ref[i] += direction[i] * v * dt

@@ -26,10 +26,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 
-from .._jit import GENERIC, has, njit_inline
+from .._jit import GENERIC, entry_point, has, njit_inline, njit_kernel
 from ..params import (
     AXES,
     AxisParams,
@@ -59,14 +60,18 @@ PLANT = np.dtype([
     ("bristle_stiffness", np.float64),  # sigma0 (N/m, N m/rad); 0: rigid (no pre-sliding)
     ("bristle_damping", np.float64),    # sigma1 (N s/m, N m s/rad)
 ], align=True)
-# state row layout
-S_POS, S_VEL = 0, 1
-S_BRISTLE = 2  # bristle deflection z (m or rad) of an axis with pre-sliding (ropod.plant.presliding)
-N_PLANT_STATE = 3
-# kernel structure (ropod._jit.has): what a batch's plants have in common
-K_COULOMB = 0  # no axis has a Stribeck curve (static == coulomb): no mid-step friction level
-K_ONE_SUBSTEP = 1  # every axis steps in one sub-step
-K_RIGID = 2  # no axis has pre-sliding bristles: exact stick-slip only
+# the plant's state: one record, held as an array of shape (1,) (the kernels read ``state[0]``)
+PLANT_STATE = np.dtype([
+    ("position", np.float64, (3,)),  # x, y, phi (m, m, rad)
+    ("velocity", np.float64, (3,)),  # (m/s, m/s, rad/s)
+    ("bristle", np.float64, (3,)),   # bristle deflection z of an axis with pre-sliding (m, m, rad; ropod.plant.presliding)
+], align=True)
+class PlantStructure(IntEnum):
+    """Bit positions of what every plant of a batch has in common (``ropod._jit.has``)."""
+
+    COULOMB = 0       # no axis has a Stribeck curve (static == coulomb): no mid-step friction level
+    ONE_SUBSTEP = 1   # every axis steps in one sub-step
+    RIGID = 2         # no axis has pre-sliding bristles: exact stick-slip only
 
 
 @njit_inline
@@ -87,26 +92,26 @@ def _slide(x, v, accel, lam, t, e, p1, p2):
 
 @njit_inline
 def plant_axis_step(P, S, i, force, dt, structure=GENERIC):
-    """Advance axis ``i`` (row of P, S) by ``dt`` under constant applied ``force``.
+    """Advance axis ``i`` (P[i], of the state record S) by ``dt`` under constant applied ``force``.
 
     structure: :func:`plant_structure` of P (a compile-time constant), or GENERIC.
     """
-    if not has(structure, K_RIGID, P[i].bristle_stiffness == 0.0):
+    if not has(structure, PlantStructure.RIGID, P[i].bristle_stiffness == 0.0):
         presliding_axis_step(P, S, i, force, dt)
         return
-    coulomb_only = has(structure, K_COULOMB, False)
+    coulomb_only = has(structure, PlantStructure.COULOMB, False)
     inv_m = P[i].inv_mass  # products, not divisions, on the per-step path
     lam = P[i].rate
     fc = P[i].coulomb
     fs = P[i].static
     vs = P[i].stribeck_velocity
-    nsub = 1 if has(structure, K_ONE_SUBSTEP, False) else P[i].substeps
+    nsub = 1 if has(structure, PlantStructure.ONE_SUBSTEP, False) else P[i].substeps
     # (dt compared with the period, not with the sub-step * nsub: that int-to-float round trip and product
     # headed the dependency chain of every axis-step)
     h = P[i].substep if dt == P[i].period else dt / nsub
     exact_h = h == P[i].substep
-    x = S[i, S_POS]
-    v = S[i, S_VEL]
+    x = S.position[i]
+    v = S.velocity[i]
     for _ in range(nsub):
         t_left = h
         while t_left > 0.0:
@@ -141,8 +146,8 @@ def plant_axis_step(P, S, i, force, dt, structure=GENERIC):
                 z = lam * t_left
                 x, v = _slide(x, v, accel, lam, t_left, math.exp(-z), phi1(z), phi2(z))
             t_left = 0.0
-    S[i, S_POS] = x
-    S[i, S_VEL] = v
+    S.position[i] = x
+    S.velocity[i] = v
 
 
 @njit_inline
@@ -157,9 +162,9 @@ def presliding_axis_step(P, S, i, force, dt):
     damping = P[i].damping
     nsub = P[i].substeps
     h = dt / nsub
-    x = S[i, S_POS]
-    v = S[i, S_VEL]
-    z = S[i, S_BRISTLE]
+    x = S.position[i]
+    v = S.velocity[i]
+    z = S.bristle[i]
     for _ in range(nsub):
         speed = abs(v)
         v1 = v
@@ -173,24 +178,31 @@ def presliding_axis_step(P, S, i, force, dt):
         x += h * v1
         v = v1
         z = z1
-    S[i, S_POS] = x
-    S[i, S_VEL] = v
-    S[i, S_BRISTLE] = z
+    S.position[i] = x
+    S.velocity[i] = v
+    S.bristle[i] = z
 
 
 @njit_inline
-def plant_step(P, S, force, dt, structure=GENERIC):
-    """Advance all three axes (rows of ``P``/``S``) under ``force[3]``."""
+def plant_step(P, state, force, dt, structure=GENERIC):
+    """Advance all three axes (``P``, the state record ``state[0]``) under ``force[3]``."""
+    S = state[0]
     for i in range(3):
         plant_axis_step(P, S, i, force[i], dt, structure)
+
+
+@njit_kernel
+def plant_step_cached(P, state, force, dt):
+    """:func:`plant_step` for a caller in Python (its structure the generic one), cached on disk."""
+    plant_step(P, state, force, dt)
 
 
 def plant_structure(P: np.ndarray) -> int:
     """What every plant of an array of :data:`PLANT` records (..., 3) has in common, as one int."""
     P = np.asarray(P)
-    return (int(bool(np.all(P["static"] == P["coulomb"]))) << K_COULOMB
-            | int(bool(np.all(P["substeps"] == 1))) << K_ONE_SUBSTEP
-            | int(bool(np.all(P["bristle_stiffness"] == 0.0))) << K_RIGID)
+    return (int(bool(np.all(P["static"] == P["coulomb"]))) << PlantStructure.COULOMB
+            | int(bool(np.all(P["substeps"] == 1))) << PlantStructure.ONE_SUBSTEP
+            | int(bool(np.all(P["bristle_stiffness"] == 0.0))) << PlantStructure.RIGID)
 
 
 @dataclass(frozen=True)
@@ -267,30 +279,35 @@ class DecoupledPlant:
         self.real = real
         self.dt = float(dt)
         self.params = plant_params(real, friction, dt, substeps)
-        self.state = np.zeros((3, N_PLANT_STATE))
+        self.state = np.zeros(1, PLANT_STATE).view(np.recarray)  # attribute access without numba too
+        self._step = None
 
     def reset(self, position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0),
               deflection=(0.0, 0.0, 0.0)) -> None:
         """Positions, velocities and bristle deflections (m, m, rad; 0 on rigid axes)."""
-        self.state[:, S_POS] = position
-        self.state[:, S_VEL] = velocity
-        self.state[:, S_BRISTLE] = np.where(self.params.bristle_stiffness > 0.0, deflection, 0.0)
+        self.state.position[0] = position
+        self.state.velocity[0] = velocity
+        self.state.bristle[0] = np.where(self.params.bristle_stiffness > 0.0, deflection, 0.0)
 
     @property
     def position(self) -> np.ndarray:
-        return self.state[:, S_POS].copy()
+        return self.state.position[0].copy()
 
     @property
     def velocity(self) -> np.ndarray:
-        return self.state[:, S_VEL].copy()
+        return self.state.velocity[0].copy()
 
     @property
     def deflection(self) -> np.ndarray:
         """Bristle deflection per axis (m, m, rad); 0 on rigid axes."""
-        return self.state[:, S_BRISTLE].copy()
+        return self.state.bristle[0].copy()
 
     def step(self, force) -> None:
         f = np.asarray(force, dtype=float)
         if f.shape != (3,) or not np.all(np.isfinite(f)):
             raise ParameterError(f"force = {force!r}: must be three finite values")
-        plant_step(self.params, self.state, f, self.dt)
+        if not (f.flags.c_contiguous and f.flags.writeable):  # the entry point's exact array type
+            f = np.array(f)
+        if self._step is None:  # the compiled entry, without the dispatcher's typing of the records
+            self._step = entry_point(plant_step_cached, self.params, self.state, f, self.dt)
+        self._step(self.params, self.state, f, self.dt)

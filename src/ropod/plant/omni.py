@@ -101,7 +101,7 @@ rounding. Approximations, all bounded by one sub-step:
 * the Coriolis split is first order in ``h`` (only with ``coriolis``), and its
   holding impulse on wheels at rest is not checked against their static level;
 * after 12 events in one sub-step the rest of it runs in the current mode
-  without event detection (counted in ``S[0, S_DIAG]``; never seen in tests).
+  without event detection (counted in the state's ``event_cap``; never seen in tests).
 
 Reduction to eq. (1) (equal wheels, the symmetric layout of
 :class:`OmniGeometry`, tangential wheels at centre distance R): the body
@@ -129,15 +129,17 @@ power-equivalent level ``sum_j c_j |J_j e|`` along each axis e), and the tests
 check the reduction exactly where it holds: viscous on all axes (without the
 Coriolis term, which eq. (1) lacks), Coulomb along x and yaw.
 
-State (rows i of ``S``, shape (max(3, n), N_OMNI_STATE)):
-``S[i, S_POS]`` body-axis position x, y, phi (m, m, rad; integrals of the
-body twist, as eq. (1) and the controller assume), ``S[i, S_VEL]`` body twist
-(m/s, m/s, rad/s; derived, ``J+ s``), ``S[j, S_RIM]`` rim speed of wheel j
+State (one :data:`OMNI_STATE` record, held as an array of shape (1,); the kernels
+call it ``S``, units in its field comments):
+``S.position[i]`` body-axis position x, y, phi (m, m, rad; integrals of the
+body twist, as eq. (1) and the controller assume), ``S.velocity[i]`` body twist
+(m/s, m/s, rad/s; derived, ``J+ s``), ``S.rim[j]`` rim speed of wheel j
 (m/s; *authoritative*: set both through :func:`omni_set_velocity`),
-``S[i, S_WORLD]`` world pose X, Y, yaw (m, m, rad; SE(2) exponential of each
-sub-step's body increment, exact for a constant twist), ``S[:, S_DIAG]``
-counters: event cap reached, no consistent mode found (fell back to all rest
-wheels stuck), stop events.
+``S.world[i]`` world pose X, Y, yaw (m, m, rad; SE(2) exponential of each
+sub-step's body increment, exact for a constant twist), the counters
+``event_cap`` (event cap reached), ``no_mode`` (no consistent mode found: fell back to
+all rest wheels stuck) and ``stop_events``; the other per-wheel fields are a step's
+scratch.
 
 Pre-sliding (optional, ``WheelFriction.bristles``). Each wheel's drive friction
 is then the LuGre bristle model of :mod:`ropod.plant.presliding` instead of the
@@ -152,7 +154,7 @@ at rest under a wrench W the deflections are ``z = K^-1 J^-T W``. More than thre
 wheels solve the same balance for the twist, ``(M_b + h D_b + J^T diag(I1) J) nu1 =
 M_b nu0 + h W - J^T I0`` (O1), and at rest ``z = J (J^T K J)^-1 W``. All the
 wheels have bristles or none; with bristles ``static == coulomb``.
-``S[j, S_BRISTLE]`` holds the deflection of wheel j (m).
+``S.bristle[j]`` holds the deflection of wheel j (m).
 
 Not modelled: roller Coulomb friction (it would add three more set-valued
 contacts on a 3-DOF body, so stuck sets could be redundant), wheel inertia,
@@ -169,7 +171,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .._jit import njit_inline, njit_kernel, njit_step
+from .._jit import entry_point, njit_inline, njit_kernel, njit_step
 from ..kinematics import OmniGeometry, se2_step
 from ..params import (
     AxisParams,
@@ -215,12 +217,22 @@ OMNI = np.dtype([
 ], align=True)
 
 
-# state layout (columns; rows: body axes for POS, VEL, WORLD, DIAG, wheels for the others)
-S_POS, S_VEL, S_RIM, S_WORLD, S_DIAG = 0, 1, 2, 3, 4
-S_BRISTLE = 5  # bristle deflection of wheel j (m), with pre-sliding
-S_FORCE, S_SIGN, S_ACC, S_WORK = 6, 7, 8, 9  # per-wheel scratch of a step (f_j, sigma_j, a_j, work)
-N_OMNI_STATE = 10
-D_EVENT_CAP, D_NO_MODE, D_EVENTS = 0, 1, 2  # rows of the S_DIAG column
+# The omni kernel's state: one record for every wheel count (the wheel fields sized for
+# MAX_WHEELS, those beyond n never read), held as an array of shape (1,)
+OMNI_STATE = np.dtype([
+    ("position", np.float64, (3,)),   # body-axis position x, y, phi (m, m, rad): integral of the twist
+    ("velocity", np.float64, (3,)),   # body twist (m/s, m/s, rad/s) = J+ s
+    ("world", np.float64, (3,)),      # world pose X, Y, yaw (m, m, rad)
+    ("rim", np.float64, (_W,)),       # s_j, rim speed of wheel j (m/s): authoritative
+    ("bristle", np.float64, (_W,)),   # z_j, bristle deflection of wheel j (m), with pre-sliding
+    ("force", np.float64, (_W,)),     # a step's scratch: f_j, wheel-space applied force (N)
+    ("sign", np.float64, (_W,)),      #   sigma_j, the sign of wheel j's friction (1)
+    ("acc", np.float64, (_W,)),       #   a_j, rim accelerations (m/s^2), or a frozen bristle speed
+    ("work", np.float64, (_W,)),      #   a per-wheel work field
+    ("event_cap", np.int64),          # sub-steps that reached MAX_EVENTS events
+    ("no_mode", np.int64),            # times no consistent mode was found
+    ("stop_events", np.int64),        # wheels stopped by an event
+], align=True)
 MAX_EVENTS = 12
 BISECTION_STEPS = 60
 
@@ -243,8 +255,8 @@ def _modal_start(p, S, n, m):
             continue
         ms = 0.0
         for l in range(n):
-            ms += p.mass_wheel[j, l] * S[l, S_RIM]
-        force = S[j, S_FORCE] - S[j, S_SIGN] * p.coulomb[j]
+            ms += p.mass_wheel[j, l] * S.rim[l]
+        force = S.force[j] - S.sign[j] * p.coulomb[j]
         q0 += p.mode_rim[m, j, 0] * ms
         q1 += p.mode_rim[m, j, 1] * ms
         q2 += p.mode_rim[m, j, 2] * ms
@@ -273,19 +285,19 @@ def _rim_at(p, n, m, j, q0, q1, q2, g0, g1, g2, t):
 
 @njit_inline
 def _residual(p, S, n, j):
-    """Row j of (O2) left over at the accelerations S_ACC: f_j - D_w[j] s - M_w[j] a (N)."""
-    lam = S[j, S_FORCE]
+    """Row j of (O2) left over at the accelerations S.acc: f_j - D_w[j] s - M_w[j] a (N)."""
+    lam = S.force[j]
     for l in range(n):
-        lam -= p.damping_wheel[j, l] * S[l, S_RIM]
-    acc = p.mass_wheel[j, 0] * S[0, S_ACC]
+        lam -= p.damping_wheel[j, l] * S.rim[l]
+    acc = p.mass_wheel[j, 0] * S.acc[0]
     for l in range(1, n):
-        acc += p.mass_wheel[j, l] * S[l, S_ACC]
+        acc += p.mass_wheel[j, l] * S.acc[l]
     return lam - acc
 
 
 @njit_inline
 def _holds(p, S, n, m, static_tol):
-    """Whether every stuck wheel of mode m holds, |lambda_j| <= static_j, at the accelerations S_ACC.
+    """Whether every stuck wheel of mode m holds, |lambda_j| <= static_j, at the accelerations S.acc.
 
     Three wheels (J square): lambda_j is the residual of row j of (O2). More wheels: the
     stuck wheels carry the constraint wrench J^T r (r the residuals less the sliding
@@ -300,7 +312,7 @@ def _holds(p, S, n, m, static_tol):
     w1 = 0.0
     w2 = 0.0
     for j in range(n):
-        r = _residual(p, S, n, j) - S[j, S_SIGN] * p.coulomb[j]
+        r = _residual(p, S, n, j) - S.sign[j] * p.coulomb[j]
         w0 += p.twist_to_rim[j, 0] * r
         w1 += p.twist_to_rim[j, 1] * r
         w2 += p.twist_to_rim[j, 2] * r
@@ -315,7 +327,7 @@ def _holds(p, S, n, m, static_tol):
 
 @njit_inline
 def _consistent(p, S, n, m, static_tol):
-    """Whether mode m (free bitmask) with the signs S_SIGN is consistent at the current state.
+    """Whether mode m (free bitmask) with the signs S.sign is consistent at the current state.
 
     Free wheels at rest must accelerate along their sign; stuck wheels must hold (:func:`_holds`).
     """
@@ -323,14 +335,14 @@ def _consistent(p, S, n, m, static_tol):
     # free accelerations a_j = sum_k V[j,k] (g_k - mu_k q_k), zero for the stuck wheels
     for j in range(n):
         if (m >> j) & 1 == 0:
-            S[j, S_ACC] = 0.0
+            S.acc[j] = 0.0
             continue
         aj = (p.mode_rim[m, j, 0] * (g0 - p.mode_rate[m, 0] * q0)
               + p.mode_rim[m, j, 1] * (g1 - p.mode_rate[m, 1] * q1)
               + p.mode_rim[m, j, 2] * (g2 - p.mode_rate[m, 2] * q2))
-        if S[j, S_RIM] == 0.0 and not S[j, S_SIGN] * aj > 0.0:
+        if S.rim[j] == 0.0 and not S.sign[j] * aj > 0.0:
             return False
-        S[j, S_ACC] = aj
+        S.acc[j] = aj
     return _holds(p, S, n, m, static_tol)
 
 
@@ -338,7 +350,7 @@ def _consistent(p, S, n, m, static_tol):
 def _sign_of(S, j, rest, breaking, back):
     """sigma_j of a candidate: sign(s_j) when sliding, -1/+1 when breaking away, 0 when stuck."""
     if (rest >> j) & 1 == 0:
-        return 1.0 if S[j, S_RIM] > 0.0 else -1.0
+        return 1.0 if S.rim[j] > 0.0 else -1.0
     if (breaking >> j) & 1 == 0:
         return 0.0
     return -1.0 if (back >> j) & 1 else 1.0
@@ -355,19 +367,19 @@ def _popcount(bits):
 
 @njit_inline
 def _mode(p, S, n):
-    """Free-wheel bitmask m of the current state, its signs sigma_j into S_SIGN.
+    """Free-wheel bitmask m of the current state, its signs sigma_j into S.sign.
 
     Enumerates stuck subsets of the wheels at rest, largest first, then the
     break-away directions of the others; m = -1 if no candidate is consistent.
     """
     rest = 0
     for j in range(n):
-        if S[j, S_RIM] == 0.0:
+        if S.rim[j] == 0.0:
             rest |= 1 << j
     full = (1 << n) - 1
     if rest == 0:  # every wheel slides: the only candidate
         for j in range(n):
-            S[j, S_SIGN] = 1.0 if S[j, S_RIM] > 0.0 else -1.0
+            S.sign[j] = 1.0 if S.rim[j] > 0.0 else -1.0
         return full
     for n_stuck in range(n, -1, -1):
         for stuck in range(1 << n):
@@ -378,7 +390,7 @@ def _mode(p, S, n):
                 if back & ~breaking:
                     continue
                 for j in range(n):
-                    S[j, S_SIGN] = _sign_of(S, j, rest, breaking, back)
+                    S.sign[j] = _sign_of(S, j, rest, breaking, back)
                 if _consistent(p, S, n, full & ~stuck, 1.0):
                     return full & ~stuck
     return -1
@@ -395,32 +407,32 @@ def _advance(p, S, n, m, q0, q1, q2, g0, g1, g2, t):
     c, ic = _q_at(q2, g2, p.mode_rate[m, 2], t)
     for j in range(n):
         if (m >> j) & 1 == 0:
-            S[j, S_WORK] = 0.0
+            S.work[j] = 0.0
             continue  # stuck: s_j stays exactly 0
-        S[j, S_RIM] = p.mode_rim[m, j, 0] * a + p.mode_rim[m, j, 1] * b + p.mode_rim[m, j, 2] * c
-        S[j, S_WORK] = p.mode_rim[m, j, 0] * ia + p.mode_rim[m, j, 1] * ib + p.mode_rim[m, j, 2] * ic
-    dx = _rim_to_body(p, S, n, 0, S_WORK)
-    dy = _rim_to_body(p, S, n, 1, S_WORK)
-    dphi = _rim_to_body(p, S, n, 2, S_WORK)
-    S[0, S_POS] += dx
-    S[1, S_POS] += dy
-    S[2, S_POS] += dphi
+        S.rim[j] = p.mode_rim[m, j, 0] * a + p.mode_rim[m, j, 1] * b + p.mode_rim[m, j, 2] * c
+        S.work[j] = p.mode_rim[m, j, 0] * ia + p.mode_rim[m, j, 1] * ib + p.mode_rim[m, j, 2] * ic
+    dx = _rim_to_body(p, S.work, n, 0)
+    dy = _rim_to_body(p, S.work, n, 1)
+    dphi = _rim_to_body(p, S.work, n, 2)
+    S.position[0] += dx
+    S.position[1] += dy
+    S.position[2] += dphi
     return dx, dy, dphi
 
 
 @njit_inline
-def _rim_to_body(p, S, n, i, column):
-    """Body component i of J+ applied to the per-wheel column ``column`` of S."""
-    acc = p.rim_to_twist[i, 0] * S[0, column]
+def _rim_to_body(p, values, n, i):
+    """Body component i of J+ applied to the per-wheel ``values`` (a field of the state)."""
+    acc = p.rim_to_twist[i, 0] * values[0]
     for j in range(1, n):
-        acc += p.rim_to_twist[i, j] * S[j, column]
+        acc += p.rim_to_twist[i, j] * values[j]
     return acc
 
 
 @njit_inline
 def _world_update(S, dx, dy, dphi):
     """World pose += SE(2) exponential of the body increment (exact for a constant twist)."""
-    S[0, S_WORLD], S[1, S_WORLD], S[2, S_WORLD] = se2_step(S[0, S_WORLD], S[1, S_WORLD], S[2, S_WORLD],
+    S.world[0], S.world[1], S.world[2] = se2_step(S.world[0], S.world[1], S.world[2],
                                                            dx, dy, dphi)
 
 
@@ -428,12 +440,12 @@ def _world_update(S, dx, dy, dphi):
 def _twist_from_rim(p, S, n):
     # nu = J+ s  (O2)
     for i in range(3):
-        S[i, S_VEL] = _rim_to_body(p, S, n, i, S_RIM)
+        S.velocity[i] = _rim_to_body(p, S.rim, n, i)
 
 
 @njit_inline
 def _hold_projection(p, S, n, m, zero):
-    """s (in S_WORK) projected M_w-orthogonally onto the motions of mode m (wheels ``zero`` at rest).
+    """s (in S.work) projected M_w-orthogonally onto the motions of mode m (wheels ``zero`` at rest).
 
     Three wheels: s_F += M_FF^-1 M_FZ s_Z (M_FF^-1 = V V^T), then s_Z = 0. More wheels: the
     twist's projection onto the null space of the resting wheels' rows, s = V V^T M_w s.
@@ -442,18 +454,18 @@ def _hold_projection(p, S, n, m, zero):
         acc = 0.0
         for l in range(n):
             if n != 3 or (zero >> l) & 1:
-                acc += p.mass_wheel[j, l] * S[l, S_WORK]
-        S[j, S_ACC] = acc
+                acc += p.mass_wheel[j, l] * S.work[l]
+        S.acc[j] = acc
     w0 = 0.0
     w1 = 0.0
     w2 = 0.0
     for j in range(n):
-        w0 += p.mode_rim[m, j, 0] * S[j, S_ACC]
-        w1 += p.mode_rim[m, j, 1] * S[j, S_ACC]
-        w2 += p.mode_rim[m, j, 2] * S[j, S_ACC]
+        w0 += p.mode_rim[m, j, 0] * S.acc[j]
+        w1 += p.mode_rim[m, j, 1] * S.acc[j]
+        w2 += p.mode_rim[m, j, 2] * S.acc[j]
     for j in range(n):
         step = p.mode_rim[m, j, 0] * w0 + p.mode_rim[m, j, 1] * w1 + p.mode_rim[m, j, 2] * w2
-        S[j, S_WORK] = S[j, S_WORK] + step if n == 3 else step
+        S.work[j] = S.work[j] + step if n == 3 else step
 
 
 @njit_inline
@@ -468,21 +480,21 @@ def _coriolis(p, S, n, dphi, hold_rest=True):
     """
     zero = 0
     for j in range(n):
-        if hold_rest and S[j, S_RIM] == 0.0:
+        if hold_rest and S.rim[j] == 0.0:
             zero |= 1 << j
     c = math.cos(dphi)
     s = math.sin(dphi)
-    vx = S[0, S_VEL]
-    vy = S[1, S_VEL]
+    vx = S.velocity[0]
+    vy = S.velocity[1]
     vx, vy = c * vx + s * vy, -s * vx + c * vy
-    wz = S[2, S_VEL]
+    wz = S.velocity[2]
     for j in range(n):
-        S[j, S_WORK] = p.twist_to_rim[j, 0] * vx + p.twist_to_rim[j, 1] * vy + p.twist_to_rim[j, 2] * wz
+        S.work[j] = p.twist_to_rim[j, 0] * vx + p.twist_to_rim[j, 1] * vy + p.twist_to_rim[j, 2] * wz
     m = ((1 << n) - 1) & ~zero
     if zero != 0 and m != 0:
         _hold_projection(p, S, n, m, zero)
     for j in range(n):
-        S[j, S_RIM] = 0.0 if (zero >> j) & 1 else S[j, S_WORK]
+        S.rim[j] = 0.0 if (zero >> j) & 1 else S.work[j]
     _twist_from_rim(p, S, n)
 
 
@@ -497,7 +509,7 @@ def _stop_event(p, S, n, m, q0, q1, q2, g0, g1, g2, t_left):
     for j in range(n):
         if (m >> j) & 1 == 0:
             continue
-        sj = S[j, S_SIGN]
+        sj = S.sign[j]
         if sj * _rim_at(p, n, m, j, q0, q1, q2, g0, g1, g2, t_event) > 0.0:
             continue
         lo = 0.0
@@ -524,7 +536,7 @@ def _substep(p, S, n, h):
     while t_left > 0.0:
         m = _mode(p, S, n)
         if m < 0:
-            S[D_NO_MODE, S_DIAG] += 1.0
+            S.no_mode += 1
             break
         if m == 0:
             break  # all wheels stuck: the body is at rest for the rest of the sub-step
@@ -534,14 +546,14 @@ def _substep(p, S, n, h):
         if n_events < MAX_EVENTS:
             t_event, wheel = _stop_event(p, S, n, m, q0, q1, q2, g0, g1, g2, t_left)
         else:
-            S[D_EVENT_CAP, S_DIAG] += 1.0
+            S.event_cap += 1
         dx, dy, dphi = _advance(p, S, n, m, q0, q1, q2, g0, g1, g2, t_event)
         bx += dx
         by += dy
         bphi += dphi
         if wheel >= 0:
-            S[wheel, S_RIM] = 0.0
-            S[D_EVENTS, S_DIAG] += 1.0
+            S.rim[wheel] = 0.0
+            S.stop_events += 1
             n_events += 1
         t_left -= t_event
         if wheel < 0:
@@ -550,13 +562,14 @@ def _substep(p, S, n, h):
 
 
 @njit_step
-def omni_step(P, S, wrench, dt):
+def omni_step(P, state, wrench, dt):
     """Advance the base by ``dt`` s under the body wrench ``wrench[3]`` (N, N, N m) held constant.
 
-    P: the parameter record (:func:`omni_params`, read as ``P[0]``); S: state
-    (max(3, n), N_OMNI_STATE), see the module docstring. Allocation-free.
+    P: the parameter record (:func:`omni_params`, read as ``P[0]``); state: the
+    :data:`OMNI_STATE` record, read as ``state[0]`` (the module docstring). Allocation-free.
     """
     p = P[0]
+    S = state[0]
     n = p.n_wheels
     if p.bristle_stiffness[0] > 0.0:
         _presliding_step(p, S, n, wrench, dt)
@@ -565,7 +578,7 @@ def omni_step(P, S, wrench, dt):
     h = dt / nsub
     # f = J+^T W (O2), the wheel-space applied force, constant over the period
     for j in range(n):
-        S[j, S_FORCE] = (p.rim_to_twist[0, j] * wrench[0] + p.rim_to_twist[1, j] * wrench[1]
+        S.force[j] = (p.rim_to_twist[0, j] * wrench[0] + p.rim_to_twist[1, j] * wrench[1]
                          + p.rim_to_twist[2, j] * wrench[2])
     for _ in range(nsub):
         bx, by, bphi = _substep(p, S, n, h)
@@ -605,9 +618,9 @@ def _presliding_step(p, S, n, wrench, dt):
             dx, dy, dphi = _bristle_wheels3(p, S, wrench, h)
         else:
             dx, dy, dphi = _bristle_body(p, S, n, wrench, h)
-        S[0, S_POS] += dx
-        S[1, S_POS] += dy
-        S[2, S_POS] += dphi
+        S.position[0] += dx
+        S.position[1] += dy
+        S.position[2] += dphi
         _world_update(S, dx, dy, dphi)
         _twist_from_rim(p, S, n)
         if p.coriolis and dphi != 0.0:
@@ -625,8 +638,8 @@ def _bristle_wheels3(p, S, wrench, h):
     f0 = Ji[0, 0] * wrench[0] + Ji[1, 0] * wrench[1] + Ji[2, 0] * wrench[2]
     f1 = Ji[0, 1] * wrench[0] + Ji[1, 1] * wrench[1] + Ji[2, 1] * wrench[2]
     f2 = Ji[0, 2] * wrench[0] + Ji[1, 2] * wrench[1] + Ji[2, 2] * wrench[2]
-    s0 = (S[0, S_RIM], S[1, S_RIM], S[2, S_RIM])
-    z0 = (S[0, S_BRISTLE], S[1, S_BRISTLE], S[2, S_BRISTLE])
+    s0 = (S.rim[0], S.rim[1], S.rim[2])
+    z0 = (S.bristle[0], S.bristle[1], S.bristle[2])
     # M_w s0 + h f, the momentum side that does not depend on the bristles
     m0 = Mw[0, 0] * s0[0] + Mw[0, 1] * s0[1] + Mw[0, 2] * s0[2] + h * f0
     m1 = Mw[1, 0] * s0[0] + Mw[1, 1] * s0[1] + Mw[1, 2] * s0[2] + h * f1
@@ -645,8 +658,8 @@ def _bristle_wheels3(p, S, wrench, h):
         speed = (0.5 * (abs(s0[0]) + abs(s1[0])), 0.5 * (abs(s0[1]) + abs(s1[1])),
                  0.5 * (abs(s0[2]) + abs(s1[2])))
     for j in range(3):
-        S[j, S_RIM] = s1[j]
-        S[j, S_BRISTLE] = z1[j]
+        S.rim[j] = s1[j]
+        S.bristle[j] = z1[j]
     return (h * (Ji[0, 0] * s1[0] + Ji[0, 1] * s1[1] + Ji[0, 2] * s1[2]),
             h * (Ji[1, 0] * s1[0] + Ji[1, 1] * s1[1] + Ji[1, 2] * s1[2]),
             h * (Ji[2, 0] * s1[0] + Ji[2, 1] * s1[1] + Ji[2, 2] * s1[2]))
@@ -661,12 +674,12 @@ def _bristle_body(p, S, n, wrench, h):
     """
     Mb, Db, J = p.body_mass, p.body_damping, p.twist_to_rim
     # M_b nu0 + h W
-    m0 = h * wrench[0] + Mb[0, 0] * S[0, S_VEL] + Mb[0, 1] * S[1, S_VEL] + Mb[0, 2] * S[2, S_VEL]
-    m1 = h * wrench[1] + Mb[1, 0] * S[0, S_VEL] + Mb[1, 1] * S[1, S_VEL] + Mb[1, 2] * S[2, S_VEL]
-    m2 = h * wrench[2] + Mb[2, 0] * S[0, S_VEL] + Mb[2, 1] * S[1, S_VEL] + Mb[2, 2] * S[2, S_VEL]
+    m0 = h * wrench[0] + Mb[0, 0] * S.velocity[0] + Mb[0, 1] * S.velocity[1] + Mb[0, 2] * S.velocity[2]
+    m1 = h * wrench[1] + Mb[1, 0] * S.velocity[0] + Mb[1, 1] * S.velocity[1] + Mb[1, 2] * S.velocity[2]
+    m2 = h * wrench[2] + Mb[2, 0] * S.velocity[0] + Mb[2, 1] * S.velocity[1] + Mb[2, 2] * S.velocity[2]
     for j in range(n):
-        S[j, S_ACC] = abs(S[j, S_RIM])  # the speed the bristle rate is frozen at
-    nu = (S[0, S_VEL], S[1, S_VEL], S[2, S_VEL])
+        S.acc[j] = abs(S.rim[j])  # the speed the bristle rate is frozen at
+    nu = (S.velocity[0], S.velocity[1], S.velocity[2])
     for _ in range(2):  # predictor, corrector
         # M_b + h D_b + J^T diag(I1) J (upper triangle), M_b nu0 + h W - J^T I0
         a00, a01, a02 = Mb[0, 0] + h * Db[0, 0], Mb[0, 1] + h * Db[0, 1], Mb[0, 2] + h * Db[0, 2]
@@ -674,9 +687,9 @@ def _bristle_body(p, S, n, wrench, h):
         b0, b1, b2 = m0, m1, m2
         for j in range(n):
             cz, dz, i0, i1 = bristle_step(p.bristle_stiffness[j], p.bristle_damping[j], p.coulomb[j],
-                                          S[j, S_BRISTLE], S[j, S_ACC], h)
-            S[j, S_FORCE] = cz
-            S[j, S_WORK] = dz
+                                          S.bristle[j], S.acc[j], h)
+            S.force[j] = cz
+            S.work[j] = dz
             jx, jy, jz = J[j, 0], J[j, 1], J[j, 2]
             a00 += i1 * jx * jx
             a01 += i1 * jx * jy
@@ -689,23 +702,24 @@ def _bristle_body(p, S, n, wrench, h):
             b2 -= i0 * jz
         nu = _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2)
         for j in range(n):
-            S[j, S_ACC] = 0.5 * (abs(S[j, S_RIM]) + abs(J[j, 0] * nu[0] + J[j, 1] * nu[1] + J[j, 2] * nu[2]))
+            S.acc[j] = 0.5 * (abs(S.rim[j]) + abs(J[j, 0] * nu[0] + J[j, 1] * nu[1] + J[j, 2] * nu[2]))
     for j in range(n):
         s1 = J[j, 0] * nu[0] + J[j, 1] * nu[1] + J[j, 2] * nu[2]
-        S[j, S_BRISTLE] = S[j, S_FORCE] + S[j, S_WORK] * s1
-        S[j, S_RIM] = s1
+        S.bristle[j] = S.force[j] + S.work[j] * s1
+        S.rim[j] = s1
     return h * nu[0], h * nu[1], h * nu[2]
 
 
 @njit_kernel
-def omni_set_velocity(P, S, vx, vy, wz):
+def omni_set_velocity(P, state, vx, vy, wz):
     """Set the body twist (m/s, m/s, rad/s) and the rim speeds s = J nu consistently."""
-    S[0, S_VEL] = vx
-    S[1, S_VEL] = vy
-    S[2, S_VEL] = wz
+    S = state[0]
+    S.velocity[0] = vx
+    S.velocity[1] = vy
+    S.velocity[2] = wz
     p = P[0]
     for j in range(p.n_wheels):
-        S[j, S_RIM] = p.twist_to_rim[j, 0] * vx + p.twist_to_rim[j, 1] * vy + p.twist_to_rim[j, 2] * wz
+        S.rim[j] = p.twist_to_rim[j, 0] * vx + p.twist_to_rim[j, 1] * vy + p.twist_to_rim[j, 2] * wz
 
 
 
@@ -1044,8 +1058,8 @@ class OmniPlant:
         self.params_obj = params
         self.dt = check_positive("dt", dt)
         self.params = omni_params(params)
-        # rows: the body axes x, y, phi (POS, VEL, WORLD, DIAG) and the wheels (the others)
-        self.state = np.zeros((max(3, params.geometry.n_wheels), N_OMNI_STATE))
+        self.state = np.zeros(1, OMNI_STATE).view(np.recarray)  # attribute access without numba too
+        self._step = None
 
     @classmethod
     def from_decoupled(cls, real: RobotParams, geometry: OmniGeometry | None = None,
@@ -1083,39 +1097,38 @@ class OmniPlant:
 
     def reset(self, position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), world_pose=None) -> None:
         """Body positions, body twist (rim speeds follow), world pose (default: = position)."""
-        self.state[:] = 0.0
-        self.state[:3, S_POS] = position
-        self.state[:3, S_WORLD] = position if world_pose is None else world_pose
+        self.state[0] = np.zeros((), OMNI_STATE)
+        self.state.position[0] = position
+        self.state.world[0] = position if world_pose is None else world_pose
         v = np.asarray(velocity, dtype=float)
         omni_set_velocity(self.params, self.state, float(v[0]), float(v[1]), float(v[2]))
 
     @property
     def position(self) -> np.ndarray:
-        return self.state[:3, S_POS].copy()
+        return self.state.position[0].copy()
 
     @property
     def velocity(self) -> np.ndarray:
-        return self.state[:3, S_VEL].copy()
+        return self.state.velocity[0].copy()
 
     @property
     def rim_speed(self) -> np.ndarray:
-        return self.state[:self.params_obj.geometry.n_wheels, S_RIM].copy()
+        return self.state.rim[0, :self.params_obj.geometry.n_wheels].copy()
 
     @property
     def world_pose(self) -> np.ndarray:
-        return self.state[:3, S_WORLD].copy()
+        return self.state.world[0].copy()
 
     @property
     def energy(self) -> float:
         """Kinetic energy 1/2 nu^T M_b nu (J)."""
-        return self.params_obj.kinetic_energy(self.state[:3, S_VEL])
+        return self.params_obj.kinetic_energy(self.state.velocity[0])
 
     @property
     def diagnostics(self) -> dict[str, int]:
         """Counters: event cap reached, no consistent mode, stop events."""
-        d = self.state[:3, S_DIAG]
-        return {"event_cap": int(d[D_EVENT_CAP]), "no_mode": int(d[D_NO_MODE]),
-                "stop_events": int(d[D_EVENTS])}
+        s = self.state[0]
+        return {"event_cap": int(s.event_cap), "no_mode": int(s.no_mode), "stop_events": int(s.stop_events)}
 
     def step(self, wrench) -> None:
         try:
@@ -1124,41 +1137,41 @@ class OmniPlant:
             raise ParameterError(f"wrench = {wrench!r}: must be three finite values") from None
         if w.shape != (3,) or not np.all(np.isfinite(w)):
             raise ParameterError(f"wrench = {wrench!r}: must be three finite values")
-        omni_step_cached(self.params, self.state, w, self.dt)
+        if not (w.flags.c_contiguous and w.flags.writeable):  # the entry point's exact array type
+            w = np.array(w)
+        if self._step is None:  # the compiled entry, without the dispatcher's typing of the records
+            self._step = entry_point(omni_step_cached, self.params, self.state, w, self.dt)
+        self._step(self.params, self.state, w, self.dt)
 
 
 @njit_kernel
-def omni_step_cached(P, S, wrench, dt):
+def omni_step_cached(P, state, wrench, dt):
     """:func:`omni_step` for a caller in Python: cached on disk with the step linked in
     (``omni_step`` itself is compiled per process, ``ropod._jit.njit_step``)."""
-    omni_step(P, S, wrench, dt)
+    omni_step(P, state, wrench, dt)
 
 
 @njit_kernel
-def omni_run(P, S, wrench, dt, n_steps, pos, vel):
+def omni_run(P, state, wrench, dt, n_steps, pos, vel):
     """Step n_steps periods under wrench rows (n_steps, 3) or (1, 3); records (n_steps + 1, 3)."""
+    S = state[0]
     for i in range(3):
-        pos[0, i] = S[i, S_POS]
-        vel[0, i] = S[i, S_VEL]
+        pos[0, i] = S.position[i]
+        vel[0, i] = S.velocity[i]
     for k in range(n_steps):
         row = k if wrench.shape[0] > 1 else 0
-        omni_step(P, S, wrench[row], dt)
+        omni_step(P, state, wrench[row], dt)
         for i in range(3):
-            pos[k + 1, i] = S[i, S_POS]
-            vel[k + 1, i] = S[i, S_VEL]
+            pos[k + 1, i] = S.position[i]
+            vel[k + 1, i] = S.velocity[i]
 
 
 __all__ = [
     "MAX_WHEELS",
-    "N_OMNI_STATE",
     "OMNI",
+    "OMNI_STATE",
     "OmniParams",
     "OmniPlant",
-    "S_DIAG",
-    "S_POS",
-    "S_RIM",
-    "S_VEL",
-    "S_WORLD",
     "WheelFit",
     "WheelFriction",
     "fit_wheels",

@@ -33,7 +33,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import entry_point, njit
 from ..kinematics import DEFAULT_CENTRE_DISTANCE
 from ..params import (
     AXES,
@@ -47,7 +47,7 @@ from ..params import (
     check_positive,
     per_axis,
 )
-from ..plant.decoupled import S_POS, S_VEL, DecoupledPlant, FrictionCurve, plant_step
+from ..plant.decoupled import DecoupledPlant, FrictionCurve, plant_step
 from ..plant.floor import Floor
 from ..plant.imu import Imu, ImuStream, floor_gravity, specific_force
 from ..plant.sensors import Encoders, quantise
@@ -160,28 +160,30 @@ BLOCK_NONE, BLOCK_POSITIVE, BLOCK_NEGATIVE, BLOCK_BOTH = Block.NONE, Block.POSIT
 
 
 @njit
-def base_read(ps, noise_row, resolution, out):
+def base_read(state, noise_row, resolution, out):
     """Encoder sample: ``quantise(position + noise)`` per axis, into ``out``."""
+    ps = state[0]
     for i in range(3):
-        out[i] = quantise(ps[i, S_POS] + noise_row[i], resolution[i])
+        out[i] = quantise(ps.position[i] + noise_row[i], resolution[i])
 
 
 @njit
-def apply_walls(ps, walls, wall_position):
+def apply_walls(state, walls, wall_position):
     """A rigid, non-bouncing wall: an axis that reaches it stops dead on it."""
+    ps = state[0]
     for i in range(3):
         w = walls[i]
         if w == Block.NONE:
             continue
-        x = ps[i, S_POS]
+        x = ps.position[i]
         if w == Block.BOTH or (w == Block.POSITIVE and x >= wall_position[i]) or (
                 w == Block.NEGATIVE and x <= wall_position[i]):
-            ps[i, S_POS] = wall_position[i]
-            ps[i, S_VEL] = 0.0
+            ps.position[i] = wall_position[i]
+            ps.velocity[i] = 0.0
 
 
 @njit
-def base_write(pp, ps, force, max_force, enabled, walls, wall_position, applied, external, total, dt):
+def base_write(pp, state, force, max_force, enabled, walls, wall_position, applied, external, total, dt):
     """One period: clip to the actuator limits (zero if disabled), add the ``external`` wrench
     (gravity on a slope), step, walls. ``applied``: the motors' wrench; ``total``: scratch.
 
@@ -198,8 +200,8 @@ def base_write(pp, ps, force, max_force, enabled, walls, wall_position, applied,
             f = -max_force[i]
         applied[i] = f
         total[i] = f + external[i]
-    plant_step(pp, ps, total, dt)
-    apply_walls(ps, walls, wall_position)
+    plant_step(pp, state, total, dt)
+    apply_walls(state, walls, wall_position)
     return True
 
 
@@ -249,23 +251,33 @@ class SimulatedBase:
         self._k = 0
         self._force = np.zeros(3)
         self._draw_noise_block()
+        # per period from Python: the compiled entries, without the dispatcher's typing of the records
+        state = self._plant.state
+        # views of the state's body fields (the recarray's attribute lookup costs about 1 us a call)
+        self._position_now, self._velocity_now = state["position"][0], state["velocity"][0]
+        self._read = entry_point(base_read, state, self._noise[0], self._resolution, np.empty(3))
+        self._write = entry_point(base_write, self._plant.params, state, self._force, self._max_force, self._enabled,
+                                  self._walls, self._wall_position, self._force, self._gravity, self._total,
+                                  self.dt)
 
     # --- the protocol ------------------------------------------------------
     def read(self) -> tuple[float, np.ndarray]:
         meas = np.empty(3)
-        base_read(self._plant.state, self._noise[self._k % _NOISE_BLOCK], self._resolution, meas)
+        self._read(self._plant.state, self._noise[self._k % _NOISE_BLOCK], self._resolution, meas)
         return self._k * self.dt, meas
 
     def write(self, force) -> None:
         f = force if isinstance(force, np.ndarray) and force.dtype == np.float64 else np.asarray(
             force, dtype=np.float64)
         state = self._plant.state
-        self._velocity_before[:] = state[:, S_VEL]
+        self._velocity_before[:] = self._velocity_now
         if self._floor is not None:
-            self._gravity[:] = self._floor.wrench(self._mass, state[:, S_POS])
-        if f.shape != (3,) or not base_write(self._plant.params, state, f, self._max_force, self._enabled,
-                                             self._walls, self._wall_position, self._force, self._gravity,
-                                             self._total, self.dt):
+            self._gravity[:] = self._floor.wrench(self._mass, self._position_now)
+        if f.shape != (3,) or not (f.flags.c_contiguous and f.flags.writeable):
+            f = np.array(f, dtype=np.float64)  # the entry point's exact array type (a shape (3,) is checked next)
+        if f.shape != (3,) or not self._write(self._plant.params, state, f, self._max_force, self._enabled,
+                                              self._walls, self._wall_position, self._force, self._gravity,
+                                              self._total, self.dt):
             raise ParameterError(f"force = {force!r}: must be three finite values")
         self._k += 1
         if self._k % _NOISE_BLOCK == 0:
@@ -300,7 +312,7 @@ class SimulatedBase:
             raise ParameterError(f"direction = {direction!r}: must be 2 (both), +1 or -1")
         i = AXES.index(axis)
         self._walls[i] = direction
-        self._wall_position[i] = self._plant.state[i, S_POS]
+        self._wall_position[i] = self._plant.state.position[0, i]
         apply_walls(self._plant.state, self._walls, self._wall_position)
 
     def unblock(self, axis: str) -> None:
@@ -311,9 +323,9 @@ class SimulatedBase:
         """The IMU of the protocol: this period's reading (4,), accelerometer x, y, z (m/s^2) and
         gyro z (rad/s), of the specific force ``a_b - g_b`` over the last period (ropod.plant.imu)."""
         s = self._plant.state
-        v = s[:, S_VEL]
+        v = s.velocity[0]
         a = (v - self._velocity_before) / self.dt
-        g_b = floor_gravity(0.0, 0.0, 0.0) if self._floor is None else self._floor.gravity(s[:, S_POS])
+        g_b = floor_gravity(0.0, 0.0, 0.0) if self._floor is None else self._floor.gravity(s.position[0])
         return self._imu.read(specific_force(v, a, g_b), (0.0, 0.0, v[2]))
 
     def _draw_noise_block(self) -> None:

@@ -9,8 +9,8 @@ the true push and the observer's estimate so they can be compared from outside.
 The plant is either the decoupled base of eq. (1) (:mod:`ropod.plant.decoupled`)
 or the omni-wheel base with friction per wheel (:mod:`ropod.plant.omni`); the
 kernel gets the parameters of one of them (the other ``None``) and calls
-``plant_step`` or ``omni_step``. Both keep body position and twist in columns
-S_POS, S_VEL of the state, so encoders and operator read them the same way.
+``plant_step`` or ``omni_step``. Both states are records with the body position and
+twist as fields ``position`` and ``velocity``, so encoders and operator read them the same way.
 
 The kernel takes its inputs in groups (:class:`Robot`, :class:`Controller`,
 :class:`Hand`, :class:`Sensor`, and optionally :class:`Reference` and
@@ -59,26 +59,20 @@ from ..control.faults import Fault
 from ..control.records import STATE, records
 from ..control.step import controller_step, kernel_structure
 from ..params import ParameterError, RobotParams, check_positive
-from ..plant import omni as _omni
 from ..plant.decoupled import (
-    N_PLANT_STATE,
     PLANT,
-    S_POS,
-    S_VEL,
+    PLANT_STATE,
     DecoupledPlant,
     FrictionCurve,
     plant_params,
     plant_step,
     plant_structure,
 )
-from ..plant.omni import S_WORLD, OmniParams, OmniPlant, omni_step
+from ..plant.omni import OmniParams, OmniPlant, omni_step
 from ..plant.sensors import Encoders, quantise
 from .operator import Operator, operator_push
 from .response import Response
 
-# encoders and operator read S_POS, S_VEL of either plant's state
-if (_omni.S_POS, _omni.S_VEL) != (S_POS, S_VEL):  # pragma: no cover - layout guard
-    raise ImportError("omni and decoupled plant states must share the S_POS, S_VEL columns")
 
 
 class Robot(NamedTuple):
@@ -161,10 +155,10 @@ def _reference(reference, k, vr, ar):
 
 @njit_inline
 def _record(sample, wheel_force, robot_state, cs, wheels, allocates, push, out, code):
-    """A recorded sample: the true plant state, push, wrench and the controller's view."""
+    """A recorded sample: the true plant state (its record), push, wrench and the controller's view."""
     for i in range(3):
-        sample.position[i] = robot_state[i, S_POS]
-        sample.velocity[i] = robot_state[i, S_VEL]
+        sample.position[i] = robot_state.position[i]
+        sample.velocity[i] = robot_state.velocity[i]
         sample.push[i] = push[i]
         sample.force[i] = out[i]
         sample.f_ext_hat[i] = cs.f_hat[i]
@@ -205,13 +199,14 @@ def _periods(decoupled, omni, noise, reference, recording, pS, controller, hand,
     vr[:] = 0.0
     ar[:] = 0.0
     p, cs, wheels = controller.params[0], controller.state[0], controller.wheels
+    ps = pS[0]  # the plant's state record
     first_fault = Fault.NONE
     # counters, not k % every: that integer division per period was 13 ns per axis-step of a batch
     r, next_record = 0, 0
     for k in range(n_steps):
         # the encoders read the plant's position at t_k: noise and quantisation
         for i in range(3):
-            x = pS[i, S_POS]
+            x = ps.position[i]
             if noise is not None:
                 x += _at(noise, k, i)
             meas[i] = quantise(x, resolution[i])
@@ -222,14 +217,14 @@ def _periods(decoupled, omni, noise, reference, recording, pS, controller, hand,
             first_fault = code
         for i in range(3):
             push[i] = operator_push(hand.params, hand.state, i, _at(hand.push, k, i), _at(hand.target, k, i),
-                                    pS[i, S_VEL], dt, hand.tracking)
+                                    ps.velocity[i], dt, hand.tracking)
             force[i] = out[i] + push[i]
         if recording is not None and k == next_record:
             sample = recording.samples[r]
-            _record(sample, recording.wheel_force[r], pS, cs, wheels, p.allocate, push, out, code)
+            _record(sample, recording.wheel_force[r], ps, cs, wheels, p.allocate, push, out, code)
             if omni is not None:  # the omni plant's world pose (the decoupled plant has none)
                 for i in range(3):
-                    sample.world_pose[i] = pS[i, S_WORLD]
+                    sample.world_pose[i] = ps.world[i]
             r += 1
             next_record += every
         # the plant moves under the wrench and the push for dt (the one of the two plants given)
@@ -336,18 +331,13 @@ def simulate(real: RobotParams | None, operator: Operator, duration: float,
 
 
 @njit_parallel
-def _batch(cP, cS, cW, pP, hand, resolution, dt, n_steps, final_pos, final_vel, faults, c_structure,
-           p_structure):
+def _batch(cP, cS, cW, pP, pS, hand, resolution, dt, n_steps, faults, c_structure, p_structure):
     for b in prange(cP.shape[0]):
-        pS = np.zeros((3, N_PLANT_STATE))
         own = Hand(hand.params, np.zeros(3), hand.tracking, hand.push, hand.target)
         # the decoupled plant, ideal encoders, x_ref = 0, no record (final states only)
-        faults[b] = closed_loop(Robot(pP[b], None, pS), Controller(cP[b:b + 1], cS[b:b + 1], cW[b]), own,
-                                Sensor(resolution, None), None, None, dt, n_steps, n_steps,
+        faults[b] = closed_loop(Robot(pP[b], None, pS[b:b + 1]), Controller(cP[b:b + 1], cS[b:b + 1], cW[b]),
+                                own, Sensor(resolution, None), None, None, dt, n_steps, n_steps,
                                 np.zeros((6, 3)), c_structure, p_structure)
-        for i in range(3):
-            final_pos[b, i] = pS[i, S_POS]
-            final_vel[b, i] = pS[i, S_VEL]
 
 
 _BATCH_KERNELS: dict = {}
@@ -366,13 +356,11 @@ def _batch_kernel(c_structure: int, p_structure: int):
         if c_structure == GENERIC:
             # a run-time int, not a literal: the controller step's generic specialisation, the
             # one every single run and the real-time update use (compiled once per process)
-            def run(cP, cS, cW, pP, hand, resolution, dt, n_steps, pos, vel, faults):
-                _batch(cP, cS, cW, pP, hand, resolution, dt, n_steps, pos, vel, faults, np.int64(GENERIC),
-                       p_structure)
+            def run(cP, cS, cW, pP, pS, hand, resolution, dt, n_steps, faults):
+                _batch(cP, cS, cW, pP, pS, hand, resolution, dt, n_steps, faults, np.int64(GENERIC), p_structure)
         else:
-            def run(cP, cS, cW, pP, hand, resolution, dt, n_steps, pos, vel, faults):
-                _batch(cP, cS, cW, pP, hand, resolution, dt, n_steps, pos, vel, faults, c_structure,
-                       p_structure)
+            def run(cP, cS, cW, pP, pS, hand, resolution, dt, n_steps, faults):
+                _batch(cP, cS, cW, pP, pS, hand, resolution, dt, n_steps, faults, c_structure, p_structure)
         _BATCH_KERNELS[key] = njit_closure(run)
     return _BATCH_KERNELS[key]
 
@@ -432,11 +420,11 @@ def simulate_batch(reals: list[RobotParams] | np.ndarray, operator: Operator, du
     timepts = np.arange(n) * dt
     push, target = operator.kernel_inputs(timepts)
     B = pP.shape[0]
-    pos, vel = np.zeros((B, 3)), np.zeros((B, 3))
+    pS = records(PLANT_STATE, B)  # each robot's plant state, at rest at the origin
     faults = np.zeros(B, dtype=np.int64)
     # the batch's kernel is compiled for what its robots may need (the first call with a
     # new structure compiles, later ones load it from the cache)
     hand = Hand(operator.kernel_params(), np.zeros(3), operator.tracking, push, target)
     _batch_kernel(kernel_structure(cP), plant_structure(pP))(
-        cP, records(STATE, B), cW, pP, hand, encoders.resolution_array(), dt, n, pos, vel, faults)
-    return BatchResult(pos, vel, faults)
+        cP, records(STATE, B), cW, pP, pS, hand, encoders.resolution_array(), dt, n, faults)
+    return BatchResult(pS.position.copy(), pS.velocity.copy(), faults)

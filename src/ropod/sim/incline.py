@@ -127,8 +127,9 @@ def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, fl
         psi = floor.downhill - pose[2]
         g_x = STANDARD_GRAVITY * math.sin(theta) * math.cos(psi)
         g_y = STANDARD_GRAVITY * math.sin(theta) * math.sin(psi)
-        measured = np.where(grid, step * np.floor((plant.state[:, 0] + noise[k]) / step + 0.5),
-                            plant.state[:, 0] + noise[k])  # (ropod.plant.sensors.quantise)
+        position = plant.state.position[0]
+        measured = np.where(grid, step * np.floor((position + noise[k]) / step + 0.5),
+                            position + noise[k])  # (ropod.plant.sensors.quantise)
         # the specific force a_b - g_b of the centre (ropod.plant.imu) and the yaw rate
         specific[0] = accel[0] - v[2] * v[1] - g_x
         specific[1] = accel[1] + v[2] * v[0] - g_y
@@ -154,13 +155,13 @@ def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, fl
         gravity = (mass[0] * g_x, mass[1] * g_y, 0.0)
         rec["force"][k] = out
         plant_step(plant.params, plant.state, out + push + gravity, dt)  # (all three finite: no check)
-        v_new = plant.state[:, 1].copy()
+        v_new = plant.state.velocity[0].copy()
         accel = (v_new - v) / dt
         c, s = math.cos(pose[2]), math.sin(pose[2])
         mean = 0.5 * (v + v_new)
         pose += dt * np.array([c * mean[0] - s * mean[1], s * mean[0] + c * mean[1], mean[2]])
         v = v_new
-        rec["position"][k] = plant.state[:, 0]
+        rec["position"][k] = plant.state.position[0]
         rec["velocity"][k], rec["push"][k], rec["world_pose"][k], rec["gravity"][k] = v, push, pose, gravity
         for name, view in watched.items():
             rec[name][k] = view

@@ -34,9 +34,6 @@ from .._jit import entry_point, njit_kernel
 from ..kinematics import OmniGeometry
 from ..params import ParameterError, check_finite, check_nonnegative, check_positive
 from ..plant.omni import (
-    S_POS,
-    S_VEL,
-    S_WORLD,
     OmniParams,
     OmniPlant,
     WheelFriction,
@@ -93,13 +90,13 @@ def wheel_base_step(pP, pS, W2B, wheel_force, enabled, ignored, max_force, appli
     contact_y = 0.0
     w = wall[0]
     if w.active:
-        gap = w.normal_x * pS[0, S_WORLD] + w.normal_y * pS[1, S_WORLD] - w.offset
+        gap = w.normal_x * pS[0].world[0] + w.normal_y * pS[0].world[1] - w.offset
         if gap < 0.0:
-            yaw = pS[2, S_WORLD]
+            yaw = pS[0].world[2]
             c = math.cos(yaw)
             s = math.sin(yaw)
-            v_world_x = c * pS[0, S_VEL] - s * pS[1, S_VEL]
-            v_world_y = s * pS[0, S_VEL] + c * pS[1, S_VEL]
+            v_world_x = c * pS[0].velocity[0] - s * pS[0].velocity[1]
+            v_world_y = s * pS[0].velocity[0] + c * pS[0].velocity[1]
             v_normal = w.normal_x * v_world_x + w.normal_y * v_world_y
             f_normal = -w.stiffness * gap - w.damping * v_normal
             if f_normal > 0.0:  # a wall pushes, never pulls
@@ -111,7 +108,7 @@ def wheel_base_step(pP, pS, W2B, wheel_force, enabled, ignored, max_force, appli
         motor = 0.0
         for j in range(n):
             motor += W2B[i, j] * applied[j]
-        hand = operator_push(oP, oS, i, push_row[i], target_row[i], pS[i, S_VEL], dt, tracking)
+        hand = operator_push(oP, oS, i, push_row[i], target_row[i], pS[0].velocity[i], dt, tracking)
         truth_push[i] = hand + extra[i] + (contact_x if i == 0 else (contact_y if i == 1 else 0.0))
         wrench[i] = motor + truth_push[i] + gravity[i]
     omni_step(pP, pS, wrench, dt)
@@ -123,7 +120,7 @@ def wheel_angles(rim_rows, pS, noise_row, resolution, out):
     for j in range(out.shape[0]):
         theta = noise_row[j]
         for i in range(3):
-            theta += rim_rows[j, i] * pS[i, S_POS]
+            theta += rim_rows[j, i] * pS[0].position[i]
         out[j] = quantise(theta, resolution)
 
 
@@ -206,12 +203,15 @@ class SimulatedWheelBase:
         self._draw_block()
         # per period from Python: the compiled entry, without the dispatcher's typing of the records
         self._step = entry_point(wheel_base_step, *self._step_args(self._applied, 0))
+        # views of the state's body fields (the recarray's attribute lookup costs about 1 us a call)
+        self._velocity_now, self._world_now = self._plant.state["velocity"][0], self._plant.state["world"][0]
+        self._angles = entry_point(wheel_angles, self._rim_rows, self._plant.state, self._noise[0],
+                                   self.angle_resolution, np.empty(self.geometry.n_wheels))
 
     # --- the protocol ------------------------------------------------------
     def read(self) -> tuple[float, np.ndarray]:
         angle = np.empty(self.geometry.n_wheels)
-        wheel_angles(self._rim_rows, self._plant.state, self._noise[self._k % _BLOCK],
-                     self.angle_resolution, angle)
+        self._angles(self._rim_rows, self._plant.state, self._noise[self._k % _BLOCK], self.angle_resolution, angle)
         return self._k * self.dt, angle
 
     def write(self, wheel_force) -> None:
@@ -226,10 +226,9 @@ class SimulatedWheelBase:
                                  f"{self.geometry.n_wheels} finite values (N)")
         if not (f.flags.c_contiguous and f.flags.writeable):  # the entry point's exact array type
             f = np.array(f)
-        state = self._plant.state
-        self._velocity_before[:] = state[:3, S_VEL]
+        self._velocity_before[:] = self._velocity_now
         if self._floor is not None:
-            self._gravity[:] = self._floor.wrench(self._plant.params_obj.mass, state[:3, S_WORLD])
+            self._gravity[:] = self._floor.wrench(self._plant.params_obj.mass, self._world_now)
         if self._brake is not None:
             self._apply_brake()
         self._step(*self._step_args(f, self._k % _BLOCK))
@@ -247,13 +246,13 @@ class SimulatedWheelBase:
     @property
     def truth(self) -> Truth:
         s = self._plant.state
-        return Truth(self._k * self.dt, s[:3, S_POS].copy(), s[:3, S_VEL].copy(), s[:3, S_WORLD].copy(),
+        return Truth(self._k * self.dt, s.position[0].copy(), s.velocity[0].copy(), s.world[0].copy(),
                      self._push.copy(), self._applied.copy())
 
     def truth_vector(self) -> list[float]:
         """push, velocity and world pose of :attr:`truth` as 9 floats (cheap, for a wire)."""
         s = self._plant.state
-        return [*self._push.tolist(), *s[:3, S_VEL].tolist(), *s[:3, S_WORLD].tolist()]
+        return [*self._push.tolist(), *s.velocity[0].tolist(), *s.world[0].tolist()]
 
     @property
     def enabled(self) -> bool:
@@ -315,7 +314,7 @@ class SimulatedWheelBase:
         new = OmniParams(old.mass + load.mass, old.inertia + load.mass * load.radius_of_gyration ** 2,
                          wheels, old.geometry, old.coriolis, old.substeps)
         s = self._plant.state
-        v = s[:3, S_VEL] * np.array([old.mass / new.mass, old.mass / new.mass, old.inertia / new.inertia])
+        v = s.velocity[0] * np.array([old.mass / new.mass, old.mass / new.mass, old.inertia / new.inertia])
         self._plant.params_obj = new
         self._plant.params = omni_params(new)
         if self._brake is not None:  # the brake acts on the loaded base from now on
@@ -327,9 +326,9 @@ class SimulatedWheelBase:
         """The IMU of the protocol (ropod.interface.WheelBase): this period's reading (4,),
         accelerometer x, y, z (m/s^2), gyro z (rad/s), of the specific force a_b - g_b at the centre."""
         s = self._plant.state
-        v = s[:3, S_VEL]
+        v = s.velocity[0]
         a = (v - self._velocity_before) / self.dt  # over the last period
-        g_b = floor_gravity(0.0, 0.0, 0.0) if self._floor is None else self._floor.gravity(s[:3, S_WORLD])
+        g_b = floor_gravity(0.0, 0.0, 0.0) if self._floor is None else self._floor.gravity(s.world[0])
         return self._imu.read(specific_force(v, a, g_b), (0.0, 0.0, v[2]))
 
     @property
@@ -346,7 +345,7 @@ class SimulatedWheelBase:
         holding = self._k * self.dt - self._brake_asked >= self._brake.engage_time - 1e-12
         if holding != self.braked:
             s = self._plant.state
-            slope = 0.0 if self._floor is None else float(self._floor.slope_at(s[0, S_WORLD], s[1, S_WORLD]))
+            slope = 0.0 if self._floor is None else float(self._floor.slope_at(s.world[0, 0], s.world[0, 1]))
             params = self._brake.braked_omni(self._free_wheels, slope) if holding else self._free_wheels
             self._plant.params_obj = params
             self._plant.params = omni_params(params)
