@@ -21,10 +21,6 @@ live in its class body and are not looked at) and flags:
   in hex is a register's value or mask given by a protocol (``SYNC_COB_ID = 0x80``);
 - a function decorated with one of ``ropod._jit``'s njit decorators that is longer
   than ``MAX_KERNEL_LINES`` lines, its ``def`` line to its last line.
-
-``NOT_YET_CONVERTED`` lists the modules that still have a table or a long
-kernel while their conversion is under way; a listed module that has neither
-fails too, so the list can only shrink.
 """
 
 from __future__ import annotations
@@ -37,12 +33,6 @@ import pytest
 SRC = Path(__file__).parent.parent / "src" / "ropod"
 MAX_KERNEL_LINES = 60
 NJIT_DECORATORS = {"njit", "njit_kernel", "njit_inline", "njit_parallel", "njit_closure"}
-
-# Modules whose kernels are being moved onto named records by a branch of their own; the
-# lead removes a module from this list when that branch is merged (the test below then
-# keeps it clean). Relative to src/ropod. (kinematics.py and plant/presliding.py, converted
-# by the same branch as the plants, have no table to list.)
-NOT_YET_CONVERTED: set[str] = set()
 
 
 def _integral_literal(node: ast.AST) -> bool:
@@ -152,19 +142,11 @@ def findings(path: Path) -> list[str]:
 MODULES = sorted(p.relative_to(SRC).as_posix() for p in SRC.rglob("*.py"))
 
 
-def test_the_allowlist_names_modules_that_exist():
-    assert NOT_YET_CONVERTED <= set(MODULES), sorted(NOT_YET_CONVERTED - set(MODULES))
-
-
 @pytest.mark.parametrize("module", MODULES)
 def test_no_index_table_and_no_long_kernel(module):
     found = findings(SRC / module)
-    if module in NOT_YET_CONVERTED:
-        # listed while its conversion is under way: once clean, it must leave the list
-        assert found, f"{module} has no index table or long kernel left: remove it from NOT_YET_CONVERTED"
-    else:
-        assert not found, (f"{module}: use a structured dtype's named fields or an IntEnum, and kernels "
-                           f"of at most {MAX_KERNEL_LINES} lines: {found}")
+    assert not found, (f"{module}: use a structured dtype's named fields or an IntEnum, and kernels "
+                       f"of at most {MAX_KERNEL_LINES} lines: {found}")
 
 
 # --- the detector itself, on examples it must and must not flag ---------------------------
