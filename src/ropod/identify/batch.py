@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit_parallel, prange
+from .._jit import njit_kernel, njit_parallel, prange
 from ..params import ParameterError, RobotParams
 from ..plant.decoupled import (
     PLANT_STATE,
@@ -44,20 +44,33 @@ from .quick_mass import (
 )
 
 
+@njit_kernel
+def _quick_mass_robot(QP, QS, P, PS, axis, noise, resolution, max_force, dt, k0, n_steps):
+    """One robot over up to ``n_steps`` periods (k0 ..): its quick mass record ``QS[0]`` (the
+    parameters ``QP[0]``), its plant ``P`` (PLANT, per axis) and ``PS[0]``; returns the periods run.
+
+    One robot's block is a function of its own, taking one-robot slices, not written in the
+    parallel loop: there numba's parfor pass privatised the plant's state record, the writes to
+    its array fields were lost, and every robot of the batch stood still (the quick mass
+    property tests found it)."""
+    p, s, S = QP[0], QS[0], PS[0]
+    n = 0
+    for j in range(n_steps):
+        if s.status != Status.RUNNING or k0 + j >= p.max_steps + 1:
+            break
+        x = quantise(S.position[axis] + noise[j], resolution)
+        plant_axis_step(P, S, axis, clip(quick_mass_period(p, s, x), max_force), dt)
+        n += 1
+    return n
+
+
 @njit_parallel
 def _quick_mass_block(QP, QS, pp, ps, axis, noise, resolution, max_force, dt, periods, k0, n_steps):
     """Advance every robot b (its state record ``QS[b]``, the parameters ``QP[0]``) by up to
     ``n_steps`` periods (k0 .. k0 + n_steps - 1)."""
     for b in prange(pp.shape[0]):
-        p = QP[0]  # read inside the parallel loop: numba cannot hand a record into it
-        s = QS[b]
-        for j in range(n_steps):
-            if s.status != Status.RUNNING or k0 + j >= p.max_steps + 1:
-                break
-            x = quantise(ps[b].position[axis] + noise[b, j], resolution[b])
-            f = clip(quick_mass_period(p, s, x), max_force)
-            plant_axis_step(pp[b], ps[b], axis, f, dt)
-            periods[b] += 1
+        periods[b] += _quick_mass_robot(QP, QS[b:b + 1], pp[b], ps[b:b + 1], axis, noise[b], resolution[b],
+                                        max_force, dt, k0, n_steps)
 
 
 def _run_blocks(block, params, states, max_steps, reals, axis, frictions, encoders, dt, max_force):
@@ -109,20 +122,27 @@ def quick_mass_batch(reals: list[RobotParams], axis: str, config: QuickMassConfi
 
 
 
+@njit_kernel
+def _tracking_robot(TP, TS, P, PS, axis, noise, resolution, max_force, dt, k0, n_steps):
+    """:func:`_quick_mass_robot` for the tracked experiments."""
+    p, s, S = TP[0], TS[0], PS[0]
+    n = 0
+    for j in range(n_steps):
+        if s.status != Status.RUNNING or k0 + j >= p.max_steps + 1:
+            break
+        x = quantise(S.position[axis] + noise[j], resolution)
+        plant_axis_step(P, S, axis, clip(tracking_period(p, s, x), max_force), dt)
+        n += 1
+    return n
+
+
 @njit_parallel
 def _tracking_block(TP, TS, pp, ps, axis, noise, resolution, max_force, dt, periods, k0, n_steps):
     """Advance every robot b (its state record ``TS[b]``, the parameters ``TP[0]``) by up to
     ``n_steps`` periods of the tracked experiments."""
     for b in prange(pp.shape[0]):
-        p = TP[0]  # read inside the parallel loop: numba cannot hand a record into it
-        s = TS[b]
-        for j in range(n_steps):
-            if s.status != Status.RUNNING or k0 + j >= p.max_steps + 1:
-                break
-            x = quantise(ps[b].position[axis] + noise[b, j], resolution[b])
-            f = clip(tracking_period(p, s, x), max_force)
-            plant_axis_step(pp[b], ps[b], axis, f, dt)
-            periods[b] += 1
+        periods[b] += _tracking_robot(TP, TS[b:b + 1], pp[b], ps[b:b + 1], axis, noise[b], resolution[b],
+                                      max_force, dt, k0, n_steps)
 
 
 def tracking_batch(reals: list[RobotParams], axis: str, runs, config: TrackingConfig | None = None,
