@@ -55,10 +55,10 @@ from rich.table import Table
 
 from ropod.analysis.felt import measure_felt
 from ropod.control import ControllerConfig, StandstillAid
-from ropod.identify.presliding import RampConfig, measure_presliding
+from ropod.identify.presliding import identify_standstill_aid
 from ropod.params import AXES, TABLE_I, TABLE_IV
-from ropod.plant.decoupled import FrictionCurve
-from ropod.plant.presliding import DAMPING_RATIO_RANGE, STIFFNESS_RANGE, Bristles
+from ropod.plant.decoupled import bristled
+from ropod.plant.presliding import DAMPING_RATIO_RANGE, STIFFNESS_RANGE
 from ropod.plant.sensors import DEFAULT_RESOLUTION, Encoders
 from ropod.sim.base import SimulatedBase
 from ropod.sim.closed_loop import simulate
@@ -81,19 +81,11 @@ RELEASE = 4.0                   # N: the push released mid-way (5)
 TARGET_STEP = 5.0               # N per period (5)
 TARGET_RELEASED_SPEED = 1e-3    # m/s (5)
 TARGET_FELT = 0.01              # (6) relative
-# yaw bristles: the same breakaway in counts as x (Coulomb over count, yaw against x)
-YAW_SCALE = (REAL.phi.coulomb / DEFAULT_RESOLUTION[2]) / (REAL.x.coulomb / DEFAULT_RESOLUTION[0])
-
-
 STIFFNESSES = (STIFFNESS_RANGE[0], 1e5, STIFFNESS_RANGE[1])
 
 
 def bristle_curves(stiffness: float, ratio: float) -> dict:
-    curves = {}
-    for name in AXES:
-        k = stiffness * (YAW_SCALE if name == "phi" else 1.0)
-        curves[name] = FrictionCurve(bristles=Bristles.with_damping_ratio(k, ratio, REAL.axis(name).mass))
-    return curves
+    return bristled(REAL, stiffness, ratio)
 
 
 def plants() -> list[tuple[str, float, dict | None]]:
@@ -108,14 +100,8 @@ def plants() -> list[tuple[str, float, dict | None]]:
 def identified_aid(stiffness: float) -> StandstillAid:
     """The standstill aid with sigma0 and F_b identified by the slow ramp on the lightly damped base."""
     curves = bristle_curves(stiffness, DAMPING_RATIO_RANGE[0])
-    fits = []
-    for i, name in enumerate(AXES):
-        base = SimulatedBase(REAL, curves, encoders=Encoders())
-        ramp = RampConfig(rate=0.4 if name == "phi" else 2.0, max_force=3 * REAL.axis(name).coulomb,
-                          travel=50 * DEFAULT_RESOLUTION[i])
-        fits.append(measure_presliding(base, name, DEFAULT_RESOLUTION[i], ramp))
-    return StandstillAid(stiffness=tuple(f.stiffness for f in fits), breakaway=tuple(f.breakaway for f in fits),
-                         resolution=DEFAULT_RESOLUTION)
+    return identify_standstill_aid(lambda: SimulatedBase(REAL, curves, encoders=Encoders()),
+                                   tuple(REAL.axis(name).coulomb for name in AXES), DEFAULT_RESOLUTION)
 
 
 def push_along(direction: np.ndarray, profile) -> Operator:

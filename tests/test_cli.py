@@ -289,6 +289,22 @@ def test_simulate_on_a_slope(tmp_path):
     assert res.exit_code == 2 and "--slope = 25.0: must be within +-20 deg" in res.output
 
 
+
+def test_simulate_from_rest_starts_the_base_with_a_light_push():
+    # a push ramped at 5 N/s from rest on the base with pre-sliding (1e5 N/m, damping ratio 0.1):
+    # with the identified standstill aid the base starts below the 10 N the push from rest asks
+    # for; the thesis's controller on the same base only once the bristles have deflected by a
+    # count and more (16.5-25 N on this base, benchmarks/README.md; its full Coulomb level, 26.9 N,
+    # bounds it above)
+    res = runner.invoke(app, ["simulate", "--scenario", "ramp", "--amplitude", "40", "--length", "8",
+                              "--duration", "6", "--from-rest", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert 0.0 < out["start_push_N"] <= 10.0, out
+    assert 15.0 <= out["start_push_without_the_aid_N"] <= 26.9, out
+    res = runner.invoke(app, ["simulate", "--from-rest", "--slope", "3"])
+    assert res.exit_code == 2 and "--from-rest" in res.output and "slope" in res.output, res.output
+
 def test_simulate_each_controller():
     # every strategy from the CLI: a 60 N push moves the robot and it comes to rest
     for law in ("impedance", "admittance", "force-feedback"):

@@ -397,6 +397,13 @@ def simulate_cmd(
     compensate: bool = typer.Option(True, "--compensate/--no-compensate",
                                     help="With --slope: compensate gravity (off: the thesis's controller, which "
                                          "reads gravity as a push)."),
+    from_rest: bool = typer.Option(False, "--from-rest",
+                                   help="The base's drive trains deflect before they slide (LuGre pre-sliding, "
+                                        "1e5 N/m, bristle damping ratio 0.1) and the controller has the standstill "
+                                        "aid, its bristle stiffness and breakaway identified first by a slow force "
+                                        "ramp per axis; the summary gives the push at which the base started "
+                                        "(faster than 1 mm/s or 1 mrad/s along the pushed axis), with the aid and "
+                                        "with the thesis's controller on the same base."),
     plot: Path | None = typer.Option(None, callback=output_file(".png"), help="Write a PNG of the time series here."),
     csv_path: Path | None = typer.Option(None, "--csv", callback=output_file(), help="Write the time series as CSV here."),
     mcap_path: Path | None = typer.Option(None, "--mcap", callback=output_file(), help="Write the run as MCAP (ROS 2 schemas; needs ropod[log])."),
@@ -426,9 +433,14 @@ def simulate_cmd(
             real = TABLE_I.value
         operator = _operator(scenario, a, amplitude, start, length, frequency)
         on_slope = bool(slope) or config.slope is not None  # (a config's slope section needs the IMU)
+        if on_slope and from_rest:
+            raise ParameterError(field="--from-rest", value="(given)",
+                                 rule="cannot be combined with a slope (the pre-sliding base is on the level)")
         if on_slope:
             on_floor = _on_slope(real, operator, duration, config, encoders, slope, downhill, compensate)
             r = on_floor.response
+        elif from_rest:
+            r, starts = _from_rest(real, operator, duration, config, encoders, a)
         else:
             r = simulate(real, operator, duration, config, encoders=encoders)
     except ParameterError as err:
@@ -436,6 +448,8 @@ def simulate_cmd(
     summary = response_summary(r, a)
     if on_slope:
         summary.update(_slope_summary(on_floor, compensate))
+    if from_rest:
+        summary.update(starts)
     if csv_path:
         cols = r.signals()
         with open(csv_path, "w", newline="") as fh:
@@ -458,6 +472,29 @@ def simulate_cmd(
         figure.savefig(plot, dpi=120)
         summary["plot"] = str(plot)
     _print_summary(summary, f"simulate: {scenario.value} on {a}", as_json)
+
+
+def _from_rest(real, operator, duration, config, encoders, axis):
+    """The run on a base with pre-sliding, the standstill aid identified on it first (a config's own
+    aid is kept); and the push at which the base started, with the aid and without it."""
+    from .identify.presliding import identify_standstill_aid
+    from .plant.decoupled import bristled
+    from .plant.presliding import DAMPING_RATIO_RANGE, DEFAULT_STIFFNESS
+    from .sim.base import SimulatedBase
+    from .sim.summary import start_push
+
+    friction = bristled(real, DEFAULT_STIFFNESS, DAMPING_RATIO_RANGE[0])
+    if config.standstill is None:
+        with status_console.status("identifying the pre-sliding by a slow force ramp per axis (x, y, yaw)"):
+            aid = identify_standstill_aid(lambda: SimulatedBase(real, friction, encoders=encoders),
+                                          tuple(config.nominal_axes.axis(n).coulomb for n in AXES),
+                                          encoders.resolution_array())
+        config = dataclasses.replace(config, standstill=aid)
+    r = simulate(real, operator, duration, config, encoders=encoders, friction=friction)
+    today = simulate(real, operator, duration, dataclasses.replace(config, standstill=None), encoders=encoders,
+                     friction=friction)
+    unit = "N_m" if axis == "phi" else "N"
+    return r, {f"start_push_{unit}": start_push(r, axis), f"start_push_without_the_aid_{unit}": start_push(today, axis)}
 
 
 def _on_slope(real, operator, duration, config, encoders, slope, downhill, compensate):

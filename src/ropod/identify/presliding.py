@@ -45,7 +45,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import ParameterError, check_positive
+from ..control.standstill import StandstillAid
+from ..params import AXES, ParameterError, check_positive
 from .common import REASONS, IdentificationError, Status, axis_index, drive, record_array
 
 # Fewer pre-sliding counts than this and sigma0 is reported as a lower bound only.
@@ -221,4 +222,22 @@ def measure_presliding(base, axis: str, resolution: float, config: RampConfig | 
     return fit_presliding(ramp[:end], disp[:end], resolution, axis)
 
 
-__all__ = ["MIN_COUNTS", "PreslidingFit", "RampConfig", "fit_presliding", "measure_presliding"]
+def identify_standstill_aid(new_base, coulomb, resolution) -> StandstillAid:
+    """The standstill aid with sigma0 and F_b of each axis identified by the slow ramp (P1).
+
+    new_base: returns the base to ramp, at rest, once per axis (x, y, yaw in turn; a
+    simulated base built afresh, or the one robot back where it stood); coulomb: the
+    Coulomb level each ramp may rise to three times of (N, N, N m: the nominal model's);
+    resolution: the encoder count per axis (m, m, rad). Ramps at 2 N/s (0.4 N m/s on yaw),
+    each ended after 50 counts of travel.
+    """
+    fits = []
+    for i, name in enumerate(AXES):
+        ramp = RampConfig(rate=0.4 if name == "phi" else 2.0, max_force=3 * coulomb[i], travel=50 * resolution[i])
+        fits.append(measure_presliding(new_base(), name, resolution[i], ramp))
+    return StandstillAid(stiffness=tuple(f.stiffness for f in fits), breakaway=tuple(f.breakaway for f in fits),
+                         resolution=tuple(resolution))
+
+
+__all__ = ["MIN_COUNTS", "PreslidingFit", "RampConfig", "fit_presliding", "identify_standstill_aid",
+           "measure_presliding"]

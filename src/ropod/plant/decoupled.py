@@ -41,6 +41,7 @@ from ..params import (
 )
 from .exponential import phi1, phi2
 from .presliding import Bristles, bristle_step, check_level, substeps_for
+from .sensors import DEFAULT_RESOLUTION
 
 # the parameters of one axis (a plant is three: x, y, phi), in the axis' units (m or rad)
 PLANT = np.dtype([
@@ -230,6 +231,19 @@ class FrictionCurve:
                            check_positive("stribeck_velocity", self.stribeck_velocity))
         if self.bristles is not None and not isinstance(self.bristles, Bristles):
             raise ParameterError(f"bristles = {self.bristles!r}: must be a Bristles or None")
+
+
+def bristled(real: RobotParams, stiffness: float, damping_ratio: float,
+             resolution=DEFAULT_RESOLUTION) -> dict[str, FrictionCurve]:
+    """Friction curves with LuGre pre-sliding on every axis of ``real`` (today's sliding curve).
+
+    stiffness: sigma0 of x and y (N/m); the yaw axis gets the stiffness that puts its
+    breakaway at the same number of encoder counts as x's (``resolution``: the counts, m,
+    m, rad). damping_ratio: of each axis' bristle mode on its mass (1).
+    """
+    counts = (real.phi.coulomb / resolution[2]) / (real.x.coulomb / resolution[0])
+    return {name: FrictionCurve(bristles=Bristles.with_damping_ratio(
+        stiffness * (counts if name == "phi" else 1.0), damping_ratio, real.axis(name).mass)) for name in AXES}
 
 
 def plant_params(real: RobotParams, friction: dict[str, FrictionCurve] | None = None,

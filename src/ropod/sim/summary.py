@@ -36,4 +36,16 @@ def response_summary(response: Response, axis: str) -> dict:
     }
 
 
-__all__ = ["response_summary"]
+# "started to move": faster than this along the pushed axis (m/s, rad/s)
+START_SPEED = 1e-3
+
+
+def start_push(response: Response, axis: str, speed: float = START_SPEED) -> float | None:
+    """The push on ``axis`` (N or N m) in the first period the speed along it exceeds ``speed``;
+    None if it never does."""
+    i = AXES.index(axis)
+    moving = np.nonzero(np.abs(response.velocity[:, i]) > speed)[0]
+    return float(response.push[moving[0], i]) if len(moving) else None
+
+
+__all__ = ["START_SPEED", "response_summary", "start_push"]
