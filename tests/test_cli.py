@@ -291,17 +291,19 @@ def test_simulate_on_a_slope(tmp_path):
 
 
 def test_simulate_from_rest_starts_the_base_with_a_light_push():
-    # a push ramped at 5 N/s from rest on the base with pre-sliding (1e5 N/m, damping ratio 0.1):
-    # with the identified standstill aid the base starts below the 10 N the push from rest asks
-    # for; the thesis's controller on the same base only once the bristles have deflected by a
-    # count and more (16.5-25 N on this base, benchmarks/README.md; its full Coulomb level, 26.9 N,
-    # bounds it above)
+    # a push ramped at 5 N/s from rest on the base with pre-sliding (1e5 N/m, damping ratio 0.1),
+    # ideal counts as in benchmarks/breakaway.py: with the identified standstill aid the base
+    # starts (1 mm/s) and has moved 5 mm below the 10 N the push from rest asks for (5.7 and
+    # 8.4 N there); the thesis's controller on the same base only once the bristles have
+    # deflected by a count and more (16.5-25 N on this base there), and for 5 mm past the base's
+    # full breakaway, 26.9 N, by what the ramp adds while the surplus moves it: 5 t^3 / (6 M) =
+    # 5 mm takes 0.6 s, 3 N more
     res = runner.invoke(app, ["simulate", "--scenario", "ramp", "--amplitude", "40", "--length", "8",
-                              "--duration", "6", "--from-rest", "--json"])
+                              "--duration", "6", "--noise-counts", "0", "--from-rest", "--json"])
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
-    assert 0.0 < out["start_push_N"] <= 10.0, out
-    assert 15.0 <= out["start_push_without_the_aid_N"] <= 26.9, out
+    assert 0.0 < out["start_push_N"] <= out["push_at_5_mm_N"] <= 10.0, out
+    assert 15.0 <= out["start_push_without_the_aid_N"] <= out["push_at_5_mm_without_the_aid_N"] <= 30.0, out
     res = runner.invoke(app, ["simulate", "--from-rest", "--slope", "3"])
     assert res.exit_code == 2 and "--from-rest" in res.output and "slope" in res.output, res.output
 

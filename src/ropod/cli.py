@@ -402,8 +402,9 @@ def simulate_cmd(
                                         "1e5 N/m, bristle damping ratio 0.1) and the controller has the standstill "
                                         "aid, its bristle stiffness and breakaway identified first by a slow force "
                                         "ramp per axis; the summary gives the push at which the base started "
-                                        "(faster than 1 mm/s or 1 mrad/s along the pushed axis), with the aid and "
-                                        "with the thesis's controller on the same base."),
+                                        "(faster than 1 mm/s or 1 mrad/s along the pushed axis) and at which it had "
+                                        "moved 5 mm (5 mrad), with the aid and with the thesis's controller on the "
+                                        "same base."),
     plot: Path | None = typer.Option(None, callback=output_file(".png"), help="Write a PNG of the time series here."),
     csv_path: Path | None = typer.Option(None, "--csv", callback=output_file(), help="Write the time series as CSV here."),
     mcap_path: Path | None = typer.Option(None, "--mcap", callback=output_file(), help="Write the run as MCAP (ROS 2 schemas; needs ropod[log])."),
@@ -493,8 +494,10 @@ def _from_rest(real, operator, duration, config, encoders, axis):
     r = simulate(real, operator, duration, config, encoders=encoders, friction=friction)
     today = simulate(real, operator, duration, dataclasses.replace(config, standstill=None), encoders=encoders,
                      friction=friction)
-    unit = "N_m" if axis == "phi" else "N"
-    return r, {f"start_push_{unit}": start_push(r, axis), f"start_push_without_the_aid_{unit}": start_push(today, axis)}
+    unit, travel = ("N_m", "5_mrad") if axis == "phi" else ("N", "5_mm")
+    (start, moved), (start_today, moved_today) = start_push(r, axis), start_push(today, axis)
+    return r, {f"start_push_{unit}": start, f"start_push_without_the_aid_{unit}": start_today,
+               f"push_at_{travel}_{unit}": moved, f"push_at_{travel}_without_the_aid_{unit}": moved_today}
 
 
 def _on_slope(real, operator, duration, config, encoders, slope, downhill, compensate):

@@ -36,16 +36,24 @@ def response_summary(response: Response, axis: str) -> dict:
     }
 
 
-# "started to move": faster than this along the pushed axis (m/s, rad/s)
+# "started to move": faster than this along the pushed axis (m/s, rad/s); "has clearly moved":
+# farther than this from where it stood (m, rad)
 START_SPEED = 1e-3
+START_TRAVEL = 5e-3
 
 
-def start_push(response: Response, axis: str, speed: float = START_SPEED) -> float | None:
-    """The push on ``axis`` (N or N m) in the first period the speed along it exceeds ``speed``;
-    None if it never does."""
+def start_push(response: Response, axis: str, speed: float = START_SPEED,
+               travel: float = START_TRAVEL) -> tuple[float | None, float | None]:
+    """The push on ``axis`` (N or N m) in the first period the speed along it exceeds ``speed``,
+    and in the first period the base is farther than ``travel`` from its start; None where it
+    never is."""
     i = AXES.index(axis)
-    moving = np.nonzero(np.abs(response.velocity[:, i]) > speed)[0]
-    return float(response.push[moving[0], i]) if len(moving) else None
+    out = []
+    for signal, threshold in ((response.velocity[:, i], speed), (response.position[:, i] - response.position[0, i],
+                                                                   travel)):
+        beyond = np.nonzero(np.abs(signal) > threshold)[0]
+        out.append(float(response.push[beyond[0], i]) if len(beyond) else None)
+    return out[0], out[1]
 
 
-__all__ = ["START_SPEED", "response_summary", "start_push"]
+__all__ = ["START_SPEED", "START_TRAVEL", "response_summary", "start_push"]
