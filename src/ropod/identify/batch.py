@@ -124,7 +124,8 @@ def quick_mass_batch(reals: list[RobotParams], axis: str, config: QuickMassConfi
 
 @njit_kernel
 def _tracking_robot(TP, TS, P, PS, axis, noise, resolution, max_force, dt, k0, n_steps):
-    """:func:`_quick_mass_robot` for the tracked experiments."""
+    """:func:`_quick_mass_robot` for the tracked experiments. (One per procedure: one kernel taking
+    the period as a function argument is not cached by numba, 2.3 s of compile in every process.)"""
     p, s, S = TP[0], TS[0], PS[0]
     n = 0
     for j in range(n_steps):
