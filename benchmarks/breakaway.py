@@ -61,14 +61,15 @@ from ropod.plant.decoupled import bristled
 from ropod.plant.presliding import DAMPING_RATIO_RANGE, STIFFNESS_RANGE
 from ropod.plant.sensors import DEFAULT_RESOLUTION, Encoders
 from ropod.sim.base import SimulatedBase
+from ropod.sim import summary
 from ropod.sim.closed_loop import simulate
 from ropod.sim.operator import Operator
 
 REAL = TABLE_I.value
 CONFIG = ControllerConfig()
 RAMP_RATE = (5.0, 5.0, 0.5)     # N/s, N/s, N m/s
-START_SPEED = (1e-3, 1e-3, 1e-3)  # m/s, m/s, rad/s: "starts to move"
-START_TRAVEL = 5e-3             # m (rad on yaw): "has clearly moved" (the false-start bound)
+START_SPEED = (summary.START_SPEED,) * 3  # m/s, m/s, rad/s: "starts to move", as ropod simulate --from-rest
+START_TRAVEL = summary.START_TRAVEL        # m (rad on yaw): "has clearly moved" (the false-start bound)
 TARGET_BREAKAWAY = (10.0, 10.0, 1.5)  # N, N, N m
 TAP = (40.0, 0.2)               # N along x, s
 TARGET_RMS = 1.0                # N

@@ -145,5 +145,13 @@ def entry_point(kernel, *args):
     return _ENTRY_POINTS[key]
 
 
-__all__ = ["GENERIC", "JIT", "entry_point", "has", "njit", "njit_closure", "njit_inline", "njit_kernel",
+def entry_array(a):
+    """``a`` as the array type an entry point's float arguments were compiled for: C-contiguous and
+    writeable (a copy only when it is not; an entry point called with another array type is
+    undefined behaviour, not an error)."""
+    import numpy as np
+    return a if a.flags.c_contiguous and a.flags.writeable else np.array(a, dtype=np.float64)
+
+
+__all__ = ["GENERIC", "JIT", "entry_array", "entry_point", "has", "njit", "njit_closure", "njit_inline", "njit_kernel",
            "njit_parallel", "prange"]

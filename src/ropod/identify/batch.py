@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import njit_kernel, njit_parallel, prange
+from ..control.records import records
 from ..params import ParameterError, RobotParams
 from ..plant.decoupled import (
     PLANT_STATE,
@@ -86,7 +87,7 @@ def _run_blocks(block, params, states, max_steps, reals, axis, frictions, encode
     if not (len(frictions) == len(encoders) == n):
         raise ParameterError("reals, frictions, encoders: must have the same length")
     pp = np.stack([plant_params(r, f, dt) for r, f in zip(reals, frictions)]).view(np.recarray)
-    ps = np.zeros(n, PLANT_STATE).view(np.recarray)  # each robot's plant state record
+    ps = records(PLANT_STATE, n)  # each robot's plant state record
     resolution = np.array([e.resolution_array()[i] for e in encoders])
     stds = [np.array(tuple(e.noise_std), dtype=float) for e in encoders]
     rngs = [np.random.default_rng(e.seed) if s.any() else None for e, s in zip(encoders, stds)]

@@ -30,7 +30,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from .._jit import GENERIC, entry_point, has, njit_inline, njit_kernel
+from .._jit import GENERIC, entry_array, entry_point, has, njit_inline, njit_kernel
 from ..params import (
     AXES,
     AxisParams,
@@ -67,6 +67,8 @@ PLANT_STATE = np.dtype([
     ("velocity", np.float64, (3,)),  # (m/s, m/s, rad/s)
     ("bristle", np.float64, (3,)),   # bristle deflection z of an axis with pre-sliding (m, m, rad; ropod.plant.presliding)
 ], align=True)
+
+
 class PlantStructure(IntEnum):
     """Bit positions of what every plant of a batch has in common (``ropod._jit.has``)."""
 
@@ -320,8 +322,7 @@ class DecoupledPlant:
         f = np.asarray(force, dtype=float)
         if f.shape != (3,) or not np.all(np.isfinite(f)):
             raise ParameterError(f"force = {force!r}: must be three finite values")
-        if not (f.flags.c_contiguous and f.flags.writeable):  # the entry point's exact array type
-            f = np.array(f)
+        f = entry_array(f)
         if self._step is None:  # the compiled entry, without the dispatcher's typing of the records
             self._step = entry_point(plant_step_cached, self.params, self.state, f, self.dt)
         self._step(self.params, self.state, f, self.dt)

@@ -171,7 +171,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .._jit import entry_point, njit_inline, njit_kernel, njit_step
+from .._jit import entry_array, entry_point, njit_inline, njit_kernel, njit_step
 from ..kinematics import OmniGeometry, se2_step
 from ..params import (
     AxisParams,
@@ -1137,8 +1137,7 @@ class OmniPlant:
             raise ParameterError(f"wrench = {wrench!r}: must be three finite values") from None
         if w.shape != (3,) or not np.all(np.isfinite(w)):
             raise ParameterError(f"wrench = {wrench!r}: must be three finite values")
-        if not (w.flags.c_contiguous and w.flags.writeable):  # the entry point's exact array type
-            w = np.array(w)
+        w = entry_array(w)
         if self._step is None:  # the compiled entry, without the dispatcher's typing of the records
             self._step = entry_point(omni_step_cached, self.params, self.state, w, self.dt)
         self._step(self.params, self.state, w, self.dt)

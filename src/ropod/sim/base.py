@@ -33,7 +33,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from .._jit import entry_point, njit
+from .._jit import entry_array, entry_point, njit
 from ..kinematics import DEFAULT_CENTRE_DISTANCE
 from ..params import (
     AXES,
@@ -273,11 +273,9 @@ class SimulatedBase:
         self._velocity_before[:] = self._velocity_now
         if self._floor is not None:
             self._gravity[:] = self._floor.wrench(self._mass, self._position_now)
-        if f.shape != (3,) or not (f.flags.c_contiguous and f.flags.writeable):
-            f = np.array(f, dtype=np.float64)  # the entry point's exact array type (a shape (3,) is checked next)
-        if f.shape != (3,) or not self._write(self._plant.params, state, f, self._max_force, self._enabled,
-                                              self._walls, self._wall_position, self._force, self._gravity,
-                                              self._total, self.dt):
+        if f.shape != (3,) or not self._write(self._plant.params, state, entry_array(f), self._max_force,
+                                              self._enabled, self._walls, self._wall_position, self._force,
+                                              self._gravity, self._total, self.dt):
             raise ParameterError(f"force = {force!r}: must be three finite values")
         self._k += 1
         if self._k % _NOISE_BLOCK == 0:

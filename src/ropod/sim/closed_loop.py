@@ -74,7 +74,6 @@ from .operator import Operator, operator_push
 from .response import Response
 
 
-
 class Robot(NamedTuple):
     """The simulated base: one of ``decoupled`` (ropod.plant.decoupled's parameters, eq. 1) and
     ``omni`` (ropod.plant.omni's) is given, the other None; ``state`` the plant's state."""

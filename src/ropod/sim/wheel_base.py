@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import entry_point, njit_kernel
+from .._jit import entry_array, entry_point, njit_kernel
 from ..kinematics import OmniGeometry
 from ..params import ParameterError, check_finite, check_nonnegative, check_positive
 from ..plant.omni import (
@@ -224,8 +224,7 @@ class SimulatedWheelBase:
         if f is None or f.shape != (self.geometry.n_wheels,) or not math.isfinite(f.sum()):
             raise ParameterError(f"wheel_force = {wheel_force!r}: must be "
                                  f"{self.geometry.n_wheels} finite values (N)")
-        if not (f.flags.c_contiguous and f.flags.writeable):  # the entry point's exact array type
-            f = np.array(f)
+        f = entry_array(f)
         self._velocity_before[:] = self._velocity_now
         if self._floor is not None:
             self._gravity[:] = self._floor.wrench(self._plant.params_obj.mass, self._world_now)
