@@ -14,9 +14,10 @@ import math
 import numpy as np
 import pytest
 
-from ropod.params import ParameterError
+from ropod.params import TABLE_I, ParameterError
 from ropod.params import STANDARD_GRAVITY as G
-from ropod.plant.castor import CASTOR_OFFSET, WHEEL_DISTANCE, CastorBase, CastorDrive, CastorPlant
+from ropod.plant.castor import CASTOR_OFFSET, WHEEL_DISTANCE, CastorBase, CastorDrive, ContactPlant, OmniWheels
+from ropod.plant.omni import fit_wheels
 
 DT = 1e-3
 DRIVE = CastorDrive()
@@ -32,7 +33,7 @@ def _ramp_deficit(coulomb, force):
 
 @pytest.mark.parametrize("motors, push", [(5.0, 0.0), (0.0, 60.0)])
 def test_equal_wheel_forces_or_a_push_along_aligned_castors_roll_straight(motors, push):
-    plant = CastorPlant()
+    plant = ContactPlant()
     plant.reset()
     n = 3000
     twist, angles = plant.run(np.full((4, 2), motors), (push, 0.0, 0.0), n)
@@ -52,7 +53,7 @@ def test_opposite_wheel_forces_swivel_a_drive_at_the_rate_its_frictions_allow():
     # runs round the pivot on the offset circle and its tyres slide sideways at their grip, so
     #   J_p beta'' = s (F - F_c) - e F_grip - tau_c - (2 D (s/2)^2 + D_p) beta'
     base = CastorBase(mass=1e12, inertia=1e12, grip=0.8 * 36.5 / 1e12)
-    plant = CastorPlant(base)
+    plant = ContactPlant(base)
     plant.reset()
     force = np.zeros((4, 2))
     force[0] = (-20.0, 20.0)  # left back, right forward: a positive (counter-clockwise) swivel
@@ -81,7 +82,7 @@ def test_a_pushed_passive_base_trails_its_castors_behind_the_push_like_a_trolley
     # both wheels roll forward and keep their friction; only the viscous part differs)
     drive = CastorDrive(DRIVE.coulomb, DRIVE.damping, 0.0, DRIVE.bearing_damping).scaled(0.25)
     base = CastorBase(drives=(drive,) * 4)
-    plant = CastorPlant(base)
+    plant = ContactPlant(base)
     plant.reset(angles=np.radians([start] * 4))
     plant.run(np.zeros((4, 2)), (60.0, 0.0, 0.0), 2000)
     vx, vy, w = plant.twist
@@ -98,7 +99,7 @@ def test_a_pushed_passive_base_trails_its_castors_behind_the_push_like_a_trolley
 def test_a_coasting_base_never_gains_energy():
     rng = np.random.default_rng(4)
     for trial in range(3):
-        plant = CastorPlant()
+        plant = ContactPlant()
         plant.reset(twist=(0.8 * math.cos(trial), 0.8 * math.sin(trial), rng.uniform(-2, 2)),
                     angles=rng.uniform(-math.pi, math.pi, 4))
         energy = [plant.energy]
@@ -127,7 +128,7 @@ def test_bad_bases_are_named(kwargs, field):
 def test_bad_inputs_are_named():
     with pytest.raises(ParameterError, match="coulomb"):
         CastorDrive(coulomb=(1.0,))
-    plant = CastorPlant()
+    plant = ContactPlant()
     with pytest.raises(ParameterError, match="angles"):
         plant.reset(angles=(0.0, 0.0))
     with pytest.raises(ParameterError, match="must be finite"):
@@ -144,7 +145,7 @@ def test_the_wheels_roll_as_the_castor_jacobian_says_and_odometry_inverts_it():
     from ropod.kinematics import castor_body_twist, castor_jacobian
 
     base = CastorBase()
-    plant = CastorPlant(base)
+    plant = ContactPlant(base)
     plant.reset(angles=np.random.default_rng(2).uniform(-1, 1, 4))
 
     def push(p):  # 150 N along world 0.3 rad and 2 N m: the base translates and turns
@@ -178,7 +179,7 @@ def test_the_drives_inertia_about_their_pivots_is_felt_where_they_must_swivel(wr
 
     free = CastorDrive((0.0, 0.0), (0.0, 0.0), 0.0, 0.0)
     base = CastorBase(drives=(free,) * 4)
-    plant = CastorPlant(base)
+    plant = ContactPlant(base)
     plant.reset()
     jac = castor_jacobian(base.positions, plant.angles, base.distance, base.offset)
     force = (jac @ np.linalg.solve(jac.T @ jac, np.array(wrench))).reshape(-1, 2)
@@ -195,45 +196,66 @@ def test_the_drives_inertia_about_their_pivots_is_felt_where_they_must_swivel(wr
         assert accel < 0.2 * wrench[axis] / (base.mass if axis == 1 else base.inertia)
 
 
-def _docked():
+BASES = {"castor": CastorBase(), "omni": OmniWheels()}
+
+
+def _docked(base):
     from ropod.plant.castor import Cart
 
     cart = Cart()  # 100 kg, fixed wheels 0.4 m behind the base's centre, castors 0.4 m ahead
-    plant = CastorPlant(cart=cart)
+    plant = ContactPlant(BASES[base], cart=cart)
     plant.reset()
     return cart, plant
 
 
-def test_a_docked_cart_rolls_along_its_fixed_wheels_as_one_body():
-    cart, plant = _docked()
+def _base_friction_x(base):
+    """The base's own Coulomb (N) and viscous (N s/m) friction rolling along x: its drives' wheels
+    rolling straight, or the omni wheels' equivalent per axis (the omni plant's fit of Table I,
+    ``sum_j c_j |J_j e_x|`` and ``(J^T diag(d) J + L^T diag(d_r) L)_xx``)."""
+    if base == "castor":
+        return WHEELS * DRIVE.coulomb[0], WHEELS * DRIVE.damping[0]
+    x = fit_wheels(TABLE_I.value).equivalent.x
+    return x.coulomb, x.damping
+
+
+@pytest.mark.parametrize("base", BASES)
+def test_a_docked_cart_rolls_along_its_fixed_wheels_as_one_body(base):
+    cart, plant = _docked(base)
     n, push = 3000, 100.0
-    twist, _ = plant.run(np.zeros((4, 2)), (push, 0.0, 0.0), n)
-    m = CastorBase().mass + cart.mass
-    f_c = WHEELS * DRIVE.coulomb[0] + 4 * cart.rolling[0]
-    d = WHEELS * DRIVE.damping[0] + 4 * cart.rolling[1]
+    twist, _ = plant.run(np.zeros((plant.n_powered, 2)), (push, 0.0, 0.0), n)
+    m = BASES[base].mass + cart.mass
+    f_base, d_base = _base_friction_x(base)
+    f_c = f_base + 4 * cart.rolling[0]
+    d = d_base + 4 * cart.rolling[1]
     expected = (push - f_c) / d * (1 - np.exp(-d * DT * np.arange(n + 1) / m))
     assert twist[:, 0] == pytest.approx(expected, abs=2 * _ramp_deficit(f_c, push))
-    assert np.all(twist[:, 1:] == 0.0)
+    # both layouts are mirror-symmetric about x: no sideways motion, no turn. The omni layout's
+    # angles (60, 180, 300 deg) are not exact in binary, and the friction ramp's slope (F_c / ramp,
+    # 2e3 N s/m a wheel) turns their rounding into a drift 6e-6 of the x speed here: bound 1e-4
+    assert np.abs(twist[:, 1:]).max() < 1e-4 * np.abs(twist[:, 0]).max()
 
 
-def test_pushed_sideways_away_from_its_fixed_axle_the_pair_turns_about_the_axle():
+@pytest.mark.parametrize("base", BASES)
+def test_pushed_sideways_away_from_its_fixed_axle_the_pair_turns_about_the_axle(base):
     # 60 N along y at the castors' end (0.4, 0): the fixed wheels (axle centre at (-0.4, 0)) do not
     # slide sideways, so the pair turns about the axle: the axle centre's sideways speed
     # vy + w x_axle is the tyres' slip only, while the pushed end moves at vy + w 0.4
-    _, plant = _docked()
-    twist, _ = plant.run(np.zeros((4, 2)), (0.0, 60.0, 0.4 * 60.0), 2000)
+    _, plant = _docked(base)
+    twist, _ = plant.run(np.zeros((plant.n_powered, 2)), (0.0, 60.0, 0.4 * 60.0), 2000)
     vx, vy, w = twist[-1]
     axle, end = vy - 0.4 * w, vy + 0.4 * w
     assert end > 0.2
     assert abs(axle) < 0.01 * end
 
 
-def test_a_sideways_push_at_the_fixed_axle_is_held_below_the_tyres_grip_and_slides_above():
-    cart, plant = _docked()
+@pytest.mark.parametrize("base", BASES)
+def test_a_sideways_push_at_the_fixed_axle_is_held_below_the_tyres_grip_and_slides_above(base):
+    cart, plant = _docked(base)
     grip = 2 * cart.grip * cart.mass * G / 4  # the two fixed wheels' share of the cart's weight
-    plant.run(np.zeros((4, 2)), (0.0, 0.75 * grip, -0.4 * 0.75 * grip), 1000)
+    forces = np.zeros((plant.n_powered, 2))
+    plant.run(forces, (0.0, 0.75 * grip, -0.4 * 0.75 * grip), 1000)
     # held: the tyres' deflection only (grip / k = 2 mm at most), the free castors' share is small
     assert np.hypot(*plant.pose[:2]) < 2e-3
-    _, plant = _docked()
-    plant.run(np.zeros((4, 2)), (0.0, 1.5 * grip, -0.4 * 1.5 * grip), 1000)
+    _, plant = _docked(base)
+    plant.run(forces, (0.0, 1.5 * grip, -0.4 * 1.5 * grip), 1000)
     assert np.hypot(*plant.pose[:2]) > 0.1  # slid

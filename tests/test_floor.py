@@ -106,12 +106,12 @@ def test_a_passive_castor_base_creeps_below_breakaway_and_rolls_as_the_textbook_
     # 4.31 deg. Its Coulomb friction is regularised by a ramp (friction_ramp, 1 mm/s), so below
     # breakaway it does not stick exactly: it creeps at the speed where the ramp's F_c v / ramp plus
     # D v balance the held force, v = F / (F_c / ramp + D), less than a millimetre per second.
-    from ropod.plant.castor import CastorBase, CastorDrive, CastorPlant
+    from ropod.plant.castor import CastorBase, CastorDrive, ContactPlant
 
     base, drive = CastorBase(), CastorDrive()
     f_c, d, m = 8 * drive.coulomb[0], 8 * drive.damping[0], base.mass
     breakaway = math.asin(f_c / (m * G))
-    plant = CastorPlant(base, dt=DT)
+    plant = ContactPlant(base, dt=DT)
     zero = np.zeros((4, 2))
 
     def roll(slope, n):

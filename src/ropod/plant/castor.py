@@ -71,11 +71,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from .._jit import njit_inline, njit_kernel
-from ..params import STANDARD_GRAVITY, ParameterError, check_finite, check_nonnegative, check_positive
+from ..kinematics import OmniGeometry
+from ..params import (
+    STANDARD_GRAVITY,
+    TABLE_I,
+    ParameterError,
+    RobotParams,
+    check_finite,
+    check_nonnegative,
+    check_positive,
+)
+from .omni import WheelFriction, fit_wheels
 
 WHEEL_RADIUS = 0.052     # m, half of the published 0.104 m wheel diameter
 WHEEL_DISTANCE = 0.0775  # m, between the two wheels of a drive
@@ -85,8 +96,6 @@ PARAMS = np.dtype([
     ("mass", np.float64),              # the rigid body: base, drives, load, a docked cart (kg)
     ("com", np.float64, (2,)),         # its centre of mass, body frame (m)
     ("inertia", np.float64),           # about the centre of mass, drives' own turning excluded (kg m^2)
-    ("lateral_stiffness", np.float64), # tyres' lateral stiffness per contact (N/m)
-    ("lateral_damping", np.float64),   # tyres' lateral damping per contact (N s/m)
     ("friction_ramp", np.float64),     # speed of the Coulomb ramp (m/s; rad/s for the bearings)
     ("n_drives", np.int64),            # contacts with the floor: drives, a cart's fixed wheels and castors
     ("substeps", np.int64),
@@ -100,6 +109,8 @@ DRIVE = np.dtype([
     ("radius", np.float64),            # R, wheel radius (m)
     ("pivot_inertia", np.float64),     # J_p, the drive about its pivot axis (kg m^2)
     ("grip", np.float64),              # mu times the contact's normal load: where its tyres slide (N)
+    ("lateral_stiffness", np.float64), # the tyres sideways (N/m); 0: no tyre (an omni wheel's free rollers)
+    ("lateral_damping", np.float64),   # the tyres' (or rollers') damping sideways (N s/m)
     ("coulomb", np.float64, (2,)),     # rolling friction of the left, right wheel (N)
     ("damping", np.float64, (2,)),     # viscous rolling friction of the left, right wheel (N s/m)
     ("bearing_coulomb", np.float64),   # pivot bearing (N m)
@@ -146,7 +157,7 @@ def _drive_forces(p, d, vx, vy, w, f_left, f_right, out):
     left = f_left + _ramp(along - h * turn, d.coulomb[0], p.friction_ramp) - d.damping[0] * (along - h * turn)
     right = f_right + _ramp(along + h * turn, d.coulomb[1], p.friction_ramp) - d.damping[1] * (along + h * turn)
     d.slip = lateral
-    lat = -p.lateral_stiffness * d.deflection - p.lateral_damping * lateral
+    lat = -d.lateral_stiffness * d.deflection - d.lateral_damping * lateral
     if lat > d.grip:
         lat = d.grip
     elif lat < -d.grip:
@@ -194,8 +205,9 @@ def _advance(p, S, D, scratch, h):
             d.rate += h * (scratch[3 + j] / d.pivot_inertia - w_dot)
             d.angle += h * d.rate
         # the tyres deflect while their axle moves sideways, up to the deflection of their grip (sliding)
-        limit = d.grip / p.lateral_stiffness
-        d.deflection = min(max(d.deflection + h * d.slip, -limit), limit)
+        if d.lateral_stiffness > 0.0:
+            limit = d.grip / d.lateral_stiffness
+            d.deflection = min(max(d.deflection + h * d.slip, -limit), limit)
         cb, sb = math.cos(d.angle), math.sin(d.angle)
         along = cb * (vx - w * d.position[1]) + sb * (vy + w * d.position[0])
         turn = d.half_distance * (w + d.rate)
@@ -238,6 +250,25 @@ def castor_run(P, D, S, wheel_force, push, dt, n_steps, scratch, twist, angles):
 def _square(side: float) -> tuple:
     half = side / 2
     return ((half, half), (-half, half), (-half, -half), (half, -half))
+
+
+class Contact(NamedTuple):
+    """One contact's row of :data:`DRIVE` (its parameters and initial angle; see there for units)."""
+
+    position: tuple
+    offset: float
+    half_distance: float
+    radius: float
+    pivot_inertia: float
+    grip: float
+    lateral_stiffness: float
+    lateral_damping: float
+    coulomb: tuple
+    damping: tuple
+    bearing_coulomb: float = 0.0
+    bearing_damping: float = 0.0
+    fixed: int = 0
+    angle: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -317,6 +348,14 @@ class CastorBase:
         if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
             raise ParameterError(field="substeps", value=self.substeps, rule="must be an integer >= 1")
 
+    def contacts(self) -> list[Contact]:
+        """The drives as contacts: pivots at ``positions``, the base's weight shared equally."""
+        grip = self.grip * self.mass * STANDARD_GRAVITY / len(self.positions)
+        return [Contact(position, self.offset, self.distance / 2, self.radius, self.pivot_inertia, grip,
+                        self.lateral_stiffness, self.lateral_damping, drive.coulomb, drive.damping,
+                        drive.bearing_coulomb, drive.bearing_damping)
+                for position, drive in zip(self.positions, self.drives)]
+
 
 @dataclass(frozen=True)
 class Cart:
@@ -345,9 +384,12 @@ class Cart:
     bearing: tuple = (0.02, 0.005)
     rolling: tuple = (2.0, 0.5)
     grip: float = 0.8
+    lateral_stiffness: float = 1e5
+    lateral_damping: float = 2000.0
 
     def __post_init__(self) -> None:
-        for name in ("mass", "inertia", "wheel_radius", "caster_offset", "caster_inertia", "grip"):
+        for name in ("mass", "inertia", "wheel_radius", "caster_offset", "caster_inertia", "grip",
+                     "lateral_stiffness", "lateral_damping"):
             check_positive(name, getattr(self, name))
         check_finite("heading", self.heading)
         for name in ("com", "bearing", "rolling"):
@@ -366,8 +408,78 @@ class Cart:
         if not self.fixed and not self.casters:
             raise ParameterError(field="fixed, casters", value=(), rule="a cart has at least one wheel")
 
+    def contacts(self) -> list[Contact]:
+        """The fixed wheels, then the castors, as contacts (one wheel: a pair of halves at 0 m)."""
+        grip = self.grip * self.mass * STANDARD_GRAVITY / (len(self.fixed) + len(self.casters))
+        rolling = ((self.rolling[0] / 2,) * 2, (self.rolling[1] / 2,) * 2)
+        rows = [Contact(position, 0.0, 0.0, self.wheel_radius, self.caster_inertia, grip, self.lateral_stiffness,
+                        self.lateral_damping, *rolling, fixed=1, angle=self.heading) for position in self.fixed]
+        return rows + [Contact(position, self.caster_offset, 0.0, self.wheel_radius, self.caster_inertia, grip,
+                               self.lateral_stiffness, self.lateral_damping, *rolling, *self.bearing,
+                               angle=self.heading) for position in self.casters]
 
-def _rigid_pair(base: CastorBase, cart: "Cart | None") -> tuple[float, np.ndarray, float]:
+    @property
+    def axle(self) -> tuple[tuple[float, float], float]:
+        """The fixed wheels' axle: its centre (m, base frame) and the wheels' rolling heading (rad).
+        Raises ParameterError for a cart without fixed wheels (no axle)."""
+        if not self.fixed:
+            raise ParameterError(field="fixed", value=(), rule="a cart without fixed wheels has no axle")
+        centre = np.mean(np.asarray(self.fixed, float), axis=0)
+        return (float(centre[0]), float(centre[1])), self.heading
+
+
+@dataclass(frozen=True)
+class OmniWheels:
+    """The thesis's omni-wheel base as contacts of :class:`ContactPlant`, so a cart docks to it.
+
+    geometry: the wheels' layout (:class:`ropod.kinematics.OmniGeometry`); each wheel is a
+    fixed contact at its contact point rolling along its drive direction, whose free rollers
+    carry no sideways force but their damping. wheels: one
+    :class:`ropod.plant.omni.WheelFriction` per wheel (damping and Coulomb friction along the
+    drive, ``roller_damping`` across); the exact stick-slip of :mod:`ropod.plant.omni` is
+    this plant's ramp of ``friction_ramp`` (m/s), so neither a static level above the Coulomb
+    one nor bristles are modelled here (refused). Default: :meth:`from_decoupled` of Table I.
+    mass (kg), inertia (kg m^2, about the centre).
+    """
+
+    geometry: OmniGeometry = field(default_factory=OmniGeometry)
+    wheels: tuple = ()
+    mass: float = TABLE_I.value.x.mass
+    inertia: float = TABLE_I.value.phi.mass
+    friction_ramp: float = 1e-3
+    substeps: int = 10
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.geometry, OmniGeometry):
+            raise ParameterError(field="geometry", value=self.geometry, rule="must be an OmniGeometry")
+        wheels = tuple(self.wheels) or fit_wheels(TABLE_I.value, self.geometry).wheels
+        if len(wheels) != self.geometry.n_wheels or not all(isinstance(w, WheelFriction) for w in wheels):
+            raise ParameterError(field="wheels", value=self.wheels,
+                                 rule=f"must be {self.geometry.n_wheels} WheelFriction, one per wheel")
+        for j, w in enumerate(wheels):
+            if w.bristles is not None or w.static != w.coulomb:
+                raise ParameterError(field=f"wheels[{j}]", value=w,
+                                     rule="static above coulomb and bristles are not modelled on contacts")
+        object.__setattr__(self, "wheels", wheels)
+        for name in ("mass", "inertia", "friction_ramp"):
+            check_positive(name, getattr(self, name))
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
+            raise ParameterError(field="substeps", value=self.substeps, rule="must be an integer >= 1")
+
+    @classmethod
+    def from_decoupled(cls, real: RobotParams, geometry: OmniGeometry | None = None, **kwargs) -> "OmniWheels":
+        """The base of ``real``'s masses with per-wheel friction fitted to its axes (``fit_wheels``)."""
+        geometry = geometry or OmniGeometry()
+        return cls(geometry, fit_wheels(real, geometry).wheels, real.x.mass, real.phi.mass, **kwargs)
+
+    def contacts(self) -> list[Contact]:
+        g = self.geometry
+        return [Contact((d * math.cos(a), d * math.sin(a)), 0.0, 0.0, g.wheel_radius, 1.0, math.inf, 0.0,
+                        w.roller_damping, (w.coulomb / 2,) * 2, (w.damping / 2,) * 2, fixed=1, angle=b)
+                for d, a, b, w in zip(g.centre_distance, g.mounting_angle, g.drive_angle, self.wheels)]
+
+
+def _rigid_pair(base: "CastorBase | OmniWheels", cart: "Cart | None") -> tuple[float, np.ndarray, float]:
     """Mass (kg), centre of mass (m, base frame) and inertia about it (kg m^2) of base and cart."""
     if cart is None:
         return base.mass, np.zeros(2), base.inertia
@@ -379,52 +491,41 @@ def _rigid_pair(base: CastorBase, cart: "Cart | None") -> tuple[float, np.ndarra
     return mass, com, inertia
 
 
-class CastorPlant:
-    """The simulated castor base, with a docked :class:`Cart` if given.
+class ContactPlant:
+    """The simulated base on its contacts with the floor, with a docked :class:`Cart` if given.
 
-    Input: motor forces per wheel of the base's drives (N, (n_drives, 2): left,
-    right) and an external body wrench about the base's centre (the push, gravity;
-    N, N, N m), held over ``dt``. State: world ``pose`` of the base's centre,
-    body ``twist``, per contact (the drives, then the cart's fixed wheels and its
-    castors) pivot ``angles`` and ``rates``, ``wheel_angles``.
+    base: a :class:`CastorBase` (smart-wheel drives) or :class:`OmniWheels` (the thesis's
+    omni-wheel base: each wheel a fixed contact whose free rollers carry no sideways force
+    but their damping). Input: motor forces per wheel of the base's contacts (N,
+    (n_powered, 2): left, right; an omni wheel is one wheel, its force the pair's sum) and an
+    external body wrench about the base's centre (the push, gravity; N, N, N m), held over
+    ``dt``. State: world ``pose`` of the base's centre, body ``twist``, per contact (the
+    base's, then the cart's fixed wheels and its castors) pivot ``angles`` and ``rates``,
+    ``wheel_angles``.
     """
 
-    def __init__(self, base: CastorBase = CastorBase(), dt: float = 1e-3, cart: "Cart | None" = None):
+    def __init__(self, base: "CastorBase | OmniWheels" = CastorBase(), dt: float = 1e-3, cart: "Cart | None" = None):
+        if not isinstance(base, (CastorBase, OmniWheels)):
+            raise ParameterError(field="base", value=base, rule="must be a CastorBase or OmniWheels")
+        if cart is not None and not isinstance(cart, Cart):
+            raise ParameterError(field="cart", value=cart, rule="must be a Cart or None")
         self.base, self.cart = base, cart
         self.dt = check_positive("dt", dt)
-        self.n_powered = len(base.positions)
-        contacts = self.n_powered + (len(cart.fixed) + len(cart.casters) if cart else 0)
+        contacts = base.contacts() + (cart.contacts() if cart is not None else [])
+        self.n_powered = len(base.contacts())
         self.params = np.zeros(1, PARAMS).view(np.recarray)
         p = self.params[0]
         p.mass, p.com, p.inertia = _rigid_pair(base, cart)
-        p.lateral_stiffness, p.lateral_damping = base.lateral_stiffness, base.lateral_damping
-        p.friction_ramp, p.n_drives, p.substeps = base.friction_ramp, contacts, base.substeps
-        self.drives = np.zeros(contacts, DRIVE).view(np.recarray)
-        share = base.grip * base.mass * STANDARD_GRAVITY / self.n_powered
-        for j, (position, drive) in enumerate(zip(base.positions, base.drives)):
-            self._contact(j, position, base.offset, base.distance / 2, base.radius, base.pivot_inertia, share,
-                          drive.coulomb, drive.damping, (drive.bearing_coulomb, drive.bearing_damping))
-        if cart is not None:
-            wheels = len(cart.fixed) + len(cart.casters)
-            share = cart.grip * cart.mass * STANDARD_GRAVITY / wheels
-            rolling = ((cart.rolling[0] / 2,) * 2, (cart.rolling[1] / 2,) * 2)  # one wheel as a pair at 0
-            for k, position in enumerate(cart.fixed + cart.casters):
-                fixed = k < len(cart.fixed)
-                self._contact(self.n_powered + k, position, 0.0 if fixed else cart.caster_offset, 0.0,
-                              cart.wheel_radius, cart.caster_inertia, share, *rolling,
-                              (0.0, 0.0) if fixed else cart.bearing, fixed=fixed, angle=cart.heading)
+        p.friction_ramp, p.n_drives, p.substeps = base.friction_ramp, len(contacts), base.substeps
+        self.drives = np.zeros(len(contacts), DRIVE).view(np.recarray)
+        for j, contact in enumerate(contacts):
+            d = self.drives[j]
+            for name, value in contact._asdict().items():
+                d[name] = value
         self._initial_angles = np.array(self.drives.angle)
         self.state = np.zeros(1, STATE).view(np.recarray)
-        self._scratch = np.zeros(3 + contacts)
-        self._force = np.zeros((1, contacts, 2))
-
-    def _contact(self, j, position, offset, half, radius, inertia, grip, coulomb, damping, bearing,
-                 fixed=False, angle=0.0):
-        d = self.drives[j]
-        d.position, d.offset, d.half_distance, d.radius, d.pivot_inertia = position, offset, half, radius, inertia
-        d.grip, d.coulomb, d.damping = grip, coulomb, damping
-        d.bearing_coulomb, d.bearing_damping = bearing
-        d.fixed, d.angle = int(fixed), angle
+        self._scratch = np.zeros(3 + len(contacts))
+        self._force = np.zeros((1, len(contacts), 2))
 
     @property
     def n_drives(self) -> int:
@@ -498,13 +599,15 @@ class CastorPlant:
         turning = w + np.asarray(self.drives.rate)[free]
         pivots = float(np.asarray(self.drives.pivot_inertia)[free] @ turning ** 2)
         deflection = np.asarray(self.drives.deflection)
+        stiffness = np.asarray(self.drives.lateral_stiffness)
         return 0.5 * (p.mass * (ux * ux + uy * uy) + p.inertia * w * w + pivots
-                      + p.lateral_stiffness * float(deflection @ deflection))
+                      + float(stiffness @ deflection ** 2))
 
     @property
     def lateral_forces(self) -> np.ndarray:
         return np.array(self.drives.lateral_force)
 
 
-__all__ = ["CASTOR_OFFSET", "WHEEL_DISTANCE", "WHEEL_RADIUS", "Cart", "CastorBase", "CastorDrive", "CastorPlant",
+__all__ = ["CASTOR_OFFSET", "WHEEL_DISTANCE", "WHEEL_RADIUS", "Cart", "CastorBase", "CastorDrive", "Contact",
+           "ContactPlant", "OmniWheels",
            "castor_run", "castor_step"]

@@ -15,7 +15,7 @@ the base's centre, body frame) is
 Every plant takes it as it takes a push: an external body wrench added to the
 motors' over each period (``plant.step(motor + push + floor.wrench(...))``).
 So it holds for the decoupled axes, the per-wheel omni base, the castor base
-(:class:`ropod.plant.castor.CastorPlant`) and any plant added later: a passive
+(:class:`ropod.plant.castor.ContactPlant`) and any plant added later: a passive
 base sticks while the wrench stays inside its static friction (the castor
 plant, whose Coulomb friction is regularised, creeps there below 1 mm/s) and
 slides as the textbook's ``m a = m g sin(theta) - D v - F_c`` once it breaks
