@@ -33,6 +33,7 @@ from ..params import (
 from .admittance import PositionController
 from .allocation import WheelLimits
 from .assist import faded, wheel_ceiling_levels
+from .constraint import FixedAxle
 from .force_feedback import check_force_feedback_design
 from .gravity import SlopeCompensation
 from .impedance import check_impedance_design
@@ -146,6 +147,11 @@ class ControllerConfig:
         held against by the motors); every update then takes an IMU reading. None (the
         default): a base without an IMU, gravity on a ramp is felt as a push (the thesis's
         controller; docs/theory.md, "Gravity on a slope").
+    axle: a docked cart's fixed-wheel axle (:class:`~ropod.control.constraint.FixedAxle`): the
+        observer's estimate and the laws' wrench are projected onto the motions it allows
+        (C1, on the nominal masses), so the controller renders the felt dynamics along them
+        and commands no force the axle's tyres would have to hold. ``nominal`` is then the
+        docked pair's. None (the default): no cart, or one without fixed wheels.
     """
 
     nominal: RobotParams = TABLE_III
@@ -176,6 +182,7 @@ class ControllerConfig:
     wheel_nominal: WheelNominal | None = None
     standstill: StandstillAid | None = None
     slope: SlopeCompensation | None = None
+    axle: FixedAxle | None = None
 
     def __post_init__(self) -> None:
         check_positive("dt", self.dt)
@@ -236,6 +243,8 @@ class ControllerConfig:
             self.standstill.check_for(tuple(self.desired.axis(a).coulomb for a in AXES))
         if self.slope is not None and not isinstance(self.slope, SlopeCompensation):
             raise ParameterError(f"slope = {self.slope!r}: must be a SlopeCompensation or None")
+        if self.axle is not None and not isinstance(self.axle, FixedAxle):
+            raise ParameterError(f"axle = {self.axle!r}: must be a FixedAxle or None")
         if not isinstance(self.wheel_limits, WheelLimits):
             raise ParameterError(f"wheel_limits = {self.wheel_limits!r}: must be WheelLimits")
         if self.law == "force-feedback":
@@ -328,6 +337,9 @@ class ControllerConfig:
             p["damping_cross"] = w.body_damping
         if self.standstill is not None:
             self._standstill_params(p)
+        if self.axle is not None:
+            p["constrained"] = True
+            p["projection"] = self.axle.projection(self.nominal)
         return P
 
     def _standstill_params(self, p) -> None:

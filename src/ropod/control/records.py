@@ -78,6 +78,9 @@ PARAMS = np.dtype([
     ("sustain_lo", np.float64),              # sustain rule's ramp (control/assist.py, 1); 0, 0: off
     ("sustain_hi", np.float64),
     ("allocate", np.bool_),                  # wrench -> wheel forces within the wheel limits (wheel records)
+    # --- a docked cart's fixed axle (control/constraint.py, C1) ---
+    ("constrained", np.bool_),               # the push and the wrench are projected onto the allowed motions
+    ("projection", np.float64, (3, 3)),      # P = I - A^T (A M^-1 A^T)^-1 A M^-1 (1, m, 1/m: body axes)
     # --- standstill aid (control/standstill.py, S1-S3) ---
     ("standstill", np.bool_),                # the aid acts on some axis
     ("standstill_axis", np.int64, _AXES),    # 1: the aid acts on this axis (a compliant one), 0: not

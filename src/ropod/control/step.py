@@ -65,6 +65,7 @@ class Structure(IntEnum):
     ACC_R = 13        # yaw acceleration limit
     ALLOC = 14        # allocation to the wheels
     STANDSTILL = 15   # the standstill aid (control/standstill.py)
+    CONSTRAINED = 16  # a docked cart's fixed axle (control/constraint.py)
 
 
 ORDER_MASK = 7  # the three bits of Structure.ORDER
@@ -90,7 +91,8 @@ def kernel_structure(P: np.ndarray) -> int:
                       (Structure.ACC_T, np.isfinite(P["accel_limit"])),
                       (Structure.ACC_R, np.isfinite(P["yaw_accel_limit"])),
                       (Structure.ALLOC, P["allocate"]),
-                      (Structure.STANDSTILL, P["standstill"])):
+                      (Structure.STANDSTILL, P["standstill"]),
+                      (Structure.CONSTRAINED, P["constrained"])):
         s |= int(bool(np.any(used))) << bit
     return s
 
@@ -680,6 +682,14 @@ def apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, po
 
 
 @njit_inline
+def project(P, v):
+    """(C1) v <- P v in place: a body wrench (N, N, N m) without what the fixed axle holds."""
+    v0, v1, v2 = v[0], v[1], v[2]
+    for i in range(3):
+        v[i] = P[i, 0] * v0 + P[i, 1] * v1 + P[i, 2] * v2
+
+
+@njit_inline
 def allocate(s, W, out):
     """Wheel forces within force and power limits, one common scale applied to ``out``.
 
@@ -737,6 +747,9 @@ def controller_step(p, s, W, t, position, v_ref, a_ref, out, structure):
     standstill_aid = has(structure, Structure.STANDSTILL, p.standstill)
     observe(p, s, W, wheel_model, order, standstill_aid)
     limit_acceleration(p, s, structure)
+    constrained = has(structure, Structure.CONSTRAINED, True) and p.constrained
+    if constrained:  # (C1) the push that moves the docked pair: its axle holds the rest
+        project(p.projection, s.f_hat)
     if standstill_aid:
         standstill(p, s, position)
     alpha_t, alpha_r = aid_factors(p, s, structure)
@@ -744,6 +757,8 @@ def controller_step(p, s, W, t, position, v_ref, a_ref, out, structure):
     alpha_t *= sustain(p, s, s.ref_vel, s.ref_acc)
     apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, s.position, s.ref_vel, s.ref_acc,
                out, dt)
+    if constrained:  # (C1) no wrench the fixed axle would have to hold
+        project(p.projection, out)
     if has(structure, Structure.ALLOC, True) and p.allocate:
         allocate(s, W, out)
     return commit(s, W, out)

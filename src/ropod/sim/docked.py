@@ -1,0 +1,162 @@
+"""The omni-wheel base with a docked cart, its wheel encoders and its controller, period by period.
+
+The plant is :class:`ropod.plant.castor.ContactPlant` on :class:`~ropod.plant.castor.OmniWheels`
+with a :class:`~ropod.plant.castor.Cart`: one rigid pair, the cart's fixed wheels' tyres
+holding sideways until they slide, its castors swivelling. Per period the controller
+reads the base's wheel encoders (``theta_j``, quantised to ``angle_resolution`` rad a
+count, with seeded noise), as body-axis positions ``(J^T J)^-1 J^T r theta`` (J is
+constant on an omni base, so these integrate the body twist), and returns a body wrench;
+the drives apply its wheel forces ``J (J^T J)^-1 F``. The person's push (an
+:class:`~ropod.sim.operator.Operator`, a body wrench about the base's centre) acts on the
+pair. The controller never sees the cart: only what a declared
+:class:`~ropod.control.constraint.FixedAxle` tells it, if one is.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control import CompliantController, ControllerConfig
+from ..control.constraint import FixedAxle
+from ..control.faults import Fault
+from ..params import AxisParams, ParameterError, RobotParams, check_nonnegative, check_positive
+from ..plant.castor import Cart, ContactPlant, OmniWheels
+from ..plant.omni import OmniParams
+from .operator import Operator, operator_push
+from .response import Response
+
+# 8192 counts per wheel revolution (2048 lines x 4), the simulated omni base's encoder
+ANGLE_RESOLUTION = 2.0 * math.pi / 8192
+
+
+@dataclass(frozen=True)
+class DockedResponse:
+    """A run of the docked pair: the closed loop's :class:`Response` (``world_pose`` of the base's
+    centre) and what the cart's fixed wheels see.
+
+    held (N,): the sideways force (N) the fixed axle's tyres would carry under the controller's
+    wrench alone, on the pair's true mass matrix (:meth:`FixedAxle.held`): what the drives push
+    into the blocked direction. tyre_force (N, n_fixed): each fixed wheel's sideways force (N).
+    sliding (N,): a fixed wheel's tyre is at its grip (it slides sideways). angles (N, n):
+    every contact's pivot angle (rad, base frame). axle: the cart's fixed axle.
+    """
+
+    response: Response
+    held: np.ndarray
+    tyre_force: np.ndarray
+    sliding: np.ndarray
+    angles: np.ndarray
+    axle: FixedAxle | None
+
+
+def mass_matrix(plant: ContactPlant) -> np.ndarray:
+    """The pair's mass matrix about the base's centre, body axes (kg, kg m, kg m^2)."""
+    p = plant.params[0]
+    m, (c_x, c_y), inertia = p.mass, p.com, p.inertia
+    return np.array([[m, 0.0, -m * c_y], [0.0, m, m * c_x], [-m * c_y, m * c_x, inertia + m * (c_x ** 2 + c_y ** 2)]])
+
+
+def pair_model(base: OmniWheels, cart: Cart) -> tuple[RobotParams, FixedAxle]:
+    """The docked pair as the controller's nominal would describe it, and its declared axle.
+
+    Per axis, about the base's centre: the pair's mass matrix diagonal (:func:`mass_matrix`);
+    damping and Coulomb friction the base's per-axis equivalents (``fit_wheels``' power-
+    equivalent levels of its wheels) plus the cart's wheels rolling along their heading
+    ``u``: ``|u_x|``, ``|u_y|`` of each wheel's level on x and y, its lever ``|r x u|`` on yaw
+    (the level once, the damping squared). The axle: its centre, heading and the pair's
+    centre of mass. What an identification of the docked pair estimates, given here from
+    the parameters (the tests' and the benchmark's reference).
+    """
+    plant = ContactPlant(base, 1.0, cart)
+    matrix = mass_matrix(plant)
+    equivalent = OmniParams(base.mass, base.inertia, base.wheels, base.geometry).equivalent_decoupled()
+    u = np.array([math.cos(cart.heading), math.sin(cart.heading)])
+    wheels = np.asarray(cart.fixed + cart.casters, float)
+    lever = np.abs(wheels[:, 0] * u[1] - wheels[:, 1] * u[0])
+    coulomb, damping = cart.rolling
+    extra_c = (coulomb * len(wheels) * abs(u[0]), coulomb * len(wheels) * abs(u[1]), coulomb * lever.sum())
+    extra_d = (damping * len(wheels) * u[0] ** 2, damping * len(wheels) * u[1] ** 2, damping * (lever ** 2).sum())
+    axes = tuple(AxisParams(float(matrix[i, i]), a.damping + extra_d[i], a.coulomb + extra_c[i])
+                 for i, a in enumerate(equivalent))
+    centre, heading = cart.axle
+    return RobotParams(*axes), FixedAxle(centre, heading, tuple(float(c) for c in plant.params[0].com))
+
+
+def simulate_docked(cart: Cart | None, operator: Operator, duration: float, config: ControllerConfig | None = None,
+                    *, base: OmniWheels | None = None, noise_counts: float = 0.0, seed: int = 0,
+                    angle_resolution: float = ANGLE_RESOLUTION) -> DockedResponse:
+    """Simulate the base with ``cart`` docked (None: the base alone) for ``duration`` s from rest.
+
+    base: the omni-wheel base (:class:`OmniWheels`, Table I's by default); config: the
+    controller (its ``geometry`` must be the base's); noise_counts: encoder noise (standard
+    deviation, counts) before quantisation, seeded by ``seed``.
+    """
+    config = config or ControllerConfig()
+    base = base or OmniWheels()
+    if config.geometry is None or config.geometry != base.geometry:
+        raise ParameterError(field="config.geometry", value=config.geometry,
+                             rule="must be the docked base's geometry (the drives apply its wheel forces)")
+    check_positive("duration", duration)
+    check_nonnegative("noise_counts", noise_counts)
+    check_positive("angle_resolution", angle_resolution)
+    dt = config.dt
+    n = int(round(duration / dt))
+    plant = ContactPlant(base, dt, cart)
+    plant.reset()
+    geometry = base.geometry
+    to_body = np.asarray(geometry.rim_to_twist) * geometry.wheel_radius
+    to_wheels = np.asarray(geometry.wrench_to_force)
+    n_wheels = geometry.n_wheels
+    n_fixed = len(cart.fixed) if cart is not None else 0
+    fixed = slice(n_wheels, n_wheels + n_fixed)
+    axle = FixedAxle(*cart.axle) if n_fixed else None
+    inertia = mass_matrix(plant)
+    controller = CompliantController(config)
+    controller.activate()
+    timepts = np.arange(n) * dt
+    scripted, target = operator.sample(timepts)
+    hand, hand_state, tracking = operator.kernel_params(), np.zeros(3), operator.tracking
+    noise = np.random.default_rng(seed).standard_normal((n, n_wheels)) * noise_counts * angle_resolution
+    rec = {name: np.zeros((n, 3)) for name in ("position", "velocity", "push", "f_ext_hat", "force",
+                                              "force_unlimited", "aid_factor", "world_pose")}
+    wheel_force, fault = np.zeros((n, n_wheels)), np.zeros(n, dtype=np.int64)
+    tyre_force, sliding = np.zeros((n, n_fixed)), np.zeros(n, dtype=bool)
+    grip = plant.drives.grip[fixed]
+    angles = np.zeros((n, plant.n_drives))
+    drive = np.zeros((n_wheels, 2))
+    push = np.zeros(3)
+    position = np.zeros(3)
+    first = Fault.NONE
+    for k in range(n):
+        theta = angle_resolution * np.floor((plant.drives.wheel_angle[:n_wheels, 0] + noise[k]) / angle_resolution
+                                            + 0.5)
+        out = controller.update(timepts[k], to_body @ theta)
+        v = plant.state[0].twist
+        for i in range(3):
+            push[i] = (operator_push(hand, hand_state, i, scripted[k, i], target[k, i], v[i], dt, tracking)
+                       if tracking else scripted[k, i])
+        f = to_wheels @ out
+        drive[:, 0] = drive[:, 1] = 0.5 * f  # an omni wheel is one wheel: the pair's halves share it
+        rec["force"][k], wheel_force[k] = out, f
+        rec["f_ext_hat"][k], rec["aid_factor"][k] = controller.f_ext_hat, controller.aid_factor
+        plant.step(drive, push)
+        position += dt * plant.state[0].twist
+        rec["position"][k], rec["velocity"][k], rec["push"][k] = position, plant.state[0].twist, push
+        rec["world_pose"][k] = plant.state[0].pose
+        tyre_force[k] = plant.drives.lateral_force[fixed]
+        sliding[k] = bool(np.any(np.abs(tyre_force[k]) >= grip * (1.0 - 1e-12)))
+        angles[k] = plant.drives.angle
+        fault[k] = controller.fault
+        if first == Fault.NONE and controller.fault != Fault.NONE:
+            first = controller.fault
+    rec["force_unlimited"] = rec["force"]
+    response = Response(timepts, rec["position"], rec["velocity"], rec["push"], rec["f_ext_hat"], rec["force"],
+                        rec["force_unlimited"], rec["aid_factor"], wheel_force, fault, int(first), rec["world_pose"])
+    held = axle.held(rec["force"], inertia) if axle is not None else np.zeros(n)
+    return DockedResponse(response, held, tyre_force, sliding, angles, axle)
+
+
+__all__ = ["ANGLE_RESOLUTION", "DockedResponse", "mass_matrix", "pair_model", "simulate_docked"]
