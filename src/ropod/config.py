@@ -27,7 +27,9 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, Vali
 from .control.admittance import PositionController
 from .control.allocation import WheelLimits
 from .control import LAWS, ControllerConfig
+from .control.constraint import FixedAxle
 from .control.gravity import SlopeCompensation
+from .control.mass_check import MassCheck
 from .control.standstill import StandstillAid
 from .control.wheel_nominal import WheelNominal
 from .kinematics import OmniGeometry
@@ -211,6 +213,39 @@ class Slope(ConfigSection):
                                      description="gravity the wheels cannot hold this long: braked, s")
 
 
+Finite2 = tuple[_real(), _real()]
+
+
+class Axle(ConfigSection):
+    """A docked cart's fixed-wheel axle (docs/theory.md, "Docked carts"): the observer's estimate
+    and the laws' wrench are projected onto the motions it allows. ``nominal`` is then the docked
+    pair's (its yaw inertia about the base's centre)."""
+
+    centre: Finite2 = Field(_default(FixedAxle, "centre"), description="the axle's centre, base_link x, y, m")
+    heading: _real() = Field(_default(FixedAxle, "heading"), description="the fixed wheels' rolling direction, rad")
+    com: Finite2 = Field(_default(FixedAxle, "com"), description="the docked pair's centre of mass, base_link, m")
+
+
+class MassCheckSection(ConfigSection):
+    """The online mass check (docs/theory.md, "Docked carts"): a base accelerating under its motors
+    as a much lighter one than its nominal (a cart lost from under a docked model) falls back to
+    ``fallback`` (the base's own model), or without it enters the safe state."""
+
+    ratio: _real(gt=0.0, lt=1.0) = Field(_default(MassCheck, "ratio"),
+                                         description="real over nominal mass below which it falls back, 1")
+    bandwidth_hz: _real(gt=0.0) = Field(_default(MassCheck, "bandwidth_hz"), description="of its low-pass, Hz")
+    forget_time: _real(gt=0.0) = Field(_default(MassCheck, "forget_time"), description="of its sums, s")
+    excitation: _real(gt=0.0) = Field(_default(MassCheck, "excitation"),
+                                      description="least fast motor force it judges on, N^2 kg^-1 s^-2")
+    warmup: _real(gt=0.0) = Field(_default(MassCheck, "warmup"), description="after activation, s")
+    speed: _real(gt=0.0) = Field(_default(MassCheck, "speed"), description="least planar speed it judges at, m/s")
+    moving: _real(gt=0.0) = Field(_default(MassCheck, "moving"),
+                                  description="moving this long before it judges, s")
+    persist: _real(gt=0.0) = Field(_default(MassCheck, "persist"), description="below the ratio this long: "
+                                                                               "a mismatch, s")
+    fallback: Robot | None = Field(None, description="the base's own model (default: none, the safe state)")
+
+
 class EncoderModel(ConfigSection):
     """Encoder model of the simulated base: round((x + noise) / resolution) * resolution."""
 
@@ -287,6 +322,8 @@ class ConfigFile(ConfigSection):
     wheel_nominal: WheelModel | None = None
     standstill: Standstill | None = None
     slope: Slope | None = None
+    axle: Axle | None = None
+    mass_check: MassCheckSection | None = None
     encoders: EncoderModel = EncoderModel()
     runtime: Runtime = Runtime()
 
@@ -360,6 +397,13 @@ def parse_setup(data: dict) -> Setup:
         kwargs["standstill"] = StandstillAid(**file.standstill.model_dump())
     if file.slope is not None:
         kwargs["slope"] = SlopeCompensation(**file.slope.model_dump())
+    if file.axle is not None:
+        kwargs["axle"] = FixedAxle(**file.axle.model_dump())
+    if file.mass_check is not None:
+        check = file.mass_check.model_dump(exclude={"fallback"})
+        fallback = file.mass_check.fallback
+        kwargs["mass_check"] = MassCheck(**check, fallback=None if fallback is None else
+                                         fallback.over(TABLE_III, "mass_check.fallback"))
     if file.position_controller is not None:
         default = ControllerConfig(nominal=kwargs["nominal"], desired=kwargs["desired"],
                                    law="off").position_controller

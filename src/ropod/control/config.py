@@ -34,6 +34,7 @@ from .admittance import PositionController
 from .allocation import WheelLimits
 from .assist import faded, wheel_ceiling_levels
 from .constraint import FixedAxle
+from .mass_check import MassCheck
 from .force_feedback import check_force_feedback_design
 from .gravity import SlopeCompensation
 from .impedance import check_impedance_design
@@ -152,6 +153,10 @@ class ControllerConfig:
         (C1, on the nominal masses), so the controller renders the felt dynamics along them
         and commands no force the axle's tyres would have to hold. ``nominal`` is then the
         docked pair's. None (the default): no cart, or one without fixed wheels.
+    mass_check: the online mass check (:class:`~ropod.control.mass_check.MassCheck`, C2):
+        the base's acceleration under the motors' fast wrench against the nominal mass; a
+        base much lighter than its nominal (a cart lost from under a docked model) falls
+        back to ``mass_check.fallback`` or enters the safe state. None (the default): none.
     """
 
     nominal: RobotParams = TABLE_III
@@ -183,6 +188,7 @@ class ControllerConfig:
     standstill: StandstillAid | None = None
     slope: SlopeCompensation | None = None
     axle: FixedAxle | None = None
+    mass_check: MassCheck | None = None
 
     def __post_init__(self) -> None:
         check_positive("dt", self.dt)
@@ -245,6 +251,8 @@ class ControllerConfig:
             raise ParameterError(f"slope = {self.slope!r}: must be a SlopeCompensation or None")
         if self.axle is not None and not isinstance(self.axle, FixedAxle):
             raise ParameterError(f"axle = {self.axle!r}: must be a FixedAxle or None")
+        if self.mass_check is not None and not isinstance(self.mass_check, MassCheck):
+            raise ParameterError(f"mass_check = {self.mass_check!r}: must be a MassCheck or None")
         if not isinstance(self.wheel_limits, WheelLimits):
             raise ParameterError(f"wheel_limits = {self.wheel_limits!r}: must be WheelLimits")
         if self.law == "force-feedback":
@@ -340,6 +348,18 @@ class ControllerConfig:
         if self.axle is not None:
             p["constrained"] = True
             p["projection"] = self.axle.projection(self.nominal)
+        if self.mass_check is not None:
+            check = self.mass_check
+            matrix = (self.axle.mass_matrix(self.nominal) if self.axle is not None
+                      else np.diag([a.mass for a in self.nominal]))
+            p["mass_check"] = True
+            p["mass_inverse"] = np.linalg.inv(matrix)
+            p["mass_check_pole"], p["mass_check_forget"] = check.pole(self.dt), check.forget(self.dt)
+            p["mass_check_ratio"], p["mass_check_excitation"] = check.ratio, check.excitation
+            p["mass_check_warmup"] = max(1, round(check.warmup / self.dt))
+            p["mass_check_speed"] = check.speed
+            p["mass_check_persist"] = max(1, round(check.persist / self.dt))
+            p["mass_check_moving"] = max(1, round(check.moving / self.dt))
         return P
 
     def _standstill_params(self, p) -> None:

@@ -16,6 +16,7 @@ its inputs cannot be trusted (see :class:`~ropod.control.faults.Fault`); only
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -69,6 +70,8 @@ class CompliantController:
         if config.slope is not None:
             self._hold_periods = max(1, round(config.slope.hold_time / config.dt))
         self._unheld = 0
+        self._mass_check = config.mass_check is not None
+        self.reset()
         # found at the first update, not here: a simulation configures a controller for its records
         # and never calls update, so a cold start would compile this kernel for nothing
         self._update = self._first_update
@@ -134,6 +137,8 @@ class CompliantController:
 
     def reset(self) -> None:
         self.kernel_state[:] = 0
+        self.mismatch_time = math.nan  # when the mass check judged a mismatch (s), NaN: never
+        self.fell_back = False  # the mass check switched to its fallback model
         if self._slope is not None:  # the estimate restarts from the next reading
             self._slope[1][:] = 0
             self._slope[2][0].repeats = 0
@@ -203,7 +208,23 @@ class CompliantController:
             self.fault = self._update(self.params, self.kernel_state, self.wheels, t, position, self._io)
         if self._slope is not None:
             self._judge_hold()
+        if self._mass_check and self.kernel_state[0]["mass_mismatch"]:
+            self._mass_mismatch(t)
         return self._out
+
+    def _mass_mismatch(self, t: float) -> None:
+        """(C2) judged a mismatch: fall back to the configured base model (its axle dropped,
+        bumplessly, the check restarted on it), or without one enter the safe state."""
+        self.mismatch_time = t
+        fallback = self.config.mass_check.fallback
+        if fallback is None:
+            self.trip(Fault.MASS_MISMATCH)
+            return
+        self.set_config(dataclasses.replace(self.config, nominal=fallback, axle=None))
+        for name in ("mc_x", "mc_x_low", "mc_f", "mc_f_low", "mc_excitation", "mc_response", "mc_periods",
+                     "mc_low", "mc_moving", "mass_mismatch"):
+            self.kernel_state[name] = 0
+        self.fell_back = True
 
     def _judge_hold(self) -> None:
         """On a slope: the safe state (SLOPE_TOO_STEEP, braked) once the wheels' limits have left more

@@ -42,6 +42,8 @@ class Fault(IntEnum):
     IMU_FROZEN = 15, "IMU reading repeated unchanged (frozen part or bus)"
     IMU_MISSING = 16, "slope compensation is configured but the update had no IMU reading"
     SLOPE_TOO_STEEP = 17, "gravity on the slope is more than the wheels can hold"
+    # the online mass check without a fallback (control/mass_check.py)
+    MASS_MISMATCH = 18, "the base accelerates as a much lighter one than its nominal model (a lost load?)"
 
 
 # code -> reason, for readers of plain int codes (logs, run records); keys are the members

@@ -81,6 +81,17 @@ PARAMS = np.dtype([
     # --- a docked cart's fixed axle (control/constraint.py, C1) ---
     ("constrained", np.bool_),               # the push and the wrench are projected onto the allowed motions
     ("projection", np.float64, (3, 3)),      # P = I - A^T (A M^-1 A^T)^-1 A M^-1 (1, m, 1/m: body axes)
+    # --- the online mass check (control/mass_check.py, C2) ---
+    ("mass_check", np.bool_),                # the check runs
+    ("mass_inverse", np.float64, (3, 3)),    # M_n^-1 of the nominal (with an axle: the pair's matrix)
+    ("mass_check_pole", np.float64),         # a of its low-pass L (1)
+    ("mass_check_forget", np.float64),       # lambda of its sums (1)
+    ("mass_check_ratio", np.float64),        # mu below which the base is lighter than its nominal (1)
+    ("mass_check_excitation", np.float64),   # least sum y1' M_n^-1 y1 it judges on (N^2 kg^-1 s^-2)
+    ("mass_check_warmup", np.int64),         # periods before it judges
+    ("mass_check_speed", np.float64),        # least planar speed it judges at (m/s)
+    ("mass_check_persist", np.int64),        # periods from a mu below the ratio (none above since) that latch it
+    ("mass_check_moving", np.int64),         # periods above the speed before it judges
     # --- standstill aid (control/standstill.py, S1-S3) ---
     ("standstill", np.bool_),                # the aid acts on some axis
     ("standstill_axis", np.int64, _AXES),    # 1: the aid acts on this axis (a compliant one), 0: not
@@ -138,6 +149,18 @@ STATE = np.dtype([
     ("standstill_static", np.float64, _AXES),    # its weight against the nominal friction (1)
     ("standstill_sliding", np.int64, _AXES),     # periods the speed stayed out of the friction deadband
     ("standstill_started", np.bool_),            # x_f and the anchor were initialised
+    # --- the online mass check (control/mass_check.py, C2) ---
+    ("mc_x", np.float64, (3, 3)),            # last x, Delta x, Delta^2 x per axis (rows: stage)
+    ("mc_x_low", np.float64, (3, 3)),        # L^1..3 of Delta^3 x (m/s^3, m/s^3, rad/s^3)
+    ("mc_f", np.float64, _AXES),             # last applied wrench (N, N, N m)
+    ("mc_f_low", np.float64, (3, 3)),        # L^1..3 of Delta F (N/s, N/s, N m/s)
+    ("mc_excitation", np.float64),           # sum lambda^k y1' M_n^-1 y1 (N^2 kg^-1 s^-2)
+    ("mc_response", np.float64),             # sum lambda^k y1' y2 (the same units)
+    ("mc_ratio", np.float64),                # mu (1), NaN until judged
+    ("mc_periods", np.int64),                # periods the check has run
+    ("mc_low", np.int64),                    # periods since mu was judged below the ratio (0: not below)
+    ("mc_moving", np.int64),                 # periods in a row above the speed
+    ("mass_mismatch", np.bool_),             # mu fell below the ratio: latched until reset
 ], align=True)
 
 WHEEL = np.dtype([

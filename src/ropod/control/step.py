@@ -66,6 +66,7 @@ class Structure(IntEnum):
     ALLOC = 14        # allocation to the wheels
     STANDSTILL = 15   # the standstill aid (control/standstill.py)
     CONSTRAINED = 16  # a docked cart's fixed axle (control/constraint.py)
+    MASS_CHECK = 17   # the online mass check (control/mass_check.py)
 
 
 ORDER_MASK = 7  # the three bits of Structure.ORDER
@@ -92,7 +93,8 @@ def kernel_structure(P: np.ndarray) -> int:
                       (Structure.ACC_R, np.isfinite(P["yaw_accel_limit"])),
                       (Structure.ALLOC, P["allocate"]),
                       (Structure.STANDSTILL, P["standstill"]),
-                      (Structure.CONSTRAINED, P["constrained"])):
+                      (Structure.CONSTRAINED, P["constrained"]),
+                      (Structure.MASS_CHECK, P["mass_check"])):
         s |= int(bool(np.any(used))) << bit
     return s
 
@@ -682,6 +684,68 @@ def apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, po
 
 
 @njit_inline
+def low_pass3(stages, i, pole, u):
+    """Three first-order low-pass stages of ``stages[:, i]`` on ``u``; returns the last."""
+    for k in range(3):
+        stages[k, i] = pole * stages[k, i] + (1.0 - pole) * u
+        u = stages[k, i]
+    return u
+
+
+@njit_inline
+def mass_check(p, s, position, dt):
+    """(C2) mu = sum lambda^k y1' M_n^-1 y1 / sum lambda^k y1' y2, y1 = Delta L^3 F, y2 = Delta^3 L^3 x.
+
+    F is the wrench the motors applied over the last period (``s.f_cmd``), x the raw encoder
+    position (before the play: the check wants the motion, the laws' play would hide it).
+    Judged once warm, moving and excited; a mu below the ratio latches ``s.mass_mismatch``.
+    """
+    if s.mc_periods == 0:  # the first difference needs a last sample
+        for i in range(3):
+            s.mc_x[0, i] = position[i]
+            s.mc_f[i] = s.f_cmd[i]
+        s.mc_ratio = math.nan
+    s.mc_periods += 1
+    inv_dt = 1.0 / dt
+    for i in range(3):
+        u = position[i]
+        for k in range(3):  # Delta^3 x
+            difference = (u - s.mc_x[k, i]) * inv_dt
+            s.mc_x[k, i] = u
+            u = difference
+        low_pass3(s.mc_x_low, i, p.mass_check_pole, u)
+        low_pass3(s.mc_f_low, i, p.mass_check_pole, (s.f_cmd[i] - s.mc_f[i]) * inv_dt)
+        s.mc_f[i] = s.f_cmd[i]
+    # judged once the base has moved for ``mass_check_moving`` periods (a start's friction and the
+    # person's first shove change as fast as the motors' wrench) and below the speed and yaw-rate
+    # fades (a fading aid moves the motors' wrench with the speed, as fast as the person's
+    # braking hand changes it); a mu below the ratio counts on while not judged
+    moving = s.vel_law[0] ** 2 + s.vel_law[1] ** 2 >= p.mass_check_speed ** 2
+    s.mc_moving = s.mc_moving + 1 if moving else 0
+    if s.mc_low > 0:
+        s.mc_low += 1
+    if s.mc_periods <= p.mass_check_warmup or s.mc_moving < p.mass_check_moving or s.alpha[0] < 0.9:
+        s.mass_mismatch = s.mass_mismatch or s.mc_low > p.mass_check_persist
+        return
+    y1, y2 = s.mc_f_low[2], s.mc_x_low[2]  # the last stages: Delta L^3 F, Delta^3 L^3 x
+    q11 = 0.0
+    q12 = 0.0
+    for i in range(3):
+        q11 += y1[i] * (p.mass_inverse[i, 0] * y1[0] + p.mass_inverse[i, 1] * y1[1] + p.mass_inverse[i, 2] * y1[2])
+        q12 += y1[i] * y2[i]
+    lam = p.mass_check_forget
+    s.mc_excitation = lam * s.mc_excitation + (1.0 - lam) * q11
+    s.mc_response = lam * s.mc_response + (1.0 - lam) * q12
+    if s.mc_excitation >= p.mass_check_excitation and s.mc_response > 0.0:
+        s.mc_ratio = s.mc_excitation / s.mc_response
+        if s.mc_ratio >= p.mass_check_ratio:
+            s.mc_low = 0
+        elif s.mc_low == 0:
+            s.mc_low = 1
+    s.mass_mismatch = s.mass_mismatch or s.mc_low > p.mass_check_persist
+
+
+@njit_inline
 def project(P, v):
     """(C1) v <- P v in place: a body wrench (N, N, N m) without what the fixed axle holds."""
     v0, v1, v2 = v[0], v[1], v[2]
@@ -740,6 +804,8 @@ def controller_step(p, s, W, t, position, v_ref, a_ref, out, structure):
     if code != Fault.NONE or dt == 0.0:
         return code
     measure(p, s, position, dt)
+    if has(structure, Structure.MASS_CHECK, True) and p.mass_check:
+        mass_check(p, s, position, dt)
     limit_reference(p, s, v_ref, a_ref, dt)
     friction_velocity(p, s)
     wheel_model = has(structure, Structure.WHEEL_MODEL, p.wheel_model)

@@ -41,7 +41,10 @@ class DockedResponse:
     wrench alone, on the pair's true mass matrix (:meth:`FixedAxle.held`): what the drives push
     into the blocked direction. tyre_force (N, n_fixed): each fixed wheel's sideways force (N).
     sliding (N,): a fixed wheel's tyre is at its grip (it slides sideways). angles (N, n):
-    every contact's pivot angle (rad, base frame). axle: the cart's fixed axle.
+    every contact's pivot angle (rad, base frame). axle: the cart's fixed axle. mass_ratio
+    (N,): the online mass check's mu (real over nominal mass; NaN where it does not judge or
+    without the check). fallback_time: when the controller fell back to its base model (s;
+    NaN: it did not). undock: when the cart came off (s; NaN: it did not).
     """
 
     response: Response
@@ -50,6 +53,9 @@ class DockedResponse:
     sliding: np.ndarray
     angles: np.ndarray
     axle: FixedAxle | None
+    mass_ratio: np.ndarray
+    fallback_time: float
+    undock: float
 
 
 def mass_matrix(plant: ContactPlant) -> np.ndarray:
@@ -85,14 +91,23 @@ def pair_model(base: OmniWheels, cart: Cart) -> tuple[RobotParams, FixedAxle]:
     return RobotParams(*axes), FixedAxle(centre, heading, tuple(float(c) for c in plant.params[0].com))
 
 
+def _undocked(plant: ContactPlant) -> ContactPlant:
+    """The base of ``plant`` without its cart, in the same state (pose, twist, wheel angles)."""
+    alone = ContactPlant(plant.base, plant.dt)
+    alone.reset(plant.state[0].pose, plant.state[0].twist)
+    alone.drives.wheel_angle = plant.drives.wheel_angle[:alone.n_drives]
+    return alone
+
+
 def simulate_docked(cart: Cart | None, operator: Operator, duration: float, config: ControllerConfig | None = None,
                     *, base: OmniWheels | None = None, noise_counts: float = 0.0, seed: int = 0,
-                    angle_resolution: float = ANGLE_RESOLUTION) -> DockedResponse:
+                    angle_resolution: float = ANGLE_RESOLUTION, undock: float | None = None) -> DockedResponse:
     """Simulate the base with ``cart`` docked (None: the base alone) for ``duration`` s from rest.
 
     base: the omni-wheel base (:class:`OmniWheels`, Table I's by default); config: the
     controller (its ``geometry`` must be the base's); noise_counts: encoder noise (standard
-    deviation, counts) before quantisation, seeded by ``seed``.
+    deviation, counts) before quantisation, seeded by ``seed``; undock: the time (s) the cart
+    comes off (the base goes on alone with its own momentum, the cart is no more simulated).
     """
     config = config or ControllerConfig()
     base = base or OmniWheels()
@@ -102,6 +117,7 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
     check_positive("duration", duration)
     check_nonnegative("noise_counts", noise_counts)
     check_positive("angle_resolution", angle_resolution)
+    undock = math.inf if undock is None or cart is None else check_nonnegative("undock", undock)
     dt = config.dt
     n = int(round(duration / dt))
     plant = ContactPlant(base, dt, cart)
@@ -124,6 +140,7 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
                                               "force_unlimited", "aid_factor", "world_pose")}
     wheel_force, fault = np.zeros((n, n_wheels)), np.zeros(n, dtype=np.int64)
     tyre_force, sliding = np.zeros((n, n_fixed)), np.zeros(n, dtype=bool)
+    mass_ratio = np.full(n, np.nan)
     grip = plant.drives.grip[fixed]
     angles = np.zeros((n, plant.n_drives))
     drive = np.zeros((n_wheels, 2))
@@ -131,6 +148,8 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
     position = np.zeros(3)
     first = Fault.NONE
     for k in range(n):
+        if timepts[k] >= undock and plant.cart is not None:
+            plant = _undocked(plant)
         theta = angle_resolution * np.floor((plant.drives.wheel_angle[:n_wheels, 0] + noise[k]) / angle_resolution
                                             + 0.5)
         out = controller.update(timepts[k], to_body @ theta)
@@ -146,17 +165,20 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
         position += dt * plant.state[0].twist
         rec["position"][k], rec["velocity"][k], rec["push"][k] = position, plant.state[0].twist, push
         rec["world_pose"][k] = plant.state[0].pose
-        tyre_force[k] = plant.drives.lateral_force[fixed]
+        tyre_force[k] = plant.drives.lateral_force[fixed] if plant.cart is not None else 0.0
         sliding[k] = bool(np.any(np.abs(tyre_force[k]) >= grip * (1.0 - 1e-12)))
-        angles[k] = plant.drives.angle
+        angles[k, :plant.n_drives] = plant.drives.angle
         fault[k] = controller.fault
+        mass_ratio[k] = controller.kernel_state[0]["mc_ratio"]
         if first == Fault.NONE and controller.fault != Fault.NONE:
             first = controller.fault
     rec["force_unlimited"] = rec["force"]
     response = Response(timepts, rec["position"], rec["velocity"], rec["push"], rec["f_ext_hat"], rec["force"],
                         rec["force_unlimited"], rec["aid_factor"], wheel_force, fault, int(first), rec["world_pose"])
     held = axle.held(rec["force"], inertia) if axle is not None else np.zeros(n)
-    return DockedResponse(response, held, tyre_force, sliding, angles, axle)
+    fallback = controller.mismatch_time if controller.fell_back else math.nan
+    return DockedResponse(response, held, tyre_force, sliding, angles, axle, mass_ratio, fallback,
+                          undock if math.isfinite(undock) else math.nan)
 
 
 __all__ = ["ANGLE_RESOLUTION", "DockedResponse", "mass_matrix", "pair_model", "simulate_docked"]
