@@ -1,0 +1,215 @@
+"""Benchmark: the omni base with a docked cart: the declared fixed axle and the online mass check.
+
+One command, ``python benchmarks/docked.py`` (``--json PATH`` to write the numbers).
+The plant is the contact plant (``ropod.plant.castor.ContactPlant``) with the Table I
+omni-wheel base (``OmniWheels``: per-wheel friction fitted to Table I) and a cart
+(``Cart``): two fixed wheels 0.5 m apart at ``axle`` m behind the base's centre, two
+swivel castors 0.4 m ahead, the inertia of a 0.9 m x 0.6 m slab. The controller is
+``ControllerConfig()`` with the pair's nominal (``pair_model``: its mass matrix
+diagonal, the base's equivalent friction plus the cart's rolling), the default
+encoders of the base (8192 counts a wheel turn). Figures, each beside its target,
+verdict computed:
+
+(1) force into the blocked direction: RMS of the sideways force the axle's tyres
+    would carry under the controller's wrench alone (on the pair's true mass
+    matrix), pushed along (40 N along x) and turned (60 N along y at the base's
+    centre: the pair turns about the axle), 4 s each, the axle undeclared and
+    declared; carts 20, 100, 300 kg, axle 0.3, 0.55, 0.8 m, the 300 kg cart's
+    centre of mass 0.3 m behind and 5 cm aside. Target <= 1 N RMS declared.
+(2) tyre slip: a 60 N push in eight directions at the base's centre, 4 s, declared:
+    any fixed wheel at its grip. Target: none.
+(3) felt mass along the fixed wheels: the Section VIII felt walk along x fitted
+    (``fit_felt_run``), declared, with the default safety layer and without the
+    sustain rule. Target within 5 % of the desired 18 kg.
+(4) undocking: twelve carts (three set, nine random, 20-300 kg) walked at 0.8 and
+    -0.6 m/s, the cart lost at 2.5 s: the time to the fallback to the base's own model
+    and the peak speed after. Targets <= 0.5 s, <= 1.25 m/s. And the same carts
+    docked, walked at 0.8, -0.6, 0.5, -1.0 m/s: false fallbacks. Target none.
+
+The benchmark reports; it does not gate: the exit code is 0 unless it crashes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.progress import Progress
+from rich.table import Table
+
+from ropod.analysis.felt import felt_walk, felt_walk_least_duration, fit_felt_run
+from ropod.control import ControllerConfig
+from ropod.control.mass_check import MassCheck
+from ropod.params import TABLE_I, TABLE_IV
+from ropod.plant.castor import Cart, OmniWheels
+from ropod.plant.omni import fit_wheels
+from ropod.sim.docked import pair_model, simulate_docked
+from ropod.sim.operator import Operator, walk
+
+BASE = OmniWheels()
+OWN = fit_wheels(TABLE_I.value).equivalent  # the base's own model: the mass check's fallback
+MASSES = (20.0, 100.0, 300.0)  # kg
+AXLES = (0.3, 0.55, 0.8)       # m behind the base's centre
+TARGET_HELD = 1.0              # N RMS
+TARGET_FELT = 0.05             # relative
+TARGET_LATENCY = 0.5           # s
+TARGET_PEAK = 1.25             # m/s
+UNDOCK = 2.5                   # s
+WALKS = (0.8, -0.6, 0.5, -1.0)  # m/s, docked walks for false fallbacks
+UNDOCK_WALKS = (0.8, -0.6)      # m/s
+
+
+def cart(mass: float, axle: float, com=(0.0, 0.0)) -> Cart:
+    return Cart(mass=mass, inertia=mass * (0.9 ** 2 + 0.6 ** 2) / 12, com=com, fixed=((-axle, 0.25), (-axle, -0.25)),
+                casters=((0.4, 0.25), (0.4, -0.25)))
+
+
+def held_push(wrench, start: float = 0.5, stop: float = 3.5) -> Operator:
+    w = np.asarray(wrench, float)
+    return Operator(push=lambda t: np.outer((t >= start) & (t < stop), w))
+
+
+def verdict(value: float, target: float) -> str:
+    return "PASS" if value <= target else "FAIL"
+
+
+def rms(x) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def axle_row(mass: float, axle: float) -> dict:
+    c = cart(mass, axle, (-0.3, 0.05) if mass >= 300.0 else (0.0, 0.0))
+    nominal, declared = pair_model(BASE, c)
+    row = {"mass_kg": mass, "axle_m": axle}
+    for name, axle_ in (("undeclared", None), ("declared", declared)):
+        config = ControllerConfig(nominal=nominal, axle=axle_)
+        row[f"along_{name}_N"] = rms(simulate_docked(c, held_push((40.0, 0.0, 0.0)), 4.0, config).held)
+        row[f"turned_{name}_N"] = rms(simulate_docked(c, held_push((0.0, 60.0, 0.0)), 4.0, config).held)
+    config = ControllerConfig(nominal=nominal, axle=declared)
+    row["slid_directions"] = sum(
+        bool(simulate_docked(c, held_push((60.0 * math.cos(a), 60.0 * math.sin(a), 0.0)), 4.0, config).sliding.any())
+        for a in np.arange(8) * math.pi / 4)
+    return row
+
+
+def felt_row(mass: float) -> dict:
+    c = cart(mass, 0.5)
+    nominal, declared = pair_model(BASE, c)
+    duration = felt_walk_least_duration("x")
+    row = {"mass_kg": mass}
+    for name, config in (("default", ControllerConfig(nominal=nominal, axle=declared)),
+                         ("no_sustain", ControllerConfig(nominal=nominal, axle=declared, sustain=None))):
+        run = simulate_docked(c, felt_walk("x", duration), duration, config).response
+        try:
+            row[f"felt_mass_{name}_kg"] = fit_felt_run(run.timepts, run.velocity, run.push, "x").mass
+        except ValueError:  # the fit's damping or friction came out negative: no felt mass to read
+            row[f"felt_mass_{name}_kg"] = math.nan
+    return row
+
+
+def undock_carts() -> list[tuple[float, float, tuple]]:
+    rng = np.random.default_rng(7)
+    return [(60.0, 0.3, (0.0, 0.0)), (180.0, 0.6, (-0.2, 0.03)), (300.0, 0.8, (-0.3, -0.05))] + [
+        (float(rng.uniform(20, 300)), float(rng.uniform(0.3, 0.8)),
+         (float(rng.uniform(-0.3, 0.1)), float(rng.uniform(-0.05, 0.05)))) for _ in range(9)]
+
+
+def undock_rows(advance) -> tuple[list[dict], list[dict]]:
+    undocks, falses = [], []
+    for seed, (mass, axle, com) in enumerate(undock_carts()):
+        c = cart(mass, axle, com)
+        nominal, declared = pair_model(BASE, c)
+        config = ControllerConfig(nominal=nominal, axle=declared, mass_check=MassCheck(fallback=OWN))
+        # eq. (20) on the base alone under the pair's model: what undocking does without the check
+        felt_alone = OWN.x.mass - nominal.x.mass + TABLE_IV.x.mass
+        for speed in UNDOCK_WALKS:
+            run = simulate_docked(c, walk("x", speed, hold=4.0), 5.0, config, noise_counts=0.5, seed=seed, undock=UNDOCK)
+            v = run.response.velocity
+            after = run.response.timepts >= UNDOCK
+            undocks.append({"mass_kg": mass, "axle_m": axle, "walk_m_s": speed, "felt_mass_alone_kg": felt_alone,
+                            "latency_s": run.fallback_time - UNDOCK,
+                            "peak_speed_m_s": float(np.hypot(v[after, 0], v[after, 1]).max())})
+            advance()
+        for speed in WALKS:
+            run = simulate_docked(c, walk("x", speed, hold=3.0), 6.0, config, noise_counts=0.5, seed=seed)
+            falses.append({"mass_kg": mass, "walk_m_s": speed, "fallback_s": run.fallback_time})
+            advance()
+    return undocks, falses
+
+
+def main(json_path: Optional[Path] = typer.Option(None, "--json", help="write all numbers to this file")) -> None:
+    if json_path is not None and not json_path.parent.is_dir():  # checked before the simulations
+        raise typer.BadParameter(f"{json_path}: the folder {json_path.parent} does not exist", param_hint="--json")
+    console = Console(width=160)
+    t0 = time.perf_counter()
+    grid = [(m, a) for m in MASSES for a in AXLES]
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task("carts: pushed along, turned, 60 N in 8 directions", total=len(grid))
+        axles = []
+        for m, a in grid:
+            axles.append(axle_row(m, a))
+            bar.advance(task)
+        task = bar.add_task("felt walks", total=len(MASSES))
+        felt = []
+        for m in MASSES:
+            felt.append(felt_row(m))
+            bar.advance(task)
+        task = bar.add_task("undocking and docked walks", total=len(undock_carts()) * (len(WALKS) + len(UNDOCK_WALKS)))
+        undocks, falses = undock_rows(lambda: bar.advance(task))
+    table = Table(title="Force into the blocked direction (N RMS, the axle's tyres under the drives' wrench)")
+    for col in ("cart kg", "axle m", "along undeclared", "along declared", "turned undeclared", "turned declared",
+                "60 N: directions slid"):
+        table.add_column(col, justify="right")
+    for r in axles:
+        table.add_row(f"{r['mass_kg']:g}", f"{r['axle_m']:g}", f"{r['along_undeclared_N']:.2f}",
+                      f"{r['along_declared_N']:.3f} {verdict(r['along_declared_N'], TARGET_HELD)}",
+                      f"{r['turned_undeclared_N']:.2f}",
+                      f"{r['turned_declared_N']:.3f} {verdict(r['turned_declared_N'], TARGET_HELD)}",
+                      f"{r['slid_directions']} of 8 {verdict(r['slid_directions'], 0)}")
+    console.print(table)
+    table = Table(title="Felt mass along the fixed wheels (Section VIII felt walk), desired 18 kg")
+    for col in ("cart kg", "default safety layer", "without the sustain rule"):
+        table.add_column(col, justify="right")
+    for r in felt:
+        cells = []
+        for name in ("default", "no_sustain"):
+            m = r[f"felt_mass_{name}_kg"]
+            error = abs(m / TABLE_IV.x.mass - 1.0) if math.isfinite(m) else math.inf
+            cells.append(f"{m:.2f} kg ({100 * error:+.1f} %) {verdict(error, TARGET_FELT)}" if math.isfinite(m)
+                         else "no fit (negative damping) FAIL")
+        table.add_row(f"{r['mass_kg']:g}", *cells)
+    console.print(table)
+    table = Table(title=f"Undocked at {UNDOCK:g} s mid-walk: the mass check's fallback to the base's own model")
+    for col in ("cart kg", "axle m", "walk m/s", "alone: eq. (20) felt mass kg", "fallback after s", "peak m/s"):
+        table.add_column(col, justify="right")
+    for r in undocks:
+        latency = r["latency_s"]
+        table.add_row(f"{r['mass_kg']:.0f}", f"{r['axle_m']:.2f}", f"{r['walk_m_s']:g}",
+                      f"{r['felt_mass_alone_kg']:.1f}",
+                      f"{latency:.3f} {verdict(latency, TARGET_LATENCY)}" if math.isfinite(latency) else "none FAIL",
+                      f"{r['peak_speed_m_s']:.2f} {verdict(r['peak_speed_m_s'], TARGET_PEAK)}")
+    console.print(table)
+    within = sum(math.isfinite(r["latency_s"]) and r["latency_s"] <= TARGET_LATENCY for r in undocks)
+    false = [r for r in falses if math.isfinite(r["fallback_s"])]
+    console.print(f"undocks with a fallback within {TARGET_LATENCY:g} s: {within} of {len(undocks)}; peak speed "
+                  f"{max(r['peak_speed_m_s'] for r in undocks):.2f} m/s at most "
+                  f"{verdict(max(r['peak_speed_m_s'] for r in undocks), TARGET_PEAK)}")
+    console.print(f"false fallbacks docked: {len(false)} of {len(falses)} walks {verdict(len(false), 0)}"
+                  + "".join(f"; {r['mass_kg']:.0f} kg at {r['walk_m_s']:g} m/s, at {r['fallback_s']:.2f} s"
+                            for r in false))
+    console.print(f"wall time {time.perf_counter() - t0:.1f} s")
+    if json_path is not None:
+        json_path.write_text(json.dumps({"axle": axles, "felt": felt, "undock": undocks, "docked_walks": falses},
+                                        indent=2))
+        console.print(f"wrote {json_path}")
+
+
+if __name__ == "__main__":
+    typer.run(main)
