@@ -150,6 +150,10 @@ LINES = {
     # per encoder count: today and the aid, their circles, squares where the push is hidden (the
     # coarsest count at 1e6 N/m), the first count's curve (left only); the 10 N target
     "breakaway_map.png": [18, 15],
+    # the base's and the axle's paths; undeclared, declared, the target's two lines
+    "docked_path.png": [2, 4],
+    # with and without the mass check, the fade's end, the loss and the fallback; the same two, mu, its threshold
+    "docked_undock.png": [5, 4],
 }
 
 

@@ -14,6 +14,7 @@ from ..params import AXES, TABLE_I
 from .bode import bode_section, map_section
 from .breakaway import breakaway_section
 from .coupling import coupling_section
+from .docked import docked_section
 from .felt import felt_section
 from .identification import encoders, identification_runs, identification_section
 from .safety import safety_section
@@ -27,7 +28,7 @@ ENCODERS = encoders()
 
 def planned_runs() -> int:
     """Number of closed-loop simulations :func:`reproduce` will run (for progress bars)."""
-    return sum(runs_per_axis(a) for a in AXES) + identification_runs() + 6
+    return sum(runs_per_axis(a) for a in AXES) + identification_runs() + 7
 
 
 def _second_process() -> ProcessPoolExecutor | None:
@@ -60,7 +61,8 @@ def sections(progress: Callable[[], None] | None = None) -> list[Section]:
         felts = {axis: measure_felt(TABLE_I.value, config, axis, encoders=ENCODERS, progress=progress)
                  for axis in AXES}
         out = [identification_section(progress).render(), felt_section(felts, config).render()]
-        for make in (bode_section, map_section, safety_section, slopes_section, breakaway_section):
+        for make in (bode_section, map_section, safety_section, slopes_section, breakaway_section,
+                     docked_section):
             out.append(make().render())
             if progress:
                 progress()

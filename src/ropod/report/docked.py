@@ -1,0 +1,222 @@
+"""Report section "Beyond the thesis: docked carts": the declared axle and the online mass check.
+
+The thesis's conclusion names a docked cart's kinematic constraints as future work.
+The section runs the Table I omni base with a cart (``ropod.sim.docked``) and reports,
+each with its criterion: the drives' force into the fixed axle with the axle
+undeclared and declared, tyre slip, the felt mass along the wheels, and an undocking
+mid-walk with the mass check.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon
+
+from ..analysis.felt import felt_walk, felt_walk_least_duration, fit_felt_run
+from ..control import ControllerConfig
+from ..control.mass_check import MassCheck
+from ..params import TABLE_I, TABLE_IV
+from ..plant.castor import Cart, OmniWheels
+from ..plant.omni import fit_wheels
+from ..sim.docked import DockedResponse, pair_model, simulate_docked
+from ..sim.operator import Operator, walk
+from .section import Bound, Row, Section
+
+HELD = 1.0       # N RMS into the axle, declared
+FELT = 0.05      # relative felt-mass error
+LATENCY = 0.5    # s, undock to fallback
+PEAK = 1.25      # m/s, the speed fade's end
+UNDOCK = 2.5     # s
+RIPPLE = 0.02    # m/s: a person's walk at 0.8 m/s held within 2.5 % (no ring)
+BASE_HALF = 0.25  # m: the base drawn as a 0.5 m square
+
+
+def _cart(mass: float, axle: float, com=(0.0, 0.0)) -> Cart:
+    """A cart of ``mass`` kg, fixed wheels 0.5 m apart ``axle`` m behind the base's centre, castors
+    0.4 m ahead, the inertia of a 0.9 m x 0.6 m slab."""
+    return Cart(mass=mass, inertia=mass * (0.9 ** 2 + 0.6 ** 2) / 12, com=com, fixed=((-axle, 0.25), (-axle, -0.25)),
+                casters=((0.4, 0.25), (0.4, -0.25)))
+
+
+def _held_push(wrench, start: float = 0.5, stop: float = 3.5) -> Operator:
+    w = np.asarray(wrench, float)
+    return Operator(push=lambda t: np.outer((t >= start) & (t < stop), w))
+
+
+def _rms(x) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def _outline(pose, points) -> np.ndarray:
+    """``points`` (body frame, m) at the world ``pose`` (X, Y, yaw)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    p = np.asarray(points, float)
+    return np.column_stack([pose[0] + c * p[:, 0] - s * p[:, 1], pose[1] + s * p[:, 0] + c * p[:, 1]])
+
+
+def path_figure(turned: dict[str, DockedResponse], cart: Cart) -> Figure:
+    """Top-down path of the pair turned by a sideways push (declared axle), its outline every 0.5 s,
+    and the drives' force into the axle over time, undeclared and declared."""
+    fig = Figure(figsize=(11, 4.6), layout="constrained")
+    top, held = fig.subplots(1, 2, width_ratios=(1.1, 1.0))
+    run = turned["declared"]
+    pose, t = run.response.world_pose, run.response.timepts
+    square = [(-BASE_HALF, -BASE_HALF), (BASE_HALF, -BASE_HALF), (BASE_HALF, BASE_HALF), (-BASE_HALF, BASE_HALF)]
+    back = min(x for x, _ in cart.fixed) - 0.1
+    slab = [(back, -0.3), (0.5, -0.3), (0.5, 0.3), (back, 0.3)]
+    for k in range(0, len(t), 500):
+        for shape, colour in ((slab, "tab:brown"), (square, "tab:blue")):
+            top.add_patch(Polygon(_outline(pose[k], shape), closed=True, fill=False, ec=colour, lw=0.8,
+                                  alpha=0.35 + 0.65 * k / len(t)))
+    centre, _ = cart.axle
+    axle_path = np.array([_outline(p, [centre])[0] for p in pose])
+    top.plot(pose[:, 0], pose[:, 1], color="tab:blue", label="base's centre")
+    top.plot(axle_path[:, 0], axle_path[:, 1], color="tab:red", lw=2.0, label="fixed axle's centre")
+    top.set_aspect("equal", adjustable="datalim")
+    top.set_xlabel("world X [m]")
+    top.set_ylabel("world Y [m]")
+    top.set_title(f"declared axle: 60 N sideways at the base's centre, {cart.mass:g} kg cart (outline every 0.5 s)",
+                  fontsize=9)
+    top.legend(fontsize=8, loc="upper left")
+    top.grid(True, alpha=0.3)
+    for name, style in (("undeclared", "--"), ("declared", "-")):
+        held.plot(t, turned[name].held, style, label=f"axle {name}")
+    held.axhline(HELD, color="k", ls="-.", lw=1.0, label=f"target {HELD:g} N RMS")
+    held.axhline(-HELD, color="k", ls="-.", lw=1.0)
+    held.set_xlabel("time [s]")
+    held.set_ylabel("force into the axle [N]")
+    held.set_title("sideways force the axle's tyres carry under the drives' wrench", fontsize=9)
+    held.legend(fontsize=8)
+    held.grid(True, alpha=0.3)
+    return fig
+
+
+def undock_figure(runs: dict[str, DockedResponse]) -> Figure:
+    """Speed and the mass check's mu over an undocking mid-walk, with and without the check."""
+    fig = Figure(figsize=(11, 4.2), layout="constrained")
+    speed, ratio = fig.subplots(1, 2)
+    for name, style in (("without the mass check", "--"), ("with the mass check", "-")):
+        v = runs[name].response.velocity
+        speed.plot(runs[name].response.timepts, np.hypot(v[:, 0], v[:, 1]), style, label=name)
+    checked = runs["with the mass check"]
+    speed.axhline(PEAK, color="k", ls="-.", lw=1.0, label=f"speed fade's end {PEAK:g} m/s")
+    for ax in (speed, ratio):
+        ax.axvline(UNDOCK, color="tab:gray", ls=":", label="cart lost")
+        ax.axvline(checked.fallback_time, color="tab:green", ls=":", label="fallback to the base's model")
+        ax.set_xlabel("time [s]")
+        ax.grid(True, alpha=0.3)
+    speed.set_ylabel("planar speed [m/s]")
+    speed.set_title("a person walking the pair at 0.8 m/s; the 300 kg cart is lost at 2.5 s", fontsize=9)
+    speed.legend(fontsize=8)
+    t = checked.response.timepts
+    judged = np.isfinite(checked.mass_ratio) & (t < checked.fallback_time)
+    ratio.plot(t[judged], checked.mass_ratio[judged], ".", ms=1.5, label="mu, real over nominal mass (C2)")
+    ratio.axhline(MassCheck().ratio, color="k", ls="-.", lw=1.0, label=f"threshold {MassCheck().ratio:g}")
+    ratio.set_ylim(0.0, 1.6)
+    ratio.set_ylabel("mass check mu [1]")
+    ratio.set_title("the mass check until it falls back", fontsize=9)
+    ratio.legend(fontsize=8)
+    return fig
+
+
+def docked_section() -> Section:
+    base = OmniWheels()
+    own = fit_wheels(TABLE_I.value).equivalent
+    light = _cart(100.0, 0.5)
+    nominal, axle = pair_model(base, light)
+    turned = {name: simulate_docked(light, _held_push((0.0, 60.0, 0.0)), 4.0,
+                                    ControllerConfig(nominal=nominal, axle=declared))
+              for name, declared in (("undeclared", None), ("declared", axle))}
+    heavy = _cart(300.0, 0.8, (-0.3, 0.05))
+    heavy_nominal, heavy_axle = pair_model(base, heavy)
+    along = {name: _rms(simulate_docked(heavy, _held_push((40.0, 0.0, 0.0)), 4.0,
+                                        ControllerConfig(nominal=heavy_nominal, axle=declared)).held)
+             for name, declared in (("undeclared", None), ("declared", heavy_axle))}
+    small = _cart(20.0, 0.3)
+    small_nominal, small_axle = pair_model(base, small)
+    small_config = ControllerConfig(nominal=small_nominal, axle=small_axle)
+    slid = sum(bool(simulate_docked(small, _held_push((60.0 * math.cos(a), 60.0 * math.sin(a), 0.0)), 4.0,
+                                    small_config).sliding.any()) for a in np.arange(8) * math.pi / 4)
+    duration = felt_walk_least_duration("x")
+    felt = {}
+    for name, cart, config in (("20 kg", small, small_config),
+                               ("100 kg", light, ControllerConfig(nominal=nominal, axle=axle)),
+                               ("100 kg, no sustain rule", light,
+                                ControllerConfig(nominal=nominal, axle=axle, sustain=None))):
+        run = simulate_docked(cart, felt_walk("x", duration), duration, config).response
+        felt[name] = fit_felt_run(run.timepts, run.velocity, run.push, "x").mass
+    error = felt["20 kg"] / TABLE_IV.x.mass - 1.0
+    lost = _cart(300.0, 0.5)  # the undocking of tests/test_mass_check.py
+    lost_nominal, lost_axle = pair_model(base, lost)
+    undock = {name: simulate_docked(lost, walk("x", 0.8, hold=6.0), 7.0,
+                                    ControllerConfig(nominal=lost_nominal, axle=lost_axle, mass_check=check),
+                                    noise_counts=0.5, undock=UNDOCK)
+              for name, check in (("without the mass check", None), ("with the mass check", MassCheck(fallback=own)))}
+    checked = undock["with the mass check"]
+    latency = checked.fallback_time - UNDOCK
+    after = checked.response.timepts >= UNDOCK
+    peak = float(np.hypot(*checked.response.velocity[after, :2].T).max())
+    unchecked = undock["without the mass check"].response.velocity[after, :2]
+    settled = checked.response.timepts >= checked.fallback_time + 1.0  # once on its own model
+
+    def ripple(run: DockedResponse) -> float:
+        """Standard deviation (m/s) of the planar speed over ``settled``: a ring, or a steady walk."""
+        return float(np.std(np.hypot(*run.response.velocity[settled, :2].T)))
+    rows = [
+        Row("Section X", "thesis's controller, axle undeclared: force into a 100 kg cart's fixed axle while "
+            "60 N turns the pair [N RMS]", "future work: the kinematic constraints",
+            f"{_rms(turned['undeclared'].held):.2f} N", Bound(_rms(turned["undeclared"].held), ">", HELD, "N")),
+        Row("beyond", "axle declared: the same [N RMS]", "-", f"{_rms(turned['declared'].held):.3f} N",
+            Bound(_rms(turned["declared"].held), "<=", HELD, "N")),
+        Row("beyond", "axle declared, 300 kg cart, centre of mass 0.3 m behind: pushed 40 N along [N RMS]", "-",
+            f"{along['declared']:.3f} N (undeclared {along['undeclared']:.2f} N)",
+            Bound(along["declared"], "<=", HELD, "N")),
+        Row("beyond", "axle declared, 20 kg cart: 60 N in 8 directions, directions a fixed wheel slid in", "-",
+            f"{slid} of 8", Bound(slid, "<=", 0, "")),
+        Row("beyond", "axle declared, 20 kg cart: felt mass along the wheels, relative to Table IV's 18 kg", "-",
+            f"{felt['20 kg']:.2f} kg ({100 * error:+.1f} %)", Bound(abs(error), "<=", FELT, "")),
+        Row("beyond", "300 kg cart lost mid-walk: mass check's fallback to the base's own model after [s]", "-",
+            f"{latency:.3f} s", Bound(latency, "<=", LATENCY, "s")),
+        Row("beyond", "the same: peak planar speed after the cart is lost [m/s]", "-", f"{peak:.2f} m/s "
+            f"(without the check {float(np.hypot(*unchecked.T).max()):.2f} m/s)", Bound(peak, "<=", PEAK, "m/s")),
+        Row("beyond", "the same, from 1 s after the fallback: the speed's standard deviation (a ring) [m/s]", "-",
+            f"{ripple(checked):.4f} m/s (without the check {ripple(undock['without the mass check']):.3f} m/s)",
+            Bound(ripple(checked), "<=", RIPPLE, "m/s")),
+    ]
+    figures = {"docked_path.png": path_figure(turned, light), "docked_undock.png": undock_figure(undock)}
+    captions = {
+        "docked_path.png": "Left: the Table I omni base (blue square) with a 100 kg cart (brown), pushed 60 N "
+                           "sideways at the base's centre with the axle declared: the pair turns about its fixed "
+                           "axle (red: the axle's centre moves only along its wheels, which turn with the "
+                           "pair). Right: the sideways force the axle's tyres would carry under the drives' "
+                           "wrench alone, with the axle undeclared (dashed) and declared (solid), and the 1 N "
+                           "target.",
+        "docked_undock.png": "A person walks the pair with a 300 kg cart at 0.8 m/s; the cart is lost at 2.5 s. "
+                             "Left: the planar speed without the mass check (dashed: the base rings on the "
+                             "cart's model) and with it (solid: it falls back to the base's own model). Right: "
+                             "the check's mu, real over nominal mass, until the fallback, and its threshold."}
+    data = {"docked_path.npz": {"time_s": turned["declared"].response.timepts,
+                                "world_pose_declared": turned["declared"].response.world_pose,
+                                "held_undeclared_N": turned["undeclared"].held,
+                                "held_declared_N": turned["declared"].held},
+            "docked_undock.npz": {"time_s": checked.response.timepts,
+                                  "velocity_with_check": checked.response.velocity,
+                                  "velocity_without_check": undock["without the mass check"].response.velocity,
+                                  "mass_ratio": checked.mass_ratio}}
+    notes = ["The plant is the contact plant (ropod.plant.castor) with the Table I omni base as contacts and a cart "
+             "of two fixed wheels and two castors; the controller's nominal is the docked pair's (its mass matrix "
+             "and friction, ropod.sim.docked.pair_model) and it knows the axle only when it is declared.",
+             f"Not yet: heavy carts' felt mass with the default safety layer. On the 100 kg cart the felt walk "
+             f"reads {felt['100 kg']:.2f} kg, {felt['100 kg, no sustain rule']:.2f} kg without the sustain rule: the rule fades "
+             "the aid when a person pulls to slow a heavy pair (docs/theory.md, 'Docked carts').",
+             "benchmarks/docked.py measures carts of 20-300 kg with axles at 0.3-0.8 m, twelve carts undocked at "
+             "two walking speeds (the fallback within 0.5 s in 16 of 24, within 0.68 s in 19; none for carts "
+             "below about 60 kg, whose base the fades bound) and 48 docked walks (1 false fallback, to the "
+             "stable side)."]
+    return Section("Beyond the thesis: docked carts", rows, figures, notes, data, captions)
+
+
+__all__ = ["docked_section", "path_figure", "undock_figure"]
