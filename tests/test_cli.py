@@ -311,6 +311,52 @@ def test_simulate_from_rest_starts_the_base_with_a_light_push():
     res = runner.invoke(app, ["simulate", "--from-rest", "--slope", "3"])
     assert res.exit_code == 2 and "--from-rest" in res.output and "slope" in res.output, res.output
 
+EXAMPLE_CART = Path(__file__).parent.parent / "examples" / "cart.toml"
+
+
+def test_simulate_cart_pushes_nothing_into_the_declared_axle(tmp_path):
+    # 40 N sideways at the base's centre: the 150 kg pair turns about its fixed axle. With the
+    # example's [axle] the drives push nothing into it (the requirement: <= 1 N RMS; the file's
+    # nominal is pair_model's rounded to 3 digits: 0.018 N measured); without it the same
+    # controller pushes its estimate of the axle's reaction into it (31.8 N RMS, 91 N at most)
+    args = ["simulate", "--scenario", "step", "--axis", "y", "--amplitude", "40", "--length", "2",
+            "--duration", "3", "--json"]
+    res = runner.invoke(app, [*args, "--cart", str(EXAMPLE_CART)])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["axle_force_rms_N"] <= 1.0 and not out["fixed_wheel_slid"] and out["fallback_s"] is None, out
+    text = EXAMPLE_CART.read_text()
+    undeclared = tmp_path / "undeclared.toml"
+    undeclared.write_text(re.sub(r"^\[axle\].*?(?=^[\[#])", "", text, flags=re.S | re.M))  # the section out
+    res = runner.invoke(app, [*args, "--cart", str(undeclared)])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["axle_force_rms_N"] > 2.0
+
+
+def test_simulate_cart_undocked_falls_back_to_the_base():
+    # the person walks the pair at 0.8 m/s; the cart comes off at 2.5 s: the example's mass check
+    # falls back to the base's own model within 0.5 s (the requirement; 0.305 s measured), the peak
+    # speed below the fade's end (0.96 m/s measured)
+    res = runner.invoke(app, ["simulate", "--cart", str(EXAMPLE_CART), "--scenario", "walk", "--amplitude", "0.8",
+                              "--length", "4", "--duration", "5", "--undock", "2.5", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["undock_s"] == 2.5 and 0.0 < out["fallback_s"] - 2.5 <= 0.5, out
+    assert out["peak_speed_m_per_s"] <= 1.25 and out["fault"] == "ok", out
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--cart", "examples/impedance.toml"], "--cart = 'examples/impedance.toml': must have a [cart] section"),
+    (["--undock", "2"], "--undock = 2.0: needs --cart"),
+    (["--cart", str(EXAMPLE_CART), "--slope", "3"], "--slope = 3.0: cannot be combined with --cart"),
+    (["--cart", str(EXAMPLE_CART), "--law", "admittance"], "cannot be combined with --cart, which sets it"),
+    (["--cart", str(EXAMPLE_CART), "--undock", "-1"], "--undock = -1.0: must be >= 0"),
+])
+def test_simulate_cart_refuses_bad_input_in_one_line(args, message):
+    res = runner.invoke(app, ["simulate", *args], catch_exceptions=False)
+    assert res.exit_code == 2 and message in res.output and len(res.output.strip().splitlines()) == 1, res.output
+
+
 def test_simulate_each_controller():
     # every strategy from the CLI: a 60 N push moves the robot and it comes to rest
     for law in ("impedance", "admittance", "force-feedback"):

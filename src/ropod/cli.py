@@ -405,6 +405,13 @@ def simulate_cmd(
                                         "(faster than 1 mm/s or 1 mrad/s along the pushed axis) and at which it had "
                                         "moved 5 mm (5 mrad), with the aid and with the thesis's controller on the "
                                         "same base."),
+    cart_path: Path | None = typer.Option(None, "--cart", callback=config_file,
+                                          help="A config file with a [cart] section (examples/cart.toml): the "
+                                               "Table I omni base with that cart docked, run by the file's "
+                                               "controller (its axle, nominal and mass check); the summary adds the "
+                                               "force the drives push into the cart's fixed axle [N]."),
+    undock: float | None = typer.Option(None, callback=NONNEGATIVE,
+                                        help="With --cart: the time [s] the cart comes off the base."),
     plot: Path | None = typer.Option(None, callback=output_file(".png"), help="Write a PNG of the time series here."),
     csv_path: Path | None = typer.Option(None, "--csv", callback=output_file(), help="Write the time series as CSV here."),
     mcap_path: Path | None = typer.Option(None, "--mcap", callback=output_file(), help="Write the run as MCAP (ROS 2 schemas; needs ropod[log])."),
@@ -414,36 +421,50 @@ def simulate_cmd(
     from .sim.summary import response_summary
 
     a = axis.value
+    docked, on_slope = None, False
     try:
-        if config_path:
-            _refuse_with_config(ctx, ("law", "force_gain", "desired_mass", "desired_damping", "desired_coulomb",
-                                      "observer_hz", "observer_order", "noise_counts", "seed"))
-            setup = _load(config_path)
-            config, encoders = setup.controller, setup.encoders
-            real = setup.real if setup.real is not None else TABLE_I.value
-        else:
-            d = TABLE_IV.axis(a)
-            desired = TABLE_IV.replace_axis(a, AxisParams(
-                d.mass if desired_mass is None else desired_mass,
-                d.damping if desired_damping is None else desired_damping,
-                d.coulomb if desired_coulomb is None else desired_coulomb))
-            config = ControllerConfig(nominal=TABLE_III, desired=desired, law=law.value,
-                                      observer=ObserverParams(observer_hz, observer_order),
-                                      force_gain=force_gain)
-            encoders = Encoders(noise_std=count_noise(noise_counts), seed=seed)
-            real = TABLE_I.value
+        if undock is not None and cart_path is None:
+            raise ParameterError(field="--undock", value=undock, rule="needs --cart (the cart that comes off)")
         operator = _operator(scenario, a, amplitude, start, length, frequency)
-        on_slope = bool(slope) or config.slope is not None  # (a config's slope section needs the IMU)
-        if on_slope and from_rest:
-            raise ParameterError(field="--from-rest", value="(given)",
-                                 rule="cannot be combined with a slope (the pre-sliding base is on the level)")
-        if on_slope:
-            on_floor = _on_slope(real, operator, duration, config, encoders, slope, downhill, compensate)
-            r = on_floor.response
-        elif from_rest:
-            r, starts = _from_rest(real, operator, duration, config, encoders, a)
+        if cart_path:
+            for name, given in (("--config", config_path), ("--from-rest", from_rest), ("--slope", slope)):
+                if given:
+                    raise ParameterError(field=name, value=str(given) if isinstance(given, Path) else given,
+                                         rule="cannot be combined with --cart")
+            _refuse_with_config(ctx, ("law", "force_gain", "desired_mass", "desired_damping", "desired_coulomb",
+                                      "observer_hz", "observer_order"), "--cart")
+            docked = _docked(cart_path, operator, duration, noise_counts, seed, undock)
+            r = docked.response
         else:
-            r = simulate(real, operator, duration, config, encoders=encoders)
+            if config_path:
+                _refuse_with_config(ctx, ("law", "force_gain", "desired_mass", "desired_damping",
+                                          "desired_coulomb", "observer_hz", "observer_order", "noise_counts",
+                                          "seed"))
+                setup = _load(config_path)
+                config, encoders = setup.controller, setup.encoders
+                real = setup.real if setup.real is not None else TABLE_I.value
+            else:
+                d = TABLE_IV.axis(a)
+                desired = TABLE_IV.replace_axis(a, AxisParams(
+                    d.mass if desired_mass is None else desired_mass,
+                    d.damping if desired_damping is None else desired_damping,
+                    d.coulomb if desired_coulomb is None else desired_coulomb))
+                config = ControllerConfig(nominal=TABLE_III, desired=desired, law=law.value,
+                                          observer=ObserverParams(observer_hz, observer_order),
+                                          force_gain=force_gain)
+                encoders = Encoders(noise_std=count_noise(noise_counts), seed=seed)
+                real = TABLE_I.value
+            on_slope = bool(slope) or config.slope is not None  # (a config's slope section needs the IMU)
+            if on_slope and from_rest:
+                raise ParameterError(field="--from-rest", value="(given)",
+                                     rule="cannot be combined with a slope (the pre-sliding base is on the level)")
+            if on_slope:
+                on_floor = _on_slope(real, operator, duration, config, encoders, slope, downhill, compensate)
+                r = on_floor.response
+            elif from_rest:
+                r, starts = _from_rest(real, operator, duration, config, encoders, a)
+            else:
+                r = simulate(real, operator, duration, config, encoders=encoders)
     except ParameterError as err:
         _fail(err)
     summary = response_summary(r, a)
@@ -451,6 +472,9 @@ def simulate_cmd(
         summary.update(_slope_summary(on_floor, compensate))
     if from_rest:
         summary.update(starts)
+    if docked is not None:
+        from .sim.docked import docked_summary
+        summary.update(docked_summary(docked))
     if csv_path:
         cols = r.signals()
         with open(csv_path, "w", newline="") as fh:
@@ -468,11 +492,29 @@ def simulate_cmd(
     if plot:
         from .report.timeseries import incline_figure, response_figure
         title = f"{scenario.value} on {a}"
-        figure = (incline_figure(on_floor, f"{title}, {slope:g} deg slope{'' if compensate else ', uncompensated'}")
-                  if on_slope else response_figure(r, a, title=title))
+        if docked is not None:
+            from .report.docked import path_figure
+            figure = path_figure({"this run": docked}, docked.cart, title)
+        else:
+            figure = (incline_figure(on_floor, f"{title}, {slope:g} deg slope{'' if compensate else ', uncompensated'}")
+                      if on_slope else response_figure(r, a, title=title))
         figure.savefig(plot, dpi=120)
         summary["plot"] = str(plot)
     _print_summary(summary, f"simulate: {scenario.value} on {a}", as_json)
+
+
+def _docked(path: Path, operator, duration: float, noise_counts: float, seed: int, undock: float | None):
+    """The run of ``path``'s [cart] docked on the Table I omni base, under the file's controller."""
+    from .plant.castor import OmniWheels
+    from .sim.docked import simulate_docked
+
+    setup = _load(path)
+    if setup.cart is None:
+        raise ParameterError(field="--cart", value=str(path), rule="must have a [cart] section (examples/cart.toml)")
+    config = setup.controller
+    base = OmniWheels(config.geometry) if config.geometry is not None else OmniWheels()
+    return simulate_docked(setup.cart, operator, duration, config, base=base, noise_counts=noise_counts, seed=seed,
+                           undock=undock)
 
 
 def _from_rest(real, operator, duration, config, encoders, axis):
@@ -604,13 +646,13 @@ def _load(path: Path):
     return load_setup(path)
 
 
-def _refuse_with_config(ctx, names: tuple[str, ...]) -> None:
+def _refuse_with_config(ctx, names: tuple[str, ...], option: str = "--config") -> None:
     """One error when an option the config file sets was also given on the command line."""
     for param in ctx.command.params:
         if param.name in names and ctx.get_parameter_source(param.name) != click.core.ParameterSource.DEFAULT:
             value = ctx.params[param.name]
             raise ParameterError(field=param.opts[0], value=getattr(value, "value", value),
-                                 rule="cannot be combined with --config, which sets it")
+                                 rule=f"cannot be combined with {option}, which sets it")
 
 
 @app.command("config")

@@ -33,6 +33,7 @@ from .control.mass_check import MassCheck
 from .control.standstill import StandstillAid
 from .control.wheel_nominal import WheelNominal
 from .kinematics import OmniGeometry
+from .plant.castor import Cart
 from .params import AXES, TABLE_III, TABLE_IV, AxisParams, ObserverParams, ParameterError, RobotParams
 from .plant.sensors import Encoders
 from .runtime.runner import RunnerConfig
@@ -246,6 +247,30 @@ class MassCheckSection(ConfigSection):
     fallback: Robot | None = Field(None, description="the base's own model (default: none, the safe state)")
 
 
+Points = list[Finite2]
+
+
+class CartModel(ConfigSection):
+    """A cart docked on the simulated base (``ropod simulate --cart``; ropod.plant.castor.Cart): the
+    truth the simulator runs, which the controller knows only through its ``axle`` and ``nominal``."""
+
+    mass: _real(ge=MASS_BOUNDS[0], le=MASS_BOUNDS[1]) = Field(_default(Cart, "mass"), description="kg")
+    inertia: _real(ge=MASS_BOUNDS[0], le=MASS_BOUNDS[1]) = Field(
+        _default(Cart, "inertia"), description="about its own centre of mass, kg m^2")
+    com: Finite2 = Field(_default(Cart, "com"), description="its centre of mass, base_link x, y, m")
+    fixed: Points = Field(list(_default(Cart, "fixed")), description="fixed wheels' contacts, base_link, m")
+    casters: Points = Field(list(_default(Cart, "casters")), description="swivel castors' pivots, base_link, m")
+    heading: _real() = Field(_default(Cart, "heading"), description="the fixed wheels' rolling direction, rad")
+    wheel_radius: _real(gt=0.0) = Field(_default(Cart, "wheel_radius"), description="m")
+    caster_offset: _real(gt=0.0) = Field(_default(Cart, "caster_offset"), description="pivot to axle, m")
+    caster_inertia: _real(gt=0.0) = Field(_default(Cart, "caster_inertia"), description="about the pivot, kg m^2")
+    bearing: tuple[_real(ge=0.0), _real(ge=0.0)] = Field(
+        _default(Cart, "bearing"), description="castor bearing: Coulomb N m, viscous N m s/rad")
+    rolling: tuple[_real(ge=0.0), _real(ge=0.0)] = Field(
+        _default(Cart, "rolling"), description="each wheel's rolling friction: Coulomb N, viscous N s/m")
+    grip: _real(gt=0.0) = Field(_default(Cart, "grip"), description="tyres' friction coefficient sideways, 1")
+
+
 class EncoderModel(ConfigSection):
     """Encoder model of the simulated base: round((x + noise) / resolution) * resolution."""
 
@@ -324,6 +349,7 @@ class ConfigFile(ConfigSection):
     slope: Slope | None = None
     axle: Axle | None = None
     mass_check: MassCheckSection | None = None
+    cart: CartModel | None = Field(None, description="a cart docked on the simulated base (ropod simulate --cart)")
     encoders: EncoderModel = EncoderModel()
     runtime: Runtime = Runtime()
 
@@ -331,12 +357,13 @@ class ConfigFile(ConfigSection):
 @dataclass(frozen=True)
 class Setup:
     """What a configuration file describes: the controller, the real base (if given), the
-    simulated base's encoders and the runner."""
+    simulated base's encoders, the runner and a cart docked on the simulated base (if given)."""
 
     controller: ControllerConfig
     real: RobotParams | None
     encoders: Encoders
     runner: RunnerConfig
+    cart: Cart | None = None
 
 
 def _path(loc: tuple) -> str:
@@ -410,9 +437,11 @@ def parse_setup(data: dict) -> Setup:
         kwargs["position_controller"] = tuple(
             PositionController(**loop.model_dump()) if loop is not None else default[i]
             for i, loop in enumerate(getattr(file.position_controller, a) for a in AXES))
+    cart = None if file.cart is None else Cart(**{k: tuple(map(tuple, v)) if k in ("fixed", "casters") else v
+                                                   for k, v in file.cart.model_dump().items()})
     return Setup(controller=ControllerConfig(**kwargs), real=real,
                  encoders=Encoders(**file.encoders.model_dump()),
-                 runner=RunnerConfig(**file.runtime.model_dump()))
+                 runner=RunnerConfig(**file.runtime.model_dump()), cart=cart)
 
 
 def parse_config(data: dict) -> tuple[ControllerConfig, RobotParams | None]:

@@ -57,12 +57,12 @@ def _outline(pose, points) -> np.ndarray:
     return np.column_stack([pose[0] + c * p[:, 0] - s * p[:, 1], pose[1] + s * p[:, 0] + c * p[:, 1]])
 
 
-def path_figure(turned: dict[str, DockedResponse], cart: Cart) -> Figure:
-    """Top-down path of the pair turned by a sideways push (declared axle), its outline every 0.5 s,
-    and the drives' force into the axle over time, undeclared and declared."""
+def path_figure(runs: dict[str, DockedResponse], cart: Cart, title: str) -> Figure:
+    """Top-down path of the pair in the last of ``runs`` (label: run), its outline every 0.5 s, and
+    the drives' force into the axle over time in each run."""
     fig = Figure(figsize=(11, 4.6), layout="constrained")
     top, held = fig.subplots(1, 2, width_ratios=(1.1, 1.0))
-    run = turned["declared"]
+    run = list(runs.values())[-1]
     pose, t = run.response.world_pose, run.response.timepts
     square = [(-BASE_HALF, -BASE_HALF), (BASE_HALF, -BASE_HALF), (BASE_HALF, BASE_HALF), (-BASE_HALF, BASE_HALF)]
     back = min(x for x, _ in cart.fixed) - 0.1
@@ -78,12 +78,11 @@ def path_figure(turned: dict[str, DockedResponse], cart: Cart) -> Figure:
     top.set_aspect("equal", adjustable="datalim")
     top.set_xlabel("world X [m]")
     top.set_ylabel("world Y [m]")
-    top.set_title(f"declared axle: 60 N sideways at the base's centre, {cart.mass:g} kg cart (outline every 0.5 s)",
-                  fontsize=9)
+    top.set_title(f"{title}, {cart.mass:g} kg cart (outline every 0.5 s)", fontsize=9)
     top.legend(fontsize=8, loc="upper left")
     top.grid(True, alpha=0.3)
-    for name, style in (("undeclared", "--"), ("declared", "-")):
-        held.plot(t, turned[name].held, style, label=f"axle {name}")
+    for (name, each), style in zip(runs.items(), ("--", "-") if len(runs) == 2 else ("-",) * len(runs)):
+        held.plot(each.response.timepts, each.held, style, label=name)
     held.axhline(HELD, color="k", ls="-.", lw=1.0, label=f"target {HELD:g} N RMS")
     held.axhline(-HELD, color="k", ls="-.", lw=1.0)
     held.set_xlabel("time [s]")
@@ -186,7 +185,9 @@ def docked_section() -> Section:
             f"{ripple(checked):.4f} m/s (without the check {ripple(undock['without the mass check']):.3f} m/s)",
             Bound(ripple(checked), "<=", RIPPLE, "m/s")),
     ]
-    figures = {"docked_path.png": path_figure(turned, light), "docked_undock.png": undock_figure(undock)}
+    labelled = {f"axle {name}": run for name, run in turned.items()}
+    figures = {"docked_path.png": path_figure(labelled, light, "declared axle: 60 N sideways at the base's centre"),
+               "docked_undock.png": undock_figure(undock)}
     captions = {
         "docked_path.png": "Left: the Table I omni base (blue square) with a 100 kg cart (brown), pushed 60 N "
                            "sideways at the base's centre with the axle declared: the pair turns about its fixed "

@@ -44,7 +44,8 @@ class DockedResponse:
     every contact's pivot angle (rad, base frame). axle: the cart's fixed axle. mass_ratio
     (N,): the online mass check's mu (real over nominal mass; NaN where it does not judge or
     without the check). fallback_time: when the controller fell back to its base model (s;
-    NaN: it did not). undock: when the cart came off (s; NaN: it did not).
+    NaN: it did not). undock: when the cart came off (s; NaN: it did not). cart: the cart docked
+    (None: the base alone).
     """
 
     response: Response
@@ -56,6 +57,7 @@ class DockedResponse:
     mass_ratio: np.ndarray
     fallback_time: float
     undock: float
+    cart: Cart | None = None
 
 
 def mass_matrix(plant: ContactPlant) -> np.ndarray:
@@ -89,6 +91,17 @@ def pair_model(base: OmniWheels, cart: Cart) -> tuple[RobotParams, FixedAxle]:
                  for i, a in enumerate(equivalent))
     centre, heading = cart.axle
     return RobotParams(*axes), FixedAxle(centre, heading, tuple(float(c) for c in plant.params[0].com))
+
+
+def docked_summary(run: DockedResponse) -> dict:
+    """What a docked run adds to :func:`ropod.sim.summary.response_summary`: the force the drives
+    pushed into the cart's fixed axle (RMS and largest, N), whether a fixed wheel slid, when the
+    cart came off and when the controller fell back to its base model (s; None: it did not)."""
+    held = np.abs(run.held)
+    return {"axle_force_rms_N": float(np.sqrt(np.mean(held ** 2))), "axle_force_max_N": float(held.max()),
+            "fixed_wheel_slid": bool(run.sliding.any()),
+            "undock_s": None if math.isnan(run.undock) else run.undock,
+            "fallback_s": None if math.isnan(run.fallback_time) else run.fallback_time}
 
 
 def _undocked(plant: ContactPlant) -> ContactPlant:
@@ -178,7 +191,7 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
     held = axle.held(rec["force"], inertia) if axle is not None else np.zeros(n)
     fallback = controller.mismatch_time if controller.fell_back else math.nan
     return DockedResponse(response, held, tyre_force, sliding, angles, axle, mass_ratio, fallback,
-                          undock if math.isfinite(undock) else math.nan)
+                          undock if math.isfinite(undock) else math.nan, cart)
 
 
-__all__ = ["ANGLE_RESOLUTION", "DockedResponse", "mass_matrix", "pair_model", "simulate_docked"]
+__all__ = ["ANGLE_RESOLUTION", "DockedResponse", "docked_summary", "mass_matrix", "pair_model", "simulate_docked"]
