@@ -19,8 +19,10 @@ verdict computed:
 (2) tyre slip: a 60 N push in eight directions at the base's centre, 4 s, declared:
     any fixed wheel at its grip. Target: none.
 (3) felt mass along the fixed wheels: the Section VIII felt walk along x fitted
-    (``fit_felt_run``), declared, with the default safety layer and without the
-    sustain rule. Target within 5 % of the desired 18 kg.
+    (``fit_felt_run``), declared, carts 20-300 kg, for Table IV's desired (18 kg) and
+    for the thesis's assistance ratio (``proportional_desired``: M_d = M_n 18/33), each
+    with the default safety layer and without the sustain rule. Target within 5 % of
+    the desired.
 (4) undocking: twelve carts (three set, nine random, 20-300 kg) walked at 0.8 and
     -0.6 m/s, the cart lost at 2.5 s: the time to the fallback to the base's own model
     and the peak speed after. Targets <= 0.5 s, <= 1.25 m/s. And the same carts
@@ -47,7 +49,8 @@ from rich.table import Table
 from ropod.analysis.felt import felt_walk, felt_walk_least_duration, fit_felt_run
 from ropod.control import ControllerConfig
 from ropod.control.mass_check import MassCheck
-from ropod.params import TABLE_I, TABLE_IV
+from ropod.identify.procedures import proportional_desired
+from ropod.params import TABLE_I, TABLE_IV, ParameterError
 from ropod.plant.castor import Cart, OmniWheels
 from ropod.plant.omni import fit_wheels
 from ropod.sim.docked import pair_model, simulate_docked
@@ -56,6 +59,7 @@ from ropod.sim.operator import Operator, walk
 BASE = OmniWheels()
 OWN = fit_wheels(TABLE_I.value).equivalent  # the base's own model: the mass check's fallback
 MASSES = (20.0, 100.0, 300.0)  # kg
+FELT_MASSES = (20.0, 100.0, 200.0, 300.0)  # kg
 AXLES = (0.3, 0.55, 0.8)       # m behind the base's centre
 TARGET_HELD = 1.0              # N RMS
 TARGET_FELT = 0.05             # relative
@@ -99,17 +103,26 @@ def axle_row(mass: float, axle: float) -> dict:
     return row
 
 
+FELT_COLUMNS = ("table_iv", "table_iv_no_sustain", "proportional", "proportional_no_sustain")
+
+
 def felt_row(mass: float) -> dict:
+    """The felt mass along the wheels for Table IV's desired and for the thesis's assistance ratio
+    (``proportional_desired``: M_d = M_n 18/33), each with the default safety layer and without
+    the sustain rule; and those desired masses."""
     c = cart(mass, 0.5)
     nominal, declared = pair_model(BASE, c)
     duration = felt_walk_least_duration("x")
-    row = {"mass_kg": mass}
-    for name, config in (("default", ControllerConfig(nominal=nominal, axle=declared)),
-                         ("no_sustain", ControllerConfig(nominal=nominal, axle=declared, sustain=None))):
+    row = {"mass_kg": mass, "desired_table_iv_kg": TABLE_IV.x.mass,
+           "desired_proportional_kg": proportional_desired(nominal).x.mass}
+    for name in FELT_COLUMNS:
+        desired = proportional_desired(nominal) if name.startswith("proportional") else TABLE_IV
+        config = ControllerConfig(nominal=nominal, desired=desired, axle=declared,
+                                  **({"sustain": None} if name.endswith("no_sustain") else {}))
         run = simulate_docked(c, felt_walk("x", duration), duration, config).response
         try:
             row[f"felt_mass_{name}_kg"] = fit_felt_run(run.timepts, run.velocity, run.push, "x").mass
-        except ValueError:  # the fit's damping or friction came out negative: no felt mass to read
+        except ParameterError:  # the fit's damping or friction came out negative: no felt mass to read
             row[f"felt_mass_{name}_kg"] = math.nan
     return row
 
@@ -156,9 +169,9 @@ def main(json_path: Optional[Path] = typer.Option(None, "--json", help="write al
         for m, a in grid:
             axles.append(axle_row(m, a))
             bar.advance(task)
-        task = bar.add_task("felt walks", total=len(MASSES))
+        task = bar.add_task("felt walks", total=len(FELT_MASSES))
         felt = []
-        for m in MASSES:
+        for m in FELT_MASSES:
             felt.append(felt_row(m))
             bar.advance(task)
         task = bar.add_task("undocking and docked walks", total=len(undock_carts()) * (len(WALKS) + len(UNDOCK_WALKS)))
@@ -174,15 +187,18 @@ def main(json_path: Optional[Path] = typer.Option(None, "--json", help="write al
                       f"{r['turned_declared_N']:.3f} {verdict(r['turned_declared_N'], TARGET_HELD)}",
                       f"{r['slid_directions']} of 8 {verdict(r['slid_directions'], 0)}")
     console.print(table)
-    table = Table(title="Felt mass along the fixed wheels (Section VIII felt walk), desired 18 kg")
-    for col in ("cart kg", "default safety layer", "without the sustain rule"):
+    table = Table(title="Felt mass along the fixed wheels (Section VIII felt walk): Table IV's 18 kg, and the "
+                        "thesis's assistance ratio M_d = M_n 18/33")
+    for col in ("cart kg", "Table IV", "Table IV, no sustain rule", "ratio 18/33 (desired)", "ratio, no sustain rule"):
         table.add_column(col, justify="right")
     for r in felt:
         cells = []
-        for name in ("default", "no_sustain"):
+        for name in FELT_COLUMNS:
             m = r[f"felt_mass_{name}_kg"]
-            error = abs(m / TABLE_IV.x.mass - 1.0) if math.isfinite(m) else math.inf
-            cells.append(f"{m:.2f} kg ({100 * error:+.1f} %) {verdict(error, TARGET_FELT)}" if math.isfinite(m)
+            desired = r["desired_proportional_kg" if name.startswith("proportional") else "desired_table_iv_kg"]
+            error = m / desired - 1.0 if math.isfinite(m) else math.inf
+            cells.append((f"{m:.2f} kg ({100 * error:+.1f} %) {verdict(abs(error), TARGET_FELT)}"
+                          + (f" ({desired:.1f})" if name == "proportional" else "")) if math.isfinite(m)
                          else "no fit (negative damping) FAIL")
         table.add_row(f"{r['mass_kg']:g}", *cells)
     console.print(table)

@@ -18,6 +18,7 @@ from matplotlib.patches import Polygon
 from ..analysis.felt import felt_walk, felt_walk_least_duration, fit_felt_run
 from ..control import ControllerConfig
 from ..control.mass_check import MassCheck
+from ..identify.procedures import proportional_desired
 from ..params import TABLE_I, TABLE_IV
 from ..plant.castor import Cart, OmniWheels
 from ..plant.omni import fit_wheels
@@ -141,13 +142,17 @@ def docked_section() -> Section:
                                     small_config).sliding.any()) for a in np.arange(8) * math.pi / 4)
     duration = felt_walk_least_duration("x")
     felt = {}
+    ratio_desired = proportional_desired(nominal)  # the thesis's assistance ratio, M_d = M_n 18/33
     for name, cart, config in (("20 kg", small, small_config),
+                               ("100 kg, ratio", light, ControllerConfig(nominal=nominal, desired=ratio_desired,
+                                                                         axle=axle)),
                                ("100 kg", light, ControllerConfig(nominal=nominal, axle=axle)),
                                ("100 kg, no sustain rule", light,
                                 ControllerConfig(nominal=nominal, axle=axle, sustain=None))):
         run = simulate_docked(cart, felt_walk("x", duration), duration, config).response
         felt[name] = fit_felt_run(run.timepts, run.velocity, run.push, "x").mass
     error = felt["20 kg"] / TABLE_IV.x.mass - 1.0
+    ratio_error = felt["100 kg, ratio"] / ratio_desired.x.mass - 1.0
     lost = _cart(300.0, 0.5)  # the undocking of tests/test_mass_check.py
     lost_nominal, lost_axle = pair_model(base, lost)
     undock = {name: simulate_docked(lost, walk("x", 0.8, hold=6.0), 7.0,
@@ -177,6 +182,10 @@ def docked_section() -> Section:
             f"{slid} of 8", Bound(slid, "<=", 0, "")),
         Row("beyond", "axle declared, 20 kg cart: felt mass along the wheels, relative to Table IV's 18 kg", "-",
             f"{felt['20 kg']:.2f} kg ({100 * error:+.1f} %)", Bound(abs(error), "<=", FELT, "")),
+        Row("beyond", "axle declared, 100 kg cart, the thesis's assistance ratio (desired M_n 18/33): felt mass "
+            "along the wheels, relative to the desired", "-",
+            f"{felt['100 kg, ratio']:.2f} kg for {ratio_desired.x.mass:.2f} kg ({100 * ratio_error:+.1f} %)",
+            Bound(abs(ratio_error), "<=", FELT, "")),
         Row("beyond", "300 kg cart lost mid-walk: mass check's fallback to the base's own model after [s]", "-",
             f"{latency:.3f} s", Bound(latency, "<=", LATENCY, "s")),
         Row("beyond", "the same: peak planar speed after the cart is lost [m/s]", "-", f"{peak:.2f} m/s "
@@ -210,9 +219,11 @@ def docked_section() -> Section:
     notes = ["The plant is the contact plant (ropod.plant.castor) with the Table I omni base as contacts and a cart "
              "of two fixed wheels and two castors; the controller's nominal is the docked pair's (its mass matrix "
              "and friction, ropod.sim.docked.pair_model) and it knows the axle only when it is declared.",
-             f"Not yet: heavy carts' felt mass with the default safety layer. On the 100 kg cart the felt walk "
-             f"reads {felt['100 kg']:.2f} kg, {felt['100 kg, no sustain rule']:.2f} kg without the sustain rule: the rule fades "
-             "the aid when a person pulls to slow a heavy pair (docs/theory.md, 'Docked carts').",
+             f"Not yet: Table IV's 18 kg on a heavy pair. On the 100 kg cart the felt walk reads "
+             f"{felt['100 kg']:.2f} kg, {felt['100 kg, no sustain rule']:.2f} kg without the sustain rule: the rule "
+             "fades the aid when a person pulls to slow a heavy pair (docs/theory.md, 'Docked carts'). With the "
+             "thesis's assistance ratio it holds up to 100 kg; on 200-300 kg carts the sustain rule spoils it "
+             "too (benchmarks/docked.py).",
              "benchmarks/docked.py measures carts of 20-300 kg with axles at 0.3-0.8 m, twelve carts undocked at "
              "two walking speeds (the fallback within 0.5 s in 16 of 24, within 0.68 s in 19; none for carts "
              "below about 60 kg, whose base the fades bound) and 48 docked walks (1 false fallback, to the "

@@ -46,27 +46,34 @@ def _rendered_coupling_section() -> Section:
     return coupling_section().render()
 
 
+def _rendered_docked_section() -> Section:
+    return docked_section().render()
+
+
 def sections(progress: Callable[[], None] | None = None) -> list[Section]:
     """Every reproduced table and figure, as report sections, their figures drawn.
 
-    The omni-wheel section (its own closed loop and per-wheel kernels: about half of a cold
-    start's compiling, and the longest section warm) runs in a second process while this
-    one runs the decoupled sections and draws their figures (a third of a warm run's time
-    when drawn after all sections).
+    The omni-wheel sections (their own closed loops and per-wheel kernels: about half of a cold
+    start's compiling, and the longest sections warm: the three axes on uneven wheels, then the
+    docked cart) run in a second process while this one runs the decoupled sections and draws
+    their figures (a third of a warm run's time when drawn after all sections).
     """
     config = ControllerConfig().without_safety()  # Section VIII ran without the safety features
     pool = _second_process()
     try:
         coupling = pool.submit(_rendered_coupling_section) if pool is not None else None
+        docked = pool.submit(_rendered_docked_section) if pool is not None else None
         felts = {axis: measure_felt(TABLE_I.value, config, axis, encoders=ENCODERS, progress=progress)
                  for axis in AXES}
         out = [identification_section(progress).render(), felt_section(felts, config).render()]
-        for make in (bode_section, map_section, safety_section, slopes_section, breakaway_section,
-                     docked_section):
+        for make in (bode_section, map_section, safety_section, slopes_section, breakaway_section):
             out.append(make().render())
             if progress:
                 progress()
         out.append(coupling.result() if coupling is not None else _rendered_coupling_section())
+        out.append(docked.result() if docked is not None else _rendered_docked_section())
+        if progress:
+            progress()
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
