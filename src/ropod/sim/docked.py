@@ -104,12 +104,63 @@ def docked_summary(run: DockedResponse) -> dict:
             "fallback_s": None if math.isnan(run.fallback_time) else run.fallback_time}
 
 
-def _undocked(plant: ContactPlant) -> ContactPlant:
-    """The base of ``plant`` without its cart, in the same state (pose, twist, wheel angles)."""
-    alone = ContactPlant(plant.base, plant.dt)
-    alone.reset(plant.state[0].pose, plant.state[0].twist)
-    alone.drives.wheel_angle = plant.drives.wheel_angle[:alone.n_drives]
-    return alone
+class DockedBase:
+    """The omni base with a docked cart behind the body-wrench protocol (:class:`ropod.interface.Base`).
+
+    ``read()`` returns the time and the body-axis positions ``(J^T J)^-1 J^T r theta`` (m, m,
+    rad) from the wheel encoders (quantised to ``angle_resolution`` rad, seeded noise of
+    ``noise_counts`` counts); ``write(force)`` applies the body wrench (N, N, N m) through the
+    wheel forces ``J (J^T J)^-1 F`` and the person's :attr:`push` (a body wrench about the
+    base's centre, simulator-only) for one period. :meth:`undock` takes the cart off (the base
+    goes on alone in the same state); :attr:`plant` is the true state, for tests and records.
+    """
+
+    def __init__(self, cart: Cart | None, base: OmniWheels | None = None, dt: float = 1e-3, *,
+                 noise_counts: float = 0.0, seed: int = 0, angle_resolution: float = ANGLE_RESOLUTION):
+        self.base = base or OmniWheels()
+        self.dt = check_positive("dt", dt)
+        self._noise = check_nonnegative("noise_counts", noise_counts) * check_positive("angle_resolution",
+                                                                                       angle_resolution)
+        self._resolution = angle_resolution
+        self._rng = np.random.default_rng(seed)
+        self.plant = ContactPlant(self.base, dt, cart)
+        self.plant.reset()
+        geometry = self.base.geometry
+        self.geometry = geometry
+        self._to_body = np.asarray(geometry.rim_to_twist) * geometry.wheel_radius
+        self._to_wheels = np.asarray(geometry.wrench_to_force)
+        self._drive = np.zeros((geometry.n_wheels, 2))
+        self.push = np.zeros(3)
+        self.wheel_force = np.zeros(geometry.n_wheels)
+        self.enabled = False
+        self._k = 0
+
+    def read(self) -> tuple[float, np.ndarray]:
+        n = self.geometry.n_wheels
+        noise = self._rng.standard_normal(n) * self._noise if self._noise else 0.0
+        q = self._resolution
+        theta = q * np.floor((self.plant.drives.wheel_angle[:n, 0] + noise) / q + 0.5)
+        return self._k * self.dt, self._to_body @ theta
+
+    def write(self, force) -> None:
+        self.wheel_force = self._to_wheels @ np.asarray(force, float) if self.enabled else 0.0 * self.wheel_force
+        self._drive[:, 0] = self._drive[:, 1] = 0.5 * self.wheel_force  # an omni wheel is one wheel: the halves share it
+        self.plant.step(self._drive, self.push)
+        self._k += 1
+
+    def enable(self) -> None:
+        self.enabled = True
+
+    def disable(self) -> None:
+        self.enabled = False
+
+    def undock(self) -> None:
+        """The cart comes off: the base goes on alone in the same state (pose, twist, wheel angles)."""
+        plant = self.plant
+        alone = ContactPlant(plant.base, plant.dt)
+        alone.reset(plant.state[0].pose, plant.state[0].twist)
+        alone.drives.wheel_angle = plant.drives.wheel_angle[:alone.n_drives]
+        self.plant = alone
 
 
 def simulate_docked(cart: Cart | None, operator: Operator, duration: float, config: ControllerConfig | None = None,
@@ -128,55 +179,46 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
         raise ParameterError(field="config.geometry", value=config.geometry,
                              rule="must be the docked base's geometry (the drives apply its wheel forces)")
     check_positive("duration", duration)
-    check_nonnegative("noise_counts", noise_counts)
-    check_positive("angle_resolution", angle_resolution)
     undock = math.inf if undock is None or cart is None else check_nonnegative("undock", undock)
     dt = config.dt
     n = int(round(duration / dt))
-    plant = ContactPlant(base, dt, cart)
-    plant.reset()
-    geometry = base.geometry
-    to_body = np.asarray(geometry.rim_to_twist) * geometry.wheel_radius
-    to_wheels = np.asarray(geometry.wrench_to_force)
-    n_wheels = geometry.n_wheels
+    docked = DockedBase(cart, base, dt, noise_counts=noise_counts, seed=seed, angle_resolution=angle_resolution)
+    docked.enable()
+    n_wheels = base.geometry.n_wheels
     n_fixed = len(cart.fixed) if cart is not None else 0
     fixed = slice(n_wheels, n_wheels + n_fixed)
     axle = FixedAxle(*cart.axle) if n_fixed else None
-    inertia = mass_matrix(plant)
+    inertia = mass_matrix(docked.plant)
     controller = CompliantController(config)
     controller.activate()
     timepts = np.arange(n) * dt
     scripted, target = operator.sample(timepts)
     hand, hand_state, tracking = operator.kernel_params(), np.zeros(3), operator.tracking
-    noise = np.random.default_rng(seed).standard_normal((n, n_wheels)) * noise_counts * angle_resolution
     rec = {name: np.zeros((n, 3)) for name in ("position", "velocity", "push", "f_ext_hat", "force",
                                               "force_unlimited", "aid_factor", "world_pose")}
     wheel_force, fault = np.zeros((n, n_wheels)), np.zeros(n, dtype=np.int64)
     tyre_force, sliding = np.zeros((n, n_fixed)), np.zeros(n, dtype=bool)
     mass_ratio = np.full(n, np.nan)
-    grip = plant.drives.grip[fixed]
-    angles = np.zeros((n, plant.n_drives))
-    drive = np.zeros((n_wheels, 2))
-    push = np.zeros(3)
+    grip = docked.plant.drives.grip[fixed]
+    angles = np.zeros((n, docked.plant.n_drives))
     position = np.zeros(3)
     first = Fault.NONE
     for k in range(n):
-        if timepts[k] >= undock and plant.cart is not None:
-            plant = _undocked(plant)
-        theta = angle_resolution * np.floor((plant.drives.wheel_angle[:n_wheels, 0] + noise[k]) / angle_resolution
-                                            + 0.5)
-        out = controller.update(timepts[k], to_body @ theta)
+        if timepts[k] >= undock and docked.plant.cart is not None:
+            docked.undock()
+        plant = docked.plant
+        t, measured = docked.read()
+        out = controller.update(t, measured)
         v = plant.state[0].twist
         for i in range(3):
-            push[i] = (operator_push(hand, hand_state, i, scripted[k, i], target[k, i], v[i], dt, tracking)
-                       if tracking else scripted[k, i])
-        f = to_wheels @ out
-        drive[:, 0] = drive[:, 1] = 0.5 * f  # an omni wheel is one wheel: the pair's halves share it
-        rec["force"][k], wheel_force[k] = out, f
+            docked.push[i] = (operator_push(hand, hand_state, i, scripted[k, i], target[k, i], v[i], dt, tracking)
+                              if tracking else scripted[k, i])
+        rec["force"][k] = out
         rec["f_ext_hat"][k], rec["aid_factor"][k] = controller.f_ext_hat, controller.aid_factor
-        plant.step(drive, push)
+        docked.write(out)
+        wheel_force[k] = docked.wheel_force
         position += dt * plant.state[0].twist
-        rec["position"][k], rec["velocity"][k], rec["push"][k] = position, plant.state[0].twist, push
+        rec["position"][k], rec["velocity"][k], rec["push"][k] = position, plant.state[0].twist, docked.push
         rec["world_pose"][k] = plant.state[0].pose
         tyre_force[k] = plant.drives.lateral_force[fixed] if plant.cart is not None else 0.0
         sliding[k] = bool(np.any(np.abs(tyre_force[k]) >= grip * (1.0 - 1e-12)))
@@ -194,4 +236,5 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
                           undock if math.isfinite(undock) else math.nan, cart)
 
 
-__all__ = ["ANGLE_RESOLUTION", "DockedResponse", "docked_summary", "mass_matrix", "pair_model", "simulate_docked"]
+__all__ = ["ANGLE_RESOLUTION", "DockedBase", "DockedResponse", "docked_summary", "mass_matrix", "pair_model",
+           "simulate_docked"]
