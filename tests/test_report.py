@@ -154,6 +154,8 @@ LINES = {
     "docked_path.png": [2, 4],
     # with and without the mass check, the fade's end, the loss and the fallback; the same two, mu, its threshold
     "docked_undock.png": [5, 4],
+    # speed and the switch; push, force and the switch (the phases are spans, not lines)
+    "docked_flow.png": [2, 3],
 }
 
 

@@ -18,6 +18,7 @@ from matplotlib.patches import Polygon
 from ..analysis.felt import felt_walk, felt_walk_least_duration, fit_felt_run
 from ..control import ControllerConfig
 from ..control.mass_check import MassCheck
+from ..identify.docked import DockedFlow, dock_identify_push
 from ..identify.procedures import proportional_desired
 from ..params import TABLE_I, TABLE_IV
 from ..plant.castor import Cart, OmniWheels
@@ -31,6 +32,7 @@ FELT = 0.05      # relative felt-mass error
 LATENCY = 0.5    # s, undock to fallback
 PEAK = 1.25      # m/s, the speed fade's end
 UNDOCK = 2.5     # s
+STEP = 5.0       # N: the largest commanded-force step at the re-tuning
 RIPPLE = 0.02    # m/s: a person's walk at 0.8 m/s held within 2.5 % (no ring)
 BASE_HALF = 0.25  # m: the base drawn as a 0.5 m square
 
@@ -122,6 +124,35 @@ def undock_figure(runs: dict[str, DockedResponse]) -> Figure:
     return fig
 
 
+def flow_figure(flow: DockedFlow, cart: Cart) -> Figure:
+    """The dock-identify-push flow along x: speed, the person's push and the drives' force, its phases shaded."""
+    fig = Figure(figsize=(11, 5.2), layout="constrained")
+    speed, forces = fig.subplots(2, 1, sharex=True)
+    t = flow.timepts
+    speed.plot(t, flow.velocity[:, 0], label="speed along the fixed wheels")
+    forces.plot(t, flow.push[:, 0], label="the person's push")
+    forces.plot(t, flow.force[:, 0], label="the drives' force (controller, or the procedure's)")
+    names = ("walked on the base's own model", "quick mass procedure", "re-tuned at rest", "walked on the identified pair")
+    colours = ("tab:red", "tab:gray", "tab:green", "tab:blue")
+    for phase, (name, colour) in enumerate(zip(names, colours)):
+        inside = t[flow.phase == phase]
+        if inside.size:
+            for ax in (speed, forces):
+                ax.axvspan(inside[0], inside[-1], color=colour, alpha=0.08, label=name if ax is speed else None)
+    for ax in (speed, forces):
+        ax.axvline(flow.switch_time, color="tab:green", ls=":", label="set_config: identified model" if ax is speed
+                   else None)
+        ax.grid(True, alpha=0.3)
+    speed.set_ylabel("speed [m/s]")
+    forces.set_ylabel("force along x [N]")
+    forces.set_xlabel("time [s]")
+    speed.set_title(f"{cart.mass:g} kg cart docked: walked, identified (quick mass {flow.quick.mass:.1f} kg), "
+                    "re-tuned, walked", fontsize=9)
+    speed.legend(fontsize=7, ncol=3, loc="upper right")
+    forces.legend(fontsize=7, loc="lower left")
+    return fig
+
+
 def docked_section() -> Section:
     base = OmniWheels()
     own = fit_wheels(TABLE_I.value).equivalent
@@ -169,6 +200,10 @@ def docked_section() -> Section:
     def ripple(run: DockedResponse) -> float:
         """Standard deviation (m/s) of the planar speed over ``settled``: a ring, or a steady walk."""
         return float(np.std(np.hypot(*run.response.velocity[settled, :2].T)))
+    hospital = _cart(150.0, 0.45)
+    hospital_nominal, hospital_axle = pair_model(base, hospital)
+    flow = dock_identify_push(hospital, ControllerConfig(nominal=own, axle=hospital_axle))
+    identified = flow.nominal.x.mass / hospital_nominal.x.mass - 1.0
     rows = [
         Row("Section X", "thesis's controller, axle undeclared: force into a 100 kg cart's fixed axle while "
             "60 N turns the pair [N RMS]", "future work: the kinematic constraints",
@@ -193,10 +228,18 @@ def docked_section() -> Section:
         Row("beyond", "the same, from 1 s after the fallback: the speed's standard deviation (a ring) [m/s]", "-",
             f"{ripple(checked):.4f} m/s (without the check {ripple(undock['without the mass check']):.3f} m/s)",
             Bound(ripple(checked), "<=", RIPPLE, "m/s")),
+        Row("VII-A", "docked 150 kg cart: the quick mass procedure along the fixed wheels, relative to the "
+            "pair's mass", "never above the true mass", f"{flow.nominal.x.mass:.1f} kg for "
+            f"{hospital_nominal.x.mass:.1f} kg ({100 * identified:+.1f} %)", Bound(identified, "<=", 0.0, "")),
+        Row("beyond", "the same: re-tuned to it, the largest commanded-force step within 0.1 s of the switch [N]",
+            "-", f"{flow.switch_step:.3f} N", Bound(flow.switch_step, "<=", STEP, "N")),
+        Row("beyond", "the same: the person's push holding 0.6 m/s, on the identified model [N RMS]", "-",
+            f"{flow.walk_push_after:.1f} N (on the base's own model {flow.walk_push_before:.1f} N)",
+            Bound(flow.walk_push_after, "<", flow.walk_push_before, "N")),
     ]
     labelled = {f"axle {name}": run for name, run in turned.items()}
     figures = {"docked_path.png": path_figure(labelled, light, "declared axle: 60 N sideways at the base's centre"),
-               "docked_undock.png": undock_figure(undock)}
+               "docked_undock.png": undock_figure(undock), "docked_flow.png": flow_figure(flow, hospital)}
     captions = {
         "docked_path.png": "Left: the Table I omni base (blue square) with a 100 kg cart (brown), pushed 60 N "
                            "sideways at the base's centre with the axle declared: the pair turns about its fixed "
@@ -207,11 +250,18 @@ def docked_section() -> Section:
         "docked_undock.png": "A person walks the pair with a 300 kg cart at 0.8 m/s; the cart is lost at 2.5 s. "
                              "Left: the planar speed without the mass check (dashed: the base rings on the "
                              "cart's model) and with it (solid: it falls back to the base's own model). Right: "
-                             "the check's mu, real over nominal mass, until the fallback, and its threshold."}
+                             "the check's mu, real over nominal mass, until the fallback, and its threshold.",
+        "docked_flow.png": "The flow after docking a 150 kg cart, along its fixed wheels: a person walks the pair "
+                           "at 0.6 m/s on the base's own model (red), lets go; the quick mass procedure drives "
+                           "the pair (gray); the controller, active at rest, is re-tuned to the identified pair "
+                           "with the thesis's assistance ratio (green, dotted: the switch); the person walks it "
+                           "again (blue). Top: speed; bottom: the person's push and the drives' force."}
     data = {"docked_path.npz": {"time_s": turned["declared"].response.timepts,
                                 "world_pose_declared": turned["declared"].response.world_pose,
                                 "held_undeclared_N": turned["undeclared"].held,
                                 "held_declared_N": turned["declared"].held},
+            "docked_flow.npz": {"time_s": flow.timepts, "velocity": flow.velocity, "push_N": flow.push,
+                                "force_N": flow.force, "phase": flow.phase},
             "docked_undock.npz": {"time_s": checked.response.timepts,
                                   "velocity_with_check": checked.response.velocity,
                                   "velocity_without_check": undock["without the mass check"].response.velocity,
