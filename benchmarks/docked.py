@@ -33,7 +33,6 @@ The benchmark reports; it does not gate: the exit code is 0 unless it crashes.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
@@ -51,10 +50,10 @@ from ropod.control import ControllerConfig
 from ropod.control.mass_check import MassCheck
 from ropod.identify.procedures import proportional_desired
 from ropod.params import TABLE_I, TABLE_IV, ParameterError
-from ropod.plant.castor import Cart, OmniWheels
+from ropod.plant.castor import OmniWheels
 from ropod.plant.omni import fit_wheels
-from ropod.sim.docked import pair_model, simulate_docked
-from ropod.sim.operator import Operator, walk
+from ropod.sim.docked import pair_model, simulate_docked, slab_cart
+from ropod.sim.operator import held_wrench, walk
 
 BASE = OmniWheels()
 OWN = fit_wheels(TABLE_I.value).equivalent  # the base's own model: the mass check's fallback
@@ -70,16 +69,6 @@ WALKS = (0.8, -0.6, 0.5, -1.0)  # m/s, docked walks for false fallbacks
 UNDOCK_WALKS = (0.8, -0.6)      # m/s
 
 
-def cart(mass: float, axle: float, com=(0.0, 0.0)) -> Cart:
-    return Cart(mass=mass, inertia=mass * (0.9 ** 2 + 0.6 ** 2) / 12, com=com, fixed=((-axle, 0.25), (-axle, -0.25)),
-                casters=((0.4, 0.25), (0.4, -0.25)))
-
-
-def held_push(wrench, start: float = 0.5, stop: float = 3.5) -> Operator:
-    w = np.asarray(wrench, float)
-    return Operator(push=lambda t: np.outer((t >= start) & (t < stop), w))
-
-
 def verdict(value: float, target: float) -> str:
     return "PASS" if value <= target else "FAIL"
 
@@ -89,16 +78,16 @@ def rms(x) -> float:
 
 
 def axle_row(mass: float, axle: float) -> dict:
-    c = cart(mass, axle, (-0.3, 0.05) if mass >= 300.0 else (0.0, 0.0))
+    c = slab_cart(mass, axle, (-0.3, 0.05) if mass >= 300.0 else (0.0, 0.0))
     nominal, declared = pair_model(BASE, c)
     row = {"mass_kg": mass, "axle_m": axle}
     for name, axle_ in (("undeclared", None), ("declared", declared)):
         config = ControllerConfig(nominal=nominal, axle=axle_)
-        row[f"along_{name}_N"] = rms(simulate_docked(c, held_push((40.0, 0.0, 0.0)), 4.0, config).held)
-        row[f"turned_{name}_N"] = rms(simulate_docked(c, held_push((0.0, 60.0, 0.0)), 4.0, config).held)
+        row[f"along_{name}_N"] = rms(simulate_docked(c, held_wrench((40.0, 0.0, 0.0)), 4.0, config).held)
+        row[f"turned_{name}_N"] = rms(simulate_docked(c, held_wrench((0.0, 60.0, 0.0)), 4.0, config).held)
     config = ControllerConfig(nominal=nominal, axle=declared)
     row["slid_directions"] = sum(
-        bool(simulate_docked(c, held_push((60.0 * math.cos(a), 60.0 * math.sin(a), 0.0)), 4.0, config).sliding.any())
+        bool(simulate_docked(c, held_wrench((60.0 * math.cos(a), 60.0 * math.sin(a), 0.0)), 4.0, config).sliding.any())
         for a in np.arange(8) * math.pi / 4)
     return row
 
@@ -110,7 +99,7 @@ def felt_row(mass: float) -> dict:
     """The felt mass along the wheels for Table IV's desired and for the thesis's assistance ratio
     (``proportional_desired``: M_d = M_n 18/33), each with the default safety layer and without
     the sustain rule; and those desired masses."""
-    c = cart(mass, 0.5)
+    c = slab_cart(mass, 0.5)
     nominal, declared = pair_model(BASE, c)
     duration = felt_walk_least_duration("x")
     row = {"mass_kg": mass, "desired_table_iv_kg": TABLE_IV.x.mass,
@@ -137,7 +126,7 @@ def undock_carts() -> list[tuple[float, float, tuple]]:
 def undock_rows(advance) -> tuple[list[dict], list[dict]]:
     undocks, falses = [], []
     for seed, (mass, axle, com) in enumerate(undock_carts()):
-        c = cart(mass, axle, com)
+        c = slab_cart(mass, axle, com)
         nominal, declared = pair_model(BASE, c)
         config = ControllerConfig(nominal=nominal, axle=declared, mass_check=MassCheck(fallback=OWN))
         # eq. (20) on the base alone under the pair's model: what undocking does without the check

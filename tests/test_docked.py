@@ -14,34 +14,22 @@ import pytest
 from ropod.analysis.felt import felt_walk, felt_walk_least_duration, fit_felt_run
 from ropod.control import ControllerConfig
 from ropod.params import TABLE_IV
-from ropod.plant.castor import Cart, OmniWheels
-from ropod.sim.docked import pair_model, simulate_docked
-from ropod.sim.operator import Operator
+from ropod.plant.castor import OmniWheels
+from ropod.sim.docked import pair_model, simulate_docked, slab_cart
+from ropod.sim.operator import held_wrench
 
 BASE = OmniWheels()
-
-
-def _cart(mass, axle, com=(0.0, 0.0)):
-    """A cart of ``mass`` kg whose fixed wheels are ``axle`` m behind the base's centre, 0.5 m apart,
-    its castors 0.4 m ahead, its inertia that of a 0.9 m x 0.6 m slab."""
-    return Cart(mass=mass, inertia=mass * (0.9 ** 2 + 0.6 ** 2) / 12, com=com, fixed=((-axle, 0.25), (-axle, -0.25)),
-                casters=((0.4, 0.25), (0.4, -0.25)))
-
-
-def _held_push(wrench, start=0.5, stop=3.5):
-    w = np.asarray(wrench, float)
-    return Operator(push=lambda t: np.outer((t >= start) & (t < stop), w))
 
 
 @pytest.mark.parametrize("mass, axle, com", [(20.0, 0.3, (0.0, 0.0)), (300.0, 0.8, (-0.3, 0.05))])
 def test_with_the_axle_declared_the_drives_push_nothing_into_it_while_the_pair_turns(mass, axle, com):
     # 60 N sideways at the base's centre: the pair turns about the fixed axle. Undeclared, the
     # observer reads the axle's reaction as a push and the laws amplify it into the axle
-    cart = _cart(mass, axle, com)
+    cart = slab_cart(mass, axle, com)
     nominal, declared = pair_model(BASE, cart)
     held = {}
     for name, axle_ in (("undeclared", None), ("declared", declared)):
-        run = simulate_docked(cart, _held_push((0.0, 60.0, 0.0)), 4.0, ControllerConfig(nominal=nominal, axle=axle_))
+        run = simulate_docked(cart, held_wrench((0.0, 60.0, 0.0)), 4.0, ControllerConfig(nominal=nominal, axle=axle_))
         assert run.response.first_fault == 0
         held[name] = float(np.sqrt(np.mean(run.held ** 2)))
         if axle_ is not None:
@@ -52,7 +40,7 @@ def test_with_the_axle_declared_the_drives_push_nothing_into_it_while_the_pair_t
 
 
 def test_pushed_along_the_docked_pair_feels_the_desired_mass():
-    cart = _cart(20.0, 0.3)
+    cart = slab_cart(20.0, 0.3)
     nominal, axle = pair_model(BASE, cart)
     duration = felt_walk_least_duration("x")
     run = simulate_docked(cart, felt_walk("x", duration), duration, ControllerConfig(nominal=nominal, axle=axle))
@@ -66,22 +54,22 @@ def test_pushed_along_the_docked_pair_feels_the_desired_mass():
 
 def test_no_fixed_wheel_slides_under_a_60_n_push_in_any_direction():
     # the lightest cart has the least grip: mu m g / 4 = 39 N a fixed wheel for 20 kg
-    cart = _cart(20.0, 0.3)
+    cart = slab_cart(20.0, 0.3)
     nominal, axle = pair_model(BASE, cart)
     config = ControllerConfig(nominal=nominal, axle=axle)
     for angle in np.arange(8) * math.pi / 4:
-        run = simulate_docked(cart, _held_push((60.0 * math.cos(angle), 60.0 * math.sin(angle), 0.0)), 4.0, config)
+        run = simulate_docked(cart, held_wrench((60.0 * math.cos(angle), 60.0 * math.sin(angle), 0.0)), 4.0, config)
         assert not run.sliding.any(), f"a fixed wheel slid under a push at {math.degrees(angle):.0f} deg"
         assert run.response.first_fault == 0
 
 
 def test_the_base_alone_runs_the_same_loop():
     # no cart: the pair model is refused (no axle), the loop runs the base; its geometry must be the base's
-    run = simulate_docked(None, _held_push((40.0, 0.0, 0.0)), 2.0)
+    run = simulate_docked(None, held_wrench((40.0, 0.0, 0.0)), 2.0)
     assert run.axle is None and not run.held.any()
     assert run.response.velocity[:, 0].max() > 0.1
     from ropod.kinematics import OmniGeometry
     from ropod.params import ParameterError
     with pytest.raises(ParameterError, match="geometry"):
-        simulate_docked(None, _held_push((40.0, 0.0, 0.0)), 1.0,
+        simulate_docked(None, held_wrench((40.0, 0.0, 0.0)), 1.0,
                         ControllerConfig(geometry=OmniGeometry(centre_distance=0.3)))

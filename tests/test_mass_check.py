@@ -14,20 +14,15 @@ import pytest
 from ropod.control import CompliantController, ControllerConfig
 from ropod.control.faults import Fault
 from ropod.control.mass_check import MassCheck
-from ropod.params import TABLE_I, TABLE_IV, AxisParams, ParameterError, RobotParams
-from ropod.plant.castor import Cart, OmniWheels
+from ropod.params import TABLE_I, AxisParams, ParameterError, RobotParams
+from ropod.plant.castor import OmniWheels
 from ropod.plant.omni import fit_wheels
-from ropod.sim.docked import pair_model, simulate_docked
+from ropod.sim.docked import pair_model, simulate_docked, slab_cart
 from ropod.analysis.felt import felt_walk
 from ropod.sim.operator import walk
 
 BASE = OmniWheels()
 OWN = fit_wheels(TABLE_I.value).equivalent  # the base's own model, per axis (what it is without its cart)
-
-
-def _cart(mass, axle=0.5, com=(0.0, 0.0)):
-    return Cart(mass=mass, inertia=mass * (0.9 ** 2 + 0.6 ** 2) / 12, com=com, fixed=((-axle, 0.25), (-axle, -0.25)),
-                casters=((0.4, 0.25), (0.4, -0.25)))
 
 
 def _pure_mass_ratio(real_mass, nominal_mass, seconds=3.0):
@@ -66,7 +61,7 @@ def test_on_a_pure_mass_the_check_reads_the_real_over_the_nominal_mass(real, nom
 
 
 def test_undocked_mid_walk_the_base_falls_back_to_its_own_model_within_half_a_second():
-    cart = _cart(300.0)
+    cart = slab_cart(300.0, 0.5)
     nominal, axle = pair_model(BASE, cart)
     config = ControllerConfig(nominal=nominal, axle=axle, mass_check=MassCheck(fallback=OWN))
     run = simulate_docked(cart, walk("x", 0.8, hold=6.0), 8.0, config, noise_counts=0.5, undock=2.5)
@@ -82,7 +77,7 @@ def test_undocked_mid_walk_the_base_falls_back_to_its_own_model_within_half_a_se
 
 
 def test_without_a_fallback_the_mismatch_is_the_safe_state():
-    cart = _cart(300.0)
+    cart = slab_cart(300.0, 0.5)
     nominal, axle = pair_model(BASE, cart)
     config = ControllerConfig(nominal=nominal, axle=axle, mass_check=MassCheck())
     run = simulate_docked(cart, walk("x", 0.8, hold=6.0), 4.0, config, undock=2.5)
@@ -96,7 +91,7 @@ def test_without_a_fallback_the_mismatch_is_the_safe_state():
                                              (300.0, 0.8, (-0.3, -0.05))])
 def test_docked_on_the_right_model_the_felt_walk_never_falls_back(mass, axle, com):
     # Section VIII's walk of holds and ramps: the check judges (it is excited) and holds
-    cart = _cart(mass, axle, com)
+    cart = slab_cart(mass, axle, com)
     nominal, axle_ = pair_model(BASE, cart)
     config = ControllerConfig(nominal=nominal, axle=axle_, mass_check=MassCheck(fallback=OWN))
     run = simulate_docked(cart, felt_walk("x", 12.0), 12.0, config, noise_counts=0.5, seed=int(mass))
@@ -109,7 +104,7 @@ def test_a_false_fallback_leaves_the_pair_on_the_stable_side():
     # a person braking a 300 kg cart at 0.5 m/s^2 at the end of a walk reads, for 0.1 s, as a base
     # lighter than its model (measured: 1 of 48 walks falls back, this one). The fallback model is
     # lighter than the pair, eq. (20)'s felt mass M_r - M_n + M_d > 0: heavier to push, never unstable
-    cart = _cart(300.0, 0.8, (-0.3, -0.05))
+    cart = slab_cart(300.0, 0.8, (-0.3, -0.05))
     nominal, axle = pair_model(BASE, cart)
     config = ControllerConfig(nominal=nominal, axle=axle, mass_check=MassCheck(fallback=OWN))
     run = simulate_docked(cart, walk("x", 0.8, hold=3.0), 12.0, config, noise_counts=0.5, seed=300)

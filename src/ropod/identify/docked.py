@@ -11,7 +11,6 @@ assistance ratio (``proportional_desired``); the person walks it again.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np

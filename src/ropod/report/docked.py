@@ -23,8 +23,8 @@ from ..identify.procedures import proportional_desired
 from ..params import TABLE_I, TABLE_IV
 from ..plant.castor import Cart, OmniWheels
 from ..plant.omni import fit_wheels
-from ..sim.docked import DockedResponse, pair_model, simulate_docked
-from ..sim.operator import Operator, walk
+from ..sim.docked import DockedResponse, pair_model, simulate_docked, slab_cart
+from ..sim.operator import held_wrench, walk
 from .section import Bound, Row, Section
 
 HELD = 1.0       # N RMS into the axle, declared
@@ -35,18 +35,6 @@ UNDOCK = 2.5     # s
 STEP = 5.0       # N: the largest commanded-force step at the re-tuning
 RIPPLE = 0.02    # m/s: a person's walk at 0.8 m/s held within 2.5 % (no ring)
 BASE_HALF = 0.25  # m: the base drawn as a 0.5 m square
-
-
-def _cart(mass: float, axle: float, com=(0.0, 0.0)) -> Cart:
-    """A cart of ``mass`` kg, fixed wheels 0.5 m apart ``axle`` m behind the base's centre, castors
-    0.4 m ahead, the inertia of a 0.9 m x 0.6 m slab."""
-    return Cart(mass=mass, inertia=mass * (0.9 ** 2 + 0.6 ** 2) / 12, com=com, fixed=((-axle, 0.25), (-axle, -0.25)),
-                casters=((0.4, 0.25), (0.4, -0.25)))
-
-
-def _held_push(wrench, start: float = 0.5, stop: float = 3.5) -> Operator:
-    w = np.asarray(wrench, float)
-    return Operator(push=lambda t: np.outer((t >= start) & (t < stop), w))
 
 
 def _rms(x) -> float:
@@ -156,20 +144,20 @@ def flow_figure(flow: DockedFlow, cart: Cart) -> Figure:
 def docked_section() -> Section:
     base = OmniWheels()
     own = fit_wheels(TABLE_I.value).equivalent
-    light = _cart(100.0, 0.5)
+    light = slab_cart(100.0, 0.5)
     nominal, axle = pair_model(base, light)
-    turned = {name: simulate_docked(light, _held_push((0.0, 60.0, 0.0)), 4.0,
+    turned = {name: simulate_docked(light, held_wrench((0.0, 60.0, 0.0)), 4.0,
                                     ControllerConfig(nominal=nominal, axle=declared))
               for name, declared in (("undeclared", None), ("declared", axle))}
-    heavy = _cart(300.0, 0.8, (-0.3, 0.05))
+    heavy = slab_cart(300.0, 0.8, (-0.3, 0.05))
     heavy_nominal, heavy_axle = pair_model(base, heavy)
-    along = {name: _rms(simulate_docked(heavy, _held_push((40.0, 0.0, 0.0)), 4.0,
+    along = {name: _rms(simulate_docked(heavy, held_wrench((40.0, 0.0, 0.0)), 4.0,
                                         ControllerConfig(nominal=heavy_nominal, axle=declared)).held)
              for name, declared in (("undeclared", None), ("declared", heavy_axle))}
-    small = _cart(20.0, 0.3)
+    small = slab_cart(20.0, 0.3)
     small_nominal, small_axle = pair_model(base, small)
     small_config = ControllerConfig(nominal=small_nominal, axle=small_axle)
-    slid = sum(bool(simulate_docked(small, _held_push((60.0 * math.cos(a), 60.0 * math.sin(a), 0.0)), 4.0,
+    slid = sum(bool(simulate_docked(small, held_wrench((60.0 * math.cos(a), 60.0 * math.sin(a), 0.0)), 4.0,
                                     small_config).sliding.any()) for a in np.arange(8) * math.pi / 4)
     duration = felt_walk_least_duration("x")
     felt = {}
@@ -184,7 +172,7 @@ def docked_section() -> Section:
         felt[name] = fit_felt_run(run.timepts, run.velocity, run.push, "x").mass
     error = felt["20 kg"] / TABLE_IV.x.mass - 1.0
     ratio_error = felt["100 kg, ratio"] / ratio_desired.x.mass - 1.0
-    lost = _cart(300.0, 0.5)  # the undocking of tests/test_mass_check.py
+    lost = slab_cart(300.0, 0.5)  # the undocking of tests/test_mass_check.py
     lost_nominal, lost_axle = pair_model(base, lost)
     undock = {name: simulate_docked(lost, walk("x", 0.8, hold=6.0), 7.0,
                                     ControllerConfig(nominal=lost_nominal, axle=lost_axle, mass_check=check),
@@ -200,7 +188,7 @@ def docked_section() -> Section:
     def ripple(run: DockedResponse) -> float:
         """Standard deviation (m/s) of the planar speed over ``settled``: a ring, or a steady walk."""
         return float(np.std(np.hypot(*run.response.velocity[settled, :2].T)))
-    hospital = _cart(150.0, 0.45)
+    hospital = slab_cart(150.0, 0.45)
     hospital_nominal, hospital_axle = pair_model(base, hospital)
     flow = dock_identify_push(hospital, ControllerConfig(nominal=own, axle=hospital_axle))
     identified = flow.nominal.x.mass / hospital_nominal.x.mass - 1.0

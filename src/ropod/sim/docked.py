@@ -60,6 +60,13 @@ class DockedResponse:
     cart: Cart | None = None
 
 
+def slab_cart(mass: float, axle: float, com=(0.0, 0.0)) -> Cart:
+    """The cart of the docked figures: ``mass`` kg, its fixed wheels ``axle`` m behind the base's centre
+    and 0.5 m apart, its castors 0.4 m ahead, the inertia of a 0.9 m x 0.6 m slab about ``com`` (m)."""
+    return Cart(mass=mass, inertia=mass * (0.9 ** 2 + 0.6 ** 2) / 12, com=com, fixed=((-axle, 0.25), (-axle, -0.25)),
+                casters=((0.4, 0.25), (0.4, -0.25)))
+
+
 def mass_matrix(plant: ContactPlant) -> np.ndarray:
     """The pair's mass matrix about the base's centre, body axes (kg, kg m, kg m^2)."""
     p = plant.params[0]
@@ -237,4 +244,4 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
 
 
 __all__ = ["ANGLE_RESOLUTION", "DockedBase", "DockedResponse", "docked_summary", "mass_matrix", "pair_model",
-           "simulate_docked"]
+           "simulate_docked", "slab_cart"]

@@ -179,6 +179,18 @@ def walk(axis: str, speed: float, accel: float = 0.5, hold: float = 6.0, start: 
                     label=f"walk {axis} {speed:g}", **hand)
 
 
+def held_wrench(wrench, start: float = 0.5, stop: float = 3.5) -> Operator:
+    """A person holding the body wrench ``wrench`` (N, N, N m, about the base's centre) from ``start``
+    to ``stop`` s, then letting go; no hand tracking a speed."""
+    w = np.asarray(wrench, float)
+    if w.shape != (3,) or not np.all(np.isfinite(w)):
+        raise ParameterError(f"wrench = {wrench!r}: must be three finite numbers (N, N, N m)")
+    check_nonnegative("start", start)
+    if not stop > start:
+        raise ParameterError(f"stop = {stop!r}: must be after start = {start!r}")
+    return Operator(push=lambda t: np.outer((t >= start) & (t < stop), w), label=f"held {tuple(w)}")
+
+
 def free_push(push: Signal, label: str = "") -> Operator:
     """A scripted push only; the robot coasts freely when it ends."""
     return Operator(push=push, label=label)
