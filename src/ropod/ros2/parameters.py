@@ -41,6 +41,8 @@ INT64_MAX = 2 ** 63 - 1
 # fields whose schema default is not what leaving them out means: the yaw position loop's
 # default is the x loop's scaled by the nominal inertia / mass (ControllerConfig)
 NOT_SET = ("position_controller.phi.",)
+# sections of a file that describe the simulator's world, not the robot the node runs: no parameters
+SIMULATOR_ONLY = ("cart",)
 
 
 class NodeSettings(ConfigSection):
@@ -182,6 +184,8 @@ def declarations() -> list[Declaration]:
     def walk(obj: dict, prefix: str, defaults: dict | None) -> None:
         for key, prop in obj["properties"].items():
             name = prefix + key
+            if name in SIMULATOR_ONLY:
+                continue
             default = (defaults or {}).get(key, prop.get("default"))
             sub = section(prop)
             if sub is not None:
