@@ -601,3 +601,44 @@ def test_proportional_desired_keeps_the_thesis_gain():
     assert desired.x.mass == pytest.approx(180.0, rel=1e-12)
     assert desired.phi.mass == pytest.approx(3.0, rel=1e-12)
     assert (desired.x.damping, desired.x.coulomb) == (TABLE_IV.x.damping, TABLE_IV.x.coulomb)
+
+
+class _SpringSlider:
+    """A base that is a spring (``stiffness`` N/m) in series with a slider that moves only above
+    ``breakaway`` N (at (|F| - F_b) / ``damping`` m/s): a pre-sliding deflection, then a slide. Its
+    encoder reads the x position to the default count (m); y and phi stay at zero."""
+
+    dt = 1e-3
+
+    def __init__(self, stiffness=1e5, breakaway=30.0, damping=20.0, count=4.6e-5):
+        self.k, self.f_b, self.d, self.q = stiffness, breakaway, damping, count
+        self.force, self.slide, self.t, self.on = 0.0, 0.0, 0.0, False
+
+    def read(self):
+        x = self.slide + self.force / self.k
+        return self.t, np.array([self.q * np.floor(x / self.q + 0.5), 0.0, 0.0])
+
+    def write(self, force):
+        self.force = float(force[0]) if self.on else 0.0
+        excess = abs(self.force) - self.f_b
+        if excess > 0.0:
+            self.slide += self.dt * np.sign(self.force) * excess / self.d
+        self.t += self.dt
+
+    def enable(self):
+        self.on = True
+
+    def disable(self):
+        self.on = False
+
+
+def test_a_held_deflection_is_no_breakaway():
+    # the ramp's detection comes inside the spring's deflection; held there, the deflection does
+    # not grow (no creep on a pure spring), so the ramp rises on (detecting again at twice the
+    # deflection), and the breakaway it records is where the slider moves: 30 N, plus what the
+    # ramp adds while the slip reaches a detection (measured 30.36, 30.08 and 30.10 N; 5 %
+    # allowed). The procedure before the hold took a detection inside the deflection for the
+    # breakaway: 16.1 N on every ramp (measured on that tree). (The sine passes that follow leave
+    # this synthetic base's travel; only the ramps are judged.)
+    result = quick_mass(_SpringSlider(), "x")
+    assert result.breakaway and all(30.0 <= b <= 31.5 for b in result.breakaway), result.breakaway
