@@ -136,7 +136,7 @@ def transition() -> dict:
     out = {"entered_s": crossing.entered, "estimate_within_half_deg_after_s": crossing.settled,
            "worst_error_after_0_5_s_deg": math.degrees(crossing.worst_error),
            "largest_force_step_N": crossing.largest_step,
-           "largest_force_step_level_N": largest_force_step(level.response, crossing.entered)}
+           "largest_force_step_level_N": largest_force_step(level.response.timepts, level.response.force, crossing.entered)}
     reached = crossing.settled
     out["met"] = (reached <= 0.5 and out["worst_error_after_0_5_s_deg"] <= 0.5
                   and out["largest_force_step_N"] <= 20.0)

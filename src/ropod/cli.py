@@ -431,15 +431,12 @@ def simulate_cmd(
                 if given:
                     raise ParameterError(field=name, value=str(given) if isinstance(given, Path) else given,
                                          rule="cannot be combined with --cart")
-            _refuse_with_config(ctx, ("law", "force_gain", "desired_mass", "desired_damping", "desired_coulomb",
-                                      "observer_hz", "observer_order"), "--cart")
+            _refuse_with_config(ctx, CONTROLLER_OPTIONS, "--cart")
             docked = _docked(cart_path, operator, duration, noise_counts, seed, undock)
             r = docked.response
         else:
             if config_path:
-                _refuse_with_config(ctx, ("law", "force_gain", "desired_mass", "desired_damping",
-                                          "desired_coulomb", "observer_hz", "observer_order", "noise_counts",
-                                          "seed"))
+                _refuse_with_config(ctx, CONTROLLER_OPTIONS + ("noise_counts", "seed"))
                 setup = _load(config_path)
                 config, encoders = setup.controller, setup.encoders
                 real = setup.real if setup.real is not None else TABLE_I.value
@@ -644,6 +641,11 @@ def _load(path: Path):
     """The configuration file's objects (ropod.config.Setup)."""
     from .config import load_setup
     return load_setup(path)
+
+
+# simulate's options that build the controller: a config file (--config, --cart) sets them instead
+CONTROLLER_OPTIONS = ("law", "force_gain", "desired_mass", "desired_damping", "desired_coulomb", "observer_hz",
+                      "observer_order")
 
 
 def _refuse_with_config(ctx, names: tuple[str, ...], option: str = "--config") -> None:

@@ -437,8 +437,7 @@ def parse_setup(data: dict) -> Setup:
         kwargs["position_controller"] = tuple(
             PositionController(**loop.model_dump()) if loop is not None else default[i]
             for i, loop in enumerate(getattr(file.position_controller, a) for a in AXES))
-    cart = None if file.cart is None else Cart(**{k: tuple(map(tuple, v)) if k in ("fixed", "casters") else v
-                                                   for k, v in file.cart.model_dump().items()})
+    cart = None if file.cart is None else Cart(**file.cart.model_dump())  # (Cart makes the wheel lists tuples)
     return Setup(controller=ControllerConfig(**kwargs), real=real,
                  encoders=Encoders(**file.encoders.model_dump()),
                  runner=RunnerConfig(**file.runtime.model_dump()), cart=cart)

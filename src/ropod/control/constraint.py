@@ -32,6 +32,15 @@ import numpy as np
 from ..params import ParameterError, RobotParams, check_finite
 
 
+def coupled_mass_matrix(mass_x: float, mass_y: float, inertia: float, com) -> np.ndarray:
+    """A rigid body's mass matrix about the base's centre, body axes (3, 3; kg, kg m, kg m^2): its
+    masses (kg) and yaw inertia about the base's centre (kg m^2), coupled through its centre of
+    mass ``com`` (m): ``[[m_x, 0, -m_x c_y], [0, m_y, m_y c_x], [-m_x c_y, m_y c_x, I]]``."""
+    c_x, c_y = com
+    return np.array([[mass_x, 0.0, -mass_x * c_y], [0.0, mass_y, mass_y * c_x],
+                     [-mass_x * c_y, mass_y * c_x, inertia]])
+
+
 @dataclass(frozen=True)
 class FixedAxle:
     """The fixed wheels' axle of a docked cart, in the base's body frame.
@@ -70,12 +79,10 @@ class FixedAxle:
         return np.array([n_x, n_y, r_x * n_y - r_y * n_x])
 
     def mass_matrix(self, nominal: RobotParams) -> np.ndarray:
-        """The pair's mass matrix about the base's centre (3, 3; kg, kg m, kg m^2): ``nominal``'s
-        masses on the diagonal (its yaw inertia about the base's centre), coupled through ``com``:
-        ``[[m_x, 0, -m_x c_y], [0, m_y, m_y c_x], [-m_x c_y, m_y c_x, I]]``."""
+        """The pair's mass matrix about the base's centre (:func:`coupled_mass_matrix`) of
+        ``nominal``'s masses (its yaw inertia about the base's centre) and ``com``."""
         m_x, m_y, inertia = (a.mass for a in nominal)
-        c_x, c_y = self.com
-        matrix = np.array([[m_x, 0.0, -m_x * c_y], [0.0, m_y, m_y * c_x], [-m_x * c_y, m_y * c_x, inertia]])
+        matrix = coupled_mass_matrix(m_x, m_y, inertia, self.com)
         if np.linalg.eigvalsh(matrix)[0] <= 0.0:
             raise ParameterError(field="com", value=self.com,
                                  rule=f"the pair's yaw inertia {inertia!r} kg m^2 about the base's centre must "
@@ -96,4 +103,4 @@ class FixedAxle:
         return -(np.asarray(wrench, float) @ m_inv_a) / float(a @ m_inv_a)
 
 
-__all__ = ["FixedAxle"]
+__all__ = ["FixedAxle", "coupled_mass_matrix"]

@@ -25,7 +25,7 @@ from ..params import ParameterError, RobotParams, check_update_input
 from .config import ControllerConfig
 from .faults import FAULT_REASONS, Fault
 from .gravity import IMU_SAMPLE, gravity_update, unheld_gravity
-from .records import state_record
+from .records import MASS_CHECK_STATE, state_record
 from .step import controller_update, enter_safe_state
 
 class CompliantController:
@@ -221,8 +221,7 @@ class CompliantController:
             self.trip(Fault.MASS_MISMATCH)
             return
         self.set_config(dataclasses.replace(self.config, nominal=fallback, axle=None))
-        for name in ("mc_x", "mc_x_low", "mc_f", "mc_f_low", "mc_excitation", "mc_response", "mc_periods",
-                     "mc_low", "mc_moving", "mass_mismatch"):
+        for name in MASS_CHECK_STATE:
             self.kernel_state[name] = 0
         self.fell_back = True
 

@@ -179,6 +179,10 @@ WHEEL = np.dtype([
 ], align=True)
 
 
+# the online mass check's state fields: zeroed, the check restarts (CompliantController's fallback)
+MASS_CHECK_STATE = tuple(name for name in STATE.names if name.startswith("mc_")) + ("mass_mismatch",)
+
+
 def records(dtype: np.dtype, shape) -> np.recarray:
     """Zeroed records of ``dtype``, as a ``np.recarray``: numba reads it as the plain array it
     is, and the kernels' attribute access (``p.law``, ``W[j].force``) also runs without

@@ -19,7 +19,8 @@ from ..control import CompliantController, ControllerConfig
 from ..params import AxisParams, RobotParams
 from ..plant.castor import Cart, OmniWheels
 from ..sim.docked import DockedBase
-from ..sim.operator import operator_push, walk
+from ..sim.incline import largest_force_step
+from ..sim.operator import person_wrench, walk
 from .procedures import proportional_desired
 from .quick_mass import QuickMassResult, quick_mass
 
@@ -80,9 +81,7 @@ def _walked(docked: _Recorded, controller: CompliantController, speed: float, ho
     for k in range(n):
         t, position = docked.read()
         out = controller.update(t, position)
-        v = docked.plant.state[0].twist
-        for i in range(3):
-            docked.push[i] = operator_push(hand, state, i, scripted[k, i], target[k, i], v[i], docked.dt, True)
+        person_wrench(hand, state, scripted[k], target[k], docked.plant.state[0].twist, docked.dt, True, docked.push)
         docked.write(out)
         if abs(target[k, 0] - speed) < 1e-12:
             held.append(docked.push[0])
@@ -127,11 +126,9 @@ def dock_identify_push(cart: Cart, config: ControllerConfig, *, base: OmniWheels
     docked.phase = 3
     after = _walked(docked, controller, speed, hold)
     rows = np.array(docked.rows)
-    t = rows[:, 0]
-    near = np.abs(t[1:] - switch_time) <= 0.1
-    step = float(np.abs(np.diff(rows[:, 7:9], axis=0)).max(axis=1)[near].max())
-    return DockedFlow(t, rows[:, 1:4], rows[:, 4:7], rows[:, 7:10], rows[:, 10].astype(int), quick, nominal,
-                      switch_time, step, before, after)
+    t, force = rows[:, 0], rows[:, 7:10]
+    return DockedFlow(t, rows[:, 1:4], rows[:, 4:7], force, rows[:, 10].astype(int), quick, nominal,
+                      switch_time, largest_force_step(t, force, switch_time, 0.1), before, after)
 
 
 __all__ = ["DockedFlow", "dock_identify_push"]

@@ -81,7 +81,6 @@ from ..params import (
     STANDARD_GRAVITY,
     TABLE_I,
     ParameterError,
-    RobotParams,
     check_finite,
     check_nonnegative,
     check_positive,
@@ -252,6 +251,11 @@ def _square(side: float) -> tuple:
     return ((half, half), (-half, half), (-half, -half), (half, -half))
 
 
+def _check_substeps(substeps) -> None:
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise ParameterError(field="substeps", value=substeps, rule="must be an integer >= 1")
+
+
 class Contact(NamedTuple):
     """One contact's row of :data:`DRIVE` (its parameters and initial angle; see there for units)."""
 
@@ -345,8 +349,7 @@ class CastorBase:
                      "lateral_damping",
                      "grip", "friction_ramp"):
             check_positive(name, getattr(self, name))
-        if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
-            raise ParameterError(field="substeps", value=self.substeps, rule="must be an integer >= 1")
+        _check_substeps(self.substeps)
 
     def contacts(self) -> list[Contact]:
         """The drives as contacts: pivots at ``positions``, the base's weight shared equally."""
@@ -438,7 +441,7 @@ class OmniWheels:
     :class:`ropod.plant.omni.WheelFriction` per wheel (damping and Coulomb friction along the
     drive, ``roller_damping`` across); the exact stick-slip of :mod:`ropod.plant.omni` is
     this plant's ramp of ``friction_ramp`` (m/s), so neither a static level above the Coulomb
-    one nor bristles are modelled here (refused). Default: :meth:`from_decoupled` of Table I.
+    one nor bristles are modelled here (refused). Default: ``fit_wheels`` of Table I.
     mass (kg), inertia (kg m^2, about the centre).
     """
 
@@ -463,14 +466,7 @@ class OmniWheels:
         object.__setattr__(self, "wheels", wheels)
         for name in ("mass", "inertia", "friction_ramp"):
             check_positive(name, getattr(self, name))
-        if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
-            raise ParameterError(field="substeps", value=self.substeps, rule="must be an integer >= 1")
-
-    @classmethod
-    def from_decoupled(cls, real: RobotParams, geometry: OmniGeometry | None = None, **kwargs) -> "OmniWheels":
-        """The base of ``real``'s masses with per-wheel friction fitted to its axes (``fit_wheels``)."""
-        geometry = geometry or OmniGeometry()
-        return cls(geometry, fit_wheels(real, geometry).wheels, real.x.mass, real.phi.mass, **kwargs)
+        _check_substeps(self.substeps)
 
     def contacts(self) -> list[Contact]:
         g = self.geometry
@@ -511,8 +507,9 @@ class ContactPlant:
             raise ParameterError(field="cart", value=cart, rule="must be a Cart or None")
         self.base, self.cart = base, cart
         self.dt = check_positive("dt", dt)
-        contacts = base.contacts() + (cart.contacts() if cart is not None else [])
-        self.n_powered = len(base.contacts())
+        powered = base.contacts()
+        contacts = powered + (cart.contacts() if cart is not None else [])
+        self.n_powered = len(powered)
         self.params = np.zeros(1, PARAMS).view(np.recarray)
         p = self.params[0]
         p.mass, p.com, p.inertia = _rigid_pair(base, cart)

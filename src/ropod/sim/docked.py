@@ -20,12 +20,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control import CompliantController, ControllerConfig
-from ..control.constraint import FixedAxle
+from ..control.constraint import FixedAxle, coupled_mass_matrix
 from ..control.faults import Fault
 from ..params import AxisParams, ParameterError, RobotParams, check_nonnegative, check_positive
 from ..plant.castor import Cart, ContactPlant, OmniWheels
 from ..plant.omni import OmniParams
-from .operator import Operator, operator_push
+from .operator import Operator, person_wrench
 from .response import Response
 
 # 8192 counts per wheel revolution (2048 lines x 4), the simulated omni base's encoder
@@ -70,8 +70,7 @@ def slab_cart(mass: float, axle: float, com=(0.0, 0.0)) -> Cart:
 def mass_matrix(plant: ContactPlant) -> np.ndarray:
     """The pair's mass matrix about the base's centre, body axes (kg, kg m, kg m^2)."""
     p = plant.params[0]
-    m, (c_x, c_y), inertia = p.mass, p.com, p.inertia
-    return np.array([[m, 0.0, -m * c_y], [0.0, m, m * c_x], [-m * c_y, m * c_x, inertia + m * (c_x ** 2 + c_y ** 2)]])
+    return coupled_mass_matrix(p.mass, p.mass, p.inertia + p.mass * float(p.com @ p.com), p.com)
 
 
 def pair_model(base: OmniWheels, cart: Cart) -> tuple[RobotParams, FixedAxle]:
@@ -201,8 +200,8 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
     timepts = np.arange(n) * dt
     scripted, target = operator.sample(timepts)
     hand, hand_state, tracking = operator.kernel_params(), np.zeros(3), operator.tracking
-    rec = {name: np.zeros((n, 3)) for name in ("position", "velocity", "push", "f_ext_hat", "force",
-                                              "force_unlimited", "aid_factor", "world_pose")}
+    rec = {name: np.zeros((n, 3)) for name in ("position", "velocity", "push", "f_ext_hat", "force", "aid_factor",
+                                              "world_pose")}
     wheel_force, fault = np.zeros((n, n_wheels)), np.zeros(n, dtype=np.int64)
     tyre_force, sliding = np.zeros((n, n_fixed)), np.zeros(n, dtype=bool)
     mass_ratio = np.full(n, np.nan)
@@ -216,10 +215,7 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
         plant = docked.plant
         t, measured = docked.read()
         out = controller.update(t, measured)
-        v = plant.state[0].twist
-        for i in range(3):
-            docked.push[i] = (operator_push(hand, hand_state, i, scripted[k, i], target[k, i], v[i], dt, tracking)
-                              if tracking else scripted[k, i])
+        person_wrench(hand, hand_state, scripted[k], target[k], plant.state[0].twist, dt, tracking, docked.push)
         rec["force"][k] = out
         rec["f_ext_hat"][k], rec["aid_factor"][k] = controller.f_ext_hat, controller.aid_factor
         docked.write(out)
@@ -234,9 +230,9 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
         mass_ratio[k] = controller.kernel_state[0]["mc_ratio"]
         if first == Fault.NONE and controller.fault != Fault.NONE:
             first = controller.fault
-    rec["force_unlimited"] = rec["force"]
+    # no acceleration limit is recorded here: the unlimited wrench is the applied one
     response = Response(timepts, rec["position"], rec["velocity"], rec["push"], rec["f_ext_hat"], rec["force"],
-                        rec["force_unlimited"], rec["aid_factor"], wheel_force, fault, int(first), rec["world_pose"])
+                        rec["force"], rec["aid_factor"], wheel_force, fault, int(first), rec["world_pose"])
     held = axle.held(rec["force"], inertia) if axle is not None else np.zeros(n)
     fallback = controller.mismatch_time if controller.fell_back else math.nan
     return DockedResponse(response, held, tyre_force, sliding, angles, axle, mass_ratio, fallback,

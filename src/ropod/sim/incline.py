@@ -28,7 +28,7 @@ from ..plant.decoupled import DecoupledPlant, FrictionCurve, plant_params, plant
 from ..plant.floor import Floor
 from ..plant.imu import Imu, ImuStream
 from ..plant.sensors import Encoders
-from .operator import Operator, operator_push
+from .operator import Operator, person_wrench
 from .response import Response
 
 
@@ -147,11 +147,7 @@ def simulate_on_floor(real: RobotParams, operator: Operator, duration: float, fl
         braked[k] = timepts[k] - asked_since >= brake.engage_time
         if braked[k] != (plant.params is not free_wheels):
             plant.params = plant_params(brake.braked(real, theta), None, dt) if braked[k] else free_wheels
-        if tracking:
-            for i in range(3):
-                push[i] = operator_push(hand, hand_state, i, scripted[k, i], target[k, i], v[i], dt, tracking)
-        else:
-            push[:] = scripted[k]
+        person_wrench(hand, hand_state, scripted[k], target[k], v, dt, tracking, push)
         gravity = (mass[0] * g_x, mass[1] * g_y, 0.0)
         rec["force"][k] = out
         plant_step(plant.params, plant.state, out + push + gravity, dt)  # (all three finite: no check)
@@ -193,10 +189,11 @@ class RampCrossing:
     largest_step: float
 
 
-def largest_force_step(response: Response, at: float, window: float = 1.0) -> float:
-    """The largest change (N) of the commanded x or y force in one period within ``window`` s of ``at`` (s)."""
-    near = np.abs(response.timepts[1:] - at) <= window
-    return float(np.abs(np.diff(response.force[:, :2], axis=0)).max(axis=1)[near].max())
+def largest_force_step(timepts, force, at: float, window: float = 1.0) -> float:
+    """The largest change (N) of the commanded x or y force (``force`` (N, 3), one row per period at
+    ``timepts`` s) in one period within ``window`` s of ``at`` (s)."""
+    near = np.abs(np.asarray(timepts)[1:] - at) <= window
+    return float(np.abs(np.diff(np.asarray(force)[:, :2], axis=0)).max(axis=1)[near].max())
 
 
 def ramp_crossing(run: InclineResponse, ramp: float, tolerance: float = math.radians(0.5), settle: float = 0.5,
@@ -208,7 +205,7 @@ def ramp_crossing(run: InclineResponse, ramp: float, tolerance: float = math.rad
     within = t[(t >= entered) & (error <= tolerance)]
     settled = float(within[0] - entered) if within.size else math.inf
     return RampCrossing(entered, settled, float(error[t >= entered + settle].max()),
-                        largest_force_step(run.response, entered, window))
+                        largest_force_step(t, run.response.force, entered, window))
 
 
 def level_calibrated(imu: Imu, dt: float = 1e-3, seconds: float = 1.0, **settings) -> SlopeCompensation:

@@ -54,6 +54,17 @@ def operator_push(oP, oS, i, scripted, v_target, velocity, dt, tracking):
     return scripted + u
 
 
+def person_wrench(oP, oS, scripted, v_target, velocity, dt, tracking, out):
+    """The person's body wrench this period into ``out`` (3,): :func:`operator_push` on each axis
+    (scripted + the hand's tracking force); returns ``out``."""
+    if not tracking:  # the scripted push alone
+        out[:] = scripted
+        return out
+    for i in range(3):
+        out[i] = operator_push(oP, oS, i, scripted[i], v_target[i], velocity[i], dt, tracking)
+    return out
+
+
 def _axis_index(axis: str) -> int:
     if axis not in AXES:
         raise ParameterError(f"axis = {axis!r}: must be one of {AXES}")
