@@ -71,8 +71,77 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return a
 
 
+class _WheelMatrices:
+    """The matrices and maps of a wheel layout, from its Jacobian ``J = _jacobian()`` (n, 3):
+    rim speeds (m/s) per body twist. Read-only numpy arrays; the layout is frozen."""
+
+    def _jacobian(self) -> np.ndarray:  # pragma: no cover - every layout defines it
+        raise NotImplementedError
+
+    @property
+    def n_wheels(self) -> int:
+        return self.twist_to_rim.shape[0]
+
+    @cached_property
+    def twist_to_rim(self) -> np.ndarray:
+        """J (n, 3): body twist (m/s, m/s, rad/s) -> wheel rim speeds (m/s)."""
+        return _read_only(self._jacobian())
+
+    @cached_property
+    def twist_to_wheel(self) -> np.ndarray:
+        """J / r (n, 3): body twist -> wheel angular speeds (rad/s)."""
+        return _read_only(self._jacobian() / self.wheel_radius)
+
+    @cached_property
+    def force_to_wrench(self) -> np.ndarray:
+        """J^T (3, n): wheel forces along the drive directions (N) -> body wrench (N, N, N m)."""
+        return _read_only(self._jacobian().T)
+
+    @cached_property
+    def wrench_to_force(self) -> np.ndarray:
+        """J (J^T J)^-1 (n, 3): body wrench -> least-norm wheel forces (N); J^-T for 3 wheels."""
+        J = self._jacobian()
+        return _read_only(np.linalg.solve(J.T @ J, J.T).T)
+
+    @cached_property
+    def rim_to_twist(self) -> np.ndarray:
+        """(J^T J)^-1 J^T (3, n): rim speeds -> body twist (least squares for > 3 wheels)."""
+        J = self._jacobian()
+        return _read_only(np.linalg.solve(J.T @ J, J.T))
+
+    # --- convenience wrappers (numpy, any leading batch axes) -------------
+    def rim_speeds(self, twist) -> np.ndarray:
+        """Wheel rim speeds (m/s) for body twists (..., 3)."""
+        return np.asarray(twist, dtype=float) @ self.twist_to_rim.T
+
+    def wheel_speeds(self, twist) -> np.ndarray:
+        """Wheel angular speeds (rad/s) for body twists (..., 3)."""
+        return np.asarray(twist, dtype=float) @ self.twist_to_wheel.T
+
+    def twist(self, rim_speed) -> np.ndarray:
+        """Body twist (..., 3) from rim speeds (..., n), least squares for > 3 wheels."""
+        return np.asarray(rim_speed, dtype=float) @ self.rim_to_twist.T
+
+    def wrench(self, wheel_force) -> np.ndarray:
+        """Body wrench (..., 3) produced by wheel forces (..., n) along the drive directions."""
+        return np.asarray(wheel_force, dtype=float) @ self.force_to_wrench.T
+
+    def wheel_forces(self, wrench) -> np.ndarray:
+        """Least-norm wheel forces (..., n) that produce the body wrench (..., 3)."""
+        return np.asarray(wrench, dtype=float) @ self.wrench_to_force.T
+
+    def wheel_torques(self, wrench) -> np.ndarray:
+        """Motor-side wheel torques (N m, at the wheel axle) for a body wrench: r f."""
+        return self.wheel_radius * self.wheel_forces(wrench)
+
+    def body_increment(self, wheel_angle_delta) -> np.ndarray:
+        """Body-frame displacement (dx, dy, dphi) for wheel angle increments (rad)."""
+        delta = np.asarray(wheel_angle_delta, dtype=float)
+        return (self.wheel_radius * delta) @ self.rim_to_twist.T
+
+
 @dataclass(frozen=True)
-class OmniGeometry:
+class OmniGeometry(_WheelMatrices):
     """Layout of n >= 3 omni wheels on a holonomic base (body frame, REP-103).
 
     wheel_radius: r, m, > 0 (one radius for all wheels).
@@ -140,15 +209,6 @@ class OmniGeometry:
                          for a, b, d in zip(self.mounting_angle, self.drive_angle,
                                             self.centre_distance)])
 
-    @property
-    def n_wheels(self) -> int:
-        return len(self.mounting_angle)
-
-    @cached_property
-    def twist_to_rim(self) -> np.ndarray:
-        """J (n, 3): body twist (m/s, m/s, rad/s) -> wheel rim speeds (m/s)."""
-        return _read_only(self._jacobian())
-
     @cached_property
     def twist_to_roller(self) -> np.ndarray:
         """L (n, 3): body twist -> roller (lateral) speed of each wheel across its drive (m/s).
@@ -159,58 +219,6 @@ class OmniGeometry:
         return _read_only(np.array([[-math.sin(b), math.cos(b), d * math.cos(b - a)]
                                     for a, b, d in zip(self.mounting_angle, self.drive_angle,
                                                        self.centre_distance)]))
-
-    @cached_property
-    def twist_to_wheel(self) -> np.ndarray:
-        """J / r (n, 3): body twist -> wheel angular speeds (rad/s)."""
-        return _read_only(self._jacobian() / self.wheel_radius)
-
-    @cached_property
-    def force_to_wrench(self) -> np.ndarray:
-        """J^T (3, n): wheel forces along the drive directions (N) -> body wrench (N, N, N m)."""
-        return _read_only(self._jacobian().T)
-
-    @cached_property
-    def wrench_to_force(self) -> np.ndarray:
-        """J (J^T J)^-1 (n, 3): body wrench -> least-norm wheel forces (N); J^-T for 3 wheels."""
-        J = self._jacobian()
-        return _read_only(np.linalg.solve(J.T @ J, J.T).T)
-
-    @cached_property
-    def rim_to_twist(self) -> np.ndarray:
-        """(J^T J)^-1 J^T (3, n): rim speeds -> body twist (least squares for > 3 wheels)."""
-        J = self._jacobian()
-        return _read_only(np.linalg.solve(J.T @ J, J.T))
-
-    # --- convenience wrappers (numpy, any leading batch axes) -------------
-    def rim_speeds(self, twist) -> np.ndarray:
-        """Wheel rim speeds (m/s) for body twists (..., 3)."""
-        return np.asarray(twist, dtype=float) @ self.twist_to_rim.T
-
-    def wheel_speeds(self, twist) -> np.ndarray:
-        """Wheel angular speeds (rad/s) for body twists (..., 3)."""
-        return np.asarray(twist, dtype=float) @ self.twist_to_wheel.T
-
-    def twist(self, rim_speed) -> np.ndarray:
-        """Body twist (..., 3) from rim speeds (..., n), least squares for > 3 wheels."""
-        return np.asarray(rim_speed, dtype=float) @ self.rim_to_twist.T
-
-    def wrench(self, wheel_force) -> np.ndarray:
-        """Body wrench (..., 3) produced by wheel forces (..., n) along the drive directions."""
-        return np.asarray(wheel_force, dtype=float) @ self.force_to_wrench.T
-
-    def wheel_forces(self, wrench) -> np.ndarray:
-        """Least-norm wheel forces (..., n) that produce the body wrench (..., 3)."""
-        return np.asarray(wrench, dtype=float) @ self.wrench_to_force.T
-
-    def wheel_torques(self, wrench) -> np.ndarray:
-        """Motor-side wheel torques (N m, at the wheel axle) for a body wrench: r f."""
-        return self.wheel_radius * self.wheel_forces(wrench)
-
-    def body_increment(self, wheel_angle_delta) -> np.ndarray:
-        """Body-frame displacement (dx, dy, dphi) for wheel angle increments (rad)."""
-        delta = np.asarray(wheel_angle_delta, dtype=float)
-        return (self.wheel_radius * delta) @ self.rim_to_twist.T
 
 
 @njit
@@ -314,24 +322,121 @@ def se2_step(x, y, yaw, dx, dy, dphi):
 # (docs/theory.md, "The castor base").
 
 
+@njit
+def castor_rows(positions, angles, distance, offset, out):
+    """``J(beta)`` into ``out`` (2N, 3), without allocation: :func:`castor_jacobian`'s rows."""
+    lever = 0.5 * distance / offset
+    for j in range(positions.shape[0]):
+        c, s = math.cos(angles[j]), math.sin(angles[j])
+        rx, ry = positions[j, 0], positions[j, 1]
+        for side in range(2):
+            sign = -1.0 if side == 0 else 1.0  # left, right
+            ax, ay = c - sign * lever * s, s + sign * lever * c
+            out[2 * j + side, 0] = ax
+            out[2 * j + side, 1] = ay
+            out[2 * j + side, 2] = rx * ay - ry * ax
+
+
+@njit
+def least_norm_rows(J, out):
+    """``out = J (J^T J)^-1`` (n, 3), the least-norm wheel forces per body wrench, without
+    allocation (the symmetric 3x3 ``J^T J`` inverted by its cofactors)."""
+    g00 = g01 = g02 = g11 = g12 = g22 = 0.0
+    for k in range(J.shape[0]):
+        g00 += J[k, 0] * J[k, 0]
+        g01 += J[k, 0] * J[k, 1]
+        g02 += J[k, 0] * J[k, 2]
+        g11 += J[k, 1] * J[k, 1]
+        g12 += J[k, 1] * J[k, 2]
+        g22 += J[k, 2] * J[k, 2]
+    c00, c01, c02 = g11 * g22 - g12 * g12, g02 * g12 - g01 * g22, g01 * g12 - g02 * g11
+    c11, c12, c22 = g00 * g22 - g02 * g02, g01 * g02 - g00 * g12, g00 * g11 - g01 * g01
+    det = g00 * c00 + g01 * c01 + g02 * c02
+    for k in range(J.shape[0]):
+        a, b, c = J[k, 0], J[k, 1], J[k, 2]
+        out[k, 0] = (a * c00 + b * c01 + c * c02) / det
+        out[k, 1] = (a * c01 + b * c11 + c * c12) / det
+        out[k, 2] = (a * c02 + b * c12 + c * c22) / det
+
+
 def castor_jacobian(positions, angles, distance: float, offset: float) -> np.ndarray:
     """``J(beta)`` (2N, 3): wheel rolling speeds (m/s; left, right per drive) per body twist
     (m/s, m/s, rad/s) of drives at pivots ``positions`` ((N, 2), m, body frame), pivot
     angles ``angles`` (rad, N), wheels ``distance`` apart (m), axle ``offset`` behind the pivot (m)."""
-    r = np.asarray(positions, float)
-    beta = np.asarray(angles, float)
+    r = np.ascontiguousarray(positions, float)
+    beta = np.ascontiguousarray(angles, float)
     if r.ndim != 2 or r.shape[1] != 2 or beta.shape != (len(r),) or not np.isfinite(beta).all():
         raise ParameterError(field="angles", value=angles, rule=f"must be {len(r)} finite pivot angles (rad)")
-    u = np.stack([np.cos(beta), np.sin(beta)], axis=1)
-    n = np.stack([-np.sin(beta), np.cos(beta)], axis=1)
-    lever = distance / 2 / offset
     rows = np.empty((2 * len(r), 3))
-    for side, sign in ((0, -1.0), (1, 1.0)):
-        a = u + sign * lever * n
-        rows[side::2, 0] = a[:, 0]
-        rows[side::2, 1] = a[:, 1]
-        rows[side::2, 2] = r[:, 0] * a[:, 1] - r[:, 1] * a[:, 0]
+    castor_rows(r, beta, float(distance), float(offset), rows)
     return rows
+
+
+@dataclass(frozen=True)
+class CastorGeometry(_WheelMatrices):
+    """Layout of N smart-wheel castor drives (body frame, REP-103), at pivot angles ``angles``.
+
+    positions: each drive's pivot axis ((x, y) m per drive); distance: between a drive's two
+    wheels (m); offset: the axle behind the pivot axis (m, > 0); wheel_radius (m); angles: the
+    pivots' angles (rad, relative to the base; 0: rolling along +x), where the matrices of
+    :class:`_WheelMatrices` are evaluated (``J(beta)`` of :func:`castor_jacobian`, 2N wheels:
+    left, right per drive). The layout a controller is configured with is the base's; its
+    angles move every period (:meth:`at`, or the controller's pivot readings). No rollers:
+    the tyres hold sideways, ``twist_to_roller`` is zero.
+    """
+
+    positions: tuple = ((0.25, 0.25), (-0.25, 0.25), (-0.25, -0.25), (0.25, -0.25))
+    distance: float = 0.0775
+    offset: float = 0.01
+    wheel_radius: float = 0.052
+    angles: tuple | None = None
+
+    def __post_init__(self) -> None:
+        try:
+            positions = tuple((float(x), float(y)) for x, y in self.positions)
+        except (TypeError, ValueError):
+            raise ParameterError(field="positions", value=self.positions,
+                                 rule="must be pairs (x, y) in m, one per drive") from None
+        if not 1 <= len(positions) <= 8 or not np.isfinite(positions).all():
+            raise ParameterError(field="positions", value=self.positions, rule="must be 1 to 8 finite pairs (m)")
+        object.__setattr__(self, "positions", positions)
+        for name in ("distance", "offset", "wheel_radius"):
+            value = check_finite(name, getattr(self, name))
+            if value <= 0.0:
+                raise ParameterError(field=name, value=value, rule="must be > 0 (m)")
+            object.__setattr__(self, name, value)
+        angles = (0.0,) * len(positions) if self.angles is None else _as_floats("angles", self.angles,
+                                                                                  len(positions))
+        object.__setattr__(self, "angles", angles)
+        sv = np.linalg.svd(self._jacobian(), compute_uv=False)
+        if not sv[-1] > RANK_TOLERANCE * sv[0]:
+            raise ParameterError(field="positions", value=positions,
+                                 rule="the drives must be able to produce every planar twist (J of rank 3)")
+
+    def _jacobian(self) -> np.ndarray:
+        return castor_jacobian(self.positions, self.angles, self.distance, self.offset)
+
+    @property
+    def n_drives(self) -> int:
+        return len(self.positions)
+
+    @cached_property
+    def twist_to_roller(self) -> np.ndarray:
+        """Zero (2N, 3): a castor drive has no rollers, its tyres hold sideways."""
+        return _read_only(np.zeros((2 * len(self.positions), 3)))
+
+    def at(self, angles) -> "CastorGeometry":
+        """The same drives at pivot angles ``angles`` (rad)."""
+        return CastorGeometry(self.positions, self.distance, self.offset, self.wheel_radius, tuple(angles))
+
+
+
+def same_base(a, b) -> bool:
+    """Whether two layouts are one base's: equal, or the same castor drives at any pivot angles."""
+    if isinstance(a, CastorGeometry) and isinstance(b, CastorGeometry):
+        return (a.positions, a.distance, a.offset, a.wheel_radius) == (b.positions, b.distance, b.offset,
+                                                                        b.wheel_radius)
+    return a == b
 
 
 def castor_body_twist(positions, angles, distance: float, offset: float, wheel_speeds) -> np.ndarray:
@@ -345,8 +450,12 @@ def castor_body_twist(positions, angles, distance: float, offset: float, wheel_s
     return np.linalg.lstsq(jac, q, rcond=None)[0]
 
 __all__ = [
+    "CastorGeometry",
     "castor_body_twist",
     "castor_jacobian",
+    "castor_rows",
+    "least_norm_rows",
+    "same_base",
     "DEFAULT_CENTRE_DISTANCE",
     "DEFAULT_MOUNTING_ANGLES",
     "DEFAULT_WHEEL_RADIUS",

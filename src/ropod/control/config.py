@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..kinematics import OmniGeometry
+from ..kinematics import CastorGeometry, OmniGeometry, same_base
 from ..observer import derivative_gain, filter_pole
 from ..params import (
     AXES,
@@ -125,7 +125,10 @@ class ControllerConfig:
         yaw acceleration (rad/s^2) the observer uses (Section IX-B); None: none.
     geometry, wheel_limits: omni-wheel layout and per-wheel force/power
         limits; the wrench is scaled down (direction kept) to respect them and
-        the observer is fed what is applied. geometry None: no allocation.
+        the observer is fed what is applied. geometry None: no allocation. A
+        :class:`~ropod.kinematics.CastorGeometry` (smart-wheel castor drives): the wheels'
+        rows follow the pivot angles each update reads (``CompliantController.update``'s
+        ``pivots``), and ``wheel_nominal`` is required (the friction is per wheel).
     rim_speed_margin: m/s added to each wheel's estimated rim speed for the
         power limit, so that quantisation cannot hide power: one encoder count
         per period (4.6e-5 m / 1 ms = 0.046 m/s with the default encoders) plus
@@ -180,7 +183,7 @@ class ControllerConfig:
     hold_bandwidth_hz: float | None = 3.5
     accel_limit: float | None = 0.5
     yaw_accel_limit: float | None = 1.5
-    geometry: OmniGeometry | None = field(default_factory=OmniGeometry)
+    geometry: OmniGeometry | CastorGeometry | None = field(default_factory=OmniGeometry)
     wheel_limits: WheelLimits = field(default_factory=WheelLimits)
     rim_speed_margin: float = 0.1
     bumpless_time: float = 0.5
@@ -228,8 +231,13 @@ class ControllerConfig:
         for name in ("accel_limit", "yaw_accel_limit"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, check_positive(name, getattr(self, name)))
-        if self.geometry is not None and not isinstance(self.geometry, OmniGeometry):
-            raise ParameterError(f"geometry = {self.geometry!r}: must be an OmniGeometry or None")
+        if self.geometry is not None and not isinstance(self.geometry, (OmniGeometry, CastorGeometry)):
+            raise ParameterError(f"geometry = {self.geometry!r}: must be an OmniGeometry, a CastorGeometry or None")
+        if isinstance(self.geometry, CastorGeometry) and self.wheel_nominal is None:
+            # a castor base's friction turns with its castors: per axis it has no one level
+            raise ParameterError(field="wheel_nominal", value=None,
+                                 rule="must be given on a castor base (its friction is per wheel, along the "
+                                      "castors' current rolling directions)")
         if not isinstance(self.twist_friction, (bool, np.bool_)):
             raise ParameterError(f"twist_friction = {self.twist_friction!r}: must be True or False")
         if self.hold_bandwidth_hz is not None:
@@ -239,7 +247,7 @@ class ControllerConfig:
         if self.wheel_nominal is not None and not isinstance(self.wheel_nominal, WheelNominal):
             raise ParameterError(f"wheel_nominal = {self.wheel_nominal!r}: must be a WheelNominal or None")
         if (self.wheel_nominal is not None and self.geometry is not None
-                and self.wheel_nominal.geometry != self.geometry):
+                and not same_base(self.wheel_nominal.geometry, self.geometry)):
             # one base: its wheels carry both the per-wheel friction and the allocated forces
             raise ParameterError(f"wheel_nominal.geometry = {self.wheel_nominal.geometry!r}: must be the "
                                  f"controller's geometry = {self.geometry!r} (one base), or geometry None")
@@ -381,7 +389,7 @@ class ControllerConfig:
         p["standstill_settle_periods"] = max(1, round(aid.settle_time / self.dt))
 
     @property
-    def wheel_geometry(self) -> OmniGeometry | None:
+    def wheel_geometry(self) -> OmniGeometry | CastorGeometry | None:
         """The base's wheels the kernel knows: ``geometry``, or the per-wheel model's without allocation."""
         if self.geometry is not None:
             return self.geometry

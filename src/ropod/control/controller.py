@@ -22,6 +22,8 @@ import numpy as np
 
 from .._jit import entry_point
 from ..params import ParameterError, RobotParams, check_update_input
+from ..kinematics import CastorGeometry
+from .castor import CastorRows, castor_wheels
 from .config import ControllerConfig
 from .faults import FAULT_REASONS, Fault
 from .gravity import IMU_SAMPLE, gravity_update, unheld_gravity
@@ -71,6 +73,8 @@ class CompliantController:
             self._hold_periods = max(1, round(config.slope.hold_time / config.dt))
         self._unheld = 0
         self._mass_check = config.mass_check is not None
+        g = config.wheel_geometry
+        self._castor = CastorRows(g, config.wheel_nominal.damping) if isinstance(g, CastorGeometry) else None
         self.reset()
         # found at the first update, not here: a simulation configures a controller for its records
         # and never calls update, so a cold start would compile this kernel for nothing
@@ -152,12 +156,14 @@ class CompliantController:
         """Whether the wrench is allocated to ``wheels`` (``config.geometry`` given)."""
         return bool(self.params[0]["allocate"])
 
-    def update(self, t: float, position, v_ref=None, a_ref=None, imu=None) -> np.ndarray:
+    def update(self, t: float, position, v_ref=None, a_ref=None, imu=None, pivots=None) -> np.ndarray:
         """One period: the body wrench (3,) to apply until the next call.
 
         imu: with slope compensation (``config.slope``), the IMU's reading of this period,
         accelerometer x, y, z (m/s^2) and gyro z (rad/s), ``base_link`` axes; without it,
-        unused. The returned array is the controller's own output buffer, overwritten
+        unused. pivots: on a castor base (``config.geometry`` a CastorGeometry), the pivot
+        encoders' angles of this period (rad, one per drive); missing, of another count or
+        not finite: the safe state (``Fault.PIVOTS_INVALID``); elsewhere unused. The returned array is the controller's own output buffer, overwritten
         by the next update (a real-time update allocates nothing): copy it to
         keep it. A bool, string or complex time or position raises ParameterError.
         """
@@ -185,6 +191,9 @@ class CompliantController:
         except (TypeError, ValueError):
             self.fault = int(enter_safe_state(self.state, self.wheels, self._out, Fault.INPUT_SHAPE.value))
             return self._out
+        if self._castor is not None and self.fault == Fault.NONE and not self._read_pivots(pivots):
+            self.fault = int(enter_safe_state(self.state, self.wheels, self._out, Fault.PIVOTS_INVALID.value))
+            return self._out
         if self._slope is not None and self.fault == Fault.NONE:  # (a latched fault stays: the kernel's)
             code = Fault.IMU_MISSING if imu is None else self._gravity(
                 *self._slope, self.params, self.kernel_state, t, position, self._imu, self.config.dt)
@@ -211,6 +220,20 @@ class CompliantController:
         if self._mass_check and self.kernel_state[0]["mass_mismatch"]:
             self._mass_mismatch(t)
         return self._out
+
+    def _read_pivots(self, pivots) -> bool:
+        """The wheels' rows at these pivot angles (control/castor.py); False if they cannot be read."""
+        c = self._castor
+        try:
+            if len(pivots) != c.n_drives:
+                return False
+            c.angles[:] = pivots
+        except (TypeError, ValueError):
+            return False
+        if not np.isfinite(c.angles).all():
+            return False
+        castor_wheels(self.wheels, self.params, c.positions, c.angles, c.distance, c.offset, c.damping, c.J, c.F)
+        return True
 
     def _mass_mismatch(self, t: float) -> None:
         """(C2) judged a mismatch: fall back to the configured base model (its axle dropped,

@@ -44,6 +44,7 @@ class Fault(IntEnum):
     SLOPE_TOO_STEEP = 17, "gravity on the slope is more than the wheels can hold"
     # the online mass check without a fallback (control/mass_check.py)
     MASS_MISMATCH = 18, "the base accelerates as a much lighter one than its nominal model (a lost load?)"
+    PIVOTS_INVALID = 19, "castor pivot angles missing, of the wrong count or not finite"
 
 
 # code -> reason, for readers of plain int codes (logs, run records); keys are the members

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..kinematics import OmniGeometry
+from ..kinematics import CastorGeometry, OmniGeometry
 from ..params import ParameterError, check_nonnegative, check_positive
 
 
@@ -54,7 +54,9 @@ class WheelNominal:
         number for all wheels or one per wheel.
     damping: d_n,j, viscous damping along the drive (N s/m), >= 0.
     roller_damping: d_r,n,j, viscous damping across the drive (N s/m), >= 0.
-    geometry: the wheel layout (any number of wheels; the values per wheel follow it).
+    geometry: the wheel layout (any number of wheels; the values per wheel follow it). On
+        a castor base (:class:`~ropod.kinematics.CastorGeometry`) the rows ``J_j`` are the
+        castor Jacobian's at the current pivot angles (the controller refreshes them).
     deadband: rim speed (m/s) below which sgn(s_j) is a linear ramp, > 0:
         0.01 m/s, the controller's translational friction deadband (one
         encoder count per period is 0.046 m/s of rim speed; the ramp keeps
@@ -67,13 +69,13 @@ class WheelNominal:
     coulomb: float | tuple[float, ...]
     damping: float | tuple[float, ...] = 0.0
     roller_damping: float | tuple[float, ...] = 0.0
-    geometry: OmniGeometry = field(default_factory=OmniGeometry)
+    geometry: OmniGeometry | CastorGeometry = field(default_factory=OmniGeometry)
     deadband: float = 0.01
     release: bool = True
 
     def __post_init__(self) -> None:
-        if not isinstance(self.geometry, OmniGeometry):
-            raise ParameterError(f"geometry = {self.geometry!r}: must be an OmniGeometry")
+        if not isinstance(self.geometry, (OmniGeometry, CastorGeometry)):
+            raise ParameterError(f"geometry = {self.geometry!r}: must be an OmniGeometry or a CastorGeometry")
         for name in ("coulomb", "damping", "roller_damping"):
             object.__setattr__(self, name, _per_wheel(name, getattr(self, name), self.geometry.n_wheels))
         object.__setattr__(self, "deadband", check_positive("deadband", self.deadband))

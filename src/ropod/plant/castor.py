@@ -76,7 +76,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import njit_inline, njit_kernel
-from ..kinematics import OmniGeometry
+from ..kinematics import CastorGeometry, OmniGeometry
 from ..params import (
     STANDARD_GRAVITY,
     TABLE_I,
@@ -350,6 +350,11 @@ class CastorBase:
                      "grip", "friction_ramp"):
             check_positive(name, getattr(self, name))
         _check_substeps(self.substeps)
+
+    @property
+    def geometry(self) -> CastorGeometry:
+        """The drives' layout as the controller knows it (pivot angles 0)."""
+        return CastorGeometry(self.positions, self.distance, self.offset, self.radius)
 
     def contacts(self) -> list[Contact]:
         """The drives as contacts: pivots at ``positions``, the base's weight shared equally."""

@@ -1,14 +1,17 @@
-"""The omni-wheel base with a docked cart, its wheel encoders and its controller, period by period.
+"""A base on its contacts (the thesis's omni wheels or smart-wheel castor drives), a docked cart if
+any, its encoders and its controller, period by period.
 
 The plant is :class:`ropod.plant.castor.ContactPlant` on :class:`~ropod.plant.castor.OmniWheels`
-with a :class:`~ropod.plant.castor.Cart`: one rigid pair, the cart's fixed wheels' tyres
-holding sideways until they slide, its castors swivelling. Per period the controller
-reads the base's wheel encoders (``theta_j``, quantised to ``angle_resolution`` rad a
-count, with seeded noise), as body-axis positions ``(J^T J)^-1 J^T r theta`` (J is
-constant on an omni base, so these integrate the body twist), and returns a body wrench;
-the drives apply its wheel forces ``J (J^T J)^-1 F``. The person's push (an
-:class:`~ropod.sim.operator.Operator`, a body wrench about the base's centre) acts on the
-pair. The controller never sees the cart: only what a declared
+or :class:`~ropod.plant.castor.CastorBase`, with a :class:`~ropod.plant.castor.Cart` or none: one
+rigid body, the cart's fixed wheels' tyres holding sideways until they slide, every castor
+swivelling. Per period the controller reads the base's wheel encoders (``theta_j``, quantised
+to ``angle_resolution`` rad a count, with seeded noise) as body-axis positions: on the omni
+base ``(J^T J)^-1 J^T r theta`` (J is constant, so these integrate the body twist); on the
+castor base the increments ``(J^T J)^-1 J^T r dtheta`` on ``J(beta)`` at the period's mid
+pivot angles, which its pivot encoders read (same resolution). It returns a body wrench; the
+drives apply its least-norm wheel forces ``J (J^T J)^-1 F`` (``J(beta)`` at the angles read).
+The person's push (an :class:`~ropod.sim.operator.Operator`, a body wrench about the base's
+centre) acts on the body. The controller never sees the cart: only what a declared
 :class:`~ropod.control.constraint.FixedAxle` tells it, if one is.
 """
 
@@ -23,7 +26,9 @@ from ..control import CompliantController, ControllerConfig
 from ..control.constraint import FixedAxle, coupled_mass_matrix
 from ..control.faults import Fault
 from ..params import AxisParams, ParameterError, RobotParams, check_nonnegative, check_positive
-from ..plant.castor import Cart, ContactPlant, OmniWheels
+from ..control.castor import CastorRows
+from ..kinematics import CastorGeometry, castor_rows, least_norm_rows, same_base
+from ..plant.castor import Cart, CastorBase, ContactPlant, OmniWheels
 from ..plant.omni import OmniParams
 from .operator import Operator, person_wrench
 from .response import Response
@@ -111,18 +116,22 @@ def docked_summary(run: DockedResponse) -> dict:
 
 
 class DockedBase:
-    """The omni base with a docked cart behind the body-wrench protocol (:class:`ropod.interface.Base`).
+    """The omni or castor base, a docked cart if any, behind the body-wrench protocol
+    (:class:`ropod.interface.Base`).
 
-    ``read()`` returns the time and the body-axis positions ``(J^T J)^-1 J^T r theta`` (m, m,
-    rad) from the wheel encoders (quantised to ``angle_resolution`` rad, seeded noise of
-    ``noise_counts`` counts); ``write(force)`` applies the body wrench (N, N, N m) through the
-    wheel forces ``J (J^T J)^-1 F`` and the person's :attr:`push` (a body wrench about the
-    base's centre, simulator-only) for one period. :meth:`undock` takes the cart off (the base
+    ``read()`` returns the time and the body-axis positions (m, m, rad) from the wheel encoders
+    (quantised to ``angle_resolution`` rad, seeded noise of ``noise_counts`` counts; the module
+    docstring gives the map); on the castor base :attr:`pivots` then holds the pivot encoders'
+    angles of the period (rad, same resolution and noise), which the controller takes.
+    ``write(force)`` applies the body wrench (N, N, N m) through the wheel forces
+    ``J (J^T J)^-1 F`` and the person's :attr:`push` (a body wrench about the base's centre,
+    simulator-only) for one period. ``angles``: the castors' pivot angles at the start (rad). :meth:`undock` takes the cart off (the base
     goes on alone in the same state); :attr:`plant` is the true state, for tests and records.
     """
 
-    def __init__(self, cart: Cart | None, base: OmniWheels | None = None, dt: float = 1e-3, *,
-                 noise_counts: float = 0.0, seed: int = 0, angle_resolution: float = ANGLE_RESOLUTION):
+    def __init__(self, cart: Cart | None, base: OmniWheels | CastorBase | None = None, dt: float = 1e-3, *,
+                 noise_counts: float = 0.0, seed: int = 0, angle_resolution: float = ANGLE_RESOLUTION,
+                 angles=None):
         self.base = base or OmniWheels()
         self.dt = check_positive("dt", dt)
         self._noise = check_nonnegative("noise_counts", noise_counts) * check_positive("angle_resolution",
@@ -130,27 +139,58 @@ class DockedBase:
         self._resolution = angle_resolution
         self._rng = np.random.default_rng(seed)
         self.plant = ContactPlant(self.base, dt, cart)
-        self.plant.reset()
-        geometry = self.base.geometry
-        self.geometry = geometry
-        self._to_body = np.asarray(geometry.rim_to_twist) * geometry.wheel_radius
-        self._to_wheels = np.asarray(geometry.wrench_to_force)
-        self._drive = np.zeros((geometry.n_wheels, 2))
+        self.plant.reset(angles=angles)
+        self.geometry = geometry = self.base.geometry
+        self.castor = isinstance(geometry, CastorGeometry)
+        n = geometry.n_wheels
+        if self.castor:  # J(beta) per period (control/castor.py): odometry and least-norm forces
+            self._rows = CastorRows(geometry, np.zeros(n))
+            self._rim = np.zeros(n)
+            self.pivots = self._quantised(self.plant.drives.angle[:geometry.n_drives], geometry.n_drives)
+            self._position = np.zeros(3)
+        else:
+            self._to_body = np.asarray(geometry.rim_to_twist) * geometry.wheel_radius
+            self._to_wheels = np.asarray(geometry.wrench_to_force)
+        self._drive = np.zeros((n // 2 if self.castor else n, 2))
         self.push = np.zeros(3)
-        self.wheel_force = np.zeros(geometry.n_wheels)
+        self.wheel_force = np.zeros(n)
         self.enabled = False
         self._k = 0
 
-    def read(self) -> tuple[float, np.ndarray]:
-        n = self.geometry.n_wheels
+    def _quantised(self, angle, n):
         noise = self._rng.standard_normal(n) * self._noise if self._noise else 0.0
         q = self._resolution
-        theta = q * np.floor((self.plant.drives.wheel_angle[:n, 0] + noise) / q + 0.5)
-        return self._k * self.dt, self._to_body @ theta
+        return q * np.floor((angle + noise) / q + 0.5)
+
+    def read(self) -> tuple[float, np.ndarray]:
+        if not self.castor:
+            n = self.geometry.n_wheels
+            return self._k * self.dt, self._to_body @ self._quantised(self.plant.drives.wheel_angle[:n, 0], n)
+        g, rows = self.geometry, self._rows
+        n = g.n_drives
+        rim = g.wheel_radius * self._quantised(self.plant.drives.wheel_angle[:n].reshape(-1), 2 * n)
+        pivots = self._quantised(self.plant.drives.angle[:n], n)
+        # the period's increment on the rows at its mid angles (the castors turn within it)
+        castor_rows(rows.positions, 0.5 * (pivots + self.pivots), g.distance, g.offset, rows.J)
+        least_norm_rows(rows.J, rows.F)
+        self._position += rows.F.T @ (rim - self._rim)  # (J^T J)^-1 J^T: the transpose of J (J^T J)^-1
+        self._rim, self.pivots = rim, pivots
+        return self._k * self.dt, self._position.copy()
 
     def write(self, force) -> None:
-        self.wheel_force = self._to_wheels @ np.asarray(force, float) if self.enabled else 0.0 * self.wheel_force
-        self._drive[:, 0] = self._drive[:, 1] = 0.5 * self.wheel_force  # an omni wheel is one wheel: the halves share it
+        if not self.enabled:
+            self.wheel_force = 0.0 * self.wheel_force
+        elif self.castor:  # least-norm on the castors as the pivot encoders read them
+            rows, g = self._rows, self.geometry
+            castor_rows(rows.positions, self.pivots, g.distance, g.offset, rows.J)
+            least_norm_rows(rows.J, rows.F)
+            self.wheel_force = rows.F @ np.asarray(force, float)
+        else:
+            self.wheel_force = self._to_wheels @ np.asarray(force, float)
+        if self.castor:
+            self._drive[:] = self.wheel_force.reshape(-1, 2)
+        else:
+            self._drive[:, 0] = self._drive[:, 1] = 0.5 * self.wheel_force  # an omni wheel: the halves share it
         self.plant.step(self._drive, self.push)
         self._k += 1
 
@@ -164,35 +204,39 @@ class DockedBase:
         """The cart comes off: the base goes on alone in the same state (pose, twist, wheel angles)."""
         plant = self.plant
         alone = ContactPlant(plant.base, plant.dt)
-        alone.reset(plant.state[0].pose, plant.state[0].twist)
-        alone.drives.wheel_angle = plant.drives.wheel_angle[:alone.n_drives]
+        n = alone.n_drives
+        alone.reset(plant.state[0].pose, plant.state[0].twist, np.array(plant.drives.angle[:n]) if self.castor else None)
+        alone.drives.wheel_angle = plant.drives.wheel_angle[:n]
+        alone.drives.rate = plant.drives.rate[:n]
         self.plant = alone
 
 
 def simulate_docked(cart: Cart | None, operator: Operator, duration: float, config: ControllerConfig | None = None,
-                    *, base: OmniWheels | None = None, noise_counts: float = 0.0, seed: int = 0,
+                    *, base: OmniWheels | CastorBase | None = None, angles=None, noise_counts: float = 0.0, seed: int = 0,
                     angle_resolution: float = ANGLE_RESOLUTION, undock: float | None = None) -> DockedResponse:
     """Simulate the base with ``cart`` docked (None: the base alone) for ``duration`` s from rest.
 
-    base: the omni-wheel base (:class:`OmniWheels`, Table I's by default); config: the
+    base: the omni-wheel base (:class:`OmniWheels`, Table I's by default) or a castor base
+    (:class:`CastorBase`, its pivots starting at ``angles`` rad, default 0); config: the
     controller (its ``geometry`` must be the base's); noise_counts: encoder noise (standard
     deviation, counts) before quantisation, seeded by ``seed``; undock: the time (s) the cart
     comes off (the base goes on alone with its own momentum, the cart is no more simulated).
     """
     config = config or ControllerConfig()
     base = base or OmniWheels()
-    if config.geometry is None or config.geometry != base.geometry:
+    if config.geometry is None or not same_base(config.geometry, base.geometry):
         raise ParameterError(field="config.geometry", value=config.geometry,
                              rule="must be the docked base's geometry (the drives apply its wheel forces)")
     check_positive("duration", duration)
     undock = math.inf if undock is None or cart is None else check_nonnegative("undock", undock)
     dt = config.dt
     n = int(round(duration / dt))
-    docked = DockedBase(cart, base, dt, noise_counts=noise_counts, seed=seed, angle_resolution=angle_resolution)
+    docked = DockedBase(cart, base, dt, noise_counts=noise_counts, seed=seed, angle_resolution=angle_resolution,
+                        angles=angles)
     docked.enable()
-    n_wheels = base.geometry.n_wheels
+    n_wheels, n_powered = base.geometry.n_wheels, docked.plant.n_powered
     n_fixed = len(cart.fixed) if cart is not None else 0
-    fixed = slice(n_wheels, n_wheels + n_fixed)
+    fixed = slice(n_powered, n_powered + n_fixed)
     axle = FixedAxle(*cart.axle) if n_fixed else None
     inertia = mass_matrix(docked.plant)
     controller = CompliantController(config)
@@ -214,7 +258,7 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
             docked.undock()
         plant = docked.plant
         t, measured = docked.read()
-        out = controller.update(t, measured)
+        out = controller.update(t, measured, pivots=docked.pivots if docked.castor else None)
         person_wrench(hand, hand_state, scripted[k], target[k], plant.state[0].twist, dt, tracking, docked.push)
         rec["force"][k] = out
         rec["f_ext_hat"][k], rec["aid_factor"][k] = controller.f_ext_hat, controller.aid_factor
