@@ -431,6 +431,42 @@ class CastorGeometry(_WheelMatrices):
 
 
 
+class CastorOdometry:
+    """Body-axis positions (m, m, rad) of a castor base from its wheel and pivot encoders.
+
+    Per period the increment ``(J^T J)^-1 J^T r dtheta`` on ``J(beta)`` at the period's mid pivot
+    angles (the castors turn within it): summed, the integrals of the body twist the controller
+    expects (exact for a twist and pivot rates constant over the period). The first reading is
+    the origin. Allocates only its own buffers."""
+
+    def __init__(self, geometry: CastorGeometry):
+        if not isinstance(geometry, CastorGeometry):
+            raise ParameterError(field="geometry", value=geometry, rule="must be a CastorGeometry")
+        self.geometry = geometry
+        n = geometry.n_drives
+        self._positions = np.ascontiguousarray(geometry.positions, dtype=np.float64)
+        self._J, self._F = np.zeros((2 * n, 3)), np.zeros((2 * n, 3))
+        self._rim, self._pivots, self._mid = np.zeros(2 * n), np.zeros(n), np.zeros(n)
+        self.position = np.zeros(3)
+        self._started = False
+
+    def update(self, wheel_angle, pivots) -> np.ndarray:
+        """Wheel angles (rad, 2N: left, right per drive) and pivot angles (rad, N) of this period:
+        the body-axis positions (the odometry's own (3,) array, updated in place)."""
+        g = self.geometry
+        rim = g.wheel_radius * np.asarray(wheel_angle, dtype=np.float64)
+        if self._started:
+            np.add(pivots, self._pivots, out=self._mid)
+            self._mid *= 0.5
+            castor_rows(self._positions, self._mid, g.distance, g.offset, self._J)
+            least_norm_rows(self._J, self._F)
+            self.position += self._F.T @ (rim - self._rim)  # (J^T J)^-1 J^T: the transpose of J (J^T J)^-1
+        self._rim[:] = rim
+        self._pivots[:] = pivots
+        self._started = True
+        return self.position
+
+
 def same_base(a, b) -> bool:
     """Whether two layouts are one base's: equal, or the same castor drives at any pivot angles."""
     if isinstance(a, CastorGeometry) and isinstance(b, CastorGeometry):
@@ -451,6 +487,7 @@ def castor_body_twist(positions, angles, distance: float, offset: float, wheel_s
 
 __all__ = [
     "CastorGeometry",
+    "CastorOdometry",
     "castor_body_twist",
     "castor_jacobian",
     "castor_rows",

@@ -9,7 +9,10 @@ in-process :class:`ropod.sim.wheel_base.SimulatedWheelBase`, or the loopback
 1. sleep until ``t_k`` (coarse ``time.sleep``, then a short spin);
 2. ``base.read()``; wheel angles -> body positions ``x = (J^T J)^-1 J^T r theta``
    (the body-axis integrals the controller expects, see
-   :func:`ropod.kinematics.body_increment`);
+   :func:`ropod.kinematics.body_increment`); on a castor base
+   (:class:`~ropod.kinematics.CastorGeometry`) with its ``read_pivots()`` of the period, the
+   increments on ``J(beta)`` (:class:`~ropod.kinematics.CastorOdometry`), and the pivots go
+   to the controller too;
 3. ``controller.update(t_hw, x)`` with the *hardware's* timestamp (and, with slope
    compensation, the base's ``read_imu()`` of the period);
 4. ``base.write(wheel forces)``: the allocated forces (wheel limits) or, if
@@ -65,6 +68,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..control.controller import CompliantController
+from ..kinematics import CastorGeometry, CastorOdometry, same_base
 from ..control.faults import FAULT_BASE, FAULT_DEADLINE, FAULT_NONE, FAULT_REASONS, FAULT_STALE
 from ..params import STANDARD_GRAVITY, ParameterError, check_positive
 from . import realtime
@@ -249,6 +253,14 @@ class Runner:
             raise ParameterError(f"drive_timeout = {self.config.drive_timeout!r} s: must be >= dt = "
                                  f"{self.dt!r} s")
         g = base.geometry
+        # a castor base: odometry on J(beta) from its pivot encoders (read_pivots), which the
+        # controller takes too; its wheel forces are always the controller's allocation
+        self._odometry = CastorOdometry(g) if isinstance(g, CastorGeometry) else None
+        if self._odometry is not None and not callable(getattr(base, "read_pivots", None)):
+            raise ParameterError(field="base", value=base, rule="a castor base must give read_pivots()")
+        if self._odometry is not None and not same_base(controller.config.geometry, g):
+            raise ParameterError(field="controller geometry", value=controller.config.geometry,
+                                 rule="must be the castor base's (its wheels' rows follow the pivots)")
         self._angle_to_body = np.ascontiguousarray(g.rim_to_twist * g.wheel_radius)
         self._wrench_to_force = np.ascontiguousarray(g.wrench_to_force)
         self._n_wheels = g.n_wheels
@@ -272,8 +284,9 @@ class Runner:
         warm = CompliantController(controller.config)
         warm.activate()
         level = np.array([0.0, 0.0, STANDARD_GRAVITY, 0.0])  # an IMU at rest on the level
-        warm.update(0.0, np.zeros(3), imu=level)
-        warm.update(self.dt, np.zeros(3), imu=level)
+        pivots = None if self._odometry is None else np.zeros(g.n_drives)
+        warm.update(0.0, np.zeros(3), imu=level, pivots=pivots)
+        warm.update(self.dt, np.zeros(3), imu=level, pivots=pivots)
 
     def _slope_note(self) -> str:
         """What this base and config do about a slope, in a sentence (said at configure)."""
@@ -391,15 +404,25 @@ class Runner:
                 t_read = clock.now()
                 if read_ok and t_hw == last_t_hw:
                     flags |= F_REPEATED
+                pivots = None
+                if read_ok and not (flags & F_REPEATED) and self._odometry is not None:
+                    try:
+                        pivots = base.read_pivots()
+                        position[:] = self._odometry.update(angle, pivots)
+                    except (TimeoutError, OSError):
+                        pivots = None  # the controller names it: no pivot reading
+                    except (TypeError, ValueError):
+                        pivots = None  # not as many finite angles as drives: the controller's fault
                 if read_ok and not (flags & F_REPEATED):
-                    np.dot(self._angle_to_body, angle, out=position)
+                    if self._odometry is None:
+                        np.dot(self._angle_to_body, angle, out=position)
                     imu = None
                     if self._has_imu:
                         try:
                             imu = base.read_imu()
                         except (TimeoutError, OSError):
                             imu = None  # the controller names it: no IMU reading
-                    out = ctl.update(t_hw, position, reference, imu=imu)
+                    out = ctl.update(t_hw, position, reference, imu=imu, pivots=pivots)
                     last_t_hw = t_hw
                     last_fresh = wake
                     if ctl.allocates:

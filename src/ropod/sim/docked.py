@@ -27,7 +27,7 @@ from ..control.constraint import FixedAxle, coupled_mass_matrix
 from ..control.faults import Fault
 from ..params import AxisParams, ParameterError, RobotParams, check_nonnegative, check_positive
 from ..control.castor import CastorRows
-from ..kinematics import CastorGeometry, castor_rows, least_norm_rows, same_base
+from ..kinematics import CastorGeometry, CastorOdometry, castor_rows, least_norm_rows, same_base
 from ..plant.castor import Cart, CastorBase, ContactPlant, OmniWheels
 from ..plant.omni import OmniParams
 from .operator import Operator, person_wrench
@@ -143,11 +143,11 @@ class DockedBase:
         self.geometry = geometry = self.base.geometry
         self.castor = isinstance(geometry, CastorGeometry)
         n = geometry.n_wheels
-        if self.castor:  # J(beta) per period (control/castor.py): odometry and least-norm forces
+        if self.castor:  # J(beta) per period: odometry and least-norm forces
+            self._odometry = CastorOdometry(geometry)
             self._rows = CastorRows(geometry, np.zeros(n))
-            self._rim = np.zeros(n)
             self.pivots = self._quantised(self.plant.drives.angle[:geometry.n_drives], geometry.n_drives)
-            self._position = np.zeros(3)
+            self._odometry.update(self._wheel_angles(), self.pivots)
         else:
             self._to_body = np.asarray(geometry.rim_to_twist) * geometry.wheel_radius
             self._to_wheels = np.asarray(geometry.wrench_to_force)
@@ -166,16 +166,13 @@ class DockedBase:
         if not self.castor:
             n = self.geometry.n_wheels
             return self._k * self.dt, self._to_body @ self._quantised(self.plant.drives.wheel_angle[:n, 0], n)
-        g, rows = self.geometry, self._rows
-        n = g.n_drives
-        rim = g.wheel_radius * self._quantised(self.plant.drives.wheel_angle[:n].reshape(-1), 2 * n)
-        pivots = self._quantised(self.plant.drives.angle[:n], n)
-        # the period's increment on the rows at its mid angles (the castors turn within it)
-        castor_rows(rows.positions, 0.5 * (pivots + self.pivots), g.distance, g.offset, rows.J)
-        least_norm_rows(rows.J, rows.F)
-        self._position += rows.F.T @ (rim - self._rim)  # (J^T J)^-1 J^T: the transpose of J (J^T J)^-1
-        self._rim, self.pivots = rim, pivots
-        return self._k * self.dt, self._position.copy()
+        angles = self._wheel_angles()
+        self.pivots = self._quantised(self.plant.drives.angle[:self.geometry.n_drives], self.geometry.n_drives)
+        return self._k * self.dt, self._odometry.update(angles, self.pivots).copy()
+
+    def _wheel_angles(self) -> np.ndarray:
+        n = self.geometry.n_drives
+        return self._quantised(self.plant.drives.wheel_angle[:n].reshape(-1), 2 * n)
 
     def write(self, force) -> None:
         if not self.enabled:

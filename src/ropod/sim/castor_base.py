@@ -1,0 +1,110 @@
+"""A simulated smart-wheel castor base behind the drive-level protocol (:class:`ropod.interface.WheelBase`).
+
+:class:`SmartWheelBase` is what the runtime (:mod:`ropod.runtime.runner`) drives in place of
+a castor robot: the contact plant on its drives (:class:`ropod.plant.castor.ContactPlant` on a
+:class:`~ropod.plant.castor.CastorBase`), their encoders, and a person. Per hardware period
+``k`` (``t_k = k dt``):
+
+1. ``read()`` returns ``(t_k, wheel_angle)``: each wheel's encoder angle (rad, 2N: left,
+   right per drive, forward positive), with seeded Gaussian noise of ``noise_counts`` counts,
+   quantised to ``angle_resolution`` rad a count; ``read_pivots()`` the same period's pivot
+   encoder angles (rad, N, relative to the base; 0 rolls along +x), same resolution and noise;
+2. ``write(f)`` holds the wheel forces ``f`` (N, 2N, along each wheel's rolling direction)
+   for the period, clipped to ``max_wheel_force`` (zero while disabled), with the person's
+   push (an :class:`~ropod.sim.operator.Operator`, which sees the true twist) on the base.
+
+The drive protocol of a smart-wheel drive: per drive two wheel encoders and one pivot
+encoder in, two wheel forces out; the base's :attr:`geometry`
+(:class:`~ropod.kinematics.CastorGeometry`) says where the drives are. The true state is in
+:attr:`truth` (the same :class:`ropod.sim.wheel_base.Truth` as the omni base's).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..control.allocation import MAX_WHEEL_FORCE
+from ..params import ParameterError, check_nonnegative, check_positive
+from ..plant.castor import CastorBase, ContactPlant
+from .docked import ANGLE_RESOLUTION
+from .operator import Operator, person_wrench
+from .wheel_base import Truth
+
+
+class SmartWheelBase:
+    """A simulated castor base: wheel and pivot encoders in, wheel forces out (module docstring).
+
+    base: the drives and the body (:class:`CastorBase`); angles: the pivots' angles at the
+    start (rad; default 0); operator: the person (default nobody); dt: the hardware period (s).
+    """
+
+    def __init__(self, base: CastorBase = CastorBase(), operator: Operator | None = None, *, dt: float = 1e-3,
+                 angles=None, noise_counts: float = 0.0, seed: int = 0,
+                 angle_resolution: float = ANGLE_RESOLUTION, max_wheel_force: float = MAX_WHEEL_FORCE):
+        if not isinstance(base, CastorBase):
+            raise ParameterError(field="base", value=base, rule="must be a CastorBase")
+        self.dt = check_positive("dt", dt)
+        self.geometry = base.geometry
+        self.plant = ContactPlant(base, self.dt)
+        self.plant.reset(angles=angles)
+        self.angle_resolution = check_positive("angle_resolution", angle_resolution)
+        self._noise = check_nonnegative("noise_counts", noise_counts) * self.angle_resolution
+        self.max_wheel_force = check_positive("max_wheel_force", max_wheel_force)
+        self._rng = np.random.default_rng(seed)
+        self.operator = operator or Operator()
+        self._hand, self._hand_state = self.operator.kernel_params(), np.zeros(3)
+        self._n = base.geometry.n_drives
+        self._applied = np.zeros(2 * self._n)
+        self._push = np.zeros(3)
+        self._position = np.zeros(3)
+        self._enabled = False
+        self._k = 0
+
+    def _quantised(self, angle: np.ndarray) -> np.ndarray:
+        noise = self._rng.standard_normal(angle.shape) * self._noise if self._noise else 0.0
+        q = self.angle_resolution
+        return q * np.floor((angle + noise) / q + 0.5)
+
+    # --- the protocol ------------------------------------------------------
+    def read(self) -> tuple[float, np.ndarray]:
+        return self._k * self.dt, self._quantised(self.plant.drives.wheel_angle[:self._n].reshape(-1))
+
+    def read_pivots(self) -> np.ndarray:
+        """The pivot encoders of the current period (rad, one per drive)."""
+        return self._quantised(np.array(self.plant.drives.angle[:self._n]))
+
+    def write(self, wheel_force) -> None:
+        try:
+            f = np.asarray(wheel_force, dtype=np.float64)
+        except (TypeError, ValueError):
+            f = None
+        if f is None or f.shape != (2 * self._n,) or not math.isfinite(f.sum()):
+            raise ParameterError(field="wheel_force", value=wheel_force,
+                                 rule=f"must be {2 * self._n} finite values (N, left and right per drive)")
+        np.clip(f, -self.max_wheel_force, self.max_wheel_force, out=self._applied)
+        if not self._enabled:
+            self._applied[:] = 0.0
+        t = np.array([self._k * self.dt])
+        scripted, target = self.operator.sample(t)
+        person_wrench(self._hand, self._hand_state, scripted[0], target[0], self.plant.state[0].twist, self.dt,
+                      self.operator.tracking, self._push)
+        self._position += self.dt * self.plant.state[0].twist
+        self.plant.step(self._applied.reshape(-1, 2), self._push)
+        self._k += 1
+
+    def enable(self) -> None:
+        self._enabled = True
+
+    def disable(self) -> None:
+        self._enabled = False
+
+    @property
+    def truth(self) -> Truth:
+        s = self.plant.state[0]
+        return Truth(self._k * self.dt, self._position.copy(), s.twist.copy(), s.pose.copy(), self._push.copy(),
+                     self._applied.copy())
+
+
+__all__ = ["SmartWheelBase"]
