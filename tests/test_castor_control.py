@@ -13,7 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from ropod.analysis.castor import castor_config, direction_change, felt_once_moving, internal_force, let_go
+from ropod.analysis.castor import (castor_config, direction_change, felt_force_over_direction, felt_once_moving,
+                                   internal_force, let_go)
 from ropod.control import CompliantController, ControllerConfig
 from ropod.control.faults import Fault
 from ropod.control.wheel_nominal import WheelNominal
@@ -221,3 +222,29 @@ class _NoPivots(_PivotsLost):
 
     def __init__(self, inner):
         super().__init__(inner, 0)
+
+
+DIRECTIONS = np.array([0.5, 1.2, 2.6])  # rad, off every axis
+
+
+def test_the_felt_friction_is_the_same_in_every_push_direction_with_planar_friction():
+    # castors along the push, 0.5 m/s held: the felt base's push is D_d v + F_c,d e/|e| along the
+    # motion, 0.75 + 5 = 5.75 N in every direction (the hand's steady state, to its 0.01 N ripple)
+    push = felt_force_over_direction(BASE, castor_config(BASE), DIRECTIONS, turned=0.0, duration=4.0)
+    assert push == pytest.approx(np.full(3, 1.5 * 0.5 + 5.0), abs=0.02)
+    # per axis (eq. 2) the desired friction pushes across the motion off-axis; the castors' tyres
+    # hold what crosses their rolling up to the bearings' grip (tau_c / e per drive), so the person
+    # feels between F_c,d and sqrt(2) F_c,d: more than along the axes
+    per_axis = felt_force_over_direction(BASE, castor_config(BASE, planar_friction=False), DIRECTIONS[:1],
+                                         turned=0.0, duration=4.0)
+    assert per_axis[0] > 5.75 + 1.0
+
+
+def test_planar_friction_needs_the_impedance_law_on_x_and_y_with_one_level():
+    with pytest.raises(ParameterError, match="planar_friction"):
+        ControllerConfig(law="admittance", planar_friction=True)
+    with pytest.raises(ParameterError, match="planar_friction"):
+        ControllerConfig(compliant_axes=("x",), planar_friction=True)
+    uneven = RobotParams(AxisParams(18.0, 1.5, 5.0), AxisParams(18.0, 1.5, 4.0), TABLE_IV.phi)
+    with pytest.raises(ParameterError, match="one desired Coulomb level"):
+        ControllerConfig(desired=uneven, planar_friction=True)

@@ -326,6 +326,10 @@ class ConfigFile(ConfigSection):
     twist_friction: Annotated[bool, Strict()] = Field(
         _DEFAULT.twist_friction, description="nominal Coulomb friction along the direction of the whole twist "
                                              "(true) or per axis as eq. (1) (false)")
+    planar_friction: Annotated[bool, Strict()] = Field(
+        _DEFAULT.planar_friction, description="the felt (desired) Coulomb friction of x and y along the planar "
+                                              "motion's direction, the same in every push direction (true), or "
+                                              "per axis as eq. (2) (false); impedance law only")
     hold_bandwidth_hz: Limit = Field(
         _DEFAULT.hold_bandwidth_hz, description="natural frequency of an axis that is not compliant, held where it "
                                                 "was at activation, critically damped on the nominal model, Hz; "
@@ -394,7 +398,7 @@ def parameter_error(err: ValidationError) -> ParameterError:
 
 _CONTROLLER_FIELDS = ("law", "dt", "force_gain", "velocity_cutoff_hz", "friction_deadband", "max_speed",
                       "encoder_play", "max_dt", "speed_fade", "yaw_rate_fade", "sustain", "twist_friction",
-                      "hold_bandwidth_hz", "accel_limit", "yaw_accel_limit", "rim_speed_margin", "bumpless_time")
+                      "planar_friction", "hold_bandwidth_hz", "accel_limit", "yaw_accel_limit", "rim_speed_margin", "bumpless_time")
 
 
 def parse_setup(data: dict) -> Setup:

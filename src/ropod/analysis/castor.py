@@ -65,10 +65,11 @@ def castor_nominal(base: CastorBase, wheels: WheelNominal | None = None) -> tupl
 
 def castor_config(base: CastorBase, wheels: WheelNominal | None = None, safety: bool = True,
                   **kwargs) -> ControllerConfig:
-    """The impedance controller on ``base`` (Table IV's desired by default; kwargs go to
-    :class:`ControllerConfig`); safety False: without the fades, the sustain rule and the
+    """The impedance controller on ``base`` (Table IV's desired by default, its Coulomb friction
+    along the planar motion: ``planar_friction``; kwargs go to :class:`ControllerConfig`); safety False: without the fades, the sustain rule and the
     acceleration limits (the thesis's Section VIII controller), the wheel limits kept."""
     nominal, wheels = castor_nominal(base, wheels)
+    kwargs.setdefault("planar_friction", True)  # the same felt friction in every push direction
     config = ControllerConfig(nominal=nominal, geometry=base.geometry, wheel_nominal=wheels, **kwargs)
     if safety:
         return config

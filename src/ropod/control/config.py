@@ -121,6 +121,10 @@ class ControllerConfig:
     twist_friction: the nominal Coulomb friction acts along the direction of the
         whole twist (the 4-norm's gradient, control/assist.py) instead of per axis
         (eq. 1); identical along each axis; False: per axis, as in the thesis.
+    planar_friction: the desired Coulomb friction of x and y acts along the planar
+        error's direction, ``F_c,d (e_x, e_y) / |e|`` (a ramp inside the deadband), so the felt
+        friction is the same in every push direction; False: per axis, ``F_c,d sgn(e_i)`` (the
+        thesis's eq. 2: ``sqrt(2)`` times as much on a diagonal). Needs one desired level on x and y.
     accel_limit, yaw_accel_limit: largest planar acceleration norm (m/s^2) and
         yaw acceleration (rad/s^2) the observer uses (Section IX-B); None: none.
     geometry, wheel_limits: omni-wheel layout and per-wheel force/power
@@ -180,6 +184,7 @@ class ControllerConfig:
     yaw_rate_fade: tuple[float, float] | None = (0.3, 0.8)
     sustain: tuple[float, float] | None = (0.6, 1.0)
     twist_friction: bool = True
+    planar_friction: bool = False
     hold_bandwidth_hz: float | None = 3.5
     accel_limit: float | None = 0.5
     yaw_accel_limit: float | None = 1.5
@@ -240,6 +245,15 @@ class ControllerConfig:
                                       "castors' current rolling directions)")
         if not isinstance(self.twist_friction, (bool, np.bool_)):
             raise ParameterError(f"twist_friction = {self.twist_friction!r}: must be True or False")
+        if not isinstance(self.planar_friction, (bool, np.bool_)):
+            raise ParameterError(field="planar_friction", value=self.planar_friction, rule="must be True or False")
+        if self.planar_friction and (self.law != "impedance" or not {"x", "y"} <= set(self.compliant_axes)):
+            raise ParameterError(field="planar_friction", value=True,
+                                 rule="is the impedance law's, with x and y compliant")
+        if self.planar_friction and self.desired.x.coulomb != self.desired.y.coulomb:
+            raise ParameterError(field="planar_friction", value=True,
+                                 rule=f"needs one desired Coulomb level on x and y (desired x "
+                                      f"{self.desired.x.coulomb!r} N, y {self.desired.y.coulomb!r} N)")
         if self.hold_bandwidth_hz is not None:
             object.__setattr__(self, "hold_bandwidth_hz", check_positive("hold_bandwidth_hz", self.hold_bandwidth_hz))
         check_nonnegative("rim_speed_margin", self.rim_speed_margin)
@@ -340,6 +354,7 @@ class ControllerConfig:
         p["bump_decay"] = math.exp(-self.dt / self.bumpless_time)
         p["force_gain"] = self.force_gain
         p["twist_friction"] = self.twist_friction
+        p["planar_friction"] = self.planar_friction
         for name in ("speed_fade", "yaw_rate_fade"):  # None: no fade, its speeds inf
             p[f"{name}_lo"], p[f"{name}_hi"] = getattr(self, name) or (math.inf, math.inf)
         p["accel_limit"] = math.inf if self.accel_limit is None else self.accel_limit

@@ -66,6 +66,7 @@ PARAMS = np.dtype([
     # --- laws ---
     ("force_gain", np.float64),              # K of force feedback (1)
     ("twist_friction", np.bool_),            # nominal Coulomb friction along the twist's direction
+    ("planar_friction", np.bool_),           # desired Coulomb friction along the planar error's direction
     ("wheel_model", np.bool_),               # (W1): nominal friction and damping per wheel (wheel records)
     ("wheel_release", np.bool_),             # (W2): a wheel at rest gets its translational rim speed's sign
     # --- safety layer (Section IX) ---

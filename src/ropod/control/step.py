@@ -205,6 +205,17 @@ def damping_cross(p, i, v0, v1, v2):
 
 
 @njit_inline
+def planar_sign(p, s, i):
+    """Axis i's (x or y) share of the planar error's direction, ``e_i / |e|`` with e = v - v_ref
+    over x, y, the length ramped to zero inside x's friction deadband (``planar_friction``)."""
+    e0, e1 = s.vel_law[0] - s.ref_vel[0], s.vel_law[1] - s.ref_vel[1]
+    norm = math.hypot(e0, e1)
+    if norm == 0.0:
+        return 0.0
+    return (e0 if i == 0 else e1) / max(norm, p.deadband[0])
+
+
+@njit_inline
 def sustain(p, s, v_ref, a_ref):
     """The sustain rule's factor in [0, 1] from the estimated push ``s.f_hat`` (control/assist.py).
 
@@ -226,8 +237,11 @@ def sustain(p, s, v_ref, a_ref):
             # (2): the push the felt friction sees, F_hat - M_d e'' (a base slowing down as
             # the felt one does is not sustained; one that does not slow down is)
             push_power += (s.f_hat[i] - p.mass_desired[i] * (s.acc_used[i] - a_ref[i])) * v
-            felt_power += p.coulomb_desired[i] * abs(v)
+            if not (p.planar_friction and i < 2):
+                felt_power += p.coulomb_desired[i] * abs(v)
             moving = moving or abs(v) > SUSTAIN_MOTION * p.deadband[i]
+    if p.planar_friction:  # the felt Coulomb friction's power along the planar error: F_c,d |e|
+        felt_power += p.coulomb_desired[0] * math.hypot(s.vel_law[0] - v_ref[0], s.vel_law[1] - v_ref[1])
     if not (moving and felt_power > 0.0):
         return 1.0
     return sustain_factor(push_power / felt_power, p.sustain_lo, p.sustain_hi)
@@ -239,7 +253,7 @@ def impedance_wrench(p, s, W, i, wheel_model, alpha, mass_d, damping_d, f_hat, f
     v_law = s.vel_law[i]
     # with the whole aid the mass ratio is a parameter (this division headed the law's chain)
     k = p.mass_ratio[i] if alpha == 1.0 else p.mass_nominal[i] / mass_d
-    sgn_e = friction_sign(v_law - v_ref, p.deadband[i])
+    sgn_e = planar_sign(p, s, i) if p.planar_friction and i < 2 else friction_sign(v_law - v_ref, p.deadband[i])
     if wheel_model:
         # (5) with the nominal friction and damping of (W1); the fade moves the desired
         # friction and cross damping towards the nominal ones on the error e' = nu - nu_ref,
