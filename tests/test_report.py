@@ -156,6 +156,10 @@ LINES = {
     "docked_undock.png": [5, 4],
     # speed and the switch; push, force and the switch (the phases are spans, not lines)
     "docked_flow.png": [2, 3],
+    # four castors and the velocity's direction; the deviation and its target
+    "castor_turn.png": [5, 2],
+    # castors along and across the push at the start, the desired circle
+    "castor_polar.png": [3],
 }
 
 

@@ -13,6 +13,7 @@ from ..control import ControllerConfig
 from ..params import AXES, TABLE_I
 from .bode import bode_section, map_section
 from .breakaway import breakaway_section
+from .castor import castor_section
 from .coupling import coupling_section
 from .docked import docked_section
 from .felt import felt_section
@@ -28,7 +29,7 @@ ENCODERS = encoders()
 
 def planned_runs() -> int:
     """Number of closed-loop simulations :func:`reproduce` will run (for progress bars)."""
-    return sum(runs_per_axis(a) for a in AXES) + identification_runs() + 7
+    return sum(runs_per_axis(a) for a in AXES) + identification_runs() + 8
 
 
 def _second_process() -> ProcessPoolExecutor | None:
@@ -50,12 +51,16 @@ def _rendered_docked_section() -> Section:
     return docked_section().render()
 
 
+def _rendered_castor_section() -> Section:
+    return castor_section().render()
+
+
 def sections(progress: Callable[[], None] | None = None) -> list[Section]:
     """Every reproduced table and figure, as report sections, their figures drawn.
 
-    The omni-wheel sections (their own closed loops and per-wheel kernels: about half of a cold
-    start's compiling, and the longest sections warm: the three axes on uneven wheels, then the
-    docked cart) run in a second process while this one runs the decoupled sections and draws
+    The contact-plant sections (their own closed loops and per-wheel kernels: about half of a cold
+    start's compiling, and the longest sections warm: the three axes on uneven wheels, the
+    docked cart, the castor base) run in a second process while this one runs the decoupled sections and draws
     their figures (a third of a warm run's time when drawn after all sections).
     """
     config = ControllerConfig().without_safety()  # Section VIII ran without the safety features
@@ -63,6 +68,7 @@ def sections(progress: Callable[[], None] | None = None) -> list[Section]:
     try:
         coupling = pool.submit(_rendered_coupling_section) if pool is not None else None
         docked = pool.submit(_rendered_docked_section) if pool is not None else None
+        castor = pool.submit(_rendered_castor_section) if pool is not None else None
         felts = {axis: measure_felt(TABLE_I.value, config, axis, encoders=ENCODERS, progress=progress)
                  for axis in AXES}
         out = [identification_section(progress).render(), felt_section(felts, config).render()]
@@ -72,6 +78,9 @@ def sections(progress: Callable[[], None] | None = None) -> list[Section]:
                 progress()
         out.append(coupling.result() if coupling is not None else _rendered_coupling_section())
         out.append(docked.result() if docked is not None else _rendered_docked_section())
+        if progress:
+            progress()
+        out.append(castor.result() if castor is not None else _rendered_castor_section())
         if progress:
             progress()
     finally:
