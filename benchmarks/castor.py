@@ -45,11 +45,12 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
-from ropod.analysis.castor import (castor_config, direction_change, felt_once_moving, internal_force, let_go)
+from ropod.analysis.castor import (castor_config, direction_change, felt_once_moving, internal_force, let_go,
+                                   uneven_base)
 from ropod.analysis.coupling import translational_push
 from ropod.control.allocation import MAX_WHEEL_FORCE
 from ropod.params import TABLE_IV, ParameterError
-from ropod.plant.castor import CastorBase, CastorDrive
+from ropod.plant.castor import CastorBase
 from ropod.sim.docked import simulate_docked
 from ropod.sim.operator import Operator
 
@@ -64,14 +65,6 @@ RAMP = 20.0  # N/s
 
 def verdict(value: float, target: float) -> str:
     return "PASS" if value <= target else "FAIL"
-
-
-def uneven(rng) -> CastorBase:
-    """A base whose every wheel's rolling friction is 1 -+ SPREAD times the even one."""
-    d = CastorDrive()
-    return CastorBase(drives=tuple(CastorDrive(tuple(c * f for c, f in zip(d.coulomb, rng.uniform(1 - SPREAD, 1 + SPREAD, 2))),
-                                               tuple(c * f for c, f in zip(d.damping, rng.uniform(1 - SPREAD, 1 + SPREAD, 2))))
-                                   for _ in BASE.positions))
 
 
 def felt_rows(starts: int, advance) -> list[dict]:
@@ -104,7 +97,7 @@ def let_go_rows(advance) -> list[dict]:
     rng = np.random.default_rng(SEED + 1)
     rows = []
     for _ in range(N_BASES):
-        base = uneven(rng)
+        base = uneven_base(rng, SPREAD)
         config = castor_config(base)
         direction = float(rng.uniform(-math.pi, math.pi))
         angles = rng.uniform(-math.pi, math.pi, len(base.positions))

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from ropod.analysis.castor import (castor_config, direction_change, felt_force_over_direction, felt_once_moving,
-                                   internal_force, let_go)
+                                   internal_force, let_go, uneven_base)
 from ropod.control import CompliantController, ControllerConfig
 from ropod.control.faults import Fault
 from ropod.control.wheel_nominal import WheelNominal
@@ -113,20 +113,13 @@ def test_felt_mass_and_friction_on_the_castor_base_are_table_iv(axis, start):
     assert run.response.first_fault == Fault.NONE
 
 
-def uneven_base(seed):
-    rng = np.random.default_rng(seed)
-    return CastorBase(drives=tuple(CastorDrive(tuple(c * f for c, f in zip(DRIVE.coulomb, rng.uniform(0.7, 1.3, 2))),
-                                               tuple(d * f for d, f in zip(DRIVE.damping, rng.uniform(0.7, 1.3, 2))))
-                                   for _ in range(4)))
-
-
 @pytest.mark.parametrize("seed, direction", [(1, 0.7), (2, -2.3)])
 def test_uneven_wheels_followed_by_the_castor_jacobian_do_not_turn_the_pushed_base(seed, direction):
     # castors along the push, wheels 0.7-1.3 times even, the nominal per wheel: the per-wheel
     # friction on J(beta) is the base's own, so the uneven wheels' torque is predicted, not pushed
     # against: the omni base's let-go criterion, at rest and <= 0.06 rad per metre (0.000-0.001
     # measured on 20 such bases, benchmarks/castor.py)
-    base = uneven_base(seed)
+    base = uneven_base(np.random.default_rng(seed))
     m = let_go(base, castor_config(base), direction, np.full(4, direction))
     assert m.at_rest and m.path_length > 1.0
     assert m.rotation_per_metre <= 0.06
@@ -137,7 +130,7 @@ def test_from_random_castor_angles_the_pushed_base_still_comes_to_rest(seed):
     # the castors' swing from a random start turns the base (docs/theory.md: 0.07-2.4 rad per
     # metre measured, the open point); it must still stop when the hand lets go, and never fault
     rng = np.random.default_rng(seed)
-    base = uneven_base(seed)
+    base = uneven_base(rng)
     m = let_go(base, castor_config(base), float(rng.uniform(-math.pi, math.pi)), rng.uniform(-math.pi, math.pi, 4))
     assert m.at_rest and m.fault == "ok"
 

@@ -372,6 +372,17 @@ def castor_jacobian(positions, angles, distance: float, offset: float) -> np.nda
     return rows
 
 
+def drive_positions(value) -> tuple:
+    """``value`` as 1 to 8 finite pivot positions ((x, y) m, body frame), or ParameterError."""
+    try:
+        positions = tuple((float(x), float(y)) for x, y in value)
+    except (TypeError, ValueError):
+        raise ParameterError(field="positions", value=value, rule="must be pairs (x, y) in m, one per drive") from None
+    if not 1 <= len(positions) <= 8 or not np.isfinite(positions).all():
+        raise ParameterError(field="positions", value=value, rule="must be 1 to 8 finite pairs (m)")
+    return positions
+
+
 @dataclass(frozen=True)
 class CastorGeometry(_WheelMatrices):
     """Layout of N smart-wheel castor drives (body frame, REP-103), at pivot angles ``angles``.
@@ -392,13 +403,7 @@ class CastorGeometry(_WheelMatrices):
     angles: tuple | None = None
 
     def __post_init__(self) -> None:
-        try:
-            positions = tuple((float(x), float(y)) for x, y in self.positions)
-        except (TypeError, ValueError):
-            raise ParameterError(field="positions", value=self.positions,
-                                 rule="must be pairs (x, y) in m, one per drive") from None
-        if not 1 <= len(positions) <= 8 or not np.isfinite(positions).all():
-            raise ParameterError(field="positions", value=self.positions, rule="must be 1 to 8 finite pairs (m)")
+        positions = drive_positions(self.positions)
         object.__setattr__(self, "positions", positions)
         for name in ("distance", "offset", "wheel_radius"):
             value = check_finite(name, getattr(self, name))
@@ -491,6 +496,7 @@ __all__ = [
     "castor_body_twist",
     "castor_jacobian",
     "castor_rows",
+    "drive_positions",
     "least_norm_rows",
     "same_base",
     "DEFAULT_CENTRE_DISTANCE",

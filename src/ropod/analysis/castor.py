@@ -35,7 +35,7 @@ import numpy as np
 from ..control import ControllerConfig
 from ..control.wheel_nominal import WheelNominal
 from ..params import TABLE_IV, AxisParams, ParameterError, RobotParams
-from ..plant.castor import CastorBase
+from ..plant.castor import CastorBase, CastorDrive
 from ..sim.docked import DockedResponse, simulate_docked
 from ..sim.operator import Operator
 from .coupling import CouplingMetrics, measure, translational_push
@@ -45,6 +45,16 @@ AXES = ("x", "y", "phi")
 # the felt-force deviation's smoothing (s): the tyres' sideways spring rings at 105 rad/s
 # (plant/castor.py); 20 ms of moving mean takes it out of the push and the acceleration
 SMOOTH = 0.02
+
+
+def uneven_base(rng: np.random.Generator, spread: float = 0.3) -> CastorBase:
+    """A castor base whose every wheel's rolling friction (Coulomb and viscous, each drawn) is
+    ``1 -+ spread`` times the even one's (the omni base's unevenness)."""
+    d = CastorDrive()
+
+    def drawn(values):
+        return tuple(v * f for v, f in zip(values, rng.uniform(1.0 - spread, 1.0 + spread, 2)))
+    return CastorBase(drives=tuple(CastorDrive(drawn(d.coulomb), drawn(d.damping)) for _ in range(4)))
 
 
 def castor_nominal(base: CastorBase, wheels: WheelNominal | None = None) -> tuple[RobotParams, WheelNominal]:
@@ -210,4 +220,4 @@ def internal_force(run: DockedResponse, base: CastorBase, least: float = 1.0) ->
 
 
 __all__ = ["DirectionChange", "castor_config", "castor_nominal", "direction_change", "felt_deviation",
-           "felt_force_over_direction", "felt_once_moving", "internal_force", "let_go"]
+           "felt_force_over_direction", "felt_once_moving", "internal_force", "let_go", "uneven_base"]

@@ -76,7 +76,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import njit_inline, njit_kernel
-from ..kinematics import CastorGeometry, OmniGeometry
+from ..kinematics import CastorGeometry, OmniGeometry, drive_positions
 from ..params import (
     STANDARD_GRAVITY,
     TABLE_I,
@@ -332,13 +332,7 @@ class CastorBase:
     substeps: int = 10
 
     def __post_init__(self) -> None:
-        try:
-            positions = tuple((float(x), float(y)) for x, y in self.positions)
-        except (TypeError, ValueError):
-            raise ParameterError(field="positions", value=self.positions,
-                                 rule="must be pairs (x, y) in m, one per drive") from None
-        if not 1 <= len(positions) <= 8:
-            raise ParameterError(field="positions", value=self.positions, rule="must hold 1 to 8 drives")
+        positions = drive_positions(self.positions)
         drives = tuple(self.drives) or (CastorDrive(),) * len(positions)
         if len(drives) != len(positions) or not all(isinstance(d, CastorDrive) for d in drives):
             raise ParameterError(field="drives", value=self.drives,

@@ -19,9 +19,9 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..analysis.castor import (SMOOTH, castor_config, direction_change, felt_force_over_direction,
-                               felt_once_moving, internal_force, let_go)
+                               felt_once_moving, internal_force, let_go, uneven_base)
 from ..params import TABLE_IV
-from ..plant.castor import CastorBase, CastorDrive
+from ..plant.castor import CastorBase
 from ..sim.docked import simulate_docked
 from ..sim.operator import Operator
 from .section import Bound, Row, Section
@@ -45,14 +45,6 @@ def breakaway(base: CastorBase, direction: float, angles) -> float:
                           angles=angles).response
     moving = np.flatnonzero(np.hypot(run.velocity[:, 0], run.velocity[:, 1]) > 0.01)
     return float(np.hypot(*run.push[moving[0], :2])) if moving.size else math.inf
-
-
-def uneven_base(rng) -> CastorBase:
-    """Each wheel's rolling friction 0.7-1.3 times the even one's."""
-    d = CastorDrive()
-    return CastorBase(drives=tuple(CastorDrive(tuple(c * f for c, f in zip(d.coulomb, rng.uniform(0.7, 1.3, 2))),
-                                               tuple(c * f for c, f in zip(d.damping, rng.uniform(0.7, 1.3, 2))))
-                                   for _ in range(4)))
 
 
 def turn_figure(change) -> Figure:
