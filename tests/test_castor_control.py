@@ -241,3 +241,15 @@ def test_planar_friction_needs_the_impedance_law_on_x_and_y_with_one_level():
     uneven = RobotParams(AxisParams(18.0, 1.5, 5.0), AxisParams(18.0, 1.5, 4.0), TABLE_IV.phi)
     with pytest.raises(ParameterError, match="one desired Coulomb level"):
         ControllerConfig(desired=uneven, planar_friction=True)
+
+
+def test_the_castor_example_configures_this_controller():
+    # examples/castor.toml: the castor section and the per-wheel friction as the file spells them
+    from pathlib import Path
+
+    from ropod.config import load_setup
+
+    c = load_setup(Path(__file__).parent.parent / "examples" / "castor.toml").controller
+    assert same_base(c.geometry, GEOMETRY) and c.planar_friction
+    assert c.wheel_nominal.coulomb == pytest.approx((26.87 / 8,) * 8, rel=1e-3)
+    assert c.nominal.phi.mass == pytest.approx(BASE.inertia + 4 * BASE.pivot_inertia)

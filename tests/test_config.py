@@ -87,7 +87,12 @@ def test_the_schema_covers_every_controller_field():
     ({"accel_limit": 0.0}, "accel_limit", 0.0),
     ({"speed_fade": [1.3, 1.0]}, "speed_fade", None),                      # lower < upper (the controller's rule)
     ({"wheel_limits": {"max_force": math.inf}}, "wheel_limits.max_force", math.inf),
-    ({"wheel_nominal": {"coulomb": [1.0, 2.0]}}, "wheel_nominal.coulomb[2]", None),
+    ({"wheel_nominal": {"coulomb": [1.0, 2.0]}}, "wheel_nominal.coulomb", None),      # 3 wheels: 3 values
+    ({"castor": {}, "wheel_nominal": {"coulomb": [1.0, 2.0]}}, "wheel_nominal.coulomb", None),  # 8 wheels
+    ({"castor": {"positions_x": [0.1]}}, "castor.positions_y", None),
+    ({"castor": {"offset": 0.0}, "wheel_nominal": {"coulomb": 1.0}}, "castor.offset", 0.0),
+    ({"castor": {}}, "wheel_nominal", None),                               # a castor base's friction is per wheel
+    ({"castor": {}, "geometry": {}}, "castor", None),
     ({"encoders": {"seed": -1}}, "encoders.seed", -1),
     ({"runtime": {"deadline": 1.5}}, "runtime.deadline", 1.5),
     ({"compliant_axes": ["x", "z"]}, "compliant_axes[1]", "z"),

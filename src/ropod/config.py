@@ -32,7 +32,7 @@ from .control.gravity import SlopeCompensation
 from .control.mass_check import MassCheck
 from .control.standstill import StandstillAid
 from .control.wheel_nominal import WheelNominal
-from .kinematics import OmniGeometry
+from .kinematics import CastorGeometry, OmniGeometry
 from .plant.castor import Cart
 from .params import AXES, TABLE_III, TABLE_IV, AxisParams, ObserverParams, ParameterError, RobotParams
 from .plant.sensors import Encoders
@@ -76,6 +76,15 @@ Damping = Annotated[_real(ge=0.0, le=FORCE_MAX) | None,
 Coulomb = Annotated[_real(ge=0.0, le=FORCE_MAX) | None,
                     Field(description="Coulomb friction level, N (x, y) or N m (phi)")]
 NonNegative3 = Annotated[tuple[_real(ge=0.0), _real(ge=0.0), _real(ge=0.0)], BeforeValidator(_one_or_many)]
+
+
+def _listed(value):
+    """One number (for every wheel) as a list of one."""
+    return [value] if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+
+
+# one number for every wheel, or one per wheel (the count is the layout's: WheelNominal checks it)
+PerWheel = Annotated[list[_real(ge=0.0, le=FORCE_MAX)], Field(min_length=1, max_length=24), BeforeValidator(_listed)]
 Positive3 = Annotated[tuple[_real(gt=0.0), _real(gt=0.0), _real(gt=0.0)], BeforeValidator(_one_or_many)]
 Finite3 = Annotated[tuple[_real(), _real(), _real()], BeforeValidator(_one_or_many)]
 Fade = Annotated[tuple[_real(ge=0.0), _real(gt=0.0)] | None, BeforeValidator(_off)]
@@ -151,6 +160,32 @@ class Geometry(ConfigSection):
         return OmniGeometry(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
 
 
+class Castor(ConfigSection):
+    """Smart-wheel castor drives (body frame base_link, REP-103), in place of the omni-wheel ``geometry``:
+    pivots at (positions_x[j], positions_y[j]); default four at the corners of a 0.5 m square."""
+
+    positions_x: list[_real(ge=-100.0, le=100.0)] = Field(
+        [p[0] for p in CastorGeometry().positions], min_length=1, max_length=8, description="each pivot's x, m")
+    positions_y: list[_real(ge=-100.0, le=100.0)] = Field(
+        [p[1] for p in CastorGeometry().positions], min_length=1, max_length=8, description="each pivot's y, m")
+    distance: _real(gt=0.0, le=10.0) = Field(_default(CastorGeometry, "distance"),
+                                             description="between a drive's two wheels, m")
+    offset: _real(gt=0.0, le=10.0) = Field(_default(CastorGeometry, "offset"),
+                                           description="the wheels' axle behind the pivot axis, m")
+    wheel_radius: _real(gt=0.0, le=10.0) = Field(_default(CastorGeometry, "wheel_radius"), description="m")
+
+    def build(self) -> CastorGeometry:
+        if len(self.positions_x) != len(self.positions_y):
+            raise ParameterError(field="castor.positions_y", value=self.positions_y,
+                                 rule=f"must have one y per x ({len(self.positions_x)})")
+        try:
+            return CastorGeometry(tuple(zip(self.positions_x, self.positions_y)), self.distance, self.offset,
+                                  self.wheel_radius)
+        except ParameterError as err:
+            field = "positions_x, positions_y" if err.field == "positions" else err.field
+            raise ParameterError(field=f"castor.{field}", value=err.value, rule=err.rule) from None
+
+
 class Wheels(ConfigSection):
     """Actuation limits of each wheel motor (Section VII-B)."""
 
@@ -162,9 +197,20 @@ class Wheels(ConfigSection):
 class WheelModel(ConfigSection):
     """Nominal friction and damping per wheel (docs/theory.md, eq. W1), in place of the per-axis ones."""
 
-    coulomb: NonNegative3 = Field(description="Coulomb friction along each wheel's drive, N")
-    damping: NonNegative3 = Field((0.0, 0.0, 0.0), description="viscous damping along the drive, N s/m")
-    roller_damping: NonNegative3 = Field((0.0, 0.0, 0.0), description="viscous damping across the drive, N s/m")
+    coulomb: PerWheel = Field(description="Coulomb friction along each wheel's drive, N (one, or one per wheel)")
+    damping: PerWheel = Field([0.0], description="viscous damping along the drive, N s/m (one, or one per wheel)")
+    roller_damping: PerWheel = Field([0.0], description="viscous damping across the drive, N s/m (one, or one "
+                                                        "per wheel)")
+
+    def build(self, geometry) -> WheelNominal:
+        """The per-wheel nominal on ``geometry``; a count that is not the layout's names this section's field."""
+        values = self.model_dump()
+        for name in ("coulomb", "damping", "roller_damping"):
+            values[name] = values[name][0] if len(values[name]) == 1 else tuple(values[name])
+        try:
+            return WheelNominal(**values, geometry=geometry)
+        except ParameterError as err:
+            raise ParameterError(field=f"wheel_nominal.{err.field}", value=err.value, rule=err.rule) from None
     deadband: _real(gt=0.0) = Field(_default(WheelNominal, "deadband"), description="rim speed below which sign() is a ramp, m/s")
     release: Annotated[bool, Strict()] = Field(_default(WheelNominal, "release"), description="compensate a wheel at rest along the "
                                                                  "base's motion")
@@ -347,6 +393,7 @@ class ConfigFile(ConfigSection):
     real: Robot | None = Field(None, description="the real base, if known, for ropod check (all fields)")
     position_controller: PositionLoops | None = None
     geometry: Geometry | None = None
+    castor: Castor | None = Field(None, description="smart-wheel castor drives, in place of geometry")
     wheel_limits: Wheels | None = None
     wheel_nominal: WheelModel | None = None
     standstill: Standstill | None = None
@@ -417,13 +464,17 @@ def parse_setup(data: dict) -> Setup:
     kwargs["nominal"] = file.nominal.over(TABLE_III, "nominal")
     kwargs["desired"] = file.desired.over(TABLE_IV, "desired")
     real = file.real.over(None, "real") if file.real is not None else None
+    if file.geometry is not None and file.castor is not None:
+        raise ParameterError(field="castor", value="(given)", rule="a base has omni wheels (geometry) or castor "
+                                                                   "drives (castor), not both")
     if file.geometry is not None:
         kwargs["geometry"] = file.geometry.build()
+    if file.castor is not None:
+        kwargs["geometry"] = file.castor.build()
     if file.wheel_limits is not None:
         kwargs["wheel_limits"] = WheelLimits(**file.wheel_limits.model_dump())
     if file.wheel_nominal is not None:
-        kwargs["wheel_nominal"] = WheelNominal(**file.wheel_nominal.model_dump(),
-                                               geometry=kwargs.get("geometry", OmniGeometry()))
+        kwargs["wheel_nominal"] = file.wheel_nominal.build(kwargs.get("geometry", OmniGeometry()))
     if file.standstill is not None:
         kwargs["standstill"] = StandstillAid(**file.standstill.model_dump())
     if file.slope is not None:
