@@ -107,7 +107,8 @@ def test_felt_mass_and_friction_on_the_castor_base_are_table_iv(axis, start):
     desired = TABLE_IV.axis(axis)
     # the observer's 1 Hz lag adds to the felt mass (docs/theory.md: +1-2 % on the omni base);
     # 5 % is the criterion. Coulomb: within 10 % (measured +1.8 to +4.2 %). The damping is not
-    # asserted: its fit reads 1.1-1.3 N s/m for Table IV's 1.5 (docs/theory.md, "The castor base")
+    # asserted: its fit spreads over 0.09-2.3 N s/m for Table IV's 1.5 over castor starts
+    # (docs/theory.md, "The controller on the castor base")
     assert felt.mass == pytest.approx(desired.mass, rel=0.05)
     assert felt.coulomb == pytest.approx(desired.coulomb, rel=0.1)
     assert run.response.first_fault == Fault.NONE
