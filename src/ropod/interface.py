@@ -135,6 +135,12 @@ class WheelBase(Protocol):
     #
     # def set_brake(self, on: bool) -> None:
     #     """Engage (True) or release (False) the wheels' brake: on a slope the safe state is braked."""
+    #
+    # For a base on smart-wheel castor drives (``geometry`` a CastorGeometry; the runner needs it):
+    #
+    # def read_pivots(self) -> np.ndarray:
+    #     """The pivot encoders' angles of the current period (rad, one per drive, relative to the
+    #     base, 0 rolling along +x). Raises ``TimeoutError`` or ``OSError`` if they do not answer."""
 
 
 class CurrentDrive:
