@@ -1,7 +1,7 @@
 """Benchmark: the compliant controller on the smart-wheel castor base.
 
-One command, ``python benchmarks/castor.py`` (``--starts N`` castor starts per axis,
-100 by default; ``--json PATH`` to write the numbers). The base is
+One command, ``python benchmarks/castor.py`` (``--starts N`` castor starts per axis and
+``--bases N`` uneven bases, 100 each by default; ``--json PATH`` to write the numbers). The base is
 ``ropod.plant.castor.CastorBase()``: four drives (two 0.104 m wheels 0.0775 m apart, the
 axle 0.01 m behind a free pivot) at the corners of a 0.5 m square, Table I's mass and
 rolling friction shared by the eight wheels, wheel and pivot encoders of 8192 counts a
@@ -18,7 +18,7 @@ computed:
     and 2 s; the felt-force deviation (the push less what the desired felt base needs for
     the motion it makes): peak, and the time after the turn until it stays below 2 N.
     Targets <= 15 N, <= 0.5 s.
-(3) let go: 20 bases with each wheel's rolling friction 0.7-1.3 times the even one, a push
+(3) let go: ``--bases`` bases (100 by default) with each wheel's rolling friction 0.7-1.3 times the even one, a push
     in a random direction (80 N for 0.3 s to break the castors away, 12 N to 2.2 s, then
     none), from random castor angles and from castors along the push: at rest at the end,
     rotation per metre. Target at rest, <= 0.06 rad/m.
@@ -59,7 +59,7 @@ SEED = 21
 TARGET_FELT, TARGET_PEAK, TARGET_SETTLE = 0.05, 15.0, 0.5
 TARGET_ROTATION, TARGET_INTERNAL = 0.06, 0.10
 TURNS = (0.5, 1.0, 2.0)  # s
-N_BASES, SPREAD = 20, 0.3
+SPREAD = 0.3
 RAMP = 20.0  # N/s
 
 
@@ -93,10 +93,10 @@ def turn_rows(advance) -> list[dict]:
     return rows
 
 
-def let_go_rows(advance) -> list[dict]:
+def let_go_rows(n_bases: int, advance) -> list[dict]:
     rng = np.random.default_rng(SEED + 1)
     rows = []
-    for _ in range(N_BASES):
+    for _ in range(n_bases):
         base = uneven_base(rng, SPREAD)
         config = castor_config(base)
         direction = float(rng.uniform(-math.pi, math.pi))
@@ -129,6 +129,7 @@ def breakaway_rows(starts: int, advance) -> list[float]:
 
 
 def main(starts: int = typer.Option(100, "--starts", min=1, help="random castor starts per axis (felt walks)"),
+         bases: int = typer.Option(100, "--bases", min=1, help="random uneven bases (let go)"),
          json_path: Optional[Path] = typer.Option(None, "--json", help="write all numbers to this file")) -> None:
     if json_path is not None and not json_path.parent.is_dir():  # checked before the simulations
         raise typer.BadParameter(f"{json_path}: the folder {json_path.parent} does not exist", param_hint="--json")
@@ -139,8 +140,8 @@ def main(starts: int = typer.Option(100, "--starts", min=1, help="random castor 
         felt = felt_rows(starts, lambda: bar.advance(task))
         task = bar.add_task("direction changes", total=len(TURNS))
         turns = turn_rows(lambda: bar.advance(task))
-        task = bar.add_task("let go on uneven bases", total=N_BASES)
-        letgo = let_go_rows(lambda: bar.advance(task))
+        task = bar.add_task("let go on uneven bases", total=bases)
+        letgo = let_go_rows(bases, lambda: bar.advance(task))
         task = bar.add_task("breakaway from random castors", total=min(starts, 20))
         breakaway = breakaway_rows(min(starts, 20), lambda: bar.advance(task))
     table = Table(title=f"Felt dynamics from {starts} random castor starts per axis (Section VIII felt walk, fitted "
@@ -168,7 +169,7 @@ def main(starts: int = typer.Option(100, "--starts", min=1, help="random castor 
         table.add_row(f"{r['turn_s']:g}", f"{r['steady_N']:.2f}", f"{r['peak_N']:.1f} {verdict(r['peak_N'], TARGET_PEAK)}",
                       f"{r['settle_s']:.2f} {verdict(r['settle_s'], TARGET_SETTLE)}")
     console.print(table)
-    table = Table(title=f"Let go: {N_BASES} bases, wheels 1 -+ {SPREAD:g} uneven, a random push direction")
+    table = Table(title=f"Let go: {bases} bases, wheels 1 -+ {SPREAD:g} uneven, a random push direction")
     for col in ("castors from", "at rest", "rotation per metre rad/m (max, median)", "path m (min)",
                 "internal force max", "wheel force max N"):
         table.add_column(col, justify="right")

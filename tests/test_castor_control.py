@@ -254,3 +254,40 @@ def test_the_castor_example_configures_this_controller():
     assert same_base(c.geometry, GEOMETRY) and c.planar_friction
     assert c.wheel_nominal.coulomb == pytest.approx((26.87 / 8,) * 8, rel=1e-3)
     assert c.nominal.phi.mass == pytest.approx(BASE.inertia + 4 * BASE.pivot_inertia)
+
+
+def test_the_castor_base_over_the_loopback_is_walked_with_its_pivots():
+    # the simulated castor base in the loopback server's process, over UDP on the real clock: the
+    # pivots come with each sample, the runner walks it (asserting behaviour only: the walk's
+    # speed, no fault; timing belongs to benchmarks/runtime.py)
+    from ropod.runtime.loopback import LoopbackBase
+    from ropod.runtime.runner import Runner, RunnerConfig
+    from ropod.runtime.scenarios import factory
+
+    duration = 3.0
+    with LoopbackBase(factory("walk", duration, castor=GEOMETRY)) as base:
+        assert callable(base.read_pivots)
+        res = Runner(base, CompliantController(castor_config(BASE)), RunnerConfig(drive_timeout=0.2)).run(duration)
+        pivots = base.read_pivots()
+    assert res.first_fault == Fault.NONE, res.reason
+    v = res.record.truth_velocity[2000:2900, 0]
+    # the walk reaches 0.5 m/s at 1.5 s: the hand holds it within a few % (in-process 0.50)
+    assert np.nanmin(v) > 0.45 and np.nanmax(v) < 0.56
+    assert pivots.shape == (4,) and np.abs(pivots).max() < 0.05  # the castors trail along x
+
+
+def test_ropod_run_walks_the_castor_example_through_the_runtime():
+    import json
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    from ropod.cli import app
+    example = Path(__file__).parent.parent / "examples" / "castor.toml"
+    res = CliRunner().invoke(app, ["run", "--sim", "--config", str(example), "--duration", "3", "--no-live",
+                                   "--json"])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    # the walk's 0.5 m/s from 0.5 s (0.5 m/s^2): about 1 m along x by 3 s, no fault, no yaw
+    assert summary["first_fault"] == 0 and 0.8 < summary["true_final_x_m"] < 1.2
+    assert abs(summary["true_final_yaw_rad"]) < 0.01

@@ -81,6 +81,8 @@ ERROR_CASES = [
     (["run", "--sim", "--drop", "1.5"], ["--drop = 1.5", "< 1"]),
     (["run", "--sim", "--drop", "0.5"], ["drop = 0.5", "loopback"]),
     (["run", "--sim", "--scenario", "felt", "--duration", "3"], ["--duration = 3.0", ">= 35 s"]),
+    (["run", "--sim", "--config", "{e}/castor.toml", "--unevenness", "1.3,1,1"], ["--unevenness", "omni base"]),
+    (["run", "--sim", "--config", "{e}/castor.toml", "--wheel-model"], ["--wheel-model", "omni base"]),
     (["run", "--sim", "--unevenness", "1,x,1"], ["unevenness", "three numbers"]),
     (["simulate", "--axis", "z"], ["--axis", "'z'"]),
     (["simulate", "--duration", "abc"], ["--duration", "number"]),

@@ -916,6 +916,7 @@ def run_cmd(
     implementation of ropod.interface.WheelBase (docs/runtime.md).
     """
     from .control.controller import CompliantController
+    from .kinematics import CastorGeometry
     from .runtime.figures import felt_of_run, truth_summary
     from .runtime.runner import Runner, RunnerConfig
     from .runtime.scenarios import factory, world
@@ -951,6 +952,13 @@ def run_cmd(
         except ValueError:
             raise ParameterError(f"unevenness = {unevenness!r}: must be three numbers, e.g. 1.3,1,1") from None
         kwargs = {"noise_counts": noise_counts, "dt": config.dt, "unevenness": factors}
+        if isinstance(config.geometry, CastorGeometry):  # the config's castor drives: the world has them
+            if factors != (1.0, 1.0, 1.0) or wheel_model:
+                raise ParameterError(field="--unevenness" if factors != (1.0, 1.0, 1.0) else "--wheel-model",
+                                     value=unevenness if factors != (1.0, 1.0, 1.0) else True,
+                                     rule="is the omni base's (the config's [castor] drives take their "
+                                          "friction per wheel from [wheel_nominal])")
+            kwargs = {"noise_counts": noise_counts, "dt": config.dt, "castor": config.geometry}
         make = factory(scenario, duration, **kwargs)
         probe = world(scenario, duration, **kwargs)
         if wheel_model:  # identified through the drive protocol, as on a robot
@@ -1019,7 +1027,10 @@ def run_cmd(
     if scenario == "felt" and result.first_fault:
         summary["felt"] = "not fitted: the run ended in the safe state"
     elif scenario == "felt":
-        run = felt_of_run(q, probe.params.equivalent_decoupled().x, config.nominal.x, config.desired.x)
+        if isinstance(config.geometry, CastorGeometry):  # castors along x: every wheel rolls; its friction per wheel
+            run = felt_of_run(q, probe.plant.base.along_castors(), config.nominal_axes.x, config.desired.x)
+        else:
+            run = felt_of_run(q, probe.params.equivalent_decoupled().x, config.nominal.x, config.desired.x)
         summary.update({"felt_mass_x_kg": run.felt.mass, "felt_damping_x_N_s_per_m": run.felt.damping,
                         "felt_coulomb_x_N": run.felt.coulomb, "expected_mass_x_kg": run.expected.mass})
     if mcap_path:

@@ -79,6 +79,7 @@ from .._jit import njit_inline, njit_kernel
 from ..kinematics import CastorGeometry, OmniGeometry, drive_positions
 from ..params import (
     STANDARD_GRAVITY,
+    AxisParams,
     TABLE_I,
     ParameterError,
     check_finite,
@@ -344,6 +345,12 @@ class CastorBase:
                      "grip", "friction_ramp"):
             check_positive(name, getattr(self, name))
         _check_substeps(self.substeps)
+
+    def along_castors(self) -> AxisParams:
+        """The base pushed along its castors, as one axis: its mass, its wheels' summed viscous and
+        Coulomb rolling friction (kg, N s/m, N): what eq. (1) describes when every wheel rolls."""
+        return AxisParams(self.mass, sum(sum(d.damping) for d in self.drives),
+                          sum(sum(d.coulomb) for d in self.drives))
 
     @property
     def geometry(self) -> CastorGeometry:

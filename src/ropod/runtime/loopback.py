@@ -41,8 +41,9 @@ kind    client -> server             server -> client
                                      t (s) + n d wheel angles (rad) + (with an
                                      IMU only) 4 d IMU reading of the tick:
                                      accelerometer x, y, z (m/s^2), gyro z
-                                     (rad/s) + 9 d true push, twist, world
-                                     pose (simulation only)
+                                     (rad/s) + (castor drives only) N d
+                                     pivot angles (rad) + 9 d true push,
+                                     twist, world pose (simulation only)
 ``W``   header + n d forces (N)      none (fire and forget)
 ``B``   header + ``<B`` brake: 0     header (ack); only with a brake (to a
         releases, any other value    server without one ``B`` is an unknown
@@ -56,7 +57,9 @@ kind    client -> server             server -> client
 ======  ===========================  =========================================
 
 **Optional parts.** The server tells the client at start-up whether its base
-has an IMU (``read_imu``) and a brake (``set_brake``); :class:`LoopbackBase`
+has an IMU (``read_imu``), a brake (``set_brake``) and castor pivots
+(``read_pivots``: a :class:`ropod.sim.castor_base.SmartWheelBase`, whose pivot
+angles come in ``S`` with the wheel angles of the same tick); :class:`LoopbackBase`
 has them exactly then, so the runner's ``callable(getattr(base, "read_imu",
 None))`` finds what the server's base has. The IMU needs no datagram of its
 own: the server computes the reading once per sample, at the tick the sample
@@ -98,6 +101,7 @@ import numpy as np
 
 from ..control.gravity import IMU_SAMPLE  # the reading S carries: accelerometer x, y, z (m/s^2), gyro z (rad/s)
 from ..params import ParameterError, check_positive
+from ..sim.castor_base import SmartWheelBase
 from ..sim.wheel_base import SimulatedWheelBase, Truth
 from . import realtime as realtime_mod
 from .child import wait_started
@@ -119,8 +123,8 @@ def newer(seq: int, last: int) -> bool:
     return 0 < ((seq - last) & 0xFFFFFFFF) < _SEQ_HALF
 
 
-def _sample_struct(n: int, imu: bool) -> struct.Struct:
-    return struct.Struct(f"<cxxxQIqd{n}d{IMU_SAMPLE if imu else 0}d9d")
+def _sample_struct(n: int, imu: bool, pivots: int = 0) -> struct.Struct:
+    return struct.Struct(f"<cxxxQIqd{n}d{IMU_SAMPLE if imu else 0}d{pivots}d9d")
 
 
 def _command_struct(n: int) -> struct.Struct:
@@ -142,7 +146,8 @@ class _Server:
         self.watchdog_ticks = int(math.ceil(watchdog / self.dt))
         self.has_imu = callable(getattr(base, "read_imu", None))
         self.has_brake = callable(getattr(base, "set_brake", None))
-        self.sample = _sample_struct(self.n, self.has_imu)
+        self.n_pivots = base.geometry.n_drives if callable(getattr(base, "read_pivots", None)) else 0
+        self.sample = _sample_struct(self.n, self.has_imu, self.n_pivots)
         self.command = _command_struct(self.n)
         self.sizes = {ord(k): _HEAD.size for k in "REDCQ"} | {ord("W"): self.command.size}
         if self.has_brake:
@@ -200,7 +205,8 @@ class _Server:
             t, angle = self.base.read()
             if self.has_imu and self.imu_tick != tick:  # once per sample: each reading draws noise
                 self.imu_tick, self.imu = tick, self.base.read_imu().tolist()
-            sock.sendto(self.sample.pack(b"S", session, seq, tick, t, *angle, *self.imu,
+            pivots = self.base.read_pivots().tolist() if self.n_pivots else ()
+            sock.sendto(self.sample.pack(b"S", session, seq, tick, t, *angle, *self.imu, *pivots,
                                          *self.base.truth_vector()), addr)
         elif kind == b"W":
             if self.held_seq is not None and not newer(seq, self.held_seq):
@@ -240,8 +246,8 @@ def serve(factory, conn, watchdog: float, drop: float, seed: int, session: int, 
           realtime_cpu: int | None = None, priority: int = 10) -> None:
     """Server process main: build the world, report the port, answer the peer until told to quit."""
     base = factory()
-    if not isinstance(base, SimulatedWheelBase):
-        conn.send(("error", f"factory() returned {base!r}, not a SimulatedWheelBase"))
+    if not isinstance(base, (SimulatedWheelBase, SmartWheelBase)):
+        conn.send(("error", f"factory() returned {base!r}, not a SimulatedWheelBase or SmartWheelBase"))
         return
     server = _Server(base, watchdog, drop, seed, session, (HOST, peer_port))
     # warm up the compiled kernels before the clock starts (a first call may compile)
@@ -254,7 +260,7 @@ def serve(factory, conn, watchdog: float, drop: float, seed: int, session: int, 
     buf = bytearray(_MAX_DATAGRAM)
     rt = realtime_mod.enter(realtime_cpu, priority)
     conn.send(("ready", sock.getsockname()[1], base.dt, base.geometry, server.has_imu, server.has_brake,
-               rt.describe()))
+               server.n_pivots, rt.describe()))
     parent = multiprocessing.parent_process()
     running = True
     while running:
@@ -279,8 +285,8 @@ def serve(factory, conn, watchdog: float, drop: float, seed: int, session: int, 
 class LoopbackBase:
     """:class:`ropod.interface.WheelBase` over UDP to a simulated base in a server process.
 
-    factory: picklable callable returning the :class:`SimulatedWheelBase` the
-    server runs. timeout: s a read waits for its reply (default dt / 2).
+    factory: picklable callable returning the :class:`SimulatedWheelBase` (or castor
+    :class:`~ropod.sim.castor_base.SmartWheelBase`) the server runs. timeout: s a read waits for its reply (default dt / 2).
     watchdog: s without a command after which the server's drives apply zero
     (default 20 ms). drop: fraction of read replies the server drops
     (seeded by ``seed``), for loss tests. realtime: the server pins itself to a
@@ -290,8 +296,8 @@ class LoopbackBase:
     this session, or a reply to an older read). Use as a context manager (or
     call close()).
 
-    ``read_imu`` and ``set_brake`` (the optional parts of the protocol) are
-    attributes exactly when the server's base has an IMU and a brake.
+    ``read_imu``, ``set_brake`` and ``read_pivots`` (the optional parts of the protocol) are
+    attributes exactly when the server's base has an IMU, a brake and castor pivots.
     """
 
     def __init__(self, factory, *, timeout: float | None = None, watchdog: float | None = None,
@@ -321,14 +327,18 @@ class LoopbackBase:
             self._proc.join(1.0)
             self._sock.close()
             raise ParameterError(f"loopback server: {msg[1]}")
-        _, port, self.dt, self.geometry, has_imu, has_brake, self.server_realtime = msg
+        _, port, self.dt, self.geometry, has_imu, has_brake, n_pivots, self.server_realtime = msg
         self.timeout = 0.5 * self.dt if timeout is None else check_positive("timeout", timeout)
         n = self.geometry.n_wheels
-        self._sample = _sample_struct(n, has_imu)
+        self._sample = _sample_struct(n, has_imu, n_pivots)
         self._n_imu = IMU_SAMPLE if has_imu else 0
+        self._n_pivots = n_pivots
         self._imu: tuple[float, ...] | None = None  # the IMU reading of the last sample
+        self._pivots: tuple[float, ...] | None = None  # the pivot angles of the last sample
         if has_imu:
             self.read_imu = self._read_imu
+        if n_pivots:
+            self.read_pivots = self._read_pivots
         if has_brake:
             self.set_brake = self._set_brake
         self._command = _command_struct(n)
@@ -392,9 +402,13 @@ class LoopbackBase:
         fields = self._sample.unpack_from(self._buf)
         n_w = self._angle.shape[0]
         angle = np.array(fields[5:5 + n_w])
+        at = 5 + n_w
         if self._n_imu:
-            self._imu = fields[5 + n_w:5 + n_w + self._n_imu]
-        rest = fields[5 + n_w + self._n_imu:]
+            self._imu = fields[at:at + self._n_imu]
+        at += self._n_imu
+        if self._n_pivots:
+            self._pivots = fields[at:at + self._n_pivots]
+        rest = fields[at + self._n_pivots:]
         self.truth = Truth(fields[4], np.full(3, np.nan), np.array(rest[3:6]), np.array(rest[6:9]),
                            np.array(rest[0:3]), np.full(n_w, np.nan))
         return fields[4], angle
@@ -415,6 +429,14 @@ class LoopbackBase:
         if self._imu is None:
             raise TimeoutError("loopback IMU: no sample has been read yet")
         return np.array(self._imu)
+
+    def _read_pivots(self) -> np.ndarray:
+        """The pivot encoders of the protocol (only where the server's base has castor drives): the
+        angles (rad, one per drive) that came with the last sample, a new array; ``TimeoutError``
+        before any sample."""
+        if self._pivots is None:
+            raise TimeoutError("loopback pivots: no sample has been read yet")
+        return np.array(self._pivots)
 
     def _set_brake(self, on: bool) -> None:
         """The brake of the protocol (only where the server's base has one): engage (True) or

@@ -12,9 +12,12 @@ from __future__ import annotations
 import functools
 
 from ..analysis.coupling import coupled_base
+from ..kinematics import CastorGeometry
 from ..analysis.felt import felt_walk
 from ..params import ParameterError, check_positive
 from ..sim.operator import Operator, walk
+from ..plant.castor import CastorBase
+from ..sim.castor_base import SmartWheelBase
 from ..sim.wheel_base import DEFAULT_ANGLE_RESOLUTION, SimulatedWheelBase
 
 SCENARIOS = {
@@ -35,12 +38,19 @@ def operator_for(name: str, duration: float) -> Operator:
 
 
 def world(name: str, duration: float, *, unevenness=(1.0, 1.0, 1.0), noise_counts: float = 0.0,
-          seed: int = 0, dt: float = 1e-3) -> SimulatedWheelBase:
+          seed: int = 0, dt: float = 1e-3, castor: CastorGeometry | None = None) -> SimulatedWheelBase | SmartWheelBase:
     """The simulated base of scenario ``name`` for a run of ``duration`` s.
 
-    noise_counts: encoder noise in counts (standard deviation, seeded).
+    noise_counts: encoder noise in counts (standard deviation, seeded). castor: a base on these
+    smart-wheel castor drives (:class:`ropod.sim.castor_base.SmartWheelBase` on a ``CastorBase``
+    of Table I's mass and rolling friction, pivots at 0) instead of the omni wheels
+    (``unevenness`` is the omni wheels').
     """
     check_positive("duration", duration)
+    if castor is not None:
+        base = CastorBase(positions=castor.positions, radius=castor.wheel_radius, distance=castor.distance,
+                          offset=castor.offset)
+        return SmartWheelBase(base, operator_for(name, duration), dt=dt, noise_counts=noise_counts, seed=seed)
     return SimulatedWheelBase(coupled_base(unevenness, dt=dt), operator_for(name, duration), dt=dt,
                               noise_std=noise_counts * DEFAULT_ANGLE_RESOLUTION, seed=seed)
 

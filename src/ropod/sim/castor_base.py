@@ -100,6 +100,11 @@ class SmartWheelBase:
     def disable(self) -> None:
         self._enabled = False
 
+    def truth_vector(self) -> list[float]:
+        """push, twist and world pose of :attr:`truth` as 9 floats (cheap, for a wire)."""
+        s = self.plant.state[0]
+        return [*self._push.tolist(), *s.twist.tolist(), *s.pose.tolist()]
+
     @property
     def truth(self) -> Truth:
         s = self.plant.state[0]
