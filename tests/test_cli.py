@@ -83,6 +83,7 @@ ERROR_CASES = [
     (["run", "--sim", "--scenario", "felt", "--duration", "3"], ["--duration = 3.0", ">= 35 s"]),
     (["run", "--sim", "--config", "{e}/castor.toml", "--unevenness", "1.3,1,1"], ["--unevenness", "omni base"]),
     (["run", "--sim", "--config", "{e}/castor.toml", "--wheel-model"], ["--wheel-model", "omni base"]),
+    (["simulate", "--config", "{e}/castor.toml"], ["config.geometry", "castor"]),
     (["run", "--sim", "--unevenness", "1,x,1"], ["unevenness", "three numbers"]),
     (["simulate", "--axis", "z"], ["--axis", "'z'"]),
     (["simulate", "--duration", "abc"], ["--duration", "number"]),

@@ -163,9 +163,9 @@ class CompliantController:
         accelerometer x, y, z (m/s^2) and gyro z (rad/s), ``base_link`` axes; without it,
         unused. pivots: on a castor base (``config.geometry`` a CastorGeometry), the pivot
         encoders' angles of this period (rad, one per drive); missing, of another count or
-        not finite: the safe state (``Fault.PIVOTS_INVALID``); elsewhere unused. The returned array is the controller's own output buffer, overwritten
-        by the next update (a real-time update allocates nothing): copy it to
-        keep it. A bool, string or complex time or position raises ParameterError.
+        not finite: the safe state (``Fault.PIVOTS_INVALID``); elsewhere unused. The
+        returned array is the controller's own output buffer, overwritten by the next
+        update (a real-time update allocates nothing): copy it to keep it. A bool, string or complex time or position raises ParameterError.
         """
         check_update_input(t, position)
         if not self.active:

@@ -58,6 +58,7 @@ from ..control.controller import CompliantController
 from ..control.faults import Fault
 from ..control.records import STATE, records
 from ..control.step import controller_step, kernel_structure
+from ..kinematics import CastorGeometry
 from ..params import ParameterError, RobotParams, check_positive
 from ..plant.decoupled import (
     PLANT,
@@ -269,11 +270,17 @@ def _plant_arrays(real, plant, friction, dt: float, initial_velocity):
 
 
 def _refuse_slope(config: ControllerConfig) -> None:
-    """The compiled closed loop has a level floor and no IMU: slope compensation there would do nothing."""
+    """The compiled closed loop has a level floor, no IMU and no castors: slope compensation there would
+    do nothing, and a castor controller's wheel rows would stand still."""
     if config.slope is not None:
         raise ParameterError(field="config.slope", value="(configured)",
                              rule="slope compensation needs a floor and an IMU: the compiled closed loop has "
                                   "neither; run it with ropod.sim.incline.simulate_on_floor")
+    if isinstance(config.wheel_geometry, CastorGeometry):
+        raise ParameterError(field="config.geometry", value="(castor drives)",
+                             rule="a castor controller follows its pivots, which this decoupled or omni-wheel "
+                                  "closed loop has not: run it on the castor base (ropod run --sim, or "
+                                  "ropod.sim.docked.simulate_docked with base=CastorBase())")
 
 
 def simulate(real: RobotParams | None, operator: Operator, duration: float,
