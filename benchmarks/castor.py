@@ -106,8 +106,9 @@ def let_go_rows(n_bases: int, advance) -> list[dict]:
             run = simulate_docked(None, translational_push(direction, breakaway=80.0, breakaway_time=0.3), 4.0,
                                   config, base=base, angles=a)
             internal = internal_force(run, base)
+            internal = internal[np.isfinite(internal)]  # the samples with forces (none: the base never started)
             rows.append({"start": start, "at_rest": m.at_rest, "rotation_per_metre": m.rotation_per_metre,
-                         "path_m": m.path_length, "internal_max": float(np.nanmax(internal)),
+                         "path_m": m.path_length, "internal_max": float(internal.max()) if internal.size else 0.0,
                          "wheel_force_max_N": float(np.abs(run.response.wheel_force).max())})
         advance()
     return rows
