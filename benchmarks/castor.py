@@ -27,6 +27,8 @@ computed:
 (5) the castors' breakaway: a push ramped at 20 N/s in a random direction from random castor
     angles, the push at which the base reaches 1 cm/s (the controller cannot help before the
     wheels turn; aligned castors break away at the wheels' summed rolling friction, 26.9 N).
+(6) the cost of one controller update on the castor base (the pivots read, the wheel rows
+    refreshed) against the omni base's default controller in the same run: p50, p99, ratio.
 
 The benchmark reports; it does not gate: the exit code is 0 unless it crashes.
 """
@@ -129,6 +131,44 @@ def breakaway_rows(starts: int, advance) -> list[float]:
     return out
 
 
+def update_cost(n: int = 20_000, warmup: int = 2_000) -> dict:
+    """(6) one ``CompliantController.update`` on the castor base (its pivots read, the wheel rows
+    refreshed) against the omni base's default controller, both on a recorded walk, timed call by
+    call in this run (ns; p50, p99 and their ratio)."""
+    from ropod.control import CompliantController, ControllerConfig
+    from ropod.sim.docked import DockedBase
+    from ropod.sim.operator import person_wrench, walk
+
+    person = walk("x", 0.5, hold=30.0)
+    base = DockedBase(None, BASE, angles=np.zeros(len(BASE.positions)))
+    base.enable()
+    recorder = CompliantController(castor_config(BASE))
+    recorder.activate()
+    t = np.arange(n + warmup) * 1e-3
+    scripted, target = person.sample(t)
+    hand, hand_state = person.kernel_params(), np.zeros(3)
+    samples = []
+    for k in range(len(t)):
+        tk, position = base.read()
+        samples.append((tk, position, base.pivots.copy()))
+        person_wrench(hand, hand_state, scripted[k], target[k], base.plant.state[0].twist, 1e-3, True, base.push)
+        base.write(recorder.update(tk, position, pivots=base.pivots))
+    out = {}
+    for name, controller, with_pivots in (("castor", CompliantController(castor_config(BASE)), True),
+                                          ("omni", CompliantController(ControllerConfig()), False)):
+        controller.activate()
+        ns = np.empty(len(samples))
+        clock = time.perf_counter_ns
+        for k, (tk, position, pivots) in enumerate(samples):
+            start = clock()
+            controller.update(tk, position, pivots=pivots if with_pivots else None)
+            ns[k] = clock() - start
+        out[name] = np.percentile(ns[warmup:], [50, 99])
+    return {"castor_p50_us": out["castor"][0] / 1e3, "castor_p99_us": out["castor"][1] / 1e3,
+            "omni_p50_us": out["omni"][0] / 1e3, "omni_p99_us": out["omni"][1] / 1e3,
+            "ratio_p50": out["castor"][0] / out["omni"][0], "ratio_p99": out["castor"][1] / out["omni"][1]}
+
+
 def main(starts: int = typer.Option(100, "--starts", min=1, help="random castor starts per axis (felt walks)"),
          bases: int = typer.Option(100, "--bases", min=1, help="random uneven bases (let go)"),
          json_path: Optional[Path] = typer.Option(None, "--json", help="write all numbers to this file")) -> None:
@@ -186,13 +226,18 @@ def main(starts: int = typer.Option(100, "--starts", min=1, help="random castor 
                       f"{100 * internal:.2f} % {verdict(internal, TARGET_INTERNAL)}",
                       f"{force:.1f} {verdict(force, MAX_WHEEL_FORCE)}")
     console.print(table)
+    cost = update_cost()
+    console.print(f"one controller update on the castor base (pivots read, wheel rows refreshed): p50 "
+                  f"{cost['castor_p50_us']:.2f} us, p99 {cost['castor_p99_us']:.2f} us; the omni base's default "
+                  f"controller in the same run {cost['omni_p50_us']:.2f} / {cost['omni_p99_us']:.2f} us (ratio "
+                  f"{cost['ratio_p50']:.2f} / {cost['ratio_p99']:.2f}); the 1 kHz period is 1000 us")
     b = np.array(breakaway)
     console.print(f"breakaway from random castor angles ({len(b)} pushes ramped at {RAMP:g} N/s): "
                   f"{b.min():.1f}..{b.max():.1f} N, median {np.median(b):.1f} N (castors along the push: 26.9 N)")
     console.print(f"wall time {time.perf_counter() - t0:.1f} s")
     if json_path is not None:
         json_path.write_text(json.dumps({"felt": felt, "direction_change": turns, "let_go": letgo,
-                                         "breakaway_N": breakaway}, indent=2))
+                                         "breakaway_N": breakaway, "update_cost": cost}, indent=2))
         console.print(f"wrote {json_path}")
 
 

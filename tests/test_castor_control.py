@@ -77,6 +77,13 @@ def test_the_controller_s_wheel_rows_and_damping_follow_the_pivots_it_reads():
     assert c.params[0]["damping_nominal"] == pytest.approx(np.diag(damping), abs=1e-12)
     assert c.params[0]["coulomb_nominal"] == pytest.approx(np.abs(J).T @ np.full(8, DRIVE.coulomb[0]), abs=1e-12)
     assert c.fault == Fault.NONE
+    # any sequence of four numbers: float32, read-only, a list (the compiled rows take one array type)
+    for k, other in enumerate((angles.astype(np.float32), np.array(angles[::-1]), list(angles))):
+        if isinstance(other, np.ndarray) and other.dtype == np.float64:
+            other.setflags(write=False)
+        c.update(0.001 * (k + 1), np.zeros(3), pivots=other)
+        assert c.wheels["twist_to_rim"] == pytest.approx(rows_by_hand(np.asarray(other, float)), abs=1e-6)
+    assert c.fault == Fault.NONE
 
 
 @pytest.mark.parametrize("pivots", [None, np.array([0.0, 0.0, np.nan, 0.0]), np.zeros(3), 1.0, "north"])

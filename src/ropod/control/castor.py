@@ -16,6 +16,8 @@ side of eq. (20).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .._jit import njit_kernel
@@ -27,7 +29,11 @@ def castor_wheels(W, P, positions, angles, distance, offset, damping, J, F):
     """Write the wheel records ``W`` (twist_to_rim, wrench_to_force) and (W1)'s body terms of the
     parameters ``P[0]`` (damping matrix ``J^T diag(damping) J``, its diagonal per axis, the per-axis
     power-equivalent Coulomb levels ``sum_j c_n,j |J_ji|``) for pivot ``angles`` (rad);
-    ``damping`` (N s/m) per wheel; ``J``, ``F`` (2N, 3) scratch. Allocates nothing."""
+    ``damping`` (N s/m) per wheel; ``J``, ``F`` (2N, 3) scratch. Allocates nothing. Returns False
+    (and writes nothing) if an angle is not finite."""
+    for j in range(angles.shape[0]):
+        if not math.isfinite(angles[j]):
+            return False
     castor_rows(positions, angles, distance, offset, J)
     least_norm_rows(J, F)
     n = J.shape[0]
@@ -47,6 +53,7 @@ def castor_wheels(W, P, positions, angles, distance, offset, damping, J, F):
                 acc += J[k, a] * damping[k] * J[k, b]
             p.damping_cross[a, b] = acc
         p.damping_nominal[a] = p.damping_cross[a, a]  # the law reads the diagonal per axis
+    return True
 
 
 class CastorRows:

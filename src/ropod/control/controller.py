@@ -79,6 +79,7 @@ class CompliantController:
         # found at the first update, not here: a simulation configures a controller for its records
         # and never calls update, so a cold start would compile this kernel for nothing
         self._update = self._first_update
+        self._castor_wheels = self._first_castor_wheels
         self.active = False
         self.fault = Fault.INACTIVE
 
@@ -224,16 +225,18 @@ class CompliantController:
     def _read_pivots(self, pivots) -> bool:
         """The wheels' rows at these pivot angles (control/castor.py); False if they cannot be read."""
         c = self._castor
-        try:
-            if len(pivots) != c.n_drives:
+        angles = pivots
+        if (angles.__class__ is not np.ndarray or angles.dtype != np.float64 or angles.shape != c.angles.shape
+                or not (angles.flags.c_contiguous and angles.flags.writeable)):  # the compiled rows' type
+            try:
+                if len(pivots) != c.n_drives:
+                    return False
+                c.angles[:] = pivots
+            except (TypeError, ValueError):
                 return False
-            c.angles[:] = pivots
-        except (TypeError, ValueError):
-            return False
-        if not np.isfinite(c.angles).all():
-            return False
-        castor_wheels(self.wheels, self.params, c.positions, c.angles, c.distance, c.offset, c.damping, c.J, c.F)
-        return True
+            angles = c.angles
+        return self._castor_wheels(self.wheels, self.params, c.positions, angles, c.distance, c.offset, c.damping,
+                                   c.J, c.F)
 
     def _mass_mismatch(self, t: float) -> None:
         """(C2) judged a mismatch: fall back to the configured base model (its axle dropped,
@@ -267,6 +270,12 @@ class CompliantController:
         one update before its first period (:mod:`ropod.runtime.runner` does)."""
         self._update = _compiled_update(self.params, self.kernel_state, self.wheels, self._io)
         return self._update(*args)
+
+    def _first_castor_wheels(self, *args):
+        """As :meth:`_first_update`, for the castor base's wheel rows (control/castor.py): numba's
+        dispatcher types the two record arrays on every call (about 10 us), the entry point not."""
+        self._castor_wheels = entry_point(castor_wheels, *args)
+        return self._castor_wheels(*args)
 
     def _first_gravity_update(self, *args):
         """As :meth:`_first_update`, for the slope estimate's kernel (control/gravity.py)."""
