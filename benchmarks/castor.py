@@ -47,14 +47,11 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
-from ropod.analysis.castor import (castor_config, direction_change, felt_once_moving, internal_force, let_go,
-                                   uneven_base)
-from ropod.analysis.coupling import translational_push
+from ropod.analysis.castor import (breakaway, castor_config, direction_change, felt_once_moving, internal_force,
+                                   let_go, uneven_base)
 from ropod.control.allocation import MAX_WHEEL_FORCE
 from ropod.params import TABLE_IV, ParameterError
 from ropod.plant.castor import CastorBase
-from ropod.sim.docked import simulate_docked
-from ropod.sim.operator import Operator
 
 BASE = CastorBase()
 SEED = 21
@@ -104,9 +101,7 @@ def let_go_rows(n_bases: int, advance) -> list[dict]:
         direction = float(rng.uniform(-math.pi, math.pi))
         angles = rng.uniform(-math.pi, math.pi, len(base.positions))
         for start, a in (("random", angles), ("along the push", np.full(len(base.positions), direction))):
-            m = let_go(base, config, direction, a)
-            run = simulate_docked(None, translational_push(direction, breakaway=80.0, breakaway_time=0.3), 4.0,
-                                  config, base=base, angles=a)
+            m, run = let_go(base, config, direction, a)
             internal = internal_force(run, base)
             internal = internal[np.isfinite(internal)]  # the samples with forces (none: the base never started)
             rows.append({"start": start, "at_rest": m.at_rest, "rotation_per_metre": m.rotation_per_metre,
@@ -118,15 +113,10 @@ def let_go_rows(n_bases: int, advance) -> list[dict]:
 
 def breakaway_rows(starts: int, advance) -> list[float]:
     rng = np.random.default_rng(SEED + 2)
-    config = castor_config(BASE)
     out = []
     for _ in range(starts):
         direction = float(rng.uniform(-math.pi, math.pi))
-        u = np.array([math.cos(direction), math.sin(direction), 0.0])
-        run = simulate_docked(None, Operator(push=lambda t: np.outer(RAMP * t, u)), 6.0, config, base=BASE,
-                              angles=rng.uniform(-math.pi, math.pi, len(BASE.positions))).response
-        moving = np.flatnonzero(np.hypot(run.velocity[:, 0], run.velocity[:, 1]) > 0.01)
-        out.append(float(np.hypot(*run.push[moving[0], :2])) if moving.size else math.inf)
+        out.append(breakaway(BASE, direction, rng.uniform(-math.pi, math.pi, len(BASE.positions)), rate=RAMP))
         advance()
     return out
 

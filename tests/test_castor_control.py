@@ -128,7 +128,7 @@ def test_uneven_wheels_followed_by_the_castor_jacobian_do_not_turn_the_pushed_ba
     # against: the omni base's let-go criterion, at rest and <= 0.06 rad per metre (0.000-0.001
     # measured on 20 such bases, benchmarks/castor.py)
     base = uneven_base(np.random.default_rng(seed))
-    m = let_go(base, castor_config(base), direction, np.full(4, direction))
+    m, _ = let_go(base, castor_config(base), direction, np.full(4, direction))
     assert m.at_rest and m.path_length > 1.0
     assert m.rotation_per_metre <= 0.06
 
@@ -139,7 +139,7 @@ def test_from_random_castor_angles_the_pushed_base_still_comes_to_rest(seed):
     # metre measured, the open point); it must still stop when the hand lets go, and never fault
     rng = np.random.default_rng(seed)
     base = uneven_base(rng)
-    m = let_go(base, castor_config(base), float(rng.uniform(-math.pi, math.pi)), rng.uniform(-math.pi, math.pi, 4))
+    m, _ = let_go(base, castor_config(base), float(rng.uniform(-math.pi, math.pi)), rng.uniform(-math.pi, math.pi, 4))
     assert m.at_rest and m.fault == "ok"
 
 

@@ -73,10 +73,8 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 class _WheelMatrices:
     """The matrices and maps of a wheel layout, from its Jacobian ``J = _jacobian()`` (n, 3):
-    rim speeds (m/s) per body twist. Read-only numpy arrays; the layout is frozen."""
-
-    def _jacobian(self) -> np.ndarray:  # pragma: no cover - every layout defines it
-        raise NotImplementedError
+    rim speeds (m/s) per body twist, which each layout defines. Read-only numpy arrays; the
+    layout is frozen."""
 
     @property
     def n_wheels(self) -> int:
@@ -433,7 +431,6 @@ class CastorGeometry(_WheelMatrices):
     def at(self, angles) -> "CastorGeometry":
         """The same drives at pivot angles ``angles`` (rad)."""
         return CastorGeometry(self.positions, self.distance, self.offset, self.wheel_radius, tuple(angles))
-
 
 
 class CastorOdometry:

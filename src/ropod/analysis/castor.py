@@ -195,13 +195,26 @@ def felt_force_over_direction(base: CastorBase, config: ControllerConfig, direct
 
 
 def let_go(base: CastorBase, config: ControllerConfig, direction: float, angles, *, breakaway: float = 80.0,
-           force: float = 12.0, duration: float = 8.0) -> CouplingMetrics:
+           force: float = 12.0, duration: float = 8.0) -> tuple[CouplingMetrics, DockedResponse]:
     """A push along ``direction`` (rad, body frame): ``breakaway`` N for 0.3 s (more than the castors'
-    breakaway from any start, 42-66 N measured), then ``force`` N to 2.2 s, then none; from pivot
-    ``angles``; :func:`ropod.analysis.coupling.measure` of the run (rest at its end, rotation per
-    metre)."""
+    breakaway from most starts, 31-87 N measured), then ``force`` N to 2.2 s, then none; from pivot
+    ``angles``. Returns :func:`ropod.analysis.coupling.measure` of the run (rest at its end, rotation
+    per metre) and the run."""
     operator = translational_push(direction, force=force, breakaway=breakaway, breakaway_time=0.3)
-    return measure(simulate_docked(None, operator, duration, config, base=base, angles=angles).response)
+    run = simulate_docked(None, operator, duration, config, base=base, angles=angles)
+    return measure(run.response), run
+
+
+def breakaway(base: CastorBase, direction: float, angles, *, rate: float = 20.0, speed: float = 0.01,
+              duration: float = 6.0) -> float:
+    """The push (N) at which a push ramped at ``rate`` N/s along ``direction`` (rad, body frame) gets
+    the base to ``speed`` m/s from pivot ``angles`` (rad), under :func:`castor_config`; inf if it does
+    not within ``duration`` s."""
+    u = np.array([math.cos(direction), math.sin(direction), 0.0])
+    run = simulate_docked(None, Operator(push=lambda t: np.outer(rate * t, u)), duration, castor_config(base),
+                          base=base, angles=angles).response
+    moving = np.flatnonzero(np.hypot(run.velocity[:, 0], run.velocity[:, 1]) > speed)
+    return float(np.hypot(*run.push[moving[0], :2])) if moving.size else math.inf
 
 
 def internal_force(run: DockedResponse, base: CastorBase, least: float = 1.0) -> np.ndarray:
@@ -219,5 +232,5 @@ def internal_force(run: DockedResponse, base: CastorBase, least: float = 1.0) ->
     return out
 
 
-__all__ = ["DirectionChange", "castor_config", "castor_nominal", "direction_change", "felt_deviation",
+__all__ = ["DirectionChange", "breakaway", "castor_config", "castor_nominal", "direction_change", "felt_deviation",
            "felt_force_over_direction", "felt_once_moving", "internal_force", "let_go", "uneven_base"]

@@ -166,7 +166,8 @@ class CompliantController:
         encoders' angles of this period (rad, one per drive); missing, of another count or
         not finite: the safe state (``Fault.PIVOTS_INVALID``); elsewhere unused. The
         returned array is the controller's own output buffer, overwritten by the next
-        update (a real-time update allocates nothing): copy it to keep it. A bool, string or complex time or position raises ParameterError.
+        update (a real-time update allocates nothing): copy it to keep it. A bool, string
+        or complex time or position raises ParameterError.
         """
         check_update_input(t, position)
         if not self.active:

@@ -18,12 +18,10 @@ import math
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..analysis.castor import (SMOOTH, castor_config, direction_change, felt_force_over_direction,
+from ..analysis.castor import (SMOOTH, breakaway, castor_config, direction_change, felt_force_over_direction,
                                felt_once_moving, internal_force, let_go, uneven_base)
 from ..params import TABLE_IV
 from ..plant.castor import CastorBase
-from ..sim.docked import simulate_docked
-from ..sim.operator import Operator
 from .section import Bound, Row, Section
 
 FELT = 0.05        # relative felt-mass error
@@ -35,16 +33,6 @@ RAMP = 20.0        # N/s, the breakaway pushes
 SPEED = 0.5        # m/s, the felt push over direction
 N_DIRECTIONS = 8
 SEED = 21
-
-
-def breakaway(base: CastorBase, direction: float, angles) -> float:
-    """The push (N) at which a push ramped at :data:`RAMP` N/s along ``direction`` (rad) gets the base
-    to 1 cm/s from pivot ``angles``; inf if it does not within 6 s."""
-    u = np.array([math.cos(direction), math.sin(direction), 0.0])
-    run = simulate_docked(None, Operator(push=lambda t: np.outer(RAMP * t, u)), 6.0, castor_config(base), base=base,
-                          angles=angles).response
-    moving = np.flatnonzero(np.hypot(run.velocity[:, 0], run.velocity[:, 1]) > 0.01)
-    return float(np.hypot(*run.push[moving[0], :2])) if moving.size else math.inf
 
 
 def turn_figure(change) -> Figure:
@@ -97,8 +85,8 @@ def castor_section() -> Section:
     felt = {axis: felt_once_moving(base, axis, starts[i], castor_config(base, safety=axis != "phi"))[0]
             for i, axis in enumerate(("x", "y", "phi"))}
     error = {axis: felt[axis].mass / TABLE_IV.axis(axis).mass - 1.0 for axis in felt}
-    along_push = breakaway(base, 0.4, np.full(4, 0.4))
-    across_push = breakaway(base, 0.4, np.full(4, 0.4 + 0.5 * math.pi))
+    along_push = breakaway(base, 0.4, np.full(4, 0.4), rate=RAMP)
+    across_push = breakaway(base, 0.4, np.full(4, 0.4 + 0.5 * math.pi), rate=RAMP)
     directions = np.arange(N_DIRECTIONS) * 2.0 * math.pi / N_DIRECTIONS + 0.3
     config = castor_config(base)
     along = felt_force_over_direction(base, config, directions, speed=SPEED, turned=0.0, duration=4.0)
@@ -107,8 +95,8 @@ def castor_section() -> Section:
     spread = float((along.max() - along.min()) / desired)
     uneven = uneven_base(rng)
     direction = float(rng.uniform(-math.pi, math.pi))
-    aligned = let_go(uneven, castor_config(uneven), direction, np.full(4, direction))
-    random_start = let_go(uneven, castor_config(uneven), direction, rng.uniform(-math.pi, math.pi, 4))
+    aligned, _ = let_go(uneven, castor_config(uneven), direction, np.full(4, direction))
+    random_start, _ = let_go(uneven, castor_config(uneven), direction, rng.uniform(-math.pi, math.pi, 4))
     change = direction_change(base, config, speed=SPEED, turn=1.0)
     internal = float(np.nanmax(internal_force(change.run, base)))
     rows = [

@@ -125,8 +125,9 @@ class DockedBase:
     angles of the period (rad, same resolution and noise), which the controller takes.
     ``write(force)`` applies the body wrench (N, N, N m) through the wheel forces
     ``J (J^T J)^-1 F`` and the person's :attr:`push` (a body wrench about the base's centre,
-    simulator-only) for one period. ``angles``: the castors' pivot angles at the start (rad). :meth:`undock` takes the cart off (the base
-    goes on alone in the same state); :attr:`plant` is the true state, for tests and records.
+    simulator-only) for one period. ``angles``: the castors' pivot angles at the start (rad).
+    :meth:`undock` takes the cart off (the base goes on alone in the same state); :attr:`plant`
+    is the true state, for tests and records.
     """
 
     def __init__(self, cart: Cart | None, base: OmniWheels | CastorBase | None = None, dt: float = 1e-3, *,
