@@ -28,6 +28,15 @@ verdict computed:
     and the peak speed after. Targets <= 0.5 s, <= 1.25 m/s. And the same carts
     docked, walked at 0.8, -0.6, 0.5, -1.0 m/s: false fallbacks. Target none.
 
+(5) the undeclared cart: the axle probe (``AxleProbe``) on the base's own model, no axle
+    declared; twenty random carts (20-300 kg, axle 0.3-0.8 m, centre of mass up to 0.3 m
+    behind), each walked by a person at 0.5 m/s in a random direction from 0.5 s: the time
+    from the push's start to the axle found (target <= 2 s in 20 of 20), the line found
+    against the cart's, the commanded-force step at the switch (the period before it to the
+    two after; <= 5 N) and the force into the axle from 0.5 s after it; and twenty walks of
+    the base alone in random directions: false findings (target none), the least judged ratio
+    and the longest run below the threshold (a finding at ``persist``).
+
 The benchmark reports; it does not gate: the exit code is 0 unless it crashes.
 """
 
@@ -47,13 +56,14 @@ from rich.table import Table
 
 from ropod.analysis.felt import felt_walk, felt_walk_least_duration, fit_felt_run
 from ropod.control import ControllerConfig
+from ropod.control.axle_probe import AxleProbe
 from ropod.control.mass_check import MassCheck
 from ropod.identify.procedures import proportional_desired
 from ropod.params import TABLE_I, TABLE_IV, ParameterError
 from ropod.plant.castor import OmniWheels
 from ropod.plant.omni import fit_wheels
 from ropod.sim.docked import pair_model, simulate_docked, slab_cart
-from ropod.sim.operator import held_wrench, walk
+from ropod.sim.operator import Operator, held_wrench, walk
 
 BASE = OmniWheels()
 OWN = fit_wheels(TABLE_I.value).equivalent  # the base's own model: the mass check's fallback
@@ -67,6 +77,11 @@ TARGET_PEAK = 1.25             # m/s
 UNDOCK = 2.5                   # s
 WALKS = (0.8, -0.6, 0.5, -1.0)  # m/s, docked walks for false fallbacks
 UNDOCK_WALKS = (0.8, -0.6)      # m/s
+TARGET_FOUND = 2.0              # s from the push's start
+TARGET_STEP = 5.0               # N, the switch's largest commanded-force step
+PROBE_RUNS = 20                 # random carts, and walks without one
+PROBE_SPEED = 0.5               # m/s, the person's walk
+PUSH_START = 0.5                # s
 
 
 def verdict(value: float, target: float) -> str:
@@ -146,6 +161,49 @@ def undock_rows(advance) -> tuple[list[dict], list[dict]]:
     return undocks, falses
 
 
+def _walk_towards(direction: float) -> Operator:
+    """A person's hand walking the base to PROBE_SPEED along ``direction`` (rad, body frame) over 1 s."""
+    d = np.array([math.cos(direction), math.sin(direction), 0.0])
+    return Operator(target_velocity=lambda t: np.outer(np.clip((t - PUSH_START) / 1.0, 0.0, 1.0) * PROBE_SPEED, d))
+
+
+def probe_rows(advance, draw: int = 20) -> tuple[list[dict], list[dict]]:
+    """(5) the axle probe on random carts and on the base alone."""
+    config = ControllerConfig(nominal=OWN, axle_probe=AxleProbe())
+    rng = np.random.default_rng(draw)
+    carts, alone = [], []
+    for seed in range(PROBE_RUNS):
+        mass, axle = float(rng.uniform(20, 300)), float(rng.uniform(0.3, 0.8))
+        com = (float(rng.uniform(-0.3, 0.0)), float(rng.uniform(-0.05, 0.05)))
+        direction = float(rng.uniform(0.0, 2.0 * math.pi))
+        run = simulate_docked(slab_cart(mass, axle, com), _walk_towards(direction), 3.5, config, noise_counts=0.5,
+                              seed=seed)
+        row = {"mass_kg": mass, "axle_m": axle, "com_m": com, "direction_deg": math.degrees(direction),
+               "found_s": run.axle_time - PUSH_START, "centre_error_m": math.nan, "heading_error_rad": math.nan,
+               "switch_step_N": math.nan, "held_after_N": math.nan,
+               "held_undeclared_N": rms(run.held), "slid": bool(run.sliding.any())}
+        if run.found_axle is not None:
+            k = int(round(run.axle_time / config.dt))
+            found = run.found_axle
+            # the line's point nearest the base's centre, against the cart's axle line x = -axle
+            row["centre_error_m"] = float(math.hypot(found.centre[0] + axle, found.centre[1]))
+            row["heading_error_rad"] = float(abs(math.asin(math.sin(found.heading))))
+            # the switch's own step: the wrench of the period before it to the two after
+            row["switch_step_N"] = float(np.abs(np.diff(run.response.force[k - 1:k + 2, :2], axis=0)).max())
+            row["held_after_N"] = rms(run.held[k + 500:]) if k + 500 < len(run.held) else math.nan
+        carts.append(row)
+        advance()
+    for seed in range(PROBE_RUNS):
+        direction = float(rng.uniform(0.0, 2.0 * math.pi))
+        run = simulate_docked(None, _walk_towards(direction), 3.5, config, noise_counts=0.5, seed=100 + seed)
+        judged = run.probe_ratio[np.isfinite(run.probe_ratio)]
+        alone.append({"direction_deg": math.degrees(direction), "found_s": run.axle_time,
+                      "least_ratio": float(judged.min()) if judged.size else math.nan,
+                      "judged_s": judged.size * config.dt, "longest_low_s": float(run.probe_run.max())})
+        advance()
+    return carts, alone
+
+
 def main(json_path: Optional[Path] = typer.Option(None, "--json", help="write all numbers to this file")) -> None:
     if json_path is not None and not json_path.parent.is_dir():  # checked before the simulations
         raise typer.BadParameter(f"{json_path}: the folder {json_path.parent} does not exist", param_hint="--json")
@@ -165,6 +223,8 @@ def main(json_path: Optional[Path] = typer.Option(None, "--json", help="write al
             bar.advance(task)
         task = bar.add_task("undocking and docked walks", total=len(undock_carts()) * (len(WALKS) + len(UNDOCK_WALKS)))
         undocks, falses = undock_rows(lambda: bar.advance(task))
+        task = bar.add_task("the axle probe: random carts and the base alone", total=2 * PROBE_RUNS)
+        probed, alone = probe_rows(lambda: bar.advance(task))
     table = Table(title="Force into the blocked direction (N RMS, the axle's tyres under the drives' wrench)")
     for col in ("cart kg", "axle m", "along undeclared", "along declared", "turned undeclared", "turned declared",
                 "60 N: directions slid"):
@@ -209,9 +269,34 @@ def main(json_path: Optional[Path] = typer.Option(None, "--json", help="write al
     console.print(f"false fallbacks docked: {len(false)} of {len(falses)} walks {verdict(len(false), 0)}"
                   + "".join(f"; {r['mass_kg']:.0f} kg at {r['walk_m_s']:g} m/s, at {r['fallback_s']:.2f} s"
                             for r in false))
+    table = Table(title="Undeclared carts: the axle probe on the base's own model, walked at "
+                        f"{PROBE_SPEED:g} m/s from {PUSH_START:g} s")
+    for col in ("cart kg", "axle m", "walk deg", "found after s", "line error m", "heading error rad",
+                "switch step N", "into the axle after N RMS", "undeclared, whole run N RMS"):
+        table.add_column(col, justify="right")
+    for r in probed:
+        found = r["found_s"]
+        table.add_row(f"{r['mass_kg']:.0f}", f"{r['axle_m']:.2f}", f"{r['direction_deg']:.0f}",
+                      f"{found:.2f} {verdict(found, TARGET_FOUND)}" if math.isfinite(found) else "not found FAIL",
+                      f"{r['centre_error_m']:.3f}", f"{r['heading_error_rad']:.3f}",
+                      f"{r['switch_step_N']:.2f} {verdict(r['switch_step_N'], TARGET_STEP)}"
+                      if math.isfinite(r["switch_step_N"]) else "-",
+                      f"{r['held_after_N']:.2f}", f"{r['held_undeclared_N']:.2f}")
+    console.print(table)
+    found = sum(math.isfinite(r["found_s"]) and r["found_s"] <= TARGET_FOUND for r in probed)
+    false = [r for r in alone if math.isfinite(r["found_s"])]
+    least = min((r["least_ratio"] for r in alone if math.isfinite(r["least_ratio"])), default=math.nan)
+    probe = AxleProbe()
+    console.print(f"undeclared carts found within {TARGET_FOUND:g} s of the push: {found} of {len(probed)} "
+                  f"{verdict(len(probed) - found, 0)}; the base alone: {len(false)} false findings of {len(alone)} "
+                  f"walks {verdict(len(false), 0)}, least judged ratio {least:.3f} (threshold {probe.ratio:g}), "
+                  f"longest run below it {max(r['longest_low_s'] for r in alone):.3f} s (a finding at "
+                  f"{probe.persist:g} s), {sum(r['judged_s'] == 0 for r in alone)} walks never judged (a wheel of "
+                  f"the base at rest)")
     console.print(f"wall time {time.perf_counter() - t0:.1f} s")
     if json_path is not None:
-        json_path.write_text(json.dumps({"axle": axles, "felt": felt, "undock": undocks, "docked_walks": falses},
+        json_path.write_text(json.dumps({"axle": axles, "felt": felt, "undock": undocks, "docked_walks": falses,
+                                         "probe_carts": probed, "probe_alone": alone},
                                         indent=2))
         console.print(f"wrote {json_path}")
 

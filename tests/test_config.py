@@ -99,6 +99,9 @@ def test_the_schema_covers_every_controller_field():
     ({"real": {"x": {"mass": 36.5}}}, "real.x.damping", None),
     ({"geometry": {"wheel_radius": -0.1}}, "geometry.wheel_radius", -0.1),
     ({"nominal": {"x": {"mas": 3.0}}}, "nominal.x.mas", 3.0),
+    ({"axle_probe": {"ratio": 1.5}}, "axle_probe.ratio", 1.5),
+    ({"axle_probe": {"frequencies_hz": [3.0, 3.0, 4.0]}}, "axle_probe.frequencies_hz", None),
+    ({"axle": {}, "axle_probe": {}}, "axle_probe", None),                  # a declared axle: nothing to find
 ])
 def test_error_names_the_field_path_value_and_rule(data, field, value):
     with pytest.raises(ParameterError) as err:

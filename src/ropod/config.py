@@ -29,6 +29,7 @@ from .control.allocation import WheelLimits
 from .control import LAWS, ControllerConfig
 from .control.constraint import FixedAxle
 from .control.gravity import SlopeCompensation
+from .control.axle_probe import AxleProbe
 from .control.mass_check import MassCheck
 from .control.standstill import StandstillAid
 from .control.wheel_nominal import WheelNominal
@@ -293,6 +294,41 @@ class MassCheckSection(ConfigSection):
     fallback: Robot | None = Field(None, description="the base's own model (default: none, the safe state)")
 
 
+Finite3 = tuple[_real(gt=0.0), _real(gt=0.0), _real(gt=0.0)]
+
+
+class AxleProbeSection(ConfigSection):
+    """The axle probe (docs/theory.md, "Docked carts"): with no ``[axle]`` declared, small sinusoids
+    in the wrench while the base moves, and the response they get, find a cart's fixed axle; the
+    controller then takes the axle found as declared."""
+
+    amplitude: Finite3 = Field(_default(AxleProbe, "amplitude"), description="of the sinusoids on x, y, phi: N, N, N m")
+    frequencies_hz: Finite3 = Field(_default(AxleProbe, "frequencies_hz"), description="one per axis, distinct, Hz")
+    highpass_hz: _real(gt=0.0) = Field(_default(AxleProbe, "highpass_hz"), description="of the lock-in, Hz")
+    forget_time: _real(gt=0.0) = Field(_default(AxleProbe, "forget_time"), description="of its averaging, s")
+    ratio: _real(gt=0.0, lt=1.0) = Field(_default(AxleProbe, "ratio"),
+                                         description="least over largest response below which a direction is "
+                                                     "blocked, 1")
+    persist: _real(gt=0.0) = Field(_default(AxleProbe, "persist"), description="below the ratio this long, s")
+    wander: _real(gt=0.0) = Field(_default(AxleProbe, "wander"),
+                                  description="the least responsive direction turning less meanwhile, rad")
+    wheel_wander: _real(gt=0.0) = Field(_default(AxleProbe, "wheel_wander"),
+                                        description="this near a slow wheel's own row: that wheel, rad")
+    rim_speed: _real(gt=0.0) = Field(_default(AxleProbe, "rim_speed"),
+                                     description="a rim's mean speed above its probe dither by this: it rolls, m/s")
+    mean_time: _real(gt=0.0) = Field(_default(AxleProbe, "mean_time"), description="low-pass of that mean speed, s")
+    settle: _real(gt=0.0) = Field(_default(AxleProbe, "settle"),
+                                  description="the same wheels rolling this long before it judges, s")
+    speed: _real(gt=0.0) = Field(_default(AxleProbe, "speed"), description="some rim faster: the probe runs, m/s")
+    ramp_time: _real(gt=0.0) = Field(_default(AxleProbe, "ramp_time"), description="its fade in and out, s")
+
+    def build(self) -> AxleProbe:
+        try:
+            return AxleProbe(**self.model_dump())
+        except ParameterError as err:
+            raise ParameterError(field=f"axle_probe.{err.field}", value=err.value, rule=err.rule) from None
+
+
 Points = list[Finite2]
 
 
@@ -400,6 +436,7 @@ class ConfigFile(ConfigSection):
     slope: Slope | None = None
     axle: Axle | None = None
     mass_check: MassCheckSection | None = None
+    axle_probe: AxleProbeSection | None = None
     cart: CartModel | None = Field(None, description="a cart docked on the simulated base (ropod simulate --cart)")
     encoders: EncoderModel = EncoderModel()
     runtime: Runtime = Runtime()
@@ -486,6 +523,8 @@ def parse_setup(data: dict) -> Setup:
         fallback = file.mass_check.fallback
         kwargs["mass_check"] = MassCheck(**check, fallback=None if fallback is None else
                                          fallback.over(TABLE_III, "mass_check.fallback"))
+    if file.axle_probe is not None:
+        kwargs["axle_probe"] = file.axle_probe.build()
     if file.position_controller is not None:
         default = ControllerConfig(nominal=kwargs["nominal"], desired=kwargs["desired"],
                                    law="off").position_controller

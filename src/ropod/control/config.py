@@ -34,6 +34,7 @@ from .admittance import PositionController
 from .allocation import WheelLimits
 from .assist import faded, wheel_ceiling_levels
 from .constraint import FixedAxle
+from .axle_probe import AxleProbe
 from .mass_check import MassCheck
 from .force_feedback import check_force_feedback_design
 from .gravity import SlopeCompensation
@@ -164,6 +165,11 @@ class ControllerConfig:
         the base's acceleration under the motors' fast wrench against the nominal mass; a
         base much lighter than its nominal (a cart lost from under a docked model) falls
         back to ``mass_check.fallback`` or enters the safe state. None (the default): none.
+    axle_probe: the axle probe (:class:`~ropod.control.axle_probe.AxleProbe`, C3), without a
+        declared ``axle``: while the base moves, small sinusoids in its wrench and the response
+        they get find a cart's fixed axle that nobody declared; the controller then takes the
+        axle found as declared (:class:`~ropod.control.CompliantController`). Needs the base's
+        ``geometry`` (it judges only while every wheel turns). None (the default): none.
     """
 
     nominal: RobotParams = TABLE_III
@@ -197,6 +203,7 @@ class ControllerConfig:
     slope: SlopeCompensation | None = None
     axle: FixedAxle | None = None
     mass_check: MassCheck | None = None
+    axle_probe: AxleProbe | None = None
 
     def __post_init__(self) -> None:
         check_positive("dt", self.dt)
@@ -275,6 +282,16 @@ class ControllerConfig:
             raise ParameterError(f"axle = {self.axle!r}: must be a FixedAxle or None")
         if self.mass_check is not None and not isinstance(self.mass_check, MassCheck):
             raise ParameterError(f"mass_check = {self.mass_check!r}: must be a MassCheck or None")
+        if self.axle_probe is not None:
+            if not isinstance(self.axle_probe, AxleProbe):
+                raise ParameterError(f"axle_probe = {self.axle_probe!r}: must be an AxleProbe or None")
+            if self.axle is not None:
+                raise ParameterError(field="axle_probe", value="given",
+                                     rule="must be None with a declared axle (there is no axle to find)")
+            if self.geometry is None:
+                raise ParameterError(field="axle_probe", value="given",
+                                     rule="needs the base's geometry (it judges while the wheels turn)")
+            self.axle_probe.check_for(self.dt)
         if not isinstance(self.wheel_limits, WheelLimits):
             raise ParameterError(f"wheel_limits = {self.wheel_limits!r}: must be WheelLimits")
         if self.law == "force-feedback":
@@ -383,6 +400,22 @@ class ControllerConfig:
             p["mass_check_speed"] = check.speed
             p["mass_check_persist"] = max(1, round(check.persist / self.dt))
             p["mass_check_moving"] = max(1, round(check.moving / self.dt))
+        if self.axle_probe is not None:
+            probe = self.axle_probe
+            p["axle_probe"] = True
+            p["probe_amplitude"] = probe.amplitude
+            p["probe_omega"] = 2.0 * math.pi * np.array(probe.frequencies_hz)
+            p["probe_hp"] = probe.highpass(self.dt)
+            p["probe_forget"] = math.exp(-self.dt / probe.forget_time)
+            p["probe_ramp"] = min(1.0, self.dt / probe.ramp_time)
+            p["probe_speed"], p["probe_rim_speed"] = probe.speed, probe.rim_speed
+            p["probe_vel_pole"] = math.exp(-self.dt / probe.mean_time)
+            p["probe_settle"] = max(1, round(probe.settle / self.dt))
+            p["probe_threshold"] = probe.ratio
+            p["probe_persist"] = max(1, round(probe.persist / self.dt))
+            p["probe_alignment"] = math.cos(probe.wander)
+            p["probe_wheel_alignment"] = math.cos(probe.wheel_wander)
+            p["mass_sqrt"] = np.sqrt([a.mass for a in self.nominal_axes])
         return P
 
     def _standstill_params(self, p) -> None:

@@ -27,6 +27,7 @@ from .castor import CastorRows, castor_wheels
 from .config import ControllerConfig
 from .faults import FAULT_REASONS, Fault
 from .gravity import IMU_SAMPLE, gravity_update, unheld_gravity
+from .axle_probe import axle_from_row
 from .records import MASS_CHECK_STATE, state_record
 from .step import controller_update, enter_safe_state
 
@@ -142,8 +143,11 @@ class CompliantController:
 
     def reset(self) -> None:
         self.kernel_state[:] = 0
+        self.kernel_state["probe_ratio"] = math.nan  # not judged yet
         self.mismatch_time = math.nan  # when the mass check judged a mismatch (s), NaN: never
         self.fell_back = False  # the mass check switched to its fallback model
+        self.axle_time = math.nan  # when the axle probe found a fixed axle (s), NaN: never
+        self.found_axle = None  # the FixedAxle it found, now the configuration's axle
         if self._slope is not None:  # the estimate restarts from the next reading
             self._slope[1][:] = 0
             self._slope[2][0].repeats = 0
@@ -221,6 +225,8 @@ class CompliantController:
             self._judge_hold()
         if self._mass_check and self.kernel_state[0]["mass_mismatch"]:
             self._mass_mismatch(t)
+        if self.config.axle_probe is not None and self.kernel_state[0]["axle_blocked"]:
+            self._axle_found(t)
         return self._out
 
     def _read_pivots(self, pivots) -> bool:
@@ -251,6 +257,13 @@ class CompliantController:
         for name in MASS_CHECK_STATE:
             self.kernel_state[name] = 0
         self.fell_back = True
+
+    def _axle_found(self, t: float) -> None:
+        """(C3) a blocked direction: from the next period on, the axle found is the declared one
+        (C1 on the nominal masses, bumplessly), the probe stops."""
+        self.axle_time = t
+        self.found_axle = axle_from_row(self.kernel_state[0]["axle_row"])
+        self.set_config(dataclasses.replace(self.config, axle=self.found_axle, axle_probe=None))
 
     def _judge_hold(self) -> None:
         """On a slope: the safe state (SLOPE_TOO_STEEP, braked) once the wheels' limits have left more

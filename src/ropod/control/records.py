@@ -93,6 +93,22 @@ PARAMS = np.dtype([
     ("mass_check_speed", np.float64),        # least planar speed it judges at (m/s)
     ("mass_check_persist", np.int64),        # periods from a mu below the ratio (none above since) that latch it
     ("mass_check_moving", np.int64),         # periods above the speed before it judges
+    # --- the axle probe (control/axle_probe.py, C3) ---
+    ("axle_probe", np.bool_),                # the probe runs while the base moves
+    ("probe_amplitude", np.float64, _AXES),  # of its sinusoids (N, N, N m)
+    ("probe_omega", np.float64, _AXES),      # their angular frequencies (rad/s)
+    ("probe_hp", np.float64, (5,)),          # the lock-in's high-pass b0, b1, b2, a1, a2 (1)
+    ("probe_forget", np.float64),            # pole of each of its two averaging stages (1)
+    ("probe_ramp", np.float64),              # the probe's envelope change per period (1)
+    ("probe_speed", np.float64),             # some rim faster (m/s): the probe runs
+    ("probe_rim_speed", np.float64),         # every rim's mean speed above its dither by this (m/s): it judges
+    ("probe_vel_pole", np.float64),          # pole of the twist's low-pass the rims' mean speed is taken from (1)
+    ("probe_settle", np.int64),              # periods of that before it judges
+    ("probe_threshold", np.float64),         # sqrt(eig_min / eig_max) of H below which a direction is blocked (1)
+    ("probe_persist", np.int64),             # periods below it that latch
+    ("probe_alignment", np.float64),         # cos of the wander: the least responsive direction stays within it (1)
+    ("probe_wheel_alignment", np.float64),   # cos of the wheel wander: a direction within it of a slow wheel's is that wheel (1)
+    ("mass_sqrt", np.float64, _AXES),        # M_n^1/2 of the nominal (kg^1/2, kg^1/2, kg^1/2 m)
     # --- standstill aid (control/standstill.py, S1-S3) ---
     ("standstill", np.bool_),                # the aid acts on some axis
     ("standstill_axis", np.int64, _AXES),    # 1: the aid acts on this axis (a compliant one), 0: not
@@ -162,6 +178,26 @@ STATE = np.dtype([
     ("mc_low", np.int64),                    # periods since mu was judged below the ratio (0: not below)
     ("mc_moving", np.int64),                 # periods in a row above the speed
     ("mass_mismatch", np.bool_),             # mu fell below the ratio: latched until reset
+    # --- the axle probe (control/axle_probe.py, C3) ---
+    ("probe_envelope", np.float64),          # the probe's fade (1)
+    ("probe_clock", np.float64),             # time since the probe started (s); 0: not running
+    ("probe_force", np.float64, _AXES),      # the probe added this period (N, N, N m)
+    ("probe_phase", np.float64, (3, 2)),     # cos, sin of w_j t this period
+    ("probe_hp_x", np.float64, (3, 2)),      # the high-pass's states per axis' position
+    ("probe_hp_p", np.float64, (3, 2)),      # and per probe
+    ("probe_lock_x", np.float64, (2, 3, 3, 2)),  # lock-in stages, probe j, axis i, re/im (m, m, rad)
+    ("probe_lock_p", np.float64, (2, 3, 2)),     # lock-in stages of the probes, re/im (N, N, N m)
+    ("probe_g", np.float64, (3, 3, 2)),      # G_s of (C3), re/im (1)
+    ("probe_h", np.float64, (3, 3)),         # H = Re(G_s G_s^H) (1)
+    ("probe_vec", np.float64, _AXES),        # H's least eigenvector (1)
+    ("probe_judging", np.int64),             # periods in a row with the same slow wheel (or none)
+    ("probe_slow_wheel", np.int64),          # the one wheel whose rim the probe reverses; -1 none, -2 more
+    ("probe_vel", np.float64, _AXES),        # the twist low-passed below the probe (m/s, m/s, rad/s)
+    ("probe_low", np.int64),                 # periods in a row the ratio was below its threshold, direction held
+    ("probe_anchor", np.float64, _AXES),     # the least responsive direction where that run began (1)
+    ("probe_ratio", np.float64),             # the last judged ratio (1), NaN until judged
+    ("axle_blocked", np.bool_),              # a blocked direction was found: latched until reset
+    ("axle_row", np.float64, _AXES),         # its row A (1, 1, m): A nu = 0 for the pair's twist
 ], align=True)
 
 WHEEL = np.dtype([

@@ -28,6 +28,7 @@ from .._jit import GENERIC, has, njit_inline, njit_kernel, njit_step
 from ..observer import friction_sign, observer_axis_step, saturate_norm
 from .admittance import lead_lag_step, reference_model_step
 from .allocation import allocate_wrench
+from .axle_probe import axle_probe
 from .assist import fade, faded, faded_force_gain, sustain_factor
 from .faults import Fault
 from .force_feedback import force_feedback_force
@@ -67,6 +68,7 @@ class Structure(IntEnum):
     STANDSTILL = 15   # the standstill aid (control/standstill.py)
     CONSTRAINED = 16  # a docked cart's fixed axle (control/constraint.py)
     MASS_CHECK = 17   # the online mass check (control/mass_check.py)
+    AXLE_PROBE = 18   # the axle probe (control/axle_probe.py)
 
 
 ORDER_MASK = 7  # the three bits of Structure.ORDER
@@ -94,7 +96,8 @@ def kernel_structure(P: np.ndarray) -> int:
                       (Structure.ALLOC, P["allocate"]),
                       (Structure.STANDSTILL, P["standstill"]),
                       (Structure.CONSTRAINED, P["constrained"]),
-                      (Structure.MASS_CHECK, P["mass_check"])):
+                      (Structure.MASS_CHECK, P["mass_check"]),
+                      (Structure.AXLE_PROBE, P["axle_probe"])):
         s |= int(bool(np.any(used))) << bit
     return s
 
@@ -690,10 +693,8 @@ def apply_laws(p, s, W, structure, wheel_model, alpha_t, faded_t, alpha_r, t, po
             s.pc_u[i] = 0.0
         s.alpha[i] = faded_t if i < 2 else alpha_r
         s.f_unlimited[i] = force + gain * hidden
-        # bumpless change of parameters: the offset to the old law's output decays
         # gravity on a slope (control/gravity.py) is held against whatever the aid: it is no push
-        out[i] = force + s.bump[i] + s.standstill_force[i] - s.gravity[i]
-        s.bump[i] *= p.bump_decay
+        out[i] = force + s.standstill_force[i] - s.gravity[i]
     s.t_prev = t
 
 
@@ -839,6 +840,13 @@ def controller_step(p, s, W, t, position, v_ref, a_ref, out, structure):
                out, dt)
     if constrained:  # (C1) no wrench the fixed axle would have to hold
         project(p.projection, out)
+    if has(structure, Structure.AXLE_PROBE, True) and p.axle_probe:  # (C3) the probe, known to the observer
+        axle_probe(p, s, W, position, out, dt)
+    for i in range(3):
+        # bumpless change of parameters: the offset to the old wrench decays; added after the
+        # projection (C1), which a change may bring or take away, so that it applies whole
+        out[i] += s.bump[i]
+        s.bump[i] *= p.bump_decay
     if has(structure, Structure.ALLOC, True) and p.allocate:
         allocate(s, W, out)
     return commit(s, W, out)

@@ -3,8 +3,8 @@
 The thesis's conclusion names a docked cart's kinematic constraints as future work.
 The section runs the Table I omni base with a cart (``ropod.sim.docked``) and reports,
 each with its criterion: the drives' force into the fixed axle with the axle
-undeclared and declared, tyre slip, the felt mass along the wheels, and an undocking
-mid-walk with the mass check.
+undeclared and declared, tyre slip, the felt mass along the wheels, an undeclared cart
+found by the axle probe, and an undocking mid-walk with the mass check.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from matplotlib.patches import Polygon
 
 from ..analysis.felt import felt_walk, felt_walk_least_duration, fit_felt_run
 from ..control import ControllerConfig
+from ..control.axle_probe import AxleProbe
 from ..control.mass_check import MassCheck
 from ..identify.docked import DockedFlow, dock_identify_push
 from ..identify.procedures import proportional_desired
@@ -24,7 +25,7 @@ from ..params import TABLE_I, TABLE_IV
 from ..plant.castor import Cart, OmniWheels
 from ..plant.omni import fit_wheels
 from ..sim.docked import DockedResponse, pair_model, simulate_docked, slab_cart
-from ..sim.operator import held_wrench, walk
+from ..sim.operator import Operator, held_wrench, walk
 from .section import Bound, Row, Section
 
 HELD = 1.0       # N RMS into the axle, declared
@@ -35,6 +36,10 @@ UNDOCK = 2.5     # s
 STEP = 5.0       # N: the largest commanded-force step at the re-tuning
 RIPPLE = 0.02    # m/s: a person's walk at 0.8 m/s held within 2.5 % (no ring)
 BASE_HALF = 0.25  # m: the base drawn as a 0.5 m square
+FOUND = 2.0      # s from the push's start: an undeclared cart's axle found
+LINE = 0.1       # m: the axle's line found, from the cart's
+PUSH_START = 0.5  # s: the probed walks' start
+PROBE_DIRECTIONS = (20.0, 100.0, 200.0, 290.0)  # deg: the base alone walked, no cart to find
 
 
 def _rms(x) -> float:
@@ -109,6 +114,41 @@ def undock_figure(runs: dict[str, DockedResponse]) -> Figure:
     ratio.set_ylabel("mass check mu [1]")
     ratio.set_title("the mass check until it falls back", fontsize=9)
     ratio.legend(fontsize=8)
+    return fig
+
+
+def probe_walk(direction_deg: float, speed: float = 0.5) -> Operator:
+    """A person's hand walking the base to ``speed`` m/s along ``direction_deg`` (body frame) from
+    PUSH_START, reached in 1 s."""
+    d = np.array([math.cos(math.radians(direction_deg)), math.sin(math.radians(direction_deg)), 0.0])
+    return Operator(target_velocity=lambda t: np.outer(np.clip((t - PUSH_START) / 1.0, 0.0, 1.0) * speed, d))
+
+
+def probe_figure(found: DockedResponse, alone: dict[str, DockedResponse]) -> Figure:
+    """The axle probe's judged ratio over time with a cart and on the base alone, and the force the
+    drives push into the undeclared cart's axle before and after the finding."""
+    fig = Figure(figsize=(11, 4.2), layout="constrained")
+    ratio, held = fig.subplots(1, 2)
+    t = found.response.timepts
+    ratio.semilogy(t, found.probe_ratio, label=f"{found.cart.mass:g} kg cart, undeclared")
+    for name, run in alone.items():
+        ratio.semilogy(run.response.timepts, run.probe_ratio, lw=0.8, alpha=0.7, label=name)
+    ratio.axhline(AxleProbe().ratio, color="k", ls="-.", lw=1.0, label=f"threshold {AxleProbe().ratio:g}")
+    held.plot(t, found.held, label="force into the cart's axle")
+    held.axhline(HELD, color="k", ls="-.", lw=1.0, label=f"{HELD:g} N")
+    held.axhline(-HELD, color="k", ls="-.", lw=1.0)
+    for ax in (ratio, held):
+        ax.axvline(PUSH_START, color="tab:gray", ls=":", label="the push starts")
+        ax.axvline(found.axle_time, color="tab:green", ls=":", label="axle found: declared from here")
+        ax.set_xlabel("time [s]")
+        ax.grid(True, alpha=0.3)
+    ratio.set_ylim(1e-4, 1.0)
+    ratio.set_ylabel("least over largest response [1]")
+    ratio.set_title("the axle probe's judgement (C3), where it judges", fontsize=9)
+    ratio.legend(fontsize=7, loc="lower right")
+    held.set_ylabel("force into the axle [N]")
+    held.set_title("the sideways force the cart's tyres carry under the drives' wrench", fontsize=9)
+    held.legend(fontsize=8)
     return fig
 
 
@@ -188,6 +228,17 @@ def docked_section() -> Section:
     def ripple(run: DockedResponse) -> float:
         """Standard deviation (m/s) of the planar speed over ``settled``: a ring, or a steady walk."""
         return float(np.std(np.hypot(*run.response.velocity[settled, :2].T)))
+    probe = ControllerConfig(nominal=own, axle_probe=AxleProbe())
+    unknown = slab_cart(150.0, 0.6, (-0.15, 0.02))
+    found = simulate_docked(unknown, probe_walk(100.0), 3.5, probe, noise_counts=0.5, seed=4)
+    found_after = found.axle_time - PUSH_START
+    line = (math.hypot(found.found_axle.centre[0] - unknown.axle[0][0], found.found_axle.centre[1])
+            if found.found_axle is not None else math.inf)
+    k_found = int(round(found.axle_time / probe.dt)) if math.isfinite(found.axle_time) else len(found.held)
+    alone = {f"the base alone, walked at {d:g} deg": simulate_docked(None, probe_walk(d), 3.5, probe,
+                                                                     noise_counts=0.5, seed=5)
+             for d in PROBE_DIRECTIONS}
+    false_findings = sum(math.isfinite(run.axle_time) for run in alone.values())
     hospital = slab_cart(150.0, 0.45)
     hospital_nominal, hospital_axle = pair_model(base, hospital)
     flow = dock_identify_push(hospital, ControllerConfig(nominal=own, axle=hospital_axle))
@@ -209,6 +260,16 @@ def docked_section() -> Section:
             "along the wheels, relative to the desired", "-",
             f"{felt['100 kg, ratio']:.2f} kg for {ratio_desired.x.mass:.2f} kg ({100 * ratio_error:+.1f} %)",
             Bound(abs(ratio_error), "<=", FELT, "")),
+        Row("beyond", "axle undeclared, 150 kg cart walked at 0.5 m/s, 100 deg: the axle probe finds the axle "
+            "after [s from the push's start]", "-", f"{found_after:.2f} s",
+            Bound(found_after, "<=", FOUND, "s")),
+        Row("beyond", "the same: the axle's line found, from the cart's [m]", "-", f"{line:.3f} m",
+            Bound(line, "<=", LINE, "m")),
+        Row("beyond", "the same: force into the axle from 0.5 s after the finding [N RMS]", "-",
+            f"{_rms(found.held[k_found + 500:]):.2f} N (before it {_rms(found.held[:k_found]):.2f} N)",
+            Bound(_rms(found.held[k_found + 500:]), "<", _rms(found.held[:k_found]), "N")),
+        Row("beyond", f"the base alone walked in {len(PROBE_DIRECTIONS)} directions with the probe: axles found",
+            "-", f"{false_findings} of {len(PROBE_DIRECTIONS)}", Bound(false_findings, "<=", 0, "")),
         Row("beyond", "300 kg cart lost mid-walk: mass check's fallback to the base's own model after [s]", "-",
             f"{latency:.3f} s", Bound(latency, "<=", LATENCY, "s")),
         Row("beyond", "the same: peak planar speed after the cart is lost [m/s]", "-", f"{peak:.2f} m/s "
@@ -227,7 +288,8 @@ def docked_section() -> Section:
     ]
     labelled = {f"axle {name}": run for name, run in turned.items()}
     figures = {"docked_path.png": path_figure(labelled, light, "declared axle: 60 N sideways at the base's centre"),
-               "docked_undock.png": undock_figure(undock), "docked_flow.png": flow_figure(flow, hospital)}
+               "docked_undock.png": undock_figure(undock), "docked_flow.png": flow_figure(flow, hospital),
+               "docked_probe.png": probe_figure(found, alone)}
     captions = {
         "docked_path.png": "Left: the Table I omni base (blue square) with a 100 kg cart (brown), pushed 60 N "
                            "sideways at the base's centre with the axle declared: the pair turns about its fixed "
@@ -239,6 +301,13 @@ def docked_section() -> Section:
                              "Left: the planar speed without the mass check (dashed: the base rings on the "
                              "cart's model) and with it (solid: it falls back to the base's own model). Right: "
                              "the check's mu, real over nominal mass, until the fallback, and its threshold.",
+        "docked_probe.png": "No axle declared, the controller on the base's own model with the axle probe "
+                            "(C3): small sinusoids in its wrench while the base moves. Left: the least over "
+                            "the largest response to them, where it judges (every wheel's rim rolling one way), "
+                            "for a 150 kg cart walked at 0.5 m/s and for the base alone walked in four "
+                            "directions; a finding needs 0.3 s below the threshold with the least responsive "
+                            "direction held. Right: the sideways force the cart's tyres carry under the drives' "
+                            "wrench, before and after the axle found is taken as declared.",
         "docked_flow.png": "The flow after docking a 150 kg cart, along its fixed wheels: a person walks the pair "
                            "at 0.6 m/s on the base's own model (red), lets go; the quick mass procedure drives "
                            "the pair (gray); the controller, active at rest, is re-tuned to the identified pair "
@@ -250,6 +319,10 @@ def docked_section() -> Section:
                                 "held_declared_N": turned["declared"].held},
             "docked_flow.npz": {"time_s": flow.timepts, "velocity": flow.velocity, "push_N": flow.push,
                                 "force_N": flow.force, "phase": flow.phase},
+            "docked_probe.npz": {"time_s": found.response.timepts, "probe_ratio_cart": found.probe_ratio,
+                                 "held_N": found.held,
+                                 **{f"probe_ratio_alone_{d:g}deg": run.probe_ratio
+                                    for d, run in zip(PROBE_DIRECTIONS, alone.values())}},
             "docked_undock.npz": {"time_s": checked.response.timepts,
                                   "velocity_with_check": checked.response.velocity,
                                   "velocity_without_check": undock["without the mass check"].response.velocity,

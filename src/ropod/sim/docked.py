@@ -50,7 +50,11 @@ class DockedResponse:
     (N,): the online mass check's mu (real over nominal mass; NaN where it does not judge or
     without the check). fallback_time: when the controller fell back to its base model (s;
     NaN: it did not). undock: when the cart came off (s; NaN: it did not). cart: the cart docked
-    (None: the base alone).
+    (None: the base alone). probe_ratio (N,): the axle probe's judged ratio (C3; NaN where it
+    does not judge or without the probe); probe_run (N,): how long its ratio has stayed below
+    the threshold with the least responsive direction held (s; a finding at ``persist``);
+    axle_time: when it found an axle (s; NaN: it did not), found_axle: the axle it found (None:
+    none).
     """
 
     response: Response
@@ -63,6 +67,10 @@ class DockedResponse:
     fallback_time: float
     undock: float
     cart: Cart | None = None
+    probe_ratio: np.ndarray | None = None
+    probe_run: np.ndarray | None = None
+    axle_time: float = math.nan
+    found_axle: FixedAxle | None = None
 
 
 def slab_cart(mass: float, axle: float, com=(0.0, 0.0)) -> Cart:
@@ -246,7 +254,7 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
                                               "world_pose")}
     wheel_force, fault = np.zeros((n, n_wheels)), np.zeros(n, dtype=np.int64)
     tyre_force, sliding = np.zeros((n, n_fixed)), np.zeros(n, dtype=bool)
-    mass_ratio = np.full(n, np.nan)
+    mass_ratio, probe_ratio, probe_run = np.full(n, np.nan), np.full(n, np.nan), np.zeros(n)
     grip = docked.plant.drives.grip[fixed]
     angles = np.zeros((n, docked.plant.n_drives))
     position = np.zeros(3)
@@ -270,6 +278,8 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
         angles[k, :plant.n_drives] = plant.drives.angle
         fault[k] = controller.fault
         mass_ratio[k] = controller.kernel_state[0]["mc_ratio"]
+        if controller.config.axle_probe is not None:
+            probe_ratio[k], probe_run[k] = controller.state["probe_ratio"], controller.state["probe_low"] * dt
         if first == Fault.NONE and controller.fault != Fault.NONE:
             first = controller.fault
     # no acceleration limit is recorded here: the unlimited wrench is the applied one
@@ -278,7 +288,8 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
     held = axle.held(rec["force"], inertia) if axle is not None else np.zeros(n)
     fallback = controller.mismatch_time if controller.fell_back else math.nan
     return DockedResponse(response, held, tyre_force, sliding, angles, axle, mass_ratio, fallback,
-                          undock if math.isfinite(undock) else math.nan, cart)
+                          undock if math.isfinite(undock) else math.nan, cart, probe_ratio, probe_run, controller.axle_time,
+                          controller.found_axle)
 
 
 __all__ = ["ANGLE_RESOLUTION", "DockedBase", "DockedResponse", "docked_summary", "mass_matrix", "pair_model",
