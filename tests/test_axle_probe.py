@@ -97,19 +97,25 @@ def test_the_judgement_is_the_ratio_of_the_extreme_eigenvalues():
     assert judged > 100, "the walk was never judged: every rim must turn for it"
 
 
-@pytest.mark.parametrize("direction", [0.0, 20.0, 60.0, 90.0, 150.0, 250.0])
+@pytest.mark.parametrize("direction", [20.0, 90.0, 150.0, 250.0])
 def test_the_free_base_walked_finds_no_axle(direction):
-    """Walked by a person at 0.5 m/s, judged for most of the walk, never near a finding; along 0 and
-    60 deg one wheel's rim stands still (the probe reverses it): its static friction reads as
-    blocked, and is not taken for an axle."""
+    """Walked by a person at 0.5 m/s, judged for most of the walk, never near a finding."""
     run = simulate_docked(None, _walked(direction), 3.0, PROBED, noise_counts=0.5, seed=1)
     assert math.isnan(run.axle_time) and run.found_axle is None
     judged = run.probe_ratio[np.isfinite(run.probe_ratio)]
     assert judged.size > 500
-    # the ratio dips below the threshold on the free base (to 0.004 with a wheel at rest), but
-    # not in one direction away from such a wheel's for long: such runs lasted 0.15 s at most in
-    # 60 walks, a finding takes 0.3 s
-    assert run.probe_run.max() < 0.6 * AxleProbe().persist
+    # the ratio dips to about the threshold on the free base, not in one direction for long:
+    # such runs lasted 0.15 s at most in 60 walks (0.3 to 0.8 m/s), a finding takes 0.3 s
+    assert run.probe_run.max() < 0.5 * AxleProbe().persist
+
+
+@pytest.mark.parametrize("direction", [0.0, 60.0])
+def test_a_wheel_at_rest_is_not_judged(direction):
+    """Walked along 0 or 60 deg, one wheel's rim stands still and the probe reverses it: its static
+    friction holds the base like an axle (the ratio reads 0.01 and less), so the probe never judges."""
+    run = simulate_docked(None, _walked(direction), 3.0, PROBED, noise_counts=0.5, seed=1)
+    assert np.all(np.isnan(run.probe_ratio)) and run.found_axle is None
+    assert np.abs(run.response.force).max() > 0.0  # it was walked, with the aid
 
 
 @pytest.mark.parametrize("mass, axle, direction", [(56.0, 0.55, 217.0), (290.0, 0.4, 200.0), (90.0, 0.75, 100.0)])

@@ -312,13 +312,11 @@ class AxleProbeSection(ConfigSection):
     persist: _real(gt=0.0) = Field(_default(AxleProbe, "persist"), description="below the ratio this long, s")
     wander: _real(gt=0.0) = Field(_default(AxleProbe, "wander"),
                                   description="the least responsive direction turning less meanwhile, rad")
-    wheel_wander: _real(gt=0.0) = Field(_default(AxleProbe, "wheel_wander"),
-                                        description="this near a slow wheel's own row: that wheel, rad")
     rim_speed: _real(gt=0.0) = Field(_default(AxleProbe, "rim_speed"),
                                      description="a rim's mean speed above its probe dither by this: it rolls, m/s")
     mean_time: _real(gt=0.0) = Field(_default(AxleProbe, "mean_time"), description="low-pass of that mean speed, s")
     settle: _real(gt=0.0) = Field(_default(AxleProbe, "settle"),
-                                  description="the same wheels rolling this long before it judges, s")
+                                  description="every rim rolling this long before it judges, s")
     speed: _real(gt=0.0) = Field(_default(AxleProbe, "speed"), description="some rim faster: the probe runs, m/s")
     ramp_time: _real(gt=0.0) = Field(_default(AxleProbe, "ramp_time"), description="its fade in and out, s")
 

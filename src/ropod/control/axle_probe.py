@@ -23,12 +23,12 @@ What it must not read as an axle: an omni wheel at rest. A wheel whose rim the p
 is held by its static friction each time it stops, a constraint as good as a tyre's at the
 probe's few newtons. A rim rolls one way through the probe when its mean speed (the twist
 low-passed over ``mean_time``) is above the probe's own rim speed amplitude (from the lock-in)
-by ``rim_speed``. The probe judges after ``settle`` s in which every rim rolled, or one and the
-same did not: then a least responsive direction within ``wheel_wander`` rad of that wheel's own
-row is the wheel, not an axle. Walked along a cart's fixed wheels, the base's wheel whose
-drive is sideways stands still and the axle's row lies near its own when the axle is close
-behind the base: not judged, and there the controller hardly pushes into the axle (nothing
-excites the blocked direction). The probe runs while some rim moves faster than ``speed`` and
+by ``rim_speed``; the probe judges after ``settle`` s in which every rim rolled. (Judging with
+one wheel at rest too, and taking a least responsive direction far from that wheel's own row
+for an axle, found carts sooner but one of them 0.39 m and 0.51 rad off: with both held, the
+direction is a blend of the two.) Walked along a cart's fixed wheels, the base's wheel whose
+drive is sideways stands still and the probe does not judge; there the controller hardly
+pushes into the axle (nothing excites the blocked direction). The probe runs while some rim moves faster than ``speed`` and
 fades in and out over ``ramp_time`` s: at rest the base is quiet.
 """
 
@@ -70,11 +70,10 @@ class AxleProbe:
     responsive one's below which a direction is blocked (1); measured 0.001-0.02 with most carts,
     up to 0.15 with heavy ones on short axles, dips to 0.04 on the free base (to 0.004 with a
     wheel at rest). persist: how long (s) it must stay below it; wander: how far (rad) the least
-    responsive direction may turn meanwhile. wheel_wander: how near (rad) a slow wheel's own row
-    a least responsive direction is that wheel's. rim_speed: a rim rolls one way when its mean
+    responsive direction may turn meanwhile. rim_speed: a rim rolls one way when its mean
     speed exceeds the probe's rim speed amplitude by this (m/s); mean_time: the low-pass (s) of
-    that mean speed. settle: how long (s) with the same wheels rolling before it judges (the
-    lock-in's memory of another state gone). speed: some rim faster than this (m/s): the probe
+    that mean speed. settle: how long (s) every rim must have rolled before it judges (the
+    lock-in's memory of a rim the probe reversed gone). speed: some rim faster than this (m/s): the probe
     runs. ramp_time: its fade in and out (s).
     """
 
@@ -86,7 +85,6 @@ class AxleProbe:
     ratio: float = 0.05
     persist: float = 0.3
     wander: float = 0.2
-    wheel_wander: float = 0.3
     rim_speed: float = 0.01
     mean_time: float = 0.1
     settle: float = 0.5
@@ -100,7 +98,7 @@ class AxleProbe:
             raise ParameterError(field="frequencies_hz", value=self.frequencies_hz,
                                  rule="must be three distinct frequencies (one lock-in per axis)")
         object.__setattr__(self, "frequencies_hz", frequencies)
-        for name in ("highpass_hz", "forget_time", "ratio", "persist", "wander", "wheel_wander", "rim_speed",
+        for name in ("highpass_hz", "forget_time", "ratio", "persist", "wander", "rim_speed",
                      "mean_time", "settle", "speed", "ramp_time"):
             check_positive(name, getattr(self, name))
         if not self.ratio < 1.0:
@@ -204,7 +202,6 @@ def _restart(s):
     s.probe_lock_x[:] = 0.0
     s.probe_lock_p[:] = 0.0
     s.probe_judging = 0
-    s.probe_slow_wheel = -1
     s.probe_low = 0
     s.probe_ratio = math.nan
     for i in range(3):
@@ -258,29 +255,25 @@ def axle_probe(p, s, W, position, out, dt):
     # judged while every rim moves (a wheel at rest holds the probe like an axle), once the
     # lock-in's memory of a slow rim has gone
     s.probe_ratio = math.nan  # unless judged this period
-    slow = slow_wheel(p, s, W)
-    if slow == -2 or slow != s.probe_slow_wheel or s.probe_envelope < 1.0:
-        s.probe_slow_wheel = slow
+    if not rims_roll(p, s, W) or s.probe_envelope < 1.0:
         s.probe_judging = 0
         s.probe_low = 0
         return
     s.probe_judging += 1
     if s.probe_judging < p.probe_settle:
         return
-    judge(p, s, W, slow)
+    judge(p, s)
 
 
 @njit_inline
-def slow_wheel(p, s, W):
-    """The wheel whose rim does not roll one way through the probe: -1 if every rim does, -2 if
-    more than one does not. A rim rolls one way if its mean speed (the body twist low-passed
-    below the probe) is above the probe's own rim speed amplitude (from the lock-in: the sum over
-    the probes of ``w_k 2 |J_j X(w_k)|``) by ``probe_rim_speed`` (m/s); one the probe reverses is
-    held by its wheel's static friction each time it stops."""
+def rims_roll(p, s, W):
+    """Whether every wheel's rim rolls one way through the probe: its mean speed (the body twist
+    low-passed below the probe) above the probe's own rim speed amplitude (from the lock-in: the
+    sum over the probes of ``w_k 2 |J_j X(w_k)|``) by ``probe_rim_speed`` (m/s). A rim the probe
+    reverses is held by its wheel's static friction each time it stops."""
     a = p.probe_vel_pole
     for i in range(3):
         s.probe_vel[i] = a * s.probe_vel[i] + (1.0 - a) * s.vel_law[i]
-    slow = -1
     for j in range(W.shape[0]):
         row = W[j].twist_to_rim
         mean = abs(row[0] * s.probe_vel[0] + row[1] * s.probe_vel[1] + row[2] * s.probe_vel[2])
@@ -292,31 +285,13 @@ def slow_wheel(p, s, W):
                 + row[2] * s.probe_lock_x[1, k, 2, 1]
             dither += 2.0 * p.probe_omega[k] * math.sqrt(re * re + im * im)
         if mean < dither + p.probe_rim_speed:
-            if slow != -1:
-                return -2
-            slow = j
-    return slow
+            return False
+    return True
 
 
 @njit_inline
-def _along_wheel(p, u, row):
-    """Whether the scaled direction ``u`` lies within the wheel wander of the wheel row ``row``
-    (its scaled direction ``M_n^-1/2 J_j'``)."""
-    dot = 0.0
-    size = 0.0
-    for i in range(3):
-        r = row[i] / p.mass_sqrt[i]
-        dot += u[i] * r
-        size += r * r
-    return abs(dot) >= p.probe_wheel_alignment * math.sqrt(size)
-
-
-@njit_inline
-def judge(p, s, W, slow):
-    """(C3) G_s from the lock-in's last stages, the ratio of H's extreme eigenvalues, the latch.
-
-    slow: the one wheel whose rim the probe reverses (-1: none); a least responsive direction
-    within the wheel's wander of that wheel's own row is its static friction, not an axle."""
+def judge(p, s):
+    """(C3) G_s from the lock-in's last stages, the ratio of H's extreme eigenvalues, the latch."""
     g = s.probe_g
     for j in range(3):
         pr, pi = s.probe_lock_p[1, j, 0], s.probe_lock_p[1, j, 1]
@@ -341,7 +316,7 @@ def judge(p, s, W, slow):
         return
     ratio = math.sqrt(max(smallest, 0.0) / largest)
     s.probe_ratio = ratio
-    if ratio >= p.probe_threshold or (slow >= 0 and _along_wheel(p, s.probe_vec, W[slow].twist_to_rim)):
+    if ratio >= p.probe_threshold:
         s.probe_low = 0
         return
     # a blocked direction stays put: a run below the threshold counts while its least responsive

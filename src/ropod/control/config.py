@@ -414,7 +414,6 @@ class ControllerConfig:
             p["probe_threshold"] = probe.ratio
             p["probe_persist"] = max(1, round(probe.persist / self.dt))
             p["probe_alignment"] = math.cos(probe.wander)
-            p["probe_wheel_alignment"] = math.cos(probe.wheel_wander)
             p["mass_sqrt"] = np.sqrt([a.mass for a in self.nominal_axes])
         return P
 

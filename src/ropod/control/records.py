@@ -107,7 +107,6 @@ PARAMS = np.dtype([
     ("probe_threshold", np.float64),         # sqrt(eig_min / eig_max) of H below which a direction is blocked (1)
     ("probe_persist", np.int64),             # periods below it that latch
     ("probe_alignment", np.float64),         # cos of the wander: the least responsive direction stays within it (1)
-    ("probe_wheel_alignment", np.float64),   # cos of the wheel wander: a direction within it of a slow wheel's is that wheel (1)
     ("mass_sqrt", np.float64, _AXES),        # M_n^1/2 of the nominal (kg^1/2, kg^1/2, kg^1/2 m)
     # --- standstill aid (control/standstill.py, S1-S3) ---
     ("standstill", np.bool_),                # the aid acts on some axis
@@ -190,8 +189,7 @@ STATE = np.dtype([
     ("probe_g", np.float64, (3, 3, 2)),      # G_s of (C3), re/im (1)
     ("probe_h", np.float64, (3, 3)),         # H = Re(G_s G_s^H) (1)
     ("probe_vec", np.float64, _AXES),        # H's least eigenvector (1)
-    ("probe_judging", np.int64),             # periods in a row with the same slow wheel (or none)
-    ("probe_slow_wheel", np.int64),          # the one wheel whose rim the probe reverses; -1 none, -2 more
+    ("probe_judging", np.int64),             # periods in a row every rim rolled one way
     ("probe_vel", np.float64, _AXES),        # the twist low-passed below the probe (m/s, m/s, rad/s)
     ("probe_low", np.int64),                 # periods in a row the ratio was below its threshold, direction held
     ("probe_anchor", np.float64, _AXES),     # the least responsive direction where that run began (1)

@@ -338,7 +338,10 @@ def docked_section() -> Section:
              "benchmarks/docked.py measures carts of 20-300 kg with axles at 0.3-0.8 m, twelve carts undocked at "
              "two walking speeds (the fallback within 0.5 s in 16 of 24, within 0.68 s in 19; none for carts "
              "below about 60 kg, whose base the fades bound) and 48 docked walks (1 false fallback, to the "
-             "stable side)."]
+             "stable side).",
+             "The axle probe on twenty random undeclared carts walked in random directions: found within 2 s in "
+             "17, at 2.37 s in one, not in two walked along the cart's wheels (a wheel of the base at rest: it "
+             "does not judge); no finding on twenty walks of the base alone (benchmarks/docked.py)."]
     return Section("Beyond the thesis: docked carts", rows, figures, notes, data, captions)
 
 

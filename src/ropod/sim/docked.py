@@ -12,7 +12,8 @@ pivot angles, which its pivot encoders read (same resolution). It returns a body
 drives apply its least-norm wheel forces ``J (J^T J)^-1 F`` (``J(beta)`` at the angles read).
 The person's push (an :class:`~ropod.sim.operator.Operator`, a body wrench about the base's
 centre) acts on the body. The controller never sees the cart: only what a declared
-:class:`~ropod.control.constraint.FixedAxle` tells it, if one is.
+:class:`~ropod.control.constraint.FixedAxle` tells it, if one is, or what its axle probe
+(:class:`~ropod.control.axle_probe.AxleProbe`) finds from the encoders.
 """
 
 from __future__ import annotations
@@ -115,12 +116,18 @@ def pair_model(base: OmniWheels, cart: Cart) -> tuple[RobotParams, FixedAxle]:
 def docked_summary(run: DockedResponse) -> dict:
     """What a docked run adds to :func:`ropod.sim.summary.response_summary`: the force the drives
     pushed into the cart's fixed axle (RMS and largest, N), whether a fixed wheel slid, when the
-    cart came off and when the controller fell back to its base model (s; None: it did not)."""
+    cart came off and when the controller fell back to its base model (s; None: it did not),
+    and when the axle probe found an axle and which (its line's point nearest the base's
+    centre, m, and the wheels' heading, rad; None: it did not)."""
     held = np.abs(run.held)
+    found = run.found_axle
     return {"axle_force_rms_N": float(np.sqrt(np.mean(held ** 2))), "axle_force_max_N": float(held.max()),
             "fixed_wheel_slid": bool(run.sliding.any()),
             "undock_s": None if math.isnan(run.undock) else run.undock,
-            "fallback_s": None if math.isnan(run.fallback_time) else run.fallback_time}
+            "fallback_s": None if math.isnan(run.fallback_time) else run.fallback_time,
+            "axle_found_s": None if found is None else run.axle_time,
+            "axle_found": None if found is None else {"centre_m": [round(c, 4) for c in found.centre],
+                                                      "heading_rad": round(found.heading, 4)}}
 
 
 class DockedBase:
