@@ -50,7 +50,8 @@ def test_the_axle_from_its_row_is_the_same_line(centre, heading):
 
 @pytest.mark.parametrize("make, field", [
     (lambda: AxleProbe(amplitude=(6.0, 6.0)), "amplitude"),
-    (lambda: AxleProbe(amplitude=(6.0, -1.0, 0.9)), "amplitude[1]"),
+    (lambda: AxleProbe(amplitude=(6.0, -1.0, 0.9)), "amplitude.y"),
+    (lambda: AxleProbe(frequencies_hz=3.0), "frequencies_hz"),  # one for all: not distinct
     (lambda: AxleProbe(frequencies_hz=(3.0, 3.0, 4.0)), "frequencies_hz"),
     (lambda: AxleProbe(ratio=1.2), "ratio"),
     (lambda: AxleProbe(highpass_hz=3.5), "highpass_hz"),

@@ -40,18 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import njit_inline
-from ..params import ParameterError, check_positive
+from ..params import ParameterError, check_positive, per_axis
 from .constraint import FixedAxle
-
-
-def _three(name: str, value, check) -> tuple[float, float, float]:
-    try:
-        values = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ParameterError(field=name, value=value, rule="must be three numbers (x, y, phi)") from None
-    if len(values) != 3:
-        raise ParameterError(field=name, value=value, rule="must be three numbers (x, y, phi)")
-    return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(values))
 
 
 @dataclass(frozen=True)
@@ -92,8 +82,8 @@ class AxleProbe:
     ramp_time: float = 0.2
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "amplitude", _three("amplitude", self.amplitude, check_positive))
-        frequencies = _three("frequencies_hz", self.frequencies_hz, check_positive)
+        object.__setattr__(self, "amplitude", tuple(per_axis("amplitude", self.amplitude, check_positive)))
+        frequencies = tuple(per_axis("frequencies_hz", self.frequencies_hz, check_positive))
         if len(set(frequencies)) != 3:
             raise ParameterError(field="frequencies_hz", value=self.frequencies_hz,
                                  rule="must be three distinct frequencies (one lock-in per axis)")
