@@ -506,3 +506,19 @@ def test_cleanup_identify_and_sigint_ending_in_the_safe_state(active):
     # the run's closing write: zero force on every wheel, then the drives disabled
     assert run["enabled_after"] is False and run["applied_wheel_force_after"] == [0.0] * SIM.geometry.n_wheels, run
     assert run["end_fault"] == 0, run  # ended by the signal, not by a fault
+
+
+def test_diagnostics_say_when_an_axle_was_found_and_when_the_mass_check_fell_back():
+    from ropod.ros2 import topics
+    from ropod.ros2.queue import state_dtype
+    row = np.zeros(1, state_dtype(3))[0]
+
+    def values():
+        status = topics.diagnostics(topics.stamp_of(0.0), "active", row, 0, None).status[0]
+        return {kv.key: kv.value for kv in status.values}
+    row["axle_found"], row["fallback_s"] = (1.5, -0.45, 0.0, 0.1), math.nan
+    assert values()["axle_found"] == ("at 1.500 s: the line through (-0.450, 0.000) m, heading 0.100 rad (base_link), "
+                                    "now declared")
+    assert values()["mass_check_fallback"] == "none"
+    row["axle_found"], row["fallback_s"] = math.nan, 2.75
+    assert values()["axle_found"] == "none" and values()["mass_check_fallback"] == "at 2.750 s"

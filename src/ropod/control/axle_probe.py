@@ -17,7 +17,7 @@ probe moves it along ``A``, so ``u' G_s = 0`` for ``u = M_n^-1/2 A'`` and ``H`` 
 eigenvalue near zero. The judgement: the square root of the smallest eigenvalue over the
 largest (the least responsive direction's response against the most responsive one's) below
 ``ratio`` for ``persist`` s, its eigenvector ``u`` held within ``wander`` rad of where that
-run began, latches a blocked direction; ``A = M_n^1/2 u`` (:func:`axle_from_row`).
+run began, latches a blocked direction; ``A = M_n^1/2 u`` of the run's mean ``u`` (:func:`axle_from_row`).
 
 What it must not read as an axle: an omni wheel at rest. A wheel whose rim the probe reverses
 is held by its static friction each time it stops, a constraint as good as a tyre's at the
@@ -184,6 +184,18 @@ def _smallest_eigen(h, vec):
 
 
 @njit_inline
+def _start_highpass(p, s, position, dt):
+    """The position high-pass's states as after the ramp ``x - 2 v dt``, ``x - v dt`` (its output
+    zero on a ramp: the second-order high-pass has ``b0 + b1 + b2 = 0`` and ``b0 = b2``), so that
+    it starts on the base's motion; from zero states it would see the whole position as a step
+    (metres against the probe's 0.2 mm)."""
+    for i in range(3):
+        last = position[i] - s.vel_law[i] * dt
+        s.probe_hp_x[i, 1] = p.probe_hp[2] * last
+        s.probe_hp_x[i, 0] = p.probe_hp[1] * last + p.probe_hp[2] * (last - s.vel_law[i] * dt)
+
+
+@njit_inline
 def _restart(s):
     """The probe stopped: its lock-in and judgement start anew when it runs again."""
     s.probe_clock = 0.0
@@ -217,6 +229,8 @@ def axle_probe(p, s, W, position, out, dt):
             _restart(s)
         s.probe_ratio = math.nan
         return
+    if s.probe_clock == 0.0:  # starting: the high-pass as if the base had moved on as it does now
+        _start_highpass(p, s, position, dt)
     s.probe_clock += dt
     t = s.probe_clock
     lam = p.probe_forget
@@ -310,19 +324,25 @@ def judge(p, s):
         s.probe_low = 0
         return
     # a blocked direction stays put: a run below the threshold counts while its least responsive
-    # direction stays within the wander of where the run began
+    # direction stays within the wander of where the run began; the direction found is the run's
+    # mean (each period's sign taken along the first)
     u = s.probe_vec
-    if s.probe_low > 0 and abs(u[0] * s.probe_anchor[0] + u[1] * s.probe_anchor[1]
-                               + u[2] * s.probe_anchor[2]) < p.probe_alignment:
+    along = u[0] * s.probe_anchor[0] + u[1] * s.probe_anchor[1] + u[2] * s.probe_anchor[2]
+    if s.probe_low > 0 and abs(along) < p.probe_alignment:
         s.probe_low = 0
     if s.probe_low == 0:
+        along = 1.0
         for i in range(3):
             s.probe_anchor[i] = u[i]
+            s.probe_mean[i] = 0.0
+    sign = 1.0 if along >= 0.0 else -1.0
+    for i in range(3):
+        s.probe_mean[i] += sign * u[i]
     s.probe_low += 1
     if s.probe_low >= p.probe_persist and not s.axle_blocked:
         s.axle_blocked = True
         for i in range(3):
-            s.axle_row[i] = p.mass_sqrt[i] * s.probe_vec[i]  # A = M_n^1/2 u
+            s.axle_row[i] = p.mass_sqrt[i] * s.probe_mean[i]  # A = M_n^1/2 u (any scale)
 
 
 __all__ = ["AxleProbe", "axle_from_row", "axle_probe"]

@@ -193,6 +193,7 @@ STATE = np.dtype([
     ("probe_vel", np.float64, _AXES),        # the twist low-passed below the probe (m/s, m/s, rad/s)
     ("probe_low", np.int64),                 # periods in a row the ratio was below its threshold, direction held
     ("probe_anchor", np.float64, _AXES),     # the least responsive direction where that run began (1)
+    ("probe_mean", np.float64, _AXES),       # the sum of the run's directions, signed along the anchor (1)
     ("probe_ratio", np.float64),             # the last judged ratio (1), NaN until judged
     ("axle_blocked", np.bool_),              # a blocked direction was found: latched until reset
     ("axle_row", np.float64, _AXES),         # its row A (1, 1, m): A nu = 0 for the pair's twist

@@ -143,6 +143,10 @@ class _Loop:
         row["deadline_misses"] = self._misses
         row["lost_periods"] = self._lost
         row["read_failures"] = self._read_failures
+        found = self.controller.found_axle
+        row["axle_found"] = ((self.controller.axle_time, *found.centre, found.heading) if found is not None
+                             else math.nan)
+        row["fallback_s"] = self.controller.mismatch_time if self.controller.fell_back else math.nan
         self.queue.commit()
         return stop
 

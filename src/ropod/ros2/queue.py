@@ -36,6 +36,9 @@ def state_dtype(n_wheels: int) -> np.dtype:
         ("deadline_misses", np.int64),    # periods that finished late, so far
         ("lost_periods", np.int64),       # periods skipped (woken late), so far
         ("read_failures", np.int64),      # reads that failed, so far
+        ("axle_found", np.float64, 4),    # the axle probe's finding: time (s), line's centre x, y (m),
+                                          #   heading (rad, base_link); NaN: none
+        ("fallback_s", np.float64),       # when the mass check fell back to the base's model, s; NaN: never
     ])
 
 

@@ -119,6 +119,11 @@ def diagnostics(stamp, node_state: str, row, dropped: int, final: dict | None,
             "read_failures": str(int(row["read_failures"])),
             "reference_stale": "true" if row["reference_stale"] else "false",
             **{f"aid_factor_{a}": f"{float(v):.3f}" for a, v in zip(("x", "y", "phi"), row["aid_factor"])}})
+        found, fallback = row["axle_found"], float(row["fallback_s"])
+        values["axle_found"] = ("none" if math.isnan(found[0]) else
+                                f"at {found[0]:.3f} s: the line through ({found[1]:.3f}, {found[2]:.3f}) m, "
+                                f"heading {found[3]:.3f} rad (base_link), now declared")
+        values["mass_check_fallback"] = "none" if math.isnan(fallback) else f"at {fallback:.3f} s"
     if final is not None:
         fault = fault or int(final["end_fault"])
         values.update({"run_ended": "true", "base_error": str(final.get("base_error") or "")})
