@@ -41,7 +41,7 @@ import numpy as np
 from ropod.control import CompliantController, ControllerConfig
 from ropod.runtime import realtime
 from ropod.runtime.loopback import LoopbackBase
-from ropod.runtime.record import F_READ_FAILED, F_REPEATED, F_SKIPPED
+from ropod.runtime.record import F_READ_FAILED, F_SKIPPED
 from ropod.runtime.runner import Runner, RunnerConfig
 from ropod.runtime.scenarios import factory
 

@@ -59,7 +59,6 @@ def test_felt_of_run_fits_the_hardware_samples_only():
     rec.t_hw[:] = t[hw]
     rec.t_hw[failed] = np.nan
     v = np.interp(t[hw], times, speeds)
-    sample = fresh
     segment = np.clip(np.searchsorted(times, t[hw], side="right") - 1, 0, len(times) - 2)
     a = np.diff(speeds)[segment] / np.diff(times)[segment]
     push = 21.5 * a + 1.97 * v + 5.56 * np.sign(v)
