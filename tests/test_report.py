@@ -156,6 +156,9 @@ LINES = {
     "docked_undock.png": [5, 4],
     # speed and the switch; push, force and the switch (the phases are spans, not lines)
     "docked_flow.png": [2, 3],
+    # the cart's ratio, the base alone's four, the threshold, the push's start, the finding; the
+    # force into the axle, its +-1 N, the push's start, the finding
+    "docked_probe.png": [8, 5],
     # four castors and the velocity's direction; the deviation and its target
     "castor_turn.png": [5, 2],
     # castors along and across the push at the start, the desired circle
