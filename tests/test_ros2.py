@@ -18,6 +18,7 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -124,28 +125,16 @@ class Probe:
         self.push_pub.publish(msg)
 
 
-@pytest.fixture(scope="module")
-def ros():
+@contextmanager
+def _node(config: Path, args: list[str]):
+    """A node process on a ROS_DOMAIN_ID of its own (``python -m ropod.ros2 --base sim --config
+    config --ros-args args``) and the test's Probe on that domain, until the block ends."""
     domain, lock = _lock_domain()
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; the discovery range above says it
     saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
     os.environ.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
-    # the test's parameters over the example file: the estimation-only law (the observer's
-    # estimate against the push without the law's feedback), the nominal model equal to the
-    # simulated base's (eq. 1 on the equivalent axes), no acceleration limit (IX-B would cap
-    # the observer's acceleration below the push's 0.8 m/s^2); a loaded test machine gets the
-    # plain scheduler and a 2 s watchdog, not SCHED_FIFO on a shared core (a 2-core CI machine
-    # running the suite has stalled the node's control process past a 0.5 s watchdog, which then
-    # latched its drive-timeout fault ahead of the safe mode under test)
-    args = ["-p", "law:=off", "-p", "accel_limit:=off", "-p", "twist_friction:=false",
-            "-p", "runtime.realtime:=false", "-p", "runtime.drive_timeout:=2.0",
-            "-p", "ros.diagnostics_rate_hz:=10.0"]
-    for axis in ("x", "y", "phi"):
-        a = EQUIVALENT.axis(axis)
-        for name in ("mass", "damping", "coulomb"):
-            args += ["-p", f"nominal.{axis}.{name}:={float(getattr(a, name))!r}"]
-    proc = subprocess.Popen([sys.executable, "-m", "ropod.ros2", "--base", "sim", "--config", str(PARAMS),
+    proc = subprocess.Popen([sys.executable, "-m", "ropod.ros2", "--base", "sim", "--config", str(config),
                              "--ros-args", *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     context = rclpy.context.Context()
@@ -176,6 +165,28 @@ def ros():
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+# a loaded test machine gets the plain scheduler and a 2 s watchdog, not SCHED_FIFO on a shared
+# core (a 2-core CI machine running the suite has stalled the node's control process past a
+# 0.5 s watchdog, which then latched its drive-timeout fault ahead of the safe mode under test)
+LOADED_MACHINE = ["-p", "runtime.realtime:=false", "-p", "runtime.drive_timeout:=2.0"]
+
+
+@pytest.fixture(scope="module")
+def ros():
+    # the test's parameters over the example file: the estimation-only law (the observer's
+    # estimate against the push without the law's feedback), the nominal model equal to the
+    # simulated base's (eq. 1 on the equivalent axes), no acceleration limit (IX-B would cap
+    # the observer's acceleration below the push's 0.8 m/s^2)
+    args = ["-p", "law:=off", "-p", "accel_limit:=off", "-p", "twist_friction:=false", *LOADED_MACHINE,
+            "-p", "ros.diagnostics_rate_hz:=10.0"]
+    for axis in ("x", "y", "phi"):
+        a = EQUIVALENT.axis(axis)
+        for name in ("mass", "damping", "coulomb"):
+            args += ["-p", f"nominal.{axis}.{name}:={float(getattr(a, name))!r}"]
+    with _node(PARAMS, args) as probe:
+        yield probe
 
 
 def test_out_of_range_parameter_is_rejected_with_the_reason(ros):
@@ -522,3 +533,118 @@ def test_diagnostics_say_when_an_axle_was_found_and_when_the_mass_check_fell_bac
     assert values()["mass_check_fallback"] == "none"
     row["axle_found"], row["fallback_s"] = math.nan, 2.75
     assert values()["axle_found"] == "none" and values()["mass_check_fallback"] == "at 2.750 s"
+
+
+CASTOR = ROOT / "examples" / "castor.toml"
+
+
+def _rolling_speed(geometry, pivots, twist) -> np.ndarray:
+    """Each castor wheel's rolling speed (m/s; left, right per drive) by hand: the pivot moves with
+    the base, ``v_p = v + w x r``; the castor turns at ``W`` such that its axle, ``offset`` behind
+    the pivot, does not slide sideways, ``n . v_p - offset W = 0`` (``h`` its heading, ``n`` its
+    left); a wheel ``d / 2`` to the left (right) of the axle's centre rolls at ``h . v_p - (+) W d / 2``."""
+    v, w = np.array(twist[:2]), twist[2]
+    out = []
+    for (x, y), beta in zip(geometry.positions, pivots):
+        h, n = np.array([math.cos(beta), math.sin(beta)]), np.array([-math.sin(beta), math.cos(beta)])
+        v_p = v + w * np.array([-y, x])
+        turn = (n @ v_p) / geometry.offset
+        out += [h @ v_p - turn * geometry.distance / 2, h @ v_p + turn * geometry.distance / 2]
+    return np.array(out)
+
+
+def test_joint_states_of_castor_drives_name_every_wheel_and_pivot():
+    from ropod.kinematics import CastorGeometry
+    from ropod.ros2 import topics
+    from ropod.ros2.queue import state_dtype
+    g = CastorGeometry()
+    joints = topics.WheelJoints(g, "base_link")
+    row = np.zeros(1, state_dtype(8, 4))[0]
+    row["wheel_angle"], row["velocity"] = np.arange(8) * 0.5, (0.3, -0.2, 0.4)
+    row["pivots"], row["wheel_force"], row["t"] = (0.1, 1.2, -2.0, 3.0), np.arange(8) - 4.0, 1.0
+    first = joints.message(row, topics.stamp_of(1.0))
+    assert first.name[:2] == ["drive_0_left_wheel_joint", "drive_0_right_wheel_joint"]
+    assert first.name[8:] == [f"drive_{d}_pivot_joint" for d in range(4)] and len(first.name) == 12
+    assert list(first.position) == [*row["wheel_angle"], *row["pivots"]]  # the encoders' own readings
+    # the wheels' speed from the twist at the pivots read, against the kinematics by hand
+    np.testing.assert_allclose(first.velocity[:8], _rolling_speed(g, row["pivots"], row["velocity"]) / g.wheel_radius,
+                               rtol=1e-12, atol=1e-12)
+    assert list(first.velocity[8:]) == [0.0] * 4  # no earlier message: no rate yet
+    np.testing.assert_allclose(first.effort, [*(row["wheel_force"] * g.wheel_radius), 0.0, 0.0, 0.0, 0.0])
+    row["pivots"], row["t"] = (0.2, 1.0, -2.0, 3.5), 1.01
+    second = joints.message(row, topics.stamp_of(1.01))
+    np.testing.assert_allclose(second.velocity[8:], [10.0, -20.0, 0.0, 50.0], rtol=1e-9)  # rad/s over 10 ms
+
+
+CASTOR = ROOT / "examples" / "castor.toml"
+
+
+@pytest.mark.slow
+def test_the_node_runs_a_castor_base_from_its_config():
+    """examples/castor.toml on the node: its simulated world has the four castor drives; pushed
+    along x the castors stay, pushed along y they swing round to trail the push, the odometry on
+    the castors' Jacobian follows the true path, and the joint states name every wheel and pivot."""
+    with _node(CASTOR, LOADED_MACHINE) as ros:
+        assert ros.transition(Transition.TRANSITION_CONFIGURE)
+        assert ros.transition(Transition.TRANSITION_ACTIVATE)
+        ros.wait(lambda: len(ros.got["joints"]) > 10, 30.0, "joint states after activation")
+        assert len(ros.got["joints"][-1].name) == 12  # 8 wheels, 4 pivots
+        # along x 40 N, above the castors' breakaway along their wheels (29 N, the summed rolling
+        # friction); along y 110 N, above the 102 N that starts the base sideways with its castors
+        # along x (they must swivel about their 1 cm offset first; ropod.analysis.castor.breakaway
+        # ramped at 20 N/s)
+        for push, axis in (((40.0, 0.0, 0.0), 0), ((0.0, 110.0, 0.0), 1)):
+            for k in ros.got.values():
+                k.clear()
+            ros.push(*push)
+            ros.wait(lambda: any(abs(m.wrench.force.x - push[0]) + abs(m.wrench.force.y - push[1]) < 1e-9
+                                 for m in ros.got["true_push"]), 10.0, "the push reaching the base")
+            t_push = next(_t(m) for m in ros.got["true_push"]
+                          if abs(m.wrench.force.x - push[0]) + abs(m.wrench.force.y - push[1]) < 1e-9)
+            ros.wait(lambda: ros.got["odom"] and _t(ros.got["odom"][-1]) > t_push + 1.5, 20.0, "1.5 s of push")
+            odom, truth = ros.got["odom"][-1].pose.pose.position, ros.got["true_odom"][-1].pose.pose.position
+            start = ros.got["true_odom"][0].pose.pose.position
+            moved = np.array([truth.x - start.x, truth.y - start.y])
+            # the base goes along the push, at least 0.2 m in 1.5 s, hardly across it
+            assert moved[axis] > 0.2 and abs(moved[1 - axis]) < 0.2 * moved[axis], (
+                moved, len(ros.got["true_odom"]), _t(ros.got["true_odom"][0]) - t_push,
+                _t(ros.got["true_odom"][-1]) - t_push, ros.got["true_push"][-1].wrench.force,
+                [kv.value for m in ros.got["diag"][-1:] for st in m.status for kv in st.values])
+            # the encoders' odometry on J(beta) against the simulator's truth: within 2 % of the
+            # path (the pivots' quantisation, 2.3e-4 rad a count, through the 1 cm offset)
+            assert math.hypot(odom.x - truth.x, odom.y - truth.y) < 0.02 * math.hypot(truth.x, truth.y) + 1e-3
+            pivots = np.array(ros.got["joints"][-1].position[8:])
+            if axis == 0:  # the castors along the push from the start: they stay
+                assert np.abs(pivots).max() < 0.05, pivots
+            else:  # they trail the push: along +-y, |sin beta| near 1
+                assert np.abs(np.sin(pivots)).min() > 0.95, pivots
+            ros.push(0.0, 0.0, 0.0)  # let go: the next push starts from rest
+            ros.wait(lambda: ros.got["true_odom"] and _t(ros.got["true_odom"][-1]) > t_push + 2.0 and math.hypot(
+                ros.got["true_odom"][-1].twist.twist.linear.x, ros.got["true_odom"][-1].twist.twist.linear.y) < 1e-3,
+                30.0, "the base at rest after the push")
+
+
+def test_a_section_given_at_its_defaults_switches_its_feature_on(tmp_path):
+    """A config section that switches a feature on by being there ([castor], [slope], [axle_probe])
+    reaches the node's setup even with every field at its default, or with none; without it, off."""
+    from ropod.kinematics import CastorGeometry
+    from ropod.params import ParameterError
+    from ropod.ros2.node import _coerce, overrides_from
+    from ropod.ros2.parameters import declarations, validate
+    decls = {d.name: d for d in declarations()}
+
+    def controller(path):
+        values = {n: d.default for n, d in decls.items()}
+        values.update({k: _coerce(v, decls[k]) for k, v in overrides_from(path).items()})
+        return validate(values, decls)[0].controller
+
+    assert isinstance(controller(CASTOR).geometry, CastorGeometry)  # its drives at the defaults' values
+    path = tmp_path / "features.toml"
+    path.write_text("[slope]\n[axle_probe]\nratio = 0.05\nsettle = 0.5\n")  # empty; at its defaults
+    c = controller(path)
+    assert c.slope is not None and c.axle_probe is not None and c.axle_probe.ratio == 0.05
+    path.write_text("planar_friction = false\n")
+    c = controller(path)
+    assert c.slope is None and c.axle_probe is None and c.mass_check is None and c.standstill is None
+    with pytest.raises(ParameterError, match="carries no cart"):  # the simulator's world, not the robot's
+        overrides_from(ROOT / "examples" / "cart-undeclared.toml")

@@ -76,6 +76,7 @@ class CompliantController:
         self._mass_check = config.mass_check is not None
         g = config.wheel_geometry
         self._castor = CastorRows(g, config.wheel_nominal.damping) if isinstance(g, CastorGeometry) else None
+        self._pivots = None
         self.reset()
         # found at the first update, not here: a simulation configures a controller for its records
         # and never calls update, so a cold start would compile this kernel for nothing
@@ -155,6 +156,13 @@ class CompliantController:
             self.wheels[name] = 0.0
         self._io[:] = 0.0
         self._refs_set = False
+
+    @property
+    def pivots(self):
+        """On a castor base, the pivot angles (rad, one per drive) the wheels' rows follow: the
+        last reading an update took (the caller's own array where it was a float64 one of the
+        right shape, else a copy); None before the first and on an omni-wheel base."""
+        return self._pivots
 
     @property
     def allocates(self) -> bool:
@@ -242,6 +250,7 @@ class CompliantController:
             except (TypeError, ValueError):
                 return False
             angles = c.angles
+        self._pivots = angles
         return self._castor_wheels(self.wheels, self.params, c.positions, angles, c.distance, c.offset, c.damping,
                                    c.J, c.F)
 

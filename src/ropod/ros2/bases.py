@@ -7,7 +7,8 @@ import numpy as np
 
 
 class LosableBase:
-    """The simulated base, plus one world control: :meth:`lose` (the drives stop answering).
+    """The simulated base (omni wheels, or castor drives with their pivot encoders), plus one
+    world control: :meth:`lose` (the drives stop answering).
 
     Every read after ``lose()`` raises ``TimeoutError``, as a base whose link is
     gone does, until the drives are enabled again (the next activation); the
@@ -17,11 +18,18 @@ class LosableBase:
     def __init__(self, inner):
         self.inner, self.dt, self.geometry = inner, inner.dt, inner.geometry
         self.lost = False
+        if callable(getattr(inner, "read_pivots", None)):  # castor drives: their pivot encoders too
+            self.read_pivots = self._read_pivots
 
     def read(self):
         if self.lost:
             raise TimeoutError("the simulated base stopped answering (injected: lose_base)")
         return self.inner.read()
+
+    def _read_pivots(self):
+        if self.lost:
+            raise TimeoutError("the simulated base stopped answering (injected: lose_base)")
+        return self.inner.read_pivots()
 
     def write(self, wheel_force) -> None:
         self.inner.write(wheel_force)

@@ -45,7 +45,7 @@ import numpy as np
 from ..config import Setup
 from ..control import CompliantController
 from ..control.faults import FAULT_NONE, FAULT_REASONS, Fault
-from ..kinematics import integrate_pose
+from ..kinematics import CastorGeometry, integrate_pose
 from ..params import ParameterError
 from ..runtime.child import wait_started
 from ..runtime.record import F_MISSED, F_READ_FAILED, F_SKIPPED
@@ -76,11 +76,14 @@ class _Loop:
         from ..runtime.scenarios import factory, world
         dt = setup.controller.dt
         self.setup, self.conn, self.queue, self.inputs, self.timeout = setup, conn, queue, inputs, timeout
+        # the simulated world has the configuration's drives: the omni wheels, or its castor drives
+        g = setup.controller.geometry
+        kwargs = {"dt": dt, "castor": g if isinstance(g, CastorGeometry) else None}
         if base_kind == "loopback":
             from ..runtime.loopback import LoopbackBase
-            self.base = LoopbackBase(factory("idle", 1.0, dt=dt), realtime=setup.runner.realtime)
+            self.base = LoopbackBase(factory("idle", 1.0, **kwargs), realtime=setup.runner.realtime)
         else:
-            self.base = LosableBase(world("idle", 1.0, dt=dt))
+            self.base = LosableBase(world("idle", 1.0, **kwargs))
             self.base.read()  # the plant's kernels now, not in the first period (disabled: no force)
             self.base.write(np.zeros(self.base.geometry.n_wheels))
         self.config = setup.controller
@@ -133,6 +136,9 @@ class _Loop:
         row["aid_factor"] = rec.aid_factor[i]
         row["reference"] = self.reference
         row["wheel_force"] = rec.wheel_force[i]
+        row["wheel_angle"] = rec.wheel_angle[i]
+        if self.controller.pivots is not None:
+            row["pivots"] = self.controller.pivots
         row["true_pose"] = rec.truth_world_pose[i]
         row["true_velocity"] = rec.truth_velocity[i]
         row["true_push"] = rec.truth_push[i]
@@ -209,6 +215,10 @@ class _Loop:
             self.conn.send(("identified", None, "the quick mass procedure needs a base whose read waits for "
                             "the next period (the simulated base, --base sim)"))
             return
+        if isinstance(self.base.geometry, CastorGeometry):
+            self.conn.send(("identified", None, "the quick mass procedure drives the body axes through fixed wheel "
+                            "rows; on castor drives the rows turn with the pivots (not built for them)"))
+            return
         try:
             result = identify_nominal(BodyAxes(self.base), unloaded_lower=real if real is not None
                                       else TABLE_I.lower, desired=self.config.desired, level=self.config.slope)
@@ -223,14 +233,14 @@ class _Loop:
             close()
 
 
-def _child_main(setup, base_kind, publish_every, n_wheels, rows, queue_name, inputs_name, timeout,
+def _child_main(setup, base_kind, publish_every, n_wheels, n_drives, rows, queue_name, inputs_name, timeout,
                 conn) -> None:
     # Ctrl-C in a terminal reaches the whole process group: the node decides the order (safe
     # state first); a run interrupted here still ends with its zero write and disable
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     inputs_shm = shared_memory.SharedMemory(name=inputs_name)
     inputs = np.frombuffer(inputs_shm.buf, dtype=np.float64, count=N_INPUTS)
-    queue = StateQueue(state_dtype(n_wheels), rows, name=queue_name)
+    queue = StateQueue(state_dtype(n_wheels, n_drives), rows, name=queue_name)
     loop = None
     try:
         loop = _Loop(setup, base_kind, publish_every, queue, inputs, timeout, conn)
@@ -288,11 +298,12 @@ class RuntimeProcess:
         # the queue's rows hold one force per wheel of the configured geometry (3 without one)
         geometry = setup.controller.geometry
         n_wheels = geometry.n_wheels if geometry is not None else 3
-        self.queue = StateQueue(state_dtype(n_wheels), rows)
+        n_drives = geometry.n_drives if isinstance(geometry, CastorGeometry) else 0
+        self.queue = StateQueue(state_dtype(n_wheels, n_drives), rows)
         # not a daemon: it starts the loopback server; it ends its run and exits when this
         # process is gone (on_period and its idle loop watch the parent)
         self._proc = ctx.Process(target=_child_main, name="ropod-runtime", daemon=False, args=(
-            setup, base, publish_every, n_wheels, rows, self.queue.shm.name, self._inputs_shm.name,
+            setup, base, publish_every, n_wheels, n_drives, rows, self.queue.shm.name, self._inputs_shm.name,
             timeout, child))
         self._proc.start()
         try:

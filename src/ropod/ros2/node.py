@@ -334,7 +334,7 @@ def overrides_from(path: Path | None) -> dict:
     import yaml
 
     from ..config import load_setup, read_config_text
-    from .parameters import flatten, is_parameter_file, read_parameter_file
+    from .parameters import file_values, is_parameter_file, read_parameter_file
     path = Path(path)
     if path.suffix in (".yaml", ".yml"):
         try:
@@ -349,7 +349,7 @@ def overrides_from(path: Path | None) -> dict:
         data = tomllib.loads(read_config_text(path))
     else:
         data = yaml.safe_load(read_config_text(path)) or {}
-    return flatten(data)
+    return file_values(data)
 
 
 def main(config: Path | None = None, base: str = "sim", ros_args: list[str] | None = None) -> int:

@@ -12,7 +12,12 @@ rejects the bound itself, with the reason).
 
 Values: a field the file may switch ``off`` (``speed_fade``, ``accel_limit``,
 ...) takes the string ``"off"``; a field without a default (the real base,
-``wheel_nominal.coulomb``, ...) starts not set. The parameters that differ
+``wheel_nominal.coulomb``, ...) starts not set. So does every field of a
+section that switches a feature on by being there (``castor``, ``slope``,
+``axle_probe``, ...: :data:`FEATURE_SECTIONS`): one of its fields given, even at
+its default, gives the section, the others at their defaults; none given, no
+section (a file's section with every field at its default is still given: its
+fields are set). The parameters that differ
 from their declared default, nested back into a mapping (:func:`nested`),
 go through :func:`ropod.config.parse_setup`, the validation of every TOML or
 YAML config, so a ROS parameter and a file field obey the same rule and name
@@ -24,6 +29,7 @@ the same field when they break it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +49,10 @@ INT64_MAX = 2 ** 63 - 1
 NOT_SET = ("position_controller.phi.",)
 # sections of a file that describe the simulator's world, not the robot the node runs: no parameters
 SIMULATOR_ONLY = ("cart",)
+# optional sections whose absence means their defaults (the omni base of Table I for the geometry);
+# every other optional section of the
+# file switches something on by being there (FEATURE_SECTIONS): its fields start not set
+DEFAULTS_WHEN_ABSENT = ("observer", "position_controller", "geometry")
 
 
 class NodeSettings(ConfigSection):
@@ -93,6 +103,7 @@ class Declaration:
     default: object
     descriptor: ParameterDescriptor
     off: bool
+    given: object = None  # a feature section's field: its value when the section is given without it
 
 
 def _bounds(s: dict) -> tuple[float, float, str]:
@@ -181,7 +192,7 @@ def declarations() -> list[Declaration]:
                 return defs[v["$ref"].split("/")[-1]]
         return None
 
-    def walk(obj: dict, prefix: str, defaults: dict | None) -> None:
+    def walk(obj: dict, prefix: str, defaults: dict | None, feature: bool) -> None:
         for key, prop in obj["properties"].items():
             name = prefix + key
             if name in SIMULATOR_ONLY:
@@ -189,12 +200,31 @@ def declarations() -> list[Declaration]:
             default = (defaults or {}).get(key, prop.get("default"))
             sub = section(prop)
             if sub is not None:
-                walk(sub, name + ".", default if isinstance(default, dict) else None)
+                walk(sub, name + ".", default if isinstance(default, dict) else None,
+                     feature or name in FEATURE_SECTIONS)
+            elif feature:  # not set until given: a value, even the default, gives its section
+                d = _leaf(name, prop, default, presets)
+                d.descriptor.dynamic_typing = True
+                if d.default is not None:
+                    d.descriptor.description += f" (default {d.default!r} once the section is given)"
+                out.append(dataclasses.replace(d, default=None, given=d.default))
             else:
                 out.append(_leaf(name, prop, default, presets))
 
-    walk(schema, "", None)
+    walk(schema, "", None, False)
     return out
+
+
+def _feature_sections() -> tuple[str, ...]:
+    """The top-level optional sections that switch something on by being there."""
+    schema = NodeConfig.model_json_schema()
+    return tuple(k for k, p in schema["properties"].items()
+                 if any("$ref" in v for v in p.get("anyOf", ())) and any(v.get("type") == "null"
+                                                                          for v in p.get("anyOf", ()))
+                 and k not in DEFAULTS_WHEN_ABSENT and k not in SIMULATOR_ONLY)
+
+
+FEATURE_SECTIONS = _feature_sections()
 
 
 def nested(values: dict[str, object], declared: dict[str, Declaration]) -> dict:
@@ -242,6 +272,23 @@ def flatten(data: dict, prefix: str = "") -> dict[str, object]:
     return out
 
 
+def file_values(data: dict) -> dict[str, object]:
+    """A ropod config file's mapping as parameter values (:func:`flatten`); a feature section given
+    with no fields (``[slope]`` alone: every field at its default) as its fields at their
+    defaults, so that the section is given. A section of the simulator's world is refused."""
+    for key in SIMULATOR_ONLY:
+        if key in data:
+            raise ParameterError(field=key, value="(given)",
+                                 rule="is the simulated world of `ropod simulate --cart`; the node's simulated "
+                                      "base carries no cart (remove the section)")
+    out = flatten(data)
+    for key in FEATURE_SECTIONS:
+        if isinstance(data.get(key), dict) and not any(name.startswith(key + ".") for name in out):
+            out.update({d.name: d.given for d in declarations()
+                        if d.name.startswith(key + ".") and d.given is not None})
+    return out
+
+
 def read_parameter_file(path: Path, node_name: str) -> dict[str, object]:
     """The parameters a ROS 2 parameter file gives this node: ``/**`` (every node) and then the
     node's own name (``ropod`` or ``/ropod``), flattened; ParameterError naming the file if it is not one."""
@@ -269,5 +316,5 @@ def is_parameter_file(data) -> bool:
         isinstance(v, dict) and "ros__parameters" in v for v in data.values())
 
 
-__all__ = ["Declaration", "NodeConfig", "NodeSettings", "declarations", "flatten", "is_parameter_file",
-           "nested", "read_parameter_file", "validate"]
+__all__ = ["DEFAULTS_WHEN_ABSENT", "Declaration", "FEATURE_SECTIONS", "NodeConfig", "NodeSettings", "declarations",
+           "file_values", "flatten", "is_parameter_file", "nested", "read_parameter_file", "validate"]

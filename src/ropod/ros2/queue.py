@@ -13,8 +13,9 @@ from multiprocessing import shared_memory
 import numpy as np
 
 
-def state_dtype(n_wheels: int) -> np.dtype:
-    """One row of the state queue (units in the comments)."""
+def state_dtype(n_wheels: int, n_drives: int = 0) -> np.dtype:
+    """One row of the state queue (units in the comments); ``n_drives``: a castor base's drives
+    (their pivots), 0 on an omni-wheel base."""
     return np.dtype([
         ("stamp", np.float64),            # wall-clock time of the sample's period, s (ROS time)
         ("t", np.float64),                # s since the run's start (scheduled)
@@ -26,6 +27,8 @@ def state_dtype(n_wheels: int) -> np.dtype:
         ("aid_factor", np.float64, 3),    # the fades' factor, 1
         ("reference", np.float64, 3),     # the reference velocity in use, m/s, m/s, rad/s
         ("wheel_force", np.float64, n_wheels),  # drive commands, N along each drive
+        ("wheel_angle", np.float64, n_wheels),  # each wheel's encoder reading, rad (NaN: the read failed)
+        ("pivots", np.float64, (n_drives,)),    # castor drives: the pivot angles the controller read, rad
         ("true_pose", np.float64, 3),     # simulated bases only (else NaN): true world pose, m, m, rad
         ("true_velocity", np.float64, 3),  # ... true twist, m/s, m/s, rad/s (base_link)
         ("true_push", np.float64, 3),     # ... the push the base got, N, N, N m (base_link)

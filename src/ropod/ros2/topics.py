@@ -7,7 +7,8 @@ topic                      type                              frame        from a
 ``~/wrench_command``       geometry_msgs/WrenchStamped       base_link    the commanded body wrench
 ``odom``                   nav_msgs/Odometry                 odom ->      pose from the encoders,
                                                              base_link    twist in base_link
-``joint_states``           sensor_msgs/JointState            base_link    wheel angle, speed, torque
+``joint_states``           sensor_msgs/JointState            base_link    wheel angle, speed, torque;
+                                                                          castor pivots' angle, rate
 ``/diagnostics``           diagnostic_msgs/DiagnosticArray   (none)       fault, reason, counts, aid
 ``cmd_vel`` (in)           geometry_msgs/Twist               base_link    the reference velocity
 ``~/sim/push`` (in, sim)   geometry_msgs/Wrench              base_link    an added push on the base
@@ -36,6 +37,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from ..control.faults import FAULT_NONE, FAULT_REASONS, Fault
+from ..kinematics import CastorGeometry, castor_jacobian
 from .bridge import MODES
 
 STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -76,25 +78,49 @@ def odometry(row, stamp, odom_frame: str, base_frame: str, truth: bool = False) 
 
 
 class WheelJoints:
-    """Wheel joint states from a row: angle ``J x / r`` (rad), speed ``J v / r`` (rad/s), torque ``f r`` (N m).
+    """Joint states from a row: each wheel's encoder angle (rad), its speed (rad/s) and torque
+    ``f r`` (N m); on castor drives also each pivot's angle (rad), rate (rad/s) and no torque
+    (the pivots turn freely).
 
-    The angles are those of the body motion the encoders measured (for more than
-    three wheels, the part of the wheels' motion the body axes explain).
+    Omni wheels ``wheel_{j}_joint``: speed ``J v / r`` of the controller's twist. Castor drives
+    ``drive_{d}_left_wheel_joint``, ``drive_{d}_right_wheel_joint`` (2N), then
+    ``drive_{d}_pivot_joint`` (N): the wheels' speed ``J(beta) v / r`` at the pivots read, the
+    pivots' rate their change since the last message over its time.
     """
 
     def __init__(self, geometry, base_frame: str):
-        self.rim_to_angle = np.asarray(geometry.twist_to_rim) / geometry.wheel_radius
         self.radius = geometry.wheel_radius
-        self.names = [f"wheel_{j}_joint" for j in range(geometry.n_wheels)]
         self.base_frame = base_frame
+        self.castor = geometry if isinstance(geometry, CastorGeometry) else None
+        if self.castor is None:
+            self.rim_to_angle = np.asarray(geometry.twist_to_rim) / geometry.wheel_radius
+            self.names = [f"wheel_{j}_joint" for j in range(geometry.n_wheels)]
+        else:
+            n = geometry.n_drives
+            self.names = [f"drive_{d}_{side}_wheel_joint" for d in range(n) for side in ("left", "right")]
+            self.names += [f"drive_{d}_pivot_joint" for d in range(n)]
+            self._last = None  # (t, pivots) of the last message
 
     def message(self, row, stamp) -> JointState:
         msg = JointState()
         msg.header.stamp, msg.header.frame_id = stamp, self.base_frame
         msg.name = self.names
-        msg.position = (self.rim_to_angle @ row["position"]).tolist()
-        msg.velocity = (self.rim_to_angle @ row["velocity"]).tolist()
-        msg.effort = (np.asarray(row["wheel_force"]) * self.radius).tolist()
+        effort = np.asarray(row["wheel_force"]) * self.radius
+        if self.castor is None:
+            msg.position = np.asarray(row["wheel_angle"]).tolist()
+            msg.velocity = (self.rim_to_angle @ row["velocity"]).tolist()
+            msg.effort = effort.tolist()
+            return msg
+        g, pivots, t = self.castor, np.array(row["pivots"]), float(row["t"])
+        rows = castor_jacobian(g.positions, pivots, g.distance, g.offset) if np.isfinite(pivots).all() \
+            else np.full((2 * g.n_drives, 3), math.nan)
+        rate = np.zeros(g.n_drives)
+        if self._last is not None and t > self._last[0]:
+            rate = (pivots - self._last[1]) / (t - self._last[0])
+        self._last = (t, pivots)
+        msg.position = [*np.asarray(row["wheel_angle"]).tolist(), *pivots.tolist()]
+        msg.velocity = [*(rows @ row["velocity"] / self.radius).tolist(), *rate.tolist()]
+        msg.effort = [*effort.tolist(), *(0.0,) * g.n_drives]
         return msg
 
 

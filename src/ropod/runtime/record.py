@@ -52,7 +52,8 @@ _LAYOUT = (("timepts", np.float64, 0), ("wake", np.float64, 0), ("read_done", np
            ("update_done", np.float64, 0), ("done", np.float64, 0),
            ("t_hw", np.float64, 0), ("position", np.float64, 3), ("velocity", np.float64, 3),
            ("f_ext_hat", np.float64, 3), ("force", np.float64, 3), ("aid_factor", np.float64, 3),
-           ("wheel_force", np.float64, "wheels"), ("fault", np.int64, 0), ("flags", np.int64, 0),
+           ("wheel_force", np.float64, "wheels"), ("wheel_angle", np.float64, "wheels"),
+           ("fault", np.int64, 0), ("flags", np.int64, 0),
            ("truth_velocity", np.float64, 3), ("truth_push", np.float64, 3),
            ("truth_world_pose", np.float64, 3))
 
@@ -77,7 +78,8 @@ class RunRecord:
     sample's hardware time, s; NaN if the read failed); position (encoder-derived
     body positions m, m, rad); velocity (controller's filtered twist m/s, m/s,
     rad/s); f_ext_hat, force (N, N, N m); aid_factor (1); wheel_force (N, the
-    drives' command; held value in skipped periods); fault (code); flags (F_*
+    drives' command; held value in skipped periods); wheel_angle (rad, each wheel's encoder
+    reading of the period; NaN where the read failed or the period was lost); fault (code); flags (F_*
     bits); truth_* (simulated bases only, else NaN), at the sample's time
     ``t_hw``: true velocity and world pose (m, m, rad), and the push of the
     period that ended there (N, N, N m).
@@ -95,6 +97,7 @@ class RunRecord:
     force: np.ndarray
     aid_factor: np.ndarray
     wheel_force: np.ndarray
+    wheel_angle: np.ndarray
     fault: np.ndarray
     flags: np.ndarray
     truth_velocity: np.ndarray

@@ -363,8 +363,8 @@ class Runner:
         # cleared (NaN) so that they cannot show an older period's data
         ring = () if history is None else (rec.wake, rec.read_done, rec.update_done, rec.done, rec.t_hw,
                                            rec.position, rec.velocity, rec.f_ext_hat, rec.force,
-                                           rec.aid_factor, rec.truth_velocity, rec.truth_push,
-                                           rec.truth_world_pose)
+                                           rec.aid_factor, rec.wheel_angle, rec.truth_velocity,
+                                           rec.truth_push, rec.truth_world_pose)
         k = 0
         try:
             while k < end:
@@ -473,6 +473,10 @@ class Runner:
                 rec.force[i] = ctl.output
                 rec.aid_factor[i] = ctl.state["alpha"]
                 rec.wheel_force[i] = command
+                if read_ok:
+                    rec.wheel_angle[i] = angle
+                else:
+                    rec.wheel_angle[i] = np.nan
                 rec.fault[i] = ctl.fault
                 rec.flags[i] = flags
                 k += 1

@@ -11,7 +11,8 @@ a castor robot: the contact plant on its drives (:class:`ropod.plant.castor.Cont
    encoder angles (rad, N, relative to the base; 0 rolls along +x), same resolution and noise;
 2. ``write(f)`` holds the wheel forces ``f`` (N, 2N, along each wheel's rolling direction)
    for the period, clipped to ``max_wheel_force`` (zero while disabled), with the person's
-   push (an :class:`~ropod.sim.operator.Operator`, which sees the true twist) on the base.
+   push (an :class:`~ropod.sim.operator.Operator`, which sees the true twist) and the added
+   push of :meth:`~SmartWheelBase.set_extra_push` on the base.
 
 The drive protocol of a smart-wheel drive: per drive two wheel encoders and one pivot
 encoder in, two wheel forces out; the base's :attr:`geometry`
@@ -30,7 +31,7 @@ from ..params import ParameterError, check_nonnegative, check_positive
 from ..plant.castor import CastorBase, ContactPlant
 from .docked import ANGLE_RESOLUTION
 from .operator import Operator, person_wrench
-from .wheel_base import Truth
+from .wheel_base import Truth, extra_push
 
 
 class SmartWheelBase:
@@ -58,6 +59,7 @@ class SmartWheelBase:
         self._n = base.geometry.n_drives
         self._applied = np.zeros(2 * self._n)
         self._push = np.zeros(3)
+        self._extra = np.zeros(3)
         self._position = np.zeros(3)
         self._enabled = False
         self._k = 0
@@ -90,9 +92,14 @@ class SmartWheelBase:
         scripted, target = self.operator.sample(t)
         person_wrench(self._hand, self._hand_state, scripted[0], target[0], self.plant.state[0].twist, self.dt,
                       self.operator.tracking, self._push)
+        self._push += self._extra
         self._position += self.dt * self.plant.state[0].twist
         self.plant.step(self._applied.reshape(-1, 2), self._push)
         self._k += 1
+
+    def set_extra_push(self, wrench) -> None:
+        """An added push on the body (N, N, N m, body frame), held until changed."""
+        self._extra[:] = extra_push(wrench)
 
     def enable(self) -> None:
         self._enabled = True

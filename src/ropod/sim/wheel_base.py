@@ -142,6 +142,14 @@ class Truth:
     applied_wheel_force: np.ndarray
 
 
+def extra_push(wrench) -> np.ndarray:
+    """A simulated base's added push (N, N, N m, body frame), checked: three finite values."""
+    w = np.asarray(wrench, dtype=float)
+    if w.shape != (3,) or not np.all(np.isfinite(w)):
+        raise ParameterError(f"wrench = {wrench!r}: must be three finite values")
+    return w
+
+
 class SimulatedWheelBase:
     """The omni-wheel plant behind :class:`ropod.interface.WheelBase`.
 
@@ -270,10 +278,7 @@ class SimulatedWheelBase:
 
     def set_extra_push(self, wrench) -> None:
         """An added push on the body (N, N, N m, body frame), held until changed."""
-        w = np.asarray(wrench, dtype=float)
-        if w.shape != (3,) or not np.all(np.isfinite(w)):
-            raise ParameterError(f"wrench = {wrench!r}: must be three finite values")
-        self._extra[:] = w
+        self._extra[:] = extra_push(wrench)
 
     def add_wall(self, normal=(-1.0, 0.0), offset: float = -1.0, stiffness: float = 1e5,
                  damping: float = 2e3) -> None:
