@@ -163,13 +163,13 @@ def test_the_runtime_on_a_simulated_castor_base_is_the_in_process_closed_loop():
     # controller: the same arithmetic in another order of calls, so the same trajectory to
     # rounding (the runtime records the true twist at the start of a period, the loop after it)
     from ropod.runtime.runner import Runner, RunnerConfig, VirtualClock
-    from ropod.sim.castor_base import SmartWheelBase
+    from ropod.sim.contact_base import ContactWheelBase
     from ropod.sim.operator import walk
 
     angles = np.array([0.3, -1.0, 2.0, 1.2])
     person = walk("y", 0.5, hold=1.0)
     cfg = castor_config(BASE)
-    run = Runner(SmartWheelBase(BASE, person, angles=angles), CompliantController(cfg),
+    run = Runner(ContactWheelBase(BASE, person, angles=angles), CompliantController(cfg),
                  RunnerConfig(realtime=False), clock=VirtualClock()).run(3.0)
     ref = simulate_docked(None, person, 3.0, cfg, base=BASE, angles=angles).response
     assert run.record.truth_velocity[1:] == pytest.approx(ref.velocity[:-1], abs=1e-12)
@@ -205,17 +205,17 @@ class _PivotsLost:
 
 def test_the_runtime_enters_the_safe_state_when_the_pivot_encoders_go():
     from ropod.runtime.runner import Runner, RunnerConfig, VirtualClock
-    from ropod.sim.castor_base import SmartWheelBase
+    from ropod.sim.contact_base import ContactWheelBase
     from ropod.sim.operator import walk
 
-    base = _PivotsLost(SmartWheelBase(BASE, walk("x", 0.5, hold=1.0)), after=1500)
+    base = _PivotsLost(ContactWheelBase(BASE, walk("x", 0.5, hold=1.0)), after=1500)
     controller = CompliantController(castor_config(BASE))
     run = Runner(base, controller, RunnerConfig(realtime=False), clock=VirtualClock()).run(2.0)
     assert controller.fault == Fault.PIVOTS_INVALID
     after = run.record.timepts > 1.502
     assert not np.any(run.record.wheel_force[after])  # zero wheel forces from the next period on
     with pytest.raises(ParameterError, match="read_pivots"):
-        Runner(_NoPivots(SmartWheelBase(BASE)), CompliantController(castor_config(BASE)))
+        Runner(_NoPivots(ContactWheelBase(BASE)), CompliantController(castor_config(BASE)))
 
 
 class _NoPivots(_PivotsLost):

@@ -85,6 +85,10 @@ ERROR_CASES = [
     (["run", "--sim", "--config", "{e}/castor.toml", "--wheel-model"], ["--wheel-model", "omni base"]),
     (["simulate", "--config", "{e}/castor.toml"], ["config.geometry", "castor"]),
     (["run", "--sim", "--unevenness", "1,x,1"], ["unevenness", "three numbers"]),
+    (["run", "--sim", "--config", "{e}/cart.toml", "--scenario", "felt", "--duration", "40"],
+     ["--scenario = 'felt'", "[cart] docked"]),
+    (["run", "--sim", "--config", "{e}/cart.toml", "--wheel-model"], ["--wheel-model", "[cart] docked"]),
+    (["run", "--sim", "--config", "{e}/cart.toml", "--unevenness", "1.3,1,1"], ["unevenness", "docked cart"]),
     (["simulate", "--axis", "z"], ["--axis", "'z'"]),
     (["simulate", "--duration", "abc"], ["--duration", "number"]),
     (["simulate", "--nope"], ["--nope"]),
@@ -415,6 +419,19 @@ def test_run_sim_json_and_mcap(tmp_path):
     counts = {c.topic: summary.statistics.channel_message_counts[i] for i, c in summary.channels.items()}
     assert counts["/ropod/status"] == 1000 - out["lost_periods"]
     assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_run_sim_docks_the_configs_cart():
+    # examples/cart.toml: a 150 kg cart, its axle declared; the walk along its wheels (0.5 m/s
+    # along x from 0.5 s, the person's hand tracking it) on the contact plant with the cart docked
+    res = runner.invoke(app, ["run", "--sim", "--config", str(EXAMPLE_CART), "--scenario", "walk", "--duration", "2",
+                              "--json", "--no-live"])
+    assert res.exit_code in (0, 1), res.output  # 1 only if the machine stalled into a fault
+    out = json.loads(res.stdout)
+    assert out["cart_docked_kg"] == 150.0
+    # along x at the walk's 0.5 m/s from 1 s (its ramp from 0.5 s): about 0.5 m; straight, the
+    # axle declared (nothing pushed across the wheels)
+    assert 0.3 < out["true_final_x_m"] < 0.7 and abs(out["true_final_y_m"]) < 0.01, out
 
 
 @pytest.mark.slow  # end-to-end: identification and a 6 s run through the command

@@ -14,6 +14,7 @@ import fcntl
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -626,10 +627,11 @@ def test_the_node_runs_a_castor_base_from_its_config():
 
 def test_a_section_given_at_its_defaults_switches_its_feature_on(tmp_path):
     """A config section that switches a feature on by being there ([castor], [slope], [axle_probe])
-    reaches the node's setup even with every field at its default, or with none; without it, off."""
+    reaches the node's setup even with every field at its default, or with none; without it, off.
+    A [cart] is the simulated world's: no parameter, docked on the node's simulated base."""
     from ropod.kinematics import CastorGeometry
     from ropod.params import ParameterError
-    from ropod.ros2.node import _coerce, overrides_from
+    from ropod.ros2.node import _coerce, cart_from, overrides_from
     from ropod.ros2.parameters import declarations, validate
     decls = {d.name: d for d in declarations()}
 
@@ -646,5 +648,54 @@ def test_a_section_given_at_its_defaults_switches_its_feature_on(tmp_path):
     path.write_text("planar_friction = false\n")
     c = controller(path)
     assert c.slope is None and c.axle_probe is None and c.mass_check is None and c.standstill is None
-    with pytest.raises(ParameterError, match="carries no cart"):  # the simulator's world, not the robot's
-        overrides_from(ROOT / "examples" / "cart-undeclared.toml")
+    # the simulator's world is no parameter: the node docks the file's cart on its simulated base
+    undeclared = ROOT / "examples" / "cart-undeclared.toml"
+    assert not any(k.startswith("cart.") for k in overrides_from(undeclared))
+    assert controller(undeclared).axle_probe is not None and cart_from(undeclared).mass == 150.0
+    assert cart_from(PARAMS) is None  # a ROS 2 parameter file has no cart
+    with pytest.raises(ParameterError, match="wheel_force"):  # the docked base checks its wheel forces
+        world("idle", 1.0, cart=cart_from(undeclared)).write([1.0, 2.0])
+
+
+UNDECLARED = ROOT / "examples" / "cart-undeclared.toml"
+
+
+@pytest.mark.slow
+def test_the_node_docks_the_configs_cart_and_says_when_the_probe_found_its_axle():
+    """examples/cart-undeclared.toml on the node: the file's 150 kg cart docked on the simulated
+    base (its fixed wheels 0.45 m behind the centre), no axle declared, the axle probe on. Pushed
+    60 N sideways at the base's centre, the pair turns about the axle (its centre does not slide
+    sideways) and /diagnostics says when the probe found the axle, and where."""
+    with _node(UNDECLARED, LOADED_MACHINE + ["-p", "ros.diagnostics_rate_hz:=10.0"]) as ros:
+        assert ros.transition(Transition.TRANSITION_CONFIGURE)
+        assert ros.transition(Transition.TRANSITION_ACTIVATE)
+        ros.wait(lambda: len(ros.got["true_odom"]) > 10, 30.0, "the simulated base's state")
+        wall0 = _t(ros.got["odom"][0]) - 0.01  # the run's start: its first row is one publishing period in
+        ros.push(0.0, 60.0, 0.0)
+        ros.wait(lambda: any(m.wrench.force.y == 60.0 for m in ros.got["true_push"]), 10.0, "the push reaching the base")
+        t_push = next(_t(m) for m in ros.got["true_push"] if m.wrench.force.y == 60.0)
+        ros.wait(lambda: ros.got["true_odom"] and _t(ros.got["true_odom"][-1]) > t_push + 3.0, 30.0, "3 s of push")
+        ros.push(0.0, 0.0, 0.0)
+        poses = np.array([(m.pose.pose.position.x, m.pose.pose.position.y,
+                           2.0 * math.atan2(m.pose.pose.orientation.z, m.pose.pose.orientation.w))
+                          for m in ros.got["true_odom"] if _t(m) >= t_push])
+        values = [{kv.key: kv.value for st in m.status for kv in st.values} for m in ros.got["diag"]]
+    # the axle's centre in the world, 0.45 m behind the base's centre: it rolls along the
+    # wheels' heading and does not slide across it (its sideways travel within the tyres'
+    # deflection and the 10 ms message period's finite difference: 1 cm, against the base's
+    # centre swinging through more than 0.15 m in the 3 s)
+    heading = poses[:, 2]
+    centre = poses[:, :2] - 0.45 * np.column_stack([np.cos(heading), np.sin(heading)])
+    across = np.column_stack([-np.sin(heading[:-1]), np.cos(heading[:-1])])
+    sideways = np.abs(np.sum(np.diff(centre, axis=0) * across, axis=1)).sum()
+    swung = np.linalg.norm(poses[-1, :2] - poses[0, :2])
+    assert abs(heading[-1] - heading[0]) > 0.3 and swung > 0.15 and sideways < 0.01, (heading[-1], swung, sideways)
+    found = [v["axle_found"] for v in values if v.get("axle_found", "none") != "none"]
+    assert found, [v.get("axle_found") for v in values][-3:]
+    m = re.match(r"at ([-\d.]+) s: the line through \(([-\d.]+), ([-\d.]+)\) m, heading ([-\d.]+) rad", found[-1])
+    assert m, found[-1]
+    t_found, x, y, h = (float(g) for g in m.groups())
+    assert t_found - (t_push - wall0) <= 2.0, (t_found, t_push - wall0)  # within 2 s of the push
+    # the cart's axle: its wheels at x = -0.45 m, rolling along x (0.1 m, 0.1 rad: a fifth of the
+    # carts' axle spread, as the closed-loop tests; the heading is a line's, up to a half turn)
+    assert abs(x + 0.45) < 0.1 and abs(y) < 0.1 and abs(math.sin(h)) < 0.1, found[-1]

@@ -882,8 +882,9 @@ def reproduce_cmd(
 
 @app.command("run")
 def run_cmd(
-    base_kind: RunBase | None = typer.Option(None, "--base", help="The base: sim (the simulated omni-wheel base, "
-                                             "in-process), loopback (it in a second process, over UDP on 127.0.0.1) "
+    base_kind: RunBase | None = typer.Option(None, "--base", help="The base: sim (the simulated base, "
+                                             "in-process: the omni wheels or the config's castor drives, the "
+                                             "config's [cart] docked), loopback (it in a second process, over UDP on 127.0.0.1) "
                                              "or canopen-sim (simulated CiA 402 drives moving it, over a CAN bus "
                                              "inside this process, in lockstep with them; docs/hardware.md)."),
     sim: bool = typer.Option(False, "--sim", help="Same as --base sim."),
@@ -959,6 +960,13 @@ def run_cmd(
                                      rule="is the omni base's (the config's [castor] drives take their "
                                           "friction per wheel from [wheel_nominal])")
             kwargs = {"noise_counts": noise_counts, "dt": config.dt, "castor": config.geometry}
+        cart = setup.cart if config_path else None
+        if cart is not None:  # the file's cart docked on the simulated base (the contact plant)
+            if wheel_model or scenario == "felt":
+                raise ParameterError(field="--wheel-model" if wheel_model else "--scenario", value=True if
+                                     wheel_model else scenario, rule="is the base's alone, not with the config's "
+                                     "[cart] docked (ropod simulate --cart measures the pair)")
+            kwargs["cart"] = cart
         make = factory(scenario, duration, **kwargs)
         probe = world(scenario, duration, **kwargs)
         if wheel_model:  # identified through the drive protocol, as on a robot
@@ -1022,6 +1030,8 @@ def run_cmd(
         result = go(make())
     summary = {"base": kind.value, "scenario": scenario,
                "unevenness": list(factors), "wheel_model": wheel_model, **result.summary(), **link}
+    if kwargs.get("cart") is not None:
+        summary["cart_docked_kg"] = kwargs["cart"].mass
     q = result.record
     summary.update(truth_summary(q))  # a simulated base: where it went
     if scenario == "felt" and result.first_fault:

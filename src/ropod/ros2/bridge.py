@@ -76,9 +76,10 @@ class _Loop:
         from ..runtime.scenarios import factory, world
         dt = setup.controller.dt
         self.setup, self.conn, self.queue, self.inputs, self.timeout = setup, conn, queue, inputs, timeout
-        # the simulated world has the configuration's drives: the omni wheels, or its castor drives
+        # the simulated world has the configuration's drives (the omni wheels, or its castor drives)
+        # and the file's cart docked, if any
         g = setup.controller.geometry
-        kwargs = {"dt": dt, "castor": g if isinstance(g, CastorGeometry) else None}
+        kwargs = {"dt": dt, "castor": g if isinstance(g, CastorGeometry) else None, "cart": setup.cart}
         if base_kind == "loopback":
             from ..runtime.loopback import LoopbackBase
             self.base = LoopbackBase(factory("idle", 1.0, **kwargs), realtime=setup.runner.realtime)

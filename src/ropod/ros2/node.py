@@ -25,6 +25,7 @@ refused with the reason, as is a change that breaks a rule.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import signal
 import threading
@@ -83,9 +84,10 @@ def _coerce(value, declaration):
 
 class CompliantBaseNode(LifecycleNode):
     """The lifecycle node (module docstring). base: ``sim`` or ``loopback``; overrides: parameter
-    values by name (from ``--config``), over the schema's defaults and under the command line's."""
+    values by name (from ``--config``), over the schema's defaults and under the command line's;
+    cart: a cart docked on the simulated base (the config file's ``[cart]``, :func:`cart_from`)."""
 
-    def __init__(self, base: str = "sim", overrides: dict | None = None, name: str = NODE_NAME):
+    def __init__(self, base: str = "sim", overrides: dict | None = None, name: str = NODE_NAME, cart=None):
         if base not in BASES:
             raise ParameterError(field="--base", value=base, rule=f"must be one of {', '.join(BASES)}")
         self._decls = {d.name: d for d in declarations()}
@@ -95,6 +97,7 @@ class CompliantBaseNode(LifecycleNode):
                 raise ParameterError(field=key, value=overrides[key], rule="unknown field")
         super().__init__(name)
         self.base = base
+        self.cart = cart  # the config file's cart, docked on the simulated base (no parameters)
         # the file's values stand in for the defaults: a parameter given on the command line
         # (--ros-args -p, --params-file) wins over both
         for d in self._decls.values():
@@ -165,6 +168,7 @@ class CompliantBaseNode(LifecycleNode):
     def on_configure(self, state) -> TransitionCallbackReturn:
         try:
             setup, settings = validate(self.values(), self._decls)
+            setup = dataclasses.replace(setup, cart=self.cart)
             check_design(setup)
         except ParameterError as err:
             return self._fail("configure", err)
@@ -352,6 +356,18 @@ def overrides_from(path: Path | None) -> dict:
     return file_values(data)
 
 
+def cart_from(path: Path | None):
+    """The cart a ropod config file docks on the simulated base (its ``[cart]``), None without one
+    or for a ROS 2 parameter file."""
+    if path is None or Path(path).suffix not in (".toml", ".yaml", ".yml"):
+        return None
+    from ..config import load_setup
+    try:
+        return load_setup(Path(path)).cart
+    except ParameterError:  # a ROS 2 parameter file is no ropod config (overrides_from read it)
+        return None
+
+
 def main(config: Path | None = None, base: str = "sim", ros_args: list[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM (then: safe state, cleanup); the exit code.
 
@@ -372,7 +388,7 @@ def main(config: Path | None = None, base: str = "sim", ros_args: list[str] | No
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
-        node = CompliantBaseNode(base, overrides)
+        node = CompliantBaseNode(base, overrides, cart=cart_from(config))
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         node.get_logger().info(f"unconfigured; lifecycle services under /{node.get_name()}/ "
@@ -399,4 +415,4 @@ def main(config: Path | None = None, base: str = "sim", ros_args: list[str] | No
             signal.signal(s, handler)
 
 
-__all__ = ["CompliantBaseNode", "NODE_NAME", "check_design", "main", "overrides_from"]
+__all__ = ["CompliantBaseNode", "NODE_NAME", "cart_from", "check_design", "main", "overrides_from"]

@@ -275,13 +275,9 @@ def flatten(data: dict, prefix: str = "") -> dict[str, object]:
 def file_values(data: dict) -> dict[str, object]:
     """A ropod config file's mapping as parameter values (:func:`flatten`); a feature section given
     with no fields (``[slope]`` alone: every field at its default) as its fields at their
-    defaults, so that the section is given. A section of the simulator's world is refused."""
-    for key in SIMULATOR_ONLY:
-        if key in data:
-            raise ParameterError(field=key, value="(given)",
-                                 rule="is the simulated world of `ropod simulate --cart`; the node's simulated "
-                                      "base carries no cart (remove the section)")
-    out = flatten(data)
+    defaults, so that the section is given. The simulator's world (``cart``) is no parameter:
+    the node takes it from the file itself."""
+    out = flatten({k: v for k, v in data.items() if k not in SIMULATOR_ONLY})
     for key in FEATURE_SECTIONS:
         if isinstance(data.get(key), dict) and not any(name.startswith(key + ".") for name in out):
             out.update({d.name: d.given for d in declarations()

@@ -58,7 +58,7 @@ kind    client -> server             server -> client
 
 **Optional parts.** The server tells the client at start-up whether its base
 has an IMU (``read_imu``), a brake (``set_brake``) and castor pivots
-(``read_pivots``: a :class:`ropod.sim.castor_base.SmartWheelBase`, whose pivot
+(``read_pivots``: a :class:`ropod.sim.contact_base.ContactWheelBase`, whose pivot
 angles come in ``S`` with the wheel angles of the same tick); :class:`LoopbackBase`
 has them exactly then, so the runner's ``callable(getattr(base, "read_imu",
 None))`` finds what the server's base has. The IMU needs no datagram of its
@@ -101,7 +101,7 @@ import numpy as np
 
 from ..control.gravity import IMU_SAMPLE  # the reading S carries: accelerometer x, y, z (m/s^2), gyro z (rad/s)
 from ..params import ParameterError, check_positive
-from ..sim.castor_base import SmartWheelBase
+from ..sim.contact_base import ContactWheelBase
 from ..sim.wheel_base import SimulatedWheelBase, Truth
 from . import realtime as realtime_mod
 from .child import wait_started
@@ -246,8 +246,8 @@ def serve(factory, conn, watchdog: float, drop: float, seed: int, session: int, 
           realtime_cpu: int | None = None, priority: int = 10) -> None:
     """Server process main: build the world, report the port, answer the peer until told to quit."""
     base = factory()
-    if not isinstance(base, (SimulatedWheelBase, SmartWheelBase)):
-        conn.send(("error", f"factory() returned {base!r}, not a SimulatedWheelBase or SmartWheelBase"))
+    if not isinstance(base, (SimulatedWheelBase, ContactWheelBase)):
+        conn.send(("error", f"factory() returned {base!r}, not a SimulatedWheelBase or ContactWheelBase"))
         return
     server = _Server(base, watchdog, drop, seed, session, (HOST, peer_port))
     # warm up the compiled kernels before the clock starts (a first call may compile)
@@ -286,7 +286,7 @@ class LoopbackBase:
     """:class:`ropod.interface.WheelBase` over UDP to a simulated base in a server process.
 
     factory: picklable callable returning the :class:`SimulatedWheelBase` (or castor
-    :class:`~ropod.sim.castor_base.SmartWheelBase`) the server runs. timeout: s a read waits for its reply (default dt / 2).
+    :class:`~ropod.sim.contact_base.ContactWheelBase`) the server runs. timeout: s a read waits for its reply (default dt / 2).
     watchdog: s without a command after which the server's drives apply zero
     (default 20 ms). drop: fraction of read replies the server drops
     (seeded by ``seed``), for loss tests. realtime: the server pins itself to a

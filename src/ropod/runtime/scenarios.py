@@ -2,7 +2,9 @@
 
 Each scenario is a base (:func:`ropod.analysis.coupling.coupled_base`: omni
 wheels fitted to Table I, even by default, scaled so that every axis's friction
-is at least Table I's) and a person (an :class:`ropod.sim.operator.Operator`).
+is at least Table I's; or, with castor drives or a docked cart, the contact plant:
+:class:`ropod.sim.contact_base.ContactWheelBase`) and a person (an
+:class:`ropod.sim.operator.Operator`).
 :func:`world` builds one; :func:`factory` returns it as a picklable callable
 for the loopback server's process.
 """
@@ -16,8 +18,8 @@ from ..kinematics import CastorGeometry
 from ..analysis.felt import felt_walk
 from ..params import ParameterError, check_positive
 from ..sim.operator import Operator, walk
-from ..plant.castor import CastorBase
-from ..sim.castor_base import SmartWheelBase
+from ..plant.castor import Cart, CastorBase, OmniWheels
+from ..sim.contact_base import ContactWheelBase
 from ..sim.wheel_base import DEFAULT_ANGLE_RESOLUTION, SimulatedWheelBase
 
 SCENARIOS = {
@@ -38,19 +40,30 @@ def operator_for(name: str, duration: float) -> Operator:
 
 
 def world(name: str, duration: float, *, unevenness=(1.0, 1.0, 1.0), noise_counts: float = 0.0,
-          seed: int = 0, dt: float = 1e-3, castor: CastorGeometry | None = None) -> SimulatedWheelBase | SmartWheelBase:
+          seed: int = 0, dt: float = 1e-3, castor: CastorGeometry | None = None,
+          cart: Cart | None = None) -> SimulatedWheelBase | ContactWheelBase:
     """The simulated base of scenario ``name`` for a run of ``duration`` s.
 
     noise_counts: encoder noise in counts (standard deviation, seeded). castor: a base on these
-    smart-wheel castor drives (:class:`ropod.sim.castor_base.SmartWheelBase` on a ``CastorBase``
-    of Table I's mass and rolling friction, pivots at 0) instead of the omni wheels
-    (``unevenness`` is the omni wheels').
+    smart-wheel castor drives (a ``CastorBase`` of Table I's mass and rolling friction, pivots at
+    0) instead of the omni wheels (``unevenness`` is the omni wheels'). cart: a cart docked on
+    the base (:class:`ropod.plant.castor.Cart`); on the omni base then the contact plant's
+    Table I wheels (``OmniWheels``, even). Both on the contact plant
+    (:class:`ropod.sim.contact_base.ContactWheelBase`).
     """
     check_positive("duration", duration)
-    if castor is not None:
-        base = CastorBase(positions=castor.positions, radius=castor.wheel_radius, distance=castor.distance,
-                          offset=castor.offset)
-        return SmartWheelBase(base, operator_for(name, duration), dt=dt, noise_counts=noise_counts, seed=seed)
+    if castor is not None or cart is not None:
+        if castor is not None:
+            base = CastorBase(positions=castor.positions, radius=castor.wheel_radius, distance=castor.distance,
+                              offset=castor.offset)
+        elif tuple(unevenness) != (1.0, 1.0, 1.0):
+            raise ParameterError(field="unevenness", value=unevenness,
+                                 rule="is the omni plant's; a docked cart is simulated on the contact plant's "
+                                      "even Table I wheels")
+        else:
+            base = OmniWheels()
+        return ContactWheelBase(base, operator_for(name, duration), cart=cart, dt=dt, noise_counts=noise_counts,
+                                seed=seed)
     return SimulatedWheelBase(coupled_base(unevenness, dt=dt), operator_for(name, duration), dt=dt,
                               noise_std=noise_counts * DEFAULT_ANGLE_RESOLUTION, seed=seed)
 
