@@ -130,9 +130,14 @@ def probe_figure(found: DockedResponse, alone: dict[str, DockedResponse]) -> Fig
     fig = Figure(figsize=(11, 4.2), layout="constrained")
     ratio, held = fig.subplots(1, 2)
     t = found.response.timepts
-    ratio.semilogy(t, found.probe_ratio, label=f"{found.cart.mass:g} kg cart, undeclared")
+
+    def judged(run):  # the periods it judged (every rim rolling), as points: no line across the rest
+        keep = np.isfinite(run.probe_ratio)
+        return run.response.timepts[keep], run.probe_ratio[keep]
+
+    ratio.semilogy(*judged(found), ".", ms=1.5, label=f"{found.cart.mass:g} kg cart, undeclared")
     for name, run in alone.items():
-        ratio.semilogy(run.response.timepts, run.probe_ratio, lw=0.8, alpha=0.7, label=name)
+        ratio.semilogy(*judged(run), ".", ms=0.8, alpha=0.7, label=name)
     ratio.axhline(AxleProbe().ratio, color="k", ls="-.", lw=1.0, label=f"threshold {AxleProbe().ratio:g}")
     held.plot(t, found.held, label="force into the cart's axle")
     held.axhline(HELD, color="k", ls="-.", lw=1.0, label=f"{HELD:g} N")
@@ -145,7 +150,7 @@ def probe_figure(found: DockedResponse, alone: dict[str, DockedResponse]) -> Fig
     ratio.set_ylim(1e-4, 1.0)
     ratio.set_ylabel("least over largest response [1]")
     ratio.set_title("the axle probe's judgement (C3), where it judges", fontsize=9)
-    ratio.legend(fontsize=7, loc="lower right")
+    ratio.legend(fontsize=7, loc="lower right", markerscale=8)
     held.set_ylabel("force into the axle [N]")
     held.set_title("the sideways force the cart's tyres carry under the drives' wrench", fontsize=9)
     held.legend(fontsize=8)
