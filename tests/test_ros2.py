@@ -699,3 +699,49 @@ def test_the_node_docks_the_configs_cart_and_says_when_the_probe_found_its_axle(
     # the cart's axle: its wheels at x = -0.45 m, rolling along x (0.1 m, 0.1 rad: a fifth of the
     # carts' axle spread, as the closed-loop tests; the heading is a line's, up to a half turn)
     assert abs(x + 0.45) < 0.1 and abs(y) < 0.1 and abs(math.sin(h)) < 0.1, found[-1]
+
+
+def test_a_feature_section_is_switched_off_by_deleting_its_fields(tmp_path):
+    """``ros2 param delete`` of a feature section's field (set to not set): the section is gone,
+    the field stays declared (so later sets, and configure, still read it) and can be given again."""
+    from rclpy.parameter import Parameter
+
+    from ropod.ros2.node import CompliantBaseNode
+    from ropod.ros2.parameters import validate
+    context = rclpy.context.Context()
+    rclpy.init(context=context, args=["ropod_test", "--ros-args", "-p", "slope.tau:=0.05"])
+    try:
+        node = CompliantBaseNode("sim", {}, name="ropod_feature_test", context=context)
+        slope = lambda: validate(node.values(), node._decls)[0].controller.slope  # noqa: E731
+        assert slope() is not None and slope().tau == 0.05  # the command line gave it
+        assert node.set_parameters([Parameter("slope.tau", Parameter.Type.NOT_SET)])[0].successful
+        assert node.has_parameter("slope.tau") and slope() is None  # declared, not set: no section
+        assert node.set_parameters([Parameter("observer.bandwidth_hz", value=2.0)])[0].successful
+        assert node.set_parameters([Parameter("slope.tau", value=0.08)])[0].successful
+        assert slope().tau == 0.08
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    # a ROS 2 parameter file's empty section gives it too; a cart there is refused with the way to give one
+    from ropod.params import ParameterError
+    from ropod.ros2.parameters import read_parameter_file
+    path = tmp_path / "p.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    slope: {}\n")
+    assert "slope.tau" in read_parameter_file(path, "ropod")
+    path.write_text("/**:\n  ros__parameters:\n    cart: {mass: 100.0}\n")
+    with pytest.raises(ParameterError, match=r"\[cart\]"):
+        read_parameter_file(path, "ropod")
+
+
+def test_the_contact_worlds_say_whether_their_drives_are_enabled():
+    # the node's final line reports the drives disabled after the safe state (enabled_after)
+    from ropod.kinematics import CastorGeometry
+    from ropod.ros2.bases import LosableBase
+    from ropod.ros2.node import cart_from
+    for base in (world("idle", 1.0, castor=CastorGeometry()), world("idle", 1.0, cart=cart_from(UNDECLARED))):
+        sim = LosableBase(base)
+        assert sim.inner.enabled is False
+        sim.enable()
+        assert sim.inner.enabled is True
+        sim.disable()
+        assert sim.inner.enabled is False

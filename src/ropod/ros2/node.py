@@ -85,9 +85,11 @@ def _coerce(value, declaration):
 class CompliantBaseNode(LifecycleNode):
     """The lifecycle node (module docstring). base: ``sim`` or ``loopback``; overrides: parameter
     values by name (from ``--config``), over the schema's defaults and under the command line's;
-    cart: a cart docked on the simulated base (the config file's ``[cart]``, :func:`cart_from`)."""
+    cart: a cart docked on the simulated base (the config file's ``[cart]``, :func:`cart_from`);
+    context: rclpy's (None: the default one)."""
 
-    def __init__(self, base: str = "sim", overrides: dict | None = None, name: str = NODE_NAME, cart=None):
+    def __init__(self, base: str = "sim", overrides: dict | None = None, name: str = NODE_NAME, cart=None,
+                 context=None):
         if base not in BASES:
             raise ParameterError(field="--base", value=base, rule=f"must be one of {', '.join(BASES)}")
         self._decls = {d.name: d for d in declarations()}
@@ -95,7 +97,7 @@ class CompliantBaseNode(LifecycleNode):
         for key in overrides:
             if key not in self._decls:
                 raise ParameterError(field=key, value=overrides[key], rule="unknown field")
-        super().__init__(name)
+        super().__init__(name, context=context)
         self.base = base
         self.cart = cart  # the config file's cart, docked on the simulated base (no parameters)
         # the file's values stand in for the defaults: a parameter given on the command line
@@ -109,6 +111,7 @@ class CompliantBaseNode(LifecycleNode):
                 raise ParameterError(field=d.name, value=value if d.name in overrides else "(command line)",
                                      rule=f"must be a {Parameter.Type(d.descriptor.type).name.lower()}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._redeclare)
         self.phase = "unconfigured"
         self.runtime: RuntimeProcess | None = None
         self.setup = self.settings = None
@@ -124,7 +127,14 @@ class CompliantBaseNode(LifecycleNode):
 
     # --- parameters ------------------------------------------------------
     def values(self) -> dict:
-        return {name: self.get_parameter(name).value for name in self._decls}
+        return {name: self.get_parameter(name).value if self.has_parameter(name) else None for name in self._decls}
+
+    def _redeclare(self, params) -> None:
+        """A field set to not set (``ros2 param delete``: how a feature section is switched off) is
+        undeclared by rclpy; declared again, not set, it can be given again later."""
+        for p in params:
+            if p.name in self._decls and not self.has_parameter(p.name):
+                self.declare_parameter(p.name, None, self._decls[p.name].descriptor, ignore_override=True)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params if p.name in self._decls}  # not rclpy's own (use_sim_time)

@@ -49,6 +49,10 @@ INT64_MAX = 2 ** 63 - 1
 NOT_SET = ("position_controller.phi.",)
 # sections of a file that describe the simulator's world, not the robot the node runs: no parameters
 SIMULATOR_ONLY = ("cart",)
+# what a feature section's field takes, said in its description (it is declared not set)
+TYPE_WORDS = {ParameterType.PARAMETER_DOUBLE: "a number", ParameterType.PARAMETER_INTEGER: "an integer",
+              ParameterType.PARAMETER_BOOL: "true or false", ParameterType.PARAMETER_STRING: "a string",
+              ParameterType.PARAMETER_DOUBLE_ARRAY: "numbers", ParameterType.PARAMETER_STRING_ARRAY: "strings"}
 # optional sections whose absence means their defaults (the omni base of Table I for the geometry);
 # every other optional section of the
 # file switches something on by being there (FEATURE_SECTIONS): its fields start not set
@@ -204,9 +208,10 @@ def declarations() -> list[Declaration]:
                      feature or name in FEATURE_SECTIONS)
             elif feature:  # not set until given: a value, even the default, gives its section
                 d = _leaf(name, prop, default, presets)
-                d.descriptor.dynamic_typing = True
-                if d.default is not None:
-                    d.descriptor.description += f" (default {d.default!r} once the section is given)"
+                d.descriptor.dynamic_typing = True  # (rclpy then describes it by its value: not set)
+                kind = TYPE_WORDS.get(d.descriptor.type, "a value")
+                d.descriptor.description += f" ({kind}" + (f"; default {d.default!r} once the section is given)"
+                                                           if d.default is not None else ")")
                 out.append(dataclasses.replace(d, default=None, given=d.default))
             else:
                 out.append(_leaf(name, prop, default, presets))
@@ -302,7 +307,10 @@ def read_parameter_file(path: Path, node_name: str) -> dict[str, object]:
     for key in ("/**", node_name, "/" + node_name.lstrip("/")):
         block = data.get(key)
         if isinstance(block, dict) and isinstance(block.get("ros__parameters"), dict):
-            out.update(flatten(block["ros__parameters"]))
+            if any(key in block["ros__parameters"] for key in SIMULATOR_ONLY):
+                raise ParameterError(field="cart", value=str(path), rule="a simulated cart is a ropod config file's "
+                                     "[cart] (--config FILE.toml), not a ROS parameter")
+            out.update(file_values(block["ros__parameters"]))
     return out
 
 

@@ -82,6 +82,7 @@ class WheelJoints:
     ``f r`` (N m); on castor drives also each pivot's angle (rad), rate (rad/s) and no torque
     (the pivots turn freely).
 
+    The angles are the encoders' readings; a period whose read failed repeats the last ones read.
     Omni wheels ``wheel_{j}_joint``: speed ``J v / r`` of the controller's twist. Castor drives
     ``drive_{d}_left_wheel_joint``, ``drive_{d}_right_wheel_joint`` (2N), then
     ``drive_{d}_pivot_joint`` (N): the wheels' speed ``J(beta) v / r`` at the pivots read, the
@@ -91,6 +92,7 @@ class WheelJoints:
     def __init__(self, geometry, base_frame: str):
         self.radius = geometry.wheel_radius
         self.base_frame = base_frame
+        self._angle = None  # the last wheel angles read (a period whose read failed has none: NaN)
         self.castor = geometry if isinstance(geometry, CastorGeometry) else None
         if self.castor is None:
             self.rim_to_angle = np.asarray(geometry.twist_to_rim) / geometry.wheel_radius
@@ -106,8 +108,13 @@ class WheelJoints:
         msg.header.stamp, msg.header.frame_id = stamp, self.base_frame
         msg.name = self.names
         effort = np.asarray(row["wheel_force"]) * self.radius
+        angle = np.array(row["wheel_angle"])
+        if np.isfinite(angle).all():
+            self._angle = angle
+        elif self._angle is not None:  # the read failed: the wheels stand where they were last read
+            angle = self._angle
         if self.castor is None:
-            msg.position = np.asarray(row["wheel_angle"]).tolist()
+            msg.position = angle.tolist()
             msg.velocity = (self.rim_to_angle @ row["velocity"]).tolist()
             msg.effort = effort.tolist()
             return msg
@@ -118,7 +125,7 @@ class WheelJoints:
         if self._last is not None and t > self._last[0]:
             rate = (pivots - self._last[1]) / (t - self._last[0])
         self._last = (t, pivots)
-        msg.position = [*np.asarray(row["wheel_angle"]).tolist(), *pivots.tolist()]
+        msg.position = [*angle.tolist(), *pivots.tolist()]
         msg.velocity = [*(rows @ row["velocity"] / self.radius).tolist(), *rate.tolist()]
         msg.effort = [*effort.tolist(), *(0.0,) * g.n_drives]
         return msg

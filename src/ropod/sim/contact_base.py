@@ -114,6 +114,11 @@ class ContactWheelBase:
         self.plant.step(self._drive, self._push)
         self._k += 1
 
+    @property
+    def enabled(self) -> bool:
+        """Whether the drives are enabled (they apply the written forces)."""
+        return self._enabled
+
     def set_extra_push(self, wrench) -> None:
         """An added push on the body (N, N, N m, body frame), held until changed."""
         self._extra[:] = extra_push(wrench)
