@@ -6,15 +6,18 @@ symmetric eigensolver for the judgement's closed form; the same run without the 
 the base at rest; the cart's true axle (the contact plant's fixed wheels) for what it finds.
 """
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
+from ropod.analysis.castor import castor_config
 from ropod.control import CompliantController, ControllerConfig
 from ropod.control.axle_probe import AxleProbe, axle_from_row
 from ropod.control.constraint import FixedAxle
 from ropod.params import TABLE_I, ParameterError
+from ropod.plant.castor import CastorBase
 from ropod.plant.omni import fit_wheels
 from ropod.sim.docked import DockedBase, simulate_docked, slab_cart
 from ropod.sim.operator import Operator, held_wrench
@@ -58,6 +61,8 @@ def test_the_axle_from_its_row_is_the_same_line(centre, heading):
     (lambda: AxleProbe(settle=math.nan), "settle"),
     (lambda: ControllerConfig(axle=FixedAxle(), axle_probe=AxleProbe()), "axle_probe"),
     (lambda: ControllerConfig(geometry=None, axle_probe=AxleProbe()), "axle_probe"),
+    # castor drives: the castors hold the base sideways at 3-4 Hz like an axle (docs/theory.md, C3)
+    (lambda: dataclasses.replace(castor_config(CastorBase()), axle_probe=AxleProbe()), "axle_probe"),
     (lambda: ControllerConfig(axle_probe=AxleProbe(frequencies_hz=(300.0, 350.0, 400.0))),
      "axle_probe.frequencies_hz"),
     (lambda: axle_from_row((0.0, 0.0, 1.0)), "row"),

@@ -169,7 +169,8 @@ class ControllerConfig:
         declared ``axle``: while the base moves, small sinusoids in its wrench and the response
         they get find a cart's fixed axle that nobody declared; the controller then takes the
         axle found as declared (:class:`~ropod.control.CompliantController`). Needs the base's
-        ``geometry`` (it judges only while every wheel turns). None (the default): none.
+        ``geometry`` (it judges only while every wheel turns), omni wheels: on castor drives it
+        reads the base itself as held (docs/theory.md, C3). None (the default): none.
     """
 
     nominal: RobotParams = TABLE_III
@@ -291,6 +292,11 @@ class ControllerConfig:
             if self.geometry is None:
                 raise ParameterError(field="axle_probe", value="given",
                                      rule="needs the base's geometry (it judges while the wheels turn)")
+            if isinstance(self.geometry, CastorGeometry):
+                raise ParameterError(field="axle_probe", value="given",
+                                     rule="is for omni wheels: on castor drives it reads the base itself as "
+                                          "held by an axle (it found one on the castor base alone in each of "
+                                          "three walks); declare the cart's [axle] instead")
             self.axle_probe.check_for(self.dt)
         if not isinstance(self.wheel_limits, WheelLimits):
             raise ParameterError(f"wheel_limits = {self.wheel_limits!r}: must be WheelLimits")
