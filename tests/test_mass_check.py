@@ -76,6 +76,46 @@ def test_undocked_mid_walk_the_base_falls_back_to_its_own_model_within_half_a_se
     assert np.abs(v[settled, 0] - 0.8).max() < 0.04
 
 
+def _walked_with_lost_periods(cart, config, share, seed, undock=math.inf, seconds=7.0):
+    """The docked pair walked along x at 0.5 m/s while the controller misses a share of its
+    periods, as a runtime that wakes late does: no read, no update, the drives hold the last
+    wrench (ropod.runtime.runner); the cart comes off at ``undock`` s. The controller."""
+    from ropod.sim.docked import DockedBase
+    from ropod.sim.operator import person_wrench
+    rng = np.random.default_rng(seed)
+    docked = DockedBase(cart, dt=config.dt, noise_counts=0.5, seed=seed)
+    docked.enable()
+    person = walk("x", 0.5, hold=6.0, start=0.5)
+    hand, hand_state = person.kernel_params(), np.zeros(3)
+    ctl = CompliantController(config)
+    ctl.activate()
+    n = int(round(seconds / config.dt))
+    scripted, target = person.sample(np.arange(n) * config.dt)
+    out = np.zeros(3)
+    for k in range(n):
+        if k * config.dt >= undock and docked.plant.cart is not None:
+            docked.undock()
+        if k < 10 or rng.random() >= share:  # this period runs
+            out = ctl.update(*docked.read()).copy()
+        person_wrench(hand, hand_state, scripted[k], target[k], docked.plant.state[0].twist, config.dt,
+                      person.tracking, docked.push)
+        docked.write(out)
+    return ctl
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_lost_periods_neither_fake_nor_hide_an_undocking(seed):
+    # 2 % of the periods lost: the check's third differences across a two-period step read the
+    # walk's acceleration as a jerk unless the gap is stepped period by period (before, the
+    # walk of seed 0 fell back with its cart on); the real undocking is still found within 0.5 s
+    cart = slab_cart(150.0, 0.45)
+    nominal, axle = pair_model(BASE, cart)
+    config = ControllerConfig(nominal=nominal, axle=axle, mass_check=MassCheck(fallback=OWN))
+    assert not _walked_with_lost_periods(cart, config, 0.02, seed).fell_back
+    undocked = _walked_with_lost_periods(cart, config, 0.02, seed, undock=2.5, seconds=4.0)
+    assert undocked.fell_back and 0.0 < undocked.mismatch_time - 2.5 <= 0.5  # measured 0.36 s
+
+
 def test_without_a_fallback_the_mismatch_is_the_safe_state():
     cart = slab_cart(300.0, 0.5)
     nominal, axle = pair_model(BASE, cart)

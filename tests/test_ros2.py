@@ -658,6 +658,7 @@ def test_a_section_given_at_its_defaults_switches_its_feature_on(tmp_path):
 
 
 UNDECLARED = ROOT / "examples" / "cart-undeclared.toml"
+EXAMPLE_CART = ROOT / "examples" / "cart.toml"
 
 
 @pytest.mark.slow
@@ -745,3 +746,39 @@ def test_the_contact_worlds_say_whether_their_drives_are_enabled():
         assert sim.inner.enabled is True
         sim.disable()
         assert sim.inner.enabled is False
+
+
+@pytest.mark.slow
+def test_the_node_undocks_the_cart_and_the_mass_check_falls_back():
+    """examples/cart.toml on the node (150 kg cart, its axle declared, the pair's nominal model, the
+    mass check with the base's own model as fallback): driven along the wheels by cmd_vel at
+    0.5 m/s, nobody holding it, the cart comes off (~/sim/undock). /diagnostics says the check
+    fell back (not before the cart came off), the base stays below the speed fade's 1.25 m/s and
+    is back on the reference within 2 s (the 0.5 s latency is tests/test_mass_check.py's: the
+    message's time is the simulated base's clock, which stops in lost periods)."""
+    with _node(EXAMPLE_CART, LOADED_MACHINE + ["-p", "ros.diagnostics_rate_hz:=10.0"]) as ros:
+        assert not ros.call(Trigger, "/ropod/sim/undock", Trigger.Request()).success  # not configured yet
+        assert ros.transition(Transition.TRANSITION_CONFIGURE)
+        assert ros.transition(Transition.TRANSITION_ACTIVATE)
+        ros.wait(lambda: len(ros.got["odom"]) > 10, 30.0, "odometry after activation")
+        twist = Twist()
+        twist.linear.x = 0.5
+        odom = ros.got["true_odom"]
+        ros.wait(lambda: (ros.cmd_pub.publish(twist), _t(odom[-1]) > _t(odom[0]) + 4.0)[1], 30.0, "4 s of cmd_vel")
+
+        def fallback():
+            return [kv.value for m in ros.got["diag"] for st in m.status for kv in st.values
+                    if kv.key == "mass_check_fallback"]
+        assert fallback() and set(fallback()) == {"none"}  # docked on the right model: no fallback
+        reply = ros.call(Trigger, "/ropod/sim/undock", Trigger.Request())
+        assert reply.success, reply.message
+        t_undock = _t(odom[-1])  # at most the loop's pipeline before the cart came off
+        ros.wait(lambda: (ros.cmd_pub.publish(twist), fallback()[-1] != "none")[1], 20.0,
+                 "the mass check's fallback on /diagnostics")
+        ros.wait(lambda: (ros.cmd_pub.publish(twist), _t(odom[-1]) > t_undock + 3.0)[1], 30.0, "3 s after undocking")
+    speed = np.array([(_t(m) - t_undock, math.hypot(m.twist.twist.linear.x, m.twist.twist.linear.y)) for m in odom])
+    before, after = speed[(speed[:, 0] > -1.0) & (speed[:, 0] < 0.0), 1], speed[speed[:, 0] >= 0.0]
+    assert np.abs(before - 0.5).max() < 0.05  # docked, on its reference
+    # measured 0.78 m/s peak (1.23 in-process with the bumpless switch it had, 1.30 over DDS)
+    assert after[:, 1].max() <= 1.25, after[:, 1].max()
+    assert np.abs(after[after[:, 0] > 2.0, 1] - 0.5).max() < 0.05  # back on the reference, no ring

@@ -401,6 +401,7 @@ class ControllerConfig:
             p["mass_check"] = True
             p["mass_inverse"] = np.linalg.inv(matrix)
             p["mass_check_pole"], p["mass_check_forget"] = check.pole(self.dt), check.forget(self.dt)
+            p["mass_check_period"] = self.dt
             p["mass_check_ratio"], p["mass_check_excitation"] = check.ratio, check.excitation
             p["mass_check_warmup"] = max(1, round(check.warmup / self.dt))
             p["mass_check_speed"] = check.speed

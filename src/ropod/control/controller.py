@@ -255,14 +255,22 @@ class CompliantController:
                                    c.J, c.F)
 
     def _mass_mismatch(self, t: float) -> None:
-        """(C2) judged a mismatch: fall back to the configured base model (its axle dropped,
-        bumplessly, the check restarted on it), or without one enter the safe state."""
+        """(C2) judged a mismatch: fall back to the configured base model (its axle dropped, the
+        check restarted on it), or without one enter the safe state.
+
+        Not bumpless: the bumpless offset would hold, and decay over ``bumpless_time``, the
+        wrench that moved the pair, which on the base that lost its cart is a surge (driven
+        along a reference at 0.5 m/s, nobody holding it: 1.23 m/s peak bumpless, 0.92 m/s
+        without; the switch's own step 4.7 N)."""
         self.mismatch_time = t
         fallback = self.config.mass_check.fallback
         if fallback is None:
             self.trip(Fault.MASS_MISMATCH)
             return
         self.set_config(dataclasses.replace(self.config, nominal=fallback, axle=None))
+        self._old_params = None  # the new model from the next period, whole (its wheel ceiling too)
+        self.state["bump"] = 0.0
+        self.wheels["coulomb_nominal"] = self.config.wheel_table()["coulomb_nominal"]
         for name in MASS_CHECK_STATE:
             self.kernel_state[name] = 0
         self.fell_back = True

@@ -22,8 +22,9 @@ noise in the regressor would bias ``mu`` towards zero, a false alarm). It judges
 only while the motors' wrench has a fast part, ``sum lambda^k y1' M_n^-1 y1`` at
 least ``excitation`` (N^2/(kg s^2) ...: a base at rest, quiet, never reaches it),
 and latches a mismatch where ``mu < ratio``. The controller then falls back to
-``fallback`` (the base's own nominal model, its docked axle dropped) bumplessly, or
-without one enters the safe state (``Fault.MASS_MISMATCH``).
+``fallback`` (the base's own nominal model, its docked axle dropped; not bumplessly: the
+offset would hold the pair's wrench on the lighter base), or without one enters the safe
+state (``Fault.MASS_MISMATCH``). A gap of lost periods is stepped period by period.
 """
 
 from __future__ import annotations

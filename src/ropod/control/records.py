@@ -86,6 +86,7 @@ PARAMS = np.dtype([
     ("mass_check", np.bool_),                # the check runs
     ("mass_inverse", np.float64, (3, 3)),    # M_n^-1 of the nominal (with an axle: the pair's matrix)
     ("mass_check_pole", np.float64),         # a of its low-pass L (1)
+    ("mass_check_period", np.float64),       # the period its differences and filters are for (s)
     ("mass_check_forget", np.float64),       # lambda of its sums (1)
     ("mass_check_ratio", np.float64),        # mu below which the base is lighter than its nominal (1)
     ("mass_check_excitation", np.float64),   # least sum y1' M_n^-1 y1 it judges on (N^2 kg^-1 s^-2)

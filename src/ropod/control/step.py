@@ -708,6 +708,20 @@ def low_pass3(stages, i, pole, u):
 
 
 @njit_inline
+def mass_check_sums(p, s):
+    """(C2)'s two sums, one period on: sum lambda^k y1' M_n^-1 y1 and sum lambda^k y1' y2."""
+    y1, y2 = s.mc_f_low[2], s.mc_x_low[2]  # the last stages: Delta L^3 F, Delta^3 L^3 x
+    q11 = 0.0
+    q12 = 0.0
+    for i in range(3):
+        q11 += y1[i] * (p.mass_inverse[i, 0] * y1[0] + p.mass_inverse[i, 1] * y1[1] + p.mass_inverse[i, 2] * y1[2])
+        q12 += y1[i] * y2[i]
+    lam = p.mass_check_forget
+    s.mc_excitation = lam * s.mc_excitation + (1.0 - lam) * q11
+    s.mc_response = lam * s.mc_response + (1.0 - lam) * q12
+
+
+@njit_inline
 def mass_check(p, s, position, dt):
     """(C2) mu = sum lambda^k y1' M_n^-1 y1 / sum lambda^k y1' y2, y1 = Delta L^3 F, y2 = Delta^3 L^3 x.
 
@@ -721,16 +735,25 @@ def mass_check(p, s, position, dt):
             s.mc_f[i] = s.f_cmd[i]
         s.mc_ratio = math.nan
     s.mc_periods += 1
-    inv_dt = 1.0 / dt
-    for i in range(3):
-        u = position[i]
-        for k in range(3):  # Delta^3 x
-            difference = (u - s.mc_x[k, i]) * inv_dt
-            s.mc_x[k, i] = u
-            u = difference
-        low_pass3(s.mc_x_low, i, p.mass_check_pole, u)
-        low_pass3(s.mc_f_low, i, p.mass_check_pole, (s.f_cmd[i] - s.mc_f[i]) * inv_dt)
-        s.mc_f[i] = s.f_cmd[i]
+    # lost periods: the differences and filters are for one period, so the gap is stepped
+    # period by period, the position interpolated and the motors' wrench the one they held
+    # (third differences across a longer step read the base's acceleration as a jerk: 2 %
+    # of the periods lost made a docked pair fall back in 2 of 3 walks); the sums take the
+    # sample the gap ends on
+    steps = max(1, int(dt / p.mass_check_period + 0.5))
+    inv_dt = steps / dt
+    for j in range(1, steps + 1):
+        for i in range(3):
+            u = position[i]
+            if j < steps:  # a lost period's: the rest of the way, evenly
+                u = s.mc_x[0, i] + (u - s.mc_x[0, i]) / (steps + 1 - j)
+            for k in range(3):  # Delta^3 x
+                difference = (u - s.mc_x[k, i]) * inv_dt
+                s.mc_x[k, i] = u
+                u = difference
+            low_pass3(s.mc_x_low, i, p.mass_check_pole, u)
+            low_pass3(s.mc_f_low, i, p.mass_check_pole, (s.f_cmd[i] - s.mc_f[i]) * inv_dt)
+            s.mc_f[i] = s.f_cmd[i]
     # judged once the base has moved for ``mass_check_moving`` periods (a start's friction and the
     # person's first shove change as fast as the motors' wrench) and below the speed and yaw-rate
     # fades (a fading aid moves the motors' wrench with the speed, as fast as the person's
@@ -742,15 +765,7 @@ def mass_check(p, s, position, dt):
     if s.mc_periods <= p.mass_check_warmup or s.mc_moving < p.mass_check_moving or s.alpha[0] < 0.9:
         s.mass_mismatch = s.mass_mismatch or s.mc_low > p.mass_check_persist
         return
-    y1, y2 = s.mc_f_low[2], s.mc_x_low[2]  # the last stages: Delta L^3 F, Delta^3 L^3 x
-    q11 = 0.0
-    q12 = 0.0
-    for i in range(3):
-        q11 += y1[i] * (p.mass_inverse[i, 0] * y1[0] + p.mass_inverse[i, 1] * y1[1] + p.mass_inverse[i, 2] * y1[2])
-        q12 += y1[i] * y2[i]
-    lam = p.mass_check_forget
-    s.mc_excitation = lam * s.mc_excitation + (1.0 - lam) * q11
-    s.mc_response = lam * s.mc_response + (1.0 - lam) * q12
+    mass_check_sums(p, s)
     if s.mc_excitation >= p.mass_check_excitation and s.mc_response > 0.0:
         s.mc_ratio = s.mc_excitation / s.mc_response
         if s.mc_ratio >= p.mass_check_ratio:

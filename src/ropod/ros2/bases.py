@@ -8,7 +8,8 @@ import numpy as np
 
 class LosableBase:
     """The simulated base (omni wheels, or castor drives with their pivot encoders), plus one
-    world control: :meth:`lose` (the drives stop answering).
+    world control: :meth:`lose` (the drives stop answering), and :meth:`undock` (a docked cart
+    comes off).
 
     Every read after ``lose()`` raises ``TimeoutError``, as a base whose link is
     gone does, until the drives are enabled again (the next activation); the
@@ -47,6 +48,11 @@ class LosableBase:
 
     def lose(self) -> None:
         self.lost = True
+
+    def undock(self) -> bool:
+        """The docked cart comes off (the contact world's); False: there is none."""
+        undock = getattr(self.inner, "undock", None)
+        return bool(undock()) if undock is not None else False
 
     def set_extra_push(self, wrench) -> None:
         self.inner.set_extra_push(wrench)

@@ -184,6 +184,8 @@ class _Loop:
             self.base.set_extra_push(args[0])
         elif kind == "lose_base":
             self.base.lose()
+        elif kind == "undock":
+            self.base.undock()
         return False
 
     # --- the child's life ------------------------------------------------

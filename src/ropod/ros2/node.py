@@ -340,6 +340,14 @@ class CompliantBaseNode(LifecycleNode):
         self.runtime.send("lose_base")
         return True, "the simulated base stops answering from its next read"
 
+    def undock(self) -> tuple[bool, str]:
+        if self.runtime is None:
+            return False, f"the node is {self.phase}: no base yet (configure first)"
+        if self.cart is None:
+            return False, "no cart is docked (the --config file has no [cart])"
+        self.runtime.send("undock")
+        return True, "the cart comes off the simulated base (until the next configure)"
+
 
 def overrides_from(path: Path | None) -> dict:
     """Parameter values from ``--config``: a ROS 2 parameter file or a ropod TOML/YAML config file."""

@@ -12,6 +12,8 @@ service                            type                does
                                                        axis; ``data: true`` also applies the fit
                                                        (the nominal.* parameters)
 ``~/sim/lose_base`` (sim only)     std_srvs/Trigger    the simulated base stops answering
+``~/sim/undock`` (sim only)        std_srvs/Trigger    the config file's cart comes off the simulated
+                                                       base (the mass check's case)
 =================================  ==================  ==========================================
 
 The modes act while the node is active (the lifecycle's transitions stay the
@@ -48,6 +50,11 @@ def create_services(node) -> list:
             response.success, response.message = node.lose_base()
             return response
         services.append(node.create_service(Trigger, "~/sim/lose_base", lose_base))
+
+        def undock(request, response):
+            response.success, response.message = node.undock()
+            return response
+        services.append(node.create_service(Trigger, "~/sim/undock", undock))
     return services
 
 

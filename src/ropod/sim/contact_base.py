@@ -33,7 +33,7 @@ import numpy as np
 from ..control.allocation import MAX_WHEEL_FORCE
 from ..params import ParameterError, check_nonnegative, check_positive
 from ..plant.castor import CastorBase, ContactPlant, OmniWheels
-from .docked import ANGLE_RESOLUTION
+from .docked import ANGLE_RESOLUTION, undocked
 from .operator import Operator, person_wrench
 from .wheel_base import Truth, extra_push
 
@@ -118,6 +118,13 @@ class ContactWheelBase:
     def enabled(self) -> bool:
         """Whether the drives are enabled (they apply the written forces)."""
         return self._enabled
+
+    def undock(self) -> bool:
+        """The docked cart comes off: the base goes on alone in the same state. False: no cart."""
+        if self.plant.cart is None:
+            return False
+        self.plant = undocked(self.plant)
+        return True
 
     def set_extra_push(self, wrench) -> None:
         """An added push on the body (N, N, N m, body frame), held until changed."""

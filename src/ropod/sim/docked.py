@@ -130,6 +130,20 @@ def docked_summary(run: DockedResponse) -> dict:
                                                       "heading_rad": round(found.heading, 4)}}
 
 
+def undocked(plant: ContactPlant) -> ContactPlant:
+    """The base of a docked ``plant`` alone, in the same state (pose, twist, its drives' wheel
+    angles and rates, castor angles): the cart came off. A plant without a cart is returned as is."""
+    if plant.cart is None:
+        return plant
+    alone = ContactPlant(plant.base, plant.dt)
+    n = alone.n_drives
+    castor = isinstance(plant.base, CastorBase)
+    alone.reset(plant.state[0].pose, plant.state[0].twist, np.array(plant.drives.angle[:n]) if castor else None)
+    alone.drives.wheel_angle = plant.drives.wheel_angle[:n]
+    alone.drives.rate = plant.drives.rate[:n]
+    return alone
+
+
 class DockedBase:
     """The omni or castor base, a docked cart if any, behind the body-wrench protocol
     (:class:`ropod.interface.Base`).
@@ -215,13 +229,7 @@ class DockedBase:
 
     def undock(self) -> None:
         """The cart comes off: the base goes on alone in the same state (pose, twist, wheel angles)."""
-        plant = self.plant
-        alone = ContactPlant(plant.base, plant.dt)
-        n = alone.n_drives
-        alone.reset(plant.state[0].pose, plant.state[0].twist, np.array(plant.drives.angle[:n]) if self.castor else None)
-        alone.drives.wheel_angle = plant.drives.wheel_angle[:n]
-        alone.drives.rate = plant.drives.rate[:n]
-        self.plant = alone
+        self.plant = undocked(self.plant)
 
 
 def simulate_docked(cart: Cart | None, operator: Operator, duration: float, config: ControllerConfig | None = None,
@@ -300,4 +308,4 @@ def simulate_docked(cart: Cart | None, operator: Operator, duration: float, conf
 
 
 __all__ = ["ANGLE_RESOLUTION", "DockedBase", "DockedResponse", "docked_summary", "mass_matrix", "pair_model",
-           "simulate_docked", "slab_cart"]
+           "simulate_docked", "slab_cart", "undocked"]
