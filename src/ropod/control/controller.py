@@ -97,8 +97,9 @@ class CompliantController:
         """New nominal parameters (e.g. after identifying a load), bumpless while active (:meth:`set_config`)."""
         self.set_config(dataclasses.replace(self.config, nominal=nominal))
 
-    def set_config(self, config: ControllerConfig) -> None:
-        """A new configuration of the same kernel, bumpless while active.
+    def set_config(self, config: ControllerConfig, bumpless: bool = True) -> None:
+        """A new configuration of the same kernel, bumpless while active (``bumpless`` False: whole
+        from the next period, an offset still decaying dropped too).
 
         What may change: the nominal and desired dynamics, the observer's bandwidth, the gains
         (force feedback's K, the position loops, a hold's bandwidth), the safety layer (fades,
@@ -121,10 +122,13 @@ class CompliantController:
             fields, why = refusal
             raise ParameterError(field=" / ".join(fields), value="(changed)",
                                  rule=f"cannot change on a configured controller: {why}; configure() anew")
-        if self.active and self._old_params is None:  # two changes in one period: the applied one is the old
+        if not bumpless:
+            self._old_params = None
+            self.state["bump"] = 0.0
+        elif self.active and self._old_params is None:  # two changes in one period: the applied one is the old
             self._old_params = self.params
         self.config, self.params = config, config.kernel_params()
-        if not self.active:  # while active, the switch period carries the new levels (update)
+        if not (self.active and bumpless):  # else the switch period carries the new levels (update)
             self.wheels["coulomb_nominal"] = config.wheel_table()["coulomb_nominal"]
 
     def trip(self, code: int) -> None:
@@ -267,10 +271,7 @@ class CompliantController:
         if fallback is None:
             self.trip(Fault.MASS_MISMATCH)
             return
-        self.set_config(dataclasses.replace(self.config, nominal=fallback, axle=None))
-        self._old_params = None  # the new model from the next period, whole (its wheel ceiling too)
-        self.state["bump"] = 0.0
-        self.wheels["coulomb_nominal"] = self.config.wheel_table()["coulomb_nominal"]
+        self.set_config(dataclasses.replace(self.config, nominal=fallback, axle=None), bumpless=False)
         for name in MASS_CHECK_STATE:
             self.kernel_state[name] = 0
         self.fell_back = True

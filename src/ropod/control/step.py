@@ -708,20 +708,6 @@ def low_pass3(stages, i, pole, u):
 
 
 @njit_inline
-def mass_check_sums(p, s):
-    """(C2)'s two sums, one period on: sum lambda^k y1' M_n^-1 y1 and sum lambda^k y1' y2."""
-    y1, y2 = s.mc_f_low[2], s.mc_x_low[2]  # the last stages: Delta L^3 F, Delta^3 L^3 x
-    q11 = 0.0
-    q12 = 0.0
-    for i in range(3):
-        q11 += y1[i] * (p.mass_inverse[i, 0] * y1[0] + p.mass_inverse[i, 1] * y1[1] + p.mass_inverse[i, 2] * y1[2])
-        q12 += y1[i] * y2[i]
-    lam = p.mass_check_forget
-    s.mc_excitation = lam * s.mc_excitation + (1.0 - lam) * q11
-    s.mc_response = lam * s.mc_response + (1.0 - lam) * q12
-
-
-@njit_inline
 def mass_check(p, s, position, dt):
     """(C2) mu = sum lambda^k y1' M_n^-1 y1 / sum lambda^k y1' y2, y1 = Delta L^3 F, y2 = Delta^3 L^3 x.
 
@@ -765,7 +751,15 @@ def mass_check(p, s, position, dt):
     if s.mc_periods <= p.mass_check_warmup or s.mc_moving < p.mass_check_moving or s.alpha[0] < 0.9:
         s.mass_mismatch = s.mass_mismatch or s.mc_low > p.mass_check_persist
         return
-    mass_check_sums(p, s)
+    y1, y2 = s.mc_f_low[2], s.mc_x_low[2]  # the last stages: Delta L^3 F, Delta^3 L^3 x
+    q11 = 0.0
+    q12 = 0.0
+    for i in range(3):
+        q11 += y1[i] * (p.mass_inverse[i, 0] * y1[0] + p.mass_inverse[i, 1] * y1[1] + p.mass_inverse[i, 2] * y1[2])
+        q12 += y1[i] * y2[i]
+    lam = p.mass_check_forget
+    s.mc_excitation = lam * s.mc_excitation + (1.0 - lam) * q11
+    s.mc_response = lam * s.mc_response + (1.0 - lam) * q12
     if s.mc_excitation >= p.mass_check_excitation and s.mc_response > 0.0:
         s.mc_ratio = s.mc_excitation / s.mc_response
         if s.mc_ratio >= p.mass_check_ratio:
