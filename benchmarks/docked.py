@@ -64,7 +64,7 @@ from ropod.params import TABLE_I, TABLE_IV, ParameterError
 from ropod.plant.castor import OmniWheels
 from ropod.plant.omni import fit_wheels
 from ropod.sim.docked import pair_model, simulate_docked, slab_cart
-from ropod.sim.operator import Operator, held_wrench, walk
+from ropod.sim.operator import held_wrench, walk, walk_towards
 
 BASE = OmniWheels()
 OWN = fit_wheels(TABLE_I.value).equivalent  # the base's own model: the mass check's fallback
@@ -162,12 +162,6 @@ def undock_rows(advance) -> tuple[list[dict], list[dict]]:
     return undocks, falses
 
 
-def _walk_towards(direction: float) -> Operator:
-    """A person's hand walking the base to PROBE_SPEED along ``direction`` (rad, body frame) over 1 s."""
-    d = np.array([math.cos(direction), math.sin(direction), 0.0])
-    return Operator(target_velocity=lambda t: np.outer(np.clip((t - PUSH_START) / 1.0, 0.0, 1.0) * PROBE_SPEED, d))
-
-
 def probe_rows(advance, draw: int = 20) -> tuple[list[dict], list[dict]]:
     """(5) the axle probe on random carts and on the base alone."""
     config = ControllerConfig(nominal=OWN, axle_probe=AxleProbe())
@@ -177,7 +171,7 @@ def probe_rows(advance, draw: int = 20) -> tuple[list[dict], list[dict]]:
         mass, axle = float(rng.uniform(20, 300)), float(rng.uniform(0.3, 0.8))
         com = (float(rng.uniform(-0.3, 0.0)), float(rng.uniform(-0.05, 0.05)))
         direction = float(rng.uniform(0.0, 2.0 * math.pi))
-        run = simulate_docked(slab_cart(mass, axle, com), _walk_towards(direction), 3.5, config, noise_counts=0.5,
+        run = simulate_docked(slab_cart(mass, axle, com), walk_towards(direction, PROBE_SPEED, PUSH_START), 3.5, config, noise_counts=0.5,
                               seed=seed)
         row = {"mass_kg": mass, "axle_m": axle, "com_m": com, "direction_deg": math.degrees(direction),
                "found_s": run.axle_time - PUSH_START, "centre_error_m": math.nan, "heading_error_rad": math.nan,
@@ -200,7 +194,7 @@ def probe_rows(advance, draw: int = 20) -> tuple[list[dict], list[dict]]:
         advance()
     for seed in range(PROBE_RUNS):
         direction = float(rng.uniform(0.0, 2.0 * math.pi))
-        run = simulate_docked(None, _walk_towards(direction), 3.5, config, noise_counts=0.5, seed=100 + seed)
+        run = simulate_docked(None, walk_towards(direction, PROBE_SPEED, PUSH_START), 3.5, config, noise_counts=0.5, seed=100 + seed)
         judged = run.probe_ratio[np.isfinite(run.probe_ratio)]
         alone.append({"direction_deg": math.degrees(direction), "found_s": run.axle_time,
                       "least_ratio": float(judged.min()) if judged.size else math.nan,

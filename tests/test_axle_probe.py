@@ -20,7 +20,7 @@ from ropod.params import TABLE_I, ParameterError
 from ropod.plant.castor import CastorBase
 from ropod.plant.omni import fit_wheels
 from ropod.sim.docked import DockedBase, simulate_docked, slab_cart
-from ropod.sim.operator import Operator, held_wrench
+from ropod.sim.operator import Operator, held_wrench, walk_towards
 
 OWN = fit_wheels(TABLE_I.value).equivalent  # the base's own model: the cart is not declared
 PROBED = ControllerConfig(nominal=OWN, axle_probe=AxleProbe())
@@ -29,8 +29,7 @@ PUSH_START = 0.5  # s
 
 def _walked(direction_deg: float, speed: float = 0.5) -> Operator:
     """A person's hand walking the base to ``speed`` m/s along ``direction_deg`` (body frame) over 1 s."""
-    d = np.array([math.cos(math.radians(direction_deg)), math.sin(math.radians(direction_deg)), 0.0])
-    return Operator(target_velocity=lambda t: np.outer(np.clip((t - PUSH_START) / 1.0, 0.0, 1.0) * speed, d))
+    return walk_towards(math.radians(direction_deg), speed, PUSH_START)
 
 
 def test_the_lock_in_high_pass_is_scipys_butterworth():

@@ -155,3 +155,17 @@ def test_python_path_equals_compiled_path():
         out[flag] = json.loads(proc.stdout)
     for key in ("v", "f"):
         np.testing.assert_allclose(out["0"][key], out["1"][key], rtol=1e-9, atol=1e-9)
+
+
+def test_walk_towards_ramps_the_hands_speed_along_its_heading():
+    import math
+
+    from ropod.params import ParameterError
+    from ropod.sim.operator import walk_towards
+    person = walk_towards(math.radians(30.0), speed=0.5, start=0.5, ramp=1.0)
+    _, target = person.sample(np.array([0.25, 1.0, 1.5, 3.0]))
+    u = np.array([math.cos(math.radians(30.0)), math.sin(math.radians(30.0)), 0.0])
+    np.testing.assert_allclose(target, np.outer([0.0, 0.25, 0.5, 0.5], u), atol=1e-15)  # at rest, half, whole
+    for bad in ({"heading": math.nan}, {"heading": 0.0, "speed": 0.0}, {"heading": 0.0, "ramp": -1.0}):
+        with pytest.raises(ParameterError):
+            walk_towards(**bad)

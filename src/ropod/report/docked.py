@@ -25,7 +25,7 @@ from ..params import TABLE_I, TABLE_IV
 from ..plant.castor import Cart, OmniWheels
 from ..plant.omni import fit_wheels
 from ..sim.docked import DockedResponse, pair_model, simulate_docked, slab_cart
-from ..sim.operator import Operator, held_wrench, walk
+from ..sim.operator import held_wrench, walk, walk_towards
 from .section import Bound, Row, Section
 
 HELD = 1.0       # N RMS into the axle, declared
@@ -115,13 +115,6 @@ def undock_figure(runs: dict[str, DockedResponse]) -> Figure:
     ratio.set_title("the mass check until it falls back", fontsize=9)
     ratio.legend(fontsize=8)
     return fig
-
-
-def probe_walk(direction_deg: float, speed: float = 0.5) -> Operator:
-    """A person's hand walking the base to ``speed`` m/s along ``direction_deg`` (body frame) from
-    PUSH_START, reached in 1 s."""
-    d = np.array([math.cos(math.radians(direction_deg)), math.sin(math.radians(direction_deg)), 0.0])
-    return Operator(target_velocity=lambda t: np.outer(np.clip((t - PUSH_START) / 1.0, 0.0, 1.0) * speed, d))
 
 
 def probe_figure(found: DockedResponse, alone: dict[str, DockedResponse]) -> Figure:
@@ -235,12 +228,12 @@ def docked_section() -> Section:
         return float(np.std(np.hypot(*run.response.velocity[settled, :2].T)))
     probe = ControllerConfig(nominal=own, axle_probe=AxleProbe())
     unknown = slab_cart(150.0, 0.6, (-0.15, 0.02))
-    found = simulate_docked(unknown, probe_walk(100.0), 3.5, probe, noise_counts=0.5, seed=4)
+    found = simulate_docked(unknown, walk_towards(math.radians(100.0), start=PUSH_START), 3.5, probe, noise_counts=0.5, seed=4)
     found_after = found.axle_time - PUSH_START
     line = (math.hypot(found.found_axle.centre[0] - unknown.axle[0][0], found.found_axle.centre[1])
             if found.found_axle is not None else math.inf)
     k_found = int(round(found.axle_time / probe.dt)) if math.isfinite(found.axle_time) else len(found.held)
-    alone = {f"the base alone, walked at {d:g} deg": simulate_docked(None, probe_walk(d), 3.5, probe,
+    alone = {f"the base alone, walked at {d:g} deg": simulate_docked(None, walk_towards(math.radians(d), start=PUSH_START), 3.5, probe,
                                                                      noise_counts=0.5, seed=5)
              for d in PROBE_DIRECTIONS}
     false_findings = sum(math.isfinite(run.axle_time) for run in alone.values())

@@ -14,6 +14,7 @@ All forces in N (x, y) and N m (phi).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -188,6 +189,20 @@ def walk(axis: str, speed: float, accel: float = 0.5, hold: float = 6.0, start: 
     """A person who walks the robot to ``speed`` at ``accel``, holds, then stops it."""
     return Operator(target_velocity=trapezoid(axis, speed, accel, hold, start),
                     label=f"walk {axis} {speed:g}", **hand)
+
+
+def walk_towards(heading: float, speed: float = 0.5, start: float = 0.5, ramp: float = 1.0) -> Operator:
+    """A person's hand walking the base to ``speed`` m/s along ``heading`` (rad, body frame) from
+    ``start`` s, reached in ``ramp`` s and held (the base turning under it: the hand's direction
+    stays the body's own)."""
+    if not math.isfinite(heading):
+        raise ParameterError(f"heading = {heading!r}: must be finite (rad)")
+    check_positive("speed", speed)
+    check_nonnegative("start", start)
+    check_positive("ramp", ramp)
+    d = np.array([math.cos(heading), math.sin(heading), 0.0])
+    return Operator(target_velocity=lambda t: np.outer(np.clip((t - start) / ramp, 0.0, 1.0) * speed, d),
+                    label=f"walk towards {heading:g} rad at {speed:g}")
 
 
 def held_wrench(wrench, start: float = 0.5, stop: float = 3.5) -> Operator:
