@@ -294,7 +294,8 @@ class MassCheckSection(ConfigSection):
     fallback: Robot | None = Field(None, description="the base's own model (default: none, the safe state)")
 
 
-Finite3 = tuple[_real(gt=0.0), _real(gt=0.0), _real(gt=0.0)]
+# three positive numbers, each its own (not one for all: a probe per axis at its own frequency)
+Positive3Listed = tuple[_real(gt=0.0), _real(gt=0.0), _real(gt=0.0)]
 
 
 class AxleProbeSection(ConfigSection):
@@ -302,8 +303,8 @@ class AxleProbeSection(ConfigSection):
     in the wrench while the base moves, and the response they get, find a cart's fixed axle; the
     controller then takes the axle found as declared."""
 
-    amplitude: Finite3 = Field(_default(AxleProbe, "amplitude"), description="of the sinusoids on x, y, phi: N, N, N m")
-    frequencies_hz: Finite3 = Field(_default(AxleProbe, "frequencies_hz"), description="one per axis, distinct, Hz")
+    amplitude: Positive3Listed = Field(_default(AxleProbe, "amplitude"), description="of the sinusoids on x, y, phi: N, N, N m")
+    frequencies_hz: Positive3Listed = Field(_default(AxleProbe, "frequencies_hz"), description="one per axis, distinct, Hz")
     highpass_hz: _real(gt=0.0) = Field(_default(AxleProbe, "highpass_hz"), description="of the lock-in, Hz")
     forget_time: _real(gt=0.0) = Field(_default(AxleProbe, "forget_time"), description="of its averaging, s")
     ratio: _real(gt=0.0, lt=1.0) = Field(_default(AxleProbe, "ratio"),

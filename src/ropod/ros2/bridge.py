@@ -236,14 +236,22 @@ class _Loop:
             close()
 
 
-def _child_main(setup, base_kind, publish_every, n_wheels, n_drives, rows, queue_name, inputs_name, timeout,
-                conn) -> None:
+def _queue_dtype(setup: Setup) -> np.dtype:
+    """The state queue's row for ``setup``: one force and angle per wheel of the configured
+    geometry (3 without one), a castor base's pivots."""
+    geometry = setup.controller.geometry
+    n_wheels = geometry.n_wheels if geometry is not None else 3
+    return state_dtype(n_wheels, geometry.n_drives if isinstance(geometry, CastorGeometry) else 0)
+
+
+def _child_main(setup, base_kind, publish_every, rows, queue_name, inputs_name, timeout, conn) -> None:
     # Ctrl-C in a terminal reaches the whole process group: the node decides the order (safe
     # state first); a run interrupted here still ends with its zero write and disable
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     inputs_shm = shared_memory.SharedMemory(name=inputs_name)
     inputs = np.frombuffer(inputs_shm.buf, dtype=np.float64, count=N_INPUTS)
-    queue = StateQueue(state_dtype(n_wheels, n_drives), rows, name=queue_name)
+    queue = StateQueue(_queue_dtype(setup), rows, name=queue_name)
+    n_wheels = queue.dtype["wheel_force"].shape[0]
     loop = None
     try:
         loop = _Loop(setup, base_kind, publish_every, queue, inputs, timeout, conn)
@@ -298,16 +306,11 @@ class RuntimeProcess:
         self.inputs = np.frombuffer(self._inputs_shm.buf, dtype=np.float64, count=N_INPUTS)
         self.inputs[:] = (0.0, 0.0, 0.0, -math.inf)
         self.conn, child = ctx.Pipe()
-        # the queue's rows hold one force per wheel of the configured geometry (3 without one)
-        geometry = setup.controller.geometry
-        n_wheels = geometry.n_wheels if geometry is not None else 3
-        n_drives = geometry.n_drives if isinstance(geometry, CastorGeometry) else 0
-        self.queue = StateQueue(state_dtype(n_wheels, n_drives), rows)
+        self.queue = StateQueue(_queue_dtype(setup), rows)
         # not a daemon: it starts the loopback server; it ends its run and exits when this
         # process is gone (on_period and its idle loop watch the parent)
         self._proc = ctx.Process(target=_child_main, name="ropod-runtime", daemon=False, args=(
-            setup, base, publish_every, n_wheels, n_drives, rows, self.queue.shm.name, self._inputs_shm.name,
-            timeout, child))
+            setup, base, publish_every, rows, self.queue.shm.name, self._inputs_shm.name, timeout, child))
         self._proc.start()
         try:
             wait_started(self._proc, self.conn.poll, start_timeout, "the runtime")

@@ -52,20 +52,19 @@ def world(name: str, duration: float, *, unevenness=(1.0, 1.0, 1.0), noise_count
     (:class:`ropod.sim.contact_base.ContactWheelBase`).
     """
     check_positive("duration", duration)
-    if castor is not None or cart is not None:
-        if castor is not None:
-            base = CastorBase(positions=castor.positions, radius=castor.wheel_radius, distance=castor.distance,
-                              offset=castor.offset)
-        elif tuple(unevenness) != (1.0, 1.0, 1.0):
-            raise ParameterError(field="unevenness", value=unevenness,
-                                 rule="is the omni plant's; a docked cart is simulated on the contact plant's "
-                                      "even Table I wheels")
-        else:
-            base = OmniWheels()
-        return ContactWheelBase(base, operator_for(name, duration), cart=cart, dt=dt, noise_counts=noise_counts,
-                                seed=seed)
-    return SimulatedWheelBase(coupled_base(unevenness, dt=dt), operator_for(name, duration), dt=dt,
-                              noise_std=noise_counts * DEFAULT_ANGLE_RESOLUTION, seed=seed)
+    if castor is not None:
+        base = CastorBase(positions=castor.positions, radius=castor.wheel_radius, distance=castor.distance,
+                          offset=castor.offset)
+    elif cart is None:
+        return SimulatedWheelBase(coupled_base(unevenness, dt=dt), operator_for(name, duration), dt=dt,
+                                  noise_std=noise_counts * DEFAULT_ANGLE_RESOLUTION, seed=seed)
+    elif tuple(unevenness) != (1.0, 1.0, 1.0):
+        raise ParameterError(field="unevenness", value=unevenness,
+                             rule="is the omni plant's; a docked cart is simulated on the contact plant's "
+                                  "even Table I wheels")
+    else:
+        base = OmniWheels()
+    return ContactWheelBase(base, operator_for(name, duration), cart=cart, dt=dt, noise_counts=noise_counts, seed=seed)
 
 
 def factory(name: str, duration: float, **kwargs):
