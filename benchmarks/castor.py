@@ -29,6 +29,12 @@ computed:
     wheels turn; aligned castors break away at the wheels' summed rolling friction, 26.9 N).
 (6) the cost of one controller update on the castor base (the pivots read, the wheel rows
     refreshed) against the omni base's default controller in the same run: p50, p99, ratio.
+(7) per-drive identification (``ropod.identify.drives``, the power balance (I3) through the
+    drive protocol, half a count of encoder noise) on ``--identify`` more uneven bases: each
+    wheel's Coulomb level and each bearing's against the plant's, how many lower bounds are
+    below the plant's value, the shared damping against the wheels' mean; then the let-go of
+    (3) on each base with the identified nominal (lower bounds) against the plant's own
+    friction, from random castor angles and from castors along the push.
 
 The benchmark reports; it does not gate: the exit code is 0 unless it crashes.
 """
@@ -50,8 +56,10 @@ from rich.table import Table
 from ropod.analysis.castor import (breakaway, castor_config, direction_change, felt_once_moving, internal_force,
                                    let_go, uneven_base)
 from ropod.control.allocation import MAX_WHEEL_FORCE
+from ropod.identify.drives import identify_drives_on
 from ropod.params import TABLE_IV, ParameterError
 from ropod.plant.castor import CastorBase
+from ropod.sim.contact_base import ContactWheelBase
 
 BASE = CastorBase()
 SEED = 21
@@ -111,6 +119,38 @@ def let_go_rows(n_bases: int, advance) -> list[dict]:
     return rows
 
 
+def identify_rows(n_bases: int, advance) -> list[dict]:
+    rng = np.random.default_rng(SEED + 3)
+    rows = []
+    for k in range(n_bases):
+        base = uneven_base(rng, SPREAD)
+        t0 = time.perf_counter()
+        found = identify_drives_on(ContactWheelBase(base, noise_counts=0.5, seed=k))
+        wall = time.perf_counter() - t0
+        coulomb = np.array([c for d in base.drives for c in d.coulomb])
+        bearing = np.array([d.bearing_coulomb for d in base.drives])
+        value = np.array([e.value for e in found.coulomb])
+        lower = np.array([e.lower for e in found.coulomb])
+        row = {"coulomb_error_max": float(np.max(np.abs(value / coulomb - 1.0))),
+               "lower_below_true": int(np.sum(lower <= coulomb)), "wheels": len(coulomb),
+               "bearing_error_max": float(np.max(np.abs(
+                   np.array([e.value for e in found.bearing_coulomb]) / bearing - 1.0))),
+               "damping_over_mean": found.damping[0].value / float(np.mean([c for d in base.drives
+                                                                            for c in d.damping])),
+               "residual_W": found.residual_std, "wall_s": wall}
+        direction = float(rng.uniform(-math.pi, math.pi))
+        angles = rng.uniform(-math.pi, math.pi, len(base.positions))
+        for label, config in (("identified", castor_config(base, wheels=found.nominal())),
+                              ("plant", castor_config(base))):
+            for start, a in (("random", angles), ("along", np.full(len(base.positions), direction))):
+                m, _ = let_go(base, config, direction, a)
+                row[f"{label}_{start}_rotation_per_metre"] = m.rotation_per_metre
+                row[f"{label}_{start}_at_rest"] = m.at_rest
+        rows.append(row)
+        advance()
+    return rows
+
+
 def breakaway_rows(starts: int, advance) -> list[float]:
     rng = np.random.default_rng(SEED + 2)
     out = []
@@ -159,8 +199,27 @@ def update_cost(n: int = 20_000, warmup: int = 2_000) -> dict:
             "ratio_p50": out["castor"][0] / out["omni"][0], "ratio_p99": out["castor"][1] / out["omni"][1]}
 
 
+def print_identified(console: Console, rows: list[dict]) -> None:
+    table = Table(title=f"Per-drive identification (power balance, half a count of encoder noise) on {len(rows)} "
+                        f"uneven bases; let go with its nominal (lower bounds) against the plant's own friction")
+    for col in ("base", "Coulomb error max", "lower bound <= plant", "bearing error max", "damping / wheels' mean",
+                "residual W", "rotation rad/m random: identified / plant", "along: identified / plant", "at rest"):
+        table.add_column(col, justify="right")
+    for k, r in enumerate(rows):
+        rest = all(r[f"{a}_{b}_at_rest"] for a in ("identified", "plant") for b in ("random", "along"))
+        along = r["identified_along_rotation_per_metre"]
+        table.add_row(f"{k}", f"{100 * r['coulomb_error_max']:.2f} %", f"{r['lower_below_true']} of {r['wheels']}",
+                      f"{100 * r['bearing_error_max']:.1f} %", f"{r['damping_over_mean']:.3f}", f"{r['residual_W']:.4f}",
+                      f"{r['identified_random_rotation_per_metre']:.3f} / {r['plant_random_rotation_per_metre']:.3f}",
+                      f"{along:.4f} {verdict(along, TARGET_ROTATION)} / {r['plant_along_rotation_per_metre']:.4f}",
+                      "yes" if rest else "no")
+    console.print(table)
+
+
 def main(starts: int = typer.Option(100, "--starts", min=1, help="random castor starts per axis (felt walks)"),
          bases: int = typer.Option(100, "--bases", min=1, help="random uneven bases (let go)"),
+         identify: int = typer.Option(5, "--identify", min=0,
+                                      help="uneven bases identified per drive (about 45 s each)"),
          json_path: Optional[Path] = typer.Option(None, "--json", help="write all numbers to this file")) -> None:
     if json_path is not None and not json_path.parent.is_dir():  # checked before the simulations
         raise typer.BadParameter(f"{json_path}: the folder {json_path.parent} does not exist", param_hint="--json")
@@ -175,6 +234,8 @@ def main(starts: int = typer.Option(100, "--starts", min=1, help="random castor 
         letgo = let_go_rows(bases, lambda: bar.advance(task))
         task = bar.add_task("breakaway from random castors", total=min(starts, 20))
         breakaway = breakaway_rows(min(starts, 20), lambda: bar.advance(task))
+        task = bar.add_task("per-drive identification", total=identify)
+        identified = identify_rows(identify, lambda: bar.advance(task))
     table = Table(title=f"Felt dynamics from {starts} random castor starts per axis (Section VIII felt walk, fitted "
                         "once moving): range, and runs within 5 % of Table IV")
     for col in ("axis", "desired M, D, F_c", "mass", "within 5 %", "damping", "within 5 %", "Coulomb", "no fit"):
@@ -224,10 +285,13 @@ def main(starts: int = typer.Option(100, "--starts", min=1, help="random castor 
     b = np.array(breakaway)
     console.print(f"breakaway from random castor angles ({len(b)} pushes ramped at {RAMP:g} N/s): "
                   f"{b.min():.1f}..{b.max():.1f} N, median {np.median(b):.1f} N (castors along the push: 26.9 N)")
+    if identified:
+        print_identified(console, identified)
     console.print(f"wall time {time.perf_counter() - t0:.1f} s")
     if json_path is not None:
         json_path.write_text(json.dumps({"felt": felt, "direction_change": turns, "let_go": letgo,
-                                         "breakaway_N": breakaway, "update_cost": cost}, indent=2))
+                                         "breakaway_N": breakaway, "update_cost": cost, "identified": identified},
+                                        indent=2))
         console.print(f"wrote {json_path}")
 
 

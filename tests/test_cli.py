@@ -388,6 +388,36 @@ def test_identify_json_gives_nominal_below_the_true_mass():
         assert out[axis]["travel_m" if axis != "phi" else "travel_rad"] > 0
 
 
+def test_identify_on_a_castor_config_refuses_what_is_the_omni_bases(tmp_path):
+    # the castor base's procedure identifies friction per drive; the load and --spread are checked first
+    for args, message in ((["--load-mass", "3"], "--load-mass = 3.0: is the omni base's quick mass procedure"),
+                          (["--spread", "1.2"], "--spread = 1.2: must be < 1")):
+        res = runner.invoke(app, ["identify", "--config", str(EXAMPLES / "castor.toml"), *args])
+        assert res.exit_code == 2 and message in res.output, res.output
+    res = runner.invoke(app, ["identify", "--spread", "0.2"])
+    assert res.exit_code == 2 and "needs a castor base" in res.output, res.output
+
+
+@pytest.mark.slow  # the per-drive procedure end to end (about 20 s); its figures are tests/test_identify_drives.py's
+def test_identify_on_a_castor_config_gives_a_wheel_nominal_the_config_takes(tmp_path):
+    res = runner.invoke(app, ["identify", "--config", str(EXAMPLES / "castor.toml"), "--spread", "0.3", "--seed", "2",
+                              "--json"])
+    assert res.exit_code == 0, res.output
+    assert res.stdout.startswith("{")
+    out = json.loads(res.stdout)
+    for wheel in out["wheels"]:  # each level's lower bound below the simulated wheel's, within 3 %
+        e = wheel["coulomb_N"]
+        assert e["lower"] <= e["true_simulated"] and abs(e["value"] / e["true_simulated"] - 1.0) < 0.03, wheel
+    text = (EXAMPLES / "castor.toml").read_text().replace(
+        "coulomb = 3.359", "coulomb = " + json.dumps(out["wheel_nominal"]["coulomb"])).replace(
+        "damping = 0.2315", f"damping = {out['wheel_nominal']['damping']}")
+    path = tmp_path / "identified.toml"
+    path.write_text(text)
+    from ropod.config import load_setup
+    nominal = load_setup(path).controller.wheel_nominal
+    assert nominal.coulomb == pytest.approx(tuple(out["wheel_nominal"]["coulomb"]), rel=1e-12)
+
+
 def test_simulate_writes_mcap(tmp_path):
     # the CLI's --mcap output opens with mcap's own reader and holds one odometry per period
     mcap_reader = __import__("pytest").importorskip("mcap.reader")

@@ -788,14 +788,30 @@ def identify_cmd(
     config_path: Path | None = typer.Option(None, "--config", callback=config_file,
                                             help="TOML or YAML config: its real base is the simulated "
                                                  "robot, its desired dynamics validate the result."),
+    spread: float = typer.Option(0.0, "--spread", callback=NONNEGATIVE,
+                                 help="Castor base ([castor] in --config) only: each wheel's rolling friction "
+                                      "drawn 1 -+ SPREAD times the even one (seeded by --seed), < 1."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
-    """Quick mass procedure (Section VII) on the simulated robot (Table I) carrying a load: nominal parameters."""
+    """Quick mass procedure (Section VII) on the simulated robot (Table I) carrying a load: nominal parameters.
+
+    With a castor base (a --config with [castor]): each wheel's rolling friction and each pivot
+    bearing's, from the power the drives put in (the per-drive procedure)."""
     from .identify.procedures import IdentificationError, identify_nominal
+    from .kinematics import CastorGeometry
     from .report.identification import FRICTION
     from .sim.base import LoadModel, SimulatedBase, loaded
 
     setup = _load(config_path) if config_path else None
+    if setup is not None and isinstance(setup.controller.geometry, CastorGeometry):
+        if load_mass:
+            _fail(ParameterError(field="--load-mass", value=load_mass,
+                                 rule="is the omni base's quick mass procedure; the castor base's per-drive "
+                                      "procedure identifies friction, not mass"))
+        _identify_drives(setup.controller.geometry, noise_counts, seed, spread, as_json)
+        return
+    if spread:
+        _fail(ParameterError(field="--spread", value=spread, rule="needs a castor base (a --config with [castor])"))
     # the file's real base (friction without a static peak) or the thesis's robot (Table I)
     robot, lower, friction = ((setup.real, setup.real, None) if setup is not None and setup.real is not None
                               else (TABLE_I.value, TABLE_I.lower, FRICTION))
@@ -832,6 +848,61 @@ def identify_cmd(
     console.print(f"total {result.duration:.1f} s; damping and Coulomb friction: unloaded lower "
                   "bounds (Table I, or the config's real base; Section VII-A); config validated by "
                   "ControllerConfig")
+
+
+def _identify_drives(geometry, noise_counts: float, seed: int, spread: float, as_json: bool) -> None:
+    """``ropod identify`` on a simulated castor base: the per-drive procedure, printed per wheel."""
+    import numpy as np
+
+    from .analysis.castor import uneven_base
+    from .identify.common import IdentificationError
+    from .identify.drives import drive_runs, identify_drives_on
+    from .plant.castor import CastorBase
+    from .sim.contact_base import ContactWheelBase
+
+    if not spread < 1.0:
+        _fail(ParameterError(field="--spread", value=spread, rule="must be < 1 (a share of the even friction)"))
+    base = CastorBase.on(geometry)
+    if spread:
+        base = uneven_base(np.random.default_rng(seed), spread, base)
+    robot = ContactWheelBase(base, noise_counts=noise_counts, seed=seed)
+    try:
+        with _progress() as progress:
+            task = progress.add_task("identifying each wheel and bearing (power balance)",
+                                     total=len(drive_runs(geometry)))
+            result = identify_drives_on(robot, progress=lambda i, n: progress.update(task, completed=i))
+    except IdentificationError as err:
+        _fail(err)
+    coulomb = [c for d in base.drives for c in d.coulomb]  # the simulator knows the truth; a robot would not
+    out = result.as_dict()
+    for wheel, true in zip(out["wheels"], coulomb):
+        wheel["coulomb_N"]["true_simulated"] = true
+    for bearing, drive in zip(out["bearings"], base.drives):
+        bearing["coulomb_N_m"]["true_simulated"] = drive.bearing_coulomb
+    nominal = result.nominal()
+    out["wheel_nominal"] = {"coulomb": list(nominal.coulomb), "damping": nominal.damping[0]}
+    if as_json:
+        print(json.dumps(out, indent=2))
+        return
+    table = Table(title=f"per-drive friction of the simulated castor base ({len(base.drives)} drives, "
+                        f"{result.runs} runs)")
+    for col in ("drive", "wheel", "Coulomb N [95 %]", "(simulated)"):
+        table.add_column(col, justify="right")
+    for wheel in out["wheels"]:
+        e = wheel["coulomb_N"]
+        table.add_row(f"{wheel['drive']}", wheel["side"], f"{e['value']:.3f} [{e['lower']:.3f}, {e['upper']:.3f}]",
+                      f"{e['true_simulated']:.3f}")
+    for bearing in out["bearings"]:
+        e = bearing["coulomb_N_m"]
+        table.add_row(f"{bearing['drive']}", "pivot bearing", escape(f"{e['value']:.4f} N m [{e['lower']:.4f}, "
+                                                                      f"{e['upper']:.4f}]"), f"{e['true_simulated']:.4f}")
+    console.print(table)
+    d, b = out["damping_N_s_per_m"], out["bearing_damping_N_m_s_per_rad"]
+    console.print(f"viscous, one for every wheel: {d['value']:.4f} N s/m [{d['lower']:.4f}, {d['upper']:.4f}]; "
+                  f"for every bearing {b['value']:.4f} N m s/rad [{b['lower']:.4f}, {b['upper']:.4f}]; residual {result.residual_std * 1e3:.2f} mW")
+    console.print("for the config (each wheel at its lower 95 % bound, as Table III; left, right per drive):")
+    console.print(escape("[wheel_nominal]\ncoulomb = [" + ", ".join(f"{c:.3f}" for c in nominal.coulomb)
+                         + f"]\ndamping = {nominal.damping[0]:.4f}"), highlight=False)
 
 
 VERDICT_STYLE = {"reproduces": "green", "differs": "yellow", "fails": "red"}

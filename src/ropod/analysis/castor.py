@@ -47,14 +47,17 @@ AXES = ("x", "y", "phi")
 SMOOTH = 0.02
 
 
-def uneven_base(rng: np.random.Generator, spread: float = 0.3) -> CastorBase:
-    """A castor base whose every wheel's rolling friction (Coulomb and viscous, each drawn) is
-    ``1 -+ spread`` times the even one's (the omni base's unevenness)."""
+def uneven_base(rng: np.random.Generator, spread: float = 0.3, base: CastorBase = CastorBase()) -> CastorBase:
+    """``base`` (default the four-drive square) with every wheel's rolling friction (Coulomb and
+    viscous, each drawn) ``1 -+ spread`` times the even one's (the omni base's unevenness)."""
+    if not (isinstance(spread, (int, float)) and 0.0 <= spread < 1.0):
+        raise ParameterError(field="spread", value=spread, rule="must be in [0, 1) (a share of the even friction)")
     d = CastorDrive()
 
     def drawn(values):
         return tuple(v * f for v, f in zip(values, rng.uniform(1.0 - spread, 1.0 + spread, 2)))
-    return CastorBase(drives=tuple(CastorDrive(drawn(d.coulomb), drawn(d.damping)) for _ in range(4)))
+    return dataclasses.replace(base, drives=tuple(CastorDrive(drawn(d.coulomb), drawn(d.damping))
+                                                  for _ in base.positions))
 
 
 def castor_nominal(base: CastorBase, wheels: WheelNominal | None = None) -> tuple[RobotParams, WheelNominal]:

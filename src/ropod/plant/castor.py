@@ -346,6 +346,15 @@ class CastorBase:
             check_positive(name, getattr(self, name))
         _check_substeps(self.substeps)
 
+    @classmethod
+    def on(cls, geometry: CastorGeometry, **kwargs) -> "CastorBase":
+        """A base on the drives of ``geometry`` (positions, wheel radius and distance, offset);
+        kwargs as the constructor's (drives, mass, ...)."""
+        if not isinstance(geometry, CastorGeometry):
+            raise ParameterError(field="geometry", value=geometry, rule="must be a CastorGeometry")
+        return cls(positions=geometry.positions, radius=geometry.wheel_radius, distance=geometry.distance,
+                   offset=geometry.offset, **kwargs)
+
     def along_castors(self) -> AxisParams:
         """The base pushed along its castors, as one axis: its mass, its wheels' summed viscous and
         Coulomb rolling friction (kg, N s/m, N): what eq. (1) describes when every wheel rolls."""

@@ -20,11 +20,14 @@ from matplotlib.figure import Figure
 
 from ..analysis.castor import (SMOOTH, breakaway, castor_config, direction_change, felt_force_over_direction,
                                felt_once_moving, internal_force, let_go, uneven_base)
+from ..identify.drives import identify_drives_on
 from ..params import TABLE_IV
 from ..plant.castor import CastorBase
+from ..sim.contact_base import ContactWheelBase
 from .section import Bound, Row, Section
 
 FELT = 0.05        # relative felt-mass error
+IDENTIFIED = 0.05  # relative error of each wheel's identified Coulomb level
 ISOTROPY = 0.01    # relative spread of the felt push over directions
 ROTATION = 0.06    # rad per metre pushed (the omni base's let-go criterion)
 INTERNAL = 0.10    # internal over useful wheel force
@@ -94,9 +97,15 @@ def castor_section() -> Section:
     desired = TABLE_IV.x.damping * SPEED + TABLE_IV.x.coulomb
     spread = float((along.max() - along.min()) / desired)
     uneven = uneven_base(rng)
+    # the uneven base's nominal per wheel identified through its drives, as on a robot
+    identified = identify_drives_on(ContactWheelBase(uneven, noise_counts=0.5, seed=SEED))
+    plant_coulomb = np.array([c for d in uneven.drives for c in d.coulomb])
+    level_error = float(np.max(np.abs(np.array([e.value for e in identified.coulomb]) / plant_coulomb - 1.0)))
+    below = int(np.sum(np.array([e.lower for e in identified.coulomb]) <= plant_coulomb))
+    uneven_config = castor_config(uneven, wheels=identified.nominal())
     direction = float(rng.uniform(-math.pi, math.pi))
-    aligned, _ = let_go(uneven, castor_config(uneven), direction, np.full(4, direction))
-    random_start, _ = let_go(uneven, castor_config(uneven), direction, rng.uniform(-math.pi, math.pi, 4))
+    aligned, _ = let_go(uneven, uneven_config, direction, np.full(4, direction))
+    random_start, _ = let_go(uneven, uneven_config, direction, rng.uniform(-math.pi, math.pi, 4))
     change = direction_change(base, config, speed=SPEED, turn=1.0)
     internal = float(np.nanmax(internal_force(change.run, base)))
     rows = [
@@ -114,7 +123,15 @@ def castor_section() -> Section:
         Row("beyond", f"felt push at {SPEED:g} m/s over {N_DIRECTIONS} push directions, castors along it: spread "
             "relative to the desired", "-", f"{along.min():.3f}-{along.max():.3f} N for {desired:.2f} N",
             Bound(spread, "<=", ISOTROPY, "")),
-        Row("beyond", "wheels 0.7-1.3 times uneven, castors along a push, then let go: rotation per metre pushed "
+        Row("Section X", "wheels 0.7-1.3 times uneven, each wheel's rolling friction identified through the drives "
+            "(power balance, half a count of encoder noise): largest error of the eight Coulomb levels",
+            "the current friction model would no longer be sufficient", f"{100 * level_error:.2f} % "
+            f"({identified.runs} runs; each bearing's torque too)", Bound(level_error, "<=", IDENTIFIED, "")),
+        Row("beyond", "the same: identified lower 95 % bounds at or below the plant's level (the nominal the "
+            "controller takes, real >= nominal as Table III)", "-", f"{below} of {len(plant_coulomb)}",
+            Bound(float(below), ">=", float(len(plant_coulomb)), "")),
+        Row("beyond", "the same base on its identified nominal, castors along a push, then let go: rotation per "
+            "metre pushed "
             "[rad/m]", "-", f"{aligned.rotation_per_metre:.4f} rad/m over {aligned.path_length:.2f} m, "
             f"{'at rest' if aligned.at_rest else 'still moving'}",
             Bound(aligned.rotation_per_metre if aligned.at_rest else math.inf, "<=", ROTATION, "rad/m")),
@@ -148,7 +165,9 @@ def castor_section() -> Section:
     notes = ["The plant is the contact plant (ropod.plant.castor) on four smart-wheel drives at the corners of a "
              "0.5 m square (two 0.104 m wheels 0.0775 m apart, the axle 1 cm behind a free pivot), Table I's "
              "mass and rolling friction shared by the eight wheels; the controller's nominal per wheel is the "
-             "plant's own (what a per-drive identification would give).",
+             "plant's own on this even base, and on the uneven base the one its per-drive identification gave "
+             "(ropod.identify.drives: the motors' power against the wheels' and bearings' dissipation, which "
+             "the bearings' held sideways forces do not enter).",
              f"Not yet: the swivel. The 90 deg direction change's felt-force deviation peaks at {change.peak:.1f} N "
              f"(target {DEVIATION:g} N) and stays above {change.band:g} N for {change.settle:.2f} s after the turn: "
              "each drive's inertia about its pivot is felt as J_p/e^2 = 50 kg sideways while it swivels, its "

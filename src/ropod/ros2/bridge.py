@@ -220,7 +220,9 @@ class _Loop:
             return
         if isinstance(self.base.geometry, CastorGeometry):
             self.conn.send(("identified", None, "the quick mass procedure drives the body axes through fixed wheel "
-                            "rows; on castor drives the rows turn with the pivots (not built for them)"))
+                            "rows; on castor drives the rows turn with the pivots (not built for them). Their "
+                            "friction per wheel: the per-drive procedure (ropod identify --config FILE, or "
+                            "ropod.identify.drives.identify_drives_on on the robot's drives)"))
             return
         try:
             result = identify_nominal(BodyAxes(self.base), unloaded_lower=real if real is not None

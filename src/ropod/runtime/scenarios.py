@@ -53,8 +53,7 @@ def world(name: str, duration: float, *, unevenness=(1.0, 1.0, 1.0), noise_count
     """
     check_positive("duration", duration)
     if castor is not None:
-        base = CastorBase(positions=castor.positions, radius=castor.wheel_radius, distance=castor.distance,
-                          offset=castor.offset)
+        base = CastorBase.on(castor)
     elif cart is None:
         return SimulatedWheelBase(coupled_base(unevenness, dt=dt), operator_for(name, duration), dt=dt,
                                   noise_std=noise_counts * DEFAULT_ANGLE_RESOLUTION, seed=seed)
