@@ -166,12 +166,13 @@ def measure_row(label: str, config: ControllerConfig, stiffness: float, friction
     return row
 
 
-def loaded_row(load: float, ratio: float) -> dict:
+def loaded_row(load: float, ratio: float, planar: bool = False) -> dict:
     """(7) a load on the default-stiffness base: the controller's nominal from the quick mass
     procedure on it (``identify_nominal``; the Coulomb levels the unloaded lower bounds, as the
     thesis's), the aid's sigma0 and F_b by the slow ramp on it (the ramps' ceiling, three times
     the nominal Coulomb level, scaled by the identified mass over the unloaded nominal's: the
-    rolling resistance grows with the load); the felt breakaway as in (1), sixteen directions."""
+    rolling resistance grows with the load); the felt breakaway as in (1), sixteen directions.
+    planar: the felt friction along the motion (``planar_friction``) and with it (S5)."""
     load_model = LoadModel(load) if load else None
     real, curves = loaded(REAL, bristle_curves(1e5, ratio), load_model)
     new_base = lambda: SimulatedBase(REAL, bristle_curves(1e5, ratio), load=load_model)  # noqa: E731
@@ -179,8 +180,8 @@ def loaded_row(load: float, ratio: float) -> dict:
     grown = tuple(CONFIG.nominal_axes.axis(n).coulomb * nominal.axis(n).mass / CONFIG.nominal_axes.axis(n).mass
                   for n in AXES)
     aid = identify_standstill_aid(new_base, grown, DEFAULT_RESOLUTION)
-    config = ControllerConfig(nominal=nominal, standstill=aid)
-    row = {"load_kg": load, "zeta": ratio, "mass_true": tuple(real.axis(n).mass for n in AXES),
+    config = ControllerConfig(nominal=nominal, standstill=aid, planar_friction=planar)
+    row = {"load_kg": load, "zeta": ratio, "planar": planar, "mass_true": tuple(real.axis(n).mass for n in AXES),
            "mass_identified": tuple(nominal.axis(n).mass for n in AXES), "breakaway_identified": tuple(aid.breakaway),
            "breakaway_true": tuple(curves[n].static for n in AXES)}
     row["breakaway_phi"] = breakaway(config, curves, np.eye(3)[2], real)[0]
@@ -191,8 +192,8 @@ def loaded_row(load: float, ratio: float) -> dict:
     return row
 
 
-def loads_table(rows: list[dict]) -> Table:
-    table = Table(title="Push from rest with a load, the aid on the quick mass procedure's nominal (1e5 N/m)")
+def loads_table(rows: list[dict], title: str = "") -> Table:
+    table = Table(title="Push from rest with a load, the aid on the quick mass procedure's nominal (1e5 N/m)" + title)
     for col in ("load (kg)", "zeta", "mass x true / identified (kg)", "F_b x true / identified (N)",
                 "start, worst of 16 dir. (N)", "5 mm, worst dir. (N)", "start yaw (N m)"):
         table.add_column(col)
@@ -290,8 +291,16 @@ def main(json_path: Optional[Path] = typer.Option(None, "--json", help="write al
                   f"{TARGET_BREAKAWAY[2]:g} N m (yaw); step <= {TARGET_STEP:g} N; tap RMS <= {TARGET_RMS:g} N; "
                   f"creep and rest travel < {1e3 * TARGET_CREEP:g} mm; released < {1e3 * TARGET_RELEASED_SPEED:g} "
                   f"mm/s; rest RMS <= {TARGET_RMS:g} N. Ramps {RAMP_RATE[0]:g} N/s, yaw {RAMP_RATE[2]:g} N m/s.")
+    results["aid_planar"] = [measure_row(label, ControllerConfig(standstill=aids[stiffness], planar_friction=True),
+                                         stiffness, friction)
+                             for label, stiffness, friction in plants() if stiffness == 1e5 and friction is not None]
+    console.print(table_of("Push from rest, with the standstill aid and the felt friction along the motion "
+                           "(planar_friction: the shares of x and y follow the push's direction, S5)",
+                           results["aid_planar"]))
     results["loads"] = [loaded_row(load, ratio) for ratio in DAMPING_RATIO_RANGE for load in LOADS]
     console.print(loads_table(results["loads"]))
+    results["loads_planar"] = [loaded_row(load, ratio, planar=True) for ratio in DAMPING_RATIO_RANGE for load in LOADS]
+    console.print(loads_table(results["loads_planar"], ", the felt friction along the motion (S5)"))
     with Progress(console=console, transient=True) as bar:
         task = bar.add_task("the map: the aid identified on each base",
                             total=len(MAP_RATIOS) * len(MAP_STIFFNESSES) * len(MAP_RESOLUTIONS))

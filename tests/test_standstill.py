@@ -203,3 +203,56 @@ def test_only_a_slide_out_of_rest_arms_the_handover():
     assert entries[Phase.REST] and entries[Phase.SETTLING], entries  # both kinds of entry happened
     assert all(n <= 1 for n in entries[Phase.REST]), entries
     assert all(n == full for n in entries[Phase.SETTLING]), entries
+
+
+def push_along(degrees, profile):
+    u = np.array([math.cos(math.radians(degrees)), math.sin(math.radians(degrees)), 0.0])
+    return Operator(push=lambda t: profile(t)[:, None] * u[None, :]), u
+
+
+def start_along(c, degrees, plant):
+    """The push (N) at which the speed along a 5 N/s ramp's direction first exceeds 1 mm/s."""
+    operator, u = push_along(degrees, lambda t: 5.0 * np.maximum(t - REST, 0.0))
+    res = simulate(REAL, operator, REST + 4.0, c, friction=PLANTS[plant])
+    started = np.nonzero(res.velocity @ u > 1e-3)[0]
+    assert len(started), degrees
+    return float(np.linalg.norm(res.push[started[0]]))
+
+
+@pytest.mark.parametrize("plant", ["zeta 0.1", "zeta 1"])
+def test_with_the_felt_friction_along_the_motion_the_breakaway_is_too(plant):
+    """(S5): with ``planar_friction`` the shares of x and y follow the push's direction, so that
+    both axes of the decoupled plant (a box of static friction) reach breakaway at the push
+    ``r F_c,d`` whatever its direction; per axis a diagonal push needs each axis' felt breakaway
+    over cos 45 deg. Along an axis the two are the same (u = (1, 0): the per-axis share); off the
+    axes the planar start is never later, and at 45 deg earlier by 0.24 N (light) and 0.73 N
+    (critical bristle damping) as measured, halved for the bounds. What is left off the axes
+    is each axis' engagement offset ``c sigma0 x_engage`` (about 2 N, half a count), which adds
+    along the diagonal (benchmarks/README.md)."""
+    per_axis, planar = config(), replace(config(), planar_friction=True)
+    degrees = (0.0, 22.5, 45.0, 67.5, 90.0)
+    before = np.array([start_along(per_axis, deg, plant) for deg in degrees])
+    after = np.array([start_along(planar, deg, plant) for deg in degrees])
+    assert after[[0, -1]] == pytest.approx(before[[0, -1]], abs=1e-9)  # along x and y: the per-axis aid
+    assert np.all(after <= before + 1e-9), (before, after)
+    assert before[2] - after[2] >= {"zeta 0.1": 0.12, "zeta 1": 0.36}[plant], (before, after)
+
+
+@pytest.mark.parametrize("plant", ["zeta 0.1", "zeta 1"])
+def test_the_planar_shares_are_as_safe_at_rest(plant):
+    """(S5) raises the shares off the axes (up to SHARE_LIMIT): at 45 deg, half the felt Coulomb
+    force held 10 s moves the base < 2 mm; a push ramped to 4 N and released leaves it at rest
+    (< 1 mm/s from 1 s after); a 40 N tap leaves <= 1 N RMS from 1 s after it; 60 s without a push
+    with half a count of noise: < 2 mm, <= 1 N RMS."""
+    c = replace(config(), planar_friction=True)
+    held, u = push_along(45.0, lambda t: np.where(t > REST, 0.5 * TABLE_IV.x.coulomb, 0.0))
+    res = simulate(REAL, held, REST + 10.0, c, friction=PLANTS[plant])
+    assert np.linalg.norm(res.position[:, :2], axis=1).max() < 2e-3
+    released, _ = push_along(45.0, lambda t: np.where((t > REST) & (t < REST + 0.8), 5.0 * (t - REST), 0.0))
+    res = simulate(REAL, released, REST + 4.0, c, friction=PLANTS[plant])
+    assert np.abs(res.velocity[res.timepts >= REST + 1.8, :2]).max() < 1e-3
+    tap, _ = push_along(45.0, lambda t: np.where((t > REST) & (t < REST + 0.2), 40.0, 0.0))
+    res = simulate(REAL, tap, 30.0, c, friction=PLANTS[plant])
+    assert np.linalg.norm(res.position[-1, :2]) > 5e-3 and force_rms(res, REST + 1.2) <= 1.0
+    res = simulate(REAL, Operator(), 60.0, c, friction=PLANTS[plant], encoders=Encoders(noise_std=NOISE, seed=1))
+    assert np.linalg.norm(res.position[:, :2], axis=1).max() < 2e-3 and force_rms(res, 0.0) <= 1.0

@@ -126,6 +126,8 @@ class ControllerConfig:
         error's direction, ``F_c,d (e_x, e_y) / |e|`` (a ramp inside the deadband), so the felt
         friction is the same in every push direction; False: per axis, ``F_c,d sgn(e_i)`` (the
         thesis's eq. 2: ``sqrt(2)`` times as much on a diagonal). Needs one desired level on x and y.
+        With the standstill aid the felt breakaway then follows the push's direction too (S5 of
+        control/standstill.py).
     accel_limit, yaw_accel_limit: largest planar acceleration norm (m/s^2) and
         yaw acceleration (rad/s^2) the observer uses (Section IX-B); None: none.
     geometry, wheel_limits: omni-wheel layout and per-wheel force/power
@@ -431,11 +433,14 @@ class ControllerConfig:
             p["standstill_axis"][i] = int(axis in self.compliant_axes and self.law != "off")
             p["standstill_stiffness"][i], p["standstill_breakaway"][i] = tuple(aid.stiffness)[i], tuple(aid.breakaway)[i]
             p["standstill_share"][i] = aid.share(self.desired.axis(axis).coulomb, i)
+            p["standstill_felt"][i] = aid.felt_ratio * self.desired.axis(axis).coulomb / tuple(aid.breakaway)[i]
             p["standstill_engage"][i] = aid.engage(i, self.dt)
             p["standstill_slide"][i] = aid.slide(i)
             p["standstill_stop_band"][i] = aid.stop_band(i)
             p["standstill_rate"][i] = aid.rate * tuple(aid.breakaway)[i] * self.dt
         p["standstill"] = bool(np.any(p["standstill_axis"]))
+        # with the felt friction along the motion, the felt breakaway along the push (S5)
+        p["standstill_planar"] = bool(self.planar_friction and p["standstill_axis"][0] and p["standstill_axis"][1])
         p["standstill_filter_pole"] = aid.filter_pole(self.dt)
         p["standstill_forget"] = math.exp(-self.dt / aid.forget_time)
         p["standstill_handover"] = self.dt / aid.handover_time

@@ -115,6 +115,8 @@ PARAMS = np.dtype([
     ("standstill_stiffness", np.float64, _AXES),  # identified sigma0 (N/m, N/m, N m/rad)
     ("standstill_breakaway", np.float64, _AXES),  # identified F_b (N, N, N m)
     ("standstill_share", np.float64, _AXES),      # c of (S2): the share of the bristle force aided (1)
+    ("standstill_felt", np.float64, _AXES),       # r F_c,d / F_b: the felt breakaway over F_b (1), (S5)
+    ("standstill_planar", np.bool_),              # (S5): x and y share the felt breakaway along the push
     ("standstill_engage", np.float64, _AXES),     # deflection that engages the aid (m, m, rad)
     ("standstill_slide", np.float64, _AXES),      # deflection beyond which the base slides (m, m, rad)
     ("standstill_stop_band", np.float64, _AXES),  # a base staying within it has stopped (m, m, rad)

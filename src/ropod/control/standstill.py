@@ -80,6 +80,23 @@ moved by at most ``1 / handover_time`` per second, so the laws come in and go
 out without a step; while they are held off the observer is fed (S1) as the
 base's friction, so that its estimate is the push at the handover.
 
+With the felt friction along the motion (``ControllerConfig.planar_friction``: the felt
+Coulomb friction is ``F_c,d`` in every direction of the plane) the felt breakaway follows
+it (S5). The decoupled plant's static friction is a box, each axis at its own ``F_b``, so a
+push ``P`` at an angle meets it on both axes at once; with the per-axis share (S3) axis i
+breaks away at ``P u_i = r F_c,d`` (``u`` the push's unit direction), a diagonal push at
+``sqrt(2) r F_c,d``. With x and y both at rest the shares are taken from the push's
+direction instead,
+
+    c_i = 1 - r F_c,d u_i / F_b,i,   u = (p_x, p_y) / |p|,   p_i = F_br,i - F_aid,i         (S5)
+
+(``p`` the bristles' force less the aid's own: the person's push), clipped to
+``[0, SHARE_LIMIT]``: settled, axis i's bristles carry ``P u_i / (1 - c_i) = P F_b,i / (r
+F_c,d)``, which reaches ``F_b,i`` on both axes at ``P = r F_c,d`` whatever the direction. Along
+an axis (``u = (1, 0)``) it is (S3). The engagement offsets ``c_i sigma0 x_engage`` stay per
+axis and add along a diagonal (they are what the reading allows), and an axis pushed at less
+than ``1 - SHARE_LIMIT`` of the felt breakaway keeps the limit (the loop gain's margin).
+
 Where the physics hides the push: on the quasi-static curve (P1) the first
 count shows at ``F_1 = F_b (1 - exp(-sigma0 q / (2 F_b)))``, below ``F_b``
 but only beyond 95 % of it where ``sigma0 q / 2 > 3 F_b``: there no reading
@@ -99,6 +116,8 @@ from ..params import ParameterError, PerAxis, check_positive, per_axis
 NOISE_SIGMAS = 4.0
 # The handover to the laws: the deflection at 95 % of F_b on the quasi-static curve, 3 F_b / sigma0.
 SLIDE_DEFLECTIONS = 3.0
+# The largest share c (the aid's loop gain): a 5 % error of the identified stiffness stays stable.
+SHARE_LIMIT = 0.95
 
 
 class Phase(IntEnum):
@@ -171,11 +190,11 @@ class StandstillAid:
     def check_for(self, coulomb_desired) -> None:
         """The loop gain c must stay below 1 with margin for sigma0's identification error."""
         for i, f in enumerate(coulomb_desired):
-            if not self.share(f, i) < 0.95:
+            if not self.share(f, i) < SHARE_LIMIT:
                 raise ParameterError(
                     f"standstill.felt_ratio = {self.felt_ratio!r}: the aid's share c = 1 - r F_c,d / F_b = "
                     f"{self.share(f, i):.4g} on axis {('x', 'y', 'phi')[i]} must be < 0.95 (its loop gain; a 5 % error of "
                     "the identified stiffness would make it unstable)")
 
 
-__all__ = ["NOISE_SIGMAS", "Phase", "SLIDE_DEFLECTIONS", "StandstillAid"]
+__all__ = ["NOISE_SIGMAS", "Phase", "SHARE_LIMIT", "SLIDE_DEFLECTIONS", "StandstillAid"]

@@ -34,7 +34,7 @@ from .faults import Fault
 from .force_feedback import force_feedback_force
 from .impedance import impedance_force
 from .records import Law
-from .standstill import Phase
+from .standstill import SHARE_LIMIT, Phase
 
 # a zero friction deadband is a plain sign: the direction's scale then (m/s, rad/s)
 MIN_DEADBAND = 1e-9
@@ -592,8 +592,23 @@ def bristle_force(p, s, i, size, direction):
 
 
 @njit_inline
+def planar_shares(p, s):
+    """(S5) the shares (c_x, c_y) that put the felt breakaway along the push in the plane: each axis'
+    ``1 - r F_c,d u_i / F_b`` with ``u`` the push's direction, the bristle force less the aid's own
+    (control/standstill.py), clipped to [0, SHARE_LIMIT]."""
+    push_x = bristle_force(p, s, 0, abs(s.standstill_position[0] - s.standstill_anchor[0]),
+                           s.standstill_position[0] - s.standstill_anchor[0]) - s.standstill_force[0]
+    push_y = bristle_force(p, s, 1, abs(s.standstill_position[1] - s.standstill_anchor[1]),
+                           s.standstill_position[1] - s.standstill_anchor[1]) - s.standstill_force[1]
+    size = math.hypot(push_x, push_y)
+    u_x, u_y = (abs(push_x) / size, abs(push_y) / size) if size > 0.0 else (1.0, 1.0)
+    return (min(max(1.0 - p.standstill_felt[0] * u_x, 0.0), SHARE_LIMIT),
+            min(max(1.0 - p.standstill_felt[1] * u_y, 0.0), SHARE_LIMIT))
+
+
+@njit_inline
 def standstill(p, s, position):
-    """The standstill aid (control/standstill.py, S1-S2) on each axis that has it.
+    """The standstill aid (control/standstill.py, S1-S2, S5) on each axis that has it.
 
     Writes the aid ``s.standstill_force`` (added to the laws' wrench), how far the laws are
     held off ``s.standstill_hold`` and the bristle force estimate ``s.standstill_friction``.
@@ -607,11 +622,18 @@ def standstill(p, s, position):
         s.standstill_started = True
     a = p.standstill_filter_pole
     for i in range(3):
+        if p.standstill_axis[i] != 0:
+            x_f = a * s.standstill_position[i] + (1.0 - a) * position[i]
+            s.standstill_position[i] = x_f
+            standstill_phase(p, s, i, x_f)
+    share_x, share_y = p.standstill_share[0], p.standstill_share[1]
+    if p.standstill_planar and s.standstill_phase[0] == Phase.REST and s.standstill_phase[1] == Phase.REST:
+        share_x, share_y = planar_shares(p, s)
+    for i in range(3):
         if p.standstill_axis[i] == 0:
             continue
-        x_f = a * s.standstill_position[i] + (1.0 - a) * position[i]
-        s.standstill_position[i] = x_f
-        phase = standstill_phase(p, s, i, x_f)
+        x_f = s.standstill_position[i]
+        phase = s.standstill_phase[i]
         target, hold = 0.0, 1.0
         if phase == Phase.MOVING:
             # (S4) the handover after a slide out of REST: while the speed is within the friction
@@ -636,8 +658,9 @@ def standstill(p, s, position):
                 deflection = x_f - s.standstill_anchor[i]
                 s.standstill_friction[i] = bristle_force(p, s, i, abs(deflection), deflection)
                 # (S2) F_aid -> c F_br on the deflection less x_engage (the least the reading allows)
-                target = p.standstill_share[i] * bristle_force(
-                    p, s, i, max(abs(deflection) - p.standstill_engage[i], 0.0), deflection)
+                share = share_x if i == 0 else share_y if i == 1 else p.standstill_share[i]
+                target = share * bristle_force(p, s, i, max(abs(deflection) - p.standstill_engage[i], 0.0),
+                                               deflection)
         step = p.standstill_rate[i]
         s.standstill_force[i] += min(max(target - s.standstill_force[i], -step), step)
         change = p.standstill_handover
