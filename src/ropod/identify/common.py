@@ -92,6 +92,36 @@ def axis_index(axis: str) -> int:
     return AXES.index(axis)
 
 
+class ProtocolReader:
+    """One period's reading of a base through the drive protocol, for the procedure ``name``:
+    ``pace()`` first (a robot's clock wait; None for a simulated base), then ``base.read()``
+    (and ``base.read_pivots()`` with ``pivots``). A read that fails (TimeoutError, OSError) or
+    a sample time that does not advance aborts with :class:`IdentificationError`: the
+    procedure's speeds would be wrong. ``started``: a sample was read."""
+
+    def __init__(self, base, name: str, pace=None, pivots: bool = False):
+        self.base, self.name, self.pace, self.pivots = base, name, pace, pivots
+        self.last = math.nan
+
+    @property
+    def started(self) -> bool:
+        return not math.isnan(self.last)
+
+    def __call__(self):
+        """(t, wheel angles, pivot angles or None)."""
+        if self.pace is not None:
+            self.pace()
+        try:
+            t, angle = self.base.read()
+            pivots = np.asarray(self.base.read_pivots(), dtype=np.float64) if self.pivots else None
+        except (TimeoutError, OSError) as err:
+            raise IdentificationError(self.name, f"the base did not answer ({err})") from None
+        if self.started and not t > self.last:
+            raise IdentificationError(self.name, f"sample time {t!r} did not advance")
+        self.last = t
+        return t, angle, pivots
+
+
 def safe_stop(base, disable: bool) -> None:
     """Write zero force (and disable the drives if asked)."""
     try:
@@ -244,5 +274,5 @@ def start_rest(s):
     s.rest_prev = np.nan
 
 
-__all__ = ["LEVEL_PERIODS", "LEVEL_SLOPE", "REASONS", "REST_FIELDS", "IdentificationError", "Status", "axis_index",
-           "check_level", "drive", "fail", "record_array", "rest_block", "safe_stop", "start_rest"]
+__all__ = ["LEVEL_PERIODS", "LEVEL_SLOPE", "REASONS", "REST_FIELDS", "IdentificationError", "ProtocolReader", "Status",
+           "axis_index", "check_level", "drive", "fail", "record_array", "rest_block", "safe_stop", "start_rest"]

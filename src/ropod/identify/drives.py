@@ -70,7 +70,7 @@ from ..analysis.fit import Estimate
 from ..control.wheel_nominal import WheelNominal
 from ..kinematics import CastorGeometry, CastorOdometry, castor_rows, least_norm_rows
 from ..params import ParameterError, RobotParams, check_positive
-from .common import IdentificationError, check_level
+from .common import IdentificationError, ProtocolReader, check_level
 
 SPEEDS = (0.15, 0.35)   # m/s, the fastest wheel's rim speed in each run (a walk's range)
 RAMP_TIME = 0.5         # s to reach the run's speed and to stop again
@@ -225,19 +225,10 @@ def identify_drives_on(base, *, speeds=SPEEDS, mass_guess: RobotParams | None = 
     positions = np.ascontiguousarray(geometry.positions, dtype=np.float64)
     odometry = CastorOdometry(geometry)
     J, split = np.zeros((n_w, 3)), np.zeros((n_w, 3))
-    last_t = [math.nan]
+    read = ProtocolReader(base, "drives", pace, pivots=True)
 
     def sample():
-        if pace is not None:
-            pace()
-        try:
-            t, angle = base.read()
-            pivots = np.asarray(base.read_pivots(), dtype=np.float64)
-        except (TimeoutError, OSError) as err:
-            raise IdentificationError("drives", f"the base did not answer ({err})") from None
-        if not t > last_t[0] and not math.isnan(last_t[0]):
-            raise IdentificationError("drives", f"sample time {t!r} did not advance")
-        last_t[0] = t
+        _, angle, pivots = read()
         rim = radius * np.asarray(angle, dtype=np.float64)
         if rim.shape != (n_w,) or pivots.shape != (n_d,) or not (np.all(np.isfinite(rim))
                                                                  and np.all(np.isfinite(pivots))):

@@ -69,7 +69,7 @@ from ..control.wheel_nominal import WheelNominal
 from ..params import TABLE_III, ParameterError, RobotParams, check_positive
 from ..plant.omni import OmniParams, OmniPlant, omni_step
 from ..plant.sensors import Encoders, quantise
-from .common import IdentificationError, check_level
+from .common import IdentificationError, ProtocolReader, check_level
 
 # rim speeds (m/s) of the runs: the walking range of Figs. 19-21 scaled to one
 # wheel (0.1..0.5 m/s of rim speed is 0.07..0.33 m/s of body speed plus a turn)
@@ -400,24 +400,16 @@ def identify_wheels_on(base, *, speeds=SPEEDS, mass_guess: RobotParams = TABLE_I
     n_ramp, n_settle, n_window = (int(round(t / dt)) for t in (RAMP_TIME, SETTLE, WINDOW))
     radius = geometry.wheel_radius
     rim, rim_prev, rim_f, p_ref, f, window = (np.zeros(3) for _ in range(6))
-    last_t = [math.nan]
+    read = ProtocolReader(base, "wheels", pace)
 
     def sample():
-        if pace is not None:
-            pace()
-        try:
-            t, angle = base.read()
-        except (TimeoutError, OSError) as err:
-            raise IdentificationError("wheels", f"the base did not answer ({err})") from None
-        if not t > last_t[0] and not math.isnan(last_t[0]):
-            raise IdentificationError("wheels", f"sample time {t!r} did not advance")
-        last_t[0] = t
+        _, angle, _ = read()
         np.multiply(angle, radius, out=rim)
         if not np.all(np.isfinite(rim)):
             raise IdentificationError("wheels", "a wheel encoder reads NaN or inf")
 
     def run(j, speed, first):
-        if math.isnan(last_t[0]):
+        if not read.started:
             sample()  # the very first sample; later runs start from the last run's
         rim_prev[:] = rim
         p_ref[:] = rim
