@@ -86,6 +86,30 @@ def test_the_controller_s_wheel_rows_and_damping_follow_the_pivots_it_reads():
     assert c.fault == Fault.NONE
 
 
+def test_the_per_wheel_levels_change_on_a_configured_controller_its_layout_does_not():
+    # a new identification of the wheels' friction (ropod.identify.drives) applied live: each
+    # wheel's level and the damping the castor rows' (W1) terms take from the next period
+    import dataclasses
+    c = CompliantController(config())
+    c.activate()
+    angles = np.array([0.4, -2.5, 1.1, 2.9])
+    c.update(0.0, np.zeros(3), pivots=angles)
+    coulomb, damping = tuple(3.0 + 0.1 * j for j in range(8)), tuple(0.2 + 0.01 * j for j in range(8))
+    c.set_config(ControllerConfig(nominal=NOMINAL, geometry=GEOMETRY, wheel_nominal=WheelNominal(
+        coulomb=coulomb, damping=damping, geometry=GEOMETRY)), bumpless=False)
+    c.update(0.001, np.zeros(3), pivots=angles)
+    J = rows_by_hand(angles)
+    assert c.wheels["coulomb_nominal"] == pytest.approx(coulomb, abs=1e-15)
+    assert c.params[0]["damping_cross"] == pytest.approx(J.T @ np.diag(damping) @ J, abs=1e-12)
+    assert c.params[0]["coulomb_nominal"] == pytest.approx(np.abs(J).T @ np.array(coulomb), abs=1e-12)
+    for change in (dict(deadband=0.02), dict(release=False)):
+        with pytest.raises(ParameterError, match="wheel_nominal"):
+            c.set_config(ControllerConfig(nominal=NOMINAL, geometry=GEOMETRY,
+                                          wheel_nominal=dataclasses.replace(WHEELS, **change)))
+    with pytest.raises(ParameterError, match="geometry"):  # the omni base's layout
+        c.set_config(ControllerConfig(nominal=NOMINAL))
+
+
 @pytest.mark.parametrize("pivots", [None, np.array([0.0, 0.0, np.nan, 0.0]), np.zeros(3), 1.0, "north"])
 def test_a_castor_controller_without_valid_pivot_readings_enters_its_safe_state(pivots):
     c = CompliantController(config())

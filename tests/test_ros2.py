@@ -584,7 +584,8 @@ CASTOR = ROOT / "examples" / "castor.toml"
 def test_the_node_runs_a_castor_base_from_its_config():
     """examples/castor.toml on the node: its simulated world has the four castor drives; pushed
     along x the castors stay, pushed along y they swing round to trail the push, the odometry on
-    the castors' Jacobian follows the true path, and the joint states name every wheel and pivot."""
+    the castors' Jacobian follows the true path, and the joint states name every wheel and pivot;
+    inactive, ~/identify runs the per-drive procedure and applies it."""
     with _node(CASTOR, LOADED_MACHINE) as ros:
         assert ros.transition(Transition.TRANSITION_CONFIGURE)
         assert ros.transition(Transition.TRANSITION_ACTIVATE)
@@ -623,6 +624,17 @@ def test_the_node_runs_a_castor_base_from_its_config():
             ros.wait(lambda: ros.got["true_odom"] and _t(ros.got["true_odom"][-1]) > t_push + 2.0 and math.hypot(
                 ros.got["true_odom"][-1].twist.twist.linear.x, ros.got["true_odom"][-1].twist.twist.linear.y) < 1e-3,
                 30.0, "the base at rest after the push")
+        assert ros.transition(Transition.TRANSITION_DEACTIVATE)
+        # inactive again: the per-drive procedure on the castor drives, its fit applied to wheel_nominal.*
+        # (the simulated drives are even: Table I's 26.87 N shared by eight wheels, 3.359 N each)
+        reply = ros.call(SetBool, "/ropod/identify", SetBool.Request(data=True), timeout=300.0)
+        assert reply.success, reply.message
+        answer = json.loads(reply.message)
+        assert answer["applied"] and len(answer["fit"]["wheels"]) == 8, answer
+        lower = [w["coulomb_N"]["lower"] for w in answer["fit"]["wheels"]]
+        assert list(ros.get("wheel_nominal.coulomb").double_array_value) == pytest.approx(lower, rel=1e-12)
+        # each level within 3 % of the drives' (the procedure's own test: 2.1 % worst of nine bases)
+        assert [w["coulomb_N"]["value"] for w in answer["fit"]["wheels"]] == pytest.approx([26.87 / 8] * 8, rel=0.03)
 
 
 def test_a_section_given_at_its_defaults_switches_its_feature_on(tmp_path):

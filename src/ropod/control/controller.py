@@ -105,7 +105,8 @@ class CompliantController:
         (force feedback's K, the position loops, a hold's bandwidth), the safety layer (fades,
         sustain rule, acceleration limits) and the rest of the parameter record; what may not
         (:func:`live_change_refusal`: the per-axis law, the sample time, the observer's order,
-        the wheels) raises ParameterError with the reason.
+        the wheels' layout; the per-wheel model's levels may change) raises ParameterError with
+        the reason.
 
         Bumpless rule: while active, the next update computes the wrench with the old and with
         the new parameters from the same state and applies the old one, so the switch itself
@@ -128,6 +129,8 @@ class CompliantController:
         elif self.active and self._old_params is None:  # two changes in one period: the applied one is the old
             self._old_params = self.params
         self.config, self.params = config, config.kernel_params()
+        if self._castor is not None:  # the per-wheel damping the castor rows' (W1) terms take each period
+            self._castor.damping[:] = config.wheel_nominal.damping
         if not (self.active and bumpless):  # else the switch period carries the new levels (update)
             self.wheels["coulomb_nominal"] = config.wheel_table()["coulomb_nominal"]
 
@@ -389,10 +392,15 @@ def live_change_refusal(old: ControllerConfig, new: ControllerConfig) -> tuple[t
         return ("observer.order",), "the observer's order is the number of its filter stages in the state"
     if new.slope != old.slope:
         return ("slope",), "the slope estimate's filters and IMU check are state of the configured controller"
-    for name in ("geometry", "wheel_limits", "rim_speed_margin", "wheel_nominal"):
+    for name in ("geometry", "wheel_limits", "rim_speed_margin"):
         if getattr(new, name) != getattr(old, name):
-            return ((name,), "the wheel records (the allocation's layout and limits, the per-wheel friction) "
-                    "carry the wheels' state")
+            return ((name,), "the wheel records (the allocation's layout and limits) carry the wheels' state")
+    a, b = old.wheel_nominal, new.wheel_nominal
+    # its levels (Coulomb, damping) may change, as the per-axis nominal's: a new identification
+    if (a is None) != (b is None) or (a is not None and dataclasses.replace(
+            b, coulomb=a.coulomb, damping=a.damping, roller_damping=a.roller_damping) != a):
+        return (("wheel_nominal",), "whether there is a per-wheel model, its layout, deadband and release are the "
+                "wheel records' (their levels may change)")
     return None
 
 

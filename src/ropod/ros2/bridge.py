@@ -210,7 +210,8 @@ class _Loop:
             "applied_wheel_force_after": None if final is None else final.applied_wheel_force.tolist()}))
 
     def identify(self) -> None:
-        """The quick mass procedure (Section VII) on every axis of the base, not running."""
+        """The quick mass procedure (Section VII) on every axis of the base, not running; on castor
+        drives the per-drive procedure (each wheel's and bearing's friction, ropod.identify.drives)."""
         from ..identify.procedures import IdentificationError, identify_nominal
         from ..params import TABLE_I
         real = self.setup.real
@@ -219,10 +220,13 @@ class _Loop:
                             "the next period (the simulated base, --base sim)"))
             return
         if isinstance(self.base.geometry, CastorGeometry):
-            self.conn.send(("identified", None, "the quick mass procedure drives the body axes through fixed wheel "
-                            "rows; on castor drives the rows turn with the pivots (not built for them). Their "
-                            "friction per wheel: the per-drive procedure (ropod identify --config FILE, or "
-                            "ropod.identify.drives.identify_drives_on on the robot's drives)"))
+            from ..identify.drives import identify_drives_on
+            try:
+                result = identify_drives_on(self.base, level=self.config.slope)
+            except (IdentificationError, ParameterError) as err:
+                self.conn.send(("identified", None, str(err)))
+                return
+            self.conn.send(("identified", result.nominal(), result.as_dict()))
             return
         try:
             result = identify_nominal(BodyAxes(self.base), unloaded_lower=real if real is not None

@@ -45,6 +45,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from ..control.controller import live_change_refusal
+from ..control.wheel_nominal import WheelNominal
 from ..params import AXES, ParameterError
 from . import topics
 from .bridge import BASES, RuntimeProcess
@@ -326,8 +327,13 @@ class CompliantBaseNode(LifecycleNode):
             return False, f"identification failed: {fit}"
         applied = False
         if apply:
-            results = self.set_parameters([Parameter(f"nominal.{a}.{k}", value=float(getattr(nominal.axis(a), k)))
-                                           for a in AXES for k in ("mass", "damping", "coulomb")])
+            if isinstance(nominal, WheelNominal):  # castor drives: each wheel's friction, the damping shared
+                parameters = [Parameter("wheel_nominal.coulomb", value=[float(c) for c in nominal.coulomb]),
+                              Parameter("wheel_nominal.damping", value=[float(nominal.damping[0])])]
+            else:
+                parameters = [Parameter(f"nominal.{a}.{k}", value=float(getattr(nominal.axis(a), k)))
+                              for a in AXES for k in ("mass", "damping", "coulomb")]
+            results = self.set_parameters(parameters)
             refused = [r.reason for r in results if not r.successful]
             if refused:
                 return False, json.dumps({"fit": fit, "applied": False, "reason": refused[0]})

@@ -10,7 +10,9 @@ service                            type                does
                                                        operator): zero wheel forces, drives enabled
 ``~/identify``                     std_srvs/SetBool    quick mass procedure (Section VII) on every
                                                        axis; ``data: true`` also applies the fit
-                                                       (the nominal.* parameters)
+                                                       (the nominal.* parameters). On castor
+                                                       drives the per-drive procedure: each
+                                                       wheel's friction (wheel_nominal.*)
 ``~/sim/lose_base`` (sim only)     std_srvs/Trigger    the simulated base stops answering
 ``~/sim/undock`` (sim only)        std_srvs/Trigger    the config file's cart comes off the simulated
                                                        base (the mass check's case)
