@@ -102,6 +102,15 @@ def test_the_per_wheel_levels_change_on_a_configured_controller_its_layout_does_
     assert c.wheels["coulomb_nominal"] == pytest.approx(coulomb, abs=1e-15)
     assert c.params[0]["damping_cross"] == pytest.approx(J.T @ np.diag(damping) @ J, abs=1e-12)
     assert c.params[0]["coulomb_nominal"] == pytest.approx(np.abs(J).T @ np.array(coulomb), abs=1e-12)
+    # active and bumpless: the switch period's per-axis levels are already the new wheels' (the
+    # rows' terms written again after the levels), as a controller configured with them reads
+    c.set_config(config(), bumpless=True)
+    c.update(0.002, np.zeros(3), pivots=angles)
+    assert c.params[0]["coulomb_nominal"] == pytest.approx(np.abs(J).T @ np.full(8, DRIVE.coulomb[0]), abs=1e-12)
+    assert c.wheels["coulomb_nominal"] == pytest.approx(np.full(8, DRIVE.coulomb[0]), abs=1e-15)
+    # the same layout read at other pivot angles is the same base: its levels may change too
+    c.set_config(ControllerConfig(nominal=NOMINAL, geometry=GEOMETRY, wheel_nominal=WheelNominal(
+        coulomb=coulomb, geometry=GEOMETRY.at(angles))))
     for change in (dict(deadband=0.02), dict(release=False)):
         with pytest.raises(ParameterError, match="wheel_nominal"):
             c.set_config(ControllerConfig(nominal=NOMINAL, geometry=GEOMETRY,

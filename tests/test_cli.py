@@ -390,7 +390,7 @@ def test_identify_json_gives_nominal_below_the_true_mass():
 
 def test_identify_on_a_castor_config_refuses_what_is_the_omni_bases(tmp_path):
     # the castor base's procedure identifies friction per drive; the load and --spread are checked first
-    for args, message in ((["--load-mass", "3"], "--load-mass = 3.0: is the omni base's quick mass procedure"),
+    for args, message in ((["--load-mass", "3"], "--load-mass = 3.0: must be 0 with a castor config"),
                           (["--spread", "1.2"], "--spread = 1.2: must be < 1")):
         res = runner.invoke(app, ["identify", "--config", str(EXAMPLES / "castor.toml"), *args])
         assert res.exit_code == 2 and message in res.output, res.output

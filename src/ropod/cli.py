@@ -806,8 +806,8 @@ def identify_cmd(
     if setup is not None and isinstance(setup.controller.geometry, CastorGeometry):
         if load_mass:
             _fail(ParameterError(field="--load-mass", value=load_mass,
-                                 rule="is the omni base's quick mass procedure; the castor base's per-drive "
-                                      "procedure identifies friction, not mass"))
+                                 rule="must be 0 with a castor config (the per-drive procedure identifies each "
+                                      "wheel's friction, not a load's mass)"))
         _identify_drives(setup.controller.geometry, noise_counts, seed, spread, as_json)
         return
     if spread:

@@ -20,8 +20,8 @@ the pivot angles it reads (control/castor.py). What is measured:
   :func:`ropod.analysis.coupling.measure`'s rest and rotation per metre.
 
 Inputs are the base, its castors' start angles and the controller; the nominal (masses
-and per-wheel friction) is given, or by default the base's own parameters (what a
-per-drive identification estimates).
+and per-wheel friction) is given, or by default the base's own parameters (what the
+per-drive identification, :mod:`ropod.identify.drives`, estimates: within 2 % per wheel).
 """
 
 from __future__ import annotations
@@ -48,8 +48,9 @@ SMOOTH = 0.02
 
 
 def uneven_base(rng: np.random.Generator, spread: float = 0.3, base: CastorBase = CastorBase()) -> CastorBase:
-    """``base`` (default the four-drive square) with every wheel's rolling friction (Coulomb and
-    viscous, each drawn) ``1 -+ spread`` times the even one's (the omni base's unevenness)."""
+    """``base`` (default the four-drive square) on new drives: every wheel's rolling friction
+    (Coulomb and viscous, each drawn) ``1 -+ spread`` times the even :class:`CastorDrive`'s (the
+    omni base's unevenness), the bearings the default's; ``base``'s own drives are replaced."""
     if not (isinstance(spread, (int, float)) and 0.0 <= spread < 1.0):
         raise ParameterError(field="spread", value=spread, rule="must be in [0, 1) (a share of the even friction)")
     d = CastorDrive()

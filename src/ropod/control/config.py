@@ -427,7 +427,7 @@ class ControllerConfig:
         return P
 
     def _standstill_params(self, p) -> None:
-        """The standstill aid's fields of the parameter record (control/standstill.py, S1-S3)."""
+        """The standstill aid's fields of the parameter record (control/standstill.py, S1-S3, S5)."""
         aid = self.standstill
         for i, axis in enumerate(AXES):
             p["standstill_axis"][i] = int(axis in self.compliant_axes and self.law != "off")

@@ -22,7 +22,7 @@ import numpy as np
 
 from .._jit import entry_point
 from ..params import ParameterError, RobotParams, check_update_input
-from ..kinematics import CastorGeometry
+from ..kinematics import CastorGeometry, same_base
 from .castor import CastorRows, castor_wheels
 from .config import ControllerConfig
 from .faults import FAULT_REASONS, Fault
@@ -227,6 +227,10 @@ class CompliantController:
             old = self._out.copy()
             # the new nominal's wheel ceiling (control/assist.py) from this period on
             self.wheels["coulomb_nominal"] = wheels["coulomb_nominal"] = self.config.wheel_table()["coulomb_nominal"]
+            if self._castor is not None:  # the new levels' per-axis terms at this period's pivots
+                c = self._castor
+                self._castor_wheels(self.wheels, self.params, c.positions, self._pivots, c.distance, c.offset,
+                                    c.damping, c.J, c.F)
             self.fault = self._update(self.params, self.kernel_state, self.wheels, t, position, self._io)
             self._old_params = None
             if self.fault == Fault.NONE:
@@ -397,8 +401,10 @@ def live_change_refusal(old: ControllerConfig, new: ControllerConfig) -> tuple[t
             return ((name,), "the wheel records (the allocation's layout and limits) carry the wheels' state")
     a, b = old.wheel_nominal, new.wheel_nominal
     # its levels (Coulomb, damping) may change, as the per-axis nominal's: a new identification
-    if (a is None) != (b is None) or (a is not None and dataclasses.replace(
-            b, coulomb=a.coulomb, damping=a.damping, roller_damping=a.roller_damping) != a):
+    # (on the same layout at any pivot angles: a castor base's geometry carries the angles it was read at)
+    if (a is None) != (b is None) or (a is not None and (not same_base(a.geometry, b.geometry) or (
+            dataclasses.replace(b, coulomb=a.coulomb, damping=a.damping, roller_damping=a.roller_damping,
+                                geometry=a.geometry) != a))):
         return (("wheel_nominal",), "whether there is a per-wheel model, its layout, deadband and release are the "
                 "wheel records' (their levels may change)")
     return None

@@ -193,7 +193,7 @@ class StandstillAid:
             if not self.share(f, i) < SHARE_LIMIT:
                 raise ParameterError(
                     f"standstill.felt_ratio = {self.felt_ratio!r}: the aid's share c = 1 - r F_c,d / F_b = "
-                    f"{self.share(f, i):.4g} on axis {('x', 'y', 'phi')[i]} must be < 0.95 (its loop gain; a 5 % error of "
+                    f"{self.share(f, i):.4g} on axis {('x', 'y', 'phi')[i]} must be < {SHARE_LIMIT:g} (its loop gain; a 5 % error of "
                     "the identified stiffness would make it unstable)")
 
 

@@ -198,11 +198,13 @@ def identify_drives_on(base, *, speeds=SPEEDS, mass_guess: RobotParams | None = 
     only its transients depend on them); pace: called before each read (a robot's clock wait;
     None for a simulated base); level: the IMU's level calibration where the base has one
     (the floor checked level first, :func:`ropod.identify.common.check_level`); progress:
-    called with (run, runs) after each run. The base is enabled for the procedure and left
+    called with (twist, twists) after each twist's runs (both speeds). The base is enabled for the procedure and left
     disabled, with a zero write, whatever happens. A sample whose time does not advance, a
     failed read or a non-finite encoder aborts with :class:`IdentificationError`, and so does
     a base that does not follow its reference (more than :data:`MAX_LAG` behind: blocked, or a
     drive that does not answer its force). 60 runs of 4 s on the default drives (4 min).
+    The balance takes the commanded forces as the motors' (the runs need 2-10 N a wheel): a
+    drive that limits its force below them, and still follows, biases its wheels' levels.
     """
     geometry = getattr(base, "geometry", None)
     if not isinstance(geometry, CastorGeometry) or not callable(getattr(base, "read_pivots", None)):
@@ -265,7 +267,9 @@ def identify_drives_on(base, *, speeds=SPEEDS, mass_guess: RobotParams | None = 
                 power += float(f @ (rim_next - rim))
             if 0 <= j <= n_window and j % n_chunk == 0:
                 if j:
-                    step_rim, step_pivots = rim_next - chunk_rim, pivots_next - chunk_pivots
+                    # (a pivot encoder may wrap at +-pi: a 50 ms chunk turns far less than pi)
+                    step_rim = rim_next - chunk_rim
+                    step_pivots = np.remainder(pivots_next - chunk_pivots + math.pi, 2.0 * math.pi) - math.pi
                     rows[:n_w] += np.abs(step_rim)
                     rows[n_w:2 * n_w] += step_rim**2 / (n_chunk * dt)
                     rows[2 * n_w:2 * n_w + n_d] += np.abs(step_pivots)

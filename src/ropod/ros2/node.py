@@ -333,7 +333,7 @@ class CompliantBaseNode(LifecycleNode):
             else:
                 parameters = [Parameter(f"nominal.{a}.{k}", value=float(getattr(nominal.axis(a), k)))
                               for a in AXES for k in ("mass", "damping", "coulomb")]
-            results = self.set_parameters(parameters)
+            results = [self.set_parameters_atomically(parameters)]  # all of the fit or none of it
             refused = [r.reason for r in results if not r.successful]
             if refused:
                 return False, json.dumps({"fit": fit, "applied": False, "reason": refused[0]})
