@@ -164,13 +164,22 @@ def test_a_stale_clock_a_blocked_base_and_a_nan_pivot_abort_and_leave_the_base_d
 @pytest.mark.slow
 def test_an_unseen_uneven_base_is_identified_and_its_nominal_lets_it_rest_straight():
     # a base none of the development runs used (seed 11), wheels 0.7-1.3 times even, half a count
-    # of encoder noise. Measured on nine other bases: every Coulomb level within 2.1 %, bearings
-    # within 26 %: a window's power is known to about 2-3 mW of 2-10 W (the fit's residual), a
+    # of encoder noise. Measured on seven other bases: every Coulomb level within 2.5 %, bearings
+    # within 28 %: a window's power is known to about 2-3 mW of 2-10 W (the fit's residual), a
     # few hundredths of a newton on a wheel's level; a bearing's power is 5-25 mW of its runs,
     # so it is known to a tenth and its Coulomb part shares its four runs with its damping.
     # 3 % and 35 % leave room for the draw
     base = uneven_base(np.random.default_rng(11))
-    found = identify_drives_on(ContactWheelBase(base, noise_counts=0.5, seed=11))
+    farthest = [0.0]
+
+    class Tracked(ContactWheelBase):  # how far the procedure takes the base from where it began
+        def write(self, f):
+            super().write(f)
+            farthest[0] = max(farthest[0], float(np.hypot(*self.plant.state[0].pose[:2])))
+    found = identify_drives_on(Tracked(base, noise_counts=0.5, seed=11))
+    # a triangle's leg is one direction's two runs, 0.35 m/s for 3.5 s and 0.15 m/s for 3.5 s
+    # (ramps halved): 1.76 m; the turns stay within the base's own 0.5 m: within 2 m of the start
+    assert farthest[0] < 2.0, farthest
     coulomb = np.array([c for d in base.drives for c in d.coulomb])
     damping = np.array([c for d in base.drives for c in d.damping])
     assert np.array([e.value for e in found.coulomb]) == pytest.approx(coulomb, rel=0.03)

@@ -633,7 +633,7 @@ def test_the_node_runs_a_castor_base_from_its_config():
         assert answer["applied"] and len(answer["fit"]["wheels"]) == 8, answer
         lower = [w["coulomb_N"]["lower"] for w in answer["fit"]["wheels"]]
         assert list(ros.get("wheel_nominal.coulomb").double_array_value) == pytest.approx(lower, rel=1e-12)
-        # each level within 3 % of the drives' (the procedure's own test: 2.1 % worst of nine bases)
+        # each level within 3 % of the drives' (2.5 % the worst of the uneven bases measured, docs/theory.md)
         assert [w["coulomb_N"]["value"] for w in answer["fit"]["wheels"]] == pytest.approx([26.87 / 8] * 8, rel=0.03)
 
 

@@ -22,7 +22,8 @@ encoder); ``c_w`` each wheel's Coulomb level (N), ``d_w`` its viscous damping (N
 one equation, linear in the unknowns; the runs are chosen so that the stacked design
 separates every wheel's level and every bearing:
 
-* translations in twelve directions (every wheel at the same speed: the levels' sum);
+* translations in twelve directions (every wheel at the same speed: the levels' sum), as four
+  triangles (legs 120 deg apart), so that the base keeps within 2 m of where it began;
 * turns about the base's centre, both senses (each drive's two wheels at ``rho w -+ h w``,
   ``h`` half the wheel distance: left against right);
 * turns about a point between the centre and each drive (that drive's pair at a smaller
@@ -40,7 +41,7 @@ x r_j|^2 = 2 |v|^2 + 2 w^2 |r_j|^2`` is the same for both diagonals whatever the
 damping moved from one diagonal's drives to the other's changes no run's power
 (tests/test_identify_drives.py checks the rank). The viscous part is 3-4 % of a wheel's
 friction at walking speed (0.23 N s/m at 0.5 m/s against 3.4 N), so a shared value costs the
-levels little: each wheel's Coulomb level came within 2.1 % of the plant's on uneven bases
+levels little: each wheel's Coulomb level came within 2.5 % of the plant's on uneven bases
 (+-30 %) with half a count of encoder noise.
 
 Each at two speeds (the fastest wheel's rim speed, :data:`SPEEDS`: the Coulomb and viscous
@@ -93,7 +94,11 @@ def drive_runs(geometry: CastorGeometry) -> np.ndarray:
         raise ParameterError(field="geometry", value=geometry, rule="must be a CastorGeometry (castor drives)")
     r = np.asarray(geometry.positions, float)
     h = 0.5 * geometry.distance
-    twists = [(math.cos(a), math.sin(a), 0.0) for a in np.radians(15.0 + 30.0 * np.arange(12))]
+    # the twelve directions as four triangles, each leg 120 deg from the last: the base comes back
+    # to where a triangle began (through the directions in turn it wandered 6.8 m away), and no
+    # leg reverses the castors (a castor reversed starts from its unstable, leading equilibrium)
+    angles = np.radians([15.0 + 30.0 * k + 120.0 * leg for k in range(4) for leg in range(3)])
+    twists = [(math.cos(a), math.sin(a), 0.0) for a in angles]
     centres = [np.zeros(2)] + [0.6 * p for p in r] + list(r)
     for centre in centres:
         for sense in (1.0, -1.0):  # a turn at w about ``centre``: v = w z x (0 - centre)
