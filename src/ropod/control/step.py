@@ -595,11 +595,10 @@ def bristle_force(p, s, i, size, direction):
 def planar_shares(p, s):
     """(S5) the shares (c_x, c_y) that put the felt breakaway along the push in the plane: each axis'
     ``1 - r F_c,d u_i / F_b`` with ``u`` the push's direction, the bristle force less the aid's own
-    (control/standstill.py), clipped to [0, SHARE_LIMIT]."""
-    push_x = bristle_force(p, s, 0, abs(s.standstill_position[0] - s.standstill_anchor[0]),
-                           s.standstill_position[0] - s.standstill_anchor[0]) - s.standstill_force[0]
-    push_y = bristle_force(p, s, 1, abs(s.standstill_position[1] - s.standstill_anchor[1]),
-                           s.standstill_position[1] - s.standstill_anchor[1]) - s.standstill_force[1]
+    (control/standstill.py), clipped to [0, SHARE_LIMIT]. Both axes at rest: their bristle force
+    ``s.standstill_friction`` is this period's."""
+    push_x = s.standstill_friction[0] - s.standstill_force[0]
+    push_y = s.standstill_friction[1] - s.standstill_force[1]
     size = math.hypot(push_x, push_y)
     u_x, u_y = (abs(push_x) / size, abs(push_y) / size) if size > 0.0 else (1.0, 1.0)
     return (min(max(1.0 - p.standstill_felt[0] * u_x, 0.0), SHARE_LIMIT),
@@ -625,7 +624,13 @@ def standstill(p, s, position):
         if p.standstill_axis[i] != 0:
             x_f = a * s.standstill_position[i] + (1.0 - a) * position[i]
             s.standstill_position[i] = x_f
-            standstill_phase(p, s, i, x_f)
+            phase = standstill_phase(p, s, i, x_f)
+            # (S1) the bristles' force at rest; none while settling; kept while moving (S4's start)
+            if phase == Phase.REST:
+                deflection = x_f - s.standstill_anchor[i]
+                s.standstill_friction[i] = bristle_force(p, s, i, abs(deflection), deflection)
+            elif phase == Phase.SETTLING:
+                s.standstill_friction[i] = 0.0
     share_x, share_y = p.standstill_share[0], p.standstill_share[1]
     if p.standstill_planar and s.standstill_phase[0] == Phase.REST and s.standstill_phase[1] == Phase.REST:
         share_x, share_y = planar_shares(p, s)
@@ -653,10 +658,8 @@ def standstill(p, s, position):
             # only a slide out of REST is a start to hand over (out of SETTLING the bristles' force
             # is not read: the laws take the base with the nominal friction at once)
             s.standstill_sliding[i] = 0 if phase == Phase.REST else p.standstill_stop_periods
-            s.standstill_friction[i] = 0.0
             if phase == Phase.REST:
                 deflection = x_f - s.standstill_anchor[i]
-                s.standstill_friction[i] = bristle_force(p, s, i, abs(deflection), deflection)
                 # (S2) F_aid -> c F_br on the deflection less x_engage (the least the reading allows)
                 share = share_x if i == 0 else share_y if i == 1 else p.standstill_share[i]
                 target = share * bristle_force(p, s, i, max(abs(deflection) - p.standstill_engage[i], 0.0),
