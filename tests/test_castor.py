@@ -259,3 +259,25 @@ def test_a_sideways_push_at_the_fixed_axle_is_held_below_the_tyres_grip_and_slid
     _, plant = _docked(base)
     plant.run(forces, (0.0, 1.5 * grip, -0.4 * 1.5 * grip), 1000)
     assert np.hypot(*plant.pose[:2]) > 0.1  # slid
+
+
+def test_the_odometry_takes_pivot_readings_that_wrap_at_pi():
+    # an absolute pivot encoder reads within +-pi: a castor turning through pi jumps by -2 pi in
+    # one period. The odometry's increments must be those of the continuous angles (the same
+    # floats: the period's mid angle differs by 2 pi at most, cos and sin do not see it)
+    from ropod.kinematics import CastorOdometry, castor_jacobian
+
+    geometry = CastorBase().geometry
+    rng = np.random.default_rng(4)
+    beta = 3.0 + np.cumsum(np.full((400, 4), 0.002), axis=0)  # every castor through pi
+    nu = np.array([0.3, -0.1, 0.4])
+    rim = np.cumsum([castor_jacobian(geometry.positions, b, geometry.distance, geometry.offset) @ nu * 1e-3
+                     + rng.normal(0.0, 1e-6, 8) for b in beta], axis=0)
+    angle = rim / geometry.wheel_radius
+    wrapped = np.remainder(beta + math.pi, 2.0 * math.pi) - math.pi
+    assert np.any(np.abs(np.diff(wrapped, axis=0)) > math.pi)  # the readings do jump
+    continuous, read = CastorOdometry(geometry), CastorOdometry(geometry)
+    for k in range(len(beta)):
+        x = continuous.update(angle[k], beta[k]).copy()
+        y = read.update(angle[k], wrapped[k])
+    assert y == pytest.approx(x, abs=1e-12)

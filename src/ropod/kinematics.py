@@ -439,7 +439,7 @@ class CastorOdometry:
     Per period the increment ``(J^T J)^-1 J^T r dtheta`` on ``J(beta)`` at the period's mid pivot
     angles (the castors turn within it): summed, the integrals of the body twist the controller
     expects (exact for a twist and pivot rates constant over the period). The first reading is
-    the origin. Allocates only its own buffers."""
+    the origin; pivot readings may wrap at +-pi. Allocates only its own buffers."""
 
     def __init__(self, geometry: CastorGeometry):
         if not isinstance(geometry, CastorGeometry):
@@ -448,7 +448,7 @@ class CastorOdometry:
         n = geometry.n_drives
         self._positions = np.ascontiguousarray(geometry.positions, dtype=np.float64)
         self._J, self._F = np.zeros((2 * n, 3)), np.zeros((2 * n, 3))
-        self._rim, self._pivots, self._mid = np.zeros(2 * n), np.zeros(n), np.zeros(n)
+        self._rim, self._pivots, self._mid, self._turn = np.zeros(2 * n), np.zeros(n), np.zeros(n), np.zeros(n)
         self.position = np.zeros(3)
         self._started = False
 
@@ -460,6 +460,12 @@ class CastorOdometry:
         if self._started:
             np.add(pivots, self._pivots, out=self._mid)
             self._mid *= 0.5
+            # a pivot encoder that wraps at +-pi: the midpoint of the short way round (a period
+            # turns a castor far less than pi), pi from the plain mean
+            np.subtract(pivots, self._pivots, out=self._turn)
+            np.abs(self._turn, out=self._turn)
+            if self._turn.max() > math.pi:
+                self._mid[self._turn > math.pi] += math.pi
             castor_rows(self._positions, self._mid, g.distance, g.offset, self._J)
             least_norm_rows(self._J, self._F)
             self.position += self._F.T @ (rim - self._rim)  # (J^T J)^-1 J^T: the transpose of J (J^T J)^-1
