@@ -575,6 +575,10 @@ def test_joint_states_of_castor_drives_name_every_wheel_and_pivot():
     row["pivots"], row["t"] = (0.2, 1.0, -2.0, 3.5), 1.01
     second = joints.message(row, topics.stamp_of(1.01))
     np.testing.assert_allclose(second.velocity[8:], [10.0, -20.0, 0.0, 50.0], rtol=1e-9)  # rad/s over 10 ms
+    # a pivot encoder reads within +-pi: drive 3 turning through pi by 0.1 rad in 10 ms
+    row["pivots"], row["t"] = (0.2, 1.0, -2.0, 3.5 + 0.1 - 2.0 * math.pi), 1.02
+    third = joints.message(row, topics.stamp_of(1.02))
+    np.testing.assert_allclose(third.velocity[8:], [0.0, 0.0, 0.0, 10.0], rtol=1e-9, atol=1e-9)
 
 
 CASTOR = ROOT / "examples" / "castor.toml"

@@ -475,6 +475,12 @@ class CastorOdometry:
         return self.position
 
 
+def angle_step(new, old):
+    """``new - old`` the short way round (rad, in [-pi, pi)): a pivot encoder reads within +-pi,
+    and a castor turns far less than pi between two readings."""
+    return np.remainder(np.subtract(new, old) + math.pi, 2.0 * math.pi) - math.pi
+
+
 def same_base(a, b) -> bool:
     """Whether two layouts are one base's: equal, or the same castor drives at any pivot angles."""
     if isinstance(a, CastorGeometry) and isinstance(b, CastorGeometry):
@@ -496,6 +502,7 @@ def castor_body_twist(positions, angles, distance: float, offset: float, wheel_s
 __all__ = [
     "CastorGeometry",
     "CastorOdometry",
+    "angle_step",
     "castor_body_twist",
     "castor_jacobian",
     "castor_rows",

@@ -69,7 +69,7 @@ from scipy import stats
 
 from ..analysis.fit import Estimate
 from ..control.wheel_nominal import WheelNominal
-from ..kinematics import CastorGeometry, CastorOdometry, castor_rows, least_norm_rows
+from ..kinematics import CastorGeometry, CastorOdometry, angle_step, castor_rows, least_norm_rows
 from ..params import ParameterError, RobotParams, check_positive
 from .common import IdentificationError, ProtocolReader, check_level
 
@@ -272,9 +272,8 @@ def identify_drives_on(base, *, speeds=SPEEDS, mass_guess: RobotParams | None = 
                 power += float(f @ (rim_next - rim))
             if 0 <= j <= n_window and j % n_chunk == 0:
                 if j:
-                    # (a pivot encoder may wrap at +-pi: a 50 ms chunk turns far less than pi)
                     step_rim = rim_next - chunk_rim
-                    step_pivots = np.remainder(pivots_next - chunk_pivots + math.pi, 2.0 * math.pi) - math.pi
+                    step_pivots = angle_step(pivots_next, chunk_pivots)  # (an encoder may wrap at +-pi)
                     rows[:n_w] += np.abs(step_rim)
                     rows[n_w:2 * n_w] += step_rim**2 / (n_chunk * dt)
                     rows[2 * n_w:2 * n_w + n_d] += np.abs(step_pivots)

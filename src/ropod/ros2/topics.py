@@ -37,7 +37,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from ..control.faults import FAULT_NONE, FAULT_REASONS, Fault
-from ..kinematics import CastorGeometry, castor_jacobian
+from ..kinematics import CastorGeometry, angle_step, castor_jacobian
 from .bridge import MODES
 
 STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -123,7 +123,7 @@ class WheelJoints:
             else np.full((2 * g.n_drives, 3), math.nan)
         rate = np.zeros(g.n_drives)
         if self._last is not None and t > self._last[0]:
-            rate = (pivots - self._last[1]) / (t - self._last[0])
+            rate = angle_step(pivots, self._last[1]) / (t - self._last[0])  # (the readings may wrap at +-pi)
         self._last = (t, pivots)
         msg.position = [*angle.tolist(), *pivots.tolist()]
         msg.velocity = [*(rows @ row["velocity"] / self.radius).tolist(), *rate.tolist()]
