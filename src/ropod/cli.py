@@ -899,7 +899,8 @@ def _identify_drives(geometry, noise_counts: float, seed: int, spread: float, as
     console.print(table)
     d, b = out["damping_N_s_per_m"], out["bearing_damping_N_m_s_per_rad"]
     console.print(f"viscous, one for every wheel: {d['value']:.4f} N s/m [{d['lower']:.4f}, {d['upper']:.4f}]; "
-                  f"for every bearing {b['value']:.4f} N m s/rad [{b['lower']:.4f}, {b['upper']:.4f}]; residual {result.residual_std * 1e3:.2f} mW")
+                  f"for every bearing {b['value']:.4f} N m s/rad [{b['lower']:.4f}, {b['upper']:.4f}]; "
+                  f"residual {result.residual_std * 1e3:.2f} mW")
     console.print("for the config (each wheel at its lower 95 % bound, as Table III; left, right per drive):")
     console.print(escape("[wheel_nominal]\ncoulomb = [" + ", ".join(f"{c:.3f}" for c in nominal.coulomb)
                          + f"]\ndamping = {nominal.damping[0]:.4f}"), highlight=False)

@@ -21,7 +21,7 @@ the pivot angles it reads (control/castor.py). What is measured:
 
 Inputs are the base, its castors' start angles and the controller; the nominal (masses
 and per-wheel friction) is given, or by default the base's own parameters (what the
-per-drive identification, :mod:`ropod.identify.drives`, estimates: within 2 % per wheel).
+per-drive identification, :mod:`ropod.identify.drives`, estimates: within 2.5 % per wheel).
 """
 
 from __future__ import annotations

@@ -131,8 +131,7 @@ def castor_section() -> Section:
             "controller takes, real >= nominal as Table III)", "-", f"{below} of {len(plant_coulomb)}",
             Bound(float(below), ">=", float(len(plant_coulomb)), "")),
         Row("beyond", "the same base on its identified nominal, castors along a push, then let go: rotation per "
-            "metre pushed "
-            "[rad/m]", "-", f"{aligned.rotation_per_metre:.4f} rad/m over {aligned.path_length:.2f} m, "
+            "metre pushed [rad/m]", "-", f"{aligned.rotation_per_metre:.4f} rad/m over {aligned.path_length:.2f} m, "
             f"{'at rest' if aligned.at_rest else 'still moving'}",
             Bound(aligned.rotation_per_metre if aligned.at_rest else math.inf, "<=", ROTATION, "rad/m")),
         Row("beyond", "the same from random castor angles: at rest when let go (1: yes)", "-",

@@ -228,14 +228,15 @@ def docked_section() -> Section:
         return float(np.std(np.hypot(*run.response.velocity[settled, :2].T)))
     probe = ControllerConfig(nominal=own, axle_probe=AxleProbe())
     unknown = slab_cart(150.0, 0.6, (-0.15, 0.02))
-    found = simulate_docked(unknown, walk_towards(math.radians(100.0), start=PUSH_START), 3.5, probe, noise_counts=0.5, seed=4)
+    found = simulate_docked(unknown, walk_towards(math.radians(100.0), start=PUSH_START), 3.5, probe,
+                            noise_counts=0.5, seed=4)
     found_after = found.axle_time - PUSH_START
     line = (math.hypot(found.found_axle.centre[0] - unknown.axle[0][0], found.found_axle.centre[1])
             if found.found_axle is not None else math.inf)
     k_found = int(round(found.axle_time / probe.dt)) if math.isfinite(found.axle_time) else len(found.held)
-    alone = {f"the base alone, walked at {d:g} deg": simulate_docked(None, walk_towards(math.radians(d), start=PUSH_START), 3.5, probe,
-                                                                     noise_counts=0.5, seed=5)
-             for d in PROBE_DIRECTIONS}
+    alone = {f"the base alone, walked at {d:g} deg": simulate_docked(
+        None, walk_towards(math.radians(d), start=PUSH_START), 3.5, probe, noise_counts=0.5, seed=5)
+        for d in PROBE_DIRECTIONS}
     false_findings = sum(math.isfinite(run.axle_time) for run in alone.values())
     hospital = slab_cart(150.0, 0.45)
     hospital_nominal, hospital_axle = pair_model(base, hospital)

@@ -333,10 +333,9 @@ class CompliantBaseNode(LifecycleNode):
             else:
                 parameters = [Parameter(f"nominal.{a}.{k}", value=float(getattr(nominal.axis(a), k)))
                               for a in AXES for k in ("mass", "damping", "coulomb")]
-            results = [self.set_parameters_atomically(parameters)]  # all of the fit or none of it
-            refused = [r.reason for r in results if not r.successful]
-            if refused:
-                return False, json.dumps({"fit": fit, "applied": False, "reason": refused[0]})
+            result = self.set_parameters_atomically(parameters)  # all of the fit or none of it
+            if not result.successful:
+                return False, json.dumps({"fit": fit, "applied": False, "reason": result.reason})
             applied = True
         return True, json.dumps({"fit": fit, "applied": applied})
 
