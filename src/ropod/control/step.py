@@ -592,6 +592,23 @@ def bristle_force(p, s, i, size, direction):
 
 
 @njit_inline
+def standstill_read(p, s, position):
+    """Each aided axis' filtered position ``x_f``, its Phase, and (S1) the bristles' force at
+    rest (none while settling; kept while moving: S4's start)."""
+    a = p.standstill_filter_pole
+    for i in range(3):
+        if p.standstill_axis[i] != 0:
+            x_f = a * s.standstill_position[i] + (1.0 - a) * position[i]
+            s.standstill_position[i] = x_f
+            phase = standstill_phase(p, s, i, x_f)
+            if phase == Phase.REST:
+                deflection = x_f - s.standstill_anchor[i]
+                s.standstill_friction[i] = bristle_force(p, s, i, abs(deflection), deflection)
+            elif phase == Phase.SETTLING:
+                s.standstill_friction[i] = 0.0
+
+
+@njit_inline
 def planar_shares(p, s):
     """(S5) the shares (c_x, c_y) that put the felt breakaway along the push in the plane: each axis'
     ``1 - r F_c,d u_i / F_b`` with ``u`` the push's direction, the bristle force less the aid's own
@@ -619,18 +636,7 @@ def standstill(p, s, position):
             s.standstill_ref[i] = position[i]
             s.standstill_sliding[i] = p.standstill_stop_periods  # no start to hand over
         s.standstill_started = True
-    a = p.standstill_filter_pole
-    for i in range(3):
-        if p.standstill_axis[i] != 0:
-            x_f = a * s.standstill_position[i] + (1.0 - a) * position[i]
-            s.standstill_position[i] = x_f
-            phase = standstill_phase(p, s, i, x_f)
-            # (S1) the bristles' force at rest; none while settling; kept while moving (S4's start)
-            if phase == Phase.REST:
-                deflection = x_f - s.standstill_anchor[i]
-                s.standstill_friction[i] = bristle_force(p, s, i, abs(deflection), deflection)
-            elif phase == Phase.SETTLING:
-                s.standstill_friction[i] = 0.0
+    standstill_read(p, s, position)
     share_x, share_y = p.standstill_share[0], p.standstill_share[1]
     if p.standstill_planar and s.standstill_phase[0] == Phase.REST and s.standstill_phase[1] == Phase.REST:
         share_x, share_y = planar_shares(p, s)
